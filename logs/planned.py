@@ -1,7 +1,9 @@
-"""The uploaded mission (attachment `mission.plan`, a QGroundControl .plan) as a path."""
+"""The uploaded mission (attachment `mission.plan`, a QGroundControl .plan) as items
+and as a path."""
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,29 +18,55 @@ _AMSL_FRAMES = {0, 5}
 _RELATIVE_FRAMES = {3, 6}
 
 
+@dataclass(frozen=True)
+class PlannedItem:
+    """One simple item of the attached mission. `index` is its place in the .plan's
+    item list; `xyz` local ENU about the origin asked for, None for items without a
+    position (speed change, RTL); `acceptance_m` a waypoint's param2 (None if unset)."""
+
+    index: int
+    command: int
+    xyz: tuple[float, float, float] | None
+    acceptance_m: float | None
+
+
+def _position(item: dict, home_amsl_m: float) -> tuple[float, float, float] | None:
+    lat, lon, alt = item["params"][4:7]
+    if lat is None or lon is None or (lat == 0 and lon == 0) or alt is None:
+        return None
+    frame = item.get("frame", 0)
+    if frame in _RELATIVE_FRAMES:
+        return lat, lon, alt + home_amsl_m
+    return (lat, lon, alt) if frame in _AMSL_FRAMES else None
+
+
+def planned_items(log: FlightLog, origin: GeoOrigin) -> tuple[PlannedItem, ...]:
+    """Every simple item of the attached mission, in order; () when the mission is
+    missing; LogError when it is unreadable."""
+    raw = log.attachments.get("mission.plan")
+    if raw is None:
+        return ()
+    try:
+        plan = json.loads(raw)
+        home = plan["mission"].get("plannedHomePosition") or [None, None, origin.ground_amsl_m]
+        entries = [(i, item) for i, item in enumerate(plan["mission"]["items"])
+                   if item.get("type") == "SimpleItem"]
+        lla = [_position(item, float(home[2])) for _, item in entries]
+        located = [p for p in lla if p is not None]
+        enu = iter(geodetic_to_enu(origin, np.array(located)) if located else ())
+        items = []
+        for (i, item), p in zip(entries, lla):
+            xyz = None if p is None else tuple(float(v) for v in next(enu))
+            acceptance = item["params"][1] if item.get("command") == 16 else None
+            items.append(PlannedItem(i, int(item["command"]), xyz,
+                                     None if acceptance is None else float(acceptance)))
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, IndexError) as exc:
+        raise LogError(f"{log.path.name}: attachment mission.plan is unreadable ({exc!r})") from None
+    return tuple(items)
+
+
 def planned_path(log: FlightLog, origin: GeoOrigin) -> np.ndarray:
     """(k, 3) local ENU of every positional mission item, in order; empty when the
     mission is missing; LogError when it is unreadable."""
-    raw = log.attachments.get("mission.plan")
-    if raw is None:
-        return np.zeros((0, 3))
-    try:
-        plan = json.loads(raw)
-        items = plan["mission"]["items"]
-        home = plan["mission"].get("plannedHomePosition") or [None, None, origin.ground_amsl_m]
-        lla = []
-        for item in items:
-            if item.get("type") != "SimpleItem":
-                continue
-            lat, lon, alt = item["params"][4:7]
-            if lat is None or lon is None or (lat == 0 and lon == 0) or alt is None:
-                continue
-            frame = item.get("frame", 0)
-            if frame in _RELATIVE_FRAMES:
-                alt = alt + float(home[2])
-            elif frame not in _AMSL_FRAMES:
-                continue
-            lla.append((lat, lon, alt))
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError, IndexError) as exc:
-        raise LogError(f"{log.path.name}: attachment mission.plan is unreadable ({exc!r})") from None
-    return geodetic_to_enu(origin, np.array(lla)) if lla else np.zeros((0, 3))
+    points = [item.xyz for item in planned_items(log, origin) if item.xyz is not None]
+    return np.array(points) if points else np.zeros((0, 3))
