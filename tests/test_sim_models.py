@@ -18,7 +18,8 @@ from flighttest.sim.energy import (
     GRAVITY, discharge, electrical_power, full_battery, hover_power, open_circuit_voltage,
 )
 from flighttest.sim.frame import LocalFrame
-from flighttest.sim.guidance import approach_velocity, corner_speed
+from flighttest.sim import px4_auto
+from flighttest.sim.px4_control import ControllerState, ControlGains, control
 from flighttest.sim.autopilot import Autopilot, MissionItem
 from flighttest.sim.mavlink_link import DEFAULT_RATES_HZ, MAX_WALL_MESSAGES_PER_S, stream_thinning
 from flighttest.sim.offline import fly_mission, local_waypoints
@@ -30,14 +31,25 @@ DT = 0.02
 TABLE_5_3 = {1040: 66, 751: 48, 659: 42, 485: 31, 440: 28}
 
 
-def fly_leg(profile, start, target, *, cruise=5.0, wind=(0.0, 0.0), limit_s=120.0):
-    """Time until the vehicle stops within 0.5 m of `target`."""
+LIMITS = px4_auto.AutoLimits(cruise_ms=5.0, accel_xy=3.0, jerk=4.0, accel_up=4.0, accel_down=3.0,
+                              speed_up=5.0, speed_down=3.0, acceptance_m=1.0, alt_acceptance_m=0.8,
+                              traj_p=0.5, err_max_xy=2.0)
+
+
+def fly_leg(profile, start, target, *, limits=LIMITS, wind=(0.0, 0.0), limit_s=120.0, trace=None):
+    """Time until the vehicle stops within 0.5 m of `target`, flown as PX4 flies a leg
+    that ends in a stop: virtual trajectory -> position controller -> airframe."""
     s = State(*start, on_ground=False, thrust_n=profile.mass_kg * GRAVITY)
-    t = 0.0
+    traj, ctrl, t = px4_auto.start_trajectory(start), ControllerState(), 0.0
     while t < limit_s:
-        v = approach_velocity(profile, (s.east, s.north, s.up), target, cruise_ms=cruise)
-        s = step(profile, s, Setpoint(*v), wind, DT)
+        here = (s.east, s.north, s.up)
+        traj = px4_auto.step(traj, here, (start, target, target), limits, DT)
+        accel, ctrl = control(ctrl, ControlGains(), position=here, velocity=(s.v_east, s.v_north, s.v_up),
+                              pos_sp=traj.position, vel_ff=traj.velocity, acc_ff=traj.acceleration, dt=DT)
+        s = step(profile, s, Setpoint(accel=accel), wind, DT)
         t += DT
+        if trace is not None:
+            trace.append((t, s))
         if math.dist((s.east, s.north, s.up), target) < 0.5 and math.hypot(s.v_east, s.v_north) < 0.2:
             return t, s
     raise AssertionError(f"did not reach {target} within {limit_s} s")
@@ -45,36 +57,40 @@ def fly_leg(profile, start, target, *, cruise=5.0, wind=(0.0, 0.0), limit_s=120.
 
 def test_straight_100m_leg_at_5ms_takes_20s_plus_acceleration():
     t, s = fly_leg(MAVIC, (0.0, 0.0, 20.0), (100.0, 0.0, 20.0))
-    # 20 s at cruise, plus accelerating from and braking to rest at ~3 m/s^2.
-    assert 21.0 < t < 26.0
+    # 20 s at cruise, plus a jerk-limited start and a braking that creeps the last metres.
+    assert 22.0 < t < 32.0
     assert abs(s.up - 20.0) < 0.3
 
 
 def test_headwind_beyond_the_airspeed_limit_slows_the_vehicle():
     calm, _ = fly_leg(MAVIC, (0.0, 0.0, 20.0), (0.0, 100.0, 20.0))
     # 20 m/s from the north: 5 m/s north needs 25 m/s of airspeed, more than the tilt allows.
-    upwind, _ = fly_leg(MAVIC, (0.0, 0.0, 20.0), (0.0, 100.0, 20.0), wind=(0.0, -20.0))
+    upwind, _ = fly_leg(MAVIC, (0.0, 0.0, 20.0), (0.0, 100.0, 20.0), wind=(0.0, -20.0), limit_s=400.0)
     assert upwind > 1.5 * calm
 
 
 def test_cruise_speed_is_respected_and_climb_rate_limited():
-    s = State(0.0, 0.0, 20.0, on_ground=False)
-    peak_h = peak_climb = 0.0
-    for _ in range(int(15 / DT)):
-        v = approach_velocity(MAVIC, (s.east, s.north, s.up), (300.0, 0.0, 120.0), cruise_ms=5.0)
-        s = step(MAVIC, s, Setpoint(*v), (0.0, 0.0), DT)
-        peak_h, peak_climb = max(peak_h, s.ground_speed), max(peak_climb, s.v_up)
-    assert 4.5 < peak_h <= 5.05
-    assert peak_climb <= MAVIC.max_climb_ms + 0.05
+    trace = []
+    fly_leg(MAVIC, (0.0, 0.0, 20.0), (300.0, 0.0, 120.0), trace=trace)
+    peak_h = max(s.ground_speed for _, s in trace)
+    peak_climb = max(s.v_up for _, s in trace)
+    assert 4.0 < peak_h <= 5.1
+    assert peak_climb <= LIMITS.speed_up * 1.05
+    # A climbing leg is flown as a straight line: speeds in the ratio of its sides.
+    _, mid = trace[len(trace) // 2]
+    assert mid.up - 20.0 == pytest.approx(mid.east / 3.0, abs=3.0)
 
 
 def test_corner_speed_falls_with_turn_angle():
-    straight = corner_speed(MAVIC, (0, 0, 10), (50, 0, 10), (100, 0, 10), acceptance_radius_m=2, cruise_ms=5)
-    right_angle = corner_speed(MAVIC, (0, 0, 10), (50, 0, 10), (50, 50, 10), acceptance_radius_m=2, cruise_ms=5)
-    reverse = corner_speed(MAVIC, (0, 0, 10), (50, 0, 10), (0, 0, 10), acceptance_radius_m=2, cruise_ms=5)
-    assert straight == 5.0
-    assert 0.0 < right_angle < 5.0
-    assert reverse == 0.0
+    here, corner = (0.0, 0.0, 10.0), (50.0, 0.0, 10.0)
+    near = (47.0, 0.0, 10.0)
+    straight = px4_auto.max_xy_speed(near, corner, (100.0, 0.0, 10.0), LIMITS)
+    right_angle = px4_auto.max_xy_speed(near, corner, (50.0, 50.0, 10.0), LIMITS)
+    reverse = px4_auto.max_xy_speed(near, corner, here, LIMITS)
+    stop = px4_auto.max_xy_speed(near, corner, corner, LIMITS)
+    assert straight == pytest.approx(5.0)
+    assert stop < right_angle < straight
+    assert reverse == pytest.approx(stop, abs=1e-3)
 
 
 def test_sharp_turns_cost_time_stop_and_go():

@@ -12,12 +12,13 @@ import random
 from dataclasses import dataclass, replace
 from enum import Enum
 
-from . import dynamics, guidance
+from . import dynamics, px4_auto
 from .config import UPLINK_ONLY, SimConfig
 from .dynamics import Setpoint, State
 from .energy import Battery, discharge, electrical_power, full_battery
 from .frame import LocalFrame
 from .params import Param, default_params
+from .px4_control import ControllerState, ControlGains, control
 from .wind import WindState, air_velocity, step_wind
 
 # MAVLink enums used here (values fixed by the MAVLink common dialect).
@@ -30,7 +31,6 @@ NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME = 16, 17, 19
 NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 20, 21, 22, 178
 RELATIVE_FRAMES = (3, 6, 10, 11)  # relative to home (terrain = flat ground at home)
 
-LAND_DETECT_S = 0.5
 CRASH_SPEED_MS = 3.0
 
 
@@ -83,7 +83,7 @@ class Leg:
     target: tuple[float, float, float]
     radius_m: float = 0.0
     hold_s: float = 0.0
-    exit_speed_ms: float = 0.0
+    following: tuple[float, float, float] | None = None   # PX4's "next": target itself = stop
     yaw: float | None = None
     vertical_only: bool = False     # a takeoff from the ground: climb in place
     closest_m: float = math.inf
@@ -136,6 +136,15 @@ class Autopilot:
         self.air = (0.0, 0.0)           # wind at the vehicle (east, north), gusts included
         self._target = (0.0, 0.0, 0.0)
         self._hold_point: tuple[float, float, float] | None = None
+        self._previous_target: tuple[float, float, float] | None = None
+        self._traj: px4_auto.Trajectory | None = None   # PX4's virtual trajectory (auto modes)
+        self._ctrl = ControllerState()
+        self._yaw_sp: float | None = None
+        self._yaw_rate_sp = 0.0
+        self._yaw_goal: float | None = None
+        self._dt = 0.02
+        self._rtl_climb_point = (0.0, 0.0, 0.0)
+        self._rtl_descend_point = (0.0, 0.0, 0.0)
         self._leg: Leg | None = None
         self._rtl_phase = ""
         self._mission_takeoff_up: float | None = None
@@ -347,6 +356,7 @@ class Autopilot:
     # ----------------------------------------------------------------- stepping
     def step(self, dt: float) -> None:
         self.time_s += dt
+        self._dt = dt
         self._apply_faults()
         self._failsafes()
         setpoint = self._navigate()
@@ -459,10 +469,12 @@ class Autopilot:
     # ----------------------------------------------------------------- guidance
     def _navigate(self) -> Setpoint:
         if not self.armed:
+            self._traj = None
             return Setpoint(idle=True)
         if self.motor_failed:
             return Setpoint(controlled=False, thrust_fraction=0.7 / self.profile.max_thrust_to_weight)
         if not self.in_air and self.mode not in (Mode.TAKEOFF, Mode.MISSION):
+            self._traj = None
             return Setpoint(idle=True)
         if self.mode is Mode.TAKEOFF:
             return self._takeoff()
@@ -474,36 +486,113 @@ class Autopilot:
             return self._land_here()
         return self._hold()
 
-    def _fly_to(self, target, *, exit_speed: float = 0.0, cruise: float | None = None,
-                yaw: float | None = None) -> Setpoint:
+    def _limits(self, *, acceptance_m: float | None = None, takeoff: bool = False) -> px4_auto.AutoLimits:
+        p = self.param
+        speed_up, accel_up = p("MPC_Z_V_AUTO_UP"), p("MPC_ACC_UP_MAX")
+        if takeoff and self.state.up - self.home[2] < p("MPC_LAND_ALT1"):
+            # PX4's takeoff: slow and gently ramped until clear of the ground.
+            speed_up = p("MPC_TKO_SPEED")
+            accel_up = min(accel_up, p("MPC_TKO_SPEED") / max(p("MPC_TKO_RAMP_T"), 0.1))
+        return px4_auto.AutoLimits(
+            cruise_ms=self.cruise_ms, accel_xy=p("MPC_ACC_HOR"), jerk=p("MPC_JERK_AUTO"),
+            accel_up=accel_up, accel_down=p("MPC_ACC_DOWN_MAX"), speed_up=speed_up,
+            speed_down=p("MPC_Z_V_AUTO_DN"),
+            acceptance_m=p("NAV_ACC_RAD") if acceptance_m is None else acceptance_m,
+            alt_acceptance_m=p("NAV_MC_ALT_RAD"), traj_p=p("MPC_XY_TRAJ_P"), err_max_xy=p("MPC_XY_ERR_MAX"))
+
+    def _gains(self) -> ControlGains:
+        p = self.param
+        return ControlGains(
+            pos_p_xy=p("MPC_XY_P"), pos_p_z=p("MPC_Z_P"), vel_p_xy=p("MPC_XY_VEL_P_ACC"),
+            vel_i_xy=p("MPC_XY_VEL_I_ACC"), vel_d_xy=p("MPC_XY_VEL_D_ACC"), vel_p_z=p("MPC_Z_VEL_P_ACC"),
+            vel_i_z=p("MPC_Z_VEL_I_ACC"), vel_d_z=p("MPC_Z_VEL_D_ACC"), vel_max_xy=p("MPC_XY_VEL_MAX"),
+            vel_max_up=p("MPC_Z_VEL_MAX_UP"), vel_max_down=p("MPC_Z_VEL_MAX_DN"))
+
+    def _steer_yaw(self, wanted: float | None) -> float | None:
+        """The heading setpoint, turned toward `wanted` no faster than MPC_YAWRAUTO_MAX
+        and with no more angular acceleration than MPC_YAWRAUTO_ACC."""
+        if wanted is not None:
+            self._yaw_goal = wanted
+        if self._yaw_sp is None:
+            self._yaw_sp, self._yaw_rate_sp = self.state.yaw, 0.0
+        goal = self._yaw_goal if self._yaw_goal is not None else self._yaw_sp
+        dt = self._dt
+        rate_max = math.radians(self.param("MPC_YAWRAUTO_MAX"))
+        accel = math.radians(max(self.param("MPC_YAWRAUTO_ACC"), 1.0))
+        error = dynamics.wrap_pi(goal - self._yaw_sp)
+        # Fastest rate that still stops on the goal, then at most `accel` away from now.
+        wanted_rate = math.copysign(min(rate_max, math.sqrt(2.0 * accel * abs(error))), error)
+        rate = max(self._yaw_rate_sp - accel * dt, min(self._yaw_rate_sp + accel * dt, wanted_rate))
+        if abs(error) < abs(rate) * dt:
+            self._yaw_sp, self._yaw_rate_sp = goal, 0.0
+        else:
+            self._yaw_sp, self._yaw_rate_sp = dynamics.wrap_pi(self._yaw_sp + rate * dt), rate
+        return self._yaw_sp
+
+    @property
+    def heading_aligned(self) -> bool:
+        """Heading within MIS_YAW_ERR of the goal (PX4's waypoint heading acceptance)."""
+        if self._yaw_goal is None:
+            return True
+        return abs(dynamics.wrap_pi(self._yaw_goal - self.state.yaw)) <= math.radians(self.param("MIS_YAW_ERR"))
+
+    def _track(self, waypoints, *, yaw: float | None = None, acceptance_m: float | None = None,
+               single: bool = False, vertical_speed: float | None = None, takeoff: bool = False,
+               stop: bool = False) -> Setpoint:
+        """One step of PX4's auto flight task toward waypoints (previous, target, next),
+        then its position controller: the acceleration the airframe is asked for."""
         s = self.state
-        v = guidance.approach_velocity(self.profile, self.position, target,
-                                       cruise_ms=cruise or self.cruise_ms, exit_speed_ms=exit_speed)
-        if yaw is None and math.hypot(target[0] - s.east, target[1] - s.north) > 2.0:
-            yaw = math.atan2(target[0] - s.east, target[1] - s.north)
-        return Setpoint(v[0], v[1], v[2], yaw=yaw)
+        here, velocity = self.estimated_position, (s.v_east, s.v_north, s.v_up)
+        if self._traj is None:
+            self._traj = px4_auto.start_trajectory(here, velocity)
+        limits = self._limits(acceptance_m=acceptance_m, takeoff=takeoff)
+        if takeoff and s.up - self.home[2] < self.param("MPC_LAND_ALT1"):
+            self._traj = px4_auto.hold_at(self._traj, here)
+        self._traj = px4_auto.step(self._traj, here, waypoints, limits, self._dt, single=single,
+                                   vertical_speed=vertical_speed, stop=stop)
+        traj = self._traj
+        pos_sp = traj.position
+        if vertical_speed is not None:
+            pos_sp = (pos_sp[0], pos_sp[1], here[2])   # descend at a speed: no height to hold
+        if yaw is None and math.hypot(waypoints[1][0] - here[0], waypoints[1][1] - here[1]) > \
+                max(limits.acceptance_m, 2.0):
+            yaw = math.atan2(waypoints[1][0] - here[0], waypoints[1][1] - here[1])   # MIS_YAWMODE 0
+        accel, self._ctrl = control(self._ctrl, self._gains(), position=here, velocity=velocity,
+                                    pos_sp=pos_sp, vel_ff=traj.velocity, acc_ff=traj.acceleration,
+                                    dt=self._dt, hold_xy=self.gps_ok)
+        if not self.gps_ok:
+            accel = (0.0, 0.0, accel[2])   # no position: level attitude, drift with the air
+        return Setpoint(accel=accel, yaw=self._steer_yaw(yaw),
+                        max_tilt_rad=math.radians(self.param("MPC_TILTMAX_AIR")))
+
+    def _fly_to(self, target, *, following=None, previous=None, yaw: float | None = None,
+                acceptance_m: float | None = None, takeoff: bool = False, stop: bool = False) -> Setpoint:
+        previous = previous if previous is not None else self._previous_target or self.position
+        return self._track((previous, target, following if following is not None else target), yaw=yaw,
+                           acceptance_m=acceptance_m, takeoff=takeoff, stop=stop)
 
     def _hold(self) -> Setpoint:
         if self._hold_point is None:
-            self._hold_point = self.position
-        return self._fly_to(self._hold_point)
+            self._hold_point = self._traj_stop_point()
+        return self._fly_to(self._hold_point, previous=self._hold_point)
 
-    def _climb(self, target, speed_param: str = "MPC_TKO_SPEED") -> Setpoint:
-        """Vertical climb to target's altitude (takeoff: MPC_TKO_SPEED; RTL: MPC_Z_VEL_MAX_UP)."""
-        s = self.state
-        speed = min(self.param(speed_param), self.profile.max_climb_ms)
-        sp = self._fly_to(target, cruise=self.cruise_ms)
-        return replace(sp, v_up=max(-self.profile.max_descent_ms, min(speed, target[2] - s.up)))
+    def _traj_stop_point(self) -> tuple[float, float, float]:
+        """Where to hold: here (PX4 brakes along its trajectory and holds where it stops;
+        holding the point where the mode began is close enough at mission speeds)."""
+        return self.position
 
     def _takeoff(self) -> Setpoint:
-        if abs(self._target[2] - self.state.up) < 0.5:
+        if abs(self._target[2] - self.state.up) < self.param("NAV_MC_ALT_RAD") and self.in_air:
             self.say("Takeoff finished, holding")
             self.set_mode(Mode.HOLD)
+            self._hold_point = self._target
             return self._hold()
-        return self._climb(self._target)
+        return self._fly_to(self._target, previous=self._target, takeoff=True)
 
     def _descent_speed(self) -> float:
-        h = self.state.up - self.home[2] if self.mode is Mode.RTL else self.state.up
+        """PX4's landing speed: MPC_Z_VEL_MAX_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below
+        MPC_LAND_ALT2, linear in between (height above home: no rangefinder)."""
+        h = self.state.up - self.home[2]
         alt1, alt2 = self.param("MPC_LAND_ALT1"), self.param("MPC_LAND_ALT2")
         fast, slow = self.param("MPC_Z_VEL_MAX_DN"), self.param("MPC_LAND_SPEED")
         if h >= alt1:
@@ -513,11 +602,8 @@ class Autopilot:
         return slow + (fast - slow) * (h - alt2) / (alt1 - alt2)
 
     def _descend_at(self, point) -> Setpoint:
-        sp = self._fly_to((point[0], point[1], self.state.up))
-        if not self.gps_ok:
-            # No position: hold level attitude, drift with the air.
-            sp = replace(sp, v_east=self.state.wind_est_east, v_north=self.state.wind_est_north)
-        return replace(sp, v_up=-self._descent_speed())
+        here = (point[0], point[1], self.state.up)
+        return self._track((here, here, here), vertical_speed=-self._descent_speed())
 
     def _land_here(self) -> Setpoint:
         if self._hold_point is None:
@@ -542,27 +628,44 @@ class Autopilot:
         return max(wanted, self.state.up)
 
     def _rtl(self) -> Setpoint:
+        """PX4's return: climb in place to the return altitude, fly home at it, descend
+        to RTL_DESCEND_ALT above home, then land."""
         s = self.state
         home = self.home
         distance = math.hypot(home[0] - s.east, home[1] - s.north)
         if not self._rtl_phase:
             return_up = self.return_altitude(distance)
             self._target = (home[0], home[1], return_up)
+            self._rtl_climb_point = (s.east, s.north, return_up)
             self._rtl_phase = "climb"
-            self.say(f"RTL: return at {return_up + self.frame.amsl0_m:.0f} m AMSL, "
-                     f"{return_up - home[2]:.0f} m above home")
+            self.say(f"RTL: start return at {return_up + self.frame.amsl0_m:.0f} m AMSL "
+                     f"({return_up - home[2]:.0f} m above home)")
+        alt_rad = self.param("NAV_MC_ALT_RAD")
         if self._rtl_phase == "climb":
-            if s.up >= self._target[2] - 0.5:
+            if s.up >= self._target[2] - alt_rad:
                 self._rtl_phase = "return"
             else:
-                return self._climb((s.east, s.north, self._target[2]), "MPC_Z_VEL_MAX_UP")
+                point = self._rtl_climb_point
+                return self._fly_to(point, previous=point)
         if self._rtl_phase == "return":
-            if distance <= self.param("NAV_ACC_RAD") and s.ground_speed < 0.5:
-                self._rtl_phase = "land"
-                self.say("RTL: land at destination")
+            if distance <= self.param("NAV_ACC_RAD"):
+                self._rtl_phase = "descend"
+                descend_up = min(self._target[2], home[2] + self.param("RTL_DESCEND_ALT"))
+                self._rtl_descend_point = (home[0], home[1], descend_up)
             else:
-                return self._fly_to(self._target)
+                return self._fly_to(self._target, previous=self._rtl_climb_point)
+        if self._rtl_phase == "descend":
+            point = self._rtl_descend_point
+            if s.up > point[2] + alt_rad or self._traj_speed() > 0.3:
+                return self._fly_to(point, previous=self._target)
+            self._rtl_phase = "land"
+            self.say("RTL: land at destination")
         return self._descend_at(home)
+
+    def _traj_speed(self) -> float:
+        if self._traj is None:
+            return 0.0
+        return math.sqrt(sum(v * v for v in self._traj.velocity))
 
     # ----------------------------------------------------------------- mission
     def _nav_items(self, start: int) -> list[MissionItem]:
@@ -573,20 +676,17 @@ class Autopilot:
         target = self.item_local(item)
         radius = item.param2 if item.command == NAV_WAYPOINT and item.param2 > 0 else self.param("NAV_ACC_RAD")
         hold = item.param1 if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) else 0.0
-        exit_speed = 0.0
         following = self._nav_items(item.seq + 1)
         passes_through = (
             item.command == NAV_WAYPOINT and hold <= 0.0 and following
             and following[0].command in (NAV_WAYPOINT, NAV_LOITER_TIME)
             and not any(i.command == NAV_RETURN_TO_LAUNCH for i in self.mission[item.seq + 1:following[0].seq])
         )
-        if passes_through:
-            # Slow down only as much as the turn onto the next leg needs.
-            exit_speed = guidance.corner_speed(
-                self.profile, self.position, target, self.item_local(following[0]),
-                acceptance_radius_m=radius, cruise_ms=self.cruise_ms)
+        # PX4 gives the trajectory a next waypoint only where the mission flies on
+        # through this one; otherwise the next is the target itself: a stop.
+        onward = self.item_local(following[0]) if passes_through else target
         yaw = math.radians(item.param4) if item.command == NAV_WAYPOINT and math.isfinite(item.param4) else None
-        return Leg(item.seq, target, radius, hold, exit_speed, yaw)
+        return Leg(item.seq, target, radius, hold, onward, yaw)
 
     def _mission(self) -> Setpoint:
         s = self.state
@@ -617,12 +717,16 @@ class Autopilot:
             # PX4 takes off vertically to MIS_TAKEOFF_ALT before the first waypoint.
             self._mission_takeoff_up = self.home[2] + self.param("MIS_TAKEOFF_ALT")
         if self._mission_takeoff_up is not None:
-            if s.up < self._mission_takeoff_up - 0.3:
-                return self._climb((s.east, s.north, self._mission_takeoff_up))
+            if s.up < self._mission_takeoff_up - self.param("NAV_MC_ALT_RAD"):
+                point = (s.east, s.north, self._mission_takeoff_up)
+                return self._fly_to(point, previous=point, takeoff=True)
             self._mission_takeoff_up = None
+            self._previous_target = self.position
         if self._leg is None or self._leg.seq != item.seq:
             if item.command == NAV_TAKEOFF and not self.in_air:
-                self._leg = Leg(item.seq, (s.east, s.north, self.item_local(item)[2]), vertical_only=True)
+                up = self.item_local(item)[2]
+                self._leg = Leg(item.seq, (s.east, s.north, up), following=(s.east, s.north, up),
+                                vertical_only=True)
             else:
                 self._leg = self._start_leg(item)
         leg = self._leg
@@ -630,39 +734,38 @@ class Autopilot:
         if item.command == NAV_LAND:
             return self._mission_land(target)
         if leg.vertical_only:
-            sp = self._climb(target)
+            sp = self._fly_to(target, previous=target, takeoff=True)
             if abs(target[2] - s.up) <= self.param("NAV_MC_ALT_RAD") and self.in_air:
+                self._previous_target = target
                 self._reached(item)
             return sp
 
         horizontal = math.hypot(target[0] - s.east, target[1] - s.north)
         vertical = abs(target[2] - s.up)
-        if leg.reached_at is None:
-            # Reached once inside the acceptance radius and no longer closing in (or
-            # well inside): the vehicle passes within the radius, not just touches it.
-            within = horizontal <= leg.radius_m and vertical <= self.param("NAV_MC_ALT_RAD")
-            closing = horizontal < leg.closest_m - 1e-4
-            leg.closest_m = min(leg.closest_m, horizontal)
-            if within and (not closing or horizontal <= 0.5 * leg.radius_m):
+        leg.closest_m = min(leg.closest_m, horizontal)
+        if leg.reached_at is None and horizontal <= leg.radius_m and vertical <= self.param("NAV_MC_ALT_RAD"):
+            if self.heading_aligned or leg.yaw is None:
                 leg.reached_at = self.time_s
                 self.events.append(Event("position"))
                 self.events.append(Event("reached", seq=item.seq))
         if leg.reached_at is not None:
             if item.command == NAV_LOITER_UNLIM or self.time_s - leg.reached_at < leg.hold_s:
-                return self._fly_to(target, yaw=leg.yaw)
+                return self._fly_to(target, yaw=leg.yaw, acceptance_m=leg.radius_m)
             self.mission_seq += 1
             self._leg = None
+            self._previous_target = target
             return self._mission()
-        return self._fly_to(target, exit_speed=leg.exit_speed_ms, yaw=leg.yaw)
+        return self._fly_to(target, following=leg.following, yaw=leg.yaw, acceptance_m=leg.radius_m)
 
     def _mission_land(self, target) -> Setpoint:
         """Fly to the landing point at the current altitude, then descend."""
         s = self.state
         if self._hold_point is None:
+            point = (target[0], target[1], s.up)
             if math.hypot(target[0] - s.east, target[1] - s.north) > self.param("NAV_ACC_RAD") \
-                    or s.ground_speed > 0.5:
-                return self._fly_to((target[0], target[1], s.up))
-            self._hold_point = (target[0], target[1], s.up)
+                    or self._traj_speed() > 0.3:
+                return self._fly_to(point)
+            self._hold_point = point
         return self._descend_at(target)
 
     def _reached(self, item: MissionItem) -> None:
@@ -694,7 +797,7 @@ class Autopilot:
             if self._ground_since is None:
                 self._ground_since = self.time_s
                 self._last_fall_speed = -before.v_up
-            if self.time_s - self._ground_since >= LAND_DETECT_S:
+            if self.time_s - self._ground_since >= self.param("LNDMC_TRIG_TIME"):
                 self._touchdown()
             return
         self._ground_since = None
@@ -733,4 +836,6 @@ class Autopilot:
     def _disarm(self, text: str) -> None:
         self.armed = False
         self._landed_at = None
+        self._traj, self._ctrl = None, ControllerState()
+        self._yaw_sp = self._yaw_goal = None
         self.say(text)

@@ -105,12 +105,21 @@ class VehicleProfile:
     land_speed_ms: float           # MPC_LAND_SPEED, below land_slow_alt_m
     max_yaw_rate_dps: float        # MPC_YAWRAUTO_MAX
     max_thrust_to_weight: float
+    linear_drag_ns_m: float = 0.0  # N per m/s of airspeed (PX4 SIH's SIH_KDV), beside the quadratic drag
+    jerk_ms3: float = 4.0          # MPC_JERK_AUTO
+    max_yaw_accel_dps2: float = 20.0   # MPC_YAWRAUTO_ACC
+    max_tilt_deg: float = 45.0     # MPC_TILTMAX_AIR
+    px4_autostart: int = 4001      # SYS_AUTOSTART: the PX4 airframe this profile stands for
 
 
 VEHICLES: dict[str, VehicleProfile] = {
-    # DJI Mavic 2 Enterprise Advanced: 0.909 kg, 4S 3850 mAh 59.29 Wh, 8.7" props;
-    # Calibrated so a survey mission at 3-5 m/s draws the ~135 W mean that the seed's
-    # Table 5.3 implies (hover ~147 W; DJI's own 29 min hover figure would mean 122 W).
+    # DJI Mavic 2 Enterprise Advanced: 0.909 kg, 4S 3850 mAh 59.29 Wh, 8.7" props (DJI's
+    # spec sheet). Power calibrated so a survey mission at 3-5 m/s draws the ~135 W mean
+    # that the seed's Table 5.3 implies (hover ~147 W; DJI's own 29 min hover figure would
+    # mean 122 W). Kinematics: DJI states 5 m/s ascent and 4 m/s descent in P-mode and
+    # 20 m/s top speed (S-mode); it flies waypoints through PX4's logic here, so the
+    # acceleration (3 m/s^2), jerk (4 m/s^3), yaw rate (100 deg/s) and tilt are guesses
+    # in PX4's terms, and 3 m/s descent is kept below DJI's figure as the seed's flights did.
     "mavic2-ea": VehicleProfile(
         name="mavic2-ea", mass_kg=0.909, rotor_count=4, rotor_radius_m=0.110,
         rotor_tip_speed_ms=80.0, drag_area_m2=0.022, induced_power_factor=1.15,
@@ -118,9 +127,11 @@ VEHICLES: dict[str, VehicleProfile] = {
         battery_cells=4, battery_capacity_wh=59.29, battery_resistance_ohm=0.035,
         max_speed_ms=20.0, cruise_speed_ms=5.0, max_airspeed_ms=22.0, max_accel_ms2=3.0,
         max_climb_ms=5.0, max_descent_ms=3.0, max_vert_accel_ms2=3.0, land_speed_ms=0.7,
-        max_yaw_rate_dps=100.0, max_thrust_to_weight=2.5,
+        max_yaw_rate_dps=100.0, max_thrust_to_weight=2.5, max_yaw_accel_dps2=60.0,
+        max_tilt_deg=35.0,
     ),
-    # A PX4 x500-like quad: 2.0 kg, 4S 5000 mAh, 13" props.
+    # A PX4 x500-like quad: 2.0 kg, 4S 5000 mAh, 13" props (Holybro X500 V2 kit figures);
+    # limits are PX4's multicopter defaults (MPC_* of v1.16), the power train a guess.
     "generic-quad": VehicleProfile(
         name="generic-quad", mass_kg=2.0, rotor_count=4, rotor_radius_m=0.165,
         rotor_tip_speed_ms=110.0, drag_area_m2=0.06, induced_power_factor=1.15,
@@ -129,6 +140,21 @@ VEHICLES: dict[str, VehicleProfile] = {
         max_speed_ms=12.0, cruise_speed_ms=5.0, max_airspeed_ms=15.0, max_accel_ms2=3.0,
         max_climb_ms=3.0, max_descent_ms=1.5, max_vert_accel_ms2=3.0, land_speed_ms=0.7,
         max_yaw_rate_dps=60.0, max_thrust_to_weight=2.0,
+    ),
+    # PX4's SIH quadrotor (airframe 10040 sihsim_quadx): SIH_MASS 1 kg, four rotors of
+    # SIH_T_MAX 5 N (thrust/weight 2.04), first-order drag SIH_KDV 1 N/(m/s) and no
+    # quadratic drag; limits are PX4's multicopter defaults, which that airframe keeps.
+    # SIH models no rotor or battery (PX4 SITL's battery is a timer): rotor size and the
+    # power train are guesses for a 1 kg quad on 10" props, so its battery figures are ours.
+    "px4-sih-quadx": VehicleProfile(
+        name="px4-sih-quadx", mass_kg=1.0, rotor_count=4, rotor_radius_m=0.127,
+        rotor_tip_speed_ms=90.0, drag_area_m2=0.0, induced_power_factor=1.15,
+        profile_power_w=10.0, propulsion_efficiency=0.5, avionics_power_w=6.0,
+        battery_cells=4, battery_capacity_wh=74.0, battery_resistance_ohm=0.030,
+        max_speed_ms=12.0, cruise_speed_ms=5.0, max_airspeed_ms=12.0, max_accel_ms2=3.0,
+        max_climb_ms=3.0, max_descent_ms=1.5, max_vert_accel_ms2=3.0, land_speed_ms=0.7,
+        max_yaw_rate_dps=60.0, max_thrust_to_weight=2.04, linear_drag_ns_m=1.0,
+        px4_autostart=10040,
     ),
 }
 

@@ -53,6 +53,12 @@ class Setpoint:
     thrust_fraction: float = 1.0    # of the profile's maximum thrust (motor failure < 1)
     controlled: bool = True         # False: thrust straight up, no attitude control
     idle: bool = False              # motors at idle on the ground (disarmed or landed)
+    # An acceleration demand (east, north, up; gravity excluded) from a position
+    # controller (`flighttest.sim.px4_control`): the airframe tilts and throttles to give
+    # exactly that, within its tilt limit, and drag acts on top (the velocity fields are
+    # then ignored).
+    accel: tuple[float, float, float] | None = None
+    max_tilt_rad: float = MAX_TILT_RAD
 
 
 def wrap_pi(angle: float) -> float:
@@ -82,14 +88,22 @@ def step(profile: VehicleProfile, s: State, sp: Setpoint, air: tuple[float, floa
     est_n = s.wind_est_north + (air[1] - s.wind_est_north) * k
     half_rho_cda = 0.5 * AIR_DENSITY * profile.drag_area_m2
 
+    linear = profile.linear_drag_ns_m
+
     def drag(wind_e: float, wind_n: float) -> tuple[float, float, float]:
         re, rn, ru = s.v_east - wind_e, s.v_north - wind_n, s.v_up
         speed = math.sqrt(re * re + rn * rn + ru * ru)
-        return -half_rho_cda * speed * re, -half_rho_cda * speed * rn, -half_rho_cda * speed * ru
+        k = half_rho_cda * speed + linear
+        return -k * re, -k * rn, -k * ru
 
     actual = drag(air[0], air[1])
     t_max = profile.max_thrust_to_weight * weight * sp.thrust_fraction
-    if sp.controlled:
+    if sp.controlled and sp.accel is not None:
+        # The controller's demand, drag unknown to it (its integrator learns that).
+        t_e, t_n = m * sp.accel[0], m * sp.accel[1]
+        t_u = max(0.1 * weight, m * (sp.accel[2] + GRAVITY))
+        t_e, t_n = _clamp_norm(t_e, t_n, math.tan(sp.max_tilt_rad) * t_u)
+    elif sp.controlled:
         expected = drag(est_e, est_n)
         # Headwind beyond the tilt budget: cap the air-relative speed command.
         cmd_e, cmd_n = sp.v_east - est_e, sp.v_north - est_n
