@@ -33,7 +33,7 @@ from .track import FlightWindow, flight_window, home_origin, integrate, local_tr
 # PX4's multicopter NAV_ACC_RAD.
 DEFAULT_ACCEPTANCE_M = 2.0
 # The final descent starts at the last moment the vehicle was this close below the
-# highest point of its return (used where the autopilot reports no LANDING state).
+# highest point of its return.
 DESCENT_MARGIN_M = 1.0
 # The leg fit needs the shortest and longest leg this far apart (share of the longest).
 LEG_FIT_MIN_SPREAD = 0.2
@@ -216,12 +216,13 @@ def describe(log: FlightLog) -> str:
     return f"{where or log.path.stem} ({f.get('autopilot') or 'unknown autopilot'})"
 
 
-def progress_passed(log: FlightLog, seq: int) -> float | None:
-    """When /mission/progress first moved past uploaded item `seq`."""
+def progress_passed(log: FlightLog, seq: int, after_s: float = -math.inf) -> float | None:
+    """When /mission/progress first moved past uploaded item `seq` after `after_s` (an
+    earlier sample may be a previous mission's: ArduPilot keeps it until the next starts)."""
     progress = log.channel("/mission/progress")
     if progress is None or "current" not in progress:
         return None
-    past = np.flatnonzero(progress["current"] > seq)
+    past = np.flatnonzero((progress["current"] > seq) & (progress.t > after_s))
     return float(progress.t[past[0]]) if len(past) else None
 
 
@@ -245,7 +246,7 @@ def first_within(t: np.ndarray, xyz: np.ndarray, target, radius_m: float, after_
 
 def _reached(log: FlightLog, t, xyz, item: PlannedItem, seq: int, after_s: float) -> tuple[float, str] | None:
     """When `item` (uploaded as `seq`) was reached: see the module docstring."""
-    passed = progress_passed(log, seq)
+    passed = progress_passed(log, seq, after_s)
     if passed is None:
         return None
     radius = item.acceptance_m if item.acceptance_m else DEFAULT_ACCEPTANCE_M
@@ -257,13 +258,10 @@ def _reached(log: FlightLog, t, xyz, item: PlannedItem, seq: int, after_s: float
 
 
 def _descent_start(log: FlightLog, after_s: float, landing_s: float) -> tuple[float, str]:
-    """Where the final descent at home begins: the autopilot's LANDING state, else the
-    last moment near the top of the return."""
-    st = log.channel("/vehicle/state")
-    if st is not None and "landed_state" in st:
-        landing = np.flatnonzero((st["landed_state"] == "LANDING") & (st.t > after_s) & (st.t < landing_s))
-        if len(landing):
-            return float(st.t[landing[0]]), "landed state LANDING"
+    """Where the final descent at home begins: the last moment near the highest point
+    of the return. Geometry, not the autopilot's LANDING state: PX4 reports that only
+    below RTL_DESCEND_ALT, ArduCopter at its own stage, so the phases would differ by
+    definition between autopilots."""
     t, xyz = local_track(log)
     inside = np.flatnonzero((t > after_s) & (t < landing_s))
     if not len(inside):

@@ -1,5 +1,6 @@
 """Subcommands that the `scenarios` package adds to the `flighttest` console script:
-`scenarios` (list), `run` (a scenario by name or TOML file) and `demo` (Meadowbrook)."""
+`scenarios` (list), `run` (a scenario by name or TOML file), `demo` (Meadowbrook) and
+`fidelity` (the embedded simulator against a reference autopilot or recording)."""
 from __future__ import annotations
 
 import argparse
@@ -8,10 +9,11 @@ import sys
 from pathlib import Path
 
 from .definition import ScenarioError
+from .fidelity import FidelityError
 
 # Exceptions whose message is meant for the user: the console script prints them
 # without a traceback and exits 2.
-USER_ERRORS: tuple[type[BaseException], ...] = (ScenarioError,)
+USER_ERRORS: tuple[type[BaseException], ...] = (ScenarioError, FidelityError)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -37,6 +39,33 @@ def register(sub: argparse._SubParsersAction) -> None:
                                     "printed next to the seed's Table 5.3")
     _run_options(p)
     p.set_defaults(func=_run, scenario="meadowbrook", trials=None, sitl="embedded", executor="local")
+
+    p = sub.add_parser("fidelity", help="fly a mission on the embedded simulator and on a reference autopilot "
+                                        "(or take a reference recording) and compare them phase by phase",
+                       description="Fidelity of a rehearsal: fly PLAN.plan on the --against target, then on the "
+                                   "embedded simulator, or fly the mission attached to REF.mcap on the embedded "
+                                   "simulator from that recording's home; print the phases side by side (takeoff, "
+                                   "each leg, RTL, landing, whole mission: durations and ratios) and write the "
+                                   "recordings, fidelity.txt/.json and an overlay plot into --out. Exit status: 0 "
+                                   "it ran, 1 a flight failed (or --check and outside tolerance), 2 bad input.")
+    p.add_argument("source", type=Path, metavar="PLAN.plan|REF.mcap",
+                   help="a mission to fly on both, or a reference recording whose mission is flown again")
+    p.add_argument("--against", metavar="URL|embedded:PROFILE",
+                   help="with a plan: the reference, a running autopilot's MAVSDK URL (udpout://127.0.0.1:14580 "
+                        "PX4 SITL, tcpout://127.0.0.1:5760 ArduCopter SITL), px4 / ardupilot (the compose "
+                        "services) or embedded:PROFILE")
+    p.add_argument("--embedded", metavar="PROFILE",
+                   help="the candidate's embedded vehicle profile (default px4-sih-quadx where the simulator "
+                        "has it, else its default vehicle)")
+    p.add_argument("--speedup", type=float, default=10.0, help="the embedded simulator's speed-up (default 10)")
+    p.add_argument("--against-speedup", type=float, dest="against_speedup",
+                   help="the reference's speed factor, which the harness scales its wall-clock deadlines by "
+                        "(default 1 for a running autopilot, --speedup for embedded:PROFILE)")
+    p.add_argument("--out", type=Path, help="folder for everything written (default runs/fidelity-<UTC time>/)")
+    p.add_argument("--check", action="store_true",
+                   help="exit 1 when the candidate is outside the default tolerances (whole mission ±5 %%, "
+                        "distance ±2 %%, each phase ±10 %%)")
+    p.set_defaults(func=_fidelity)
 
 
 def _run_options(p: argparse.ArgumentParser) -> None:
@@ -95,3 +124,10 @@ def _run(args: argparse.Namespace) -> int:
     result = _execute(args)
     _print_result(result)
     return 0 if result.passed else 1
+
+
+def _fidelity(args: argparse.Namespace) -> int:
+    from .fidelity import FidelityRequest, run_fidelity
+
+    return run_fidelity(FidelityRequest(args.source, args.against, args.embedded, args.speedup,
+                                        args.against_speedup, args.out, args.check))

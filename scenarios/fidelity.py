@@ -1,0 +1,230 @@
+"""`flighttest fidelity`: does a rehearsal on the embedded simulator predict the flight
+on a real autopilot? Fly one mission on both (or take the reference from a recording),
+one after the other, and lay them side by side with logs.fidelity.
+
+Two forms:
+- PLAN.plan --against URL|embedded:PROFILE|px4|ardupilot: fly the plan on the reference
+  target, then on the embedded simulator (the candidate), both from the plan's home.
+- REF.mcap: the recording is the reference; its attached mission is flown on the
+  embedded simulator from the recording's home.
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+import sys
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+
+from rich.console import Console
+
+from flighttest.backends import CONTAINERS, backend_name, sitl
+from flighttest.connection import check_url
+from flighttest.flight import FlightResult, fly_mission
+from flighttest.progress import ProgressDisplay, flight_summary, summary_table
+from logs.errors import LogError
+from logs.fidelity import FidelityReport, compare
+from logs.fidelity_plot import overlay_plot
+from logs.flightlog import KNOWN_TOPICS, MCAP_MAGIC, FlightLog, read_flight
+from logs.track import home_origin
+from planner.mission import Mission
+from planner.missionfile import read_plan
+
+# The candidate's profile when --embedded is not given: the one modelled on PX4 SIH's
+# quadrotor, once the simulator has it (else the simulator's default vehicle).
+PREFERRED_PROFILE = "px4-sih-quadx"
+EMBEDDED_PREFIX = "embedded:"
+
+
+class FidelityError(ValueError):
+    """An unusable `fidelity` input; the message names the file, option or profile."""
+
+
+@dataclass(frozen=True)
+class Target:
+    """Where one flight of the comparison flies: `backend` is "embedded", a container
+    service name or an autopilot URL; `vehicle` the embedded profile ("" otherwise)."""
+
+    role: str
+    backend: str
+    vehicle: str
+    speedup: float
+
+    @property
+    def description(self) -> str:
+        where = f"embedded simulator, profile {self.vehicle}" if self.backend == "embedded" else self.backend
+        return f"{where}, speed-up {self.speedup:g}"
+
+
+@dataclass(frozen=True)
+class FidelityRequest:
+    """The command line, checked: `source` is a .plan (then `against` names the
+    reference target) or a reference recording."""
+
+    source: Path
+    against: str | None
+    embedded: str | None
+    speedup: float
+    against_speedup: float | None
+    out: Path | None
+    check: bool
+
+
+def known_profiles() -> tuple[str, ...]:
+    from flighttest.sim.config import VEHICLES  # the simulator is only needed to fly on it
+
+    return tuple(VEHICLES)
+
+
+def default_profile() -> str:
+    from flighttest.sim.config import SimConfig
+
+    return PREFERRED_PROFILE if PREFERRED_PROFILE in known_profiles() else SimConfig().vehicle
+
+
+def checked_profile(name: str, option: str) -> str:
+    if name not in known_profiles():
+        raise FidelityError(f"{option}: vehicle profile {name!r} is unknown; known: {', '.join(known_profiles())}")
+    return name
+
+
+def checked_speedup(value: float, option: str) -> float:
+    if not value > 0:
+        raise FidelityError(f"{option} must be > 0, got {value:g}")
+    return value
+
+
+def reference_target(against: str, speedup: float | None, embedded_speedup: float) -> Target:
+    """--against: embedded:PROFILE, a container service (px4, ardupilot) or a URL. A
+    running autopilot flies at its own pace: 1x unless --against-speedup says otherwise."""
+    if against.startswith(EMBEDDED_PREFIX):
+        profile = checked_profile(against[len(EMBEDDED_PREFIX):], "--against")
+        return Target("reference", "embedded", profile,
+                      checked_speedup(speedup or embedded_speedup, "--against-speedup"))
+    backend = against if against in CONTAINERS else check_url(against)
+    return Target("reference", backend, "", checked_speedup(speedup or 1.0, "--against-speedup"))
+
+
+def is_recording(path: Path) -> bool:
+    """A .mcap name or MCAP's magic bytes (a missing file goes on to be read as a plan,
+    which says it cannot be read)."""
+    if path.suffix.lower() == ".mcap":
+        return True
+    try:
+        with path.open("rb") as f:
+            return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+    except OSError:
+        return False
+
+
+def read_reference(path: Path) -> FlightLog:
+    """The reference recording, refused unless it is a flighttest flight with its mission."""
+    try:
+        log = read_flight(path)
+    except LogError as exc:
+        raise FidelityError(f"not a flight recording: {exc}") from None
+    if not any(log.channel(topic) is not None for topic in KNOWN_TOPICS):
+        raise FidelityError(f"{path}: not a flighttest recording (none of its topics: "
+                            f"{', '.join(sorted(log.channels)) or 'no messages'})")
+    if "mission.plan" not in log.attachments:
+        raise FidelityError(f"{path}: the recording has no mission attachment (mission.plan), "
+                            "so there is nothing to fly again")
+    if home_origin(log) is None:
+        raise FidelityError(f"{path}: the recording has no position, so its home is unknown")
+    return log
+
+
+def attached_mission(log: FlightLog, out_dir: Path) -> Mission:
+    """The recording's mission, saved as out_dir/mission.plan (what the candidate flew)
+    and read back with the planner's own .plan reader."""
+    path = out_dir / "mission.plan"
+    path.write_bytes(log.attachments["mission.plan"])
+    return read_plan(path)
+
+
+def output_dir(out: Path | None) -> Path:
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    out = out or Path("runs") / f"fidelity-{stamp}"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FidelityError(f"--out {out}: cannot create the folder: {exc.strerror}") from None
+    return out
+
+
+async def fly_target(target: Target, mission: Mission, home: tuple[float, float, float], out: Path,
+                     console: Console) -> FlightResult:
+    """Fly `mission` on `target` with the live progress line, record it to `out`."""
+    console.print(f"flying the {target.role}: {target.description} -> {out}", highlight=False, soft_wrap=True)
+    metadata = {"backend": backend_name(target.backend), "vehicle_profile": target.vehicle,
+                "fidelity_role": target.role}
+    profile = {"vehicle": target.vehicle} if target.vehicle else {}  # the embedded simulator's only
+    async with sitl(target.backend, home=home, speedup=target.speedup, **profile) as url:
+        with ProgressDisplay(console) as display:
+            result = await fly_mission(mission, url=url, out=out, metadata=metadata, speedup=target.speedup,
+                                       progress=display, process_exit=url.process_exit)
+    console.print(summary_table(flight_summary(result), title=f"{target.role}: {mission.name}"))
+    return result
+
+
+def write_outputs(report: FidelityReport, reference: FlightLog, candidate: FlightLog,
+                  out_dir: Path) -> dict[str, Path]:
+    paths = {"table": out_dir / "fidelity.txt", "json": out_dir / "fidelity.json",
+             "plot": out_dir / "fidelity_overlay.png"}
+    paths["table"].write_text(report.table() + "\n")
+    paths["json"].write_text(json.dumps(report.as_dict(), indent=1) + "\n")
+    overlay_plot(report, reference, candidate, paths["plot"])
+    return paths
+
+
+def run_fidelity(request: FidelityRequest) -> int:
+    """Fly, compare, print and write. Exit status: 0 it ran; 1 a flight did not complete,
+    or --check and the candidate is outside the default tolerances."""
+    speedup = checked_speedup(request.speedup, "--speedup")
+    candidate = Target("candidate", "embedded",
+                       checked_profile(request.embedded, "--embedded") if request.embedded else default_profile(),
+                       speedup)
+    console = Console(stderr=True)
+    if is_recording(request.source):
+        if request.against is not None:
+            raise FidelityError("--against flies a plan; a recording is already the reference "
+                                "(give PLAN.plan --against TARGET, or REF.mcap alone)")
+        reference_log = read_reference(request.source)
+        out_dir = output_dir(request.out)
+        mission = attached_mission(reference_log, out_dir)
+        origin = home_origin(reference_log)
+        home = (origin.lat_deg, origin.lon_deg, origin.ground_amsl_m)
+        flights = [(candidate, out_dir / "candidate.mcap")]
+        reference_path = request.source
+    else:
+        if request.against is None:
+            raise FidelityError("a plan needs a reference to fly on: --against URL|embedded:PROFILE|px4|ardupilot")
+        reference = reference_target(request.against, request.against_speedup, speedup)
+        mission = read_plan(request.source)
+        out_dir = output_dir(request.out)
+        home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
+        reference_path = out_dir / "reference.mcap"
+        flights = [(reference, reference_path), (candidate, out_dir / "candidate.mcap")]
+
+    async def fly_all() -> list[FlightResult]:
+        return [await fly_target(target, mission, home, path, console) for target, path in flights]
+
+    results = asyncio.run(fly_all())
+    reference_log, candidate_log = read_flight(reference_path), read_flight(out_dir / "candidate.mcap")
+    report = compare(reference_log, candidate_log)
+    print(report.table())
+    paths = write_outputs(report, reference_log, candidate_log, out_dir)
+    print(f"\nfolder: {out_dir}")
+    for path in (reference_path, out_dir / "candidate.mcap", *paths.values()):
+        print(f"  {path}")
+    failed = [r for r in results if r.status != "completed"]
+    for r in failed:
+        print(f"FAIL: flight {r.mcap_path} {r.status}: {r.reason}", file=sys.stderr)
+    if failed:
+        return 1
+    if request.check and report.within():
+        print(f"FAIL: the candidate is outside the tolerances ({len(report.within())} measure(s))",
+              file=sys.stderr)
+        return 1
+    return 0
