@@ -197,6 +197,7 @@ def run_fidelity(request: FidelityRequest) -> int:
         home = (origin.lat_deg, origin.lon_deg, origin.ground_amsl_m)
         flights = [(candidate, out_dir / "candidate.mcap")]
         reference_path = request.source
+        written = [out_dir / "mission.plan"]
     else:
         if request.against is None:
             raise FidelityError("a plan needs a reference to fly on: --against URL|embedded:PROFILE|px4|ardupilot")
@@ -206,6 +207,7 @@ def run_fidelity(request: FidelityRequest) -> int:
         home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
         reference_path = out_dir / "reference.mcap"
         flights = [(reference, reference_path), (candidate, out_dir / "candidate.mcap")]
+        written = []
 
     async def fly_all() -> list[FlightResult]:
         return [await fly_target(target, mission, home, path, console) for target, path in flights]
@@ -216,7 +218,7 @@ def run_fidelity(request: FidelityRequest) -> int:
     print(report.table())
     paths = write_outputs(report, reference_log, candidate_log, out_dir)
     print(f"\nfolder: {out_dir}")
-    for path in (reference_path, out_dir / "candidate.mcap", *paths.values()):
+    for path in (reference_path, *written, out_dir / "candidate.mcap", *paths.values()):
         print(f"  {path}")
     failed = [r for r in results if r.status != "completed"]
     for r in failed:
