@@ -21,6 +21,7 @@ from flighttest.sim.frame import LocalFrame
 from flighttest.sim import px4_auto
 from flighttest.sim.px4_control import ControllerState, ControlGains, control
 from flighttest.sim.autopilot import Autopilot, MissionItem
+from flighttest.sim.params import Param
 from flighttest.sim.mavlink_link import DEFAULT_RATES_HZ, MAX_WALL_MESSAGES_PER_S, stream_thinning
 from flighttest.sim.offline import fly_mission, local_waypoints
 from flighttest.sim.wind import WindState, step_wind
@@ -98,8 +99,8 @@ def test_sharp_turns_cost_time_stop_and_go():
     config = SimConfig()
     gentle = [(0, 0, 20), (50, 5, 20), (100, 0, 20), (150, 5, 20), (200, 0, 20)]
     hairpin = [(0, 0, 20), (50, 0, 20), (0, 1, 20), (50, 1, 20), (0, 2, 20)]
-    t_gentle = _leg_time(fly_mission(config, local_waypoints(config, gentle)))
-    t_hairpin = _leg_time(fly_mission(config, local_waypoints(config, hairpin)))
+    t_gentle = _leg_time(fly_mission(config, local_waypoints(config, gentle, acceptance_m=2.0)))
+    t_hairpin = _leg_time(fly_mission(config, local_waypoints(config, hairpin, acceptance_m=2.0)))
     assert t_hairpin > t_gentle + 5.0
 
 
@@ -319,5 +320,6 @@ def test_bad_config_is_named():
 ])
 def test_return_altitude_follows_px4s_cone(east, up, expected):
     ap = Autopilot(SimConfig())
+    ap.params["NAV_ACC_RAD"] = Param(2.0)   # PX4's is 10 m; 2 m shows each branch
     ap.state = replace(ap.state, east=east, up=up)
     assert ap.return_altitude(math.hypot(east, 0.0)) == pytest.approx(expected)

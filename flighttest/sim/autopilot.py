@@ -15,6 +15,8 @@ from enum import Enum
 from . import dynamics, px4_auto
 from .config import UPLINK_ONLY, SimConfig
 from .dynamics import Setpoint, State
+from .energy import GRAVITY
+from .smoothing import Axis
 from .energy import Battery, discharge, electrical_power, full_battery
 from .frame import LocalFrame
 from .params import Param, default_params
@@ -145,6 +147,10 @@ class Autopilot:
         self._dt = 0.02
         self._rtl_climb_point = (0.0, 0.0, 0.0)
         self._rtl_descend_point = (0.0, 0.0, 0.0)
+        self._rtl_wait_from = 0.0
+        self._armed_at: float | None = None
+        self._ramp_from: float | None = None    # when the takeoff ramp began (None: not yet)
+        self._lifted = False                    # left the ground since arming
         self._leg: Leg | None = None
         self._rtl_phase = ""
         self._mission_takeoff_up: float | None = None
@@ -222,6 +228,7 @@ class Autopilot:
                 self.say(problem, SEVERITY_CRITICAL)
                 return MAV_RESULT_DENIED
             self.armed = True
+            self._armed_at, self._ramp_from, self._lifted = self.time_s, None, False
             if self.first_armed_s is None:
                 self.first_armed_s = self.time_s
             self._landed_at = None
@@ -546,17 +553,25 @@ class Autopilot:
         if self._traj is None:
             self._traj = px4_auto.start_trajectory(here, velocity)
         limits = self._limits(acceptance_m=acceptance_m, takeoff=takeoff)
-        if takeoff and s.up - self.home[2] < self.param("MPC_LAND_ALT1"):
+        ramp_vz = self._takeoff_ramp() if takeoff else None
+        if ramp_vz is not None:
+            # The ramp owns the vertical axis: the trajectory rides along with the vehicle.
+            self._traj = replace(self._traj, z=Axis(here[2], max(ramp_vz, 0.0), 0.0))
+            self._ctrl = replace(self._ctrl, integral=(*self._ctrl.integral[:2], 0.0))
+        elif takeoff and s.up - self.home[2] < self.param("MPC_LAND_ALT1"):
             self._traj = px4_auto.hold_at(self._traj, here)
         self._traj = px4_auto.step(self._traj, here, waypoints, limits, self._dt, single=single,
-                                   vertical_speed=vertical_speed, stop=stop)
+                                   vertical_speed=vertical_speed if ramp_vz is None else ramp_vz, stop=stop)
         traj = self._traj
         pos_sp = traj.position
+        if ramp_vz is not None:
+            pos_sp = (pos_sp[0], pos_sp[1], here[2])
+            traj = replace(traj, z=Axis(here[2], ramp_vz, 0.0))
         if vertical_speed is not None:
             pos_sp = (pos_sp[0], pos_sp[1], here[2])   # descend at a speed: no height to hold
         if yaw is None and math.hypot(waypoints[1][0] - here[0], waypoints[1][1] - here[1]) > \
                 max(limits.acceptance_m, 2.0):
-            yaw = math.atan2(waypoints[1][0] - here[0], waypoints[1][1] - here[1])   # MIS_YAWMODE 0
+            yaw = math.atan2(waypoints[1][0] - here[0], waypoints[1][1] - here[1])   # MPC_YAW_MODE 0
         accel, self._ctrl = control(self._ctrl, self._gains(), position=here, velocity=velocity,
                                     pos_sp=pos_sp, vel_ff=traj.velocity, acc_ff=traj.acceleration,
                                     dt=self._dt, hold_xy=self.gps_ok)
@@ -564,6 +579,24 @@ class Autopilot:
             accel = (0.0, 0.0, accel[2])   # no position: level attitude, drift with the air
         return Setpoint(accel=accel, yaw=self._steer_yaw(yaw),
                         max_tilt_rad=math.radians(self.param("MPC_TILTMAX_AIR")))
+
+    def _takeoff_ramp(self) -> float | None:
+        """PX4's takeoff from the ground: once the motors have spooled up
+        (COM_SPOOLUP_TIME after arming), the upward velocity demand ramps over
+        MPC_TKO_RAMP_T from the one that asks for no thrust (-g / MPC_Z_VEL_P_ACC) to
+        MPC_TKO_SPEED, so the vehicle lifts gently part-way through. None: no ramp (in
+        the air, or done)."""
+        if self._ramp_from is None:
+            if self.in_air:
+                return None
+            spooled = (self._armed_at or 0.0) + self.param("COM_SPOOLUP_TIME")
+            self._ramp_from = max(self.time_s, spooled)
+        ramp_t = max(self.param("MPC_TKO_RAMP_T"), 0.1)
+        progress = (self.time_s - self._ramp_from) / ramp_t
+        if progress >= 1.0:
+            return None
+        v_init = -GRAVITY / max(self.param("MPC_Z_VEL_P_ACC"), 0.1)
+        return v_init + max(progress, 0.0) * (self.param("MPC_TKO_SPEED") - v_init)
 
     def _fly_to(self, target, *, following=None, previous=None, yaw: float | None = None,
                 acceptance_m: float | None = None, takeoff: bool = False, stop: bool = False) -> Setpoint:
@@ -628,8 +661,9 @@ class Autopilot:
         return max(wanted, self.state.up)
 
     def _rtl(self) -> Setpoint:
-        """PX4's return: climb in place to the return altitude, fly home at it, descend
-        to RTL_DESCEND_ALT above home, then land."""
+        """PX4's multicopter return (RtlDirect): climb in place to the return altitude,
+        fly home at it, then land from there; only with RTL_LAND_DELAY set does it first
+        descend to RTL_DESCEND_ALT above home and wait there (forever when negative)."""
         s = self.state
         home = self.home
         distance = math.hypot(home[0] - s.east, home[1] - s.north)
@@ -648,16 +682,23 @@ class Autopilot:
                 point = self._rtl_climb_point
                 return self._fly_to(point, previous=point)
         if self._rtl_phase == "return":
-            if distance <= self.param("NAV_ACC_RAD"):
-                self._rtl_phase = "descend"
-                descend_up = min(self._target[2], home[2] + self.param("RTL_DESCEND_ALT"))
-                self._rtl_descend_point = (home[0], home[1], descend_up)
-            else:
+            if distance > self.param("NAV_ACC_RAD"):
                 return self._fly_to(self._target, previous=self._rtl_climb_point)
+            delay = self.param("RTL_LAND_DELAY")
+            self._rtl_descend_point = (home[0], home[1],
+                                       min(self._target[2], home[2] + self.param("RTL_DESCEND_ALT")))
+            self._rtl_phase = "descend" if delay != 0.0 else "land"
+            if self._rtl_phase == "land":
+                self.say("RTL: land at destination")
         if self._rtl_phase == "descend":
             point = self._rtl_descend_point
-            if s.up > point[2] + alt_rad or self._traj_speed() > 0.3:
+            if s.up > point[2] + alt_rad:
                 return self._fly_to(point, previous=self._target)
+            self._rtl_phase, self._rtl_wait_from = "wait", self.time_s
+        if self._rtl_phase == "wait":
+            delay = self.param("RTL_LAND_DELAY")
+            if delay < 0.0 or self.time_s - self._rtl_wait_from < delay:
+                return self._fly_to(self._rtl_descend_point, previous=self._rtl_descend_point)
             self._rtl_phase = "land"
             self.say("RTL: land at destination")
         return self._descend_at(home)
@@ -787,11 +828,17 @@ class Autopilot:
             if s.on_ground:
                 self.landed_state = LANDED_ON_GROUND
             return
+        if s.up > 0.3 and not self._lifted:
+            self._lifted = True
+            self.say("Takeoff detected")
+        ramping = self._ramp_from is not None and self.time_s >= self._ramp_from and not self._lifted
         if self.landed_state == LANDED_ON_GROUND:
-            if s.up > 0.3:
+            # PX4 reports the takeoff as its ramp begins, before the wheels leave.
+            if ramping or self._lifted:
                 self.landed_state = LANDED_TAKEOFF
                 self._ground_since = None
-                self.say("Takeoff detected")
+            return
+        if ramping:
             return
         if s.on_ground:
             if self._ground_since is None:
@@ -814,6 +861,7 @@ class Autopilot:
     def _touchdown(self) -> None:
         self.landed_state = LANDED_ON_GROUND
         self._ground_since = None
+        self._lifted, self._ramp_from, self._traj = False, None, None
         if self.motor_failed or self._last_fall_speed > CRASH_SPEED_MS:
             self.say(f"Crash detected: impact at {self._last_fall_speed:.1f} m/s", SEVERITY_CRITICAL)
             self._disarm("Disarmed: crash")

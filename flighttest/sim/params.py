@@ -14,9 +14,10 @@ class Param:
 
 
 def default_params(profile: VehicleProfile) -> dict[str, Param]:
-    """PX4's multicopter defaults (v1.16, rc.mc_defaults applied), with the limits that
-    are the airframe's from the profile. NAV_ACC_RAD is 2 m (PX4's 10 m default is meant
-    for fixed wing; rc.mc_defaults sets 2)."""
+    """PX4's multicopter defaults (its parameter definitions of main, Aug 2026, with
+    rc.mc_defaults applied: RTL_RETURN_ALT 30, RTL_DESCEND_ALT 10), with the limits that
+    are the airframe's from the profile. NAV_ACC_RAD is PX4's 10 m: a mission item's own
+    acceptance radius (param2) overrides it, but a return is accepted 10 m from home."""
     floats = {
         "MIS_TAKEOFF_ALT": 2.5,
         "MIS_YAW_ERR": 12.0,             # deg: heading acceptance at a waypoint with a yaw
@@ -48,13 +49,15 @@ def default_params(profile: VehicleProfile) -> dict[str, Param]:
         "MPC_Z_VEL_P_ACC": 4.0,
         "MPC_Z_VEL_I_ACC": 2.0,
         "MPC_Z_VEL_D_ACC": 0.0,
-        "LNDMC_TRIG_TIME": 1.0,
+        "LNDMC_TRIG_TIME": 1.0,          # the land detector's three 1/3 s stages (not a PX4 parameter)
         "LNDMC_Z_VEL_MAX": 0.25,
-        "NAV_ACC_RAD": 2.0,
+        "NAV_ACC_RAD": 10.0,
         "NAV_MC_ALT_RAD": 0.8,
         "RTL_RETURN_ALT": 30.0,  # PX4's multicopter default (rc.mc_defaults), not the 60 of its table
         "RTL_DESCEND_ALT": 10.0,
         "RTL_MIN_DIST": 10.0,
+        "RTL_LAND_DELAY": 0.0,   # s at RTL_DESCEND_ALT before landing (0: land at once, < 0: never)
+        "COM_SPOOLUP_TIME": 1.0,
         "COM_DISARM_LAND": 2.0,
         "BAT_LOW_THR": 0.15,
         "BAT_CRIT_THR": 0.07,
@@ -65,7 +68,7 @@ def default_params(profile: VehicleProfile) -> dict[str, Param]:
         "NAV_DLL_ACT": 2,        # data-link loss: return (PX4's default is 0, off; see docs)
         "COM_DL_LOSS_T": 10,     # s of vehicle time without the ground station
         "COM_LOW_BAT_ACT": 3,    # return at critical, land at emergency
-        "MIS_YAWMODE": 0,        # heading toward the next waypoint
+        "MPC_YAW_MODE": 0,       # heading toward the next waypoint
         "RTL_CONE_ANG": 45,      # half-angle of the cone over home that lowers the return altitude
         "NAV_RCL_ACT": 2,
         "SYS_AUTOSTART": profile.px4_autostart,
