@@ -6,8 +6,9 @@ nothing.
 Each recording is cut where its vehicle reached a mission item: takeoff (leaving the
 ground -> the takeoff item reached), leg k (waypoint k-1 reached -> waypoint k reached;
 leg 1 starts where the takeoff ended), RTL (last waypoint reached -> the final descent
-at home begins), landing (that descent -> landed). The phases tile the whole mission,
-which is the window logs.metrics measures mission time over (takeoff -> landing).
+at home begins), landing (that descent -> landed). These tile the whole mission, which
+is the window logs.metrics measures mission time over (takeoff -> landing); "waypoint
+legs" is the span of all the legs together.
 
 When was an item reached? /mission/progress says when the autopilot moved past it, but
 MISSION_CURRENT arrives at the autopilot's pace (the embedded simulator's up to ~1 s
@@ -37,7 +38,10 @@ DEFAULT_ACCEPTANCE_M = 2.0
 DESCENT_MARGIN_M = 1.0
 # The leg fit needs the shortest and longest leg this far apart (share of the longest).
 LEG_FIT_MIN_SPREAD = 0.2
-WHOLE, TAKEOFF, RTL, LANDING = "whole mission", "takeoff", "rtl", "landing"
+WHOLE, TAKEOFF, LEGS, RTL, LANDING = "whole mission", "takeoff", "waypoint legs", "rtl", "landing"
+# What within() judges at the phase tolerance; single legs (a few seconds each, timed
+# at the telemetry rate) only when asked for with leg_tol.
+JUDGED_PHASES = (TAKEOFF, LEGS, RTL, LANDING)
 
 
 @dataclass(frozen=True)
@@ -141,11 +145,15 @@ class FidelityReport:
         return tuple(rows)
 
     def within(self, whole_time_tol: float = 0.05, distance_tol: float = 0.02,
-               phase_tol: float = 0.10) -> list[str]:
+               phase_tol: float = 0.10, leg_tol: float | None = None) -> list[str]:
         """What is off by more than its tolerance (a relative one: 0.05 = ±5 %), one
-        line each; empty when the candidate flew the mission like the reference."""
+        line each; empty when the candidate flew the mission like the reference. The
+        whole mission, takeoff, waypoint legs (together), RTL and landing are judged;
+        each single leg too when `leg_tol` is given."""
         by_name = {row.name: row for row in self.measures}
-        checks = [(row, whole_time_tol if row.name == WHOLE else phase_tol) for row in self.phases]
+        tolerances = {WHOLE: whole_time_tol, **{name: phase_tol for name in JUDGED_PHASES}}
+        checks = [(row, tolerances.get(row.name, leg_tol)) for row in self.phases]
+        checks = [(row, tol) for row, tol in checks if tol is not None]
         checks.append((by_name["distance"], distance_tol))
         return [line for row, tol in checks if (line := _failure(row, tol))]
 
@@ -299,6 +307,7 @@ def _phases(log: FlightLog, window: FlightWindow, items: tuple[PlannedItem, ...]
         phases.append(Phase(f"leg {k + 1}", start, *reached))
         legs.append((start, reached[0]))
     last = phases[-1].end_s
+    phases.append(Phase(LEGS, phases[1].start_s, last, "first leg's start -> last leg's end"))
     if not window.landed:
         warnings.append("no landing recorded: no RTL or landing phase")
     elif items[-1].command == NAV_RTL:

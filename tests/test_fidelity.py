@@ -61,12 +61,15 @@ def test_phases_tile_the_mission_time_of_each_recording(pair):
     for log in pair:
         flight = compare(log, log).reference
         names = [p.name for p in flight.phases]
-        assert names == ["takeoff", "leg 1", "leg 2", "leg 3", "leg 4", "rtl", "landing", "whole mission"]
+        assert names == ["takeoff", "leg 1", "leg 2", "leg 3", "leg 4", "waypoint legs", "rtl", "landing",
+                         "whole mission"]
         whole = flight.phase("whole mission")
         m = flight_metrics(log)
         assert (whole.start_s, whole.end_s) == (m.takeoff_s, m.landing_s)
         assert whole.duration_s == pytest.approx(m.mission_time_s)
-        parts = flight.phases[:-1]
+        parts = [p for p in flight.phases[:-1] if p.name != "waypoint legs"]
+        legs = flight.phase("waypoint legs")
+        assert legs.duration_s == pytest.approx(sum(p.duration_s for p in parts if p.name.startswith("leg ")))
         assert sum(p.duration_s for p in parts) == pytest.approx(whole.duration_s)
         assert all(p.duration_s > 0 for p in parts)
         assert all(a.end_s == b.start_s for a, b in zip(parts, parts[1:]))
@@ -88,7 +91,8 @@ def test_legs_end_where_the_waypoint_was_reached(pair):
         assert flight.leg_lengths_m == pytest.approx([30.4, 40.3, 51.0, 30.4], abs=0.1)
         fit = flight.leg_fit
         assert fit.legs == 4 and fit.overhead_s > 0 and 0 < fit.speed_ms < 12.0
-        assert 0 < flight.cross_track_rms_m <= flight.cross_track_max_m < 5.0
+        # PX4 flies a climbing leg horizontal part first: metres off the straight line.
+        assert 0 < flight.cross_track_rms_m <= flight.cross_track_max_m < 10.0
         assert 0 < flight.mean_ground_speed_ms < flight.peak_ground_speed_ms < 12.0
 
 
@@ -120,7 +124,7 @@ def test_a_recording_compared_with_itself(pair):
         assert row.ratio == pytest.approx(1.0), row.name
     d = report.as_dict()
     json.dumps(d, allow_nan=False)  # plain JSON: no NaN anywhere
-    assert d["failures"] == [] and len(d["phases"]) == 8
+    assert d["failures"] == [] and len(d["phases"]) == 9
 
 
 # ----------------------------------------------------------------------------- the command

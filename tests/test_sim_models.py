@@ -77,9 +77,30 @@ def test_cruise_speed_is_respected_and_climb_rate_limited():
     peak_climb = max(s.v_up for _, s in trace)
     assert 4.0 < peak_h <= 5.1
     assert peak_climb <= LIMITS.speed_up * 1.05
-    # A climbing leg is flown as a straight line: speeds in the ratio of its sides.
-    _, mid = trace[len(trace) // 2]
-    assert mid.up - 20.0 == pytest.approx(mid.east / 3.0, abs=3.0)
+
+
+def test_climbing_leg_horizontal_first_or_straight():
+    """PX4 of Aug 2026 sets a leg's horizontal and vertical speeds apart (the climb
+    outlasts the short horizontal part); with straight_legs the leg is a straight line."""
+    start, target = (0.0, 0.0, 20.0), (30.0, 0.0, 80.0)
+    apart, straight = [], []
+    fly_leg(MAVIC, start, target, trace=apart)
+    fly_leg(MAVIC, start, target, trace=straight, limits=replace(LIMITS, straight_legs=True))
+    done_apart = next(t for t, s in apart if s.east > 29.0)
+    done_straight = next(t for t, s in straight if s.east > 29.0)
+    assert done_apart < 0.75 * done_straight
+
+    def off_line(trace):   # farthest from the straight line start -> target
+        d = [t - s for t, s in zip(target, start)]
+        n = math.sqrt(sum(c * c for c in d))
+        u = [c / n for c in d]
+        worst = 0.0
+        for _, s in trace:
+            p = [s.east - start[0], s.north - start[1], s.up - start[2]]
+            along = sum(a * b for a, b in zip(p, u))
+            worst = max(worst, math.sqrt(max(sum(c * c for c in p) - along * along, 0.0)))
+        return worst
+    assert off_line(straight) < 0.5 * off_line(apart)
 
 
 def test_corner_speed_falls_with_turn_angle():

@@ -624,8 +624,11 @@ class Autopilot:
 
     def _descent_speed(self) -> float:
         """PX4's landing speed: MPC_Z_VEL_MAX_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below
-        MPC_LAND_ALT2, linear in between (height above home: no rangefinder)."""
+        MPC_LAND_ALT2, linear in between (height above home), and MPC_LAND_CRWL below
+        MPC_LAND_ALT3 where a distance sensor measures the height."""
         h = self.state.up - self.home[2]
+        if self.profile.rangefinder and h <= self.param("MPC_LAND_ALT3"):
+            return self.param("MPC_LAND_CRWL")
         alt1, alt2 = self.param("MPC_LAND_ALT1"), self.param("MPC_LAND_ALT2")
         fast, slow = self.param("MPC_Z_VEL_MAX_DN"), self.param("MPC_LAND_SPEED")
         if h >= alt1:
@@ -844,7 +847,7 @@ class Autopilot:
             if self._ground_since is None:
                 self._ground_since = self.time_s
                 self._last_fall_speed = -before.v_up
-            if self.time_s - self._ground_since >= self.param("LNDMC_TRIG_TIME"):
+            if self.time_s - self._ground_since >= self._land_detect_s():
                 self._touchdown()
             return
         self._ground_since = None
@@ -857,6 +860,14 @@ class Autopilot:
             self.landed_state = LANDED_TAKEOFF
         else:
             self.landed_state = LANDED_IN_AIR
+
+    def _land_detect_s(self) -> float:
+        """PX4's land detector passes three stages (ground contact, maybe landed,
+        landed) of a third of LNDMC_TRIG_TIME each; with a distance sensor that reads
+        nothing on the ground (below its minimum range) each of the last two takes the
+        whole trigger time."""
+        trigger = self.param("LNDMC_TRIG_TIME")
+        return trigger * (1.0 / 3.0 + 2.0) if self.profile.rangefinder else trigger
 
     def _touchdown(self) -> None:
         self.landed_state = LANDED_ON_GROUND

@@ -110,6 +110,7 @@ class VehicleProfile:
     max_yaw_accel_dps2: float = 20.0   # MPC_YAWRAUTO_ACC
     max_tilt_deg: float = 45.0     # MPC_TILTMAX_AIR
     px4_autostart: int = 4001      # SYS_AUTOSTART: the PX4 airframe this profile stands for
+    rangefinder: bool = False      # a downward distance sensor (PX4 crawls the last metre, MPC_LAND_CRWL)
 
 
 VEHICLES: dict[str, VehicleProfile] = {
@@ -143,7 +144,8 @@ VEHICLES: dict[str, VehicleProfile] = {
     ),
     # PX4's SIH quadrotor (airframe 10040 sihsim_quadx): SIH_MASS 1 kg, four rotors of
     # SIH_T_MAX 5 N (thrust/weight 2.04), first-order drag SIH_KDV 1 N/(m/s) and no
-    # quadratic drag; limits are PX4's multicopter defaults, which that airframe keeps.
+    # quadratic drag, and a simulated downward distance sensor; limits are PX4's
+    # multicopter defaults, which that airframe keeps.
     # SIH models no rotor or battery (PX4 SITL's battery is a timer): rotor size and the
     # power train are guesses for a 1 kg quad on 10" props, so its battery figures are ours.
     "px4-sih-quadx": VehicleProfile(
@@ -154,7 +156,7 @@ VEHICLES: dict[str, VehicleProfile] = {
         max_speed_ms=12.0, cruise_speed_ms=5.0, max_airspeed_ms=12.0, max_accel_ms2=3.0,
         max_climb_ms=3.0, max_descent_ms=1.5, max_vert_accel_ms2=3.0, land_speed_ms=0.7,
         max_yaw_rate_dps=60.0, max_thrust_to_weight=2.04, linear_drag_ns_m=1.0,
-        px4_autostart=10040,
+        px4_autostart=10040, rangefinder=True,
     ),
 }
 

@@ -38,6 +38,8 @@ def default_params(profile: VehicleProfile) -> dict[str, Param]:
         "MPC_LAND_SPEED": profile.land_speed_ms,
         "MPC_LAND_ALT1": 10.0,
         "MPC_LAND_ALT2": 5.0,
+        "MPC_LAND_ALT3": 1.0,            # below it, with a distance sensor: MPC_LAND_CRWL
+        "MPC_LAND_CRWL": 0.3,
         "MPC_YAWRAUTO_MAX": profile.max_yaw_rate_dps,
         "MPC_YAWRAUTO_ACC": profile.max_yaw_accel_dps2,
         "MPC_TILTMAX_AIR": profile.max_tilt_deg,

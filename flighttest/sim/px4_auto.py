@@ -44,6 +44,10 @@ class AutoLimits:
     alt_acceptance_m: float     # NAV_MC_ALT_RAD
     traj_p: float               # MPC_XY_TRAJ_P: share of MPC_ACC_HOR used in turns
     err_max_xy: float           # MPC_XY_ERR_MAX
+    # PX4 main of Aug 2026 (our reference recordings) sets the horizontal and vertical
+    # speed of a leg independently, so a leg that also climbs or descends is flown
+    # horizontal part first; later PX4 scales one 3D direction: a straight line.
+    straight_legs: bool = False
 
 
 @dataclass(frozen=True)
@@ -187,12 +191,15 @@ def velocity_target(traj: Trajectory, waypoints: tuple[Vec3, Vec3, Vec3], lim: A
         cap = xy_speed
     up = target[2] > here[2]
     z_speed = max_z_speed(here, target, following, lim, up=up)
-    speed = math.hypot(xy_speed, z_speed)
-    v = tuple(c * speed for c in direction)
-    # Scale the one 3D direction to fit both limits: a leg that changes altitude is
-    # flown as a straight line, the slower axis limiting the other.
-    v = _clamp_xy(v, xy_speed)
-    v = _clamp_z(v, z_speed)
+    if lim.straight_legs:
+        # Scale the one 3D direction to fit both limits: the slower axis limits the other.
+        speed = math.hypot(xy_speed, z_speed)
+        v = _clamp_z(_clamp_xy(tuple(c * speed for c in direction), xy_speed), z_speed)
+    else:
+        to_aim = _sub(aim, here)
+        xy_dir = _unit((to_aim[0], to_aim[1], 0.0))
+        z_sign = 1.0 if to_aim[2] > 0.0 else -1.0 if to_aim[2] < 0.0 else 0.0
+        v = (xy_dir[0] * xy_speed, xy_dir[1] * xy_speed, z_sign * z_speed)
     return v, cap
 
 
