@@ -555,8 +555,10 @@ class Autopilot:
         limits = self._limits(acceptance_m=acceptance_m, takeoff=takeoff)
         ramp_vz = self._takeoff_ramp() if takeoff else None
         if ramp_vz is not None:
-            # The ramp owns the vertical axis: the trajectory rides along with the vehicle.
-            self._traj = replace(self._traj, z=Axis(here[2], max(ramp_vz, 0.0), 0.0))
+            # The ramp owns the vertical axis: the trajectory rides along with the vehicle
+            # (PX4 restarts its smoothing from the estimate, then accelerates at only
+            # MPC_TKO_SPEED / MPC_TKO_RAMP_T below MPC_LAND_ALT1).
+            self._traj = replace(self._traj, z=Axis(here[2], velocity[2], 0.0))
             self._ctrl = replace(self._ctrl, integral=(*self._ctrl.integral[:2], 0.0))
         elif takeoff and s.up - self.home[2] < self.param("MPC_LAND_ALT1"):
             self._traj = px4_auto.hold_at(self._traj, here)
