@@ -267,13 +267,16 @@ How ours differs from the seed's Table 5.3, and why:
   above RTL_RETURN_ALT = 30 m, as all of these missions are).
   The seed's lawnmowers came from QGroundControl's survey with turnarounds outside
   the area; ours turn at the boundary, so our lawnmowers are shorter.
-- Time and average speed: our vehicle cruises at 5 m/s between waypoints and,
-  like PX4 with a hold, stops briefly at each (3 m/s^2 braking); the Mavic under
-  DJI's ground station cruised slower and turned on the spot at every waypoint
-  (1.2-2.4 m/s average on VWSGA/VWSGA+). So our flights are quicker, the
-  waypoint-dense VWSGA/VWSGA+ ones least; a lawnmower with few waypoints and long
-  straight legs gains most from our 5 m/s cruise, which is where a winner above
-  can differ from the seed's.
+- Time and average speed: our vehicle flies the missions as PX4 does (see
+  docs/flight-model.md, checked against real PX4 SIH flights): jerk-limited legs at
+  a 5 m/s cruise that stop at every waypoint (the harness's 0.1 s hold), creeping
+  the last metre, with a rate-limited heading turn at each. On the ~20 m legs of
+  VWSGA/VWSGA+ that averages 2.5-2.8 m/s, so at 46° our times land near the seed's
+  (VWSGA 11:42 vs 12:31, VWSGA+ 11:10 vs 10:59); at 85° our VWSGA/VWSGA+ routes are
+  longer than the seed's (1729/1422 m vs 1300/1261 m) and take longer. A lawnmower
+  has few waypoints and long transects flown near 5 m/s (3.8 m/s average), so it
+  gains most: ours ties VWSGA+ on time at 46° and is the quickest at 85°, which is
+  where a winner above differs from the seed's.
 - Battery: the embedded simulator drains the 59 Wh pack by an energy model
   (Abeywickrama et al. 2018) calibrated to the ~135 W mean draw that Table 5.3
   implies, so battery used follows flight time, and is lower than the seed's
