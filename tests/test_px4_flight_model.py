@@ -1,0 +1,131 @@
+"""The PX4 flight model of the embedded simulator: the jerk-limited primitives, PX4's
+behaviours that set a mission's time (braking creep, takeoff ramp, landing crawl, return),
+and its parameters honoured the moment they change."""
+import math
+
+import pytest
+
+from flighttest.sim.autopilot import LANDED_ON_GROUND, Autopilot, Mode
+from flighttest.sim.config import SimConfig
+from flighttest.sim.offline import local_waypoints
+from flighttest.sim.params import Param
+from flighttest.sim.smoothing import (Axis, AxisLimits, max_speed_from_distance, max_speed_in_turn,
+                                      settle_time, step_axis, step_synchronised)
+
+DT = 0.02
+LIMITS = AxisLimits(jerk=4.0, accel=3.0)
+
+
+def test_axis_reaches_its_target_velocity_within_jerk_and_acceleration_limits():
+    axis, t, accels = Axis(0.0), 0.0, []
+    while abs(axis.vel - 5.0) > 1e-6 or axis.acc != 0.0:
+        before = axis
+        axis = step_axis(axis, 5.0, LIMITS, DT)
+        accels.append(axis.acc)
+        assert abs(axis.acc - before.acc) <= LIMITS.jerk * DT * 2.0 + 1e-9
+        t += DT
+        assert t < 10.0
+    assert max(accels) == pytest.approx(LIMITS.accel)
+    # 5 m/s at 3 m/s^2 with 0.75 s ramps at each end: 5/3 + 3/4 s.
+    assert t == pytest.approx(5.0 / 3.0 + 0.75, abs=0.1)
+    assert settle_time(Axis(0.0), 5.0, LIMITS) == pytest.approx(5.0 / 3.0 + 0.75)
+
+
+def test_synchronised_axes_keep_a_start_from_rest_straight():
+    axes = (Axis(0.0), Axis(0.0))
+    for step in range(200):
+        axes = step_synchronised(axes, (4.0, 1.0), (LIMITS, LIMITS), (DT, DT))
+        if step > 5:   # the slower axis is time-scaled: the two stay nearly in proportion
+            assert axes[1].pos == pytest.approx(axes[0].pos / 4.0, rel=0.15)
+    assert axes[0].vel == pytest.approx(4.0) and axes[1].vel == pytest.approx(1.0)
+    assert axes[1].pos == pytest.approx(axes[0].pos / 4.0, rel=0.02)
+
+
+def test_braking_speed_and_corner_speed():
+    # v^2 + 9 v - 2*3*d = 0 for a stop within d (jerk 4, accel 3).
+    assert max_speed_from_distance(4.0, 3.0, 1.5, 0.0) == pytest.approx(0.908, abs=1e-3)
+    assert max_speed_from_distance(4.0, 3.0, 0.0, 2.0) == 2.0
+    assert max_speed_in_turn(math.pi / 2, 1.5, 1.0) == pytest.approx(math.sqrt(1.5))
+    assert max_speed_in_turn(1e-6, 1.5, 1.0) == pytest.approx(0.0, abs=1e-3)
+
+
+def _fly(ap: Autopilot, until, limit_s: float = 600.0, each=None):
+    while ap.time_s < limit_s:
+        ap.step(DT)
+        if each:
+            each(ap)
+        if until(ap):
+            return ap.time_s
+    raise AssertionError("did not happen in time")
+
+
+def _armed_on(points, **config):
+    cfg = SimConfig(vehicle="px4-sih-quadx", **config)
+    ap = Autopilot(cfg)
+    ap.set_mission(local_waypoints(cfg, points, acceptance_m=1.0, hold_s=0.1))
+    assert ap.command_arm(True) == 0
+    return ap
+
+
+def test_takeoff_waits_for_spool_up_and_ramps():
+    ap = _armed_on([(0.0, 0.0, 20.0), (10.0, 0.0, 20.0)])
+    ap.command_set_mode(Mode.MISSION)
+    lift = _fly(ap, lambda a: a.state.up > 0.05)
+    # COM_SPOOLUP_TIME 1 s, then the ramp from -g/4 to 1.5 m/s over 3 s crosses 0 at ~1.9 s.
+    assert 2.4 < lift < 3.4
+    assert ap.landed_state != LANDED_ON_GROUND     # reported taking off before the lift
+
+
+def test_a_leg_creeps_into_its_waypoint_and_never_reaches_cruise_when_short():
+    ap = _armed_on([(0.0, 0.0, 20.0), (20.0, 0.0, 20.0)])
+    ap.command_set_mode(Mode.MISSION)
+    _fly(ap, lambda a: a.mission_seq >= 1)
+    speeds = []
+    _fly(ap, lambda a: a.mission_seq >= 2, each=lambda a: speeds.append((a.state.east, a.state.ground_speed)))
+    assert max(v for _, v in speeds) < 4.5
+    # Braking from distance, jerk-limited: the last metres are slow (the vehicle lags
+    # its trajectory a little, which creeps below 1 m/s inside 1.5 m).
+    assert max(v for e, v in speeds if 18.5 < e < 19.0) < 1.5
+    assert max(v for e, v in speeds if 15.0 < e < 16.0) < 2.6
+
+
+def test_parameters_are_honoured_at_once():
+    ap = _armed_on([(0.0, 0.0, 20.0), (200.0, 0.0, 20.0)])
+    ap.command_set_mode(Mode.MISSION)
+    _fly(ap, lambda a: a.state.east > 30.0)
+    assert ap.state.ground_speed > 4.0
+    ap.params["MPC_XY_CRUISE"] = Param(2.0)
+    _fly(ap, lambda a: a.state.east > 60.0)
+    assert ap.state.ground_speed < 2.1
+    ap.params["MPC_XY_CRUISE"] = Param(5.0)
+    ap.params["MPC_LAND_SPEED"] = Param(0.3)
+    ap.params["MPC_LAND_ALT2"] = Param(8.0)
+    ap.command_set_mode(Mode.LAND)
+    rates = []
+    _fly(ap, lambda a: not a.in_air, each=lambda a: rates.append((a.state.up, a.state.v_up)))
+    assert all(v > -0.35 for up, v in rates if 1.5 < up < 5.0)
+
+
+def test_return_lands_at_once_on_arrival_unless_a_land_delay_is_set():
+    for delay, expect_wait in ((0.0, False), (5.0, True)):
+        ap = _armed_on([(0.0, 0.0, 20.0), (80.0, 0.0, 20.0)])
+        ap.params["RTL_LAND_DELAY"] = Param(delay)
+        ap.command_set_mode(Mode.MISSION)
+        _fly(ap, lambda a: a.mission_seq >= 2)
+        ap.command_set_mode(Mode.RTL)
+        heights = []
+        _fly(ap, lambda a: not a.in_air, each=lambda a: heights.append((a.time_s, a.state.up, a.position)))
+        near_home = [(t, up) for t, up, p in heights if math.hypot(p[0], p[1]) < 1.0]
+        at_descend_alt = [t for t, up in near_home if 9.0 < up < 11.0]
+        waited = (max(at_descend_alt) - min(at_descend_alt)) if at_descend_alt else 0.0
+        assert (waited > 4.0) == expect_wait, (delay, waited)
+
+
+def test_new_parameters_are_in_the_table():
+    params = Autopilot(SimConfig(vehicle="px4-sih-quadx")).params
+    for name, value in {"MPC_JERK_AUTO": 4.0, "MPC_ACC_HOR": 3.0, "MPC_XY_TRAJ_P": 0.5, "MPC_XY_ERR_MAX": 2.0,
+                        "MPC_Z_V_AUTO_UP": 3.0, "MPC_Z_V_AUTO_DN": 1.5, "MPC_TKO_RAMP_T": 3.0,
+                        "MPC_YAWRAUTO_MAX": 60.0, "MPC_YAWRAUTO_ACC": 20.0, "MIS_YAW_ERR": 12.0,
+                        "NAV_ACC_RAD": 10.0, "RTL_DESCEND_ALT": 10.0, "RTL_LAND_DELAY": 0.0,
+                        "MPC_LAND_CRWL": 0.3, "COM_SPOOLUP_TIME": 1.0}.items():
+        assert params[name].value == pytest.approx(value), name
