@@ -352,7 +352,9 @@ async def test_link_loss_is_noticed_and_the_failsafe_return_recorded_to_the_land
     assert modes[-1][1] == "RETURN_TO_LAUNCH" and events["link_lost"] < modes[-1][0] <= events["failsafe"]
     assert "Data link regained" in [m["message"] for m in recording.topic("/vehicle/status_text")]
     after = [f for f in fixes if f["t"] >= events["link_regained"]]
-    assert len(after) > 100 and after[-1]["t"] >= events["landed"]
+    # PX4's slower climb-out keeps the vehicle near home when the failsafe turns it, so the
+    # landing follows soon after the link returns: seconds of positions, down to the ground.
+    assert len(after) > 30 and after[-1]["t"] >= events["landed"]
     last = after[-1]
     e, n, _ = pymap3d.geodetic2enu(last["lat_deg"], last["lon_deg"], 0.0, HOME[0], HOME[1], 0.0)
     assert math.hypot(e, n) < 2.0 and last["alt_rel_m"] < 0.5
