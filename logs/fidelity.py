@@ -30,8 +30,10 @@ from .metrics import flight_metrics
 from .planned import PlannedItem, planned_items
 from .track import FlightWindow, flight_window, home_origin, integrate, local_track, positions_enu
 
-# Acceptance radius for items that set none (the takeoff; waypoints with param2 0):
-# PX4's multicopter NAV_ACC_RAD.
+# Where an item sets no acceptance radius (the takeoff; waypoints with param2 0) both
+# flights are timed on a 2 m sphere around it: tighter than an autopilot's own default
+# (PX4's NAV_ACC_RAD is 10 m), so the moment is where the vehicle got there, not where
+# the autopilot gave up on it.
 DEFAULT_ACCEPTANCE_M = 2.0
 # The final descent starts at the last moment the vehicle was this close below the
 # highest point of its return.
