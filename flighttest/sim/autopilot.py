@@ -1,5 +1,6 @@
-"""The PX4-like autopilot: flight modes, arming checks, takeoff, mission, return, land,
-land detection and failsafes, on top of the dynamics and the energy model.
+"""The PX4 persona's autopilot: PX4's flight modes, arming checks, takeoff, mission,
+return, land, land detection and failsafes, on the shared vehicle (`flighttest.sim.vehicle`:
+dynamics, energy, wind, faults).
 
 It knows only vehicle time. The MAVLink link (`flighttest.sim.mavlink_link`) calls the
 `command_*` methods, feeds it the mission and drains `events` (status texts, items
@@ -8,32 +9,24 @@ reached) after each `step`.
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass, replace
 from enum import Enum
 
 from . import dynamics, px4_auto
-from .config import UPLINK_ONLY, SimConfig
+from .config import SimConfig
 from .dynamics import Setpoint, State
 from .energy import GRAVITY
 from .smoothing import Axis
-from .energy import Battery, discharge, electrical_power, full_battery
-from .frame import LocalFrame
 from .params import Param, default_params
 from .px4_control import ControllerState, ControlGains, control
-from .wind import WindState, air_velocity, step_wind
-
-# MAVLink enums used here (values fixed by the MAVLink common dialect).
-MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED = 0, 2, 3
-LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
-SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO = 2, 4, 5, 6
-MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE = 1, 2, 3
-MISSION_STATE_PAUSED, MISSION_STATE_COMPLETE = 4, 5
-NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME = 16, 17, 19
-NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 20, 21, 22, 178
-RELATIVE_FRAMES = (3, 6, 10, 11)  # relative to home (terrain = flat ground at home)
-
-CRASH_SPEED_MS = 3.0
+from .vehicle import (  # noqa: F401  (re-exported: the link and tests import them from here)
+    CRASH_SPEED_MS, DO_CHANGE_SPEED, LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF,
+    MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MISSION_STATE_ACTIVE,
+    MISSION_STATE_COMPLETE, MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_PAUSED,
+    NAV_LAND, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_RETURN_TO_LAUNCH, NAV_TAKEOFF, NAV_WAYPOINT,
+    RELATIVE_FRAMES, SEVERITY_CRITICAL, SEVERITY_INFO, SEVERITY_NOTICE, SEVERITY_WARNING,
+    Event, MissionItem, SimVehicle,
+)
 
 
 class Mode(Enum):
@@ -58,25 +51,6 @@ class Mode(Enum):
         return (main << 16) | (sub << 24)
 
 
-@dataclass(frozen=True)
-class MissionItem:
-    """One MISSION_ITEM_INT as uploaded (x, y in degE7)."""
-
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int
-    y: int
-    z: float
-    mission_type: int = 0
-
-
 @dataclass
 class Leg:
     """The mission item being flown and how far it has got."""
@@ -92,50 +66,14 @@ class Leg:
     reached_at: float | None = None
 
 
-@dataclass(frozen=True)
-class Event:
-    kind: str          # "text" | "reached" | "position"
-    severity: int = SEVERITY_INFO
-    text: str = ""
-    seq: int = -1
-
-
-class Autopilot:
-    """One simulated vehicle. Mutable: it is the simulation's state machine."""
+class Autopilot(SimVehicle):
+    """PX4's flight modes on the shared vehicle. Mutable: it is the simulation's state machine."""
 
     def __init__(self, config: SimConfig):
-        self.config = config
-        self.profile = config.profile
-        self.params: dict[str, Param] = default_params(self.profile)
-        self.frame = LocalFrame(config.home_lat_deg, config.home_lon_deg, config.home_amsl_m)
-        self.home = (0.0, 0.0, 0.0)
-        self.time_s = 0.0
-        self.state = State()
-        self.battery: Battery = full_battery(self.profile)
-        self.wind_state = WindState()
-        self.rng = random.Random(config.seed)
-        self.armed = False
+        super().__init__(config)
         self.mode = Mode.HOLD
-        self.landed_state = LANDED_ON_GROUND
-        self.events: list[Event] = []
-        self.mission: tuple[MissionItem, ...] = ()
-        self.mission_seq = 0
-        self.mission_state = MISSION_STATE_NO_MISSION
         self.cruise_override: float | None = None
-        self.first_armed_s: float | None = None
-        self.faults_started: set[int] = set()
-        self.gps_ok = True
-        self.injected: set[str] = set()   # failures injected over MAVLink (MAV_CMD_INJECT_FAILURE)
-        self.nav_error = (0.0, 0.0)       # dead-reckoning error (east, north) while GPS is lost
-        self._nav_drift = (0.0, 0.0)
-        self.uplink_cut = False         # link_loss: nothing from the ground station arrives
-        self.downlink_cut = False       # link_loss: nothing the vehicle sends arrives
-        self.motor_failed = False
-        self.gcs_heard_s: float | None = None
-        self.link_lost = False
         self.battery_level_warned = 0   # 0 none, 1 low, 2 critical, 3 emergency
-        self.power_w = 0.0
-        self.air = (0.0, 0.0)           # wind at the vehicle (east, north), gusts included
         self._target = (0.0, 0.0, 0.0)
         self._hold_point: tuple[float, float, float] | None = None
         self._previous_target: tuple[float, float, float] | None = None
@@ -144,7 +82,6 @@ class Autopilot:
         self._yaw_sp: float | None = None
         self._yaw_rate_sp = 0.0
         self._yaw_goal: float | None = None
-        self._dt = 0.02
         self._rtl_climb_point = (0.0, 0.0, 0.0)
         self._rtl_descend_point = (0.0, 0.0, 0.0)
         self._rtl_wait_from = 0.0
@@ -160,36 +97,47 @@ class Autopilot:
         self._apply_faults()
 
     # ----------------------------------------------------------------- helpers
-    def param(self, name: str) -> float:
-        return self.params[name].value
+    def default_parameters(self) -> dict[str, Param]:
+        return default_params(self.profile)
 
-    def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
-        self.events.append(Event("text", severity, text))
+    def critical_state_of_charge(self) -> float:
+        return self.param("BAT_CRIT_THR")
+
+    def battery_levels(self) -> tuple[float, float, float]:
+        return self.param("BAT_LOW_THR"), self.param("BAT_CRIT_THR"), self.param("BAT_EMERGEN_THR")
+
+    # The persona's side of the link (flighttest.sim.persona): modes by custom_mode,
+    # the mode-changing commands, parameters by name.
+    @property
+    def custom_mode(self) -> int:
+        return self.mode.custom_mode
 
     @property
-    def position(self) -> tuple[float, float, float]:
-        return self.state.east, self.state.north, self.state.up
+    def in_mission_mode(self) -> bool:
+        return self.mode is Mode.MISSION
 
-    @property
-    def in_air(self) -> bool:
-        return self.landed_state != LANDED_ON_GROUND
+    def command_return(self) -> int:
+        return self.command_set_mode(Mode.RTL)
+
+    def command_land(self) -> int:
+        return self.command_set_mode(Mode.LAND)
+
+    def command_hold(self) -> int:
+        return self.command_set_mode(Mode.HOLD)
+
+    def set_param(self, name: str, value: float) -> str | None:
+        if name not in self.params:
+            return None
+        self.params[name] = Param(float(value), self.params[name].is_int)
+        return name
+
+    def get_param(self, name: str) -> float | None:
+        return self.params[name].value if name in self.params else None
 
     @property
     def cruise_ms(self) -> float:
         speed = self.cruise_override or self.param("MPC_XY_CRUISE")
         return max(0.5, min(speed, self.param("MPC_XY_VEL_MAX")))
-
-    @property
-    def fault_clock_s(self) -> float:
-        return 0.0 if self.first_armed_s is None else self.time_s - self.first_armed_s
-
-    def item_local(self, item: MissionItem) -> tuple[float, float, float]:
-        """Item position in the local frame; lat/lon 0 means 'here', alt by frame."""
-        up = item.z + self.home[2] if item.frame in RELATIVE_FRAMES else item.z - self.frame.amsl0_m
-        if item.x == 0 and item.y == 0:
-            return self.state.east, self.state.north, up
-        east, north, _ = self.frame.to_local(item.x * 1e-7, item.y * 1e-7, self.frame.amsl0_m)
-        return east, north, up
 
     def set_mode(self, mode: Mode, reason: str = "") -> None:
         if mode is self.mode and not reason:
@@ -317,24 +265,6 @@ class Autopilot:
         self._hold_point = (east, north, max(up, 1.0))
         return MAV_RESULT_ACCEPTED
 
-    def command_inject_failure(self, kind: str, *, present: bool = True) -> int:
-        """MAVSDK's Failure plugin (MAV_CMD_INJECT_FAILURE), mapped onto our faults;
-        `present=False` (FAILURE_TYPE_OK) clears a GPS failure."""
-        if kind == "gps_loss":
-            if present:
-                self.injected.add(kind)
-            else:
-                self.injected.discard(kind)
-        elif not present:
-            return MAV_RESULT_UNSUPPORTED
-        elif kind == "motor_failure":
-            self._motor_failure()
-        elif kind == "battery_low":
-            self.battery = self.battery.with_state_of_charge(self.param("BAT_CRIT_THR"))
-        else:
-            return MAV_RESULT_UNSUPPORTED
-        return MAV_RESULT_ACCEPTED
-
     def set_mission(self, items: tuple[MissionItem, ...]) -> None:
         self.mission = items
         self.mission_seq = next((i.seq for i in items if i.current), 0) if items else 0
@@ -352,89 +282,7 @@ class Autopilot:
             self.mission_state = MISSION_STATE_NOT_STARTED
         return True
 
-    def heard_gcs(self) -> None:
-        if self.uplink_cut:
-            return
-        self.gcs_heard_s = self.time_s
-        if self.link_lost:
-            self.link_lost = False
-            self.say("Data link regained")
-
     # ----------------------------------------------------------------- stepping
-    def step(self, dt: float) -> None:
-        self.time_s += dt
-        self._dt = dt
-        self._apply_faults()
-        self._failsafes()
-        setpoint = self._navigate()
-        self.wind_state = step_wind(self.config.wind, self.wind_state, dt, self.rng)
-        air = self.air = air_velocity(self.config.wind, self.wind_state)
-        before = self.state
-        self.state = dynamics.step(self.profile, self.state, setpoint, air, dt)
-        self._detect_ground(before)
-        self._auto_disarm()
-        self._dead_reckon(dt)
-        self.power_w = self._power(air) if self.armed else 0.35 * self.profile.avionics_power_w
-        self.battery = discharge(self.profile, self.battery, self.power_w, dt)
-
-    def _power(self, air: tuple[float, float]) -> float:
-        s = self.state
-        airspeed = math.hypot(s.v_east - air[0], s.v_north - air[1])
-        if s.on_ground and s.thrust_n < 0.5 * self.profile.mass_kg * 9.80665:
-            # Armed on the ground: motors at idle.
-            return self.profile.avionics_power_w + 0.15 * electrical_power(
-                self.profile, thrust_n=self.profile.mass_kg * 9.80665, airspeed_h=0.0, climb_ms=0.0)
-        return electrical_power(self.profile, thrust_n=s.thrust_n, airspeed_h=airspeed, climb_ms=s.v_up)
-
-    def _apply_faults(self) -> None:
-        clock = self.fault_clock_s
-        gps_ok, uplink_cut, downlink_cut = "gps_loss" not in self.injected, False, False
-        for index, fault in enumerate(self.config.faults):
-            if not fault.active(clock):
-                continue
-            first = index not in self.faults_started
-            self.faults_started.add(index)
-            if fault.kind == "gps_loss":
-                gps_ok = False
-            elif fault.kind == "link_loss":
-                uplink_cut = True
-                downlink_cut = downlink_cut or fault.value != UPLINK_ONLY
-            elif fault.kind == "battery_low" and first:
-                soc = fault.value / 100.0 if fault.value is not None else self.param("BAT_CRIT_THR")
-                self.battery = self.battery.with_state_of_charge(min(soc, self.battery.state_of_charge))
-            elif fault.kind == "motor_failure" and first:
-                self._motor_failure()
-        if self.gps_ok and not gps_ok:
-            self.say("GPS fix lost", SEVERITY_CRITICAL)
-        elif gps_ok and not self.gps_ok and self.time_s > 0.0:
-            self.say("GPS fix regained", SEVERITY_NOTICE)
-        self.gps_ok = gps_ok
-        if uplink_cut and not self.uplink_cut and self.gcs_heard_s is not None:
-            self.gcs_heard_s = min(self.gcs_heard_s, self.time_s)
-        self.uplink_cut, self.downlink_cut = uplink_cut, downlink_cut
-
-    def _dead_reckon(self, dt: float) -> None:
-        """Without GPS the position estimate walks away from the truth at a seeded
-        ~0.3 m/s; a regained fix resets it."""
-        if self.gps_ok:
-            self.nav_error = self._nav_drift = (0.0, 0.0)
-            return
-        if self._nav_drift == (0.0, 0.0):
-            heading = self.rng.uniform(0.0, 2.0 * math.pi)
-            self._nav_drift = (0.3 * math.sin(heading), 0.3 * math.cos(heading))
-        self.nav_error = (self.nav_error[0] + self._nav_drift[0] * dt,
-                          self.nav_error[1] + self._nav_drift[1] * dt)
-
-    @property
-    def estimated_position(self) -> tuple[float, float, float]:
-        """What the autopilot believes and reports (truth plus dead-reckoning error)."""
-        return (self.state.east + self.nav_error[0], self.state.north + self.nav_error[1], self.state.up)
-
-    def _motor_failure(self) -> None:
-        if not self.motor_failed:
-            self.motor_failed = True
-            self.say("Motor failure detected: motor 1 not responding", SEVERITY_CRITICAL)
-
     def _failsafes(self) -> None:
         if not (self.armed and self.in_air):
             return

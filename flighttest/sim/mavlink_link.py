@@ -1,9 +1,12 @@
 """MAVLink 2 over UDP between the simulated autopilot and a ground station (MAVSDK).
 
 Like PX4 SITL's API link, the simulator binds its own UDP port and sends to
-127.0.0.1:<port>, where MAVSDK listens with `udpin://`. It presents itself as PX4
-(HEARTBEAT autopilot MAV_AUTOPILOT_PX4, PX4 custom modes), streams telemetry at rates
-set in vehicle time, answers commands, parameters and the mission protocol.
+127.0.0.1:<port>, where MAVSDK listens with `udpin://`. It presents itself as its
+persona says (`flighttest.sim.persona`: PX4 — HEARTBEAT autopilot MAV_AUTOPILOT_PX4,
+PX4 custom modes, streams from boot — or ArduCopter — MAV_AUTOPILOT_ARDUPILOTMEGA, Copter
+modes, streams off until SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM or the stream-rate
+parameters ask, mission item 0 = home), streams telemetry at rates set in vehicle time,
+answers commands, parameters and the mission protocol.
 
 Stream rates are vehicle-time rates, so at a speed-up the wall-clock send rate grows;
 above `MAX_WALL_MESSAGES_PER_S` all periodic streams are thinned by one common factor
@@ -23,16 +26,17 @@ from pymavlink.quaternion import QuaternionBase
 
 from .autopilot import (
     DO_CHANGE_SPEED, MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED,
-    MAV_RESULT_UNSUPPORTED, Autopilot, MissionItem, Mode,
+    MAV_RESULT_UNSUPPORTED, MissionItem,
 )
+from .arducopter import STREAM_GROUPS
 from .energy import GRAVITY
+from .persona import PX4, Persona
 
 MAX_WALL_MESSAGES_PER_S = 1500.0
 HEARTBEAT_MAX_WALL_HZ = 20.0
 GCS_SILENCE_WALL_S = 2.5       # MAVSDK heartbeats at 1 Hz of wall time: this much silence is a loss
 LISTENER_TIMEOUT_WALL_S = 5.0  # nothing at all heard for this long: stream heartbeats only
 MISSION_RETRY_WALL_S = 0.5
-VERSION = (1, 15, 0)           # reported as PX4 v1.15.0 (flight_sw_version)
 
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -62,8 +66,17 @@ DEFAULT_RATES_HZ = {
     mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 5.0,   # POWER_W, THRUST_N, WIND_MS: simulator truth
 }
 TRUTH_NAMES = 3
+STREAMED_BY_NAME = {getattr(mavlink, f"MAVLINK_MSG_ID_{name}"): group
+                    for group, (_, names) in STREAM_GROUPS.items() for name in names}
 
-_MODES_BY_CUSTOM = {(m.value[0], m.value[1]): m for m in Mode}
+
+def rates_from_stream_params(param) -> dict[int, float]:
+    """ArduPilot's boot-time stream rates: each message at its group's rate (the larger
+    of MAV1_<GROUP> and SR0_<GROUP>, Hz); messages of no group stream only when asked."""
+    rates = {msg: 0.0 for msg in DEFAULT_RATES_HZ}
+    for msg, group in STREAMED_BY_NAME.items():
+        rates[msg] = max(param(f"MAV1_{group}"), param(f"SR0_{group}"))
+    return rates
 
 
 def stream_thinning(rates_hz: dict[int, float], speedup: float) -> float:
@@ -91,8 +104,9 @@ class MavlinkLink:
     """The simulator's side of the link: owns the socket, the stream schedule and the
     mission/parameter transfers."""
 
-    def __init__(self, autopilot: Autopilot, *, gcs_port: int, speedup: float):
+    def __init__(self, autopilot, *, gcs_port: int, speedup: float, persona: Persona = PX4):
         self.ap = autopilot
+        self.persona = persona
         self.speedup = speedup
         self.gcs = ("127.0.0.1", gcs_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -100,7 +114,9 @@ class MavlinkLink:
         self.sock.setblocking(False)
         self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
         self.mav.robust_parsing = True
-        self.rates_hz = dict(DEFAULT_RATES_HZ)
+        self.rates_hz = dict(DEFAULT_RATES_HZ) if persona.streams_from_boot else \
+            rates_from_stream_params(autopilot.param)
+        self._home_sent = persona.streams_from_boot   # ArduPilot announces home once, unasked
         self.next_due: dict[int, float] = {msg: 0.0 for msg in self.rates_hz}
         self.next_heartbeat_s = 0.0
         self.last_inbound_wall: float | None = None     # last datagram the autopilot accepted
@@ -108,7 +124,7 @@ class MavlinkLink:
         self.epoch_unix_us = int(time.time() * 1e6)
         self.sent = 0
         self._upload: dict | None = None
-        self._last_mode = (autopilot.mode, autopilot.armed)
+        self._last_mode = (autopilot.custom_mode, autopilot.armed)
         self._thinning = stream_thinning(self.rates_hz, speedup)
 
     @property
@@ -174,7 +190,7 @@ class MavlinkLink:
             elif event.kind == "position":
                 self.send(self.build(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
         self.ap.events.clear()
-        mode = (self.ap.mode, self.ap.armed)
+        mode = (self.ap.custom_mode, self.ap.armed)
         changed = mode != self._last_mode
         if t >= self.next_heartbeat_s or changed:
             # Mode and arming changes go out at once, as PX4 does.
@@ -185,6 +201,9 @@ class MavlinkLink:
                 self.send(self.build(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE))
         listening = (self.last_datagram_wall is not None
                      and now_wall - self.last_datagram_wall < LISTENER_TIMEOUT_WALL_S)
+        if listening and not self._home_sent:
+            self._home_sent = True
+            self.send(self.build(mavlink.MAVLINK_MSG_ID_HOME_POSITION))
         for msg_id, due in self.next_due.items():
             # Nobody there (not connected yet, or the harness died): spare the CPU the
             # streams would cost; heartbeats still announce the vehicle.
@@ -205,10 +224,12 @@ class MavlinkLink:
         self._retry_upload(now_wall)
 
     def heartbeat(self):
-        ap = self.ap
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if ap.mode.value[0] == 4:
+        ap, persona = self.ap, self.persona
+        base = persona.base_mode
+        if persona is PX4 and ap.mode.value[0] == 4:
             base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+        elif persona is not PX4 and ap.in_mission_mode:
+            base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         if ap.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         if ap.motor_failed or ap.link_lost or not ap.gps_ok:
@@ -216,7 +237,7 @@ class MavlinkLink:
         else:
             status = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
         return mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, base, ap.mode.custom_mode, status, 3)
+            persona.mav_type, persona.mav_autopilot, base, ap.custom_mode, status, 3)
 
     def build(self, msg_id: int):
         """The current value of one telemetry message."""
@@ -246,7 +267,7 @@ class MavlinkLink:
                 health &= ~GPS_DEPENDENT
             if ap.motor_failed:
                 health &= ~mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
-            if ap.battery.state_of_charge <= ap.param("BAT_LOW_THR"):
+            if ap.battery.state_of_charge <= ap.battery_levels()[0]:
                 health &= ~mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
             if ap.arming_problem() is not None:
                 health &= ~mavlink.MAV_SYS_STATUS_PREARM_CHECK
@@ -289,7 +310,7 @@ class MavlinkLink:
             return mavlink.MAVLink_altitude_message(
                 self.time_usec, amsl, amsl, s.up, rel_up, s.up, s.up)
         if msg_id == mavlink.MAVLINK_MSG_ID_MISSION_CURRENT:
-            mission_mode = 1 if ap.mode is Mode.MISSION else 0
+            mission_mode = 1 if ap.in_mission_mode else 0
             return mavlink.MAVLink_mission_current_message(
                 ap.mission_seq, len(ap.mission), ap.mission_state, mission_mode)
         if msg_id == mavlink.MAVLINK_MSG_ID_WIND_COV:
@@ -299,28 +320,29 @@ class MavlinkLink:
         if msg_id == mavlink.MAVLINK_MSG_ID_SYSTEM_TIME:
             return mavlink.MAVLink_system_time_message(self.epoch_unix_us + self.time_usec, self.time_boot_ms)
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                    | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-                    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
-            major, minor, patch = VERSION
-            sw = (major << 24) | (minor << 16) | (patch << 8) | 255   # 255: FIRMWARE_VERSION_TYPE_OFFICIAL
+            persona = self.persona
+            major, minor, patch = persona.version
+            sw = (major << 24) | (minor << 16) | (patch << 8) | persona.version_type
+            if persona is PX4:
+                return mavlink.MAVLink_autopilot_version_message(
+                    persona.capabilities, sw, sw, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0x26ac, 0x0011,
+                    1 + ap.config.port, bytes(18))
             return mavlink.MAVLink_autopilot_version_message(
-                caps, sw, sw, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0x26ac, 0x0011, 1 + ap.config.port,
-                bytes(18))
+                persona.capabilities, sw, 0, 0, 0, b"embedded", b"\0" * 8, b"\0" * 8, 0, 0,
+                1 + ap.config.port, bytes(18))
         raise KeyError(msg_id)
 
     def _remaining_percent(self) -> int:
         return max(0, min(100, round(self.ap.battery.state_of_charge * 100)))
 
     def _charge_state(self) -> int:
-        soc, ap = self.ap.battery.state_of_charge, self.ap
-        if soc <= ap.param("BAT_EMERGEN_THR"):
+        soc = self.ap.battery.state_of_charge
+        low, critical, emergency = self.ap.battery_levels()
+        if soc <= emergency:
             return mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
-        if soc <= ap.param("BAT_CRIT_THR"):
+        if soc <= critical:
             return mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
-        if soc <= ap.param("BAT_LOW_THR"):
+        if soc <= low:
             return mavlink.MAV_BATTERY_CHARGE_STATE_LOW
         return mavlink.MAV_BATTERY_CHARGE_STATE_OK
 
@@ -338,6 +360,30 @@ class MavlinkLink:
             self._param(m)
         elif kind.startswith("MISSION_"):
             self._mission(m)
+        elif kind == "SET_MODE":
+            self._set_mode_message(m)
+        elif kind == "REQUEST_DATA_STREAM":
+            self._request_data_stream(m)
+
+    def _set_mode_message(self, m) -> None:
+        """SET_MODE (the message, not the command): custom_mode as the HEARTBEAT has it."""
+        if self.persona is PX4:
+            mode = self.persona.mode_for_command((m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF)
+        else:
+            mode = self.persona.mode_for_command(m.custom_mode, 0)
+        if mode is not None:
+            self.ap.command_set_mode(mode)
+
+    def _request_data_stream(self, m) -> None:
+        """REQUEST_DATA_STREAM (ArduPilot's stream groups; id 0: all of them)."""
+        for group, (stream_id, _) in STREAM_GROUPS.items():
+            if m.req_stream_id in (0, stream_id) and stream_id:
+                rate = float(m.req_message_rate) if m.start_stop else 0.0
+                for msg, of in STREAMED_BY_NAME.items():
+                    if of == group:
+                        self.rates_hz[msg] = min(50.0, rate)
+                        self.next_due[msg] = self.ap.time_s
+        self._thinning = stream_thinning(self.rates_hz, self.speedup)
 
     def _ack(self, m, result: int) -> None:
         self.send(mavlink.MAVLink_command_ack_message(
@@ -357,24 +403,26 @@ class MavlinkLink:
         elif c == mavlink.MAV_CMD_NAV_TAKEOFF:
             result = ap.command_takeoff(p7)
         elif c == mavlink.MAV_CMD_DO_SET_MODE:
-            mode = _MODES_BY_CUSTOM.get((_int(p[1]), _int(p[2])))
-            if mode is None and _int(p[1]) == 4:
-                mode = Mode.HOLD if _int(p[2]) == 0 else None
-            result = ap.command_set_mode(mode) if mode else MAV_RESULT_DENIED
+            mode = self.persona.mode_for_command(_int(p[1]), _int(p[2]))
+            result = ap.command_set_mode(mode) if mode is not None else MAV_RESULT_DENIED
         elif c == mavlink.MAV_CMD_MISSION_START:
             result = ap.command_mission_start(_int(p[0]))
         elif c == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            result = ap.command_set_mode(Mode.RTL)
+            result = ap.command_return()
         elif c == mavlink.MAV_CMD_NAV_LAND:
-            result = ap.command_set_mode(Mode.LAND)
+            result = ap.command_land()
         elif c == mavlink.MAV_CMD_DO_REPOSITION:
             result = ap.command_reposition(p5, p6, p7)
         elif c == mavlink.MAV_CMD_NAV_LOITER_UNLIM:
-            result = ap.command_set_mode(Mode.HOLD)
+            result = ap.command_hold()
         elif c == DO_CHANGE_SPEED:
             result = ap.command_change_speed(p[1])
         elif c == mavlink.MAV_CMD_DO_SET_HOME:
             result = ap.command_set_home(p[0] >= 0.5, p5, p6, p7)
+            if result == MAV_RESULT_ACCEPTED and self.persona is not PX4:
+                self._ack(m, result)
+                self.send(self.build(mavlink.MAVLINK_MSG_ID_HOME_POSITION))   # ArduPilot tells at once
+                return
         elif c == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
             result = MAV_RESULT_ACCEPTED if ap.set_mission_current(_int(p[0])) else MAV_RESULT_DENIED
         elif c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -408,7 +456,9 @@ class MavlinkLink:
         if interval_us < 0:
             self.rates_hz[msg_id] = 0.0
         elif interval_us == 0 or not math.isfinite(interval_us):
-            self.rates_hz[msg_id] = DEFAULT_RATES_HZ[msg_id]
+            default = DEFAULT_RATES_HZ if self.persona.streams_from_boot else \
+                rates_from_stream_params(self.ap.param)
+            self.rates_hz[msg_id] = default[msg_id]
         else:
             self.rates_hz[msg_id] = min(50.0, 1e6 / interval_us)
         self.next_due[msg_id] = self.ap.time_s
@@ -416,13 +466,18 @@ class MavlinkLink:
         return MAV_RESULT_ACCEPTED
 
     # ------------------------------------------------------------ parameters
-    def _param_value(self, name: str) -> None:
+    def _param_value(self, name: str, as_name: str | None = None) -> None:
+        """PARAM_VALUE of `name` (called `as_name`: a later release's name for it)."""
         names = list(self.ap.params)
         param = self.ap.params[name]
-        value = _int_bits_as_float(param.value) if param.is_int else param.value
-        kind = mavlink.MAV_PARAM_TYPE_INT32 if param.is_int else mavlink.MAV_PARAM_TYPE_REAL32
+        value = param.value
+        if as_name is not None:
+            value = self.ap.get_param(as_name)
+        elif param.is_int and self.persona.params_bytewise:
+            value = _int_bits_as_float(param.value)
+        kind = mavlink.MAV_PARAM_TYPE_INT32 if param.is_int and as_name is None else mavlink.MAV_PARAM_TYPE_REAL32
         self.send(mavlink.MAVLink_param_value_message(
-            name.encode(), value, kind, len(names), names.index(name)))
+            (as_name or name).encode(), value, kind, len(names), names.index(name)))
 
     def _param(self, m) -> None:
         kind = m.get_type()
@@ -434,14 +489,15 @@ class MavlinkLink:
             name = m.param_id if m.param_index < 0 else (names[m.param_index] if m.param_index < len(names) else "")
             if name in self.ap.params:
                 self._param_value(name)
-        elif kind == "PARAM_SET" and m.param_id in self.ap.params:
-            old = self.ap.params[m.param_id]
-            if m.param_type == mavlink.MAV_PARAM_TYPE_REAL32:
+            elif self.ap.get_param(name) is not None:
+                self._param_value(self.ap.set_param(name, self.ap.get_param(name)), as_name=name)
+        elif kind == "PARAM_SET" and self.ap.get_param(m.param_id) is not None:
+            if m.param_type == mavlink.MAV_PARAM_TYPE_REAL32 or not self.persona.params_bytewise:
                 value = float(m.param_value)
             else:
                 value = float(_float_bits_as_int(m.param_value))
-            self.ap.params[m.param_id] = type(old)(value, old.is_int)
-            self._param_value(m.param_id)
+            name = self.ap.set_param(m.param_id, value)
+            self._param_value(name, as_name=None if name == m.param_id else m.param_id)
 
     # ------------------------------------------------------------ missions
     def _mission(self, m) -> None:
@@ -476,6 +532,10 @@ class MavlinkLink:
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             if mission_type == 0 and 0 <= m.seq < len(self.ap.mission):
                 i = self.ap.mission[m.seq]
+                if m.seq == 0 and self.persona.home_is_item0:   # item 0 is where home is now
+                    h_lat, h_lon, h_amsl = self.ap.frame.to_geodetic(*self.ap.home)
+                    i = MissionItem(0, 0, mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
+                                    round(h_lat * 1e7), round(h_lon * 1e7), h_amsl)
                 self.send(mavlink.MAVLink_mission_item_int_message(
                     *src, i.seq, i.frame, i.command, int(i.seq == self.ap.mission_seq), i.autocontinue,
                     i.param1, i.param2, i.param3, i.param4, i.x, i.y, i.z, 0))

@@ -6,10 +6,10 @@ import signal
 import sys
 import time
 
-from .autopilot import Autopilot
 from .clock import SimClock
 from .config import SimConfig
 from .mavlink_link import MavlinkLink
+from .persona import persona_for
 
 PHYSICS_HZ = 50.0
 MAX_STEPS_PER_TICK = 50
@@ -23,8 +23,9 @@ def run(config: SimConfig, *, announce=None) -> int:
     stopping = []
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stopping.append(True))
-    autopilot = Autopilot(config)
-    link = MavlinkLink(autopilot, gcs_port=config.port, speedup=config.speedup)
+    persona = persona_for(config)
+    autopilot = persona.make_autopilot(config)
+    link = MavlinkLink(autopilot, gcs_port=config.port, speedup=config.speedup, persona=persona)
     if announce is not None:
         announce(link.local_port)
     dt = 1.0 / PHYSICS_HZ
