@@ -4,14 +4,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .config import VEHICLES, SimConfig, SimConfigError, parse_fault, parse_home, parse_wind
+from .config import AUTOPILOTS, VEHICLES, SimConfig, SimConfigError, parse_fault, parse_home, parse_param, parse_wind
 from .runner import main_ready_line, run
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m flighttest.sim",
-        description="Embedded PX4-like MAVLink SITL. Sends to udp 127.0.0.1:PORT; "
+        description="Embedded MAVLink SITL (PX4 or ArduCopter persona). Sends to udp 127.0.0.1:PORT; "
         "connect MAVSDK with udpin://127.0.0.1:PORT.")
     parser.add_argument("--port", type=int, default=14540, help="UDP port the ground station listens on")
     parser.add_argument("--speedup", type=float, default=1.0, help="vehicle seconds per wall second")
@@ -22,6 +22,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="KIND@AT_S[:duration=S][:value=V]; KIND one of battery_low, gps_loss, "
                         "link_loss (both ways; value=1: uplink only), motor_failure; AT_S is vehicle time after arming")
     parser.add_argument("--seed", type=int, default=0, help="random seed (gusts)")
+    parser.add_argument("--autopilot", default="px4", choices=AUTOPILOTS,
+                        help="the autopilot it speaks as: px4 (PX4 modes, streams on) or ardupilot "
+                        "(ArduCopter modes, streams off until requested, mission item 0 = home)")
+    parser.add_argument("--param", action="append", default=[],
+                        help="NAME=VALUE: set an autopilot parameter at boot (as a defaults file does)")
     return parser
 
 
@@ -30,7 +35,8 @@ def parse_config(argv: list[str] | None = None) -> SimConfig:
     lat, lon, alt = parse_home(args.home)
     return SimConfig(home_lat_deg=lat, home_lon_deg=lon, home_amsl_m=alt, port=args.port,
                      speedup=args.speedup, vehicle=args.vehicle, wind=parse_wind(args.wind),
-                     faults=tuple(parse_fault(f) for f in args.fault), seed=args.seed)
+                     faults=tuple(parse_fault(f) for f in args.fault), seed=args.seed,
+                     autopilot=args.autopilot, params=tuple(parse_param(p) for p in args.param))
 
 
 def main(argv: list[str] | None = None) -> int:

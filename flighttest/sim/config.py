@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, field
 
 FAULT_KINDS = ("battery_low", "gps_loss", "link_loss", "motor_failure")
+AUTOPILOTS = ("px4", "ardupilot")   # the MAVLink personas (flighttest.sim.persona)
 UPLINK_ONLY = 1.0   # link_loss `value` that cuts the uplink alone (the downlink keeps flowing)
 
 
@@ -158,6 +159,30 @@ VEHICLES: dict[str, VehicleProfile] = {
         max_yaw_rate_dps=60.0, max_thrust_to_weight=2.04, linear_drag_ns_m=1.0,
         px4_autostart=10040, rangefinder=True,
     ),
+    # ArduPilot SITL's built-in multicopter (`arducopter --model +`: SIM_Frame's default
+    # model, ArduPilot master of Feb 2026). Sourced from SIM_Frame.h: mass 3.0 kg, four
+    # rotors of 0.385 m^2 disc area in all (radius 0.175 m), hover at ThO 0.39 with
+    # MOT_THST_EXPO 0.65 (thrust ~ 0.35 x + 0.65 x^2: hover is 0.235 of full thrust, so
+    # thrust/weight 4.25), 3S pack (maxVoltage 12.6 V, refBatRes 0.01 ohm), hover power
+    # refCurrent 29.3 A x refVoltage 12.09 V = 354 W. Drag derived as SIM_Frame does from
+    # its reference test (45 deg tilt holds 15.08 m/s at 593 m AMSL): momentum drag
+    # mdrag_coef 0.2 gives ~6.5 N there (~0.43 N per m/s, linear), the rest is body drag
+    # areaCd = 0.175 m^2. Tilt limit ATC_ANGLE_MAX 30 deg. Battery: copter.parm's
+    # BATT_CAPACITY 3300 mAh at 11.1 V nominal = 36.6 Wh (SITL's own pack is unlimited:
+    # its percentage only follows consumed charge). The split of the 354 W between rotor
+    # profile power, efficiency and avionics is a guess; the limits below are the PX4
+    # fields of the profile, which the ArduCopter persona does not read (it has its own
+    # WPNAV_*/PSC_* parameters) except the tilt, yaw rate and thrust.
+    "ardupilot-sitl-quad": VehicleProfile(
+        name="ardupilot-sitl-quad", mass_kg=3.0, rotor_count=4, rotor_radius_m=0.175,
+        rotor_tip_speed_ms=100.0, drag_area_m2=0.175, induced_power_factor=1.15,
+        profile_power_w=20.0, propulsion_efficiency=0.6, avionics_power_w=5.0,
+        battery_cells=3, battery_capacity_wh=36.6, battery_resistance_ohm=0.01,
+        max_speed_ms=12.5, cruise_speed_ms=10.0, max_airspeed_ms=15.0, max_accel_ms2=2.5,
+        max_climb_ms=2.5, max_descent_ms=1.5, max_vert_accel_ms2=1.0, land_speed_ms=0.5,
+        max_yaw_rate_dps=60.0, max_thrust_to_weight=4.25, linear_drag_ns_m=0.43,
+        jerk_ms3=1.0, max_tilt_deg=30.0,
+    ),
 }
 
 
@@ -175,6 +200,8 @@ class SimConfig:
     wind: Wind = field(default_factory=Wind)
     faults: tuple[Fault, ...] = ()
     seed: int = 0
+    autopilot: str = "px4"          # the persona it speaks as: "px4" | "ardupilot"
+    params: tuple[tuple[str, float], ...] = ()   # parameters set at boot (a defaults file)
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.home_lat_deg <= 90.0):
@@ -189,6 +216,11 @@ class SimConfig:
             raise SimConfigError(f"speedup must be within 0.1..1000, got {self.speedup!r}")
         if self.vehicle not in VEHICLES:
             raise SimConfigError(f"vehicle {self.vehicle!r} is unknown; known: {', '.join(VEHICLES)}")
+        if self.autopilot not in AUTOPILOTS:
+            raise SimConfigError(f"autopilot {self.autopilot!r} is not one of {', '.join(AUTOPILOTS)}")
+        for name, value in self.params:
+            if not (isinstance(name, str) and name and math.isfinite(value)):
+                raise SimConfigError(f"parameter {name!r} = {value!r} is not NAME = finite number")
 
     @property
     def profile(self) -> VehicleProfile:
@@ -237,6 +269,32 @@ def parse_fault(text: str) -> Fault:
     return Fault(kind, at_s, extra.get("duration"), extra.get("value"))
 
 
+def parse_param(text: str) -> tuple[str, float]:
+    """'NAME=VALUE', e.g. 'MAV1_POSITION=10'."""
+    name, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if not sep or not name.strip() or not math.isfinite(number):
+        raise SimConfigError(f"--param must be NAME=VALUE (a number), got {text!r}")
+    return name.strip(), number
+
+
+def parse_param_file(text: str) -> tuple[tuple[str, float], ...]:
+    """An ArduPilot defaults (.parm) file: 'NAME VALUE' (or NAME,VALUE) a line, '#' comments."""
+    params = []
+    for number, line in enumerate(text.splitlines(), 1):
+        words = line.split("#", 1)[0].replace(",", " ").split()
+        if not words:
+            continue
+        try:
+            params.append((words[0], float(words[1])))
+        except (IndexError, ValueError):
+            raise SimConfigError(f"parameter file line {number}: {line.strip()!r} is not NAME VALUE") from None
+    return tuple(params)
+
+
 def format_fault(fault: Fault) -> str:
     text = f"{fault.kind}@{fault.at_s!r}"
     if fault.duration_s is not None:
@@ -256,7 +314,10 @@ def to_argv(config: SimConfig) -> list[str]:
         "--vehicle", config.vehicle,
         "--wind", f"{wind.speed_ms!r}@{wind.direction_deg!r}~{wind.gust_ms!r}",
         "--seed", str(config.seed),
+        "--autopilot", config.autopilot,
     ]
+    for name, value in config.params:
+        argv += ["--param", f"{name}={value!r}"]
     for fault in config.faults:
         argv += ["--fault", format_fault(fault)]
     return argv

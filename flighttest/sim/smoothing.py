@@ -105,3 +105,100 @@ def max_speed_in_turn(alpha: float, accel: float, radius: float) -> float:
     (pi: straight on, 0: reversal): a circle tangent to both legs inside the acceptance
     radius, flown at centripetal acceleration `accel`: v = sqrt(a R tan(alpha / 2))."""
     return math.sqrt(max(accel * radius * math.tan(alpha / 2.0), 0.0))
+
+
+@dataclass(frozen=True)
+class MoveProfile:
+    """A planned rest-to-rest move of `length` metres along one line: the S-curve
+    ArduCopter's waypoint navigation plans for each leg. Speeding up is a positive jerk
+    pulse, (constant acceleration), a negative pulse; then cruise and the mirror image to
+    a stop. Each jerk pulse ramps its jerk up and down over `t_snap` (snap-limited,
+    linear ramps here), holding it in between. `phases` holds (start time, duration,
+    snap, position, velocity, acceleration, jerk at the start)."""
+
+    length: float
+    speed: float                    # the cruise speed reached (<= the limit on short moves)
+    t_accel_phase: float            # duration of speeding up (and of stopping)
+    t_cruise: float
+    phases: tuple[tuple[float, float, float, float, float, float, float], ...]
+
+    @property
+    def duration(self) -> float:
+        return 2.0 * self.t_accel_phase + self.t_cruise
+
+    @property
+    def time_accel_end(self) -> float:
+        return self.t_accel_phase
+
+    @property
+    def time_decel_start(self) -> float:
+        return self.t_accel_phase + self.t_cruise
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """(position, velocity, acceleration) along the move at time t (clamped to it)."""
+        if t <= 0.0 or not self.phases:
+            return (0.0, 0.0, 0.0) if t <= 0.0 or self.length <= 0.0 else (self.length, 0.0, 0.0)
+        for start, span, snap, p, v, a, j in self.phases:
+            if t < start + span:
+                return _advance(p, v, a, j, snap, t - start)[:3]
+        return self.length, 0.0, 0.0
+
+
+def _advance(p: float, v: float, a: float, j: float, snap: float, dt: float):
+    """Position, velocity, acceleration and jerk after dt at constant snap."""
+    return (p + v * dt + a * dt ** 2 / 2.0 + j * dt ** 3 / 6.0 + snap * dt ** 4 / 24.0,
+            v + a * dt + j * dt ** 2 / 2.0 + snap * dt ** 3 / 6.0,
+            a + j * dt + snap * dt ** 2 / 2.0, j + snap * dt)
+
+
+def _speed_up(speed: float, accel: float, jerk: float, t_snap: float):
+    """How a rest-to-`speed` speed-up is shaped: (peak acceleration, jerk, jerk hold per
+    pulse, constant-acceleration time, duration). The velocity gained by two pulses of
+    peak a is a (t_snap + a / jerk)."""
+    peak = jerk * (-t_snap + math.sqrt(t_snap * t_snap + 4.0 * speed / jerk)) / 2.0
+    if peak >= accel:
+        peak, hold = accel, (speed - accel * (t_snap + accel / jerk)) / accel
+    else:
+        hold = 0.0
+    if t_snap > 0.0 and peak < jerk * t_snap:       # too small a change to reach full jerk
+        jerk = peak / t_snap
+    t_jerk = max(peak / jerk - t_snap, 0.0)
+    return peak, jerk, t_jerk, max(hold, 0.0), 2.0 * (2.0 * t_snap + t_jerk) + max(hold, 0.0)
+
+
+def plan_move(length: float, speed: float, accel: float, jerk: float, snap: float = math.inf) -> MoveProfile:
+    """The fastest rest-to-rest move over `length` within the limits (a shorter move
+    peaks below `speed`: the speed is found so that speeding up and stopping fill it).
+    `snap` limits how fast the jerk changes: each ramp takes jerk * pi / (2 snap), the
+    time ArduCopter's S-curve gives its raised-cosine jerk edges."""
+    if length <= 1e-6 or speed <= 0.0 or accel <= 0.0 or jerk <= 0.0:
+        return MoveProfile(max(length, 0.0), 0.0, 0.0, 0.0, ())
+    t_snap = jerk * math.pi / (2.0 * snap) if math.isfinite(snap) and snap > 0 else 0.0
+    distance = lambda v: v * _speed_up(v, accel, jerk, t_snap)[4] / 2.0   # point-symmetric speed-up
+    if 2.0 * distance(speed) > length:
+        low, high = 0.0, speed
+        for _ in range(60):
+            mid = 0.5 * (low + high)
+            low, high = (low, mid) if 2.0 * distance(mid) > length else (mid, high)
+        speed = low
+    peak, j, t_jerk, hold, t_phase = _speed_up(speed, accel, jerk, t_snap)
+    t_cruise = max(0.0, (length - 2.0 * distance(speed)) / speed) if speed > 0 else 0.0
+    s = j / t_snap if t_snap > 0 else 0.0
+
+    def pulse(sign: float):
+        if t_snap > 0:
+            return [(t_snap, sign * s, None), (t_jerk, 0.0, None), (t_snap, -sign * s, None)]
+        return [(t_jerk, 0.0, sign * j), (0.0, 0.0, 0.0)]   # a jerk step (no snap limit)
+
+    pattern = (pulse(1) + [(hold, 0.0, None)] + pulse(-1) + [(t_cruise, 0.0, None)]
+               + pulse(-1) + [(hold, 0.0, None)] + pulse(1))
+    phases, t, state = [], 0.0, (0.0, 0.0, 0.0, 0.0)
+    for span, snap_value, jerk_step in pattern:
+        if jerk_step is not None:
+            state = (*state[:3], jerk_step)
+        if span <= 0.0:
+            continue
+        phases.append((t, span, snap_value, *state))
+        state = _advance(*state, snap_value, span)
+        t += span
+    return MoveProfile(length, speed, t_phase, t_cruise, tuple(phases))
