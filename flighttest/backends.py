@@ -19,6 +19,9 @@ from pathlib import Path
 from .connection import check_url
 
 COMPOSE_FILE = Path(__file__).resolve().parent.parent / "docker-compose.yml"
+# The defaults file the ArduCopter SITL container boots with (stream rates, waypoint
+# radius); the embedded ArduCopter persona boots with the same parameters.
+ARDUPILOT_PARM_FILE = COMPOSE_FILE.parent / "docker" / "ardupilot" / "flighttest-copter.parm"
 
 
 class BackendUnavailable(RuntimeError):
@@ -78,14 +81,16 @@ def free_udp_port() -> int:
 @asynccontextmanager
 async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
                speedup: float = 1.0, instance: int = 0, vehicle: str = "mavic2-ea",
-               wind=None, faults=()) -> AsyncIterator[SitlUrl]:
+               wind=None, faults=(), autopilot: str = "px4") -> AsyncIterator[SitlUrl]:
     """Run a SITL for the duration of the block and yield the MAVSDK URL to fly
     (pass its `process_exit` to `fly_mission` so a dead simulator is told from a lost link).
 
     `backend` is "embedded", "px4", "ardupilot" or an autopilot URL (flown as is).
-    `wind`, `faults` and `vehicle` apply to the embedded simulator only."""
+    `wind`, `faults`, `vehicle` and `autopilot` (the persona it speaks as: "px4" or
+    "ardupilot", which boots with docker/ardupilot/flighttest-copter.parm as the SITL
+    container does) apply to the embedded simulator only."""
     if backend == "embedded":
-        async with _embedded(home, speedup, vehicle, wind, faults) as url:
+        async with _embedded(home, speedup, vehicle, wind, faults, autopilot) as url:
             yield url
     elif backend in CONTAINERS:
         async with _container(CONTAINERS[backend], home, speedup, instance) as url:
@@ -95,17 +100,27 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
 
 
 @asynccontextmanager
-async def _embedded(home, speedup, vehicle, wind, faults) -> AsyncIterator[SitlUrl]:
+async def _embedded(home, speedup, vehicle, wind, faults, autopilot) -> AsyncIterator[SitlUrl]:
     from .sim import SimConfig, Wind, start_sitl  # the simulator is only needed here
 
     config = SimConfig(home_lat_deg=home[0], home_lon_deg=home[1], home_amsl_m=home[2],
                        port=free_udp_port(), speedup=speedup, vehicle=vehicle,
-                       wind=wind or Wind(), faults=tuple(faults))
+                       wind=wind or Wind(), faults=tuple(faults), autopilot=autopilot,
+                       params=embedded_boot_params(autopilot))
     process = await asyncio.to_thread(start_sitl, config)  # waits for its READY line
     try:
         yield SitlUrl(process.url, process.exit_reason)
     finally:
         await asyncio.to_thread(process.stop)
+
+
+def embedded_boot_params(autopilot: str) -> tuple[tuple[str, float], ...]:
+    """The parameters the embedded persona boots with: for ArduCopter those of
+    ARDUPILOT_PARM_FILE (names the persona does not know are ignored, as ArduPilot does)."""
+    if autopilot != "ardupilot" or not ARDUPILOT_PARM_FILE.is_file():
+        return ()
+    from .sim.config import parse_param_file
+    return parse_param_file(ARDUPILOT_PARM_FILE.read_text())
 
 
 async def _run(*argv: str, env: dict[str, str] | None = None, timeout_s: float = 120.0) -> tuple[int, str]:

@@ -51,7 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="embedded: inject a fault, e.g. battery_low@120:value=20 (repeatable)")
     fly.add_argument("--map", type=Path, default=None, help="map.json to attach to the recording")
     fly.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None,
-                     help="override the autopilot type the heartbeat reports")
+                     help="with --sitl embedded: the autopilot the simulator speaks as (px4 default, "
+                          "or ardupilot: the ArduCopter persona); otherwise: override the autopilot "
+                          "type the heartbeat reports")
     fly.add_argument("--instance", type=int, default=0, help="container instance (port offset)")
     fly.set_defaults(func=run_fly)
 
@@ -103,7 +105,8 @@ def run_fly(args: argparse.Namespace) -> int:
 
     async def fly():
         async with sitl(args.sitl, home=home, speedup=args.speedup, instance=args.instance,
-                        vehicle=args.vehicle, wind=wind, faults=faults) as url:
+                        vehicle=args.vehicle, wind=wind, faults=faults,
+                        autopilot=args.autopilot or "px4") as url:
             with ProgressDisplay(console) as display:
                 return await fly_mission(mission, url=url, out=out, autopilot=args.autopilot,
                                          attachments=attachments, metadata=metadata,

@@ -55,8 +55,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "PX4 SITL, tcpout://127.0.0.1:5760 ArduCopter SITL), px4 / ardupilot (the compose "
                         "services) or embedded:PROFILE")
     p.add_argument("--embedded", metavar="PROFILE",
-                   help="the candidate's embedded vehicle profile (default px4-sih-quadx where the simulator "
-                        "has it, else its default vehicle)")
+                   help="the candidate's embedded vehicle profile (default: the one standing for the reference's "
+                        "SITL airframe, px4-sih-quadx or ardupilot-sitl-quad, where the simulator has it, else "
+                        "its default vehicle)")
+    p.add_argument("--embedded-autopilot", choices=("px4", "ardupilot"), dest="embedded_autopilot",
+                   help="the persona the embedded simulator speaks as (default: the reference's autopilot, "
+                        "from the recording's `autopilot` metadata)")
     p.add_argument("--speedup", type=float, default=10.0, help="the embedded simulator's speed-up (default 10)")
     p.add_argument("--against-speedup", type=float, dest="against_speedup",
                    help="the reference's speed factor, which the harness scales its wall-clock deadlines by "
@@ -130,4 +134,5 @@ def _fidelity(args: argparse.Namespace) -> int:
     from .fidelity import FidelityRequest, run_fidelity
 
     return run_fidelity(FidelityRequest(args.source, args.against, args.embedded, args.speedup,
-                                        args.against_speedup, args.out, args.check))
+                                        args.against_speedup, args.out, args.check,
+                                        args.embedded_autopilot))

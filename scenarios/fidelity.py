@@ -31,9 +31,12 @@ from logs.track import home_origin
 from planner.mission import Mission
 from planner.missionfile import read_plan
 
-# The candidate's profile when --embedded is not given: the one modelled on PX4 SIH's
-# quadrotor, once the simulator has it (else the simulator's default vehicle).
+# The candidate's profile when --embedded is not given: the one modelled on the reference
+# autopilot's SITL airframe (PX4 SIH's quadrotor, ArduPilot SITL's `--model +` quad), once
+# the simulator has it (else the simulator's default vehicle).
 PREFERRED_PROFILE = "px4-sih-quadx"
+PREFERRED_PROFILES = {"px4": PREFERRED_PROFILE, "ardupilot": "ardupilot-sitl-quad"}
+AUTOPILOTS = ("px4", "ardupilot")   # the embedded simulator's personas
 EMBEDDED_PREFIX = "embedded:"
 
 
@@ -50,10 +53,12 @@ class Target:
     backend: str
     vehicle: str
     speedup: float
+    autopilot: str = "px4"     # the embedded simulator's persona
 
     @property
     def description(self) -> str:
-        where = f"embedded simulator, profile {self.vehicle}" if self.backend == "embedded" else self.backend
+        where = (f"embedded simulator ({self.autopilot} persona), profile {self.vehicle}"
+                 if self.backend == "embedded" else self.backend)
         return f"{where}, speed-up {self.speedup:g}"
 
 
@@ -69,6 +74,7 @@ class FidelityRequest:
     against_speedup: float | None
     out: Path | None
     check: bool
+    embedded_autopilot: str | None = None   # the candidate's persona (default: the reference's autopilot)
 
 
 def known_profiles() -> tuple[str, ...]:
@@ -77,10 +83,28 @@ def known_profiles() -> tuple[str, ...]:
     return tuple(VEHICLES)
 
 
-def default_profile() -> str:
+def default_profile(autopilot: str = "px4") -> str:
     from flighttest.sim.config import SimConfig
 
-    return PREFERRED_PROFILE if PREFERRED_PROFILE in known_profiles() else SimConfig().vehicle
+    preferred = PREFERRED_PROFILES.get(autopilot, PREFERRED_PROFILE)
+    return preferred if preferred in known_profiles() else SimConfig().vehicle
+
+
+def checked_autopilot(name: str | None) -> str | None:
+    if name is not None and name not in AUTOPILOTS:
+        raise FidelityError(f"--embedded-autopilot: {name!r} is not one of {', '.join(AUTOPILOTS)}")
+    return name
+
+
+def recorded_autopilot(log: FlightLog) -> str:
+    """The autopilot a recording says it flew on (its `flight` metadata), as one of the
+    embedded simulator's personas: ardupilot, or px4 for anything else."""
+    return "ardupilot" if log.flight.get("autopilot", "").lower() == "ardupilot" else "px4"
+
+
+def candidate_target(request: FidelityRequest, autopilot: str, speedup: float) -> Target:
+    profile = checked_profile(request.embedded, "--embedded") if request.embedded else default_profile(autopilot)
+    return Target("candidate", "embedded", profile, speedup, autopilot)
 
 
 def checked_profile(name: str, option: str) -> str:
@@ -95,13 +119,14 @@ def checked_speedup(value: float, option: str) -> float:
     return value
 
 
-def reference_target(against: str, speedup: float | None, embedded_speedup: float) -> Target:
+def reference_target(against: str, speedup: float | None, embedded_speedup: float,
+                     autopilot: str = "px4") -> Target:
     """--against: embedded:PROFILE, a container service (px4, ardupilot) or a URL. A
     running autopilot flies at its own pace: 1x unless --against-speedup says otherwise."""
     if against.startswith(EMBEDDED_PREFIX):
         profile = checked_profile(against[len(EMBEDDED_PREFIX):], "--against")
         return Target("reference", "embedded", profile,
-                      checked_speedup(speedup or embedded_speedup, "--against-speedup"))
+                      checked_speedup(speedup or embedded_speedup, "--against-speedup"), autopilot)
     backend = against if against in CONTAINERS else check_url(against)
     return Target("reference", backend, "", checked_speedup(speedup or 1.0, "--against-speedup"))
 
@@ -159,7 +184,8 @@ async def fly_target(target: Target, mission: Mission, home: tuple[float, float,
     console.print(f"flying the {target.role}: {target.description} -> {out}", highlight=False, soft_wrap=True)
     metadata = {"backend": backend_name(target.backend), "vehicle_profile": target.vehicle,
                 "fidelity_role": target.role}
-    profile = {"vehicle": target.vehicle} if target.vehicle else {}  # the embedded simulator's only
+    # The embedded simulator's only:
+    profile = {"vehicle": target.vehicle, "autopilot": target.autopilot} if target.vehicle else {}
     async with sitl(target.backend, home=home, speedup=target.speedup, **profile) as url:
         with ProgressDisplay(console) as display:
             result = await fly_mission(mission, url=url, out=out, metadata=metadata, speedup=target.speedup,
@@ -182,9 +208,9 @@ def run_fidelity(request: FidelityRequest) -> int:
     """Fly, compare, print and write. Exit status: 0 it ran; 1 a flight did not complete,
     or --check and the candidate is outside the default tolerances."""
     speedup = checked_speedup(request.speedup, "--speedup")
-    candidate = Target("candidate", "embedded",
-                       checked_profile(request.embedded, "--embedded") if request.embedded else default_profile(),
-                       speedup)
+    explicit_autopilot = checked_autopilot(request.embedded_autopilot)
+    if request.embedded:
+        checked_profile(request.embedded, "--embedded")
     console = Console(stderr=True)
     if is_recording(request.source):
         if request.against is not None:
@@ -195,22 +221,29 @@ def run_fidelity(request: FidelityRequest) -> int:
         mission = attached_mission(reference_log, out_dir)
         origin = home_origin(reference_log)
         home = (origin.lat_deg, origin.lon_deg, origin.ground_amsl_m)
-        flights = [(candidate, out_dir / "candidate.mcap")]
+        reference = None
         reference_path = request.source
         written = [out_dir / "mission.plan"]
     else:
         if request.against is None:
             raise FidelityError("a plan needs a reference to fly on: --against URL|embedded:PROFILE|px4|ardupilot")
-        reference = reference_target(request.against, request.against_speedup, speedup)
+        reference = reference_target(request.against, request.against_speedup, speedup,
+                                     explicit_autopilot or "px4")
         mission = read_plan(request.source)
         out_dir = output_dir(request.out)
         home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
         reference_path = out_dir / "reference.mcap"
-        flights = [(reference, reference_path), (candidate, out_dir / "candidate.mcap")]
         written = []
 
     async def fly_all() -> list[FlightResult]:
-        return [await fly_target(target, mission, home, path, console) for target, path in flights]
+        results = []
+        if reference is not None:
+            results.append(await fly_target(reference, mission, home, reference_path, console))
+        # The candidate speaks as the reference autopilot did, unless told otherwise.
+        autopilot = explicit_autopilot or recorded_autopilot(read_flight(reference_path))
+        candidate = candidate_target(request, autopilot, speedup)
+        results.append(await fly_target(candidate, mission, home, out_dir / "candidate.mcap", console))
+        return results
 
     results = asyncio.run(fly_all())
     reference_log, candidate_log = read_flight(reference_path), read_flight(out_dir / "candidate.mcap")
