@@ -469,8 +469,10 @@ class ArduCopter(SimVehicle):
             east, north, _ = self.frame.to_local(lat, lon, self.frame.amsl0_m)
         if math.isfinite(amsl):
             up = amsl - self.frame.amsl0_m
+        start = self._climb_target() or self._nav_start()
         self.set_mode(CopterMode.GUIDED)
-        self._nav = WpNav(self._leg(self._nav_start(), (east, north, max(up, 1.0))))
+        self._taking_off, self._climb = False, None      # a new target ends a takeoff under way
+        self._nav = WpNav(self._leg(start, (east, north, max(up, 1.0))), target=start)
         return MAV_RESULT_ACCEPTED
 
     def set_mission(self, items: tuple[MissionItem, ...]) -> None:
@@ -638,6 +640,13 @@ class ArduCopter(SimVehicle):
             self.landed_state = LANDED_IN_AIR
             self._takeoff_complete()
         return self._control(target, v, a)
+
+    def _climb_target(self) -> Vec3 | None:
+        """Where the takeoff climb's target is now (None: no climb under way)."""
+        if self._climb is None:
+            return None
+        leg, started = self._climb
+        return _add(leg.origin, leg.offset(self.time_s - started)[0])
 
     def _throttle_thrust(self, throttle: float) -> float:
         """Thrust (N) at a throttle (0..1) on MOT_THST_EXPO 0.65, hover at MOT_THST_HOVER."""
