@@ -167,19 +167,23 @@ class FlightSpec:
 @dataclass(frozen=True)
 class SitlSpec:
     """The autopilot the flights run on: "embedded", "px4", "ardupilot" or a MAVSDK
-    URL; `speedup` sim seconds per wall second; `vehicle` the simulator's profile."""
+    URL; `speedup` sim seconds per wall second; `vehicle` the simulator's profile;
+    `autopilot` the embedded simulator's persona ("px4", or "ardupilot": ArduCopter)."""
 
     backend: str = "embedded"
     speedup: float = 30.0
     vehicle: str = "mavic2-ea"
     wind: Wind = Wind()
     faults: tuple[Fault, ...] = ()
+    autopilot: str = "px4"
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS and "://" not in self.backend:
             raise ScenarioError(f"sitl.backend: {self.backend!r} is not one of {', '.join(BACKENDS)} or a URL")
         if not self.speedup > 0:
             raise ScenarioError(f"sitl.speedup: must be > 0, got {self.speedup}")
+        if self.autopilot not in ("px4", "ardupilot"):
+            raise ScenarioError(f"sitl.autopilot: {self.autopilot!r} is not px4 or ardupilot")
 
 
 @dataclass(frozen=True)

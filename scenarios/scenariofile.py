@@ -16,6 +16,7 @@
     backend = "embedded"                 # embedded | px4 | ardupilot | a MAVSDK URL
     speedup = 40
     vehicle = "mavic2-ea"
+    autopilot = "px4"                    # embedded: the persona it speaks as, px4 | ardupilot (ArduCopter)
     wind = { speed_ms = 8, direction_deg = 270, gust_ms = 2 }
     faults = [{ kind = "battery_low", at_s = 60, value = 20 }]
 
@@ -87,7 +88,7 @@ _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "a
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
              "flights"}
 _MAP_KEYS = {"source", "seed", "path", "epsilon"}
-_SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults"}
+_SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults", "autopilot"}
 _WIND_KEYS = {"speed_ms", "direction_deg", "gust_ms"}
 _FAULT_KEYS = {"kind", "at_s", "duration_s", "value"}
 _TARGET_KEYS = {"name", "kind", "x", "y", "width_m", "length_m", "height_m", "occlusion", "description"}
@@ -244,10 +245,12 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
     backend = r.string(s, "backend", ("sitl",), "embedded")
     if backend not in ("embedded", "px4", "ardupilot") and "://" not in backend:
         raise r.fail(("sitl", "backend"), f"{backend!r} is not embedded, px4, ardupilot or a URL")
+    autopilot = r.string(s, "autopilot", ("sitl",), "px4", choices=("px4", "ardupilot"))
     sitl = SitlSpec(backend, r.number(s, "speedup", ("sitl",), 30.0, positive=True),
                     r.string(s, "vehicle", ("sitl",), "mavic2-ea"),
                     r.wind(s["wind"], ("sitl", "wind")) if "wind" in s else Wind(),
-                    r.faults(s["faults"], ("sitl", "faults")) if "faults" in s else ())
+                    r.faults(s["faults"], ("sitl", "faults")) if "faults" in s else (),
+                    autopilot)
 
     defaults = r.table(doc.get("defaults", {}), ("defaults",), _FLIGHT_KEYS - {"label"})
     flights_raw = doc.get("flights")

@@ -11,14 +11,17 @@ import pytest
 from flighttest.cli import main
 
 REFERENCE = Path(__file__).parent / "data" / "reference"
-# The embedded profile that stands for each reference autopilot's airframe.
-PROFILE = {"px4": "px4-sih-quadx"}
+# The embedded profile that stands for each reference autopilot's airframe, and the
+# persona the embedded simulator speaks as for it.
+PROFILE = {"px4": "px4-sih-quadx", "ardupilot": "ardupilot-sitl-quad"}
+PERSONA = {"px4": "px4", "ardupilot": "ardupilot"}
 SPEEDUP = "40"
 RECORDINGS = sorted(p for d in PROFILE for p in (REFERENCE / d).glob("*.mcap"))
 
 
 def test_the_reference_set_is_there_and_documented():
-    assert len(RECORDINGS) >= 6
+    for autopilot in PROFILE:
+        assert len(list((REFERENCE / autopilot).glob("*.mcap"))) >= 6, autopilot
     readme = (REFERENCE / "README.md").read_text()
     for path in RECORDINGS:
         assert path.name in readme, f"{path.name} is not described in {REFERENCE / 'README.md'}"
@@ -29,8 +32,9 @@ def test_the_reference_set_is_there_and_documented():
 @pytest.mark.parametrize("recording", RECORDINGS, ids=lambda p: f"{p.parent.name}/{p.stem}")
 def test_embedded_flies_the_reference_mission_like_the_autopilot(recording, tmp_path, capsys):
     out = tmp_path / "fidelity"
-    code = main(["fidelity", str(recording), "--embedded", PROFILE[recording.parent.name],
-                 "--speedup", SPEEDUP, "--out", str(out), "--check"])
+    autopilot = recording.parent.name
+    code = main(["fidelity", str(recording), "--embedded", PROFILE[autopilot],
+                 "--embedded-autopilot", PERSONA[autopilot], "--speedup", SPEEDUP, "--out", str(out), "--check"])
     report = json.loads((out / "fidelity.json").read_text())
     table = (out / "fidelity.txt").read_text()
     assert report["failures"] == [], table

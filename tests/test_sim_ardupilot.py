@@ -287,3 +287,28 @@ async def test_harness_reports_the_arming_refusal(tmp_path):
         result = await fly_mission(square_mission(), url=url, out=tmp_path / "r.mcap", speedup=SPEEDUP)
     assert result.status == "failed"
     assert "PreArm: Battery 1 low voltage failsafe" in result.reason, result.reason
+
+
+# ------------------------------------------------------------------------- plumbing
+
+def test_scenario_file_picks_the_persona(tmp_path):
+    from scenarios.scenariofile import ScenarioFileError, loads_scenario
+    from test_scenario_file import GOOD
+
+    text = GOOD.replace("speedup = 45", 'speedup = 45\nautopilot = "ardupilot"\nvehicle = "ardupilot-sitl-quad"')
+    assert loads_scenario(text, tmp_path / "ap.toml").sitl.autopilot == "ardupilot"
+    assert loads_scenario(GOOD, tmp_path / "px4.toml").sitl.autopilot == "px4"
+    with pytest.raises(ScenarioFileError, match="sitl.autopilot"):
+        loads_scenario(text.replace('"ardupilot"', '"inav"', 1), tmp_path / "bad.toml")
+
+
+def test_fly_command_flies_the_arducopter_persona(tmp_path):
+    from flighttest.cli import main
+    from planner.missionfile import write_plan
+
+    plan, out = tmp_path / "square.plan", tmp_path / "square.mcap"
+    write_plan(square_mission(), plan)
+    assert main(["fly", str(plan), "--autopilot", "ardupilot", "--vehicle", PROFILE, "--speedup", "40",
+                 "--out", str(out)]) == 0
+    flight = read_recording(out).metadata["flight"]
+    assert (flight["autopilot"], flight["vehicle_profile"]) == ("ardupilot", PROFILE)
