@@ -401,6 +401,8 @@ class Autopilot(SimVehicle):
         if self._traj is None:
             self._traj = px4_auto.start_trajectory(here, velocity)
         limits = self._limits(acceptance_m=acceptance_m, takeoff=takeoff)
+        if not takeoff and not self._lifted:
+            self._ramp_from = None   # a takeoff abandoned on the ground (e.g. a failsafe RTL)
         ramp_vz = self._takeoff_ramp() if takeoff else None
         if ramp_vz is not None:
             # The ramp owns the vertical axis: the trajectory rides along with the vehicle
