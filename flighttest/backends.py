@@ -81,16 +81,17 @@ def free_udp_port() -> int:
 @asynccontextmanager
 async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
                speedup: float = 1.0, instance: int = 0, vehicle: str = "mavic2-ea",
-               wind=None, faults=(), autopilot: str = "px4") -> AsyncIterator[SitlUrl]:
+               wind=None, faults=(), autopilot: str = "px4", params=()) -> AsyncIterator[SitlUrl]:
     """Run a SITL for the duration of the block and yield the MAVSDK URL to fly
     (pass its `process_exit` to `fly_mission` so a dead simulator is told from a lost link).
 
     `backend` is "embedded", "px4", "ardupilot" or an autopilot URL (flown as is).
     `wind`, `faults`, `vehicle` and `autopilot` (the persona it speaks as: "px4" or
     "ardupilot", which boots with docker/ardupilot/flighttest-copter.parm as the SITL
-    container does) apply to the embedded simulator only."""
+    container does) and `params` ((name, value) pairs it boots with, after the persona's
+    own) apply to the embedded simulator only."""
     if backend == "embedded":
-        async with _embedded(home, speedup, vehicle, wind, faults, autopilot) as url:
+        async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params) as url:
             yield url
     elif backend in CONTAINERS:
         async with _container(CONTAINERS[backend], home, speedup, instance) as url:
@@ -100,13 +101,13 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
 
 
 @asynccontextmanager
-async def _embedded(home, speedup, vehicle, wind, faults, autopilot) -> AsyncIterator[SitlUrl]:
+async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params) -> AsyncIterator[SitlUrl]:
     from .sim import SimConfig, Wind, start_sitl  # the simulator is only needed here
 
     config = SimConfig(home_lat_deg=home[0], home_lon_deg=home[1], home_amsl_m=home[2],
                        port=free_udp_port(), speedup=speedup, vehicle=vehicle,
                        wind=wind or Wind(), faults=tuple(faults), autopilot=autopilot,
-                       params=embedded_boot_params(autopilot))
+                       params=embedded_boot_params(autopilot) + tuple(params))
     process = await asyncio.to_thread(start_sitl, config)  # waits for its READY line
     try:
         yield SitlUrl(process.url, process.exit_reason)

@@ -168,7 +168,8 @@ class FlightSpec:
 class SitlSpec:
     """The autopilot the flights run on: "embedded", "px4", "ardupilot" or a MAVSDK
     URL; `speedup` sim seconds per wall second; `vehicle` the simulator's profile;
-    `autopilot` the embedded simulator's persona ("px4", or "ardupilot": ArduCopter)."""
+    `autopilot` the embedded simulator's persona ("px4", or "ardupilot": ArduCopter);
+    `params` parameters the embedded autopilot boots with."""
 
     backend: str = "embedded"
     speedup: float = 30.0
@@ -176,6 +177,8 @@ class SitlSpec:
     wind: Wind = Wind()
     faults: tuple[Fault, ...] = ()
     autopilot: str = "px4"
+    # Parameters the embedded autopilot boots with, e.g. (("COM_LOW_BAT_ACT", 0),).
+    params: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS and "://" not in self.backend:

@@ -158,7 +158,7 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     out = Path(job.run_dir) / f"{job.file_stem}.mcap"
     async with sitl(s.backend, home=home, speedup=s.speedup, instance=instance, vehicle=s.vehicle,
-                    wind=wind, faults=faults, autopilot=s.autopilot) as url:
+                    wind=wind, faults=faults, autopilot=s.autopilot, params=s.params) as url:
         return await fly_mission(mission, url=url, out=out, attachments=attachments, metadata=metadata,
                                  speedup=s.speedup, progress=progress, process_exit=url.process_exit)
 

@@ -17,6 +17,7 @@
     speedup = 40
     vehicle = "mavic2-ea"
     autopilot = "px4"                    # embedded: the persona it speaks as, px4 | ardupilot (ArduCopter)
+    params = { RTL_RETURN_ALT = 40 }     # embedded: parameters the autopilot boots with
     wind = { speed_ms = 8, direction_deg = 270, gust_ms = 2 }
     faults = [{ kind = "battery_low", at_s = 60, value = 20 }]
 
@@ -88,7 +89,7 @@ _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "a
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
              "flights"}
 _MAP_KEYS = {"source", "seed", "path", "epsilon"}
-_SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults", "autopilot"}
+_SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults", "autopilot", "params"}
 _WIND_KEYS = {"speed_ms", "direction_deg", "gust_ms"}
 _FAULT_KEYS = {"kind", "at_s", "duration_s", "value"}
 _TARGET_KEYS = {"name", "kind", "x", "y", "width_m", "length_m", "height_m", "occlusion", "description"}
@@ -161,6 +162,15 @@ class _Reader:
         if positive and not value > 0:
             raise self.fail((*where, key), f"must be > 0, got {value!r}")
         return float(value)
+
+    def params(self, value: Any, where: tuple) -> tuple[tuple[str, float], ...]:
+        """An autopilot parameter table: NAME = number."""
+        if not isinstance(value, dict):
+            raise self.fail(where, f"must be a table of NAME = number, got {type(value).__name__}")
+        for name in value:
+            if not name.replace("_", "").isalnum() or not name.upper() == name:
+                raise self.fail((*where, name), "must be an autopilot parameter name (upper case, e.g. COM_LOW_BAT_ACT)")
+        return tuple((name, self.number(value, name, where)) for name in sorted(value))
 
     def string(self, table: dict, key: str, where: tuple, default: Any = None, *, choices=None):
         if key not in table:
@@ -250,7 +260,7 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
                     r.string(s, "vehicle", ("sitl",), "mavic2-ea"),
                     r.wind(s["wind"], ("sitl", "wind")) if "wind" in s else Wind(),
                     r.faults(s["faults"], ("sitl", "faults")) if "faults" in s else (),
-                    autopilot)
+                    autopilot, r.params(s.get("params", {}), ("sitl", "params")))
 
     defaults = r.table(doc.get("defaults", {}), ("defaults",), _FLIGHT_KEYS - {"label"})
     flights_raw = doc.get("flights")

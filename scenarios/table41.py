@@ -126,6 +126,7 @@ def aggregate(outcomes: list, campaign: Campaign) -> list[dict]:
                       and (section == "all" or campaign.cell(o.trial)[0] == float(section))]
             flown = [o for o in picked if o.status == "completed"]
             row = {"section": section, "algorithm": algorithm, "n": len(picked), "flown": len(flown),
+                   "over_battery": sum(1 for o in picked if past_critical_battery(o.facts)),
                    "seed": SEED_TABLE_4_1[section][algorithm]}
             for m in MEASURES:
                 pool = picked if m == "coverage_pct" else flown
@@ -133,6 +134,12 @@ def aggregate(outcomes: list, campaign: Campaign) -> list[dict]:
                 row[m] = (float(values.mean()), float(values.std())) if len(values) else (None, None)
             rows.append(row)
     return rows
+
+
+def past_critical_battery(facts: dict) -> bool:
+    """Whether the flight drained the pack below BAT_CRIT_THR: with PX4's default
+    COM_LOW_BAT_ACT it would have turned home there (the campaign flies on)."""
+    return any(str(t).startswith("Critical battery level") for t in facts.get("status_texts", ()))
 
 
 def _pm(pair) -> str:
@@ -152,6 +159,8 @@ def format_table41(rows: list[dict]) -> str:
             ours = [_pm(r[m]) for m in MEASURES]
             seed = [_pm(r["seed"][m]) for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")]
             flown = "" if r["flown"] == r["n"] else f"  ({r['n'] - r['flown']} not completed)"
+            if r.get("over_battery"):
+                flown += f"  ({r['over_battery']} past the critical battery level)"
             lines.append(f"  {r['algorithm']}".ljust(24) + "".join(c.ljust(22) for c in ours) + flown)
             lines.append("    seed".ljust(24) + "".join(c.ljust(22) for c in seed))
     ratios = [r["seed"]["thrust_kn"][0] / r["thrust_kns"][0] for r in rows
@@ -197,7 +206,10 @@ TABLE41 = Campaign(
     flights=tuple(FlightSpec(a, a, camera=None, alpha_deg=ALPHAS[0], z_min=Z_MIN_M, z_max=Z_MIN_M + 5.0,
                              criteria=(CoverageAtLeast(100.0),) if a in ("vwsga", "vwsga+") else ())
                   for a in ALGORITHMS),
-    sitl=SitlSpec(backend="embedded", speedup=60.0, vehicle="generic-quad"),
+    # The seed's simulation had no battery limit: with the low-battery failsafe off
+    # (COM_LOW_BAT_ACT 0, warnings only) the largest VWSGA+ missions are flown to the
+    # end and their energy measured; the table counts those that needed a second pack.
+    sitl=SitlSpec(backend="embedded", speedup=60.0, vehicle="generic-quad", params=(("COM_LOW_BAT_ACT", 0.0),)),
     criteria=(Completed(),),
     trials=1,
 )

@@ -69,6 +69,16 @@ def test_good_file_parses_into_scenario(tmp_path):
     assert s.targets[0].occlusion == "heavy"
 
 
+def test_sitl_params_are_boot_parameters_of_the_embedded_autopilot(tmp_path):
+    text = GOOD.replace("speedup = 45", "speedup = 45\nparams = { COM_LOW_BAT_ACT = 0, RTL_RETURN_ALT = 40.5 }")
+    s = loads_scenario(text, tmp_path / "two.toml")
+    assert s.sitl.params == (("COM_LOW_BAT_ACT", 0.0), ("RTL_RETURN_ALT", 40.5))
+    for bad, needle in (('params = { rtl_alt = 40 }', "parameter name"), ('params = { RTL_ALT = "high" }', "number"),
+                        ('params = 3', "table")):
+        err = _error(GOOD.replace("speedup = 45", f"speedup = 45\n{bad}"))
+        assert err.field.startswith("sitl.params") and needle in str(err)
+
+
 def test_amsl_altitudes_become_agl_against_the_map_ground(tmp_path):
     from scenarios.meadowbrook import meadowbrook_map
 
