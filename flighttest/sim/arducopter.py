@@ -299,6 +299,7 @@ class ArduCopter(SimVehicle):
         self.mode = CopterMode.STABILIZE
         self.wp_speed: float | None = None     # DO_CHANGE_SPEED (m/s), None: WPNAV_SPEED
         self._ctrl = ControllerState()
+        self._lean_accel = (0.0, 0.0)          # the horizontal acceleration the lean gives
         self._nav: WpNav | None = None         # the waypoint navigator (AUTO, GUIDED, RTL legs)
         self._hold_point: Vec3 | None = None
         self._climb: tuple[WpLeg, float] | None = None   # takeoff climb, its start time
@@ -524,16 +525,14 @@ class ArduCopter(SimVehicle):
             return Setpoint(idle=True)
         if self.motor_failed:
             return Setpoint(controlled=False, thrust_fraction=0.7 / self.profile.max_thrust_to_weight)
-        if self._climb is not None or self._taking_off:
-            if self.mode in (CopterMode.GUIDED, CopterMode.AUTO):
-                return self._takeoff()
-            self._climb, self._taking_off = None, False
-        if not self.in_air:
-            if self.mode is CopterMode.AUTO and self.mission_seq < len(self.mission) \
-                    and self.mission[self.mission_seq].command == NAV_TAKEOFF \
-                    and int(self.param("AUTO_OPTIONS")) & 1:
-                self._mission()
-                return self._takeoff() if self._taking_off else Setpoint(idle=True)
+        if self.mode not in (CopterMode.GUIDED, CopterMode.AUTO):
+            self._climb, self._taking_off = None, False     # another mode ends a takeoff
+        if self.mode is CopterMode.GUIDED and self._taking_off:
+            return self._takeoff()
+        if not self.in_air and not self._taking_off:
+            if self.mode is CopterMode.AUTO and int(self.param("AUTO_OPTIONS")) & 1 \
+                    and self._current_command() == NAV_TAKEOFF:
+                return self._mission()        # AUTO may take off from the ground with AUTO_OPTIONS
             return Setpoint(idle=True)
         if self.mode is CopterMode.AUTO:
             return self._mission()
@@ -565,6 +564,14 @@ class ArduCopter(SimVehicle):
                                     hold_xy=self.gps_ok)
         if not self.gps_ok:
             accel = (0.0, 0.0, accel[2])
+        # The attitude controller shapes its lean-angle input with ATC_INPUT_TC: the
+        # horizontal acceleration follows the demand that much later.
+        tc = max(self.param("ATC_INPUT_TC"), 1e-3)
+        k = min(self._dt / tc, 1.0)
+        lagged = self._lean_accel
+        lagged = (lagged[0] + (accel[0] - lagged[0]) * k, lagged[1] + (accel[1] - lagged[1]) * k)
+        self._lean_accel = lagged
+        accel = (lagged[0], lagged[1], accel[2])
         if yaw is not None:
             self._yaw_goal = yaw
         return Setpoint(accel=accel, yaw=self._yaw_goal, max_tilt_rad=math.radians(self.param("ATC_ANGLE_MAX")))
@@ -677,9 +684,11 @@ class ArduCopter(SimVehicle):
             self.say(f"Mission: {item.seq} {word}")
 
     def _item_reached(self, item: MissionItem) -> None:
+        """MISSION_ITEM_REACHED for every command done; the text for waypoints only."""
         self.events.append(Event("position"))
         self.events.append(Event("reached", seq=item.seq))
-        self.say(f"Reached command #{item.seq}")
+        if item.command == NAV_WAYPOINT:
+            self.say(f"Reached command #{item.seq}")
         self.mission_seq = item.seq + 1
 
     def _next_nav_item(self, after: int) -> MissionItem | None:
@@ -718,7 +727,10 @@ class ArduCopter(SimVehicle):
             if not self._taking_off or abs(self._takeoff_up - up) > 0.01:
                 self._taking_off = True
                 self._takeoff_up = up
-            return self._takeoff() if self.in_air else Setpoint(idle=True)
+            return self._takeoff()
+        if self._taking_off:      # the mission goes on past its takeoff: the climb ends here
+            self._hold_point = self._climb_target() or self.position
+            self._taking_off, self._climb = False, None
         if item.command == NAV_RETURN_TO_LAUNCH:
             return self._rtl()
         if item.command == NAV_LAND:
@@ -784,7 +796,7 @@ class ArduCopter(SimVehicle):
             climb_to = (start[0], start[1], up)
             back = (home[0], home[1], up)
             climb = self._leg(start, climb_to, speed)
-            if climb.profile.length > 0.01:
+            if climb.profile.length > 1e-4:   # from the target to the height it is at: a tiny leg
                 nav = WpNav(climb, prev=self._nav.this if self._nav else None, fast=True,
                             next=self._leg(climb_to, back, speed), target=start)
             else:

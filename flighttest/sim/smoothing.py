@@ -160,8 +160,9 @@ def _speed_up(speed: float, accel: float, jerk: float, t_snap: float):
         peak, hold = accel, (speed - accel * (t_snap + accel / jerk)) / accel
     else:
         hold = 0.0
-    if t_snap > 0.0 and peak < jerk * t_snap:       # too small a change to reach full jerk
-        jerk = peak / t_snap
+    if t_snap > 0.0 and peak < jerk * t_snap:       # too small a change to reach full jerk:
+        peak = speed / (2.0 * t_snap)                # triangular jerk pulses
+        jerk, hold = peak / t_snap, 0.0
     t_jerk = max(peak / jerk - t_snap, 0.0)
     return peak, jerk, t_jerk, max(hold, 0.0), 2.0 * (2.0 * t_snap + t_jerk) + max(hold, 0.0)
 
@@ -173,7 +174,13 @@ def plan_move(length: float, speed: float, accel: float, jerk: float, snap: floa
     time ArduCopter's S-curve gives its raised-cosine jerk edges."""
     if length <= 1e-6 or speed <= 0.0 or accel <= 0.0 or jerk <= 0.0:
         return MoveProfile(max(length, 0.0), 0.0, 0.0, 0.0, ())
-    t_snap = jerk * math.pi / (2.0 * snap) if math.isfinite(snap) and snap > 0 else 0.0
+    t_snap = 0.0
+    if math.isfinite(snap) and snap > 0:
+        # A short or slow move shortens its jerk edges (and so its jerk), as ArduCopter's
+        # S-curve does: even a centimetre takes about a second.
+        t_snap = min(jerk * math.pi / (2.0 * snap), (length * math.pi / (8.0 * snap)) ** 0.25,
+                     (speed * math.pi / (4.0 * snap)) ** (1.0 / 3.0), math.sqrt(accel * math.pi / (2.0 * snap)))
+        jerk = min(jerk, 2.0 * snap * t_snap / math.pi)
     distance = lambda v: v * _speed_up(v, accel, jerk, t_snap)[4] / 2.0   # point-symmetric speed-up
     if 2.0 * distance(speed) > length:
         low, high = 0.0, speed
