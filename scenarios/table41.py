@@ -178,12 +178,20 @@ How ours differs from the seed's Table 4.1, and why:
   compare. A seed/ours ratio near 100 (printed above) would fit a step of about
   0.01 s; it varies by algorithm because the two simulators' dynamics differ.
 - distance and time: ours are measured from the recorded flight on the embedded
-  autopilot, which ends every mission with PX4's multicopter RTL: climb to 30 m above
-  home if lower (these missions fly at 25 m and up), fly back, descend at 0.7 m/s near
-  the ground. That return leg is longer than the seed's common landing profile and
-  adds tens of seconds to every flight; our stop-and-go at each waypoint
-  (acceptance radius, 3 m/s² acceleration) costs VWSGA and VWSGA+ more than the
-  lawnmowers.
+  autopilot, which flies as PX4 does (docs/flight-model.md, within 3 % of a real PX4
+  SIH SITL's mission time): a spool-up and gentle takeoff ramp, jerk-limited legs
+  that stop at every waypoint and creep into it, and PX4's multicopter RTL (climb to
+  30 m above home if lower, fly back, land at once: 1.5 m/s, then 0.7 m/s below 5 m).
+  That return is longer than the seed's common landing profile, and the stop at each
+  waypoint costs the waypoint-dense VWSGA variants most: measured on 2 maps per cell,
+  ours / the seed's time is about 1.6 for VWSGA, 1.4 for VWSGA-capped and 2 for VWSGA+
+  (its 500-600-waypoint missions at Δz 5 m take over 1000 s), against 1.1 and 0.85
+  for LAWN30 and LAWN70, whose few waypoints and long transects lose little.
+- battery: the seed's simulation had no battery limit, so the campaign flies with
+  PX4's low-battery failsafe off (COM_LOW_BAT_ACT 0, warnings only) and measures
+  every mission to its end; the table counts the flights that went past the critical
+  level (BAT_CRIT_THR 7 % of the 2 kg quad's 74 Wh), which a real aircraft would
+  have flown as two sorties.
 - energy: ours integrates the simulator's electrical power for an x500-like 2 kg
   quadrotor; the seed used the comprehensive model of Abeywickrama et al. with its
   own airframe, so absolute values differ, the ordering (lawnmowers cheapest, VWSGA+
