@@ -57,8 +57,10 @@ class Target:
 
     @property
     def description(self) -> str:
-        where = (f"embedded simulator ({self.autopilot} persona), profile {self.vehicle}"
-                 if self.backend == "embedded" else self.backend)
+        where = self.backend
+        if self.backend == "embedded":
+            persona = "" if self.autopilot == "px4" else f" ({self.autopilot} persona)"
+            where = f"embedded simulator, profile {self.vehicle}{persona}"
         return f"{where}, speed-up {self.speedup:g}"
 
 
