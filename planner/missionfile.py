@@ -7,6 +7,13 @@ DO_CHANGE_SPEED (178) to the cruise speed, one NAV_WAYPOINT (16) per waypoint (p
 hold s, p2 acceptance radius m, p4 yaw deg, NaN/null for "autopilot decides"), then
 NAV_RETURN_TO_LAUNCH (20) or NAV_LAND (21).
 
+A file is read in two steps: `read_mission_file` (either format, told apart by its
+content) gives a `MissionFile`, the items as the file holds them, numbered as a ground
+station shows them, for a pre-flight check to judge (flighttest's `mission_check`);
+`mission_from_file` turns it into a Mission. `read_plan` / `read_wpl` do both.
+NAV_LOITER_TIME (19) items from other planners become waypoints holding for the loiter
+time (a multirotor loiters in place).
+
 A .plan also carries what MAVLink cannot: the Mission's name, algorithm, meta and
 local ENU coordinates under the top-level key "flighttest", which QGroundControl
 ignores, so our files re-read to an equal Mission. Local x, y, z are in the frame of
@@ -18,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -27,16 +35,41 @@ from .geodesy import geodetic_to_enu
 from .mission import Mission, Waypoint
 from .proxy import GeoOrigin
 
-NAV_WAYPOINT, NAV_RTL, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 20, 21, 22, 178
+NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 19, 20, 21, 22, 178
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
 FIRMWARE_PX4, VEHICLE_MULTIROTOR = 12, 2
 CUSTOM_KEY = "flighttest"
+WPL_HEADER = "QGC WPL 110"
+WPL_SUFFIXES = (".waypoints", ".wpl", ".txt")
 _END_COMMANDS = {"rtl": NAV_RTL, "land": NAV_LAND}
 
 
 class MissionError(ValueError):
     """A mission that cannot be written, read or flown; the message names the file,
     the item or the waypoint (index and altitude) at fault."""
+
+
+@dataclass(frozen=True)
+class FileItem:
+    """One mission item as a file holds it."""
+
+    number: int                 # 1-based among the mission items (home not counted), as QGC numbers them
+    command: int
+    frame: int
+    params: tuple[float, ...]   # p1..p4, latitude, longitude, altitude; NaN where the file has null
+    where: str                  # where the reader found it: "mission.items[3]", "line 5 (item 4)"
+
+
+@dataclass(frozen=True)
+class MissionFile:
+    """A mission file as read, before it becomes a Mission: home and the items in file
+    order. `custom` is a .plan's "flighttest" block ({} for other files)."""
+
+    source: str
+    name: str
+    home: tuple[float, float, float]   # lat, lon, AMSL
+    items: tuple[FileItem, ...]
+    custom: dict = field(default_factory=dict)
 
 
 # ----------------------------------------------------------------------------- items
@@ -68,32 +101,35 @@ def mission_items(mission: Mission) -> list[dict]:
     return items
 
 
-def _mission_from_items(items: list[tuple[str, dict]], home: tuple[float, float, float], *,
-                        name: str, custom: dict | None, source: str) -> Mission:
-    """Rebuild a Mission from (location-for-errors, item) pairs."""
+def mission_from_file(file: MissionFile) -> Mission:
+    """The Mission a mission file describes; MissionError names the item that does not fit
+    a coverage mission (takeoff, change speed, waypoints, then RTL or land)."""
+    home, custom, source = file.home, file.custom, file.source
     takeoff_agl, speed, end, waypoints = None, 5.0, None, []
-    custom = custom or {}
     origin = _local_origin(custom.get("meta", {}), home)
-    for where, item in items:
-        command, frame, p = item["command"], item["frame"], item["params"]
+    for item in file.items:
+        command, frame, p, where = item.command, item.frame, item.params, item.where
         if end is not None:
             raise MissionError(f"{source}: {where}: command {command} after the mission's end item")
-        if command in (NAV_TAKEOFF, NAV_WAYPOINT, NAV_LAND):
+        if command in (NAV_TAKEOFF, NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND):
             alt = _amsl(p[6], frame, home[2], f"{source}: {where}")
         if command == NAV_TAKEOFF:
             takeoff_agl = alt - home[2]
         elif command == DO_CHANGE_SPEED:
             speed = p[1]
-        elif command == NAV_WAYPOINT:
+        elif command in (NAV_WAYPOINT, NAV_LOITER_TIME):
             enu = geodetic_to_enu(origin, np.array([[p[4], p[5], alt]]))[0]
-            yaw = None if math.isnan(p[3]) else p[3]
+            # A loiter's param 4 is its exit direction, not a yaw; its radius is no acceptance radius.
+            yaw = None if command == NAV_LOITER_TIME or math.isnan(p[3]) else p[3]
+            acceptance = Waypoint.acceptance_m if command == NAV_LOITER_TIME else p[1]
             waypoints.append(Waypoint(x=float(enu[0]), y=float(enu[1]), z=alt - origin.ground_amsl_m, lat_deg=p[4],
-                                      lon_deg=p[5], alt_amsl_m=alt, yaw_deg=yaw, hold_s=p[0], acceptance_m=p[1]))
+                                      lon_deg=p[5], alt_amsl_m=alt, yaw_deg=yaw, hold_s=p[0],
+                                      acceptance_m=acceptance))
         elif command in (NAV_RTL, NAV_LAND):
             end = "rtl" if command == NAV_RTL else "land"
         else:
             raise MissionError(f"{source}: {where}: command {command} is not one a coverage mission uses "
-                               "(takeoff 22, change speed 178, waypoint 16, RTL 20, land 21)")
+                               "(takeoff 22, change speed 178, waypoint 16, loiter time 19, RTL 20, land 21)")
     if takeoff_agl is None:
         raise MissionError(f"{source}: the mission has no takeoff item (command 22)")
     if end is None:
@@ -107,10 +143,21 @@ def _mission_from_items(items: list[tuple[str, dict]], home: tuple[float, float,
     takeoff = custom.get("takeoff_alt_agl")
     if isinstance(takeoff, (int, float)) and abs(takeoff - takeoff_agl) < 0.05:
         takeoff_agl = takeoff
-    return Mission(name=custom.get("name", name), algorithm=custom.get("algorithm", ""),
+    return Mission(name=custom.get("name", file.name), algorithm=custom.get("algorithm", ""),
                    launch_lat_deg=home[0], launch_lon_deg=home[1], launch_amsl_m=home[2],
                    takeoff_alt_agl=takeoff_agl, waypoints=tuple(waypoints), cruise_speed_ms=speed, end=end,
                    meta=custom.get("meta", {}))
+
+
+def mission_file_of(mission: Mission) -> MissionFile:
+    """A Mission as the file it would be written to (the items `mission_items` lists,
+    numbered from 1), so that what checks a file checks a planned Mission too."""
+    items = tuple(FileItem(number=i + 1, command=item["command"], frame=item["frame"],
+                           params=tuple(item["params"]), where=f"item {i + 1}")
+                  for i, item in enumerate(mission_items(mission)))
+    return MissionFile(source=f"mission {mission.name!r}", name=mission.name,
+                       home=(mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m),
+                       items=items, custom={"meta": mission.meta})
 
 
 def _local_origin(meta, home: tuple[float, float, float]) -> GeoOrigin:
@@ -166,9 +213,17 @@ def write_plan(mission: Mission, path: str | Path, *, firmware_type: int = FIRMW
 
 def read_plan(path: str | Path) -> Mission:
     """Read a QGroundControl .plan file of simple items back into a Mission."""
-    source = str(path)
+    return mission_from_file(read_plan_file(path))
+
+
+def read_plan_file(path: str | Path) -> MissionFile:
+    """A QGroundControl .plan file of simple items, as it holds them."""
+    return _plan_file(_read(path), str(path))
+
+
+def _plan_file(text: str, source: str) -> MissionFile:
     try:
-        doc = json.loads(_read(path))
+        doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise MissionError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
@@ -184,26 +239,28 @@ def read_plan(path: str | Path) -> Mission:
     raw = mission.get("items")
     if not isinstance(raw, list):
         raise MissionError(f"{source}: mission.items: missing or not a list")
-    items = [(f"mission.items[{i}]", _plan_item(entry, f"{source}: mission.items[{i}]")) for i, entry in enumerate(raw)]
-    custom = doc.get(CUSTOM_KEY) if isinstance(doc.get(CUSTOM_KEY), dict) else None
-    return _mission_from_items(items, tuple(float(v) for v in home), name=Path(path).stem,
-                               custom=custom, source=source)
+    items = tuple(_plan_item(entry, i + 1, f"mission.items[{i}]", source) for i, entry in enumerate(raw))
+    custom = doc.get(CUSTOM_KEY) if isinstance(doc.get(CUSTOM_KEY), dict) else {}
+    return MissionFile(source=source, name=Path(source).stem, home=tuple(float(v) for v in home),
+                       items=items, custom=custom)
 
 
-def _plan_item(entry, where: str) -> dict:
+def _plan_item(entry, number: int, where: str, source: str) -> FileItem:
     if not isinstance(entry, dict):
-        raise MissionError(f"{where}: expected an object")
+        raise MissionError(f"{source}: {where}: expected an object")
     if entry.get("type") != "SimpleItem":
-        raise MissionError(f"{where}: item type {entry.get('type')!r} is not supported "
+        raise MissionError(f"{source}: {where}: item type {entry.get('type')!r} is not supported "
                            "(only SimpleItem; convert complex items such as surveys in QGroundControl first)")
     params = entry.get("params")
-    if not (isinstance(params, list) and len(params) == 7 and all(v is None or _is_number(v) for v in params)):
-        raise MissionError(f"{where}: params: expected 7 numbers or nulls, got {params!r}")
+    # Non-finite numbers (JSON's NaN / Infinity extensions) are read as they are: the
+    # pre-flight check names the item and field that holds one.
+    if not (isinstance(params, list) and len(params) == 7 and all(v is None or _is_real(v) for v in params)):
+        raise MissionError(f"{source}: {where}: params: expected 7 numbers or nulls, got {params!r}")
     for key in ("command", "frame"):
         if not isinstance(entry.get(key), int) or isinstance(entry.get(key), bool):
-            raise MissionError(f"{where}: {key}: expected an integer, got {entry.get(key)!r}")
-    return {"command": entry["command"], "frame": entry["frame"],
-            "params": [math.nan if v is None else float(v) for v in params]}
+            raise MissionError(f"{source}: {where}: {key}: expected an integer, got {entry.get(key)!r}")
+    return FileItem(number=number, command=entry["command"], frame=entry["frame"],
+                    params=tuple(math.nan if v is None else _as_float(v) for v in params), where=where)
 
 
 # ----------------------------------------------------------------------------- WPL 110
@@ -214,16 +271,24 @@ def write_wpl(mission: Mission, path: str | Path) -> None:
             mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m, 1)
     rows = [home] + [(i + 1, 0, item["frame"], item["command"], *item["params"], 1)
                      for i, item in enumerate(mission_items(mission))]
-    text = "QGC WPL 110\n" + "".join("\t".join(_wpl_field(v) for v in row) + "\n" for row in rows)
+    text = WPL_HEADER + "\n" + "".join("\t".join(_wpl_field(v) for v in row) + "\n" for row in rows)
     _write(path, text)
 
 
 def read_wpl(path: str | Path) -> Mission:
     """Read MAVLink WPL 110 text (line 0 home) into a Mission named after the file."""
-    source = str(path)
-    lines = [line for line in _read(path).splitlines() if line.strip()]
-    if not lines or not lines[0].startswith("QGC WPL 110"):
-        raise MissionError(f"{source}: line 1: expected the header 'QGC WPL 110'")
+    return mission_from_file(read_wpl_file(path))
+
+
+def read_wpl_file(path: str | Path) -> MissionFile:
+    """MAVLink WPL 110 text (line 0 home), as it holds the items."""
+    return _wpl_file(_read(path), str(path))
+
+
+def _wpl_file(text: str, source: str) -> MissionFile:
+    lines = [line for line in text.splitlines() if line.strip()]
+    if not lines or not lines[0].startswith(WPL_HEADER):
+        raise MissionError(f"{source}: line 1: expected the header '{WPL_HEADER}'")
     rows = []
     for number, line in enumerate(lines[1:], start=2):
         fields = line.split("\t") if "\t" in line else line.split()
@@ -231,19 +296,35 @@ def read_wpl(path: str | Path) -> Mission:
             raise MissionError(f"{source}: line {number}: expected 12 tab-separated fields, got {len(fields)}")
         try:
             frame, command = int(fields[2]), int(fields[3])
-            params = [float(v) for v in fields[4:11]]
+            params = tuple(float(v) for v in fields[4:11])
         except ValueError as exc:
             raise MissionError(f"{source}: line {number}: {exc}") from None
-        rows.append((f"line {number} (item {fields[0]})", {"command": command, "frame": frame, "params": params}))
+        rows.append(FileItem(number=len(rows), command=command, frame=frame, params=params,
+                             where=f"line {number} (item {fields[0]})"))
     if not rows:
         raise MissionError(f"{source}: no home line")
-    home = rows[0][1]["params"][4:7]
-    return _mission_from_items(rows[1:], tuple(home), name=Path(path).stem, custom=None, source=source)
+    home = rows[0].params[4:7]
+    return MissionFile(source=source, name=Path(source).stem, home=home, items=tuple(rows[1:]))
+
+
+def read_mission_file(path: str | Path) -> MissionFile:
+    """A .plan or a WPL 110 (.waypoints) file, told apart by its content (a WPL file
+    starts with its header line, a .plan is JSON), else by its extension."""
+    text = _read(path)
+    head = text.lstrip()
+    is_wpl = head.startswith("QGC WPL") or (not head.startswith("{")
+                                            and Path(path).suffix.lower() in WPL_SUFFIXES)
+    return (_wpl_file if is_wpl else _plan_file)(text, str(path))
+
+
+def read_mission(path: str | Path) -> Mission:
+    """A Mission from a .plan or a WPL 110 file (see read_mission_file)."""
+    return mission_from_file(read_mission_file(path))
 
 
 def _wpl_field(value) -> str:
-    if isinstance(value, float):
-        return "nan" if math.isnan(value) else repr(value)
+    if isinstance(value, float):  # numpy's float64 too, whose repr is "np.float64(...)"
+        return "nan" if math.isnan(value) else repr(float(value))
     return str(value)
 
 
@@ -298,5 +379,17 @@ def _write(path: str | Path, text: str) -> None:
         raise MissionError(f"{path}: cannot write mission file: {exc}") from None
 
 
+def _is_real(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _as_float(value: int | float) -> float:
+    """float(value), an integer beyond float's range as an infinity (JSON allows 10**400)."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
 def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return _is_real(value) and math.isfinite(_as_float(value))
