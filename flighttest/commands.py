@@ -1,21 +1,23 @@
 """Subcommands that the `flighttest` package adds to the `flighttest` console script:
-`fly MISSION.plan --sitl embedded|px4|ardupilot|URL --speedup N --out FILE.mcap`."""
+`fly MISSION.plan|MISSION.waypoints --sitl embedded|px4|ardupilot|URL --speedup N --out FILE.mcap`."""
 from __future__ import annotations
 
 import argparse
 import asyncio
 import json
+import math
 import os
 from datetime import datetime, timezone
 from pathlib import Path
 
 from rich.console import Console
 
-from planner.missionfile import MissionError, read_plan
+from planner.missionfile import MissionError, mission_from_file, read_mission_file
 
 from .backends import BackendUnavailable, backend_name, sitl
 from .connection import BadUrl
 from .flight import fly_mission
+from .mission_check import MAX_DISTANCE_M, FlightLimits, check_flyable
 from .progress import ProgressDisplay, flight_summary, summary_table
 
 
@@ -32,11 +34,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands to the console script."""
     fly = sub.add_parser(
         "fly", help="fly a mission on a SITL autopilot and record it to MCAP",
-        description="Fly a QGroundControl .plan mission through MAVSDK on the embedded "
-                    "simulator, a PX4 or ArduPilot SITL container, or any autopilot URL, and "
-                    "record the flight to MCAP. Exit status: 0 completed, 1 flight failed, "
-                    "2 bad input.")
-    fly.add_argument("mission", type=Path, help="mission file (.plan)")
+        description="Fly a mission (QGroundControl .plan or MAVLink WPL 110 .waypoints) through "
+                    "MAVSDK on the embedded simulator, a PX4 or ArduPilot SITL container, or any "
+                    "autopilot URL, and record the flight to MCAP. The mission is checked first "
+                    "(coordinates, distance from home, altitudes, speeds, holds, radii, item count, "
+                    "commands): a refusal names the item and field, and nothing is started or "
+                    "recorded. Exit status: 0 completed, 1 flight failed, 2 bad input.")
+    fly.add_argument("mission", type=Path, help="mission file (.plan or .waypoints)")
     fly.add_argument("--sitl", default="embedded", metavar="BACKEND",
                      help="embedded (default), px4, ardupilot, or an autopilot URL such as "
                           "udpin://0.0.0.0:14540 or tcpout://127.0.0.1:5760")
@@ -55,6 +59,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                           "or ardupilot: the ArduCopter persona); otherwise: override the autopilot "
                           "type the heartbeat reports")
     fly.add_argument("--instance", type=int, default=0, help="container instance (port offset)")
+    fly.add_argument("--max-distance", type=float, default=MAX_DISTANCE_M, metavar="M",
+                     help="refuse a mission with a position farther than this from home, m "
+                          f"(default {MAX_DISTANCE_M:g})")
     fly.set_defaults(func=run_fly)
 
 
@@ -82,8 +89,22 @@ def _simulator_options(args: argparse.Namespace):
         raise FlyInputError(str(exc)) from None
 
 
+def _limits(args: argparse.Namespace) -> FlightLimits:
+    if not (math.isfinite(args.max_distance) and args.max_distance > 0):
+        raise FlyInputError(f"--max-distance must be a positive number of metres, got {args.max_distance:g}")
+    # Without --autopilot: the embedded simulator speaks as PX4, and elsewhere the autopilot is
+    # known only once connected, so PX4's capacity (the larger) applies.
+    return FlightLimits(max_distance_m=args.max_distance, autopilot=args.autopilot or "px4")
+
+
+def read_flyable_mission(path: Path, limits: FlightLimits):
+    """The mission in `path` (.plan or WPL), refused (MissionError) unless flyable."""
+    return mission_from_file(check_flyable(read_mission_file(path), limits))
+
+
 def run_fly(args: argparse.Namespace) -> int:
-    mission = read_plan(args.mission)
+    limits = _limits(args)
+    mission = read_flyable_mission(args.mission, limits)
     wind, faults = _simulator_options(args)
     if args.sitl != "embedded" and (wind or faults):
         raise FlyInputError("--wind and --fault act on the embedded simulator only (--sitl embedded)")
@@ -111,7 +132,7 @@ def run_fly(args: argparse.Namespace) -> int:
                 return await fly_mission(mission, url=url, out=out, autopilot=args.autopilot,
                                          attachments=attachments, metadata=metadata,
                                          speedup=args.speedup, progress=display,
-                                         process_exit=url.process_exit)
+                                         process_exit=url.process_exit, limits=limits)
 
     result = asyncio.run(fly())
     Console().print(summary_table(flight_summary(result), title=f"flight {mission.name}"))

@@ -34,6 +34,7 @@ from planner.mission import Mission
 
 from .adapter import Adapter, adapter_for, set_custom_mode
 from .connection import ConnectFailed, connect, route_mavsdk_log
+from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .mission_items import MissionItems, mission_items, plan_attachment
 from .progress import ProgressEvent
 from .recorder import Recorder
@@ -46,6 +47,8 @@ LINK_SILENCE_MIN_WALL_S = 1.0   # shorter gaps are a busy host, not a lost link
 AWAKE_WALL_S = 0.5              # the link is judged only by a story loop that ran this recently
 PROBE_AFTER_WALL_S = 0.2        # ask the liveness probe once telemetry pauses this long
 UPLOAD_WALL_S_PER_ITEM = 0.1
+# What an autopilot given no usable speed flies at (PX4's MPC_XY_CRUISE default).
+DEFAULT_CRUISE_SPEED_MS = 5.0
 
 
 @dataclass(frozen=True)
@@ -93,15 +96,25 @@ def _leg_m(a: tuple[float, float, float], b: tuple[float, float, float]) -> floa
     return math.sqrt(north * north + east * east + (b[2] - a[2]) ** 2)
 
 
+def estimate_speed_ms(mission: Mission) -> float:
+    """The speed the estimates divide by: the mission's cruise speed, no slower than the
+    pre-flight check allows; the autopilot's default where it is no speed at all (0,
+    negative, NaN: missions that did not go through the check)."""
+    speed = mission.cruise_speed_ms
+    if not (math.isfinite(speed) and speed > 0):
+        return DEFAULT_CRUISE_SPEED_MS
+    return max(speed, MIN_SPEED_MS)
+
+
 def estimate_mission_s(mission: Mission) -> float:
     """Vehicle seconds from the takeoff altitude through every waypoint at cruise speed,
     plus holds and a few seconds per waypoint for braking and turning."""
     here = (mission.launch_lat_deg, mission.launch_lon_deg,
             mission.launch_amsl_m + mission.takeoff_alt_agl)
-    total = 0.0
+    speed, total = estimate_speed_ms(mission), 0.0
     for wp in mission.waypoints:
         there = (wp.lat_deg, wp.lon_deg, wp.alt_amsl_m)
-        total += _leg_m(here, there) / mission.cruise_speed_ms + wp.hold_s + 4.0
+        total += _leg_m(here, there) / speed + wp.hold_s + 4.0
         here = there
     return total
 
@@ -114,7 +127,7 @@ def estimate_landing_s(mission: Mission) -> float:
     height = max(last.alt_amsl_m - mission.launch_amsl_m, mission.takeoff_alt_agl)
     distance = 0.0 if mission.end == "land" else _leg_m(
         (last.lat_deg, last.lon_deg, 0.0), (mission.launch_lat_deg, mission.launch_lon_deg, 0.0))
-    return distance / mission.cruise_speed_ms + height / 0.5  # slow final descent
+    return distance / estimate_speed_ms(mission) + height / 0.5  # slow final descent
 
 
 class _Story:
@@ -402,14 +415,20 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                       metadata: dict[str, str] | None = None, speedup: float = 1.0,
                       progress: Callable[[ProgressEvent], None] | None = None,
                       deadlines: Deadlines = Deadlines(),
-                      process_exit: Callable[[], str | None] | None = None) -> FlightResult:
+                      process_exit: Callable[[], str | None] | None = None,
+                      limits: FlightLimits | None = None) -> FlightResult:
     """Fly `mission` on the autopilot at `url` and record it to `out` (MCAP).
+
+    The mission is checked first (flighttest.mission_check, against `limits`, by default
+    those of `autopilot` or PX4): one the harness may not fly raises MissionError before
+    anything connects or any file is written.
 
     `autopilot` ("px4" | "ardupilot") overrides the type the heartbeat reports.
     `speedup` only scales the wall-clock backstops; deadlines are in vehicle time.
     `process_exit` (a backend's liveness probe, `SitlUrl.process_exit`) returns None while
     the SITL's process runs and how it ended once it has: telemetry silence is then told
     from a lost link at once; without it a silence ends the flight after the grace period."""
+    check_mission_flyable(mission, limits or FlightLimits(autopilot=autopilot or "px4"))
     wall_start = time.monotonic()
     out = Path(out)
     route_mavsdk_log()

@@ -5,7 +5,8 @@ import math
 import pytest
 
 from flighttest.adapter import ARDUPILOT, PX4, adapter_for
-from flighttest.flight import estimate_landing_s, estimate_mission_s
+from flighttest.flight import DEFAULT_CRUISE_SPEED_MS, estimate_landing_s, estimate_mission_s
+from flighttest.mission_check import MIN_SPEED_MS
 from flighttest.mission_items import mission_items, plan_attachment
 from flighttest.telemetry import VehicleState
 from planner.missionfile import DO_CHANGE_SPEED, NAV_LAND, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT
@@ -84,6 +85,18 @@ def test_estimates_grow_with_the_route():
     assert estimate_mission_s(long) > 2.5 * estimate_mission_s(short) > 0
     # 90 m east of launch at 30 m: the way back plus the slow descent.
     assert estimate_landing_s(short) == pytest.approx(90.0 * 1.0 / 6.0 + 60.0, rel=0.05)
+
+
+@pytest.mark.parametrize("speed", [0.0, -1.0, math.nan, math.inf, 1e-9])
+def test_estimates_never_divide_by_a_speed_that_is_none(speed):
+    """A cruise speed of 0 once raised ZeroDivisionError after takeoff; a mission that did
+    not go through the pre-flight check is estimated at the autopilot's default speed, or
+    at the slowest the check allows."""
+    mission = Mission(**{**_mission().__dict__, "cruise_speed_ms": speed})
+    at = DEFAULT_CRUISE_SPEED_MS if not (math.isfinite(speed) and speed > 0) else MIN_SPEED_MS
+    expected = Mission(**{**_mission().__dict__, "cruise_speed_ms": at})
+    assert estimate_mission_s(mission) == estimate_mission_s(expected) > 0
+    assert estimate_landing_s(mission) == estimate_landing_s(expected) > 0
 
 
 def test_plan_attachment_is_the_planner_plan_for_the_autopilot():

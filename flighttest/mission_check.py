@@ -1,0 +1,268 @@
+"""The pre-flight check: is a mission one the harness may fly?
+
+`flighttest fly` runs it on the .plan / .waypoints file before it starts a simulator,
+connects or arms, and `fly_mission` runs it on every Mission before connecting, so no
+impossible mission is ever uploaded. A refusal is a MissionError naming the file, the
+item (numbered from 1 as QGroundControl and Mission Planner show it, with its command)
+and the field: "m.plan: item 7 (NAV_WAYPOINT): latitude 95.0 is outside -90..90".
+
+The rules, with the limits below:
+- Commands: only those the planner writes and the harness flies: NAV_TAKEOFF 22,
+  DO_CHANGE_SPEED 178, NAV_WAYPOINT 16, NAV_LOITER_TIME 19, NAV_RETURN_TO_LAUNCH 20,
+  NAV_LAND 21 (the planner writes no camera or gimbal commands).
+- Every parameter is a finite number, except a yaw: NaN (null in a .plan) there means
+  "the autopilot decides", as MAVLink defines it and the planner writes it.
+- Home: latitude -90..90, longitude -180..180, altitude HOME_AMSL_RANGE_M.
+- Positions: latitude -90..90, longitude -180..180, within `max_distance_m` of home
+  (MAX_DISTANCE_M by default); a takeoff or a landing at 0, 0 means "where the vehicle
+  is" (Mission Planner writes them so).
+- Altitudes (frame 0: AMSL; 3: above home) from home - FLOOR_BELOW_HOME_M up to the
+  ceiling: home + CEILING_ABOVE_HOME_M, or the mission's own ceiling where it recorded a
+  lower one (a planner .plan's meta.constraints.ceiling_agl above meta.origin's ground);
+  a takeoff must climb above home.
+- Speeds (DO_CHANGE_SPEED, airspeed or ground speed: the harness takes it as the cruise
+  speed): MIN_SPEED_MS..MAX_SPEED_MS.
+- Holds and loiter times: 0..MAX_HOLD_S. Acceptance radii: 0..MAX_ACCEPTANCE_M, where 0
+  means the autopilot's default (MAVLink; PX4 then uses NAV_ACC_RAD).
+- Item count: at most what the autopilot holds (MISSION_CAPACITY).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from planner.missionfile import (DO_CHANGE_SPEED, FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, NAV_LAND,
+                                 NAV_LOITER_TIME, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT, FileItem, MissionError,
+                                 MissionFile, mission_file_of)
+from planner.mission import Mission
+
+LATITUDE_RANGE_DEG = (-90.0, 90.0)
+LONGITUDE_RANGE_DEG = (-180.0, 180.0)
+HOME_AMSL_RANGE_M = (-500.0, 9000.0)    # the Dead Sea shore to above Everest
+MAX_DISTANCE_M = 10_000.0   # beyond a multirotor survey's radio range and battery
+FLOOR_BELOW_HOME_M = 100.0  # terrain may fall away from the launch point, not by more
+CEILING_ABOVE_HOME_M = 500.0  # four times the FAA's 122 m: only a typo gets past it
+MIN_SPEED_MS = 0.5          # slower makes the mission's deadline (from its length) unbounded
+MAX_SPEED_MS = 40.0         # faster than any multirotor flies a survey
+MAX_HOLD_S = 3600.0         # longer than any multirotor stays up
+MAX_ACCEPTANCE_M = 100.0    # a waypoint "reached" farther away is no survey point
+EARTH_RADIUS_M = 6_371_000.0
+SPEED_TYPES = {0: "airspeed", 1: "ground speed"}
+
+# Mission items an autopilot can hold, and why.
+MISSION_CAPACITY = {
+    # PX4's dataman on a flight controller's SD card: NUM_MISSIONS_SUPPORTED (navigation.h).
+    # PX4 SITL (POSIX) holds 65,534, but a rehearsal should refuse what the real vehicle cannot take.
+    "px4": (2000, "PX4 on a flight controller holds 2,000 (NUM_MISSIONS_SUPPORTED)"),
+    # ArduCopter on a board with 16 KiB of storage (Pixhawk): 718 commands with home as item 0
+    # (StorageManager's copter layout); boards storing missions on SD (BRD_SD_MISSION) hold more.
+    "ardupilot": (717, "ArduCopter on a Pixhawk-class board holds 718 with home as item 0"),
+}
+
+Rule = Callable[[float], "str | None"]  # what is wrong with a finite value, or None
+
+
+@dataclass(frozen=True)
+class FlightLimits:
+    """The limits that depend on where and on what a mission is flown."""
+
+    max_distance_m: float = MAX_DISTANCE_M
+    autopilot: str = "px4"   # whose mission capacity applies: "px4" or "ardupilot"
+
+    @property
+    def capacity(self) -> tuple[int, str]:
+        return MISSION_CAPACITY.get(self.autopilot, MISSION_CAPACITY["px4"])
+
+
+def _show(value: float, unit: str = "") -> str:
+    return f"{value!r}{unit}"
+
+
+def _within(low: float, high: float, unit: str = "") -> Rule:
+    return lambda v: None if low <= v <= high else f"{_show(v, unit)} is outside {low:g}..{high:g}{unit}"
+
+
+def _not_negative(high: float, unit: str, note: str = "") -> Rule:
+    def rule(v: float) -> str | None:
+        if v < 0:
+            return f"{_show(v, unit)} is negative{note}"
+        return f"{_show(v, unit)} is more than {high:g}{unit}" if v > high else None
+    return rule
+
+
+def _speed_type(v: float) -> str | None:
+    if v in SPEED_TYPES:
+        return None
+    return (f"{_show(v)} is not 0 (airspeed) or 1 (ground speed): the harness flies the speed as "
+            "the cruise speed")
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    rule: Rule | None = None          # beyond being finite
+    nan_is_default: bool = False      # NaN: the autopilot decides (a yaw)
+
+
+@dataclass(frozen=True)
+class Command:
+    name: str
+    params: tuple[Param, Param, Param, Param]
+    positioned: bool = True   # params 5-7 are latitude, longitude, altitude
+    zero_is_here: bool = False  # latitude = longitude = 0: where the vehicle is
+
+
+def _unused(*numbers: int) -> tuple[Param, ...]:
+    return tuple(Param(f"param {n}") for n in numbers)
+
+
+YAW = Param("yaw", nan_is_default=True)
+HOLD = _not_negative(MAX_HOLD_S, " s")
+COMMANDS = {
+    NAV_TAKEOFF: Command("NAV_TAKEOFF", (Param("pitch"), *_unused(2, 3), YAW), zero_is_here=True),
+    DO_CHANGE_SPEED: Command("DO_CHANGE_SPEED", (Param("speed type", _speed_type),
+                                                 Param("speed", _within(MIN_SPEED_MS, MAX_SPEED_MS, " m/s")),
+                                                 Param("throttle"), Param("relative")), positioned=False),
+    NAV_WAYPOINT: Command("NAV_WAYPOINT", (
+        Param("hold", HOLD),
+        Param("acceptance radius", _not_negative(MAX_ACCEPTANCE_M, " m", " (0 means the autopilot's default)")),
+        Param("pass radius"), YAW)),
+    NAV_LOITER_TIME: Command("NAV_LOITER_TIME", (Param("loiter time", HOLD), Param("heading required"),
+                                                 Param("loiter radius"), Param("exit direction"))),
+    NAV_RTL: Command("NAV_RETURN_TO_LAUNCH", _unused(1, 2, 3, 4), positioned=False),
+    NAV_LAND: Command("NAV_LAND", (Param("abort altitude"), Param("land mode"), *_unused(3), YAW),
+                      zero_is_here=True),
+}
+SUPPORTED = ", ".join(f"{c.name} {n}" for n, c in COMMANDS.items())
+
+
+def command_label(number: int) -> str:
+    """The item's command as messages name it: NAV_WAYPOINT, or MAV_CMD_DO_DIGICAM_CONTROL 203."""
+    if number in COMMANDS:
+        return COMMANDS[number].name
+    known = mavlink.enums["MAV_CMD"].get(number)
+    return f"{known.name} {number}" if known is not None else f"command {number}"
+
+
+def _value_problem(param: Param, value: float) -> str | None:
+    if math.isnan(value):
+        return None if param.nan_is_default else f"{param.name} is NaN (null in a .plan): a number is required"
+    if math.isinf(value):
+        return f"{param.name} {_show(value)} is not a finite number"
+    problem = param.rule(value) if param.rule else None
+    return f"{param.name} {problem}" if problem else None
+
+
+def ground_distance_m(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Great-circle distance between two (lat, lon) points in degrees (haversine)."""
+    lat1, lon1, lat2, lon2 = map(math.radians, (*a, *b))
+    h = math.sin((lat2 - lat1) / 2) ** 2 + math.cos(lat1) * math.cos(lat2) * math.sin((lon2 - lon1) / 2) ** 2
+    return 2 * EARTH_RADIUS_M * math.asin(min(1.0, math.sqrt(h)))
+
+
+@dataclass(frozen=True)
+class Ceiling:
+    amsl_m: float
+    why: str
+
+
+def ceiling_of(file: MissionFile) -> Ceiling:
+    """home + CEILING_ABOVE_HOME_M, or the mission's own recorded ceiling where lower."""
+    home = file.home[2]
+    default = Ceiling(home + CEILING_ABOVE_HOME_M, f"home + {CEILING_ABOVE_HOME_M:g} m")
+    meta = file.custom.get("meta") if isinstance(file.custom.get("meta"), dict) else {}
+    constraints = meta.get("constraints") if isinstance(meta.get("constraints"), dict) else {}
+    ceiling_agl, origin = constraints.get("ceiling_agl"), meta.get("origin")
+    ground = origin[2] if isinstance(origin, list) and len(origin) == 3 and _real(origin[2]) else home
+    if not (_real(ceiling_agl) and _real(ground)) or ground + ceiling_agl >= default.amsl_m:
+        return default
+    return Ceiling(ground + ceiling_agl, f"the mission's own ceiling, {ceiling_agl:g} m above ground")
+
+
+def _real(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _home_problems(file: MissionFile) -> Iterator[str]:
+    lat, lon, alt = file.home
+    for name, value, rule in (("latitude", lat, _within(*LATITUDE_RANGE_DEG)),
+                              ("longitude", lon, _within(*LONGITUDE_RANGE_DEG)),
+                              ("altitude", alt, _within(*HOME_AMSL_RANGE_M, " m AMSL"))):
+        problem = _value_problem(Param(name, rule), value)
+        if problem:
+            yield f"home position: {problem}"
+
+
+def _position_problems(item: FileItem, command: Command, file: MissionFile, limits: FlightLimits,
+                       ceiling: Ceiling) -> Iterator[str]:
+    lat, lon, alt = item.params[4:7]
+    here = command.zero_is_here and lat == 0.0 and lon == 0.0
+    problems = [_value_problem(Param("latitude", _within(*LATITUDE_RANGE_DEG)), lat),
+                _value_problem(Param("longitude", _within(*LONGITUDE_RANGE_DEG)), lon)]
+    yield from (p for p in problems if p)
+    if not any(problems) and not here:
+        away = ground_distance_m(file.home[:2], (lat, lon))
+        if away > limits.max_distance_m:
+            yield (f"position ({lat!r}, {lon!r}) is {away:,.0f} m from home, farther than the "
+                   f"{limits.max_distance_m:,.0f} m limit")
+    if item.frame not in (FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT):
+        yield f"frame {item.frame} is not supported (0: altitude AMSL, 3: above home)"
+        return
+    problem = _value_problem(Param("altitude"), alt)
+    if problem:
+        yield problem
+        return
+    home = file.home[2]
+    amsl = alt if item.frame == FRAME_GLOBAL else home + alt
+    shown = f"{alt!r} m AMSL" if item.frame == FRAME_GLOBAL else f"{alt!r} m above home ({amsl:.1f} m AMSL)"
+    floor = home - FLOOR_BELOW_HOME_M
+    if amsl > ceiling.amsl_m:
+        yield f"altitude {shown} is above the ceiling of {ceiling.amsl_m:.1f} m AMSL ({ceiling.why})"
+    elif amsl < floor:
+        yield f"altitude {shown} is below the floor of {floor:.1f} m AMSL (home - {FLOOR_BELOW_HOME_M:g} m)"
+    elif item.command == NAV_TAKEOFF and amsl <= home:
+        yield f"altitude {shown} is not above home ({home:.1f} m AMSL): the takeoff must climb"
+
+
+def _item_problems(item: FileItem, file: MissionFile, limits: FlightLimits, ceiling: Ceiling) -> Iterator[str]:
+    command = COMMANDS.get(item.command)
+    if command is None:
+        yield f"command not supported: the harness flies {SUPPORTED}"
+        return
+    params = command.params if command.positioned else (*command.params, *_unused(5, 6, 7))
+    for param, value in zip(params, item.params):
+        problem = _value_problem(param, value)
+        if problem:
+            yield problem
+    if command.positioned:
+        yield from _position_problems(item, command, file, limits, ceiling)
+
+
+def mission_problems(file: MissionFile, limits: FlightLimits = FlightLimits()) -> Iterator[str]:
+    """Every reason not to fly `file`, in file order, each naming the item and field."""
+    most, who = limits.capacity
+    if len(file.items) > most:
+        yield f"{file.source}: {len(file.items):,} mission items: more than the autopilot can hold ({who})"
+    for problem in _home_problems(file):
+        yield f"{file.source}: {problem}"
+    ceiling = ceiling_of(file)
+    for item in file.items:
+        for problem in _item_problems(item, file, limits, ceiling):
+            yield f"{file.source}: item {item.number} ({command_label(item.command)}): {problem}"
+
+
+def check_flyable(file: MissionFile, limits: FlightLimits = FlightLimits()) -> MissionFile:
+    """Return `file` if the harness may fly it; raise MissionError with the first problem."""
+    problem = next(mission_problems(file, limits), None)
+    if problem is not None:
+        raise MissionError(problem)
+    return file
+
+
+def check_mission_flyable(mission: Mission, limits: FlightLimits = FlightLimits()) -> Mission:
+    """The same check on a planned Mission (as the items it is uploaded as)."""
+    check_flyable(mission_file_of(mission), limits)
+    return mission
