@@ -448,7 +448,16 @@ class MavlinkLink:
                 result = ap.command_inject_failure(unit, present=_int(p[1]) != mavlink.FAILURE_TYPE_OK)
         else:
             result = MAV_RESULT_UNSUPPORTED
+        if self.persona is not PX4:
+            self._flush_texts()    # ArduPilot says why (PreArm: ...) before it acks
         self._ack(m, result)
+
+    def _flush_texts(self) -> None:
+        """Send the status texts the autopilot has said so far, ahead of the next step."""
+        texts = [e for e in self.ap.events if e.kind == "text"]
+        self.ap.events[:] = [e for e in self.ap.events if e.kind != "text"]
+        for event in texts:
+            self.send(mavlink.MAVLink_statustext_message(event.severity, event.text[:50].encode(), 0, 0))
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
         if msg_id not in DEFAULT_RATES_HZ:
