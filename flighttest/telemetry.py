@@ -47,6 +47,17 @@ RAW_MESSAGES = ("HEARTBEAT", "SYSTEM_TIME", "GLOBAL_POSITION_INT", "LOCAL_POSITI
                 "STATUSTEXT", "NAMED_VALUE_FLOAT", "HOME_POSITION")
 
 
+async def _wait_event(event: asyncio.Event, timeout_s: float) -> None:
+    """Until `event` is set or `timeout_s` (wall) passes. Not asyncio.wait_for: on Python
+    3.11 it swallows a cancellation that comes as the event is set (bpo-42130), and with
+    telemetry changing many times a second a stop signal would then often go unheard."""
+    waiter = asyncio.ensure_future(event.wait())
+    try:
+        await asyncio.wait({waiter}, timeout=timeout_s)
+    finally:
+        waiter.cancel()
+
+
 @dataclass
 class VehicleState:
     """What the ground station currently believes about the vehicle."""
@@ -158,10 +169,7 @@ class Telemetry:
 
     async def next_update(self, timeout_s: float) -> None:
         """Wait until the state changes or `timeout_s` (wall) passes."""
-        try:
-            await asyncio.wait_for(self._changed.wait(), timeout_s)
-        except asyncio.TimeoutError:
-            pass
+        await _wait_event(self._changed, timeout_s)
 
     def event(self, name: str, detail: str = "") -> None:
         """Record a step of the flight story on /flight/event at the current vehicle time."""
@@ -201,10 +209,7 @@ class Telemetry:
         """Return once the vehicle clock is current: at once while timestamped messages
         flow, else at the next one (at most STALE_CLOCK_WALL_S later)."""
         if time.monotonic() - self._clock_wall > STALE_CLOCK_WALL_S:
-            try:
-                await asyncio.wait_for(self._clock_ticked.wait(), STALE_CLOCK_WALL_S)
-            except asyncio.TimeoutError:
-                pass
+            await _wait_event(self._clock_ticked, STALE_CLOCK_WALL_S)
 
     async def _pump_flight_mode(self) -> None:
         async for mode in self._telemetry.subscribe_flight_mode():
