@@ -10,6 +10,7 @@ import argparse
 import sys
 
 from flighttest import commands as flight_commands
+from flighttest import interrupts
 from logs import commands as logs_commands
 from planner import commands as planner_commands
 from scenarios import commands as scenario_commands
@@ -33,13 +34,14 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     user_errors = tuple(err for package in PACKAGES for err in package.USER_ERRORS)
     try:
-        return int(args.func(args) or 0)
+        with interrupts.raising_on_stop_signals():
+            return int(args.func(args) or 0)
     except user_errors as exc:
         print(f"flighttest {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"flighttest {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # SIGINT, SIGTERM, SIGHUP (flighttest.interrupts)
+        print(f"flighttest {args.command}: {str(exc) or 'interrupted'}", file=sys.stderr)
+        return getattr(exc, "exit_code", 130)
     except BrokenPipeError:  # output piped into e.g. `head`, which stopped reading
         sys.stderr.close()
         return 0

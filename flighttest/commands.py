@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
 import math
 import os
@@ -14,6 +13,7 @@ from rich.console import Console
 
 from planner.missionfile import MissionError, mission_from_file, read_mission_file
 
+from . import interrupts
 from .backends import BackendUnavailable, backend_name, sitl
 from .connection import BadUrl
 from .flight import fly_mission
@@ -39,7 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "autopilot URL, and record the flight to MCAP. The mission is checked first "
                     "(coordinates, distance from home, altitudes, speeds, holds, radii, item count, "
                     "commands): a refusal names the item and field, and nothing is started or "
-                    "recorded. Exit status: 0 completed, 1 flight failed, 2 bad input.")
+                    "recorded. SIGINT, SIGTERM and SIGHUP command an airborne vehicle to return, "
+                    "close the recording (outcome aborted) and exit 128 + the signal's number. "
+                    "Exit status: 0 completed, 1 flight failed, 2 bad input.")
     fly.add_argument("mission", type=Path, help="mission file (.plan or .waypoints)")
     fly.add_argument("--sitl", default="embedded", metavar="BACKEND",
                      help="embedded (default), px4, ardupilot, or an autopilot URL such as "
@@ -134,6 +136,11 @@ def run_fly(args: argparse.Namespace) -> int:
                                          speedup=args.speedup, progress=display,
                                          process_exit=url.process_exit, limits=limits)
 
-    result = asyncio.run(fly())
+    try:
+        result = interrupts.run(fly())
+    except interrupts.Interrupted:
+        if out.exists():
+            console.print(f"recording: {out}", highlight=False)
+        raise
     Console().print(summary_table(flight_summary(result), title=f"flight {mission.name}"))
     return 0 if result.status == "completed" else 1

@@ -4,6 +4,10 @@ land, disarm — each step with a deadline in vehicle time — recorded to one M
 A step that does not happen ends the flight with an error naming the step, the vehicle's
 last state and its last status text; the vehicle is then commanded to return or land
 where that is safe. Flight failures never raise: the FlightResult says what happened.
+A bug of the harness (any other exception) goes through the same make-safe path and is
+raised afterwards; a cancellation (a stop signal, flighttest.interrupts) commands an
+airborne vehicle home and is raised afterwards. Either way the recording is closed with
+an outcome (failed: "internal error ..."; aborted: "interrupted by SIGTERM").
 
 Telemetry silence is a lost link, not the end: it is recorded (`link_lost`) and the story
 waits, because the vehicle flies its own data-link-loss failsafe out there; when
@@ -34,6 +38,7 @@ from planner.mission import Mission
 
 from .adapter import Adapter, adapter_for, set_custom_mode
 from .connection import ConnectFailed, connect, route_mavsdk_log
+from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .mission_items import MissionItems, mission_items, plan_attachment
 from .progress import ProgressEvent
@@ -47,6 +52,9 @@ LINK_SILENCE_MIN_WALL_S = 1.0   # shorter gaps are a busy host, not a lost link
 AWAKE_WALL_S = 0.5              # the link is judged only by a story loop that ran this recently
 PROBE_AFTER_WALL_S = 0.2        # ask the liveness probe once telemetry pauses this long
 UPLOAD_WALL_S_PER_ITEM = 0.1
+# Wall seconds an abort gives the autopilot to take its command and show it: whoever sent
+# the stop signal may not wait long (`docker stop` sends SIGKILL 10 s after SIGTERM).
+ABANDON_WALL_S = 3.0
 # What an autopilot given no usable speed flies at (PX4's MPC_XY_CRUISE default).
 DEFAULT_CRUISE_SPEED_MS = 5.0
 
@@ -159,6 +167,7 @@ class _Story:
         self.link_lost_wall = 0.0                  # and wall (monotonic) time last heard
         self.silent_wall_s = 0.0                   # wall seconds of lost links so far
         self._watched_wall = 0.0                   # when watch_link last ran (wall)
+        self.step_under_way = "connected"
 
     # -- the story ------------------------------------------------------------------------
 
@@ -257,6 +266,7 @@ class _Story:
         or when even the wall clock says the deadline has long passed (a vehicle clock
         that stalls)."""
         s = self.state
+        self.step_under_way = name
         start_t = s.t_s if s.t_s > 0 else None
         wall_start, silent_before = time.monotonic(), self.silent_wall_s
         wall_limit = 3.0 * deadline_s / self.speedup + 15.0
@@ -371,21 +381,43 @@ class _Story:
             elif s.armed:
                 await self.action.disarm()
                 self.tel.event("disarmed", "commanded after the failure")
-        except (FlightError, MavsdkError) as exc:
+        except Exception as exc:  # a MAVSDK refusal, a missed step, or a bug: the recording still closes
             self.tel.event("error", f"making safe: {exc}")
 
-    async def abandon(self) -> None:
-        """The user stopped the flight: send an airborne vehicle home (best effort, the
-        ground station is going away) and note it."""
-        if self.state.in_air and self.state.mode not in RETURNING_MODES:
-            rtl = asyncio.ensure_future(self.action.return_to_launch())
-            done, _ = await asyncio.wait({rtl}, timeout=3.0)
-            if done and rtl.exception() is None:
-                self.tel.event("failsafe", "commanded RTL: flight aborted by the user")
-            else:
-                self.tel.outlive(rtl)
-                problem = _refusal(rtl.exception()) if done else "no answer"
-                self.tel.event("error", f"aborting: RTL not confirmed: {problem}")
+    async def abandon(self, by: str) -> None:
+        """The flight was stopped from outside (`by`: a stop signal's name, "the user") and
+        the ground station is going away: command an airborne vehicle home, or disarm one
+        still on the ground, and give the autopilot ABANDON_WALL_S to take the command and
+        show the return in telemetry (so the recording has it); the vehicle then flies its
+        return and lands on its own."""
+        s = self.state
+        if s.in_air and s.mode not in RETURNING_MODES:
+            action, done_when = "RTL", lambda: s.mode in RETURNING_MODES
+            call = asyncio.ensure_future(self.action.return_to_launch())
+        elif s.armed and not s.in_air:
+            action, done_when = "disarm", lambda: not s.armed
+            call = asyncio.ensure_future(self.action.disarm())
+        else:
+            return
+        done, _ = await asyncio.wait({call}, timeout=ABANDON_WALL_S)
+        if done and call.exception() is None:
+            self.tel.event("failsafe" if action == "RTL" else "disarmed",
+                           f"commanded {action}: flight aborted by {by}")
+            await self._wall_wait(done_when, ABANDON_WALL_S)
+        else:
+            self.tel.outlive(call)
+            problem = _refusal(call.exception()) if done else "no answer"
+            self.tel.event("error", f"aborting: {action} not confirmed: {problem}")
+
+    async def _wall_wait(self, condition: Callable[[], bool], wall_s: float) -> None:
+        give_up = time.monotonic() + wall_s
+        while not condition() and time.monotonic() < give_up:
+            await self.tel.next_update(give_up - time.monotonic())
+
+
+def _aborted_reason(cancelled: asyncio.CancelledError) -> str:
+    name = stop_signal_of(cancelled)
+    return f"interrupted by {name}" if name else "cancelled by the user"
 
 
 def _refusal(exc: BaseException) -> str:
@@ -422,7 +454,6 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     The mission is checked first (flighttest.mission_check, against `limits`, by default
     those of `autopilot` or PX4): one the harness may not fly raises MissionError before
     anything connects or any file is written.
-
     `autopilot` ("px4" | "ardupilot") overrides the type the heartbeat reports.
     `speedup` only scales the wall-clock backstops; deadlines are in vehicle time.
     `process_exit` (a backend's liveness probe, `SitlUrl.process_exit`) returns None while
@@ -450,21 +481,39 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                 story = _Story(system, telemetry, adapter, items, mission, deadlines, speedup, progress,
                                process_exit)
                 try:
-                    await story.run()
-                    status = "completed"
-                except FlightError as error:
-                    reason = str(error)
-                    telemetry.event("error", reason)
-                    await story.make_safe(error)
-                except asyncio.CancelledError:
-                    await story.abandon()
+                    try:
+                        await story.run()
+                        status = "completed"
+                    except FlightError as error:
+                        reason = str(error)
+                        telemetry.event("error", reason)
+                        await story.make_safe(error)
+                    except Exception as exc:  # a bug of the harness: the vehicle is made safe all the same
+                        reason = f"internal error in step {story.step_under_way}: {type(exc).__name__}: {exc}"
+                        telemetry.event("error", reason)
+                        story.progress = None  # the progress display may be what failed
+                        await story.make_safe(FlightError(story.step_under_way, reason))
+                        raise
+                except asyncio.CancelledError as cancelled:  # also while making safe after a failure
+                    status, reason = "aborted", _aborted_reason(cancelled) + (f" (after {reason})" if reason else "")
+                    await story.abandon(by=stop_signal_of(cancelled) or "the user")
                     raise
+                finally:
+                    # The outcome reaches the disk before the teardown, which may wait for
+                    # MAVSDK calls still under way (a stop signal's sender may not wait).
+                    recorder.close(outcome={"status": status, "reason": reason})
     except ConnectFailed as exc:
         reason = f"connect: {exc}"
     except MavsdkError as exc:  # a MAVSDK call outside any step (plugin set-up)
-        reason = f"MAVSDK: {exc}"
-    except asyncio.CancelledError:
-        status, reason = "aborted", "cancelled by the user"
+        if not recorder.closed:
+            reason = f"MAVSDK: {exc}"
+    except asyncio.CancelledError as cancelled:
+        if not recorder.closed:
+            status, reason = "aborted", _aborted_reason(cancelled)
+        raise
+    except Exception as exc:
+        if not recorder.closed:
+            reason = f"internal error: {type(exc).__name__}: {exc}"
         raise
     finally:
         recorder.close(outcome={"status": status, "reason": reason})
