@@ -4,9 +4,10 @@
 from __future__ import annotations
 
 import argparse
-import asyncio
 import sys
 from pathlib import Path
+
+from flighttest import interrupts
 
 from .definition import ScenarioError
 from .fidelity import FidelityError
@@ -25,7 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Run a scenario: plan every flight, fly each on its own SITL instance, "
                                    "record one MCAP per flight into runs/<scenario>-<UTC time>/, write the "
                                    "side-by-side report, plots and Rerun recording there, and exit 1 when a "
-                                   "pass/fail criterion fails.")
+                                   "pass/fail criterion fails. SIGINT, SIGTERM and SIGHUP make the flights "
+                                   "under way safe, write verdicts and a report of those that finished, and "
+                                   "exit 128 + the signal's number.")
     p.add_argument("scenario", help="a built-in scenario name (see `flighttest scenarios`) or a .toml file")
     _run_options(p)
     p.add_argument("--trials", type=int, help="trials (maps) to fly; table41: maps per (FOV, altitude window) cell")
@@ -101,8 +104,10 @@ def _execute(args: argparse.Namespace):
     scenario = find_scenario(args.scenario).with_options(trials=args.trials, speedup=args.speedup,
                                                         backend=args.sitl)
     executor = make_executor(args.executor, concurrency(scenario, args.jobs))
-    return asyncio.run(scenario.run(out=args.out, jobs=args.jobs, executor=executor,
-                                    progress=not args.no_progress))
+    # A stop signal (SIGINT, SIGTERM, SIGHUP) makes each flight under way safe and leaves
+    # verdicts and a report of the finished ones in the run folder (scenarios.runner).
+    return interrupts.run(scenario.run(out=args.out, jobs=args.jobs, executor=executor,
+                                       progress=not args.no_progress))
 
 
 def _print_result(result) -> None:

@@ -1,7 +1,9 @@
 """Executors: how a runner gets its flight jobs done.
 
 An executor has one coroutine, `run(jobs, events) -> list[FlightOutcome]` (outcomes
-in job order), and tells `events` when a job starts, reports progress and finishes.
+in job order), and tells `events` when a job starts, reports progress and finishes
+(a job cancelled part way, by a stop signal, finishes "aborted" before the
+cancellation goes on).
 
 - `LocalExecutor` (default) flies `jobs` flights at a time in this event loop, each
   on its own SITL instance number (and so its own ports); it reports every
@@ -21,7 +23,7 @@ import concurrent.futures
 from typing import Protocol, Sequence
 
 from .definition import ScenarioError
-from .jobs import FlightJob, FlightOutcome, run_job, run_job_blocking
+from .jobs import FlightJob, FlightOutcome, interrupted_outcome, run_job, run_job_blocking
 
 
 class Events(Protocol):
@@ -43,7 +45,11 @@ async def _run_in_slots(jobs: Sequence[FlightJob], slots: int, events: Events, f
         instance = await instances.get()
         try:
             events.started(job)
-            outcome = await fly(job, instance)
+            try:
+                outcome = await fly(job, instance)
+            except asyncio.CancelledError as cancelled:  # a stop signal: the run reports it aborted
+                events.finished(job, interrupted_outcome(job, cancelled))
+                raise
             events.finished(job, outcome)
             return outcome
         finally:

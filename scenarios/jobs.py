@@ -19,6 +19,7 @@ import numpy as np
 
 from flighttest.backends import sitl
 from flighttest.flight import fly_mission
+from flighttest.interrupts import stop_signal_of
 from logs.flightlog import read_flight
 from logs.report import summarize
 from logs.targets import target_from_dict
@@ -56,6 +57,10 @@ class FlightJob:
     def file_stem(self) -> str:
         safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in self.spec.label.replace("+", "plus"))
         return f"t{self.trial:03d}-{safe}"
+
+    @property
+    def mcap_path(self) -> Path:
+        return Path(self.run_dir) / f"{self.file_stem}.mcap"
 
 
 @dataclass(frozen=True)
@@ -116,6 +121,26 @@ async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | N
                              wall_time_s=time.monotonic() - started)
 
 
+def interrupted_reason(cancelled: BaseException) -> str:
+    """"interrupted by SIGTERM" for a stop signal's cancellation (flighttest.interrupts)."""
+    name = stop_signal_of(cancelled)
+    return f"interrupted by {name}" if name else "cancelled"
+
+
+def interrupted_outcome(job: FlightJob, cancelled: BaseException) -> FlightOutcome:
+    """A job stopped part way: aborted, with its recording if it had begun to fly (the
+    flight closed it with outcome aborted after commanding the vehicle home)."""
+    flew = job.mcap_path.exists()
+    return FlightOutcome(job.spec.label, job.trial, job.spec.algorithm, "aborted", interrupted_reason(cancelled),
+                         FLYING if flew else PLANNING, job.mcap_path if flew else None)
+
+
+def unstarted_outcome(job: FlightJob, why: str) -> FlightOutcome:
+    """A job the run never got to (it was interrupted first)."""
+    return FlightOutcome(job.spec.label, job.trial, job.spec.algorithm, "aborted", f"not flown: the run was {why}",
+                         "queued")
+
+
 def run_job_blocking(job: FlightJob, instance: int = 0) -> FlightOutcome:
     """`run_job` in a fresh event loop: what a worker process or a remote worker
     (Dask, Ray) runs."""
@@ -156,7 +181,7 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
         metadata["camera"] = json.dumps({"name": camera.name, "fov_deg": camera.fov_deg,
                                          "width_px": camera.width_px, "height_px": camera.height_px})
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
-    out = Path(job.run_dir) / f"{job.file_stem}.mcap"
+    out = job.mcap_path
     async with sitl(s.backend, home=home, speedup=s.speedup, instance=instance, vehicle=s.vehicle,
                     wind=wind, faults=faults, autopilot=s.autopilot, params=s.params) as url:
         return await fly_mission(mission, url=url, out=out, attachments=attachments, metadata=metadata,

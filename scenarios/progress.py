@@ -62,6 +62,10 @@ class RunProgress:
             self.failed_n += 1
         self._say(f"finished {job.key}: {outcome.status}" + (f" ({outcome.reason})" if outcome.reason else ""))
 
+    def note(self, line: str) -> None:
+        """A line about the run itself (e.g. that it was interrupted)."""
+        self._say(line)
+
     def headline(self) -> str:
         return (f"{self.scenario}: {self.started_n}/{self.total} started, {self.done_n} done, "
                 f"{self.failed_n} failed, {time.monotonic() - self._t0:.0f} s")

@@ -6,9 +6,15 @@ Run folder: <out>/<scenario>-<UTC timestamp>/ with t<trial>-<label>.mcap, scenar
 the report files logs writes, flights.rrd, verdicts.txt and run.json. The report and
 the Rerun recording cover the first trial's flights (a campaign's own aggregate
 report, e.g. Table 4.1, covers every trial).
+
+An interrupted run (a stop signal, flighttest.interrupts) still leaves its folder whole:
+the flights under way make themselves safe and close their recordings ("aborted"), and
+the verdicts, run.json and report cover the flights that finished, the others listed as
+aborted; then the cancellation goes on (the console script exits 128 + the signal).
 """
 from __future__ import annotations
 
+import asyncio
 import json
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -23,7 +29,7 @@ from logs.review import write_rerun
 from .criteria import Verdict, judge
 from .definition import Scenario
 from .executors import LocalExecutor
-from .jobs import FlightJob, FlightOutcome
+from .jobs import FlightJob, FlightOutcome, interrupted_reason, unstarted_outcome
 from .progress import RunProgress
 
 
@@ -34,15 +40,35 @@ class RunResult:
     outcomes: tuple[FlightOutcome, ...]
     verdicts: tuple[tuple[FlightOutcome, tuple[Verdict, ...]], ...]
     files: dict
+    interrupted: str | None = None   # why the run stopped early ("interrupted by SIGTERM")
 
     @property
     def passed(self) -> bool:
-        return all(v.passed for _, vs in self.verdicts for v in vs)
+        return self.interrupted is None and all(v.passed for _, vs in self.verdicts for v in vs)
 
     @property
     def failures(self) -> list[str]:
-        return [f"{o.label}#{o.trial}: {v.criterion} — {v.detail}" for o, vs in self.verdicts for v in vs
-                if not v.passed]
+        stopped = [f"run {self.interrupted}"] if self.interrupted else []
+        return stopped + [f"{o.label}#{o.trial}: {v.criterion} — {v.detail}" for o, vs in self.verdicts
+                          for v in vs if not v.passed]
+
+
+class _KeepingOutcomes:
+    """An executor's events, passed on to the progress display; keeps each finished
+    job's outcome for the report of an interrupted run."""
+
+    def __init__(self, events):
+        self.events, self.outcomes = events, {}
+
+    def started(self, job: FlightJob) -> None:
+        self.events.started(job)
+
+    def progress(self, key: str, stage: str, detail) -> None:
+        self.events.progress(key, stage, detail)
+
+    def finished(self, job: FlightJob, outcome: FlightOutcome) -> None:
+        self.outcomes[job.key] = outcome
+        self.events.finished(job, outcome)
 
 
 def make_run_dir(out: Path, name: str) -> Path:
@@ -87,17 +113,38 @@ async def run_scenario(scenario: Scenario, *, out: Path = Path("runs"), jobs: in
     (run_dir / "scenario.json").write_text(json.dumps(scenario.as_dict(), indent=1))
     todo = flight_jobs(scenario, run_dir)
     executor = executor or LocalExecutor(concurrency(scenario, jobs))
-    with RunProgress(scenario.name, len(todo), live=None if progress else False) as events:
-        outcomes = await executor.run(todo, events)
+    with RunProgress(scenario.name, len(todo), live=None if progress else False) as shown:
+        events = _KeepingOutcomes(shown)
+        try:
+            outcomes = await executor.run(todo, events)
+        except asyncio.CancelledError as cancelled:
+            why = interrupted_reason(cancelled)
+            partial = [events.outcomes.get(job.key) or unstarted_outcome(job, why) for job in todo]
+            finished = sum(o.status != "aborted" for o in partial)
+            finish_run(scenario, todo, partial, run_dir, interrupted=why)
+            shown.note(f"run {why}: verdicts and report of the {finished} finished flight(s) of "
+                       f"{len(todo)} in {run_dir}")
+            raise
+    return finish_run(scenario, todo, outcomes, run_dir)
 
+
+def finish_run(scenario: Scenario, todo: list[FlightJob], outcomes: list[FlightOutcome], run_dir: Path, *,
+               interrupted: str | None = None) -> RunResult:
+    """Judge every flight and write the report, verdicts.txt and run.json."""
     verdicts = []
     for outcome, spec in zip(outcomes, [j.spec for j in todo]):
         trial = [o for o in outcomes if o.trial == outcome.trial]
         verdicts.append((outcome, tuple(judge(outcome, trial, (*scenario.criteria, *spec.criteria)))))
 
     files = write_flight_reports(scenario, [o for o in outcomes if o.trial == 0], run_dir)
-    files.update(scenario.write_extra_report(list(outcomes), run_dir))
-    result = RunResult(scenario.name, run_dir, tuple(outcomes), tuple(verdicts), files)
+    try:
+        files.update(scenario.write_extra_report(list(outcomes), run_dir))
+    except Exception as exc:
+        if interrupted is None:
+            raise
+        # a campaign's aggregate may not make sense of a part: the verdicts come first
+        files["report_error"] = f"{type(exc).__name__}: {exc}"
+    result = RunResult(scenario.name, run_dir, tuple(outcomes), tuple(verdicts), files, interrupted)
     files["verdicts"] = write_verdicts(result, run_dir / "verdicts.txt")
     files["run"] = write_run_json(result, run_dir / "run.json")
     return result
@@ -122,17 +169,23 @@ def write_flight_reports(scenario: Scenario, outcomes: list[FlightOutcome], run_
 
 
 def write_verdicts(result: RunResult, path: Path) -> Path:
-    lines = [f"scenario {result.scenario}: {'PASS' if result.passed else 'FAIL'}"]
+    if result.interrupted:
+        finished = sum(o.status != "aborted" for o in result.outcomes)
+        lines = [f"scenario {result.scenario}: INTERRUPTED ({result.interrupted}): {finished} of "
+                 f"{len(result.outcomes)} flight(s) finished"]
+    else:
+        lines = [f"scenario {result.scenario}: {'PASS' if result.passed else 'FAIL'}"]
     for outcome, verdicts in result.verdicts:
         lines.append(f"{outcome.label}#{outcome.trial}  {outcome.status}"
-                     + (f" ({outcome.stage}: {outcome.reason})" if outcome.status == "error" else ""))
+                     + (f" ({outcome.stage}: {outcome.reason})" if outcome.status in ("error", "aborted") else ""))
         lines += [f"  {'ok  ' if v.passed else 'FAIL'} {v.criterion}: {v.detail}" for v in verdicts]
     path.write_text("\n".join(lines) + "\n")
     return path
 
 
 def write_run_json(result: RunResult, path: Path) -> Path:
-    data = {"scenario": result.scenario, "passed": result.passed, "failures": result.failures,
+    data = {"scenario": result.scenario, "passed": result.passed, "interrupted": result.interrupted,
+            "failures": result.failures,
             "files": {k: str(v) for k, v in result.files.items()},
             "flights": [{"label": o.label, "trial": o.trial, "algorithm": o.algorithm, "status": o.status,
                          "reason": o.reason, "stage": o.stage, "mcap": str(o.mcap_path) if o.mcap_path else None,
