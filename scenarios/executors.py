@@ -55,7 +55,14 @@ async def _run_in_slots(jobs: Sequence[FlightJob], slots: int, events: Events, f
         finally:
             instances.put_nowait(instance)
 
-    return list(await asyncio.gather(*(one(j) for j in jobs)))
+    tasks = [asyncio.ensure_future(one(j)) for j in jobs]
+    try:
+        return list(await asyncio.gather(*tasks))
+    except asyncio.CancelledError:
+        # gather gives up at the first job it sees cancelled (one still planning, say) while
+        # the others are still making their vehicles safe: let them finish that first.
+        await asyncio.wait(tasks)
+        raise
 
 
 class LocalExecutor:

@@ -114,9 +114,9 @@ def test_fly_stopped_in_the_air_returns_and_closes_the_recording(tmp_path, stop,
     assert_returned_after(recording, t_signal, stop.name)
 
 
-TWO_FLIGHTS = """\
-name = "two"
-description = "two flights one after the other"
+THREE_FLIGHTS = """\
+name = "three"
+description = "three flights one after the other"
 
 [map]
 source = "montecarlo"
@@ -139,36 +139,43 @@ label = "first"
 
 [[flights]]
 label = "second"
+
+[[flights]]
+label = "third"
 """
 
 
 @pytest.mark.slow
 def test_run_stopped_mid_flight_judges_and_reports_what_finished(tmp_path):
-    (tmp_path / "two.toml").write_text(TWO_FLIGHTS)
-    proc = cli("run", "two.toml", "--jobs", "1", "--out", "runs", "--no-progress", cwd=tmp_path)
+    """One flight at a time: the first finished, the second stopped in the air, the third
+    waiting (cancelled at once: the second is still waited for while it makes safe)."""
+    (tmp_path / "three.toml").write_text(THREE_FLIGHTS)
+    proc = cli("run", "three.toml", "--jobs", "1", "--out", "runs", "--no-progress", cwd=tmp_path)
     give_up = time.monotonic() + WAIT_WALL_S
-    while not list(tmp_path.glob("runs/two-*/t000-second.mcap")) and time.monotonic() < give_up:
+    while not list(tmp_path.glob("runs/three-*/t000-second.mcap")) and time.monotonic() < give_up:
         time.sleep(0.1)  # the first flight flies meanwhile
-    run_dir = next(tmp_path.glob("runs/two-*"))
+    run_dir = next(tmp_path.glob("runs/three-*"))
     second = run_dir / "t000-second.mcap"
     wait_for_event(second, "takeoff", proc)
     t_signal = last_vehicle_time(second)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=WAIT_WALL_S)
     assert proc.returncode == 143, err
-    assert "run interrupted by SIGTERM: verdicts and report of the 1 finished flight(s) of 2" in err
+    assert "run interrupted by SIGTERM: verdicts and report of the 1 finished flight(s) of 3" in err
     assert "flighttest run: interrupted by SIGTERM" in err and "Traceback" not in err
 
     run = json.loads((run_dir / "run.json").read_text())
     assert run["interrupted"] == "interrupted by SIGTERM" and run["passed"] is False
-    first, aborted = run["flights"]
+    first, aborted, waiting = run["flights"]
     assert (first["label"], first["status"]) == ("first", "completed")
     assert [(v["criterion"], v["passed"]) for v in first["verdicts"]] == [("mission completed", True)]
     assert (aborted["label"], aborted["status"], aborted["reason"]) == ("second", "aborted",
                                                                        "interrupted by SIGTERM")
     assert aborted["mcap"] == str(Path("runs") / run_dir.name / "t000-second.mcap")
+    assert (waiting["status"], waiting["reason"], waiting["mcap"]) == (
+        "aborted", "not flown: the run was interrupted by SIGTERM", None)
     verdicts = (run_dir / "verdicts.txt").read_text()
-    assert verdicts.startswith("scenario two: INTERRUPTED (interrupted by SIGTERM): 1 of 2 flight(s) finished")
+    assert verdicts.startswith("scenario three: INTERRUPTED (interrupted by SIGTERM): 1 of 3 flight(s) finished")
     assert "second#0  aborted (flying: interrupted by SIGTERM)" in verdicts
     assert "first" in (run_dir / "table.txt").read_text()  # the report covers the finished flight
 
