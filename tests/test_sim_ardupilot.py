@@ -123,6 +123,28 @@ def test_return_altitude_as_arducopter_picks_it():
     assert return_altitude(5.0, 0.0, 100.0, **{**rtl, "climb_min": 20.0}) == 25.0
 
 
+def _texts(copter_ap) -> list[str]:
+    return [e.text for e in copter_ap.events if e.kind == "text"]
+
+
+def test_arming_checks_as_a_real_sitl_words_them():
+    from flighttest.sim.arducopter import ArduCopter
+    from flighttest.sim.vehicle import MAV_RESULT_ACCEPTED, MAV_RESULT_FAILED, MissionItem as Item
+
+    ap = ArduCopter(copter())
+    assert ap.command_set_mode(CopterMode.AUTO) == MAV_RESULT_ACCEPTED     # AUTO on the ground, no mission
+    assert ap.command_arm(True) == MAV_RESULT_FAILED and _texts(ap)[-1] == "Arm: Mode requires mission"
+    ap.set_mission((Item(0, 0, 16, 1, 1, 0, 0, 0, 0, 0, 0, 0.0), Item(1, 3, 22, 0, 1, 0, 0, 0, 0, 0, 0, 10.0)))
+    assert ap.command_set_mode(CopterMode.AUTO) == MAV_RESULT_ACCEPTED
+    assert ap.command_arm(True) == MAV_RESULT_FAILED
+    assert _texts(ap)[-3:] == ["Flight plan received", "Mission: 1 Takeoff", "Arm: Auto mode not armable"]
+    no_gps = ArduCopter(copter(faults=(Fault("gps_loss", at_s=0.0),)))
+    no_gps.mode = CopterMode.GUIDED
+    assert no_gps.command_arm(True) == MAV_RESULT_FAILED and _texts(no_gps)[-1] == "Arm: GPS 1: Bad fix"
+    no_gps.mode = CopterMode.STABILIZE                                     # needs no position
+    assert no_gps.command_arm(True) == MAV_RESULT_ACCEPTED and _texts(no_gps)[-1] == "Arming motors"
+
+
 # ------------------------------------------------------------------ MAVLink / MAVSDK
 
 def _messages(link, seconds: float) -> dict[str, int]:
@@ -191,7 +213,9 @@ async def test_arming_refused_in_auto_names_the_reason():
             with pytest.raises(ActionError):
                 await action.arm()
             await asyncio.sleep(0.3)
-        assert "Arm: Mode not armable" in rec.texts, rec.texts
+        # As a real 4.7 SITL words it; MAVSDK's arm() first asks an AUTO vehicle to HOLD,
+        # which ArduCopter flies as BRAKE: refused too.
+        assert {"Arm: Auto mode not armable", "Arm: Brake mode not armable"} & set(rec.texts), rec.texts
         assert not await telemetry.armed()
 
 
@@ -286,7 +310,7 @@ async def test_harness_reports_the_arming_refusal(tmp_path):
                     faults=(Fault("battery_low", at_s=0.0, value=3.0),)) as url:
         result = await fly_mission(square_mission(), url=url, out=tmp_path / "r.mcap", speedup=SPEEDUP)
     assert result.status == "failed"
-    assert "PreArm: Battery 1 low voltage failsafe" in result.reason, result.reason
+    assert "Arm: Battery 1 low voltage failsafe" in result.reason, result.reason
 
 
 # ------------------------------------------------------------------------- plumbing

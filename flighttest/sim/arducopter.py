@@ -86,6 +86,12 @@ class CopterMode(Enum):
 
 
 MODES_BY_NUMBER = {m.value: m for m in CopterMode}
+# The names ArduCopter's own messages use ("Brake mode not armable").
+DISPLAY_NAMES = {CopterMode.STABILIZE: "Stabilize", CopterMode.ACRO: "Acro", CopterMode.ALT_HOLD: "Altitude Hold",
+                 CopterMode.AUTO: "Auto", CopterMode.GUIDED: "Guided", CopterMode.LOITER: "Loiter",
+                 CopterMode.RTL: "RTL", CopterMode.CIRCLE: "Circle", CopterMode.LAND: "Land",
+                 CopterMode.DRIFT: "Drift", CopterMode.SPORT: "Sport", CopterMode.POSHOLD: "Position Hold",
+                 CopterMode.BRAKE: "Brake", CopterMode.SMART_RTL: "Smart RTL"}
 # Modes a copter can arm in from the ground (AUTO only with AUTO_OPTIONS bit 0).
 ARMABLE = (CopterMode.STABILIZE, CopterMode.ACRO, CopterMode.ALT_HOLD, CopterMode.GUIDED,
            CopterMode.LOITER, CopterMode.POSHOLD, CopterMode.DRIFT, CopterMode.SPORT)
@@ -375,16 +381,19 @@ class ArduCopter(SimVehicle):
 
     # ------------------------------------------------------------ commands
     def arming_problem(self) -> str | None:
-        if not self.gps_ok and self.mode in NEEDS_POSITION + (CopterMode.STABILIZE,):
-            return "PreArm: Need Position Estimate"
+        """Why ArduCopter would refuse to arm now, worded as a real 4.7 SITL says it at
+        the arming command ("Arm: ..."; its periodic pre-arm report says "PreArm: ...")."""
+        if not self.gps_ok and self.mode in NEEDS_POSITION:
+            return "Arm: GPS 1: Bad fix"
         if self.battery.state_of_charge <= self.critical_state_of_charge():
-            return "PreArm: Battery 1 low voltage failsafe"
+            return "Arm: Battery 1 low voltage failsafe"
         if self.motor_failed:
-            return "PreArm: Motors: Check motor outputs"
-        if self.mode is CopterMode.AUTO and not (int(self.param("AUTO_OPTIONS")) & 1):
-            return "Arm: Mode not armable"
-        if self.mode not in ARMABLE and self.mode is not CopterMode.AUTO:
-            return "Arm: Mode not armable"
+            return "Arm: Motors: Check motor outputs"      # (wording not seen in SITL)
+        if self.mode is CopterMode.AUTO and len(self.mission) <= 1:
+            return "Arm: Mode requires mission"
+        if (self.mode is CopterMode.AUTO and not (int(self.param("AUTO_OPTIONS")) & 1)) or \
+                (self.mode not in ARMABLE and self.mode is not CopterMode.AUTO):
+            return f"Arm: {DISPLAY_NAMES[self.mode]} mode not armable"
         return None
 
     def command_arm(self, arm: bool, force: bool = False) -> int:
@@ -427,10 +436,12 @@ class ArduCopter(SimVehicle):
         if mode in NEEDS_POSITION and not self.gps_ok:
             self.say(f"Mode change to {mode.name} failed: requires position", SEVERITY_WARNING)
             return MAV_RESULT_FAILED
-        if mode is CopterMode.AUTO and len(self.mission) <= 1:
+        if mode is CopterMode.AUTO and len(self.mission) <= 1 and self.in_air:
             self.say("Mode change to AUTO failed: mission empty", SEVERITY_WARNING)
             return MAV_RESULT_FAILED
         self.set_mode(mode)
+        if mode is CopterMode.AUTO and self.mission_seq < len(self.mission) and self.mission_seq >= 1:
+            self._announce(self.mission[self.mission_seq])   # "Mission: 1 Takeoff" at once
         return MAV_RESULT_ACCEPTED
 
     def command_return(self) -> int:

@@ -448,9 +448,9 @@ class MavlinkLink:
                 result = ap.command_inject_failure(unit, present=_int(p[1]) != mavlink.FAILURE_TYPE_OK)
         else:
             result = MAV_RESULT_UNSUPPORTED
-        if self.persona is not PX4:
-            self._flush_texts()    # ArduPilot says why (PreArm: ...) before it acks
         self._ack(m, result)
+        if self.persona is not PX4:
+            self._flush_texts()    # ArduPilot says why ("Arm: ...") right after its ack
 
     def _flush_texts(self) -> None:
         """Send the status texts the autopilot has said so far, ahead of the next step."""
