@@ -28,12 +28,14 @@ from logs.track import home_origin
 from scenarios.fidelity import attached_mission
 
 REFERENCE = Path(__file__).resolve().parent.parent / "tests" / "data" / "reference"
-PROFILE = {"px4": "px4-sih-quadx"}
-QUICK = ("dense-vwsgaplus", "land-vwsgaplus")
+# Embedded profile and persona for each reference autopilot (as tests/test_fidelity_reference.py).
+PROFILE = {"px4": "px4-sih-quadx", "ardupilot": "ardupilot-sitl-quad"}
+QUICK = ("px4/dense-vwsgaplus", "px4/land-vwsgaplus", "ardupilot/dense-vwsgaplus")
 
 
 def offline_rtf(profile: str, home, mission) -> float:
-    """Vehicle seconds per CPU second of the same mission flown in-process."""
+    """Vehicle seconds per CPU second of the same mission flown in-process (PX4's modes:
+    the offline flight has no GUIDED takeoff, so it stands in for both personas)."""
     config = SimConfig(home_lat_deg=home[0], home_lon_deg=home[1], home_amsl_m=home[2], vehicle=profile)
     items = [MissionItem(i.seq, i.frame, i.command, i.current, i.autocontinue, i.param1, i.param2, i.param3,
                          i.param4, i.x, i.y, i.z) for i in mission_items(mission, PX4).items]
@@ -42,8 +44,8 @@ def offline_rtf(profile: str, home, mission) -> float:
     return summary.duration_s / max(time.process_time() - t0, 1e-9)
 
 
-async def fly(profile: str, home, mission, out: Path, speedup: float):
-    async with sitl("embedded", home=home, speedup=speedup, vehicle=profile) as url:
+async def fly(profile: str, autopilot: str, home, mission, out: Path, speedup: float):
+    async with sitl("embedded", home=home, speedup=speedup, vehicle=profile, autopilot=autopilot) as url:
         wall0 = time.monotonic()
         result = await fly_mission(mission, url=url, out=out, speedup=speedup, process_exit=url.process_exit,
                                    metadata={"backend": "embedded", "vehicle_profile": profile})
@@ -58,9 +60,9 @@ def main() -> None:
     args = parser.parse_args()
     recordings = sorted(p for d in PROFILE for p in (REFERENCE / d).glob("*.mcap"))
     if args.quick:
-        recordings = [p for p in recordings if p.stem in QUICK]
+        recordings = [p for p in recordings if f"{p.parent.name}/{p.stem}" in QUICK]
     if args.only:
-        recordings = [p for p in recordings if p.stem == args.only]
+        recordings = [p for p in recordings if args.only in (p.stem, f"{p.parent.name}/{p.stem}")]
     phases = (WHOLE, *JUDGED_PHASES)
     print(f"{'reference':<28} {'whole':>6} {'dist':>6} " + " ".join(f"{p[:8]:>8}" for p in phases[1:])
           + f" {'vehicle s':>9} {'wall s':>7} {'RTF':>6} {'offline':>8} {'/RTF':>6}")
@@ -72,8 +74,8 @@ def main() -> None:
             mission = attached_mission(reference, Path(tmp))
             origin = home_origin(reference)
             home = (origin.lat_deg, origin.lon_deg, origin.ground_amsl_m)
-            out = Path(tmp) / f"{path.stem}.mcap"
-            result, wall = asyncio.run(fly(profile, home, mission, out, args.speedup))
+            out = Path(tmp) / f"{path.parent.name}-{path.stem}.mcap"
+            result, wall = asyncio.run(fly(profile, path.parent.name, home, mission, out, args.speedup))
             report = compare(reference, read_flight(out))
             rows = {row.name: row for row in (*report.phases, *report.measures)}
             ratios = [rows[name].ratio if name in rows else None for name in (WHOLE, "distance", *phases[1:])]
