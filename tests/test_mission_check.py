@@ -14,7 +14,6 @@ from flighttest.mission_check import (MAX_DISTANCE_M, FlightLimits, check_flyabl
 from flighttest.recorder import read_recording
 from planner.constraints import Constraints
 from planner.generators import monte_carlo_map
-from planner.mission import Waypoint
 from planner.missionfile import (MissionError, mission_file_of, read_mission_file, read_wpl, write_plan,
                                  write_wpl)
 from planner.pipeline import ALGORITHMS, plan_mission
