@@ -10,7 +10,6 @@ Two forms:
 """
 from __future__ import annotations
 
-import asyncio
 import json
 import sys
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ from pathlib import Path
 
 from rich.console import Console
 
+from flighttest import interrupts
 from flighttest.backends import CONTAINERS, backend_name, sitl
 from flighttest.connection import check_url
 from flighttest.flight import FlightResult, fly_mission
@@ -247,7 +247,7 @@ def run_fidelity(request: FidelityRequest) -> int:
         results.append(await fly_target(candidate, mission, home, out_dir / "candidate.mcap", console))
         return results
 
-    results = asyncio.run(fly_all())
+    results = interrupts.run(fly_all())   # SIGTERM/SIGHUP stop it as Ctrl-C does
     reference_log, candidate_log = read_flight(reference_path), read_flight(out_dir / "candidate.mcap")
     report = compare(reference_log, candidate_log)
     print(report.table())
