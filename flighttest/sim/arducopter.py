@@ -396,29 +396,17 @@ class ArduCopter(SimVehicle):
             return f"Arm: {DISPLAY_NAMES[self.mode]} mode not armable"
         return None
 
-    def command_arm(self, arm: bool, force: bool = False) -> int:
-        if arm:
-            if self.armed:
-                return MAV_RESULT_ACCEPTED
-            problem = self.arming_problem()
-            if problem and not force:
-                self.say(problem, SEVERITY_CRITICAL)
-                return MAV_RESULT_FAILED
-            self.armed = True
-            self._armed_at, self._throttle, self._taking_off, self._lifted = self.time_s, 0.0, False, False
-            if self.first_armed_s is None:
-                self.first_armed_s = self.time_s
-            self._landed_at = self.time_s   # DISARM_DELAY runs while it sits armed on the ground
-            self._ctrl = ControllerState()
-            self.say("Arming motors")
-            return MAV_RESULT_ACCEPTED
-        if not self.armed:
-            return MAV_RESULT_ACCEPTED
-        if self.in_air and not force:
-            self.say("Arm: Disarm denied: flying", SEVERITY_CRITICAL)   # not landed
-            return MAV_RESULT_FAILED
+    ARM_REFUSED = MAV_RESULT_FAILED
+    ARMED_TEXT = "Arming motors"
+    DISARM_REFUSED_TEXT = "Arm: Disarm denied: flying"
+
+    def _on_armed(self) -> None:
+        self._throttle, self._taking_off, self._lifted = 0.0, False, False
+        self._landed_at = self.time_s   # DISARM_DELAY runs while it sits armed on the ground
+        self._ctrl = ControllerState()
+
+    def _disarm_by_command(self) -> None:
         self._disarm()
-        return MAV_RESULT_ACCEPTED
 
     def command_takeoff(self, altitude_m: float) -> int:
         """MAV_CMD_NAV_TAKEOFF in GUIDED: climb to `altitude_m` above home."""

@@ -167,28 +167,13 @@ class Autopilot(SimVehicle):
             return "Arming denied: no manual control input"
         return None
 
-    def command_arm(self, arm: bool, force: bool = False) -> int:
-        if arm:
-            if self.armed:
-                return MAV_RESULT_ACCEPTED
-            problem = self.arming_problem()
-            if problem and not force:
-                self.say(problem, SEVERITY_CRITICAL)
-                return MAV_RESULT_DENIED
-            self.armed = True
-            self._armed_at, self._ramp_from, self._lifted = self.time_s, None, False
-            if self.first_armed_s is None:
-                self.first_armed_s = self.time_s
-            self._landed_at = None
-            self.say("Armed by external command")
-            return MAV_RESULT_ACCEPTED
-        if not self.armed:
-            return MAV_RESULT_ACCEPTED
-        if self.in_air and not force:
-            self.say("Disarming denied: not landed", SEVERITY_CRITICAL)
-            return MAV_RESULT_DENIED
+    ARMED_TEXT = "Armed by external command"
+
+    def _on_armed(self) -> None:
+        self._ramp_from, self._lifted, self._landed_at = None, False, None
+
+    def _disarm_by_command(self) -> None:
         self._disarm("Disarmed by external command")
-        return MAV_RESULT_ACCEPTED
 
     def command_takeoff(self, amsl_m: float) -> int:
         if not self.armed:

@@ -131,6 +131,46 @@ class SimVehicle:
     def param(self, name: str) -> float:
         return self.params[name].value
 
+    # How the persona answers and words arming; each persona sets its own.
+    ARM_REFUSED = MAV_RESULT_DENIED
+    ARMED_TEXT = "Armed"
+    DISARM_REFUSED_TEXT = "Disarming denied: not landed"
+
+    def arming_problem(self) -> str | None:
+        """Why arming is refused now (the persona's words), or None."""
+        return None
+
+    def _on_armed(self) -> None:
+        """The persona's own state reset when the motors arm."""
+
+    def _disarm_by_command(self) -> None:
+        self.armed = False
+
+    def command_arm(self, arm: bool, force: bool = False) -> int:
+        """MAV_CMD_COMPONENT_ARM_DISARM: refused with the persona's reason unless forced;
+        disarming in the air is refused unless forced."""
+        if arm:
+            if self.armed:
+                return MAV_RESULT_ACCEPTED
+            problem = self.arming_problem()
+            if problem and not force:
+                self.say(problem, SEVERITY_CRITICAL)
+                return self.ARM_REFUSED
+            self.armed = True
+            self._armed_at = self.time_s
+            if self.first_armed_s is None:
+                self.first_armed_s = self.time_s
+            self._on_armed()
+            self.say(self.ARMED_TEXT)
+            return MAV_RESULT_ACCEPTED
+        if not self.armed:
+            return MAV_RESULT_ACCEPTED
+        if self.in_air and not force:
+            self.say(self.DISARM_REFUSED_TEXT, SEVERITY_CRITICAL)
+            return self.ARM_REFUSED
+        self._disarm_by_command()
+        return MAV_RESULT_ACCEPTED
+
     def say(self, text: str, severity: int = SEVERITY_INFO) -> None:
         self.events.append(Event("text", severity, text))
 
