@@ -350,16 +350,13 @@ class ArduCopter(SimVehicle):
         if name in PARAM_ALIASES:
             name, per_unit = PARAM_ALIASES[name]
             value *= per_unit
-        if name not in self.params:
-            return None
-        self.params[name] = Param(float(value), self.params[name].is_int)
-        return name
+        return super().set_param(name, value)
 
     def get_param(self, name: str) -> float | None:
         if name in PARAM_ALIASES:
             real, per_unit = PARAM_ALIASES[name]
             return self.param(real) / per_unit
-        return self.params[name].value if name in self.params else None
+        return super().get_param(name)
 
     @property
     def wp_radius(self) -> float:

@@ -125,14 +125,6 @@ class Autopilot(SimVehicle):
     def command_hold(self) -> int:
         return self.command_set_mode(Mode.HOLD)
 
-    def set_param(self, name: str, value: float) -> str | None:
-        if name not in self.params:
-            return None
-        self.params[name] = Param(float(value), self.params[name].is_int)
-        return name
-
-    def get_param(self, name: str) -> float | None:
-        return self.params[name].value if name in self.params else None
 
     @property
     def cruise_ms(self) -> float:

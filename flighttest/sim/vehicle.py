@@ -131,6 +131,16 @@ class SimVehicle:
     def param(self, name: str) -> float:
         return self.params[name].value
 
+    def set_param(self, name: str, value: float) -> str | None:
+        """PARAM_SET: the name set, or None for one this autopilot does not have."""
+        if name not in self.params:
+            return None
+        self.params[name] = Param(float(value), self.params[name].is_int)
+        return name
+
+    def get_param(self, name: str) -> float | None:
+        return self.params[name].value if name in self.params else None
+
     # How the persona answers and words arming; each persona sets its own.
     ARM_REFUSED = MAV_RESULT_DENIED
     ARMED_TEXT = "Armed"
