@@ -1,4 +1,5 @@
-"""Embedded MAVLink SITL: a PX4-like autopilot that MAVSDK flies like a real one.
+"""Embedded MAVLink SITL: an autopilot that MAVSDK flies like a real one, speaking and
+flying as PX4 (default; docs/flight-model.md) or as ArduCopter (`autopilot="ardupilot"`).
 
     with start_sitl(SimConfig(port=14600, speedup=30)) as sitl:
         await mavsdk.add_any_connection(sitl.url)

@@ -1,5 +1,6 @@
-"""A small PX4-like parameter set: what MAVSDK's Action and Mission plugins read and
-write, and what the simulated autopilot's modes and failsafes obey."""
+"""The PX4 persona's parameter table: PX4's own names and defaults for what MAVSDK's
+Action and Mission plugins read and write, and for everything the simulated PX4's
+automatic modes, controller, land detector and failsafes obey."""
 from __future__ import annotations
 
 from dataclasses import dataclass
