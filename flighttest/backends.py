@@ -81,7 +81,8 @@ def free_udp_port() -> int:
 @asynccontextmanager
 async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
                speedup: float = 1.0, instance: int = 0, vehicle: str = "mavic2-ea",
-               wind=None, faults=(), autopilot: str = "px4", params=()) -> AsyncIterator[SitlUrl]:
+               wind=None, faults=(), autopilot: str = "px4", params=(),
+               log_path=None) -> AsyncIterator[SitlUrl]:
     """Run a SITL for the duration of the block and yield the MAVSDK URL to fly
     (pass its `process_exit` to `fly_mission` so a dead simulator is told from a lost link).
 
@@ -89,9 +90,10 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
     `wind`, `faults`, `vehicle` and `autopilot` (the persona it speaks as: "px4" or
     "ardupilot", which boots with docker/ardupilot/flighttest-copter.parm as the SITL
     container does) and `params` ((name, value) pairs it boots with, after the persona's
-    own) apply to the embedded simulator only."""
+    own) and `log_path` (where its stderr is kept, e.g. beside the flight's MCAP, and
+    quoted when it dies) apply to the embedded simulator only."""
     if backend == "embedded":
-        async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params) as url:
+        async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path) as url:
             yield url
     elif backend in CONTAINERS:
         async with _container(CONTAINERS[backend], home, speedup, instance) as url:
@@ -100,15 +102,21 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
         yield SitlUrl(check_url(backend))
 
 
+def simulator_log(mcap_path) -> Path:
+    """Where the embedded simulator's stderr is kept for a flight: beside its MCAP."""
+    mcap_path = Path(mcap_path)
+    return mcap_path.with_name(mcap_path.stem + ".sim.log")
+
+
 @asynccontextmanager
-async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params) -> AsyncIterator[SitlUrl]:
+async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path) -> AsyncIterator[SitlUrl]:
     from .sim import SimConfig, Wind, start_sitl  # the simulator is only needed here
 
     config = SimConfig(home_lat_deg=home[0], home_lon_deg=home[1], home_amsl_m=home[2],
                        port=free_udp_port(), speedup=speedup, vehicle=vehicle,
                        wind=wind or Wind(), faults=tuple(faults), autopilot=autopilot,
                        params=embedded_boot_params(autopilot) + tuple(params))
-    process = await asyncio.to_thread(start_sitl, config)  # waits for its READY line
+    process = await asyncio.to_thread(start_sitl, config, log_path=log_path)  # waits for its READY line
     try:
         yield SitlUrl(process.url, process.exit_reason)
     finally:

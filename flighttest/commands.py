@@ -14,7 +14,7 @@ from rich.console import Console
 from planner.missionfile import MissionError, mission_from_file, read_mission_file
 
 from . import interrupts
-from .backends import BackendUnavailable, backend_name, sitl
+from .backends import BackendUnavailable, backend_name, simulator_log, sitl
 from .connection import BadUrl
 from .flight import fly_mission
 from .mission_check import MAX_DISTANCE_M, FlightLimits, check_flyable
@@ -129,7 +129,7 @@ def run_fly(args: argparse.Namespace) -> int:
     async def fly():
         async with sitl(args.sitl, home=home, speedup=args.speedup, instance=args.instance,
                         vehicle=args.vehicle, wind=wind, faults=faults,
-                        autopilot=args.autopilot or "px4") as url:
+                        autopilot=args.autopilot or "px4", log_path=simulator_log(out)) as url:
             with ProgressDisplay(console) as display:
                 return await fly_mission(mission, url=url, out=out, autopilot=args.autopilot,
                                          attachments=attachments, metadata=metadata,

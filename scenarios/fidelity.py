@@ -19,7 +19,7 @@ from pathlib import Path
 from rich.console import Console
 
 from flighttest import interrupts
-from flighttest.backends import CONTAINERS, backend_name, sitl
+from flighttest.backends import CONTAINERS, backend_name, simulator_log, sitl
 from flighttest.connection import check_url
 from flighttest.flight import FlightResult, fly_mission
 from flighttest.progress import ProgressDisplay, flight_summary, summary_table
@@ -188,7 +188,8 @@ async def fly_target(target: Target, mission: Mission, home: tuple[float, float,
                 "fidelity_role": target.role}
     # The embedded simulator's only:
     profile = {"vehicle": target.vehicle, "autopilot": target.autopilot} if target.vehicle else {}
-    async with sitl(target.backend, home=home, speedup=target.speedup, **profile) as url:
+    async with sitl(target.backend, home=home, speedup=target.speedup, log_path=simulator_log(out),
+                    **profile) as url:
         with ProgressDisplay(console) as display:
             result = await fly_mission(mission, url=url, out=out, metadata=metadata, speedup=target.speedup,
                                        progress=display, process_exit=url.process_exit)

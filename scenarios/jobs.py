@@ -17,7 +17,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from flighttest.backends import sitl
+from flighttest.backends import simulator_log, sitl
 from flighttest.flight import fly_mission
 from flighttest.interrupts import stop_signal_of
 from logs.flightlog import read_flight
@@ -183,7 +183,8 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     out = job.mcap_path
     async with sitl(s.backend, home=home, speedup=s.speedup, instance=instance, vehicle=s.vehicle,
-                    wind=wind, faults=faults, autopilot=s.autopilot, params=s.params) as url:
+                    wind=wind, faults=faults, autopilot=s.autopilot, params=s.params,
+                    log_path=simulator_log(out)) as url:
         return await fly_mission(mission, url=url, out=out, attachments=attachments, metadata=metadata,
                                  speedup=s.speedup, progress=progress, process_exit=url.process_exit)
 

@@ -26,7 +26,7 @@ from pymavlink.quaternion import QuaternionBase
 
 from .autopilot import (
     DO_CHANGE_SPEED, MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED,
-    MAV_RESULT_UNSUPPORTED, MissionItem,
+    MAV_RESULT_UNSUPPORTED, SEVERITY_CRITICAL, MissionItem,
 )
 from .arducopter import STREAM_GROUPS
 from .energy import GRAVITY
@@ -85,6 +85,27 @@ def stream_thinning(rates_hz: dict[int, float], speedup: float) -> float:
     per_sim_s = sum(rate * (TRUTH_NAMES if msg == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT else 1)
                     for msg, rate in rates_hz.items())
     return max(1.0, per_sim_s * speedup / MAX_WALL_MESSAGES_PER_S)
+
+
+# Commands whose altitude (z) must be a number; NAV_LAND's is ignored (it lands where it is).
+POSITIONED_COMMANDS = (mavlink.MAV_CMD_NAV_WAYPOINT, mavlink.MAV_CMD_NAV_LOITER_UNLIM,
+                       mavlink.MAV_CMD_NAV_LOITER_TIME, mavlink.MAV_CMD_NAV_TAKEOFF)
+
+
+def item_problem(m) -> tuple[int, str] | None:
+    """What makes an uploaded mission item unflyable (MAV_MISSION_RESULT, the field and
+    value, short enough for one STATUSTEXT), or None:
+    non-finite coordinates or altitude, coordinates off the globe. NaN in param1-4 means
+    "the autopilot's default" in MAVLink and passes."""
+    scale = 1.0 if m.get_type() == "MISSION_ITEM" else 1e-7
+    lat, lon = m.x * scale, m.y * scale
+    if not math.isfinite(lat) or not -90.0 <= lat <= 90.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM5_X, f"latitude {lat!r}"
+    if not math.isfinite(lon) or not -180.0 <= lon <= 180.0:
+        return mavlink.MAV_MISSION_INVALID_PARAM6_Y, f"longitude {lon!r}"
+    if m.command in POSITIONED_COMMANDS and not math.isfinite(m.z):
+        return mavlink.MAV_MISSION_INVALID_PARAM7, f"altitude {m.z!r}"
+    return None
 
 
 def _int(value: float, default: int = 0) -> int:
@@ -500,6 +521,8 @@ class MavlinkLink:
                 self._param_value(name)
             elif self.ap.get_param(name) is not None:
                 self._param_value(self.ap.set_param(name, self.ap.get_param(name)), as_name=name)
+        elif kind == "PARAM_SET" and self.ap.get_param(m.param_id) is not None and not math.isfinite(m.param_value):
+            self._param_value(m.param_id)   # refused: the value stays, and says so
         elif kind == "PARAM_SET" and self.ap.get_param(m.param_id) is not None:
             if m.param_type == mavlink.MAV_PARAM_TYPE_REAL32 or not self.persona.params_bytewise:
                 value = float(m.param_value)
@@ -524,6 +547,14 @@ class MavlinkLink:
             up = self._upload
             if m.seq != len(up["items"]):
                 self._request_next()
+                return
+            problem = item_problem(m)
+            if problem is not None:
+                # Refused as an autopilot does, rather than flying (or dying on) a NaN.
+                result, text = problem
+                self._upload = None
+                self.ap.say(f"Mission rejected: item {m.seq} {text}", SEVERITY_CRITICAL)
+                self.send(mavlink.MAVLink_mission_ack_message(*up["src"], result, mission_type))
                 return
             if kind == "MISSION_ITEM":
                 x, y = round(m.x * 1e7), round(m.y * 1e7)

@@ -24,10 +24,13 @@ class SitlProcess:
     """`python -m flighttest.sim` as a child process. Use as a (sync or async) context
     manager, or call start() / stop()."""
 
-    def __init__(self, config: SimConfig):
+    def __init__(self, config: SimConfig, *, log_path: str | os.PathLike | None = None):
+        """`log_path`: where the simulator's stderr goes (kept after the run, e.g. beside
+        the flight's MCAP); None: a temporary file."""
         self.config = config
         self.url = f"udpin://127.0.0.1:{config.port}"
         self.local_port: int | None = None
+        self.log_path = log_path
         self._proc: subprocess.Popen | None = None
         self._stderr = None
 
@@ -36,11 +39,15 @@ class SitlProcess:
             raise SitlError("simulator already started")
         # stderr to a file, not a pipe: nobody drains a pipe during the flight, and a
         # full pipe would freeze the simulator.
-        self._stderr = tempfile.TemporaryFile(mode="w+")
+        self._stderr = open(self.log_path, "w+") if self.log_path else tempfile.TemporaryFile(mode="w+")
         self._proc = subprocess.Popen(
             [sys.executable, "-m", "flighttest.sim", *to_argv(self.config)],
             stdout=subprocess.PIPE, stderr=self._stderr, text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            # Its own session: a stop signal sent to the harness's process group (a
+            # terminal's Ctrl-C, CI's SIGTERM) must not kill the vehicle the harness is
+            # bringing home; the simulator still ends when its parent does.
+            start_new_session=True,
         )
         deadline = time.monotonic() + READY_TIMEOUT_S
         while time.monotonic() < deadline:
@@ -77,9 +84,20 @@ class SitlProcess:
         code = self.returncode
         if code is None:
             return None if self._proc is not None else "SITL process not started"
-        if code < 0:
-            return f"SITL process killed by signal {-code}"
-        return f"SITL process exited with code {code}"
+        how = f"killed by signal {-code}" if code < 0 else f"exited with code {code}"
+        last = self.stderr_tail()
+        where = f"; its log: {self.log_path}" if self.log_path else ""
+        return f"SITL process {how}" + (f" ({last})" if last else "") + where
+
+    def stderr_tail(self) -> str:
+        """The simulator's last stderr line (why it died, when it says), or ""."""
+        if self._stderr is None or self._stderr.closed:
+            return ""
+        self._stderr.flush()
+        self._stderr.seek(0)
+        lines = [line.strip() for line in self._stderr.read().splitlines() if line.strip()]
+        self._stderr.seek(0, os.SEEK_END)
+        return lines[-1][:300] if lines else ""
 
     def stop(self, timeout: float = 5.0) -> None:
         """SIGTERM, then SIGKILL after `timeout` seconds."""
@@ -119,5 +137,5 @@ class SitlProcess:
         await asyncio.get_running_loop().run_in_executor(None, self.stop)
 
 
-def start_sitl(config: SimConfig) -> SitlProcess:
-    return SitlProcess(config).start()
+def start_sitl(config: SimConfig, *, log_path: str | os.PathLike | None = None) -> SitlProcess:
+    return SitlProcess(config, log_path=log_path).start()
