@@ -7,7 +7,12 @@ a command's handler takes the parsed arguments and returns an exit code.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
+import traceback
+from datetime import datetime, timezone
+from pathlib import Path
 
 from flighttest import commands as flight_commands
 from flighttest import interrupts
@@ -45,6 +50,21 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into e.g. `head`, which stopped reading
         sys.stderr.close()
         return 0
+    except Exception as exc:  # a bug of ours: one line here, the traceback in a log
+        log = internal_error_log(args.command)
+        what = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+        print(f"flighttest {args.command}: internal error: {type(exc).__name__}: {what} "
+              f"(traceback in {log})", file=sys.stderr)
+        return 3
+
+
+def internal_error_log(command: str) -> Path:
+    """Write the traceback being handled to a fresh file in the temp folder; its path."""
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    fd, name = tempfile.mkstemp(prefix=f"flighttest-{command}-{stamp}-", suffix=".log")
+    with os.fdopen(fd, "w") as f:
+        f.write(f"flighttest {' '.join(sys.argv[1:])}\n\n{traceback.format_exc()}")
+    return Path(name)
 
 
 if __name__ == "__main__":
