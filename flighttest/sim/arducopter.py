@@ -429,14 +429,7 @@ class ArduCopter(SimVehicle):
             self._announce(self.mission[self.mission_seq])   # "Mission: 1 Takeoff" at once
         return MAV_RESULT_ACCEPTED
 
-    def command_return(self) -> int:
-        return self.command_set_mode(CopterMode.RTL)
-
-    def command_land(self) -> int:
-        return self.command_set_mode(CopterMode.LAND)
-
-    def command_hold(self) -> int:
-        return self.command_set_mode(CopterMode.LOITER)
+    RETURN_MODE, LAND_MODE, HOLD_MODE = CopterMode.RTL, CopterMode.LAND, CopterMode.LOITER
 
     def command_mission_start(self, first: int) -> int:
         if len(self.mission) <= 1:

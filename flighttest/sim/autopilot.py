@@ -62,7 +62,6 @@ class Leg:
     following: tuple[float, float, float] | None = None   # PX4's "next": target itself = stop
     yaw: float | None = None
     vertical_only: bool = False     # a takeoff from the ground: climb in place
-    closest_m: float = math.inf
     reached_at: float | None = None
 
 
@@ -116,14 +115,7 @@ class Autopilot(SimVehicle):
     def in_mission_mode(self) -> bool:
         return self.mode is Mode.MISSION
 
-    def command_return(self) -> int:
-        return self.command_set_mode(Mode.RTL)
-
-    def command_land(self) -> int:
-        return self.command_set_mode(Mode.LAND)
-
-    def command_hold(self) -> int:
-        return self.command_set_mode(Mode.HOLD)
+    RETURN_MODE, LAND_MODE, HOLD_MODE = Mode.RTL, Mode.LAND, Mode.HOLD
 
 
     @property
@@ -435,13 +427,10 @@ class Autopilot(SimVehicle):
 
     def _hold(self) -> Setpoint:
         if self._hold_point is None:
-            self._hold_point = self._traj_stop_point()
+            # PX4 brakes along its trajectory and holds where it stops; holding the point
+            # where the mode began is close enough at mission speeds.
+            self._hold_point = self.position
         return self._fly_to(self._hold_point, previous=self._hold_point)
-
-    def _traj_stop_point(self) -> tuple[float, float, float]:
-        """Where to hold: here (PX4 brakes along its trajectory and holds where it stops;
-        holding the point where the mode began is close enough at mission speeds)."""
-        return self.position
 
     def _takeoff(self) -> Setpoint:
         if abs(self._target[2] - self.state.up) < self.param("NAV_MC_ALT_RAD") and self.in_air:
@@ -615,7 +604,6 @@ class Autopilot(SimVehicle):
 
         horizontal = math.hypot(target[0] - s.east, target[1] - s.north)
         vertical = abs(target[2] - s.up)
-        leg.closest_m = min(leg.closest_m, horizontal)
         if leg.reached_at is None and horizontal <= leg.radius_m and vertical <= self.param("NAV_MC_ALT_RAD"):
             if self.heading_aligned or leg.yaw is None:
                 leg.reached_at = self.time_s

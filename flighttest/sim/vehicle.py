@@ -131,6 +131,21 @@ class SimVehicle:
     def param(self, name: str) -> float:
         return self.params[name].value
 
+    # The persona's modes for the ground station's return / land / hold requests.
+    RETURN_MODE = LAND_MODE = HOLD_MODE = None
+
+    def command_set_mode(self, mode) -> int:
+        raise NotImplementedError
+
+    def command_return(self) -> int:
+        return self.command_set_mode(self.RETURN_MODE)
+
+    def command_land(self) -> int:
+        return self.command_set_mode(self.LAND_MODE)
+
+    def command_hold(self) -> int:
+        return self.command_set_mode(self.HOLD_MODE)
+
     def set_param(self, name: str, value: float) -> str | None:
         """PARAM_SET: the name set, or None for one this autopilot does not have."""
         if name not in self.params:
