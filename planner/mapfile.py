@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .jsontext import JsonTextError, parse_json, read_text_bounded
 from .proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
 from .validation import validate_map
 
@@ -20,15 +21,21 @@ VERSION = 1
 _TOP_KEYS = {"format", "version", "name", "origin", "epsilon_m", "boundary", "polyhedra", "meta"}
 _ORIGIN_KEYS = ("lat_deg", "lon_deg", "ground_amsl_m")
 _POLY_KEYS = {"name", "bottom", "top"}
+MAX_MAP_BYTES = 1 << 30   # a LiDAR-derived map of 100,000 trees is ~250 MiB
+# Ranges of the numbers a map holds (docs/map-format.md): local coordinates within
+# 100 km of the origin (the local tangent plane is no model beyond), heights within
+# 1 km of the ground, the ground between the Dead Sea shore and Everest's summit.
+MAX_EXTENT_M = 100_000.0
+MAX_HEIGHT_M = 1_000.0
+_AXIS_RANGES = ((-MAX_EXTENT_M, MAX_EXTENT_M), (-MAX_EXTENT_M, MAX_EXTENT_M), (-MAX_HEIGHT_M, MAX_HEIGHT_M))
+_ORIGIN_RANGES = {"lat_deg": (-90.0, 90.0), "lon_deg": (-180.0, 180.0), "ground_amsl_m": (-500.0, 9_000.0)}
 
 
 def loads_map(text: str, *, source: str = "<string>") -> ProxyMap:
     """Parse and validate a map from JSON text; `source` names it in errors."""
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as exc:
-        raise ProxyError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-    except ValueError as exc:
+        doc = parse_json(text)
+    except JsonTextError as exc:
         raise ProxyError(f"{source}: {exc}") from None
     try:
         proxy = _parse(doc)
@@ -40,9 +47,11 @@ def loads_map(text: str, *, source: str = "<string>") -> ProxyMap:
 def load_map(path: str | Path) -> ProxyMap:
     """Read and validate a map file."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProxyError(f"{path}: cannot read map file: {exc}") from None
+        text = read_text_bounded(path, max_bytes=MAX_MAP_BYTES, what="map file")
+    except OSError as exc:
+        raise ProxyError(f"{path}: cannot read map file: {exc.strerror or exc}") from None
+    except JsonTextError as exc:
+        raise ProxyError(f"{path}: {exc}") from None
     return loads_map(text, source=str(path))
 
 
@@ -76,24 +85,20 @@ def save_map(proxy: ProxyMap, path: str | Path) -> None:
         raise ProxyError(f"{path}: cannot write map file: {exc}") from None
 
 
-def _reject_constant(name: str):
-    raise ValueError(f"{name} is not a number a map may hold")
-
-
 def _parse(doc) -> ProxyMap:
     _require_object(doc, "the document", _TOP_KEYS)
     if doc.get("format", FORMAT) != FORMAT:
         raise ProxyError(f"format: expected {FORMAT!r}, got {doc['format']!r}")
     if "version" not in doc:
         raise ProxyError("version: missing (this reader knows version 1)")
-    if doc["version"] != VERSION:
+    if doc["version"] != VERSION or isinstance(doc["version"], bool):
         raise ProxyError(f"version: this reader knows version {VERSION}, got {doc['version']!r}")
     origin = doc.get("origin")
     if origin is None:
         raise ProxyError("origin: missing (lat_deg, lon_deg, ground_amsl_m of local (0, 0, 0))")
     _require_object(origin, "origin", set(_ORIGIN_KEYS))
-    geo = GeoOrigin(*(_number(origin.get(k), f"origin.{k}") for k in _ORIGIN_KEYS))
-    epsilon = _number(doc.get("epsilon_m", 0.0), "epsilon_m")
+    geo = GeoOrigin(*(_number(origin.get(k), f"origin.{k}", _ORIGIN_RANGES[k]) for k in _ORIGIN_KEYS))
+    epsilon = _number(doc.get("epsilon_m", 0.0), "epsilon_m", (0.0, MAX_HEIGHT_M))
     if "boundary" not in doc:
         raise ProxyError("boundary: missing (list of [x, y] vertices, metres)")
     boundary = _vertices(doc["boundary"], "boundary", dims=2)
@@ -129,16 +134,17 @@ def _vertices(doc, where: str, dims: int) -> np.ndarray:
     rows = []
     for i, vertex in enumerate(doc):
         if not isinstance(vertex, list) or len(vertex) != dims:
-            raise ProxyError(f"{where}[{i}]: expected {shape}, got {json.dumps(vertex)}")
-        rows.append([_number(v, f"{where}[{i}]") for v in vertex])
+            raise ProxyError(f"{where}[{i}]: expected {shape}, got {json.dumps(vertex)[:80]}")
+        rows.append([_number(v, f"{where}[{i}]", _AXIS_RANGES[k]) for k, v in enumerate(vertex)])
     return np.array(rows, dtype=float).reshape(len(rows), dims)
 
 
-def _number(value, where: str) -> float:
+def _number(value, where: str, limits: tuple[float, float]) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ProxyError(f"{where}: expected a number, got {json.dumps(value)}")
-    if not math.isfinite(value):
-        raise ProxyError(f"{where}: {value} is not a finite number")
+        raise ProxyError(f"{where}: expected a number, got {json.dumps(value)[:80]}")
+    low, high = limits
+    if not (math.isfinite(value) and low <= value <= high):
+        raise ProxyError(f"{where}: {value:g} is outside {low:g}..{high:g}")
     return float(value)
 
 

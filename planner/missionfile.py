@@ -32,6 +32,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from .geodesy import geodetic_to_enu
+from .jsontext import JsonTextError, parse_json, read_text_bounded
 from .mission import Mission, Waypoint
 from .proxy import GeoOrigin
 
@@ -39,6 +40,7 @@ NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED =
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
 FIRMWARE_PX4, VEHICLE_MULTIROTOR = 12, 2
 CUSTOM_KEY = "flighttest"
+MAX_MISSION_BYTES = 64 << 20   # QGroundControl's plan of 10,000 items is ~5 MiB
 WPL_HEADER = "QGC WPL 110"
 WPL_SUFFIXES = (".waypoints", ".wpl", ".txt")
 _END_COMMANDS = {"rtl": NAV_RTL, "land": NAV_LAND}
@@ -223,9 +225,10 @@ def read_plan_file(path: str | Path) -> MissionFile:
 
 def _plan_file(text: str, source: str) -> MissionFile:
     try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise MissionError(f"{source}: not valid JSON: {exc.msg} at line {exc.lineno}") from None
+        # NaN / Infinity are read as they are: the pre-flight check names their item and field.
+        doc = parse_json(text, allow_nonfinite=True)
+    except JsonTextError as exc:
+        raise MissionError(f"{source}: {exc}") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise MissionError(f"{source}: not a QGroundControl plan (fileType is not 'Plan')")
     mission = doc.get("mission")
@@ -367,9 +370,11 @@ def check_mission(mission: Mission, *, ceiling_agl: float = 122.0, geofence: np.
 
 def _read(path: str | Path) -> str:
     try:
-        return Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MissionError(f"{path}: cannot read mission file: {exc}") from None
+        return read_text_bounded(path, max_bytes=MAX_MISSION_BYTES, what="mission file")
+    except OSError as exc:
+        raise MissionError(f"{path}: cannot read mission file: {exc.strerror or exc}") from None
+    except JsonTextError as exc:
+        raise MissionError(f"{path}: {exc}") from None
 
 
 def _write(path: str | Path, text: str) -> None:

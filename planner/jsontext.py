@@ -1,0 +1,92 @@
+"""JSON text as users hand it to us: bounded in size and depth, every number finite.
+
+Python's json module accepts NaN / Infinity, integers of any length and nesting
+until the interpreter's recursion limit; each of those reached our code as a crash
+far from the file. `parse_json` refuses them at the door with a message naming the
+JSON path (`polyhedra[3].top[2][1]`), and `read_text_bounded` refuses a file too
+large to be what it claims before reading it.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+MAX_DEPTH = 64          # the formats we read nest 5 deep; `meta` may nest further
+MAX_NUMBER = 1e15       # beyond this no field of ours is meaningful (metres, degrees, seconds)
+
+
+class JsonTextError(ValueError):
+    """Unusable JSON text; the message names the line or JSON path."""
+
+
+class _Constant:
+    """Stands in for NaN / Infinity / -Infinity until the path that holds it is known."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+
+def parse_json(text: str | bytes, *, max_depth: int = MAX_DEPTH, allow_nonfinite: bool = False):
+    """The document in `text`; JsonTextError for invalid JSON, nesting deeper than
+    `max_depth`, or a number that is not finite or beyond +-MAX_NUMBER (unless
+    `allow_nonfinite`: then NaN / Infinity come back as floats, for readers that
+    report them per field themselves)."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise JsonTextError(f"not UTF-8 text (byte {exc.start})") from None
+    try:
+        doc = json.loads(text, parse_constant=float if allow_nonfinite else _Constant,
+                         parse_int=_bounded_int)
+    except json.JSONDecodeError as exc:
+        raise JsonTextError(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    except RecursionError:
+        raise JsonTextError(f"nested deeper than {max_depth} levels") from None
+    except ValueError as exc:  # from _bounded_int
+        raise JsonTextError(str(exc)) from None
+    _check(doc, "", 0, max_depth, allow_nonfinite)
+    return doc
+
+
+def read_text_bounded(path: str | Path, *, max_bytes: int, what: str) -> str:
+    """The UTF-8 text of `path`, refused (JsonTextError, or OSError from the file
+    system) when larger than `max_bytes` or not UTF-8."""
+    path = Path(path)
+    if path.is_dir():
+        raise JsonTextError(f"is a directory, not a {what}")
+    size = path.stat().st_size
+    if size > max_bytes:
+        raise JsonTextError(f"{size / 2**20:.1f} MiB is larger than any {what} this tool reads "
+                            f"({max_bytes / 2**20:g} MiB)")
+    data = path.read_bytes()[:max_bytes + 1]  # a device or FIFO may not report its size
+    if len(data) > max_bytes:
+        raise JsonTextError(f"larger than any {what} this tool reads ({max_bytes / 2**20:g} MiB)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise JsonTextError(f"not UTF-8 text (byte {exc.start})") from None
+
+
+def _bounded_int(digits: str) -> int | float:
+    if len(digits.lstrip("-")) > 16:
+        raise ValueError(f"the number {digits[:20]}... has more digits than any field holds")
+    return int(digits)
+
+
+def _check(value, where: str, depth: int, max_depth: int, allow_nonfinite: bool) -> None:
+    if depth > max_depth:
+        raise JsonTextError(f"{where or 'the document'}: nested deeper than {max_depth} levels")
+    if isinstance(value, _Constant):
+        raise JsonTextError(f"{where or 'the document'}: {value.name} is not a finite number")
+    if isinstance(value, float) and math.isfinite(value) and abs(value) > MAX_NUMBER:
+        raise JsonTextError(f"{where or 'the document'}: {value:g} is out of range (|x| <= {MAX_NUMBER:g})")
+    if isinstance(value, float) and not math.isfinite(value) and not allow_nonfinite:
+        raise JsonTextError(f"{where or 'the document'}: {value} is not a finite number")
+    if isinstance(value, dict):
+        for key, item in value.items():
+            _check(item, f"{where}.{key}" if where else key, depth + 1, max_depth, allow_nonfinite)
+    elif isinstance(value, list):
+        for i, item in enumerate(value):
+            _check(item, f"{where}[{i}]", depth + 1, max_depth, allow_nonfinite)
