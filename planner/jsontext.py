@@ -20,32 +20,35 @@ class JsonTextError(ValueError):
     """Unusable JSON text; the message names the line or JSON path."""
 
 
-class _Constant:
-    """Stands in for NaN / Infinity / -Infinity until the path that holds it is known."""
+class _Refused:
+    """Stands in for a number we refuse (NaN, Infinity, a 400-digit integer) until the
+    path that holds it is known."""
 
-    def __init__(self, name: str):
-        self.name = name
+    def __init__(self, problem: str):
+        self.problem = problem
+
+
+def _constant(name: str) -> _Refused:
+    return _Refused(f"{name} is not a finite number")
 
 
 def parse_json(text: str | bytes, *, max_depth: int = MAX_DEPTH, allow_nonfinite: bool = False):
     """The document in `text`; JsonTextError for invalid JSON, nesting deeper than
-    `max_depth`, or a number that is not finite or beyond +-MAX_NUMBER (unless
-    `allow_nonfinite`: then NaN / Infinity come back as floats, for readers that
-    report them per field themselves)."""
+    `max_depth`, or a number that is not finite, beyond +-MAX_NUMBER or of more than
+    16 digits (unless `allow_nonfinite`: then such numbers come back as NaN / +-inf /
+    the float, for readers that range-check every field themselves)."""
     if isinstance(text, bytes):
         try:
             text = text.decode("utf-8")
         except UnicodeDecodeError as exc:
             raise JsonTextError(f"not UTF-8 text (byte {exc.start})") from None
     try:
-        doc = json.loads(text, parse_constant=float if allow_nonfinite else _Constant,
-                         parse_int=_bounded_int)
+        doc = json.loads(text, parse_constant=float if allow_nonfinite else _constant,
+                         parse_int=_huge_as_inf if allow_nonfinite else _bounded_int)
     except json.JSONDecodeError as exc:
         raise JsonTextError(f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
     except RecursionError:
         raise JsonTextError(f"nested deeper than {max_depth} levels") from None
-    except ValueError as exc:  # from _bounded_int
-        raise JsonTextError(str(exc)) from None
     _check(doc, "", 0, max_depth, allow_nonfinite)
     return doc
 
@@ -69,18 +72,24 @@ def read_text_bounded(path: str | Path, *, max_bytes: int, what: str) -> str:
         raise JsonTextError(f"not UTF-8 text (byte {exc.start})") from None
 
 
-def _bounded_int(digits: str) -> int | float:
+def _bounded_int(digits: str) -> int | _Refused:
     if len(digits.lstrip("-")) > 16:
-        raise ValueError(f"the number {digits[:20]}... has more digits than any field holds")
+        return _Refused(f"the {len(digits.lstrip('-'))}-digit integer {digits[:12]}... is out of range")
+    return int(digits)
+
+
+def _huge_as_inf(digits: str) -> int | float:
+    if len(digits.lstrip("-")) > 16:
+        return -math.inf if digits.startswith("-") else math.inf
     return int(digits)
 
 
 def _check(value, where: str, depth: int, max_depth: int, allow_nonfinite: bool) -> None:
     if depth > max_depth:
         raise JsonTextError(f"{where or 'the document'}: nested deeper than {max_depth} levels")
-    if isinstance(value, _Constant):
-        raise JsonTextError(f"{where or 'the document'}: {value.name} is not a finite number")
-    if isinstance(value, float) and math.isfinite(value) and abs(value) > MAX_NUMBER:
+    if isinstance(value, _Refused):
+        raise JsonTextError(f"{where or 'the document'}: {value.problem}")
+    if isinstance(value, float) and math.isfinite(value) and abs(value) > MAX_NUMBER and not allow_nonfinite:
         raise JsonTextError(f"{where or 'the document'}: {value:g} is out of range (|x| <= {MAX_NUMBER:g})")
     if isinstance(value, float) and not math.isfinite(value) and not allow_nonfinite:
         raise JsonTextError(f"{where or 'the document'}: {value} is not a finite number")
