@@ -17,6 +17,9 @@ class SimConfigError(ValueError):
     """A simulator option is malformed or out of range; the message names it."""
 
 
+MAX_WIND_MS = 60.0   # beyond a hurricane's 1-minute mean; no multirotor flies in it
+
+
 @dataclass(frozen=True)
 class Wind:
     """Steady wind plus seeded gusts. `direction_deg` is where the wind blows FROM
@@ -29,10 +32,13 @@ class Wind:
     def __post_init__(self) -> None:
         for name in ("speed_ms", "gust_ms"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise SimConfigError(f"wind {name} must be a finite value >= 0, got {value!r}")
+            if not (math.isfinite(value) and 0.0 <= value <= MAX_WIND_MS):
+                raise SimConfigError(f"wind {name} must be within 0..{MAX_WIND_MS:g} m/s, got {value!r}")
         if not math.isfinite(self.direction_deg):
             raise SimConfigError(f"wind direction_deg must be finite, got {self.direction_deg!r}")
+
+
+MAX_FAULT_S = 86_400.0   # a day of vehicle time: longer than any battery lasts
 
 
 @dataclass(frozen=True)
@@ -60,10 +66,11 @@ class Fault:
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
             raise SimConfigError(f"fault kind {self.kind!r} is not one of {', '.join(FAULT_KINDS)}")
-        if not (math.isfinite(self.at_s) and self.at_s >= 0.0):
-            raise SimConfigError(f"fault {self.kind} at_s must be >= 0, got {self.at_s!r}")
-        if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
-            raise SimConfigError(f"fault {self.kind} duration_s must be > 0, got {self.duration_s!r}")
+        if not (math.isfinite(self.at_s) and 0.0 <= self.at_s <= MAX_FAULT_S):
+            raise SimConfigError(f"fault {self.kind} at_s must be within 0..{MAX_FAULT_S:g} s, got {self.at_s!r}")
+        if self.duration_s is not None and not (math.isfinite(self.duration_s) and 0 < self.duration_s <= MAX_FAULT_S):
+            raise SimConfigError(f"fault {self.kind} duration_s must be within (0, {MAX_FAULT_S:g}] s, "
+                                 f"got {self.duration_s!r}")
         if self.value is not None and not (math.isfinite(self.value) and 0.0 <= self.value <= 100.0):
             raise SimConfigError(f"fault {self.kind} value must be a percentage 0..100, got {self.value!r}")
 
