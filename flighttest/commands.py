@@ -21,6 +21,10 @@ from .mission_check import MAX_DISTANCE_M, FlightLimits, check_flyable
 from .progress import ProgressDisplay, flight_summary, summary_table
 
 
+SPEEDUP_RANGE = (0.1, 1000.0)   # the embedded simulator's (flighttest.sim.SimConfig)
+MAX_INSTANCE = 100              # container instances: ports base + step * instance
+
+
 class FlyInputError(ValueError):
     """An unusable `fly` argument (e.g. an unreadable map file)."""
 
@@ -99,6 +103,41 @@ def _limits(args: argparse.Namespace) -> FlightLimits:
     return FlightLimits(max_distance_m=args.max_distance, autopilot=args.autopilot or "px4")
 
 
+def _check_sitl_options(args: argparse.Namespace) -> None:
+    from .sim.config import VEHICLES  # the simulator is only needed to fly on it
+    low, high = SPEEDUP_RANGE
+    if not low <= args.speedup <= high:
+        raise FlyInputError(f"--speedup must be within {low:g}..{high:g}, got {args.speedup:g}")
+    if args.sitl == "embedded" and args.vehicle not in VEHICLES:
+        raise FlyInputError(f"--vehicle {args.vehicle!r} is not a vehicle profile (one of {', '.join(VEHICLES)})")
+    if not 0 <= args.instance <= MAX_INSTANCE:
+        raise FlyInputError(f"--instance must be within 0..{MAX_INSTANCE}, got {args.instance}")
+
+
+def writable_output(path: Path) -> Path:
+    """`path` once it is known that a file can be written there: its folder made,
+    not a directory itself, and (for a new file or a device) a first byte accepted,
+    so that a full disk or /dev/full says so now rather than mid-flight;
+    FlyInputError naming the option otherwise. Nothing is left behind."""
+    if path.is_dir():
+        raise FlyInputError(f"--out {path}: is a directory; give a file name such as {path / 'flight.mcap'}")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.is_file():
+            if not os.access(path, os.W_OK):
+                raise PermissionError(13, "Permission denied")
+            return path
+        existed = path.exists()
+        with open(path, "ab") as probe:
+            probe.write(b"\0")
+            probe.flush()
+        if not existed:
+            path.unlink()
+    except OSError as exc:
+        raise FlyInputError(f"--out {path}: cannot write: {exc.strerror or exc}") from None
+    return path
+
+
 def read_flyable_mission(path: Path, limits: FlightLimits):
     """The mission in `path` (.plan or WPL), refused (MissionError) unless flyable."""
     return mission_from_file(check_flyable(read_mission_file(path), limits))
@@ -111,16 +150,9 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.sitl != "embedded" and (wind or faults):
         raise FlyInputError("--wind and --fault act on the embedded simulator only (--sitl embedded)")
     attachments = _read_map(args.map)
-    if not args.speedup > 0:
-        raise FlyInputError(f"--speedup must be > 0, got {args.speedup:g}")
+    _check_sitl_options(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    out = args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap"
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise FlyInputError(f"--out {out}: cannot create its folder: {exc.strerror}") from None
-    if not os.access(out.parent, os.W_OK):
-        raise FlyInputError(f"--out {out}: folder is not writable")
+    out = writable_output(args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap")
     console = Console(stderr=True)
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     metadata = {"backend": backend_name(args.sitl),

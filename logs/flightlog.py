@@ -7,17 +7,17 @@ damage, plus a warning that says how far the reading got.
 from __future__ import annotations
 
 import json
-import struct
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import zstandard
-from mcap.exceptions import InvalidMagic, McapError
+from mcap.exceptions import InvalidMagic
 from mcap.records import Attachment, Channel as McapChannel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
+from flighttest.schemas import TOPICS
 from planner.camera import Camera
 from planner.mapfile import loads_map
 from planner.proxy import ProxyError, ProxyMap
@@ -27,11 +27,7 @@ from .targets import Target, loads_targets
 
 # The topics the contract defines; a file with none of them is not a flight recording.
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-KNOWN_TOPICS = (
-    "/vehicle/global_position", "/vehicle/location_fix", "/vehicle/local_position",
-    "/vehicle/attitude", "/vehicle/battery", "/vehicle/flight_mode", "/vehicle/state",
-    "/mission/progress", "/vehicle/status_text", "/sim/truth", "/flight/event",
-)
+KNOWN_TOPICS = tuple(TOPICS)
 
 
 @dataclass(frozen=True, eq=False)
@@ -134,24 +130,58 @@ def _columns(payloads: list[dict]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
 
 
 def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[str]) -> list[dict]:
+    schema = TOPICS.get(topic)
     payloads = []
-    bad = 0
+    bad = foreign = 0
     for log_time, data in raw:
         try:
             p = json.loads(data)
-        except (UnicodeDecodeError, json.JSONDecodeError):
+        except (UnicodeDecodeError, ValueError, RecursionError):
             bad += 1
             continue
         if not isinstance(p, dict):
             bad += 1
             continue
         t = p.get("t")
-        if isinstance(t, bool) or not isinstance(t, (int, float)):
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
             p["t"] = log_time / 1e9
+        if schema is not None and not _conforms(p, schema):
+            foreign += 1
+            continue
         payloads.append(p)
     if bad:
         warnings.append(f"{topic}: {bad} message(s) are not JSON objects and were skipped")
+    if foreign:
+        warnings.append(f"{topic}: {foreign} message(s) lack this topic's fields (docs/mcap-format.md) "
+                        "and were skipped")
     return payloads
+
+
+_JSON_TYPES = {"number": (int, float), "integer": (int,), "string": (str,), "boolean": (bool,),
+               "object": (dict,), "array": (list,), "null": (type(None),)}
+
+
+def _conforms(payload: dict, schema: dict) -> bool:
+    """Whether a message holds its topic's required fields with their JSON types (a
+    file with our topic names but other fields is someone else's, or damaged)."""
+    props = schema["properties"]
+    for key in schema.get("required", ()):
+        if key not in payload:
+            return False
+    for key, value in payload.items():
+        spec = props.get(key)
+        if spec is None:
+            continue
+        if "enum" in spec:
+            if value not in spec["enum"]:
+                return False
+            continue
+        kinds = spec.get("type", ())
+        kinds = (kinds,) if isinstance(kinds, str) else kinds
+        allowed = tuple(t for k in kinds for t in _JSON_TYPES.get(k, ()))
+        if not isinstance(value, allowed) or (isinstance(value, bool) and "boolean" not in kinds):
+            return False
+    return True
 
 
 def _camera(flight: dict[str, str], warnings: list[str]) -> Camera | None:
@@ -211,7 +241,7 @@ def _scan(f, warnings: list[str]) -> _Scan:
                 scan.complete = True
     except InvalidMagic:
         scan.complete = True  # the leading magic was fine: only the trailing one is damaged
-    except (McapError, EOFError, OSError, ValueError, struct.error, zstandard.ZstdError) as exc:
+    except Exception as exc:  # a damaged record can fail the parser in any way (a flipped byte: OverflowError)
         warnings.append(
             f"recording is truncated or damaged ({type(exc).__name__}); read {scan.n_messages} "
             f"messages up to vehicle time {scan.last_ns / 1e9:.1f} s — metrics cover only that part")
@@ -246,10 +276,10 @@ def read_flight(path: str | Path) -> FlightLog:
         order = np.argsort(t, kind="stable")
         by_topic[topic] = Channel(topic, schema, t[order], {k: v[order] for k, v in cols.items()})
 
-    if not any(topic in by_topic for topic in KNOWN_TOPICS):
-        if scan.complete or by_topic:
-            warnings.append(f"none of the flighttest topics are present (found "
-                            f"{sorted(by_topic) or 'no channels'}): not a flighttest recording?")
+    if not any(len(by_topic.get(topic, ())) for topic in KNOWN_TOPICS) and "flight" not in scan.metadata:
+        found = sorted(by_topic) or "no channels"
+        raise LogError(f"{path}: not a flighttest recording: no message on any flighttest topic and no "
+                       f"'flight' metadata (found {found}; docs/mcap-format.md)")
     else:
         for needed in ("/vehicle/global_position", "/vehicle/battery", "/vehicle/state"):
             if needed not in by_topic or not len(by_topic[needed]):

@@ -10,6 +10,7 @@ happens once, in `FlightSpec.constraints`, against the resolved map's ground lev
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -17,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flighttest.sim import Fault, Wind
+from flighttest.sim.config import VEHICLES
 from planner.camera import CAMERAS, Camera
 from planner.constraints import FAA_CEILING_AGL_M, Constraints
 from planner.geodesy import enu_to_geodetic
@@ -31,8 +33,35 @@ ALTITUDE_REFERENCES = ("agl", "amsl")
 BACKENDS = ("embedded", "px4", "ardupilot")
 
 
+# Ranges of a scenario's numbers (README, "Scenario files"): beyond them a value is a
+# typo, not a rehearsal. Local coordinates as in a map file (docs/map-format.md).
+MAX_TRIALS = 1_000
+MAX_EXTENT_M = 100_000.0
+MAX_SPEED_MS = 30.0          # faster than any survey multirotor's mission speed
+SPEEDUP_RANGE = (0.1, 1000.0)  # the embedded simulator's (flighttest.sim.SimConfig)
+
+
 class ScenarioError(ValueError):
-    """A scenario that cannot be run as written; the message names the field."""
+    """A scenario that cannot be run as written; the message names the field, and
+    `key` is the offending key where one is (for the file reader's line number)."""
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
+
+
+def check_range(where: str, key: str, value, low: float, high: float, *, open_low: bool = False,
+                open_high: bool = False) -> None:
+    """ScenarioError unless `value` is a finite number within low..high (ends open
+    where asked); None (not given) passes."""
+    if value is None:
+        return
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    ok = (number and math.isfinite(value) and (value > low if open_low else value >= low)
+          and (value < high if open_high else value <= high))
+    if not ok:
+        span = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+        raise ScenarioError(f"{where}.{key}: must be a number in {span}, got {value!r}", key)
 
 
 @dataclass(frozen=True)
@@ -54,6 +83,8 @@ class MapSource:
             raise ScenarioError(f"map.source: unknown kind {self.kind!r} (one of {', '.join(MAP_KINDS)})")
         if self.kind in ("file", "canopy") and not self.path:
             raise ScenarioError(f"map.path: a {self.kind!r} map source needs a path")
+        check_range("map", "seed", self.seed, 0, 2**31 - 1)
+        check_range("map", "epsilon", self.epsilon, 0.0, 1000.0)
 
 
 TARGET_KINDS = ("person", "object")
@@ -82,8 +113,11 @@ class GroundTarget:
         if self.occlusion not in OCCLUSIONS:
             raise ScenarioError(f"targets[{self.name}].occlusion: {self.occlusion!r} is not one of "
                                 f"{', '.join(OCCLUSIONS)}")
-        if min(self.width_m, self.length_m, self.height_m) <= 0:
-            raise ScenarioError(f"targets[{self.name}]: width_m, length_m and height_m must be > 0")
+        where = f"targets[{self.name}]"
+        for key in ("x", "y"):
+            check_range(where, key, getattr(self, key), -MAX_EXTENT_M, MAX_EXTENT_M)
+        for key in ("width_m", "length_m", "height_m"):
+            check_range(where, key, getattr(self, key), 0.0, 100.0, open_low=True)
 
     def record(self, origin: GeoOrigin) -> dict:
         """This target as a targets.json entry, geolocated on `origin`."""
@@ -128,12 +162,23 @@ class FlightSpec:
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:
-            raise ScenarioError(f"flights[{self.label}].alpha_deg: needed when the flight has no camera")
+            raise ScenarioError(f"flights[{self.label}].alpha_deg: needed when the flight has no camera", "alpha_deg")
         if self.camera is not None and self.camera not in CAMERAS:
             raise ScenarioError(f"flights[{self.label}].camera: unknown camera {self.camera!r} "
-                                f"(one of {', '.join(CAMERAS)})")
+                                f"(one of {', '.join(CAMERAS)})", "camera")
         if self.altitude not in ALTITUDE_REFERENCES:
-            raise ScenarioError(f"flights[{self.label}].altitude: {self.altitude!r} is not 'agl' or 'amsl'")
+            raise ScenarioError(f"flights[{self.label}].altitude: {self.altitude!r} is not 'agl' or 'amsl'", "altitude")
+        where = f"flights[{self.label}]"
+        # Heights above ground, or AMSL from the Dead Sea shore to above Everest.
+        low, high = (0.0, 1_000.0) if self.altitude == "agl" else (-500.0, 10_000.0)
+        for key in ("z_min", "z_max", "ceiling", "cap"):
+            check_range(where, key, getattr(self, key), low, high, open_low=key in ("ceiling", "cap"))
+        if self.z_max <= self.z_min:
+            raise ScenarioError(f"{where}.z_max: {self.z_max:g} must be above z_min {self.z_min:g}", "z_max")
+        check_range(where, "alpha_deg", self.alpha_deg, 0.0, 180.0, open_low=True, open_high=True)
+        check_range(where, "z_sm", self.z_sm, 0.0, 100.0)
+        check_range(where, "transect_angle_deg", self.transect_angle_deg, -360.0, 360.0)
+        check_range(where, "cruise_speed_ms", self.cruise_speed_ms, 0.0, MAX_SPEED_MS, open_low=True)
 
     @property
     def camera_model(self) -> Camera | None:
@@ -183,10 +228,14 @@ class SitlSpec:
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS and "://" not in self.backend:
             raise ScenarioError(f"sitl.backend: {self.backend!r} is not one of {', '.join(BACKENDS)} or a URL")
-        if not self.speedup > 0:
-            raise ScenarioError(f"sitl.speedup: must be > 0, got {self.speedup}")
+        check_range("sitl", "speedup", self.speedup, *SPEEDUP_RANGE)
         if self.autopilot not in ("px4", "ardupilot"):
-            raise ScenarioError(f"sitl.autopilot: {self.autopilot!r} is not px4 or ardupilot")
+            raise ScenarioError(f"sitl.autopilot: {self.autopilot!r} is not px4 or ardupilot", "autopilot")
+        if self.vehicle not in VEHICLES:
+            raise ScenarioError(f"sitl.vehicle: {self.vehicle!r} is not a vehicle profile "
+                                f"(one of {', '.join(VEHICLES)})", "vehicle")
+        for name, value in self.params:
+            check_range("sitl.params", name, value, -1e9, 1e9)
 
 
 @dataclass(frozen=True)
@@ -217,8 +266,13 @@ class Scenario:
         dupes = sorted({x for x in labels if labels.count(x) > 1})
         if dupes:
             raise ScenarioError(f"flights: duplicate label(s) {', '.join(dupes)}")
-        if self.trials < 1:
-            raise ScenarioError(f"trials: must be >= 1, got {self.trials}")
+        if isinstance(self.trials, bool) or not isinstance(self.trials, int) or not 1 <= self.trials <= MAX_TRIALS:
+            raise ScenarioError(f"trials: must be an integer in 1..{MAX_TRIALS}, got {self.trials!r}", "trials")
+        try:
+            for key, value in zip(("x", "y"), self.launch_xy):
+                check_range("launch", key, value, -MAX_EXTENT_M, MAX_EXTENT_M)
+        except ScenarioError as exc:
+            raise ScenarioError(str(exc), "launch") from None
 
     def with_options(self, *, trials: int | None = None, speedup: float | None = None,
                      backend: str | None = None) -> Scenario:

@@ -63,10 +63,15 @@ semantic error the line of the offending key is found in the source text.
 """
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from pathlib import Path
 from typing import Any
+
+from planner.jsontext import JsonTextError, read_text_bounded
+from planner.mapfile import load_map
+from planner.proxy import ProxyError
 
 from .criteria import criterion_from
 from flighttest.sim import Fault, SimConfigError, Wind
@@ -95,6 +100,8 @@ _FAULT_KEYS = {"kind", "at_s", "duration_s", "value"}
 _TARGET_KEYS = {"name", "kind", "x", "y", "width_m", "length_m", "height_m", "occlusion", "description"}
 _ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "lawn30", "lawn70")
 _NUMERIC_FLIGHT = ("z_min", "z_max", "alpha_deg", "z_sm", "ceiling", "cap", "transect_angle_deg", "cruise_speed_ms")
+
+MAX_SCENARIO_BYTES = 1 << 20   # a scenario is a page of TOML
 
 _HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
 _KEY = re.compile(r"^\s*([A-Za-z0-9_\-\"'.\s]+?)\s*=")
@@ -159,9 +166,18 @@ class _Reader:
         value = table[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail((*where, key), f"must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise self.fail((*where, key), f"must be a finite number, got {value!r}")
         if positive and not value > 0:
             raise self.fail((*where, key), f"must be > 0, got {value!r}")
         return float(value)
+
+    def build(self, where: tuple, cls, *args, **kwargs):
+        """cls(*args, **kwargs), its ScenarioError reported at the offending key's line."""
+        try:
+            return cls(*args, **kwargs)
+        except ScenarioError as exc:
+            raise self.fail((*where, exc.key) if exc.key else where, str(exc)) from None
 
     def params(self, value: Any, where: tuple) -> tuple[tuple[str, float], ...]:
         """An autopilot parameter table: NAME = number."""
@@ -236,6 +252,8 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
     except tomllib.TOMLDecodeError as exc:
         match = re.search(r"line (\d+)", str(exc))
         raise ScenarioFileError(path, int(match.group(1)) if match else None, "(syntax)", str(exc)) from None
+    except RecursionError:
+        raise ScenarioFileError(path, None, "(syntax)", "arrays or tables nested too deeply") from None
     r = _Reader(path, text)
     r.table(doc, (), _TOP_KEYS)
     name = r.string(doc, "name", (), ...)
@@ -249,14 +267,22 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
         map_path = str((path.parent / map_path).resolve())
     if kind in ("file", "canopy") and map_path is None:
         raise r.fail(("map", "path"), f"is required for source {kind!r}")
-    source = MapSource(kind, map_path, r.integer(m, "seed", ("map",), 0), r.number(m, "epsilon", ("map",)))
+    if map_path is not None and not Path(map_path).is_file():
+        raise r.fail(("map", "path"), f"{map_path}: no such file")
+    if kind == "file":  # a broken map is bad input, not a flight that fails
+        try:
+            load_map(map_path)
+        except ProxyError as exc:
+            raise r.fail(("map", "path"), str(exc)) from None
+    source = r.build(("map",), MapSource, kind, map_path, r.integer(m, "seed", ("map",), 0),
+                     r.number(m, "epsilon", ("map",)))
 
     s = r.table(doc.get("sitl", {}), ("sitl",), _SITL_KEYS)
     backend = r.string(s, "backend", ("sitl",), "embedded")
     if backend not in ("embedded", "px4", "ardupilot") and "://" not in backend:
         raise r.fail(("sitl", "backend"), f"{backend!r} is not embedded, px4, ardupilot or a URL")
     autopilot = r.string(s, "autopilot", ("sitl",), "px4", choices=("px4", "ardupilot"))
-    sitl = SitlSpec(backend, r.number(s, "speedup", ("sitl",), 30.0, positive=True),
+    sitl = r.build(("sitl",), SitlSpec, backend, r.number(s, "speedup", ("sitl",), 30.0, positive=True),
                     r.string(s, "vehicle", ("sitl",), "mavic2-ea"),
                     r.wind(s["wind"], ("sitl", "wind")) if "wind" in s else Wind(),
                     r.faults(s["faults"], ("sitl", "faults")) if "faults" in s else (),
@@ -279,11 +305,9 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
         raise r.fail(("launch",), f"must be [x, y] in metres, got {launch!r}")
     criteria = r.criteria(doc["criteria"], ("criteria",)) if "criteria" in doc else ()
     trials = r.integer(doc, "trials", (), 1)
-    if trials < 1:
-        raise r.fail(("trials",), f"must be >= 1, got {trials}")
-    return Scenario(name=name, description=r.string(doc, "description", (), ""), map=source, flights=flights,
-                    sitl=sitl, targets=targets, criteria=criteria, trials=trials,
-                    launch_xy=(float(launch[0]), float(launch[1])), source=str(path))
+    return r.build((), Scenario, name=name, description=r.string(doc, "description", (), ""), map=source,
+                   flights=flights, sitl=sitl, targets=targets, criteria=criteria, trials=trials,
+                   launch_xy=(float(launch[0]), float(launch[1])), source=str(path))
 
 
 def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
@@ -305,9 +329,6 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
         value = r.number(t, key, at.get(key, where), positive=key in ("alpha_deg", "cruise_speed_ms"))
         if value is not None:
             kwargs[key] = value
-    z_min, z_max = kwargs.get("z_min", 20.0), kwargs.get("z_max", 40.0)
-    if z_max <= z_min:
-        raise r.fail((*at.get("z_max", where), "z_max"), f"z_max {z_max:g} must be above z_min {z_min:g}")
     if "wind" in t:
         kwargs["wind"] = r.wind(t["wind"], (*at["wind"], "wind"))
     if "faults" in t:
@@ -318,8 +339,8 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
         kwargs["camera"] = None
     try:
         return FlightSpec(**kwargs)
-    except ScenarioError as exc:
-        raise r.fail(where, str(exc)) from None
+    except ScenarioError as exc:  # at the key's line, in [defaults] when inherited from there
+        raise r.fail((*at.get(exc.key, where), exc.key) if exc.key else where, str(exc)) from None
 
 
 def _targets(r: _Reader, value: Any) -> tuple[GroundTarget, ...]:
@@ -338,7 +359,7 @@ def _targets(r: _Reader, value: Any) -> tuple[GroundTarget, ...]:
             nums[key] = r.number(t, key, w, positive=key not in ("x", "y"))
             if nums[key] is None:
                 raise r.fail((*w, key), "is required")
-        out.append(GroundTarget(name=r.string(t, "name", w, ...),
+        out.append(r.build(w, GroundTarget, name=r.string(t, "name", w, ...),
                                 kind=r.string(t, "kind", w, "person", choices=("person", "object")),
                                 occlusion=r.string(t, "occlusion", w, "none", choices=("none", "partial", "heavy")),
                                 description=t.get("description", "") if isinstance(t.get("description", ""), str)
@@ -350,7 +371,9 @@ def load_scenario(path: Path | str) -> Scenario:
     """Read a TOML scenario file (ScenarioFileError naming line and field)."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text_bounded(path, max_bytes=MAX_SCENARIO_BYTES, what="scenario file")
     except OSError as exc:
         raise ScenarioFileError(path, None, "(file)", f"cannot read: {exc.strerror or exc}") from None
+    except JsonTextError as exc:  # too large, not UTF-8, a directory
+        raise ScenarioFileError(path, None, "(file)", str(exc)) from None
     return loads_scenario(text, path)

@@ -126,15 +126,49 @@ def test_foreign_and_non_mcap_files(tmp_path):
         cid = w.register_channel("/camera/image", "json", sid)
         w.add_message(cid, log_time=1, publish_time=1, data=json.dumps({"x": 1}).encode())
         w.finish()
-    log = read_flight(foreign)
-    assert any("not a flighttest recording" in w for w in log.warnings)
-    assert any("no takeoff" in w for w in flight_metrics(log).warnings)
+    with pytest.raises(LogError, match=r"not a flighttest recording: .*'/camera/image'"):
+        read_flight(foreign)
+    header_only = tmp_path / "header.mcap"
+    header_only.write_bytes(foreign.read_bytes()[:40])  # magic + the header record
+    with pytest.raises(LogError, match="not a flighttest recording: .*no channels"):
+        read_flight(header_only)
     text = tmp_path / "notes.mcap"
     text.write_text("hello")
     with pytest.raises(LogError, match="not an MCAP file"):
         read_flight(text)
     with pytest.raises(LogError, match="cannot open"):
         read_flight(tmp_path / "missing.mcap")
+
+
+def test_our_topic_names_with_other_fields_are_skipped_with_a_warning(tmp_path):
+    from mcap.writer import Writer
+
+    odd = tmp_path / "odd.mcap"
+    with odd.open("wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        cid = w.register_channel("/vehicle/global_position", "json", sid)
+        for k in range(5):
+            w.add_message(cid, log_time=k, publish_time=k, data=json.dumps({"t": k, "lat": 1}).encode())
+        w.finish()
+    with pytest.raises(LogError, match="not a flighttest recording"):
+        read_flight(odd)  # nothing of ours is left once the foreign messages go
+    with odd.open("wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        cid = w.register_channel("/vehicle/global_position", "json", sid)
+        for k in range(5):
+            w.add_message(cid, log_time=k, publish_time=k, data=json.dumps({"t": k, "lat": 1}).encode())
+        eid = w.register_channel("/flight/event", "json", sid)
+        w.add_message(eid, log_time=9, publish_time=9,
+                      data=json.dumps({"t": 9, "event": "connected", "detail": ""}).encode())
+        w.finish()
+    log = read_flight(odd)
+    assert log.channel("/vehicle/global_position") is None
+    assert any("5 message(s) lack this topic's fields" in w for w in log.warnings)
+    assert any("no takeoff" in w or "position" in w for w in flight_metrics(log).warnings)
 
 
 def test_reads_what_flighttest_recorder_writes(tmp_path):

@@ -4,6 +4,8 @@ from pathlib import Path
 
 import pytest
 
+from planner.generators import monte_carlo_map
+from planner.mapfile import save_map
 from scenarios.criteria import BatteryUsedAtMost, Completed, CoverageAtLeast, Exceeds
 from scenarios.registry import BUILTIN_DIR, builtin_scenarios, find_scenario
 from scenarios.scenariofile import ScenarioFileError, key_line, load_scenario, loads_scenario
@@ -89,9 +91,40 @@ def test_amsl_altitudes_become_agl_against_the_map_ground(tmp_path):
 
 
 def test_relative_map_path_is_taken_from_the_file_folder(tmp_path):
+    save_map(monte_carlo_map(5), tmp_path / "area.json")
     text = GOOD.replace('source = "montecarlo"\nseed = 5', 'source = "file"\npath = "area.json"')
     s = loads_scenario(text, tmp_path / "two.toml")
     assert Path(s.map.path) == (tmp_path / "area.json").resolve()
+
+
+@pytest.mark.parametrize("edit, field, message", [
+    (('seed = 5', 'seed = 5\npath = "nowhere.json"\n'), "map.path", "no such file"),
+    (('algorithm = "vwsga+"', 'algorithm = "vwsga+"\nalpha_deg = 180'), "flights[0].alpha_deg", "(0, 180)"),
+    (('z_min = 160', 'z_min = -600'), "defaults.z_min", "[-500, 10000]"),
+    (('altitude = "amsl"\nz_min = 160\nz_max = 195', 'z_min = -5'), "defaults.z_min", "[0, 1000]"),
+    (('speedup = 45', 'speedup = inf'), "sitl.speedup", "finite"),
+    (('speedup = 45', 'speedup = 45\nvehicle = "x-wing"'), "sitl.vehicle", "not a vehicle profile"),
+    (('launch = [2.0, 3.0]', 'launch = [2.0, 3.0]\ntrials = 1000000000000'), "trials", "1..1000"),
+    (('launch = [2.0, 3.0]', 'launch = [1e9, 3.0]'), "launch", "[-100000, 100000]"),
+    (('direction_deg = 90', 'direction_deg = 90, gust_ms = 1e9'), "sitl.wind", "0..60 m/s"),
+])
+def test_out_of_range_values_are_refused_at_load_with_their_line(edit, field, message):
+    text = GOOD.replace(*edit, 1)
+    assert text != GOOD
+    err = _error(text)
+    assert err.field == field, err
+    assert message in str(err)
+    assert err.line is not None
+
+
+def test_broken_map_file_and_non_utf8_scenario_are_bad_input(tmp_path):
+    (tmp_path / "area.json").write_text('{"format": "occlusion-proxy-map", "version": 1, "origin": {}}')
+    text = GOOD.replace('source = "montecarlo"\nseed = 5', 'source = "file"\npath = "area.json"')
+    with pytest.raises(ScenarioFileError, match="origin.lat_deg"):
+        loads_scenario(text, tmp_path / "two.toml")
+    (tmp_path / "bad.toml").write_bytes(b'name = "\xff"\n')
+    with pytest.raises(ScenarioFileError, match="not UTF-8"):
+        load_scenario(tmp_path / "bad.toml")
 
 
 def _error(text: str) -> ScenarioFileError:
