@@ -279,3 +279,39 @@ def test_every_output_validates(cloud):
                    SegmentParams(block=9, c=0.0, blur=3)):
         proxy = proxy_from_file(cloud, params=params).proxy
         assert validate_map(proxy) is proxy  # already CCW and valid: returned unchanged
+
+
+def test_a_flipped_byte_in_a_point_record_is_dropped_with_a_note(cloud, tmp_path):
+    header = laspy.read(cloud).header
+    data = bytearray(cloud.read_bytes())
+    size, start = header.point_format.size, header.offset_to_point_data
+    data[start + 50 * size + 11] ^= 0x40   # Z of point 50: +10,737 km
+    data[start + 70 * size + 3] ^= 0x40    # X of point 70
+    damaged = tmp_path / "damaged.las"
+    damaged.write_bytes(bytes(data))
+    result = proxy_from_file(damaged)
+    assert any("2 point(s) outside the header's bounding box dropped" in n for n in result.canopy.notes)
+    assert max(p.z_max for p in result.proxy.polyhedra) < 25.0
+    hits, _, _, _ = match(result.proxy)
+    assert sum(h is not None for h in hits) >= len(TREES) - 1
+
+
+def test_returns_higher_than_any_tree_are_dropped_and_counted(tmp_path):
+    path = write_las(tmp_path / "bird.las")
+    las = laspy.read(path)
+    z = np.array(las.z)
+    z[:3] += 400.0   # three returns from a bird 400 m up; the header's box holds them
+    las.z = z
+    las.write(path)
+    result = proxy_from_file(path)
+    assert any("3 point(s) more than 150 m above the ground dropped" in n for n in result.canopy.notes)
+    assert max(p.z_max for p in result.proxy.polyhedra) < 25.0
+
+
+def test_implausible_chm_cells_are_no_canopy():
+    values = np.zeros((40, 40))
+    values[10:14, 10:14] = 12.0
+    values[30, 30] = 21_474_836.0
+    canopy = canopy_from_raster(raster(values, (0.0, 0.5, 0.0, 20.0, 0.0, -0.5), crs=UTM33))
+    assert canopy.chm.values.max() == 12.0
+    assert "1 CHM cell(s) higher than 150 m" in canopy.notes[0]

@@ -12,6 +12,10 @@ from .ground import GroundParams, ground_points, terrain_model
 from .pointcloud import PointCloud, crop
 from .raster import Raster
 
+# No tree stands higher above the ground (the tallest known is 116 m): taller returns
+# are birds, cloud or damaged records, and would become towers in the map.
+MAX_CANOPY_M = 150.0
+
 
 @dataclass(frozen=True, eq=False)
 class CanopyModel:
@@ -24,6 +28,7 @@ class CanopyModel:
     dtm: Raster
     ground: str
     area: np.ndarray | None = None
+    notes: tuple[str, ...] = ()   # what was dropped or clipped, for the user
 
     @property
     def inside(self) -> np.ndarray:
@@ -73,9 +78,15 @@ def canopy_model(cloud: PointCloud, *, resolution: float = 0.5,
                   cloud.xy_unit_m)
     ground, how = ground_points(cloud, ground_params)
     dtm = terrain_model(ground, grid)
-    dsm = _fill_empty(_highest_per_cell(cloud.xyz, grid))
+    cells = _cell_index(cloud.xyz, grid)
+    too_high = cloud.xyz[:, 2] - dtm.values.ravel()[cells] > MAX_CANOPY_M
+    notes = cloud.notes
+    if too_high.any():
+        notes += (f"{cloud.source}: {int(too_high.sum()):,} point(s) more than {MAX_CANOPY_M:g} m above the "
+                  "ground dropped (no tree is that tall)",)
+    dsm = _fill_empty(_highest_per_cell(cloud.xyz[~too_high], cells[~too_high], grid))
     chm = np.where(np.isnan(dsm), 0.0, np.clip(dsm - dtm.values, 0.0, None))
-    return CanopyModel(Raster(chm, grid.transform, grid.crs, grid.xy_unit_m), dtm, how)
+    return CanopyModel(Raster(chm, grid.transform, grid.crs, grid.xy_unit_m), dtm, how, notes=notes)
 
 
 def canopy_from_raster(chm: Raster, dtm: Raster | None = None) -> CanopyModel:
@@ -84,22 +95,32 @@ def canopy_from_raster(chm: Raster, dtm: Raster | None = None) -> CanopyModel:
     if dtm is not None and (dtm.shape != chm.shape or not np.allclose(dtm.transform, chm.transform)):
         raise LidarError(f"DTM grid {dtm.shape} {dtm.transform} differs from the CHM grid "
                          f"{chm.shape} {chm.transform}")
-    clipped = Raster(np.clip(chm.values, 0.0, None), chm.transform, chm.crs, chm.xy_unit_m)
+    values = np.nan_to_num(chm.values, nan=0.0, posinf=0.0, neginf=0.0)
+    too_high = values > MAX_CANOPY_M
+    notes = ((f"{int(too_high.sum()):,} CHM cell(s) higher than {MAX_CANOPY_M:g} m (or not finite) taken as "
+              "no canopy (no tree is that tall)",) if too_high.any() or not np.isfinite(chm.values).all() else ())
+    clipped = Raster(np.where(too_high, 0.0, np.clip(values, 0.0, None)), chm.transform, chm.crs, chm.xy_unit_m)
     if dtm is None:
         return CanopyModel(clipped, Raster(np.zeros(chm.shape), chm.transform, chm.crs,
-                                           chm.xy_unit_m), "unknown")
-    return CanopyModel(clipped, dtm, "given")
+                                           chm.xy_unit_m), "unknown", notes=notes)
+    return CanopyModel(clipped, dtm, "given", notes=notes)
 
 
-def _highest_per_cell(xyz: np.ndarray, grid: Raster) -> np.ndarray:
-    """DSM values (NaN where no point fell): an unbuffered maximum per cell, linear in
-    the number of points (a sort by cell was the slowest step of large clouds)."""
+def _cell_index(xyz: np.ndarray, grid: Raster) -> np.ndarray:
+    """The flat (row * cols + col) grid cell of every point, edges clamped."""
     x0, dx, _, y0, _, dy = grid.transform
     rows, cols = grid.shape
     c = np.clip(((xyz[:, 0] - x0) / dx).astype(np.int64), 0, cols - 1)
     r = np.clip(((xyz[:, 1] - y0) / dy).astype(np.int64), 0, rows - 1)
+    return r * cols + c
+
+
+def _highest_per_cell(xyz: np.ndarray, cells: np.ndarray, grid: Raster) -> np.ndarray:
+    """DSM values (NaN where no point fell): an unbuffered maximum per cell, linear in
+    the number of points (a sort by cell was the slowest step of large clouds)."""
+    rows, cols = grid.shape
     dsm = np.full(rows * cols, -np.inf)
-    np.maximum.at(dsm, r * cols + c, xyz[:, 2])
+    np.maximum.at(dsm, cells, xyz[:, 2])
     return np.where(np.isinf(dsm), np.nan, dsm).reshape(rows, cols)
 
 

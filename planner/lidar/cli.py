@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from ..mapfile import save_map
@@ -71,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
     result = proxy_from_file(args.source, resolution=args.resolution, area=args.area,
                              params=params, origin=args.origin, dtm=args.dtm, gap=args.gap,
                              inset=args.inset, max_cover=args.max_cover)
+    for note in result.canopy.notes:
+        print(f"flighttest proxy: warning: {note}", file=sys.stderr)
     save_map(result.proxy, args.out)
     if args.figure:
         from .figure import save_figure

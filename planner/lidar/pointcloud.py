@@ -24,6 +24,7 @@ class PointCloud:
     crs: CRS | None
     xy_unit_m: float = 1.0
     source: str = ""
+    notes: tuple[str, ...] = ()   # what reading dropped, for the user
 
     @property
     def n(self) -> int:
@@ -46,9 +47,19 @@ def read_cloud(path: str | Path) -> PointCloud:
     except Exception as exc:
         raise CloudReadError(f"{path}: unreadable CRS in the header ({exc})") from exc
     keep = ~np.isin(classification, NOISE_CLASSES) & np.isfinite(xyz).all(axis=1)
+    # The header's bounding box is written with the points; a point outside it is a
+    # damaged record (one flipped byte made a point 21,000 km away), not terrain.
+    low, high = np.asarray(las.header.mins, float), np.asarray(las.header.maxs, float)
+    slack = np.asarray(las.header.scales, float) * 2
+    outside = keep & ~((xyz >= low - slack) & (xyz <= high + slack)).all(axis=1)
+    notes = ()
+    if outside.any() and (high >= low).all():
+        keep &= ~outside
+        notes = (f"{path.name}: {int(outside.sum()):,} point(s) outside the header's bounding box dropped "
+                 "(damaged records)",)
     horizontal = _horizontal(crs, path)
     xyz = xyz[keep] * [1.0, 1.0, _vertical_unit_m(crs)]
-    cloud = PointCloud(xyz, classification[keep], horizontal, _unit_m(horizontal), str(path))
+    cloud = PointCloud(xyz, classification[keep], horizontal, _unit_m(horizontal), str(path), notes)
     if cloud.n == 0:
         raise EmptyAreaError(f"{path}: no points (after dropping noise classes 7 and 18)")
     return cloud
@@ -65,7 +76,7 @@ def crop(cloud: PointCloud, area: tuple[float, float, float, float]) -> PointClo
             f"{cloud.source}: no points in the area {xmin:g},{ymin:g},{xmax:g},{ymax:g}; "
             f"the cloud spans x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f}")
     return PointCloud(cloud.xyz[inside], cloud.classification[inside], cloud.crs,
-                      cloud.xy_unit_m, cloud.source)
+                      cloud.xy_unit_m, cloud.source, cloud.notes)
 
 
 def _horizontal(crs: CRS | None, path: Path) -> CRS | None:
