@@ -12,6 +12,11 @@ from .proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
 
 DEFAULT_ORIGIN = GeoOrigin(47.4815, -121.8253, 130.0)  # a wooded slope in King County, WA
 CLEARANCE_M = 1.0  # free ground kept between polyhedra and to the boundary
+# A launch point 2 m outside the south-west corner: every polyhedron of a generated map
+# keeps CLEARANCE_M from the boundary, so this one is >= 3 sqrt(2) = 4.24 m from all of
+# them, clear of the planner's default 3 m clearance on every seed (the corner (0, 0)
+# itself can be 1.4 m from a polyhedron).
+CLEAR_LAUNCH_XY = (-2.0, -2.0)
 
 
 def _square(size: float) -> np.ndarray:

@@ -37,11 +37,27 @@ def build_mission(plan: ViewpointPlan, order: np.ndarray, proxy: ProxyMap, const
     order = np.asarray(order, dtype=int)
     if sorted(order.tolist()) != list(range(len(plan.points))):
         raise MissionError(f"order must visit each of the {len(plan.points)} viewpoints once")
+    points = np.asarray(plan.points, dtype=float).reshape(-1, 3)[order]
+    return mission_from_waypoints(points, plan, proxy, constraints, launch_xy=launch_xy,
+                                  takeoff_alt_agl=takeoff_alt_agl, cruise_speed_ms=cruise_speed_ms, end=end,
+                                  acceptance_m=acceptance_m, name=name)
+
+
+def mission_from_waypoints(points: np.ndarray, plan: ViewpointPlan, proxy: ProxyMap, constraints: Constraints, *,
+                           launch_xy: tuple[float, float] = (0.0, 0.0), takeoff_alt_agl: float | None = None,
+                           cruise_speed_ms: float = 5.0, end: str = "rtl", acceptance_m: float = 1.0,
+                           name: str | None = None) -> Mission:
+    """The Mission flying the local (k, 3) `points` in this order (build_mission's
+    second half; the points may include transit waypoints besides `plan`'s viewpoints)."""
+    if end not in ENDS:
+        raise MissionError(f"end must be one of {', '.join(ENDS)}, got {end!r}")
+    if not cruise_speed_ms > 0:
+        raise MissionError(f"cruise speed must be positive, got {cruise_speed_ms} m/s")
     takeoff = constraints.z_min if takeoff_alt_agl is None else float(takeoff_alt_agl)
     if not takeoff > 0:
         raise MissionError(f"takeoff altitude must be positive, got {takeoff} m AGL")
     origin = proxy.origin
-    points = np.asarray(plan.points, dtype=float).reshape(-1, 3)[order]
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
     start = np.array([launch_xy[0], launch_xy[1], takeoff], dtype=float)
     yaw = travel_yaw_deg(points, start)
     lla = enu_to_geodetic(origin, points)

@@ -3,30 +3,37 @@ checked, sequenced mission with its coverage (Algorithm 3 followed by Sec. 4.1.3
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from shapely.geometry import Point, Polygon
 
 from .constraints import Constraints
+from .clearance import ClearanceReport, path_clearance
 from .coverage import CoverageReport, plan_coverage
 from .lawnmower import LAWN_OVERLAPS, plan_lawnmower
 from .mission import Mission
-from .missionbuild import build_mission
+from .missionbuild import ENDS, mission_from_waypoints
 from .missionfile import MissionError, check_mission
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 from .route import polyline_length, sequence
-from .validation import validate_constraints, validate_map
+from .saferoute import FlightPath, clearance_summary, make_clear
+from .validation import polyhedron_label, validate_constraints, validate_map
 from .vwsga import plan_vwsga
 
 ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "lawn30", "lawn70")
+LAUNCH_RANGE_M = 10_000.0   # how far outside the boundary a launch point may be
 
 
 @dataclass(frozen=True, eq=False)
 class PlanResult:
     """A planned mission and how it was made. route_length_m is the 3D length of the
     whole flight: climb from the launch point, every waypoint, then the return and
-    descent ("rtl") or the descent at the last waypoint ("land")."""
+    descent ("rtl") or the descent at the last waypoint ("land"). clearance: that
+    path's exact least distance to the polyhedra (stats["clearance"] and the
+    mission's meta["clearance"] hold it with the repairs made, as JSON values)."""
 
     mission: Mission
     viewpoints: ViewpointPlan
@@ -34,45 +41,97 @@ class PlanResult:
     route_length_m: float
     solver: str
     stats: dict = field(default_factory=dict)
+    clearance: ClearanceReport | None = None
 
 
 def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, solver: str = "fast-tsp",
                  launch_xy: tuple[float, float] = (0.0, 0.0), top_faces: bool = False,
                  transect_angle_deg: float = 0.0, overlap: float | None = None, cruise_speed_ms: float = 5.0,
                  end: str = "rtl", name: str | None = None, vantage: str = "colouring") -> PlanResult:
-    """Validate, plan viewpoints, sequence them from the launch point, build the mission,
-    check it against the ceiling (constraints.ceiling_agl) and the map boundary as
-    geofence, and measure its coverage (Eq. 4.1).
+    """Validate, plan viewpoints, sequence them from the launch point, make the flown
+    path keep `constraints.clearance` from every polyhedron (planner/saferoute.py),
+    build the mission, check it against the ceiling (constraints.ceiling_agl) and the
+    map boundary as geofence, and measure its coverage (Eq. 4.1).
 
     Lawnmowers ("lawn30", "lawn70") fly their transects in order, entered from the end
-    nearer the launch point; `overlap` overrides their side overlap. VWSGA variants
-    are sequenced by `solver` ("fast-tsp" or "2-opt"); `vantage` picks their vantage
-    vertices ("colouring", the seed's recipe, or "fewest": the smallest valid set)."""
+    nearer the launch point; `overlap` overrides their side overlap. A lawnmower whose
+    path comes closer than the clearance to a polyhedron is flown instead at the
+    tallest polyhedron's top plus the clearance. VWSGA variants are sequenced by
+    `solver` ("fast-tsp" or "2-opt"); `vantage` picks their vantage vertices
+    ("colouring", the seed's recipe, or "fewest": the smallest valid set); their
+    repairs (raised waypoints, climb-over transit waypoints, a moved landing) stay
+    within z_max for VWSGA+ and VWSGA-capped and within the ceiling for all.
+
+    A launch point inside or nearer than the clearance to a polyhedron is refused
+    (MissionError, with the nearest clear launch point), as is a repair that would
+    break an altitude limit (naming the leg, the polyhedron and the distance)."""
     if algorithm not in ALGORITHMS:
         raise ProxyError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")
     proxy = validate_map(proxy)
     validate_constraints(constraints, proxy, algorithm=algorithm)
+    if end not in ENDS:
+        raise MissionError(f"end must be one of {', '.join(ENDS)}, got {end!r}")
+    launch_xy = check_launch(proxy, launch_xy)
     launch = np.array([launch_xy[0], launch_xy[1], constraints.z_min], dtype=float)
+    margin = constraints.clearance
+    what = f"{algorithm} mission"
     if algorithm in LAWN_OVERLAPS:
-        plan = plan_lawnmower(proxy, constraints, angle_deg=transect_angle_deg,
-                              overlap=LAWN_OVERLAPS[algorithm] if overlap is None else overlap)
-        order = np.arange(len(plan.points))
-        if len(order) and _xy_distance(plan.points[-1], launch) < _xy_distance(plan.points[0], launch):
-            order = order[::-1]
+        side = LAWN_OVERLAPS[algorithm] if overlap is None else overlap
+
+        def lawn(altitude: float, repairs: tuple[str, ...] = ()) -> tuple[ViewpointPlan, FlightPath]:
+            plan = plan_lawnmower(proxy, constraints, angle_deg=transect_angle_deg, overlap=side, altitude=altitude)
+            order = np.arange(len(plan.points))
+            if len(order) and _xy_distance(plan.points[-1], launch) < _xy_distance(plan.points[0], launch):
+                order = order[::-1]
+            return plan, FlightPath(np.asarray(launch_xy, float), altitude, plan.points[order], order, end, repairs)
+
+        plan, path = lawn(constraints.z_min)
+        report = path_clearance(path.vertices(), proxy, horizon=max(margin, 1e-6))
+        crossing = [int(i) for i in report.violations(margin) if path.leg_kind(int(i)) in ("waypoint", "return")]
+        if crossing:
+            z = proxy.z_top + margin
+            leg = crossing[0]
+            poly = int(report.per_leg_poly[leg])
+            why = (f"{path.leg_name(leg)} came {report.per_leg_m[leg]:.2f} m from "
+                   f"{polyhedron_label(poly, proxy.polyhedra[poly])}")
+            if z > constraints.ceiling_agl + 1e-9:
+                raise MissionError(f"{what} refused: {why}, inside the {margin:g} m clearance; flying over the "
+                                   f"tallest polyhedron ({proxy.z_top:.2f} m) needs {z:.2f} m AGL, above the "
+                                   f"ceiling ({constraints.ceiling_agl:g} m AGL)")
+            plan, path = lawn(z, (f"lawnmower altitude raised from {constraints.z_min:g} to {z:.2f} m AGL, the "
+                                  f"tallest polyhedron ({proxy.z_top:.2f} m) plus the {margin:g} m clearance: "
+                                  f"{why}",))
         used_solver = "transects"
+        cap, cap_name = constraints.ceiling_agl, "the ceiling"
     else:
         if overlap is not None:
             raise ProxyError(f"overlap applies to the lawnmowers only, not to {algorithm}")
         plan = plan_vwsga(proxy, constraints, variant=algorithm, top_faces=top_faces, vantage=vantage)
         order = sequence(plan.points, launch, solver=solver)
         used_solver = solver
-    mission = build_mission(plan, order, proxy, constraints, launch_xy=launch_xy,
-                            cruise_speed_ms=cruise_speed_ms, end=end, name=name)
+        path = FlightPath(np.asarray(launch_xy, float), constraints.z_min, np.asarray(plan.points, float)[order],
+                          np.asarray(order), end)
+        if algorithm in ("vwsga+", "vwsga-capped"):
+            cap = min(constraints.z_max, constraints.ceiling_agl)
+            cap_name = "z_max" if constraints.z_max <= constraints.ceiling_agl else "the ceiling"
+        else:
+            cap, cap_name = constraints.ceiling_agl, "the ceiling"
+    path, report = make_clear(path, proxy, margin, cap=cap, cap_name=cap_name, what=what)
+    viewpoint = path.source >= 0
+    moved = np.asarray(plan.points, float)[path.source[viewpoint]]
+    if not np.array_equal(moved, path.waypoints[viewpoint]):
+        points = np.asarray(plan.points, float).copy()
+        points[path.source[viewpoint]] = path.waypoints[viewpoint]
+        plan = dataclasses.replace(plan, points=points)
+    mission = mission_from_waypoints(path.waypoints, plan, proxy, constraints, launch_xy=launch_xy,
+                                     takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
+                                     name=name)
     try:
         check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=proxy.boundary, origin=proxy.origin)
     except MissionError as exc:
-        raise MissionError(f"{algorithm} mission refused: {exc}") from None
-    report = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
+        raise MissionError(f"{what} refused: {exc}") from None
+    report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
+    clearance = clearance_summary(path, report, proxy, margin)
     z = plan.points[:, 2] if len(plan.points) else np.zeros(1)
     stats = {
         "algorithm": algorithm,
@@ -82,10 +141,30 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         "z_max_agl": float(z.max()),
         "ground_amsl_m": proxy.origin.ground_amsl_m,
         "viewpoint_plan": dict(plan.stats),
+        "clearance": clearance,
     }
-    mission = dataclasses.replace(mission, meta={**mission.meta, "coverage_percent": float(report.percent)})
-    return PlanResult(mission=mission, viewpoints=plan, coverage=report,
-                      route_length_m=flight_length(mission), solver=used_solver, stats=stats)
+    mission = dataclasses.replace(mission, meta={**mission.meta, "coverage_percent": float(report_cov.percent),
+                                                 "clearance": clearance})
+    return PlanResult(mission=mission, viewpoints=plan, coverage=report_cov,
+                      route_length_m=flight_length(mission), solver=used_solver, stats=stats, clearance=report)
+
+
+def check_launch(proxy: ProxyMap, launch_xy) -> tuple[float, float]:
+    """The launch point as two floats if it is finite and within LAUNCH_RANGE_M of the
+    map's boundary; ProxyError otherwise (a launch kilometres away is a typo, and
+    astronomically far ones overflow the route solver)."""
+    try:
+        x, y = (float(v) for v in launch_xy)
+    except (TypeError, ValueError):
+        raise ProxyError(f"launch point must be two numbers (x, y) in metres, got {launch_xy!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ProxyError(f"launch point must be finite, got ({x}, {y})")
+    gap = Polygon(np.asarray(proxy.boundary, float)[:, :2]).distance(Point(x, y))
+    if not gap <= LAUNCH_RANGE_M:
+        far = f"{gap:.4g} m" if math.isfinite(gap) else "farther than any float can say"
+        raise ProxyError(f"launch point ({x:g}, {y:g}) is {far} from the map's boundary; it must lie within "
+                         f"{LAUNCH_RANGE_M / 1000:g} km of it")
+    return x, y
 
 
 def flight_length(mission: Mission) -> float:

@@ -8,11 +8,11 @@ import json
 import math
 import sys
 
-from .constraints import FAA_CEILING_AGL_M, Constraints
+from .constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
 from .generators import monte_carlo_map, voronoi_map
 from .mapfile import load_map, save_map
 from .missionfile import MissionError, write_plan, write_wpl
-from .pipeline import ALGORITHMS, PlanResult, plan_mission
+from .pipeline import ALGORITHMS, PlanResult, check_launch, plan_mission
 from .proxy import ProxyError
 from .route import SOLVERS
 
@@ -50,6 +50,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="vertical safety margin above polyhedra, m (default 0.5)")
     p.add_argument("--epsilon", type=float, metavar="M",
                    help="flat-ground tolerance epsilon, m (default: the map's epsilon_m)")
+    p.add_argument("--clearance", type=float, default=DEFAULT_CLEARANCE_M, metavar="M",
+                   help="least 3D distance, m, that every leg of the flown path (takeoff climb, waypoint legs, "
+                   "RTL return and descent, landing) keeps from every polyhedron; closer legs are repaired "
+                   "(climb over, raised waypoints, moved landing, lawnmowers raised above the tallest "
+                   f"polyhedron) or the mission is refused (default {DEFAULT_CLEARANCE_M:g})")
     p.add_argument("--ceiling", type=float, default=FAA_CEILING_AGL_M, metavar="M",
                    help="refuse missions with any waypoint above this altitude, m AGL "
                    f"(default {FAA_CEILING_AGL_M:g}, the FAA limit; 'inf' for none)")
@@ -88,8 +93,12 @@ def run(args: argparse.Namespace) -> int:
         proxy = dataclasses.replace(proxy, epsilon=args.epsilon)
     if args.save_map:
         save_map(proxy, args.save_map)
+    try:
+        check_launch(proxy, args.launch)
+    except ProxyError as exc:
+        raise ProxyError(f"--launch={args.launch[0]:g},{args.launch[1]:g}: {exc}") from None
     constraints = Constraints(alpha_deg=args.alpha, z_min=args.z_min, z_max=args.z_max, z_sm=args.z_sm,
-                              ceiling_agl=args.ceiling)
+                              ceiling_agl=args.ceiling, clearance=args.clearance)
     result = plan_mission(proxy, constraints, args.algorithm, solver=args.solver, launch_xy=args.launch,
                           top_faces=args.top_faces, transect_angle_deg=args.transect_angle, overlap=args.overlap,
                           cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage)
@@ -125,6 +134,7 @@ def _summary(result: PlanResult, args: argparse.Namespace) -> dict:
         "altitude_agl_m": {"min": min(agl), "max": max(agl)},
         "altitude_amsl_m": {"min": min(amsl), "max": max(amsl)},
         "route_length_m": result.route_length_m,
+        "clearance": dict(result.stats.get("clearance", {})),
         "coverage": {"percent": cov.percent, "faces_seen": cov.faces_seen, "faces_total": cov.faces_total,
                      "vertices_seen": cov.vertices_seen, "vertices_total": cov.vertices_total},
         "viewpoint_stats": _jsonable(result.viewpoints.stats),
@@ -144,6 +154,14 @@ def _print_table(s: dict) -> None:
     print(f"waypoints: {len(s['waypoints'])}, then {s['end']}")
     print(f"altitude: {agl['min']:.2f} .. {agl['max']:.2f} m AGL, {amsl['min']:.2f} .. {amsl['max']:.2f} m AMSL")
     print(f"route length: {s['route_length_m']:.1f} m (takeoff, waypoints, {s['end']})")
+    c = s["clearance"]
+    if c:
+        low = "no polyhedra" if c["min_m"] is None else f"{c['min_m']:.2f} m ({c['leg']}, {c['polyhedron']})"
+        print(f"clearance: min {low}; margin {c['margin_m']:g} m")
+        for note in c["repairs"]:
+            print(f"  repaired: {note}")
+        if c["transit_waypoints"]:
+            print(f"  transit waypoints (added for clearance): {', '.join(map(str, c['transit_waypoints']))}")
     print(f"coverage (Eq. 4.1): {cov['percent']:.2f} % (faces {cov['faces_seen']}/{cov['faces_total']}, "
           f"ground vertices {cov['vertices_seen']}/{cov['vertices_total']})")
     by_method = s["viewpoint_stats"].get("viewpoints_by_method")

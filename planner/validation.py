@@ -63,7 +63,7 @@ def validate_constraints(constraints: Constraints, proxy: ProxyMap | None = None
     With a `proxy` and algorithm "vwsga+", also require d_hat > 0 (Eq. 3.3): the
     altitude window must leave room above the tallest polyhedron plus z_sm."""
     c = constraints
-    for name in ("alpha_deg", "z_min", "z_max", "z_sm", "ceiling_agl"):
+    for name in ("alpha_deg", "z_min", "z_max", "z_sm", "ceiling_agl", "clearance"):
         value = getattr(c, name)
         finite = name != "ceiling_agl"   # an infinite ceiling means "no ceiling"
         if (isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value)
@@ -77,6 +77,8 @@ def validate_constraints(constraints: Constraints, proxy: ProxyMap | None = None
         raise ProxyError(f"z_max ({c.z_max} m) must be greater than z_min ({c.z_min} m)")
     if c.z_sm < 0:
         raise ProxyError(f"z_sm (vertical safety margin) must not be negative, got {c.z_sm}")
+    if c.clearance < 0:
+        raise ProxyError(f"clearance (distance kept from every polyhedron) must not be negative, got {c.clearance}")
     if c.ceiling_agl <= 0:
         raise ProxyError(f"ceiling_agl must be positive, got {c.ceiling_agl}")
     if proxy is not None and algorithm == "vwsga+":

@@ -9,18 +9,35 @@ def test_help_lists_commands():
     assert "flighttest" in out
 
 
-def test_an_internal_error_is_one_line_exit_3_and_a_log_with_the_traceback():
+def test_an_internal_error_is_one_line_exit_3_and_a_log_with_the_traceback(monkeypatch, capsys):
     """A bug of ours ends in exit 3, one line naming it and the log that holds the
-    traceback: never a raw traceback on the terminal. The example is a known bug (a
-    launch point at 1e308 overflows the route solver; issue 11 will refuse it as bad
-    input, exit 2, and this test then needs another)."""
-    out = subprocess.run([sys.executable, "-m", "flighttest.cli", "plan", "--generate", "montecarlo:1",
-                          "--algorithm", "vwsga", "--alpha", "46", "--z-min", "25", "--z-max", "45",
-                          "--launch=1e308,1e308", "--out", "/dev/null"], capture_output=True, text=True)
-    assert out.returncode == 3, out.stderr
-    assert "Traceback" not in out.stderr
-    line = next(l for l in out.stderr.splitlines() if "internal error" in l)
-    assert line.startswith("flighttest plan: internal error: ValueError: ")
+    traceback: never a raw traceback on the terminal. The bug is planted in-process:
+    the planner raises an unexpected ValueError."""
+    from flighttest import cli
+    from planner import plan_cli
+
+    def broken(*args, **kwargs):
+        raise ValueError("planted bug\nsecond line")
+
+    monkeypatch.setattr(plan_cli, "plan_mission", broken)
+    argv = ["plan", "--generate", "montecarlo:1", "--algorithm", "vwsga", "--alpha", "46", "--z-min", "25",
+            "--z-max", "45", "--out", "/dev/null"]
+    monkeypatch.setattr(sys, "argv", ["flighttest", *argv])
+    assert cli.main(argv) == 3
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    line = next(l for l in err.splitlines() if "internal error" in l)
+    assert line.startswith("flighttest plan: internal error: ValueError: planted bug; second line")
     log = line.rsplit("(traceback in ", 1)[1].rstrip(")")
     text = open(log).read()
-    assert "Traceback (most recent call last)" in text and "--launch=1e308,1e308" in text
+    assert "Traceback (most recent call last)" in text and "planted bug" in text and "montecarlo:1" in text
+
+
+def test_a_launch_point_out_of_range_is_bad_input_exit_2():
+    for launch in ("1e308,1e308", "1e9,0"):
+        out = subprocess.run([sys.executable, "-m", "flighttest.cli", "plan", "--generate", "montecarlo:1",
+                              "--algorithm", "vwsga", "--alpha", "46", "--z-min", "25", "--z-max", "45",
+                              f"--launch={launch}", "--out", "/dev/null"], capture_output=True, text=True)
+        assert out.returncode == 2, out.stderr
+        assert "Traceback" not in out.stderr
+        assert out.stderr.startswith("flighttest plan: error: --launch=") and "within 10 km" in out.stderr

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from planner.constraints import Constraints
-from planner.generators import monte_carlo_map, voronoi_map
+from planner.generators import CLEAR_LAUNCH_XY, monte_carlo_map, voronoi_map
 from planner.missionfile import MissionError, read_plan, read_wpl, write_plan, write_wpl
 from planner.pipeline import ALGORITHMS, flight_length, plan_mission
 from planner.proxy import ProxyError
@@ -47,17 +47,17 @@ def test_altitude_boxes(results):
 
 def test_route_solvers_and_launch():
     proxy = voronoi_map(2)
-    fast = plan_mission(proxy, C, "vwsga+", launch_xy=(20.0, 20.0))
-    slow = plan_mission(proxy, C, "vwsga+", launch_xy=(20.0, 20.0), solver="2-opt")
+    fast = plan_mission(proxy, C, "vwsga+", launch_xy=(20.0, 22.0))
+    slow = plan_mission(proxy, C, "vwsga+", launch_xy=(20.0, 22.0), solver="2-opt")
     assert fast.solver == "fast-tsp" and slow.solver == "2-opt"
-    start = np.array([20.0, 20.0, C.z_min])
+    start = np.array([20.0, 22.0, C.z_min])
 
     def open_route(result):   # what the solvers minimise: launch -> every viewpoint (no RTL leg)
         xyz = np.array([[w.x, w.y, w.z] for w in result.mission.waypoints])
         return route_length(xyz, np.arange(len(xyz)), start)
 
     assert open_route(fast) <= open_route(slow) * (1 + 1e-6)
-    assert fast.mission.meta["launch_xy"] == [20.0, 20.0]
+    assert fast.mission.meta["launch_xy"] == [20.0, 22.0]
 
 
 def test_lawnmower_entered_from_the_end_nearer_launch():
@@ -100,7 +100,7 @@ def test_overlap_override_and_transect_angle():
 def test_missions_from_random_maps_re_read(tmp_path_factory, seed, voronoi, algorithm, alpha, dz):
     proxy = (voronoi_map if voronoi else monte_carlo_map)(seed)
     constraints = Constraints(alpha_deg=alpha, z_min=26.0, z_max=26.0 + dz, ceiling_agl=math.inf)
-    mission = plan_mission(proxy, constraints, algorithm).mission
+    mission = plan_mission(proxy, constraints, algorithm, launch_xy=CLEAR_LAUNCH_XY).mission
     folder = tmp_path_factory.mktemp("p")
     write_plan(mission, folder / "m.plan")
     write_wpl(mission, folder / "m.waypoints")

@@ -1,0 +1,375 @@
+"""Clearance between a flown path and the solid polyhedra of a proxy (exact 3D distance).
+
+A polyhedron of the terrain model (Sec. 3.1.1) is a solid bounded by its bottom face on
+the ground, its planar top face and its side quadrilaterals (b_i, b_i+1, t_i+1, t_i).
+Its boundary is triangulated once (each quad split along b_i t_i+1; top and bottom by
+a constrained Delaunay triangulation of their xy rings, which uses only the rings'
+vertices), and the distance of a segment to the solid is the distance to that surface,
+or 0 when the segment crosses it. For one segment and one triangle that distance is
+exact: 0 if the segment pierces the triangle, else the least of (a) each segment end's
+distance to the triangle's plane where it projects inside the triangle and (b) the
+segment's distance to each of the triangle's three edges (closest points between two
+segments). A segment that never crosses a surface lies wholly inside or wholly outside
+a solid; the first vertex of a path is tested for inside-ness by ray parity, and a
+connected path that starts outside can only enter a solid by crossing its surface.
+
+Every (segment, polyhedron) pair is first bounded below by the distance between their
+axis-aligned boxes; exact distances are computed only where that bound is under the
+horizon (the clearance margin), and then, in order of the bound, until the least exact
+distance found is below every remaining bound — so the reported minimum is exact while
+the work stays proportional to the pairs that are near each other. All of it is numpy
+over pairs: hundreds of legs by hundreds of polyhedra cost milliseconds.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point, Polygon
+from shapely.ops import nearest_points, unary_union
+
+from .constraints import DEFAULT_CLEARANCE_M
+from .proxy import ProxyMap
+
+_EPS = 1e-12
+# Ray for the inside test: nearly vertical, skewed so that it misses shared edges.
+_RAY = np.array([0.0123456789, 0.0314159265, 1.0])
+_CHUNK = 200_000   # (segment, triangle) pairs evaluated at once
+
+
+@dataclass(frozen=True, eq=False)
+class Solids:
+    """A proxy's polyhedra as boundary triangles: `tri` (T, 3, 3), `owner` (T,) the
+    polyhedron index of each, `start` (P + 1,) offsets of each polyhedron's triangles,
+    `box` (P, 6) xmin, ymin, zmin, xmax, ymax, zmax, `top` (P,) highest vertex z,
+    `footprint` the xy projection of each solid (bottom, top and side faces' hulls)."""
+
+    tri: np.ndarray
+    owner: np.ndarray
+    start: np.ndarray
+    box: np.ndarray
+    top: np.ndarray
+    footprint: tuple
+
+    @property
+    def n(self) -> int:
+        return len(self.box)
+
+
+@dataclass(frozen=True, eq=False)
+class ClearanceReport:
+    """Clearance of a polyline (n vertices, n - 1 legs) from a proxy's polyhedra.
+
+    min_m: least 3D distance of any leg to any polyhedron (exact; inf without
+    polyhedra; 0 where a leg touches or enters one). leg / polyhedron: where it is
+    (None without polyhedra). depth_m: for that leg, how far below the polyhedron's
+    highest vertex the leg runs where it passes over the polyhedron's footprint (0
+    unless it enters it). per_leg_m (n - 1,): each leg's least distance to any
+    polyhedron within `horizon` (inf where none is nearer), per_leg_poly its
+    polyhedron (-1 where none). pairs: (leg, polyhedron, distance) of every pair
+    closer than the horizon, as three arrays."""
+
+    min_m: float
+    leg: int | None
+    polyhedron: int | None
+    depth_m: float
+    per_leg_m: np.ndarray
+    per_leg_poly: np.ndarray
+    horizon: float
+    pairs: tuple = field(default_factory=lambda: (np.zeros(0, int), np.zeros(0, int), np.zeros(0)))
+
+    def violations(self, margin: float) -> np.ndarray:
+        """Indices of legs closer than `margin` to some polyhedron (touching counts
+        whatever the margin; a micrometre of rounding does not)."""
+        limit = max(float(margin) - 1e-6, 1e-9)
+        return np.flatnonzero(self.per_leg_m < limit)
+
+
+def solids_of(proxy: ProxyMap) -> Solids:
+    """Triangulated boundaries and boxes of `proxy`'s (validated) polyhedra; cached on
+    the proxy object since maps are immutable."""
+    cached = getattr(proxy, "_clearance_solids", None)
+    if cached is not None:
+        return cached
+    tris, owner, start, boxes, tops, feet = [], [], [0], [], [], []
+    for p, ph in enumerate(proxy.polyhedra):
+        b = np.asarray(ph.bottom, dtype=float)
+        t = np.asarray(ph.top, dtype=float)
+        n = len(b)
+        faces = []
+        for i in range(n):
+            j = (i + 1) % n
+            faces.append((b[i], b[j], t[j]))
+            faces.append((b[i], t[j], t[i]))
+        faces += _cap_triangles(b)
+        faces += _cap_triangles(t)
+        arr = np.array(faces, dtype=float)
+        tris.append(arr)
+        owner.append(np.full(len(arr), p))
+        start.append(start[-1] + len(arr))
+        allv = np.vstack([b, t])
+        boxes.append(np.concatenate([allv.min(axis=0), allv.max(axis=0)]))
+        tops.append(float(allv[:, 2].max()))
+        hulls = [shapely.convex_hull(shapely.multipoints(np.vstack([b[[i, (i + 1) % n], :2],
+                                                                   t[[i, (i + 1) % n], :2]])))
+                 for i in range(n)]
+        feet.append(unary_union([Polygon(b[:, :2]), Polygon(t[:, :2]), *hulls]))
+    solids = Solids(
+        tri=np.concatenate(tris) if tris else np.zeros((0, 3, 3)),
+        owner=np.concatenate(owner) if owner else np.zeros(0, int),
+        start=np.array(start), box=np.array(boxes).reshape(-1, 6), top=np.array(tops), footprint=tuple(feet))
+    try:
+        object.__setattr__(proxy, "_clearance_solids", solids)
+    except (AttributeError, TypeError):
+        pass
+    return solids
+
+
+def _cap_triangles(ring: np.ndarray) -> list:
+    """Triangles of a planar face from its xy ring (vertices only, no Steiner points),
+    lifted back to the ring's 3D vertices."""
+    polys = shapely.constrained_delaunay_triangles(Polygon(ring[:, :2])).geoms
+    out = []
+    for tri in polys:
+        corners = np.asarray(tri.exterior.coords)[:3]
+        idx = [int(np.argmin(np.linalg.norm(ring[:, :2] - c, axis=1))) for c in corners]
+        out.append(tuple(ring[k] for k in idx))
+    return out
+
+
+# ----------------------------------------------------------------------------- kernels
+
+def _dot(a, b):
+    return np.einsum("ij,ij->i", a, b)
+
+
+def _seg_seg(p1, q1, p2, q2):
+    """Least distance between segments p1q1 and p2q2 (rows), closest-point method
+    (clamped parameters); degenerate first segments (points) allowed."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = _dot(d1, d1), _dot(d2, d2), _dot(d2, r)
+    c, b = _dot(d1, r), _dot(d1, d2)
+    denom = a * e - b * b
+    point = a <= _EPS
+    safe_a = np.where(point, 1.0, a)
+    safe_e = np.where(e <= _EPS, 1.0, e)
+    s = np.where(denom > _EPS * np.maximum(a * e, 1.0), np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0),
+                                                             0.0, 1.0), 0.0)
+    t = (b * s + f) / safe_e
+    s = np.where(t < 0, np.clip(-c / safe_a, 0.0, 1.0), np.where(t > 1, np.clip((b - c) / safe_a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    s = np.where(point, 0.0, s)
+    t = np.where(point, np.clip(f / safe_e, 0.0, 1.0), t)
+    gap = (p1 + d1 * s[:, None]) - (p2 + d2 * t[:, None])
+    return np.sqrt(_dot(gap, gap))
+
+
+def _plane_inside(x, a, b, c, n, n_len):
+    """|distance of x to the triangle's plane| where x projects inside it, else inf."""
+    ok = n_len > _EPS
+    unit = n / np.where(ok, n_len, 1.0)[:, None]
+    h = _dot(x - a, unit)
+    proj = x - unit * h[:, None]
+    inside = ok.copy()
+    for u, v in ((a, b), (b, c), (c, a)):
+        inside &= _dot(np.cross(v - u, proj - u), n) >= 0.0
+    return np.where(inside, np.abs(h), np.inf)
+
+
+def _pierces(p, q, a, b, c):
+    """Whether segment pq crosses triangle abc (Moller-Trumbore, ends included)."""
+    d, e1, e2 = q - p, b - a, c - a
+    h = np.cross(d, e2)
+    det = _dot(e1, h)
+    ok = np.abs(det) > _EPS
+    inv = 1.0 / np.where(ok, det, 1.0)
+    s = p - a
+    u = inv * _dot(s, h)
+    qv = np.cross(s, e1)
+    v = inv * _dot(d, qv)
+    t = inv * _dot(e2, qv)
+    return ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
+
+
+def segment_triangle_distance(p, q, tri):
+    """(m,) exact distances between segments p[i] q[i] and triangles tri[i] ((m, 3, 3))."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    n = np.cross(b - a, c - a)
+    n_len = np.sqrt(_dot(n, n))
+    best = np.minimum(_plane_inside(p, a, b, c, n, n_len), _plane_inside(q, a, b, c, n, n_len))
+    for u, v in ((a, b), (b, c), (c, a)):
+        best = np.minimum(best, _seg_seg(p, q, u, v))
+    return np.where(_pierces(p, q, a, b, c), 0.0, best)
+
+
+def _box_gap(lo, hi, box):
+    """(L, P) lower bound of segment-to-polyhedron distances from bounding boxes."""
+    gap = np.maximum(0.0, np.maximum(box[None, :, :3] - hi[:, None, :], lo[:, None, :] - box[None, :, 3:]))
+    return np.sqrt((gap ** 2).sum(axis=2))
+
+
+def _pair_distances(p, q, solids: Solids, legs: np.ndarray, polys: np.ndarray) -> np.ndarray:
+    """Exact distance of leg legs[i] to polyhedron polys[i]."""
+    counts = solids.start[polys + 1] - solids.start[polys]
+    out = np.full(len(legs), np.inf)
+    pair_of_tri = np.repeat(np.arange(len(legs)), counts)
+    tri_index = np.concatenate([np.arange(solids.start[k], solids.start[k + 1]) for k in polys]) \
+        if len(polys) else np.zeros(0, int)
+    for lo in range(0, len(tri_index), _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        pairs, tris = pair_of_tri[sl], tri_index[sl]
+        d = segment_triangle_distance(p[legs[pairs]], q[legs[pairs]], solids.tri[tris])
+        np.minimum.at(out, pairs, d)
+    return out
+
+
+def inside(points: np.ndarray, proxy: ProxyMap) -> np.ndarray:
+    """(n,) index of the polyhedron each point lies inside (strictly or on its
+    surface), -1 for none: surface contact by distance, interior by ray parity."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    solids = solids_of(proxy)
+    result = np.full(len(points), -1)
+    if not solids.n or not len(points):
+        return result
+    length = float(np.abs(solids.box).max() + np.abs(points).max() + 10.0)
+    far = points + _RAY / np.linalg.norm(_RAY) * 2.0 * length
+    for k in range(len(points)):
+        box = solids.box
+        near = np.flatnonzero((box[:, 0] <= points[k, 0]) & (points[k, 0] <= box[:, 3])
+                              & (box[:, 1] <= points[k, 1]) & (points[k, 1] <= box[:, 4])
+                              & (box[:, 2] <= points[k, 2]) & (points[k, 2] <= box[:, 5]))
+        for poly in near:
+            tris = solids.tri[solids.start[poly]:solids.start[poly + 1]]
+            m = len(tris)
+            p = np.repeat(points[k:k + 1], m, axis=0)
+            if segment_triangle_distance(p, p, tris).min() <= 1e-9 or \
+                    _pierces(p, np.repeat(far[k:k + 1], m, axis=0), tris[:, 0], tris[:, 1], tris[:, 2]).sum() % 2:
+                result[k] = poly
+                break
+    return result
+
+
+def path_clearance(path_xyz: np.ndarray, proxy: ProxyMap, *, horizon: float = DEFAULT_CLEARANCE_M) -> ClearanceReport:
+    """Clearance of the polyline `path_xyz` ((n, 3) local x, y, z; n >= 1, a single
+    vertex counts as one zero-length leg) from every polyhedron of `proxy`.
+
+    Pairs whose exact distance is under `horizon` are all reported (per leg and in
+    `pairs`); the overall minimum is exact whatever its size."""
+    xyz = np.asarray(path_xyz, dtype=float).reshape(-1, 3)
+    if len(xyz) == 1:
+        xyz = np.vstack([xyz, xyz])
+    p, q = xyz[:-1], xyz[1:]
+    n_legs = len(p)
+    solids = solids_of(proxy)
+    per_leg = np.full(n_legs, np.inf)
+    per_poly = np.full(n_legs, -1)
+    empty = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
+    if not solids.n:
+        return ClearanceReport(math.inf, None, None, 0.0, per_leg, per_poly, horizon, empty)
+    bound = _box_gap(np.minimum(p, q), np.maximum(p, q), solids.box)   # (L, P)
+    legs, polys = np.nonzero(bound < horizon)
+    dist = _pair_distances(p, q, solids, legs, polys)
+    best = float(dist.min()) if len(dist) else math.inf
+    best_pair = (int(legs[np.argmin(dist)]), int(polys[np.argmin(dist)])) if len(dist) else None
+    if best >= horizon:
+        # The rest, nearest bound first, until no remaining bound can beat the best.
+        rest_l, rest_p = np.nonzero(bound >= horizon)
+        order = np.argsort(bound[rest_l, rest_p], kind="stable")
+        rest_l, rest_p = rest_l[order], rest_p[order]
+        rest_b = bound[rest_l, rest_p]
+        k, step = 0, 64
+        while k < len(rest_l) and rest_b[k] < best:
+            sl = slice(k, k + step)
+            d = _pair_distances(p, q, solids, rest_l[sl], rest_p[sl])
+            j = int(np.argmin(d))
+            if d[j] < best:
+                best, best_pair = float(d[j]), (int(rest_l[sl][j]), int(rest_p[sl][j]))
+            k += step
+            step *= 2
+    keep = dist < horizon
+    legs, polys, dist = legs[keep], polys[keep], dist[keep]
+    for leg, poly, d in zip(legs, polys, dist):
+        if d < per_leg[leg]:
+            per_leg[leg], per_poly[leg] = d, poly
+    if best_pair is not None and best < per_leg[best_pair[0]]:
+        per_leg[best_pair[0]], per_poly[best_pair[0]] = best, best_pair[1]
+    first_in = inside(xyz[:1], proxy)[0]
+    if first_in >= 0:
+        best, best_pair = 0.0, (0, int(first_in))
+        per_leg[0], per_poly[0] = 0.0, first_in
+    depth = 0.0
+    if best_pair is not None and best <= 1e-9:
+        depth = penetration_depth(xyz[best_pair[0]], xyz[best_pair[0] + 1], solids, best_pair[1])
+    return ClearanceReport(best, None if best_pair is None else best_pair[0],
+                           None if best_pair is None else best_pair[1], depth, per_leg, per_poly, horizon,
+                           (legs, polys, dist))
+
+
+def penetration_depth(a: np.ndarray, b: np.ndarray, solids: Solids, poly: int) -> float:
+    """How far below polyhedron `poly`'s highest vertex the segment ab runs where its
+    xy passes over the polyhedron's footprint (0 if it never does): the climb the leg
+    lacks to pass over the top."""
+    foot = solids.footprint[poly]
+    top = solids.top[poly]
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    flat = np.hypot(*(b[:2] - a[:2]))
+    if flat < 1e-9:
+        return max(0.0, top - min(a[2], b[2])) if foot.covers(Point(a[:2])) else 0.0
+    over = LineString([a[:2], b[:2]]).intersection(foot)
+    if over.is_empty:
+        return 0.0
+    ts = [np.hypot(*(np.asarray(c) - a[:2])) / flat for g in getattr(over, "geoms", [over])
+          for c in np.asarray(g.coords if hasattr(g, "coords") else g.exterior.coords)]
+    low = min(a[2] + t * (b[2] - a[2]) for t in ts)
+    return max(0.0, top - low)
+
+
+def point_clearance(points: np.ndarray, proxy: ProxyMap, *, horizon: float = DEFAULT_CLEARANCE_M
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(distance, polyhedron) of each point to its nearest polyhedron where closer than
+    `horizon` (inf, -1 otherwise); 0 inside one."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    solids = solids_of(proxy)
+    dist, poly = np.full(len(pts), np.inf), np.full(len(pts), -1)
+    if not solids.n or not len(pts):
+        return dist, poly
+    bound = _box_gap(pts, pts, solids.box)
+    legs, polys = np.nonzero(bound < horizon)
+    d = _pair_distances(pts, pts, solids, legs, polys)
+    for leg, p, v in zip(legs, polys, d):
+        if v < dist[leg]:
+            dist[leg], poly[leg] = v, p
+    within = inside(pts, proxy)
+    dist = np.where(within >= 0, 0.0, dist)
+    poly = np.where(within >= 0, within, poly)
+    return dist, poly
+
+
+def clear_region(proxy: ProxyMap, margin: float, *, within_boundary: bool = True):
+    """The xy points at least `margin` from every polyhedron's footprint (a vertical
+    line through them stays `margin` clear), inside the boundary unless told not to;
+    a shapely geometry, possibly empty. Buffers are widened by their chord error."""
+    solids = solids_of(proxy)
+    quad = 16
+    widen = margin / math.cos(math.pi / (4 * quad)) + 1e-3
+    blocked = unary_union([f.buffer(widen, quad_segs=quad) for f in solids.footprint]) if solids.n else None
+    area = Polygon(np.asarray(proxy.boundary, float)[:, :2])
+    if not within_boundary:
+        area = area.buffer(max(10_000.0, margin * 4), quad_segs=1)
+    return area if blocked is None else area.difference(blocked)
+
+
+def nearest_clear_xy(proxy: ProxyMap, xy, margin: float, *, within_boundary: bool = True
+                     ) -> tuple[float, float] | None:
+    """The point nearest `xy` from which a vertical climb or descent stays `margin`
+    clear of every polyhedron (None if there is none)."""
+    region = clear_region(proxy, margin, within_boundary=within_boundary)
+    if region.is_empty:
+        return None
+    target = Point(float(xy[0]), float(xy[1]))
+    if region.covers(target):
+        return float(xy[0]), float(xy[1])
+    near = nearest_points(region, target)[0]
+    return float(near.x), float(near.y)

@@ -1,0 +1,273 @@
+"""The flown path of a mission and its repair until every leg keeps the clearance
+margin from every polyhedron (or a refusal that names the leg).
+
+The path a multirotor flies from a Mission (planner/missionbuild.py, Sec. 4.1.3): a
+vertical climb at the launch point to the takeoff altitude, a straight 3D leg to each
+waypoint in turn, then either RTL — straight back to above the launch point at the last
+altitude and a vertical descent there — or a vertical landing at the last waypoint.
+An autopilot whose RTL first climbs to its own return altitude (PX4 RTL_RETURN_ALT,
+ArduPilot RTL_ALT) flies the same return higher up; for polyhedra whose horizontal
+sections shrink upwards (every frustum whose top lies over its bottom, Sec. 3.1.1) a
+path raised vertically is never nearer to them, so the check below holds for it too.
+
+Repairs, in order, each re-checked:
+- the launch point: a climb or descent there closer than the margin is refused — it
+  is where the operator stands, not something to move behind their back;
+- a waypoint closer than the margin is raised to the lowest altitude that clears
+  (raising a viewpoint only widens its FOV cone, Eq. 3.1);
+- a leg closer than the margin is flown over the polyhedra it passes: a transit
+  waypoint above its start and one above its end at the highest such polyhedron's top
+  plus the margin (the takeoff altitude rises instead when the leg starts at the
+  takeoff point; the RTL return gets one above the last waypoint);
+- a landing descent closer than the margin ("land") moves to the nearest spot inside
+  the boundary that is clear, one transit waypoint there at the last altitude.
+Every altitude stays at or below `cap` (the ceiling, and z_max for VWSGA+ and
+VWSGA-capped); a repair that would need more is refused with the altitude it needs.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .clearance import ClearanceReport, nearest_clear_xy, path_clearance, point_clearance
+from .missionfile import MissionError
+from .proxy import ProxyMap
+from .validation import polyhedron_label
+
+MAX_ROUNDS = 8
+_TOL = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class FlightPath:
+    """launch_xy (2,), takeoff_alt (m AGL), waypoints (k, 3) local, source (k,) index
+    of each waypoint's viewpoint in the plan (-1 for a transit waypoint added for
+    clearance), end "rtl" or "land"."""
+
+    launch_xy: np.ndarray
+    takeoff_alt: float
+    waypoints: np.ndarray
+    source: np.ndarray
+    end: str = "rtl"
+    repairs: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def k(self) -> int:
+        return len(self.waypoints)
+
+    def vertices(self) -> np.ndarray:
+        """The flown polyline: launch, takeoff point, waypoints, then RTL's point above
+        the launch and the launch, or the landing point below the last waypoint."""
+        lx, ly = map(float, self.launch_xy)
+        ground = np.array([lx, ly, 0.0])
+        path = [ground, np.array([lx, ly, self.takeoff_alt]), *self.waypoints]
+        last = path[-1]
+        if self.end == "rtl":
+            path += [np.array([lx, ly, last[2]]), ground]
+        else:
+            path.append(np.array([last[0], last[1], 0.0]))
+        return np.array(path, dtype=float)
+
+    def leg_kind(self, leg: int) -> str:
+        """"climb", "waypoint" (ends at waypoint leg - 1), "return", "descent" (RTL at
+        the launch point) or "landing"."""
+        if leg == 0:
+            return "climb"
+        if leg <= self.k:
+            return "waypoint"
+        if self.end == "rtl":
+            return "return" if leg == self.k + 1 else "descent"
+        return "landing"
+
+    def leg_name(self, leg: int) -> str:
+        kind, (lx, ly) = self.leg_kind(leg), self.launch_xy
+        last = f"waypoint {self.k - 1}" if self.k else "the takeoff point"
+        if kind == "climb":
+            return f"the takeoff climb at the launch point ({lx:.2f}, {ly:.2f})"
+        if kind == "waypoint":
+            return ("the leg from the takeoff point to " + self._waypoint(0) if leg == 1
+                    else f"the leg from {self._waypoint(leg - 2)} to {self._waypoint(leg - 1)}")
+        if kind == "return":
+            return f"the RTL return from {self._waypoint(self.k - 1) if self.k else last} to above the launch point"
+        if kind == "descent":
+            return f"the RTL descent at the launch point ({lx:.2f}, {ly:.2f})"
+        return f"the landing descent at {self._waypoint(self.k - 1) if self.k else last}"
+
+    def _waypoint(self, i: int) -> str:
+        x, y, z = self.waypoints[i]
+        return f"waypoint {i} ({x:.2f}, {y:.2f}, {z:.2f} m AGL)"
+
+
+def clearance_summary(path: FlightPath, report: ClearanceReport, proxy: ProxyMap, margin: float) -> dict:
+    """What the plan's metadata and summaries say about clearance (JSON values)."""
+    finite = math.isfinite(report.min_m)
+    return {
+        "margin_m": float(margin),
+        "min_m": float(report.min_m) if finite else None,
+        "leg": None if report.leg is None else path.leg_name(report.leg),
+        "polyhedron": None if report.polyhedron is None
+        else polyhedron_label(report.polyhedron, proxy.polyhedra[report.polyhedron]),
+        "repairs": list(path.repairs),
+        "transit_waypoints": [int(i) for i in np.flatnonzero(path.source < 0)],
+    }
+
+
+def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, cap_name: str,
+               what: str = "mission") -> tuple[FlightPath, ClearanceReport]:
+    """Repair `path` until every leg keeps `margin` from every polyhedron (see the module
+    docstring); MissionError names the leg, the polyhedron and the distance when it
+    cannot be done within `cap` (m AGL, described by `cap_name`)."""
+    landing_moved = False
+    for _ in range(MAX_ROUNDS):
+        report = path_clearance(path.vertices(), proxy, horizon=max(margin, _TOL))
+        bad = report.violations(margin)
+        if not len(bad):
+            return path, report
+        kinds = {path.leg_kind(int(i)) for i in bad}
+        if kinds & {"climb", "descent"}:
+            leg = next(int(i) for i in bad if path.leg_kind(int(i)) in ("climb", "descent"))
+            raise MissionError(f"{what} refused: {_launch_refusal(path, report, leg, proxy, margin)}")
+        raised = _raise_waypoints(path, proxy, margin, cap, cap_name, what)
+        if raised is not None:
+            path = raised
+            continue
+        legs = [int(i) for i in bad if path.leg_kind(int(i)) in ("waypoint", "return")]
+        if legs:
+            for leg in sorted(legs, reverse=True):
+                path = _climb_over(path, report, leg, proxy, margin, cap, cap_name, what)
+            continue
+        # Only the landing descent is left.
+        leg = int(bad[0])
+        if landing_moved:
+            raise MissionError(f"{what} refused: {_violation(path, report, leg, proxy, margin)}")
+        spot = nearest_clear_xy(proxy, path.waypoints[-1, :2], margin)
+        if spot is None:
+            raise MissionError(f"{what} refused: {_violation(path, report, leg, proxy, margin)}, and no spot "
+                               f"inside the boundary is {margin:g} m clear of every polyhedron to land on")
+        last = path.waypoints[-1]
+        landing = np.array([[spot[0], spot[1], last[2]]])
+        path = replace(path, waypoints=np.vstack([path.waypoints, landing]),
+                       source=np.append(path.source, -1),
+                       repairs=path.repairs + (f"landing moved from above waypoint {path.k - 1} "
+                                               f"({last[0]:.2f}, {last[1]:.2f}) to the clear spot "
+                                               f"({spot[0]:.2f}, {spot[1]:.2f})",))
+        landing_moved = True
+    report = path_clearance(path.vertices(), proxy, horizon=max(margin, _TOL))
+    bad = report.violations(margin)
+    if len(bad):
+        raise MissionError(f"{what} refused: {_violation(path, report, int(bad[0]), proxy, margin)} "
+                           f"after {MAX_ROUNDS} rounds of repair")
+    return path, report
+
+
+def _violation(path: FlightPath, report: ClearanceReport, leg: int, proxy: ProxyMap, margin: float) -> str:
+    poly = int(report.per_leg_poly[leg])
+    d = float(report.per_leg_m[leg])
+    label = polyhedron_label(poly, proxy.polyhedra[poly])
+    if d <= 1e-9:
+        return f"{path.leg_name(leg)} enters {label}"
+    return f"{path.leg_name(leg)} passes {d:.2f} m from {label}, inside the {margin:g} m clearance"
+
+
+def _launch_refusal(path: FlightPath, report: ClearanceReport, leg: int, proxy: ProxyMap, margin: float) -> str:
+    poly = int(report.per_leg_poly[leg])
+    label = polyhedron_label(poly, proxy.polyhedra[poly])
+    lx, ly = map(float, path.launch_xy)
+    d_ground, _ = point_clearance(np.array([[lx, ly, 0.0]]), proxy, horizon=max(margin, _TOL))
+    where = (f"inside {label}" if d_ground[0] <= 1e-9 else
+             f"{float(report.per_leg_m[leg]):.2f} m from {label}, inside the {margin:g} m clearance "
+             f"({path.leg_name(leg)})")
+    spot = nearest_clear_xy(proxy, (lx, ly), margin, within_boundary=False)
+    hint = "" if spot is None else f"; the nearest clear launch point is ({spot[0]:.2f}, {spot[1]:.2f})"
+    return f"the launch point ({lx:.2f}, {ly:.2f}) is {where}{hint}"
+
+
+def lowest_clear_altitude(xy, z_from: float, proxy: ProxyMap, margin: float, cap: float) -> float | None:
+    """The lowest altitude in [z_from, cap] at which the point above `xy` is `margin`
+    clear (bisection, checked exactly at the answer); None if not even `cap` is."""
+    def clear(z: float) -> bool:
+        d, _ = point_clearance(np.array([[xy[0], xy[1], z]]), proxy, horizon=max(margin, _TOL))
+        return bool(d[0] >= margin - 1e-6 and d[0] > 1e-9)
+
+    if clear(z_from):
+        return z_from
+    safe = proxy.z_top + margin   # above every polyhedron by the margin: always clear
+    hi = min(cap, safe)
+    if not clear(hi):
+        return None
+    lo = z_from
+    for _ in range(40):
+        if hi - lo < 1e-3:
+            break
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if clear(mid) else (mid, hi)
+    return hi
+
+
+def _raise_waypoints(path: FlightPath, proxy: ProxyMap, margin: float, cap: float, cap_name: str,
+                     what: str) -> FlightPath | None:
+    """The path with every waypoint closer than `margin` raised until clear (None when
+    all are clear already)."""
+    dist, poly = point_clearance(path.waypoints, proxy, horizon=max(margin, _TOL))
+    close = np.flatnonzero(dist < max(margin - 1e-6, 1e-9))
+    if not len(close):
+        return None
+    wps = path.waypoints.copy()
+    notes = []
+    for i in close:
+        x, y, z = wps[i]
+        new = lowest_clear_altitude((x, y), float(z), proxy, margin, cap)
+        label = polyhedron_label(int(poly[i]), proxy.polyhedra[int(poly[i])])
+        if new is None:
+            need = lowest_clear_altitude((x, y), float(z), proxy, margin, math.inf)
+            raise MissionError(f"{what} refused: waypoint {i} at ({x:.2f}, {y:.2f}, {z:.2f} m AGL) is "
+                               f"{dist[i]:.2f} m from {label}, inside the {margin:g} m clearance; clearing it "
+                               f"needs {need:.2f} m AGL, above {cap_name} ({cap:g} m AGL)")
+        wps[i, 2] = new
+        notes.append(f"waypoint {i} at ({x:.2f}, {y:.2f}) raised from {z:.2f} to {new:.2f} m AGL "
+                     f"({dist[i]:.2f} m from {label})")
+    return replace(path, waypoints=wps, repairs=path.repairs + tuple(notes))
+
+
+def _climb_over(path: FlightPath, report: ClearanceReport, leg: int, proxy: ProxyMap, margin: float,
+                cap: float, cap_name: str, what: str) -> FlightPath:
+    """Fly leg `leg` (a waypoint leg or the RTL return) over every polyhedron it passes
+    closer than `margin`: at their highest top plus the margin."""
+    legs, polys, dist = report.pairs
+    near = polys[(legs == leg) & (dist < max(margin - 1e-6, 1e-9))]
+    z_safe = float(max(proxy.polyhedra[int(p)].z_max for p in near)) + margin
+    if z_safe > cap + 1e-9:
+        raise MissionError(f"{what} refused: {_violation(path, report, leg, proxy, margin)}; flying over it needs "
+                           f"{z_safe:.2f} m AGL, above {cap_name} ({cap:g} m AGL)")
+    poly = int(report.per_leg_poly[leg])
+    note = f"{path.leg_name(leg)} climbs over {polyhedron_label(poly, proxy.polyhedra[poly])} at {z_safe:.2f} m AGL"
+    wps, src, takeoff = path.waypoints.copy(), path.source.copy(), path.takeoff_alt
+    kind = path.leg_kind(leg)
+    if kind == "return":
+        i = path.k - 1   # above the last waypoint; RTL then returns at that altitude
+        if i >= 0 and src[i] < 0:
+            wps[i, 2] = max(wps[i, 2], z_safe)
+        elif i >= 0:
+            wps = np.insert(wps, i + 1, [wps[i, 0], wps[i, 1], z_safe], axis=0)
+            src = np.insert(src, i + 1, -1)
+        else:
+            takeoff = max(takeoff, z_safe)
+        return replace(path, waypoints=wps, source=src, takeoff_alt=takeoff, repairs=path.repairs + (note,))
+    b = leg - 1                  # index of the waypoint the leg ends at
+    a = b - 1                    # index of the one it starts at (-1: the takeoff point)
+    # End first, so that inserting there does not move index a.
+    if src[b] < 0:
+        wps[b, 2] = max(wps[b, 2], z_safe)
+    elif wps[b, 2] < z_safe:
+        wps = np.insert(wps, b, [wps[b, 0], wps[b, 1], z_safe], axis=0)
+        src = np.insert(src, b, -1)
+    if a < 0:
+        takeoff = max(takeoff, z_safe)
+    elif src[a] < 0:
+        wps[a, 2] = max(wps[a, 2], z_safe)
+    elif wps[a, 2] < z_safe:
+        wps = np.insert(wps, a + 1, [wps[a, 0], wps[a, 1], z_safe], axis=0)
+        src = np.insert(src, a + 1, -1)
+    return replace(path, waypoints=wps, source=src, takeoff_alt=takeoff, repairs=path.repairs + (note,))
