@@ -142,7 +142,15 @@ def _cap_triangles(ring: np.ndarray) -> list:
 # ----------------------------------------------------------------------------- kernels
 
 def _dot(a, b):
-    return np.einsum("ij,ij->i", a, b)
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
+def _cross(a, b):
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def _seg_seg(p1, q1, p2, q2):
@@ -174,20 +182,20 @@ def _plane_inside(x, a, b, c, n, n_len):
     proj = x - unit * h[:, None]
     inside = ok.copy()
     for u, v in ((a, b), (b, c), (c, a)):
-        inside &= _dot(np.cross(v - u, proj - u), n) >= 0.0
+        inside &= _dot(_cross(v - u, proj - u), n) >= 0.0
     return np.where(inside, np.abs(h), np.inf)
 
 
 def _pierces(p, q, a, b, c):
     """Whether segment pq crosses triangle abc (Moller-Trumbore, ends included)."""
     d, e1, e2 = q - p, b - a, c - a
-    h = np.cross(d, e2)
+    h = _cross(d, e2)
     det = _dot(e1, h)
     ok = np.abs(det) > _EPS
     inv = 1.0 / np.where(ok, det, 1.0)
     s = p - a
     u = inv * _dot(s, h)
-    qv = np.cross(s, e1)
+    qv = _cross(s, e1)
     v = inv * _dot(d, qv)
     t = inv * _dot(e2, qv)
     return ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
@@ -196,7 +204,7 @@ def _pierces(p, q, a, b, c):
 def segment_triangle_distance(p, q, tri):
     """(m,) exact distances between segments p[i] q[i] and triangles tri[i] ((m, 3, 3))."""
     a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    n = np.cross(b - a, c - a)
+    n = _cross(b - a, c - a)
     n_len = np.sqrt(_dot(n, n))
     best = np.minimum(_plane_inside(p, a, b, c, n, n_len), _plane_inside(q, a, b, c, n, n_len))
     for u, v in ((a, b), (b, c), (c, a)):
@@ -234,20 +242,20 @@ def inside(points: np.ndarray, proxy: ProxyMap) -> np.ndarray:
     if not solids.n or not len(points):
         return result
     length = float(np.abs(solids.box).max() + np.abs(points).max() + 10.0)
-    far = points + _RAY / np.linalg.norm(_RAY) * 2.0 * length
-    for k in range(len(points)):
-        box = solids.box
-        near = np.flatnonzero((box[:, 0] <= points[k, 0]) & (points[k, 0] <= box[:, 3])
-                              & (box[:, 1] <= points[k, 1]) & (points[k, 1] <= box[:, 4])
-                              & (box[:, 2] <= points[k, 2]) & (points[k, 2] <= box[:, 5]))
-        for poly in near:
-            tris = solids.tri[solids.start[poly]:solids.start[poly + 1]]
-            m = len(tris)
-            p = np.repeat(points[k:k + 1], m, axis=0)
-            if segment_triangle_distance(p, p, tris).min() <= 1e-9 or \
-                    _pierces(p, np.repeat(far[k:k + 1], m, axis=0), tris[:, 0], tris[:, 1], tris[:, 2]).sum() % 2:
-                result[k] = poly
-                break
+    box = solids.box
+    within = ((box[None, :, :3] <= points[:, None, :]) & (points[:, None, :] <= box[None, :, 3:])).all(axis=2)
+    for poly in np.flatnonzero(within.any(axis=0)):
+        which = np.flatnonzero(within[:, poly] & (result < 0))
+        if not len(which):
+            continue
+        tris = solids.tri[solids.start[poly]:solids.start[poly + 1]]
+        m = len(tris)
+        p = np.repeat(points[which], m, axis=0)
+        t = np.tile(tris, (len(which), 1, 1))
+        far = p + _RAY / np.linalg.norm(_RAY) * 2.0 * length
+        touch = segment_triangle_distance(p, p, t).reshape(len(which), m).min(axis=1) <= 1e-9
+        odd = _pierces(p, far, t[:, 0], t[:, 1], t[:, 2]).reshape(len(which), m).sum(axis=1) % 2 == 1
+        result[which[touch | odd]] = poly
     return result
 
 

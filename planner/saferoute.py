@@ -184,26 +184,29 @@ def _launch_refusal(path: FlightPath, report: ClearanceReport, leg: int, proxy: 
     return f"the launch point ({lx:.2f}, {ly:.2f}) is {where}{hint}"
 
 
-def lowest_clear_altitude(xy, z_from: float, proxy: ProxyMap, margin: float, cap: float) -> float | None:
-    """The lowest altitude in [z_from, cap] at which the point above `xy` is `margin`
-    clear (bisection, checked exactly at the answer); None if not even `cap` is."""
-    def clear(z: float) -> bool:
-        d, _ = point_clearance(np.array([[xy[0], xy[1], z]]), proxy, horizon=max(margin, _TOL))
-        return bool(d[0] >= margin - 1e-6 and d[0] > 1e-9)
+def lowest_clear_altitude(xy, z_from, proxy: ProxyMap, margin: float, cap: float) -> np.ndarray:
+    """The lowest altitude in [z_from, cap] at which the point above each of the (n, 2)
+    `xy` is `margin` clear (bisection to a millimetre, every answer clear by an exact
+    check); NaN where not even `cap` is. Vectorised over the points."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    lo = np.broadcast_to(np.asarray(z_from, dtype=float), (len(xy),)).copy()
 
-    if clear(z_from):
-        return z_from
-    safe = proxy.z_top + margin   # above every polyhedron by the margin: always clear
-    hi = min(cap, safe)
-    if not clear(hi):
-        return None
-    lo = z_from
-    for _ in range(40):
-        if hi - lo < 1e-3:
-            break
+    def clear(z: np.ndarray) -> np.ndarray:
+        d, _ = point_clearance(np.column_stack([xy, z]), proxy, horizon=max(margin, _TOL))
+        return (d >= margin - 1e-6) & (d > 1e-9)
+
+    done = clear(lo)
+    # Above every polyhedron by the margin is always clear.
+    hi = np.maximum(lo, np.full(len(xy), min(cap, proxy.z_top + margin)))
+    ok_hi = clear(hi)
+    answer = np.where(done, lo, np.where(ok_hi, hi, np.nan))
+    todo = ~done & ok_hi
+    while todo.any() and (hi[todo] - lo[todo]).max() > 1e-3:
         mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if clear(mid) else (mid, hi)
-    return hi
+        good = clear(np.where(todo, mid, hi))
+        hi = np.where(todo & good, mid, hi)
+        lo = np.where(todo & ~good, mid, lo)
+    return np.where(todo, hi, answer)
 
 
 def _raise_waypoints(path: FlightPath, proxy: ProxyMap, margin: float, cap: float, cap_name: str,
@@ -216,12 +219,12 @@ def _raise_waypoints(path: FlightPath, proxy: ProxyMap, margin: float, cap: floa
         return None
     wps = path.waypoints.copy()
     notes = []
-    for i in close:
+    raised = lowest_clear_altitude(wps[close, :2], wps[close, 2], proxy, margin, cap)
+    for i, new in zip(close, raised):
         x, y, z = wps[i]
-        new = lowest_clear_altitude((x, y), float(z), proxy, margin, cap)
         label = polyhedron_label(int(poly[i]), proxy.polyhedra[int(poly[i])])
-        if new is None:
-            need = lowest_clear_altitude((x, y), float(z), proxy, margin, math.inf)
+        if not np.isfinite(new):
+            need = float(lowest_clear_altitude([(x, y)], [z], proxy, margin, math.inf)[0])
             raise MissionError(f"{what} refused: waypoint {i} at ({x:.2f}, {y:.2f}, {z:.2f} m AGL) is "
                                f"{dist[i]:.2f} m from {label}, inside the {margin:g} m clearance; clearing it "
                                f"needs {need:.2f} m AGL, above {cap_name} ({cap:g} m AGL)")
