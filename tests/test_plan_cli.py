@@ -31,6 +31,8 @@ def test_plan_generated_map_writes_files_and_prints_summary(tmp_path):
     assert f"waypoints: {mission.n}, then rtl" in text
     assert "m AGL" in text and "m AMSL" in text and "route length:" in text
     assert "viewpoint counts by method:" in text
+    assert "clearance: min " in text and "margin 3 m" in text
+    assert mission.meta["clearance"]["min_m"] >= 3.0 and mission.meta["constraints"]["clearance"] == 3.0
     # every waypoint is a table row
     assert sum(1 for line in text.splitlines() if line.strip().split(" ")[0].isdigit()) == mission.n
 
@@ -42,6 +44,7 @@ def test_plan_generated_map_writes_files_and_prints_summary(tmp_path):
     assert summary["algorithm"] == "LAWN70" and summary["solver"] == "transects"
     assert summary["altitude_agl_m"] == {"min": 30.0, "max": 30.0}
     assert len(summary["waypoints"]) == read_plan(tmp_path / "l.plan").n
+    assert summary["clearance"]["margin_m"] == 3.0 and summary["clearance"]["min_m"] >= 3.0
     assert 0 < summary["coverage"]["percent"] < 100
 
 
@@ -50,7 +53,7 @@ def test_help_explains_every_option():
     assert proc.returncode == 0
     for option in ("--algorithm", "--alpha", "--z-min", "--z-max", "--z-sm", "--epsilon", "--ceiling", "--solver",
                    "--launch", "--overlap", "--transect-angle", "--speed", "--out", "--wpl", "--generate",
-                   "--save-map", "--json", "--end", "--top-faces"):
+                   "--save-map", "--json", "--end", "--top-faces", "--clearance"):
         assert option in proc.stdout
     assert "above ground" in proc.stdout
 
@@ -82,6 +85,12 @@ def test_bad_map_file_exits_2_via_subprocess(tmp_path):
     (["--generate", "forest:1", "--algorithm", "vwsga", *CONSTRAINTS], "montecarlo:SEED"),
     (["--generate", "montecarlo:1", "--algorithm", "vwsga", *CONSTRAINTS, "--launch", "3"], "X,Y"),
     (["--generate", "montecarlo:1", "--algorithm", "dijkstra", *CONSTRAINTS], "invalid choice"),
+    (["--generate", "montecarlo:1", "--algorithm", "vwsga", *CONSTRAINTS, "--clearance", "-1"], "clearance"),
+    (["--generate", "montecarlo:1", "--algorithm", "vwsga", *CONSTRAINTS, "--launch=10.6,30"],
+     "launch point (10.60, 30.00) is inside polyhedron 0 ('P0')"),
+    (["--generate", "montecarlo:1", "--algorithm", "lawn70", "--alpha", "46", "--z-min", "10", "--z-max", "40",
+      "--ceiling", "25"], "above the ceiling (25 m AGL)"),
+    (["--generate", "montecarlo:1", "--algorithm", "vwsga", *CONSTRAINTS, "--launch=5e9,0"], "--launch=5e+09,0"),
 ])
 def test_bad_input_exits_2_with_message(tmp_path, capsys, monkeypatch, args, fragment):
     monkeypatch.chdir(tmp_path)
