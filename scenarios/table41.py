@@ -12,7 +12,11 @@ z_min is not stated in the seed. Its lawnmowers cover the same distance on every
 of a field of view (zero spread in Table 4.1), so they fly a fixed altitude
 independent of Δz; we take z_min = Z_MIN_M = 25 m above ground, the tallest
 polyhedron the generator makes (as bench/table41.py does), and fly the lawnmowers
-there.
+there — or, where their transects would pass within the planner's 3 m clearance of a
+tree, at that map's tallest tree plus 3 m (README, "Clearance"). Every flight launches
+from LAUNCH_XY, 2 m outside the area's south-west corner, clear of every generated
+map's polyhedra (the corner itself can be 1.4 m from one); the table reports each
+section's least planned clearance (from the mission's metadata in the recording).
 """
 from __future__ import annotations
 
@@ -24,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.generators import CLEAR_LAUNCH_XY
+
 from .criteria import Completed, CoverageAtLeast
 from .definition import FlightSpec, MapSource, Scenario, SitlSpec
 
@@ -33,6 +39,7 @@ ALGORITHMS = ("vwsga", "lawn30", "lawn70", "vwsga-capped", "vwsga+")
 Z_MIN_M = 25.0
 SEED = 4100
 MEASURES = ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kns")
+LAUNCH_XY = CLEAR_LAUNCH_XY
 
 # Table 4.1 of the seed: section -> algorithm -> measure -> (mean, std).
 SEED_TABLE_4_1 = {
@@ -104,12 +111,13 @@ class Campaign(Scenario):
         with paths["table41.csv"].open("w", newline="") as f:
             w = csv.writer(f)
             w.writerow(["section", "algorithm", "n", "flown", *(f"{m}_{s}" for m in MEASURES for s in ("mean", "std")),
+                        "min_clearance_m", "mean_min_clearance_m",
                         *(f"seed_{m}_{s}" for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")
                           for s in ("mean", "std"))])
             for r in rows:
                 seed = r["seed"]
                 w.writerow([r["section"], r["algorithm"], r["n"], r["flown"],
-                            *(v for m in MEASURES for v in r[m]),
+                            *(v for m in MEASURES for v in r[m]), *r["clearance_m"],
                             *(v for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")
                               for v in seed.get(m, (None, None)))])
         paths["table41.json"].write_text(json.dumps(rows, indent=1))
@@ -132,8 +140,33 @@ def aggregate(outcomes: list, campaign: Campaign) -> list[dict]:
                 pool = picked if m == "coverage_pct" else flown
                 values = np.array([o.facts[m] for o in pool if o.facts.get(m) is not None], dtype=float)
                 row[m] = (float(values.mean()), float(values.std())) if len(values) else (None, None)
+            clear = np.array([c for c in (min_clearance(o) for o in picked) if c is not None], dtype=float)
+            row["clearance_m"] = (float(clear.min()), float(clear.mean())) if len(clear) else (None, None)
             rows.append(row)
     return rows
+
+
+def min_clearance(outcome) -> float | None:
+    """The planned mission's least clearance from the polyhedra (m): the outcome's
+    facts or plan facts when they hold it, else the mission's metadata in the
+    recording's mission.plan attachment; None when there is none."""
+    for source in (outcome.facts, getattr(outcome, "plan", None) or {}):
+        if source.get("min_clearance_m") is not None:
+            return float(source["min_clearance_m"])
+    path = getattr(outcome, "mcap_path", None)
+    if path is None or not Path(path).exists():
+        return None
+    try:
+        from mcap.reader import make_reader
+        with open(path, "rb") as f:
+            for attachment in make_reader(f).iter_attachments():
+                if attachment.name == "mission.plan":
+                    meta = json.loads(attachment.data)["flighttest"]["meta"]
+                    value = meta.get("clearance", {}).get("min_m")
+                    return None if value is None else float(value)
+    except Exception:   # an unreadable recording: the table says "-"
+        return None
+    return None
 
 
 def past_critical_battery(facts: dict) -> bool:
@@ -149,14 +182,15 @@ def _pm(pair) -> str:
 
 def format_table41(rows: list[dict]) -> str:
     """Table 4.1's layout, ours on one line and the seed's below it."""
-    head = ("algorithm", "coverage (%)", "distance (m)", "time (s)", "energy (kJ)", "thrust")
+    head = ("algorithm", "coverage (%)", "distance (m)", "time (s)", "energy (kJ)", "thrust", "min clearance (m)")
     lines = ["".join(h.ljust(22 if i else 24) for i, h in enumerate(head))]
     titles = {"all": "All trials", "40": "40° FOV", "60": "60° FOV"}
     for section in ("all", "40", "60"):
         n = max(r["n"] for r in rows if r["section"] == section)
         lines.append(f"{titles[section]} (n={n} per algorithm)")
         for r in (r for r in rows if r["section"] == section):
-            ours = [_pm(r[m]) for m in MEASURES]
+            low, mean = r.get("clearance_m", (None, None))
+            ours = [_pm(r[m]) for m in MEASURES] + ["-" if low is None else f"{low:.2f} (mean {mean:.2f})"]
             seed = [_pm(r["seed"][m]) for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")]
             flown = "" if r["flown"] == r["n"] else f"  ({r['n'] - r['flown']} not completed)"
             if r.get("over_battery"):
@@ -197,8 +231,13 @@ How ours differs from the seed's Table 4.1, and why:
   own airframe, so absolute values differ, the ordering (lawnmowers cheapest, VWSGA+
   dearest at small altitude windows) is what to compare.
 - coverage: the planner's Eq. 4.1 (see bench/table41.py). Our lawnmowers fly at
-  z_min = 25 m, level with the tallest possible tree top, where few side faces fall
-  wholly inside one viewpoint's cone; the seed does not state its lawnmower altitude.
+  z_min = 25 m, level with the tallest possible tree top, or 3 m above the map's
+  tallest tree where a transect would pass nearer than the 3 m clearance, where few
+  side faces fall wholly inside one viewpoint's cone; the seed does not state its
+  lawnmower altitude.
+- min clearance: the least 3D distance of any planned leg to any polyhedron, at least
+  the planner's 3 m by construction (repairs add transit waypoints to climb over trees,
+  most for VWSGA+ at small altitude windows, whose viewpoints sit just over the tops).
 - VWSGA+ spread: at Δz = 5 m and α = 40° the side-length bound d̂ of Eq. 3.3 is under
   2 m and the mission grows to hundreds of waypoints (Fig. 4.5's blow-up), which is
   where our large VWSGA+ standard deviations come from.
@@ -220,4 +259,5 @@ TABLE41 = Campaign(
     sitl=SitlSpec(backend="embedded", speedup=60.0, vehicle="generic-quad", params=(("COM_LOW_BAT_ACT", 0.0),)),
     criteria=(Completed(),),
     trials=1,
+    launch_xy=LAUNCH_XY,
 )

@@ -40,3 +40,35 @@ def test_aggregate_means_by_section_and_algorithm_with_seed_beside():
     text = format_table41(list(rows.values()))
     assert "474.75 ± 85.96" in text and "All trials (n=12 per algorithm)" in text
     assert "(1 not completed)" in text and "seed / ours = 97-97" in text
+    assert plus_all["clearance_m"] == (None, None) and "min clearance (m)" in text
+
+
+def test_aggregate_reports_the_least_planned_clearance():
+    outcomes = [_outcome("vwsga", t, coverage_pct=100.0, min_clearance_m=3.0 + t) for t in range(4)]
+    rows = {(r["section"], r["algorithm"]): r for r in aggregate(outcomes, TABLE41)}
+    assert rows["all", "vwsga"]["clearance_m"] == (3.0, 4.5)
+    assert "3.00 (mean 4.50)" in format_table41(list(rows.values()))
+    assert TABLE41.launch_xy == (-2.0, -2.0)
+
+
+def test_least_clearance_read_from_the_recorded_mission(tmp_path):
+    import json
+
+    from mcap.writer import Writer
+
+    from planner.constraints import Constraints
+    from planner.generators import monte_carlo_map
+    from planner.missionfile import plan_document
+    from planner.pipeline import plan_mission
+    from scenarios.table41 import min_clearance
+
+    planned = plan_mission(monte_carlo_map(2), Constraints(40.0, 25.0, 35.0), "lawn30", launch_xy=TABLE41.launch_xy)
+    path = tmp_path / "f.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        writer.add_attachment(create_time=0, log_time=0, name="mission.plan", media_type="application/json",
+                              data=json.dumps(plan_document(planned.mission)).encode())
+        writer.finish()
+    outcome = FlightOutcome("lawn30", 0, "lawn30", "completed", "", "summarising", mcap_path=path)
+    assert min_clearance(outcome) == pytest.approx(planned.clearance.min_m) and planned.clearance.min_m >= 3.0
