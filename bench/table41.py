@@ -4,10 +4,12 @@ Cells: alpha in {40, 60} deg x altitude window dz = z_max - z_min in {5, ..., 30
 `--trials` Monte Carlo maps per cell (the seed: 15, n = 180 per algorithm). Map t is
 monte_carlo_map(SEED + t) in every cell, so cells differ only by their constraints.
 For VWSGA, LAWN30, LAWN70, VWSGA-capped and VWSGA+ it runs planner.pipeline's
-plan_mission (validation, viewpoints, fast-tsp route from the launch corner (0, 0),
-mission, Eq. 4.1 coverage) and prints coverage, waypoints and route distance as
-mean +- std beside the seed's values, then the checks the issue asks for, timing,
-and the route length of the default solver against python-tsp 2-opt.
+plan_mission (validation, viewpoints, fast-tsp route from the launch point (-2, -2)
+just outside the south-west corner, clear of every generated map's polyhedra,
+clearance repairs, mission, Eq. 4.1 coverage) and prints coverage, waypoints, route
+distance and the least planned clearance beside the seed's values, then the checks
+the issue asks for, timing, and the route length of the default solver against
+python-tsp 2-opt.
 
 z_min (not stated in the seed): 25 m, the tallest polyhedron Sec. 4.2 can generate.
 The lawnmowers fly at z_min whatever dz, which is what makes the seed's lawnmower
@@ -32,7 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.constraints import Constraints  # noqa: E402
 from planner.coverage import coverage  # noqa: E402
-from planner.generators import monte_carlo_map  # noqa: E402
+from planner.generators import CLEAR_LAUNCH_XY, monte_carlo_map  # noqa: E402
 from planner.pipeline import plan_mission  # noqa: E402
 from planner.route import route_length, sequence  # noqa: E402
 from planner.vwsga import plan_vwsga  # noqa: E402
@@ -67,9 +69,12 @@ def run_map(job: tuple[int, float, float, float, float]) -> list[dict]:
     rows = []
     for alg in ALGORITHMS:
         t0 = time.perf_counter()
-        result = plan_mission(proxy, c, alg)
+        result = plan_mission(proxy, c, alg, launch_xy=CLEAR_LAUNCH_XY)
+        clearance = result.stats["clearance"]
         row = {"trial": trial, "alpha": alpha, "dz": dz, "alg": alg, "coverage": result.coverage.percent,
                "waypoints": result.mission.n, "distance": result.route_length_m,
+               "clearance": clearance["min_m"], "transit": len(clearance["transit_waypoints"]),
+               "repaired": bool(clearance["repairs"]),
                "z_max": float(result.viewpoints.points[:, 2].max()), "z_cap": c.z_max,
                "pipeline_s": time.perf_counter() - t0, "method": result.viewpoints.method}
         if alg in ("vwsga", "vwsga+"):
@@ -82,7 +87,7 @@ def run_map(job: tuple[int, float, float, float, float]) -> list[dict]:
                 whole = coverage(proxy, plan.points, alpha)
                 row["whole_faces_pct"] = 100.0 * whole.faces_seen / whole.faces_total
             if trial == 0 and two_opt_s > 0:
-                start = np.array([0.0, 0.0, c.z_min])
+                start = np.array([*CLEAR_LAUNCH_XY, c.z_min])
                 lengths, secs = [], []
                 for solver in ("fast-tsp", "2-opt"):
                     t0 = time.perf_counter()
@@ -104,7 +109,7 @@ def ms(values) -> str:
 
 def print_table(rows: list[dict]) -> None:
     head = (f"{'algorithm':<13} {'coverage (%, ↑)':>17} {'waypoints':>17} {'distance (m, ↓)':>17}"
-            f"   | seed: {'coverage':>16} {'distance':>17}")
+            f" {'min clear (m)':>13} {'repaired':>8}   | seed: {'coverage':>16} {'distance':>17}")
     print(head)
     print("-" * len(head))
     for section in ("all", 40.0, 60.0):
@@ -114,8 +119,11 @@ def print_table(rows: list[dict]) -> None:
         for alg in ALGORITHMS:
             mine = [r for r in sub if r["alg"] == alg]
             (cm, cs), (dm, dsd) = SEED_TABLE[section][alg]
+            low = min(r["clearance"] for r in mine)
+            fixed = sum(r["repaired"] for r in mine)
             print(f"{LABELS[alg]:<13} {ms([r['coverage'] for r in mine]):>17} {ms([r['waypoints'] for r in mine]):>17}"
-                  f" {ms([r['distance'] for r in mine]):>17}   |       {cm:7.2f} ± {cs:6.2f} {dm:7.2f} ± {dsd:6.2f}")
+                  f" {ms([r['distance'] for r in mine]):>17} {low:>13.2f} {fixed:>4}/{len(mine):<3}"
+                  f"   |       {cm:7.2f} ± {cs:6.2f} {dm:7.2f} ± {dsd:6.2f}")
 
 
 def mean_of(rows, alg, key, alpha=None):
@@ -130,6 +138,8 @@ def print_checks(rows: list[dict]) -> bool:
         ("VWSGA+ coverage 100.00 ± 0.00 %", bool(np.all(cov["vwsga+"] == 100.0))),
         (f"VWSGA+ never above z_max (max z - z_max = {over:+.3f} m)", over <= 1e-9),
         (f"VWSGA-capped below 100 % on average ({cov['vwsga-capped'].mean():.2f} %)", cov["vwsga-capped"].mean() < 100),
+        (f"every plan keeps the 3 m clearance (least {min(r['clearance'] for r in rows):.3f} m)",
+         min(r["clearance"] for r in rows) >= 3.0 - 1e-6),
         (f"LAWN30 < LAWN70 < VWSGA-capped ({cov['lawn30'].mean():.2f} < {cov['lawn70'].mean():.2f} < "
          f"{cov['vwsga-capped'].mean():.2f} %)", cov["lawn30"].mean() < cov["lawn70"].mean() < cov["vwsga-capped"].mean()),
     ]
@@ -183,15 +193,17 @@ def print_differences(rows: list[dict], z_min: float) -> None:
     whole = [r["whole_faces_pct"] for r in rows if "whole_faces_pct" in r]
     print(f"""  - Lawnmowers are seen from their camera triggers (one every transect spacing along each
     transect, QGroundControl's trigger-by-distance with front overlap = side overlap), flown at
-    z_min = {z_min:g} m. The seed states neither its lawnmower altitude nor its trigger model; a
+    z_min = {z_min:g} m, or 3 m over the map's tallest tree where a transect would come nearer
+    than the planner's 3 m clearance. The seed states neither its lawnmower altitude nor its trigger model; a
     higher lawnmower sees more side faces inside its wider cone, which is the likeliest reason our
     LAWN70 sits below the seed's 45 %.
   - VWSGA+ is 100 % on its own subdivided proxy, as the seed counts it (Steiner vertices included).
     Measured on the original, undivided side faces it sees {np.mean(whole):.2f} % of them: a long
     face can need more than one cone at z <= z_max, which Eq. 4.1 (all vertices from ONE viewpoint)
     cannot credit.
-  - Distances: ours are the planned 3D polyline (vertical climb at the launch corner to z_min =
-    {z_min:g} m, the route, return at the last altitude and descent), not a simulated quadrotor
+  - Distances: ours are the planned 3D polyline (vertical climb at (-2, -2) outside the corner to
+    z_min = {z_min:g} m, the route with the transit waypoints that climb over trees within the 3 m
+    clearance, return at the last altitude and descent), not a simulated quadrotor
     trajectory; the seed's launch/landing profile and start point are not stated. VWSGA's long
     flat triangles to the area's corners give altitudes near 110 m at 40°, whose climbs dominate.
   - VWSGA+ here bounds every distance Eq. 3.1 uses (quad diagonals, sqrt(2) grid diagonals) by
