@@ -33,11 +33,13 @@ def test_an_internal_error_is_one_line_exit_3_and_a_log_with_the_traceback(monke
     assert "Traceback (most recent call last)" in text and "planted bug" in text and "montecarlo:1" in text
 
 
-def test_a_launch_point_out_of_range_is_bad_input_exit_2():
+def test_a_launch_point_out_of_range_is_bad_input_exit_2(capsys):
+    """--launch=1e308,1e308 used to overflow the route solver (exit 3): it is bad input."""
+    from flighttest import cli
     for launch in ("1e308,1e308", "1e9,0"):
-        out = subprocess.run([sys.executable, "-m", "flighttest.cli", "plan", "--generate", "montecarlo:1",
-                              "--algorithm", "vwsga", "--alpha", "46", "--z-min", "25", "--z-max", "45",
-                              f"--launch={launch}", "--out", "/dev/null"], capture_output=True, text=True)
-        assert out.returncode == 2, out.stderr
-        assert "Traceback" not in out.stderr
-        assert out.stderr.startswith("flighttest plan: error: --launch=") and "within 10 km" in out.stderr
+        argv = ["plan", "--generate", "montecarlo:1", "--algorithm", "vwsga", "--alpha", "46", "--z-min", "25",
+                "--z-max", "45", f"--launch={launch}", "--out", "/dev/null"]
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err
+        assert "Traceback" not in err
+        assert err.startswith("flighttest plan: error: --launch=") and "within 10 km" in err, err
