@@ -11,7 +11,9 @@ from pathlib import Path
 
 from rich.console import Console
 
+from planner.mapfile import load_map
 from planner.missionfile import MissionError, mission_from_file, read_mission_file
+from planner.proxy import ProxyError
 
 from . import interrupts
 from .backends import BackendUnavailable, backend_name, simulator_log, sitl
@@ -75,13 +77,10 @@ def _read_map(path: Path | None) -> dict[str, bytes]:
     if path is None:
         return {}
     try:
-        data = path.read_bytes()
-        json.loads(data)
-    except OSError as exc:
-        raise FlyInputError(f"--map {path}: cannot read: {exc.strerror}") from None
-    except ValueError as exc:
-        raise FlyInputError(f"--map {path}: not a JSON map file: {exc}") from None
-    return {"map.json": data}
+        load_map(path)  # what the recording carries must be a map the logs can read back
+    except ProxyError as exc:
+        raise FlyInputError(f"--map {exc}") from None
+    return {"map.json": path.read_bytes()}
 
 
 def _simulator_options(args: argparse.Namespace):

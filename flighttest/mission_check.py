@@ -119,7 +119,7 @@ def _unused(*numbers: int) -> tuple[Param, ...]:
     return tuple(Param(f"param {n}") for n in numbers)
 
 
-YAW = Param("yaw", nan_is_default=True)
+YAW = Param("yaw", _within(-360.0, 360.0, " deg"), nan_is_default=True)
 HOLD = _not_negative(MAX_HOLD_S, " s")
 COMMANDS = {
     NAV_TAKEOFF: Command("NAV_TAKEOFF", (Param("pitch"), *_unused(2, 3), YAW), zero_is_here=True),

@@ -1,6 +1,7 @@
 """Read LAS/LAZ point clouds (laspy with the lazrs backend) into an immutable value."""
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,6 +37,7 @@ def read_cloud(path: str | Path) -> PointCloud:
     path = Path(path)
     if not path.is_file():
         raise CloudReadError(f"{path}: no such file")
+    _check_header(path)
     try:
         las = laspy.read(path)
         xyz = np.column_stack([las.x, las.y, las.z]).astype(float)
@@ -63,6 +65,30 @@ def read_cloud(path: str | Path) -> PointCloud:
     if cloud.n == 0:
         raise EmptyAreaError(f"{path}: no points (after dropping noise classes 7 and 18)")
     return cloud
+
+
+def _check_header(path: Path) -> None:
+    """Refuse a LAS/LAZ header whose counts the file cannot hold (LAS 1.0-1.4 public
+    header block): a damaged one sends the reader looping over billions of records."""
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        head = f.read(375)
+    if len(head) < 227 or head[:4] != b"LASF":
+        raise CloudReadError(f"{path}: not a LAS/LAZ file (no LASF header)")
+    header_size, point_offset, n_vlrs = struct.unpack_from("<HII", head, 94)
+    point_format, record_length, legacy_count = struct.unpack_from("<BHI", head, 104)
+    compressed = bool(point_format & 0xC0)   # LAZ sets bit 7 (and 6) of the format
+    count = struct.unpack_from("<Q", head, 247)[0] if head[25] >= 4 and len(head) >= 255 else 0
+    count = count or legacy_count
+    problems = []
+    if not header_size <= point_offset <= size:
+        problems.append(f"point data offset {point_offset} outside the file ({size} bytes)")
+    if n_vlrs * 54 > max(point_offset - header_size, 0):
+        problems.append(f"{n_vlrs:,} variable-length records do not fit before the points")
+    if compressed and count > size * 64 or not compressed and count * record_length > size - point_offset:
+        problems.append(f"{count:,} points of {record_length} bytes do not fit in {size:,} bytes")
+    if problems:
+        raise CloudReadError(f"{path}: damaged LAS header: {'; '.join(problems)}")
 
 
 def crop(cloud: PointCloud, area: tuple[float, float, float, float]) -> PointCloud:

@@ -1,0 +1,80 @@
+"""The input fuzz of issue 11: hundreds of seeded cases per input kind, each run as a
+real `flighttest` process, against the exit-code contract (0 success, 1 a flight or
+criterion failed, 2 bad input, 3 internal error; never a traceback).
+
+    .venv/bin/python bench/fuzz.py [--quick] [--cases N] [--kinds map,mission,...] [--jobs 2]
+
+Prints per kind: cases, clean, tracebacks (exit 3 or a traceback), wrong successes
+(certainly bad input accepted; for missions: an impossible mission flown rather than
+refused), hung (no end within 10 minutes), the exit codes seen, and the time per case
+as a ratio to the fastest kind's (the baseline of this run). --quick: 20 cases a kind.
+The failing cases are listed with their seed, so `--kinds K --seed S --cases 1`
+replays one.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from fuzz_inputs import KINDS, run_as_process, seeds, small_las  # noqa: E402
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="20 cases per kind")
+    parser.add_argument("--cases", type=int, default=330, help="cases per kind (default 330)")
+    parser.add_argument("--kinds", default=",".join(KINDS), help=f"comma-separated: {', '.join(KINDS)}")
+    parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument("--jobs", type=int, default=2, help="cases run at once (default 2)")
+    args = parser.parse_args()
+    cases_per_kind = 20 if args.quick else args.cases
+    kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
+    unknown = [k for k in kinds if k not in KINDS]
+    if unknown:
+        parser.error(f"unknown kind(s) {unknown}; known: {', '.join(KINDS)}")
+    with tempfile.TemporaryDirectory() as root:
+        root = Path(root)
+        base = seeds(small_las(root / "seed.las"))
+        rows, failures = [], []
+        for kind in kinds:
+            cases = [KINDS[kind](args.seed + k, base) for k in range(cases_per_kind)]
+            started = time.perf_counter()
+            done = 0
+
+            def run(case):
+                nonlocal done
+                folder = Path(tempfile.mkdtemp(dir=root))
+                result = run_as_process(case, folder)
+                done += 1
+                print(f"\r{kind}: {done}/{len(cases)}", end="", file=sys.stderr, flush=True)
+                return result
+
+            with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+                results = list(pool.map(run, cases))
+            print(file=sys.stderr)
+            elapsed = time.perf_counter() - started
+            codes = collections.Counter("hung" if r.code is None else r.code for r in results)
+            rows.append((kind, len(results), sum(r.clean for r in results), sum(r.traceback for r in results),
+                         sum(r.wrong_success for r in results), codes["hung"], dict(sorted(
+                             ((str(k), v) for k, v in codes.items()))), elapsed / len(results)))
+            failures += [r for r in results if not r.clean]
+    fastest = min(row[-1] for row in rows)
+    print(f"\n{'kind':<14}{'cases':>6}{'clean':>7}{'tracebacks':>11}{'wrong ok':>9}{'hung':>6}  "
+          f"{'s/case':>7}{'ratio':>7}  exit codes")
+    for kind, n, clean, tb, wrong, hung, codes, per_case in rows:
+        print(f"{kind:<14}{n:>6}{clean:>7}{tb:>11}{wrong:>9}{hung:>6}  {per_case:>7.2f}{per_case / fastest:>7.1f}  "
+              + ", ".join(f"{k}: {v}" for k, v in codes.items()))
+    for r in failures[:40]:
+        last = next((line for line in reversed(r.stderr.splitlines()) if line.strip()), "")
+        print(f"  {r.case.kind} seed {r.case.seed} ({r.case.what}): exit {r.code}: {last[:200]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
