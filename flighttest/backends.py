@@ -7,6 +7,7 @@ carries the backend's liveness probe), and takes it down again.
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import os
 import shutil
@@ -32,13 +33,19 @@ class SitlUrl(str):
     """The MAVSDK URL of a SITL (use it as the string it is), plus `process_exit`: where
     the backend runs the autopilot's process itself (embedded), a probe that returns
     None while it runs and how it ended once it has ("SITL process killed by signal 9");
-    None where the process is out of reach (containers, URLs)."""
+    None where the process is out of reach (containers, URLs). `system_id`: the MAVLink
+    system id the vehicle was given (embedded), whose messages alone the harness
+    accepts; None where it is not known beforehand (the first autopilot heard is then
+    the one)."""
 
     process_exit: Callable[[], str | None] | None
+    system_id: int | None
 
-    def __new__(cls, url: str, process_exit: Callable[[], str | None] | None = None) -> "SitlUrl":
+    def __new__(cls, url: str, process_exit: Callable[[], str | None] | None = None,
+                system_id: int | None = None) -> "SitlUrl":
         self = super().__new__(cls, url)
         self.process_exit = process_exit
+        self.system_id = system_id
         return self
 
 
@@ -72,10 +79,24 @@ def backend_name(backend: str) -> str:
 
 
 def free_udp_port() -> int:
-    """A UDP port nobody on this host listens on now (for a new embedded instance)."""
+    """A UDP port nobody on this host listens on now. Only a hint (someone else may bind
+    it next): the embedded backend does not use it, its simulator binds its own port."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
+
+
+# MAVLink system ids for embedded vehicles: 1..200, none of the ground stations' ids
+# (MAVSDK 245, QGroundControl 255). Distinct for up to 200 vehicles of one harness at
+# once; a process starts at a pid-derived offset, so that harness processes side by
+# side (a process pool) rarely pick the same ones either.
+SYSTEM_IDS = 200
+_system_ids = itertools.count(os.getpid() * 37 % SYSTEM_IDS)
+
+
+def next_system_id() -> int:
+    """The MAVLink system id of the next embedded vehicle."""
+    return 1 + next(_system_ids) % SYSTEM_IDS
 
 
 @asynccontextmanager
@@ -112,13 +133,16 @@ def simulator_log(mcap_path) -> Path:
 async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path) -> AsyncIterator[SitlUrl]:
     from .sim import SimConfig, Wind, start_sitl  # the simulator is only needed here
 
+    # port 0: the simulator binds a port of its own, reports it, and answers whoever calls
+    # it first: this harness, through udpout:// — no port is probed here and re-bound later.
+    system_id = next_system_id()
     config = SimConfig(home_lat_deg=home[0], home_lon_deg=home[1], home_amsl_m=home[2],
-                       port=free_udp_port(), speedup=speedup, vehicle=vehicle,
+                       port=0, speedup=speedup, vehicle=vehicle, system_id=system_id,
                        wind=wind or Wind(), faults=tuple(faults), autopilot=autopilot,
                        params=embedded_boot_params(autopilot) + tuple(params))
     process = await asyncio.to_thread(start_sitl, config, log_path=log_path)  # waits for its READY line
     try:
-        yield SitlUrl(process.url, process.exit_reason)
+        yield SitlUrl(process.url, process.exit_reason, system_id)
     finally:
         await asyncio.to_thread(process.stop)
 

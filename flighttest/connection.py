@@ -6,6 +6,7 @@ SITL's SERIAL0 on 5760), `serial:///dev/ttyUSB0:57600`.
 """
 from __future__ import annotations
 
+import asyncio
 import functools
 import logging
 import re
@@ -54,17 +55,54 @@ def route_mavsdk_log() -> None:
     log_subscribe(_log_handler)
 
 
-async def connect(mavsdk: Mavsdk, url: str, *, timeout_s: float):
-    """The first autopilot heard on `url` within `timeout_s` wall seconds (the vehicle
-    clock is unknown until it speaks)."""
+SYSTEM_POLL_WALL_S = 0.05
+
+
+async def connect(mavsdk: Mavsdk, url: str, *, timeout_s: float, system_id: int | None = None):
+    """The autopilot heard on `url` within `timeout_s` wall seconds (the vehicle clock is
+    unknown until it speaks): the one with MAVLink system id `system_id` when it is
+    known (an embedded vehicle's), else the first. MAVSDK keeps each system's messages
+    apart, so picking by id is what keeps a flight to its own vehicle's data where two
+    vehicles reach one link."""
     _last_error[0] = ""
     try:
         await mavsdk.add_any_connection(check_url(url))
     except MavsdkConnectionError as exc:
         raise ConnectFailed(f"cannot open {url}: {exc}") from exc
-    system = await mavsdk.first_autopilot(timeout_s=timeout_s)
+    if system_id is None:
+        system = await mavsdk.first_autopilot(timeout_s=timeout_s)
+        others: list[int] = []
+    else:
+        system, others = await _autopilot_with_id(mavsdk, system_id, timeout_s)
     if system is None:
         cause = f" (MAVSDK: {_last_error[0]})" if _last_error[0] else ""
-        raise ConnectFailed(f"no autopilot heartbeat on {url} within {timeout_s:g} s{cause} — "
+        which = "autopilot" if system_id is None else f"autopilot with MAVLink system id {system_id}"
+        heard = (f"; heard only system(s) {', '.join(map(str, others))}: another vehicle is sending "
+                 "to this address" if others else "")
+        raise ConnectFailed(f"no {which} heartbeat on {url} within {timeout_s:g} s{cause}{heard} — "
                             "is the SITL running and sending to this address?")
     return system
+
+
+async def _autopilot_with_id(mavsdk: Mavsdk, system_id: int, timeout_s: float):
+    """(the system `system_id` once it has an autopilot, or None at the timeout; the
+    ids of the other systems heard meanwhile)."""
+    loop = asyncio.get_running_loop()
+    give_up = loop.time() + timeout_s
+    others: set[int] = set()
+    while True:
+        for system in await mavsdk.get_systems():
+            found = await system.get_system_id()
+            if found != system_id:
+                others.add(found)
+            elif await system.has_autopilot():
+                return system, sorted(others)
+        if loop.time() >= give_up:
+            return None, sorted(others)
+        await asyncio.sleep(SYSTEM_POLL_WALL_S)
+
+
+async def other_systems(mavsdk: Mavsdk, system_id: int) -> list[int]:
+    """The ids of the systems MAVSDK has heard besides `system_id`."""
+    ids = [await system.get_system_id() for system in await mavsdk.get_systems()]
+    return sorted(set(ids) - {system_id})

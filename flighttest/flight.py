@@ -79,7 +79,7 @@ class Deadlines:
 
 @dataclass(frozen=True)
 class FlightResult:
-    status: str             # "completed" | "failed" | "aborted"
+    status: str             # "completed" | "degraded" (flown, but telemetry had gaps) | "failed" | "aborted"
     reason: str
     mcap_path: Path
     waypoints_reached: int
@@ -468,7 +468,9 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     story: _Story | None = None
     try:
         async with Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION)) as sdk:
-            system = await connect(sdk, url, timeout_s=deadlines.connect_s)
+            # An embedded vehicle's url names its MAVLink system id: that vehicle alone is flown.
+            system = await connect(sdk, url, timeout_s=deadlines.connect_s,
+                                   system_id=getattr(url, "system_id", None))
             detected = autopilot or (await system.autopilot_type()).name.lower()
             adapter = adapter_for(detected)
             items = mission_items(mission, adapter)
@@ -477,13 +479,16 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
             recorder.attach("mission.plan", plan_attachment(mission, adapter))
             for name, data in (attachments or {}).items():
                 recorder.attach(name, data)
-            async with Telemetry(system, recorder) as telemetry:
+            async with Telemetry(system, recorder, mavsdk=sdk) as telemetry:
                 story = _Story(system, telemetry, adapter, items, mission, deadlines, speedup, progress,
                                process_exit)
                 try:
                     try:
                         await story.run()
-                        status = "completed"
+                        # Flown to the end, but a recording with holes nobody noticed is not
+                        # a clean pass: "degraded" (fly exits 1, the completed criterion fails).
+                        degraded = telemetry.degradation()
+                        status, reason = ("degraded", degraded) if degraded else ("completed", "")
                     except FlightError as error:
                         reason = str(error)
                         telemetry.event("error", reason)

@@ -7,6 +7,16 @@ time seen — after a silence (a lost link) they wait briefly for the first fres
 timestamp, so that what the vehicle says on reconnecting is not stamped with the time
 the link was lost. Wall time is never recorded as `log_time`. Flight-mode names come
 from MAVSDK's telemetry plugin, which decodes PX4's and ArduPilot's custom modes.
+
+All raw messages arrive through one subscription, in the order the vehicle sent them,
+and are handled in batches: MAVSDK's thread appends to an inbox and wakes the event
+loop once per batch rather than once per message, which is what lets one harness
+process keep up with many vehicles at once (a loop woken per message fell behind, the
+kernel dropped datagrams, and unstamped messages processed late in their own queues
+were stamped seconds late). Only the vehicle's own MAVLink system id is accepted:
+another vehicle heard on the same link (two simulators sending to one port) is
+recorded once as `foreign_system` and ignored. Holes in the vehicle time of the
+high-rate channels (flighttest.gaps) are recorded as `telemetry_gap` events.
 """
 from __future__ import annotations
 
@@ -14,12 +24,17 @@ import asyncio
 import json
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
-from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+# The callback form of the plugin (the asyncio wrapper's generator wakes the event loop
+# once per message): its callback runs on MAVSDK's thread.
+from mavsdk.plugins.mavlink_direct import MavlinkDirect
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from pymavlink.quaternion import QuaternionBase
 
+from .connection import other_systems
+from .gaps import Gap, GapDetector
 from .recorder import Recorder
 
 # Requested stream rates (Hz of vehicle time): ArduPilot streams nothing until asked;
@@ -45,6 +60,11 @@ RAW_MESSAGES = ("HEARTBEAT", "SYSTEM_TIME", "GLOBAL_POSITION_INT", "LOCAL_POSITI
                 "ATTITUDE", "ATTITUDE_QUATERNION", "SYS_STATUS", "BATTERY_STATUS",
                 "EXTENDED_SYS_STATE", "MISSION_CURRENT", "MISSION_ITEM_REACHED",
                 "STATUSTEXT", "NAMED_VALUE_FLOAT", "HOME_POSITION")
+# The recorded channels that stream several times a second: a hole in one is a gap.
+GAP_CHANNELS = ("/vehicle/global_position", "/vehicle/local_position", "/vehicle/attitude",
+                "/vehicle/battery", "/sim/truth")
+IDLE_WAIT_S = 3600.0       # wall: the pump's wait when nothing is held back
+MAX_BATCH = 500            # messages handled in one go before the event loop gets a turn
 
 
 async def _wait_event(event: asyncio.Event, timeout_s: float) -> None:
@@ -111,10 +131,26 @@ class Telemetry:
     """Subscribes to one autopilot's streams while in use (`async with`), keeps
     `state` current, records every sample, and wakes `next_update()` waiters."""
 
-    def __init__(self, system, recorder: Recorder):
+    def __init__(self, system, recorder: Recorder, *, mavsdk=None):
+        """`mavsdk` (the Mavsdk instance `system` came from): also watch for other
+        systems appearing on the link, each recorded once as `foreign_system`."""
         self.state = VehicleState()
         self._recorder = recorder
-        self._direct = MavlinkDirectAsync(system)
+        self._system = system
+        self._mavsdk = mavsdk
+        self._direct = MavlinkDirect(system._system)   # the binding's own System under the asyncio one
+        self._subscriptions: list = []
+        self.system_id: int | None = None    # the vehicle's MAVLink system id: the only one accepted
+        self._foreign: set[int] = set()      # other system ids heard (and ignored)
+        self._inbox: deque = deque()         # messages from MAVSDK's thread, in arrival order
+        self._arrived = asyncio.Event()
+        self._wake_pending = False
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._held: list[tuple] = []         # unstamped messages waiting for a fresh vehicle time
+        self._held_since = 0.0
+        self._gap_detector = GapDetector(GAP_CHANNELS)
+        self.gaps: list[tuple[Gap, bool]] = []   # (gap, during a lost link)
+        self._link_lost_at: list[float] = []     # vehicle times of the link_lost events
         self._telemetry = TelemetryAsync(system)
         self._tasks: list[asyncio.Task] = []
         self._changed = asyncio.Event()
@@ -122,6 +158,7 @@ class Telemetry:
         self._clock_ticked = asyncio.Event()
         self._autopilot_component: int | None = None
         self._preferred: set[str] = set()    # ATTITUDE over ATTITUDE_QUATERNION, BATTERY_STATUS over SYS_STATUS
+        self._superseded: set[str] = set()   # the messages these make redundant: not even decoded
         self._truth: dict[str, float | None] = dict.fromkeys(SIM_TRUTH_NAMES.values())
         self._recorded_state: tuple | None = None
         self._last_json: dict[str, str] = {}
@@ -129,13 +166,23 @@ class Telemetry:
         self._held_text: tuple[int, str, int, float] | None = None  # (id, text, severity, t) of a full chunk
 
     async def __aenter__(self) -> "Telemetry":
-        for name in RAW_MESSAGES:
-            self._tasks.append(asyncio.create_task(self._pump_raw(name)))
+        self._loop = asyncio.get_running_loop()
+        self.system_id = await self._system.get_system_id()
+        # One subscription per message used, all into the same inbox (MAVSDK hands them
+        # on in arrival order): the others are never converted for Python at all.
+        self._subscriptions = [self._direct.subscribe_message(name, self._on_mavsdk_message)
+                               for name in RAW_MESSAGES]
+        self._tasks.append(asyncio.create_task(self._pump_raw()))
         self._tasks.append(asyncio.create_task(self._pump_flight_mode()))
         self._tasks.append(asyncio.create_task(self._pump_health()))
+        if self._mavsdk is not None:
+            self._tasks.append(asyncio.create_task(self._watch_other_systems()))
         return self
 
     async def __aexit__(self, *exc) -> None:
+        for subscription in self._subscriptions:
+            self._direct.unsubscribe_message(subscription)   # no callback runs after this
+        self._subscriptions = []
         for task in self._tasks:
             task.cancel()
         await asyncio.gather(*self._tasks, return_exceptions=True)
@@ -171,9 +218,22 @@ class Telemetry:
         """Wait until the state changes or `timeout_s` (wall) passes."""
         await _wait_event(self._changed, timeout_s)
 
-    def event(self, name: str, detail: str = "") -> None:
-        """Record a step of the flight story on /flight/event at the current vehicle time."""
-        self._recorder.write("/flight/event", self.state.t_s, {"event": name, "detail": detail})
+    def event(self, name: str, detail: str = "", **fields) -> None:
+        """Record a step of the flight story on /flight/event at the current vehicle time
+        (`fields`: an event's own extra fields, e.g. a telemetry_gap's channel)."""
+        if name == "link_lost":
+            self._link_lost_at.append(self.state.t_s)
+        self._recorder.write("/flight/event", self.state.t_s, {"event": name, "detail": detail, **fields})
+
+    def degradation(self) -> str | None:
+        """Why the recording cannot be trusted whole, or None: the telemetry gaps that no
+        lost link (a `link_lost` event within the gap) accounts for."""
+        silent = [gap for gap, link_lost in self.gaps if not link_lost]
+        if not silent:
+            return None
+        worst = max(silent, key=lambda gap: gap.length_s)
+        return (f"telemetry gaps: {len(silent)} hole(s) in the recording with no lost link to "
+                f"explain them; the longest: {worst.describe()}")
 
     def _notify(self) -> None:
         self._changed.set()
@@ -181,29 +241,116 @@ class Telemetry:
 
     # -- streams ----------------------------------------------------------------------
 
-    async def _pump_raw(self, name: str) -> None:
-        handler = getattr(self, f"_on_{name.lower()}")
-        async for message in self._direct.subscribe_message(name):
-            if name == "HEARTBEAT" and self._autopilot_component is None:
-                fields = json.loads(message.fields_json)
-                if fields.get("autopilot") != MAV_AUTOPILOT_INVALID:
-                    self._autopilot_component = message.component_id
-            if message.component_id != self._autopilot_component:
-                continue  # cameras, gimbals, companions: not the autopilot
-            self.state.last_heard = time.monotonic()
-            stamped = "time_boot_ms" in message.fields_json
-            if stamped:
-                if message.fields_json == self._last_json.get(name):
-                    continue  # the same stamped sample again (e.g. answering a rate request)
-                self._last_json[name] = message.fields_json
-            else:
-                await self._fresh_clock()
-            handler(json.loads(message.fields_json))
-            if stamped:
-                self._clock_wall = time.monotonic()
+    def _on_mavsdk_message(self, message, _user_data) -> None:
+        """On MAVSDK's thread: queue the message; wake the loop unless a wake-up is
+        already on its way (the batch it drains will hold this message too)."""
+        self._inbox.append(message)
+        if not self._wake_pending:
+            self._wake_pending = True
+            self._loop.call_soon_threadsafe(self._wake)
+
+    def _wake(self) -> None:
+        self._wake_pending = False
+        self._arrived.set()
+
+    async def _pump_raw(self) -> None:
+        """Handle the inbox batch by batch, in arrival order."""
+        while True:
+            wait_s = IDLE_WAIT_S if not self._held else self._held_since + STALE_CLOCK_WALL_S - time.monotonic()
+            if not self._inbox:
+                await _wait_event(self._arrived, max(0.0, wait_s))
+            self._arrived.clear()
+            handled = ticked = False
+            # What is there now, and no more: under a flood the loop still gets back to the
+            # flight stories and the other vehicles' pumps between batches.
+            for _ in range(min(len(self._inbox), MAX_BATCH)):
+                took, stamped = self._take(self._inbox.popleft())
+                handled |= took
+                ticked |= stamped
+            if self._held and time.monotonic() - self._held_since >= STALE_CLOCK_WALL_S:
+                self._release_held()   # no fresh timestamp came: the last known time it is
+                handled = True
+            if ticked:
                 self._clock_ticked.set()
                 self._clock_ticked = asyncio.Event()
-            self._notify()
+            if handled:
+                self._notify()
+            if self._inbox:
+                await asyncio.sleep(0)   # the rest in the next batch, after the others' turn
+
+    def _take(self, message) -> tuple[bool, bool]:
+        """Handle one raw message; (whether it was the vehicle's and used, whether it
+        carried a fresh vehicle time)."""
+        name = message.message_name
+        if name not in RAW_MESSAGES:
+            return False, False
+        if message.system_id != self.system_id:
+            self._foreign_system(message.system_id)
+            return False, False
+        if name == "HEARTBEAT" and self._autopilot_component is None:
+            if json.loads(message.fields_json).get("autopilot") != MAV_AUTOPILOT_INVALID:
+                self._autopilot_component = message.component_id
+        if message.component_id != self._autopilot_component:
+            return False, False  # cameras, gimbals, companions: not the autopilot
+        now = time.monotonic()
+        self.state.last_heard = now
+        if name in self._superseded:
+            return True, False  # a better message says the same (its handler would ignore it)
+        handler = getattr(self, f"_on_{name.lower()}")
+        text = message.fields_json
+        if "time_boot_ms" not in text:
+            if self._held or now - self._clock_wall > STALE_CLOCK_WALL_S:
+                # The vehicle clock is stale (a silence): wait for a fresh timestamp.
+                if not self._held:
+                    self._held_since = now
+                self._held.append((handler, text))
+            else:
+                handler(json.loads(text))
+            return True, False
+        if text == self._last_json.get(name):
+            return False, False  # the same stamped sample again (e.g. answering a rate request)
+        self._last_json[name] = text
+        handler(json.loads(text))
+        self._clock_wall = now
+        self._release_held()
+        return True, True
+
+    def _release_held(self) -> None:
+        held, self._held = self._held, []
+        for handler, text in held:
+            handler(json.loads(text))
+
+    async def _watch_other_systems(self) -> None:
+        """MAVSDK keeps another vehicle's messages on a System of its own, so they never
+        reach this flight's pump: it is noticed (and recorded) as a new system."""
+        new_systems = self._mavsdk.on_new_system()
+        while True:
+            for system_id in await other_systems(self._mavsdk, self.system_id):
+                self._foreign_system(system_id)
+            await new_systems.__anext__()
+
+    def _foreign_system(self, system_id: int) -> None:
+        if system_id not in self._foreign:   # once per intruder: its messages keep coming
+            self._foreign.add(system_id)
+            self.event("foreign_system", f"MAVLink system {system_id} heard on this link and ignored: "
+                                         f"this flight's vehicle is system {self.system_id}",
+                       system_id=system_id)
+
+    def _write(self, topic: str, t_s: float, payload: dict) -> None:
+        """Record a sample, and a telemetry_gap event when it ends a hole in its channel."""
+        if self._recorder.write(topic, t_s, payload):
+            gap = self._gap_detector.feed(topic, t_s)
+            if gap is not None:
+                self._telemetry_gap(gap)
+
+    def _telemetry_gap(self, gap: Gap) -> None:
+        # A hole that a recorded link loss spans is that loss: link_lost ... link_regained
+        # already tell it. Only the holes nobody noticed become events of their own.
+        link_lost = any(gap.from_s <= t <= gap.to_s for t in self._link_lost_at)
+        self.gaps.append((gap, link_lost))
+        if not link_lost:
+            self.event("telemetry_gap", gap.describe(), channel=gap.channel, from_s=gap.from_s,
+                       to_s=gap.to_s, length_s=gap.length_s, threshold_s=gap.threshold_s)
 
     async def _fresh_clock(self) -> None:
         """Return once the vehicle clock is current: at once while timestamped messages
@@ -241,7 +388,7 @@ class Telemetry:
         key = (s.armed, s.in_air, s.landed_state)
         if key != self._recorded_state:
             self._recorded_state = key
-            self._recorder.write("/vehicle/state", s.t_s, {
+            self._write("/vehicle/state", s.t_s, {
                 "armed": s.armed, "in_air": s.in_air, "landed_state": s.landed_state})
 
     def _on_heartbeat(self, f: dict) -> None:
@@ -259,26 +406,27 @@ class Telemetry:
         s = self.state
         s.lat_deg, s.lon_deg = f["lat"] / 1e7, f["lon"] / 1e7
         s.alt_amsl_m, s.alt_rel_m = f["alt"] / 1000.0, f["relative_alt"] / 1000.0
-        self._recorder.write("/vehicle/global_position", t, {
+        self._write("/vehicle/global_position", t, {
             "lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
             "alt_amsl_m": s.alt_amsl_m, "alt_rel_m": s.alt_rel_m})
-        self._recorder.write("/vehicle/location_fix", t, {
+        self._write("/vehicle/location_fix", t, {
             "frame_id": "wgs84", "latitude": s.lat_deg, "longitude": s.lon_deg,
             "altitude": s.alt_amsl_m, "position_covariance": [0.0] * 9,
             "position_covariance_type": 0})
 
     def _on_local_position_ned(self, f: dict) -> None:
-        self._recorder.write("/vehicle/local_position", self._stamp(f), {
+        self._write("/vehicle/local_position", self._stamp(f), {
             "north_m": f["x"], "east_m": f["y"], "down_m": f["z"],
             "vn_ms": f["vx"], "ve_ms": f["vy"], "vd_ms": f["vz"]})
 
     def _write_attitude(self, t: float, roll, pitch, yaw, q) -> None:
-        self._recorder.write("/vehicle/attitude", t, {
+        self._write("/vehicle/attitude", t, {
             "roll_deg": math.degrees(roll), "pitch_deg": math.degrees(pitch),
             "yaw_deg": math.degrees(yaw), "qw": q[0], "qx": q[1], "qy": q[2], "qz": q[3]})
 
     def _on_attitude(self, f: dict) -> None:
         self._preferred.add("ATTITUDE")
+        self._superseded.add("ATTITUDE_QUATERNION")
         q = [float(v) for v in QuaternionBase([f["roll"], f["pitch"], f["yaw"]]).q]  # (w, x, y, z), ZYX Euler
         self._write_attitude(self._stamp(f), f["roll"], f["pitch"], f["yaw"], q)
 
@@ -294,12 +442,13 @@ class Telemetry:
             return  # no reading yet (ArduPilot before its battery monitor's first sample)
         pct = float(remaining) if remaining >= 0 else math.nan
         self.state.battery_pct = pct
-        self._recorder.write("/vehicle/battery", self.state.t_s, {
+        self._write("/vehicle/battery", self.state.t_s, {
             "voltage_v": voltage_v, "current_a": current_a, "remaining_pct": pct,
             "consumed_wh": consumed_wh})
 
     def _on_battery_status(self, f: dict) -> None:
         self._preferred.add("BATTERY_STATUS")
+        self._superseded.add("SYS_STATUS")
         cells = [mv for mv in f.get("voltages", []) + f.get("voltages_ext", [])
                  if 0 < mv < 65535]
         current = f["current_battery"] / 100.0 if f["current_battery"] >= 0 else None
@@ -320,7 +469,7 @@ class Telemetry:
     def _on_mission_current(self, f: dict) -> None:
         if f["seq"] != self.state.mission_current:
             self.state.mission_current = f["seq"]
-            self._recorder.write("/mission/progress", self.state.t_s, {
+            self._write("/mission/progress", self.state.t_s, {
                 "current": f["seq"], "total": self.state.mission_total})
 
     def _on_mission_item_reached(self, f: dict) -> None:
@@ -346,7 +495,7 @@ class Telemetry:
         text = text.strip()  # PX4 pads some texts with tabs or spaces
         self.state.status_text = text
         self.state.status_count += 1
-        self._recorder.write("/vehicle/status_text", t_s, {
+        self._write("/vehicle/status_text", t_s, {
             "level": LOG_LEVEL.get(severity, 0), "message": text,
             "name": "autopilot", "file": "", "line": 0})
 
@@ -356,7 +505,7 @@ class Telemetry:
             return
         self._truth[key] = f["value"]
         if key == "power_w":  # one SimTruth sample per power sample, with the latest others
-            self._recorder.write("/sim/truth", self._stamp(f), dict(self._truth))
+            self._write("/sim/truth", self._stamp(f), dict(self._truth))
 
     def _on_home_position(self, f: dict) -> None:
         self.state.home = (f["latitude"] / 1e7, f["longitude"] / 1e7, f["altitude"] / 1000.0)

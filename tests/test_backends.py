@@ -26,7 +26,8 @@ async def _autopilot_answers(url: str, timeout_s: float) -> bool:
 async def test_embedded_instances_run_side_by_side_and_stop():
     async with sitl("embedded", home=HOME, speedup=5.0) as first, \
             sitl("embedded", home=HOME, speedup=5.0, instance=1) as second:
-        assert first != second and first.startswith("udpin://127.0.0.1:")
+        assert first != second and first.startswith("udpout://127.0.0.1:")
+        assert first.system_id != second.system_id
         assert await _autopilot_answers(first, 5.0)
         assert await _autopilot_answers(second, 5.0)
         assert first.process_exit() is None  # the liveness probe: running

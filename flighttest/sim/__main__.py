@@ -11,9 +11,14 @@ from .runner import main_ready_line, run
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m flighttest.sim",
-        description="Embedded MAVLink SITL (PX4 or ArduCopter persona). Sends to udp 127.0.0.1:PORT; "
-        "connect MAVSDK with udpin://127.0.0.1:PORT.")
-    parser.add_argument("--port", type=int, default=14540, help="UDP port the ground station listens on")
+        description="Embedded MAVLink SITL (PX4 or ArduCopter persona). Binds its own UDP port "
+        "(printed on its READY line) and sends to udp 127.0.0.1:PORT (connect MAVSDK with "
+        "udpin://127.0.0.1:PORT), or with --port 0 answers the first ground station that sends to "
+        "its own port (connect MAVSDK with udpout://127.0.0.1:<READY port>).")
+    parser.add_argument("--port", type=int, default=14540,
+                        help="UDP port the ground station listens on; 0: answer the first one that calls")
+    parser.add_argument("--bind-port", type=int, default=0, help="the simulator's own UDP port (0: any free one)")
+    parser.add_argument("--sysid", type=int, default=1, help="MAVLink system id of the vehicle (1..254)")
     parser.add_argument("--speedup", type=float, default=1.0, help="vehicle seconds per wall second")
     parser.add_argument("--home", default="47.397742,8.545594,488.0", help="LAT,LON,AMSL of home")
     parser.add_argument("--vehicle", default="mavic2-ea", help=f"profile: {', '.join(VEHICLES)}")
@@ -36,16 +41,16 @@ def parse_config(argv: list[str] | None = None) -> SimConfig:
     return SimConfig(home_lat_deg=lat, home_lon_deg=lon, home_amsl_m=alt, port=args.port,
                      speedup=args.speedup, vehicle=args.vehicle, wind=parse_wind(args.wind),
                      faults=tuple(parse_fault(f) for f in args.fault), seed=args.seed,
-                     autopilot=args.autopilot, params=tuple(parse_param(p) for p in args.param))
+                     autopilot=args.autopilot, params=tuple(parse_param(p) for p in args.param),
+                     system_id=args.sysid, bind_port=args.bind_port)
 
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        config = parse_config(argv)
-    except SimConfigError as exc:
+        return run(parse_config(argv), announce=main_ready_line)
+    except SimConfigError as exc:   # bad options, or a port it cannot bind
         print(f"python -m flighttest.sim: error: {exc}", file=sys.stderr)
         return 2
-    return run(config, announce=main_ready_line)
 
 
 if __name__ == "__main__":

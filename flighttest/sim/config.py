@@ -195,8 +195,16 @@ VEHICLES: dict[str, VehicleProfile] = {
 
 @dataclass(frozen=True)
 class SimConfig:
-    """One simulator instance. `port` is the UDP port the ground station listens on
-    (MAVSDK `udpin://127.0.0.1:<port>`); the simulator sends there from its own port."""
+    """One simulator instance.
+
+    The simulator binds its own UDP port first (`bind_port`; 0: the kernel picks a free
+    one, which it reports on its READY line), so no other process can be handed it.
+    `port` says whom it talks to: a ground station listening on 127.0.0.1:`port`
+    (MAVSDK `udpin://127.0.0.1:<port>`, as PX4 SITL's API link pushes), or, with 0, the
+    first ground station that sends to the simulator's own port (MAVSDK
+    `udpout://127.0.0.1:<bound port>`); either way it answers that one peer only.
+    `system_id` is its MAVLink system id: each instance a harness runs gets its own, so
+    a ground station can tell its vehicle's messages from any other's."""
 
     home_lat_deg: float = 47.397742
     home_lon_deg: float = 8.545594
@@ -209,6 +217,8 @@ class SimConfig:
     seed: int = 0
     autopilot: str = "px4"          # the persona it speaks as: "px4" | "ardupilot"
     params: tuple[tuple[str, float], ...] = ()   # parameters set at boot (a defaults file)
+    system_id: int = 1              # MAVLink system id (1..254; 255 is a GCS's by convention)
+    bind_port: int = 0              # the simulator's own UDP port; 0: any free one
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.home_lat_deg <= 90.0):
@@ -217,8 +227,12 @@ class SimConfig:
             raise SimConfigError(f"home longitude must be within -180..180, got {self.home_lon_deg!r}")
         if not math.isfinite(self.home_amsl_m):
             raise SimConfigError(f"home altitude must be finite, got {self.home_amsl_m!r}")
-        if not (isinstance(self.port, int) and 1 <= self.port <= 65535):
-            raise SimConfigError(f"port must be an integer 1..65535, got {self.port!r}")
+        for name in ("port", "bind_port"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and 0 <= value <= 65535):
+                raise SimConfigError(f"{name} must be an integer 0..65535, got {value!r}")
+        if not (isinstance(self.system_id, int) and 1 <= self.system_id <= 254):
+            raise SimConfigError(f"system_id must be an integer 1..254, got {self.system_id!r}")
         if not (math.isfinite(self.speedup) and 0.1 <= self.speedup <= 1000.0):
             raise SimConfigError(f"speedup must be within 0.1..1000, got {self.speedup!r}")
         if self.vehicle not in VEHICLES:
@@ -322,6 +336,8 @@ def to_argv(config: SimConfig) -> list[str]:
         "--wind", f"{wind.speed_ms!r}@{wind.direction_deg!r}~{wind.gust_ms!r}",
         "--seed", str(config.seed),
         "--autopilot", config.autopilot,
+        "--sysid", str(config.system_id),
+        "--bind-port", str(config.bind_port),
     ]
     for name, value in config.params:
         argv += ["--param", f"{name}={value!r}"]

@@ -1,7 +1,15 @@
 """MAVLink 2 over UDP between the simulated autopilot and a ground station (MAVSDK).
 
-Like PX4 SITL's API link, the simulator binds its own UDP port and sends to
-127.0.0.1:<port>, where MAVSDK listens with `udpin://`. It presents itself as its
+The simulator binds its own UDP port first and then talks to exactly one ground
+station: the one listening on 127.0.0.1:<port> (as PX4 SITL's API link pushes; MAVSDK
+`udpin://`), or, with port 0, the first one that sends to the simulator's port (MAVSDK
+`udpout://`, no port probed and handed over, so no race for it). Datagrams from anyone
+else are ignored: a second harness that reaches this port cannot steer or read another
+harness's vehicle. Outgoing messages are packed into datagrams of up to
+`MAX_DATAGRAM_BYTES` (flushed after every batch of physics steps and after every
+inbound datagram): a small datagram costs the receiver's socket buffer as much as a
+full one, so packing lets a busy ground station's default buffer hold tens of times more
+messages before the kernel drops any. It presents itself as its
 persona says (`flighttest.sim.persona`: PX4 — HEARTBEAT autopilot MAV_AUTOPILOT_PX4,
 PX4 custom modes, streams from boot — or ArduCopter — MAV_AUTOPILOT_ARDUPILOTMEGA, Copter
 modes, streams off until SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM or the stream-rate
@@ -33,6 +41,8 @@ from .energy import GRAVITY
 from .persona import PX4, Persona
 
 MAX_WALL_MESSAGES_PER_S = 1500.0
+MAX_DATAGRAM_BYTES = 1400           # under an Ethernet MTU, as PX4 packs its UDP links
+SOCKET_BUFFER_BYTES = 1 << 20       # asked for both ways (the kernel caps it at rmem_max/wmem_max)
 HEARTBEAT_MAX_WALL_HZ = 20.0
 GCS_SILENCE_WALL_S = 2.5       # MAVSDK heartbeats at 1 Hz of wall time: this much silence is a loss
 LISTENER_TIMEOUT_WALL_S = 5.0  # nothing at all heard for this long: stream heartbeats only
@@ -125,15 +135,29 @@ class MavlinkLink:
     """The simulator's side of the link: owns the socket, the stream schedule and the
     mission/parameter transfers."""
 
-    def __init__(self, autopilot, *, gcs_port: int, speedup: float, persona: Persona = PX4):
+    def __init__(self, autopilot, *, gcs_port: int, speedup: float, persona: Persona = PX4,
+                 system_id: int = 1, bind_port: int = 0):
+        """`gcs_port`: where the ground station listens (0: whoever sends first);
+        `bind_port`: this side's port (0: any free one). Binding fails (OSError) on a port
+        already taken: no SO_REUSEADDR, so two simulators never share one."""
         self.ap = autopilot
         self.persona = persona
         self.speedup = speedup
-        self.gcs = ("127.0.0.1", gcs_port)
+        self.system_id = system_id
+        self.peer: tuple[str, int] | None = ("127.0.0.1", gcs_port) if gcs_port else None
+        self._answering_callers = not gcs_port
+        self.foreign_datagrams = 0      # from anyone but the peer: ignored
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
+        for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
+            self.sock.setsockopt(socket.SOL_SOCKET, option, SOCKET_BUFFER_BYTES)
+        try:
+            self.sock.bind(("127.0.0.1", bind_port))
+        except OSError:
+            self.sock.close()
+            raise
         self.sock.setblocking(False)
-        self.mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        self._out = bytearray()         # messages waiting to go out in one datagram
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=1)
         self.mav.robust_parsing = True
         self.rates_hz = dict(DEFAULT_RATES_HZ) if persona.streams_from_boot else \
             rates_from_stream_params(autopilot.param)
@@ -149,21 +173,39 @@ class MavlinkLink:
         self._thinning = stream_thinning(self.rates_hz, speedup)
 
     @property
+    def uid(self) -> int:
+        """AUTOPILOT_VERSION's uid: distinct per running instance (system id and port)."""
+        return (self.system_id << 16) | self.local_port
+
+    @property
     def local_port(self) -> int:
         return self.sock.getsockname()[1]
 
     def close(self) -> None:
+        self.flush()
         self.sock.close()
 
     # ------------------------------------------------------------ transport
     def send(self, message) -> None:
-        if self.ap.downlink_cut:
-            return   # link_loss: out of radio range, whatever the vehicle says is lost
+        """Queue `message` for the peer (it goes out at the next flush, or when the
+        datagram being packed is full)."""
+        if self.ap.downlink_cut or self.peer is None:
+            return   # link_loss (out of radio range), or nobody has called yet
+        data = message.pack(self.mav)
+        if len(self._out) + len(data) > MAX_DATAGRAM_BYTES:
+            self.flush()
+        self._out += data
+        self.sent += 1
+
+    def flush(self) -> None:
+        """Send the packed messages as one datagram."""
+        if not self._out:
+            return
         try:
-            self.sock.sendto(message.pack(self.mav), self.gcs)
-            self.sent += 1
+            self.sock.sendto(self._out, self.peer)
         except OSError:
-            pass   # nobody listening yet (ICMP port unreachable): like a radio, keep going
+            pass   # nobody listening yet (ICMP port unreachable), a full buffer: like a radio, keep going
+        self._out.clear()
 
     def poll(self, timeout_s: float) -> None:
         """Wait up to `timeout_s` (wall) for datagrams and handle all that arrived."""
@@ -172,11 +214,16 @@ class MavlinkLink:
             return
         while True:
             try:
-                data, _ = self.sock.recvfrom(65535)
+                data, sender = self.sock.recvfrom(65535)
             except (BlockingIOError, ConnectionRefusedError):
                 break
             except OSError:
                 break
+            if sender != self.peer and self._answering_callers and not self._peer_alive():
+                self.peer = sender   # the first ground station to call (or one after it is gone)
+            elif sender != self.peer:
+                self._foreign(sender)
+                continue
             self.last_datagram_wall = time.monotonic()
             if self.ap.uplink_cut:
                 continue
@@ -186,6 +233,19 @@ class MavlinkLink:
                     self.handle(message)
                 except Exception as exc:   # a malformed message must not bring the vehicle down
                     print(f"flighttest.sim: ignored {message.get_type()}: {exc!r}", file=sys.stderr)
+            self.flush()   # answers go out at once
+
+    def _peer_alive(self) -> bool:
+        """Whether the peer has sent anything within LISTENER_TIMEOUT_WALL_S (MAVSDK
+        heartbeats every second; a link_loss fault does not silence it here)."""
+        return (self.last_datagram_wall is not None
+                and time.monotonic() - self.last_datagram_wall < LISTENER_TIMEOUT_WALL_S)
+
+    def _foreign(self, sender: tuple[str, int]) -> None:
+        self.foreign_datagrams += 1
+        if self.foreign_datagrams == 1:   # once: a log line per datagram would flood the log
+            print(f"flighttest.sim: ignoring datagrams from {sender[0]}:{sender[1]}: this vehicle "
+                  f"answers {self.peer[0]}:{self.peer[1]} only", file=sys.stderr)
 
     # ------------------------------------------------------------ periodic
     @property
@@ -347,10 +407,10 @@ class MavlinkLink:
             if persona is PX4:
                 return mavlink.MAVLink_autopilot_version_message(
                     persona.capabilities, sw, sw, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0x26ac, 0x0011,
-                    1 + ap.config.port, bytes(18))
+                    self.uid, bytes(18))
             return mavlink.MAVLink_autopilot_version_message(
                 persona.capabilities, sw, 0, 0, 0, b"embedded", b"\0" * 8, b"\0" * 8, 0, 0,
-                1 + ap.config.port, bytes(18))
+                self.uid, bytes(18))
         raise KeyError(msg_id)
 
     def _remaining_percent(self) -> int:
@@ -371,7 +431,7 @@ class MavlinkLink:
     def handle(self, m) -> None:
         kind = m.get_type()
         target = getattr(m, "target_system", 0)
-        if target not in (0, 1):
+        if target not in (0, self.system_id):
             return
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._command(m)

@@ -1,5 +1,11 @@
 """The embedded SITL in its own OS process, so a ground station in this process sees
-it exactly as it would see PX4 SITL, and a crash test can kill it."""
+it exactly as it would see PX4 SITL, and a crash test can kill it.
+
+The simulator binds its UDP port itself and reports it on its READY line; with
+`SimConfig.port` 0 the ground station then calls that port (`url` is
+`udpout://127.0.0.1:<its port>`), so no free port is probed here and handed over to
+be bound again later by someone else (the race two flights once lost, sharing a port).
+"""
 from __future__ import annotations
 
 import asyncio
@@ -14,6 +20,11 @@ import time
 from .config import SimConfig, to_argv
 
 READY_TIMEOUT_S = 10.0
+# The simulator runs this much nicer than the harness. When the host is short of CPU (many
+# flights at once), a starved simulator only runs its vehicle clock slower, which every
+# deadline (in vehicle time) follows; a starved ground station falls behind its sockets
+# and loses telemetry for good. So the ground station comes first.
+SIM_NICENESS = 10
 
 
 class SitlError(RuntimeError):
@@ -28,11 +39,20 @@ class SitlProcess:
         """`log_path`: where the simulator's stderr goes (kept after the run, e.g. beside
         the flight's MCAP); None: a temporary file."""
         self.config = config
-        self.url = f"udpin://127.0.0.1:{config.port}"
-        self.local_port: int | None = None
+        self.local_port: int | None = None   # the simulator's own port, from its READY line
         self.log_path = log_path
         self._proc: subprocess.Popen | None = None
         self._stderr = None
+
+    @property
+    def url(self) -> str:
+        """The MAVSDK URL of this vehicle: listen where it pushes (`port`), or call the
+        port it bound (known once started)."""
+        if self.config.port:
+            return f"udpin://127.0.0.1:{self.config.port}"
+        if self.local_port is None:
+            raise SitlError("the simulator's port is known only once it has started")
+        return f"udpout://127.0.0.1:{self.local_port}"
 
     def start(self) -> "SitlProcess":
         if self._proc is not None:
@@ -49,6 +69,10 @@ class SitlProcess:
             # bringing home; the simulator still ends when its parent does.
             start_new_session=True,
         )
+        try:
+            os.setpriority(os.PRIO_PROCESS, self._proc.pid, min(19, os.getpriority(os.PRIO_PROCESS, 0) + SIM_NICENESS))
+        except OSError:
+            pass   # not allowed here: it runs at the harness's priority
         deadline = time.monotonic() + READY_TIMEOUT_S
         while time.monotonic() < deadline:
             ready, _, _ = select.select([self._proc.stdout], [], [], 0.1)
@@ -63,7 +87,8 @@ class SitlProcess:
         self._stderr.seek(0)
         error = self._stderr.read().strip()
         self._close_pipes()
-        raise SitlError(f"embedded SITL on port {self.config.port} did not start"
+        where = f"for port {self.config.port}" if self.config.port else "(ground station calls it)"
+        raise SitlError(f"embedded SITL {where} did not start"
                         + (f": {error.splitlines()[-1]}" if error else ""))
 
     @property

@@ -7,7 +7,7 @@ import sys
 import time
 
 from .clock import SimClock
-from .config import SimConfig
+from .config import SimConfig, SimConfigError
 from .mavlink_link import MavlinkLink
 from .persona import persona_for
 
@@ -25,7 +25,11 @@ def run(config: SimConfig, *, announce=None) -> int:
         signal.signal(sig, lambda *_: stopping.append(True))
     persona = persona_for(config)
     autopilot = persona.make_autopilot(config)
-    link = MavlinkLink(autopilot, gcs_port=config.port, speedup=config.speedup, persona=persona)
+    try:
+        link = MavlinkLink(autopilot, gcs_port=config.port, speedup=config.speedup, persona=persona,
+                           system_id=config.system_id, bind_port=config.bind_port)
+    except OSError as exc:   # e.g. the port is taken: said plainly, not as a traceback
+        raise SimConfigError(f"cannot bind UDP port 127.0.0.1:{config.bind_port}: {exc.strerror}") from None
     if announce is not None:
         announce(link.local_port)
     dt = 1.0 / PHYSICS_HZ
@@ -44,6 +48,7 @@ def run(config: SimConfig, *, announce=None) -> int:
                 autopilot.step(dt)
                 link.after_step()
                 steps += 1
+            link.flush()   # the batch of steps' messages, packed into as few datagrams as fit
             clock.catch_up(autopilot.time_s)
             link.poll(max(MIN_WAIT_WALL_S, clock.wall_until(autopilot.time_s + dt)))
     finally:
