@@ -3,11 +3,17 @@
 Columns are the flights, grouped by camera field of view; the best value of each row
 within a group is marked with `*` (lowest distance, time and battery; highest DRI
 shares), as the seed marks it in bold.
+
+A recording with holes in its telemetry (`telemetry_gap` events, or the outcome
+`degraded`: docs/mcap-format.md) is flagged DEGRADED under the table, with its gaps:
+its metrics interpolate across time nobody recorded.
 """
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -93,6 +99,23 @@ class FlightSummary:
     planned: np.ndarray
     proxy: ProxyMap | None
     outcome: dict
+    gaps: tuple[dict, ...] = ()   # the recording's telemetry_gap events (channel, from_s, to_s, length_s, ...)
+
+    @property
+    def degraded(self) -> bool:
+        """The recording has holes nobody noticed: its numbers cover less than they seem to."""
+        return bool(self.gaps) or self.outcome.get("status") == "degraded"
+
+    def gap_lines(self) -> list[str]:
+        """One line per gap (what DEGRADED rests on)."""
+        lines = []
+        for gap in self.gaps:
+            length, channel = gap.get("length_s"), gap.get("channel") or "?"
+            lines.append(f"{length:.2f} s without {channel} at t={gap.get('from_s', 0.0):.1f} s"
+                         if isinstance(length, float) and math.isfinite(length) else str(gap.get("detail", "")))
+        if not lines and self.degraded:
+            lines.append(self.outcome.get("reason", ""))
+        return lines
 
     @property
     def fov_key(self) -> str:
@@ -125,6 +148,7 @@ class FlightSummary:
                 "metrics": self.metrics.as_dict(),
                 **{f"{c}_pct": self.dri_pct(c) for c in DRI_CLASSES[1:]},
                 "targets": [r.as_dict() for r in self.dri], "outcome": self.outcome,
+                "degraded": self.degraded, "telemetry_gaps": list(self.gaps),
                 "warnings": list(self.warnings)}
 
 
@@ -162,8 +186,31 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
         except LogError as exc:
             warnings.append(str(exc))
     algorithm = log.flight.get("algorithm", "")
-    return FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
-                         tuple(warnings), series, planned, proxy, log.outcome)
+    gaps = telemetry_gaps(log)
+    summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
+                            tuple(warnings), series, planned, proxy, log.outcome, gaps)
+    if summary.degraded:
+        longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
+        warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"
+                        + (f", the longest {longest:.2f} s of vehicle time" if gaps else
+                           f" ({log.outcome.get('reason', '')})"))
+        summary = dataclasses.replace(summary, warnings=tuple(warnings))
+    return summary
+
+
+def telemetry_gaps(log: FlightLog) -> tuple[dict, ...]:
+    """The recording's telemetry_gap events as dicts (t, detail, channel, from_s, to_s,
+    length_s, threshold_s), in time order."""
+    ch = log.channel("/flight/event")
+    if ch is None or "event" not in ch:
+        return ()
+    rows = np.flatnonzero(ch["event"] == "telemetry_gap")
+    keys = [k for k in ("detail", "channel", "from_s", "to_s", "length_s", "threshold_s") if k in ch]
+    return tuple({"t": float(ch.t[i]), **{k: _plain(ch[k][i]) for k in keys}} for i in rows)
+
+
+def _plain(value):
+    return float(value) if isinstance(value, (np.floating, float, int)) and not isinstance(value, bool) else value
 
 
 def _columns(summaries: Sequence[FlightSummary]) -> list[FlightSummary]:
@@ -226,7 +273,18 @@ def format_table(summaries: Sequence[FlightSummary], seed_reference: dict | None
     if any(c["value"] is not None for r in rows if r["key"] == "thrust_kns" for c in r["cells"]):
         note += ("\nthrust impulse = Σ thrust·dt (simulator truth); Table 4.1's \"thrust (kN)\" "
                  "is the same sum over its time steps without the dt")
-    return "\n".join(line.rstrip() for line in lines) + "\n" + note + "\n"
+    return "\n".join(line.rstrip() for line in lines) + "\n" + note + "\n" + format_degraded(cols)
+
+
+def format_degraded(summaries: Sequence[FlightSummary]) -> str:
+    """The DEGRADED flag of every flight whose recording has telemetry gaps ("" if none)."""
+    lines = []
+    for s in summaries:
+        if s.degraded:
+            lines.append(f"DEGRADED {s.label} ({s.path.name}): telemetry gaps — metrics interpolate "
+                         "across vehicle time nobody recorded")
+            lines += [f"  {line}" for line in s.gap_lines()]
+    return "\n".join(lines) + "\n" if lines else ""
 
 
 def format_targets(summaries: Sequence[FlightSummary]) -> str:
