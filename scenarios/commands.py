@@ -78,7 +78,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speedup", type=float, help="SITL speed-up, sim seconds per wall second "
                                                  "(default: the scenario's)")
-    p.add_argument("--jobs", type=int, default=2, help="flights at once, each on its own SITL (default 2)")
+    p.add_argument("--jobs", type=int, default=2, help="flights at once, each on its own SITL (default 2; "
+                   "at most 4 per CPU core unless --uncapped-jobs)")
+    p.add_argument("--uncapped-jobs", action="store_true", dest="uncapped_jobs",
+                   help="fly --jobs flights at once even beyond 4 per CPU core (an overloaded host "
+                        "records telemetry gaps: flights then end degraded)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="folder for run folders (default runs/)")
     p.add_argument("--no-progress", action="store_true", help="plain progress lines instead of a live table")
 
@@ -93,7 +97,9 @@ def _list(args: argparse.Namespace) -> int:
 def _execute(args: argparse.Namespace):
     from .executors import make_executor
     from .registry import find_scenario
-    from .runner import concurrency
+    from flighttest.backends import BACKENDS
+
+    from .runner import concurrency, max_jobs
 
     if args.jobs < 1:
         raise ScenarioError(f"--jobs must be >= 1, got {args.jobs}")
@@ -103,7 +109,11 @@ def _execute(args: argparse.Namespace):
         raise ScenarioError(f"--speedup must be > 0, got {args.speedup}")
     scenario = find_scenario(args.scenario).with_options(trials=args.trials, speedup=args.speedup,
                                                         backend=args.sitl)
-    executor = make_executor(args.executor, concurrency(scenario, args.jobs))
+    slots = concurrency(scenario, args.jobs, capped=not args.uncapped_jobs)
+    if scenario.sitl.backend in BACKENDS and slots < args.jobs:
+        print(f"flighttest {args.command}: --jobs {args.jobs} lowered to {slots} ({max_jobs()} = 4 per "
+              "CPU core here; --uncapped-jobs to insist)", file=sys.stderr)
+    executor = make_executor(args.executor, slots)
     # A stop signal (SIGINT, SIGTERM, SIGHUP) makes each flight under way safe and leaves
     # verdicts and a report of the finished ones in the run folder (scenarios.runner).
     return interrupts.run(scenario.run(out=args.out, jobs=args.jobs, executor=executor,

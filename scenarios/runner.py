@@ -15,7 +15,9 @@ aborted; then the cancellation goes on (the console script exits 128 + the signa
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import json
+import os
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -89,10 +91,49 @@ def flight_jobs(scenario: Scenario, run_dir: Path) -> list[FlightJob]:
             for trial in range(scenario.trial_count) for spec in scenario.flights_for(trial)]
 
 
-def concurrency(scenario: Scenario, jobs: int) -> int:
+# Flights at once per usable CPU core, unless told otherwise (`run --uncapped-jobs`).
+# Each embedded flight is a simulator process plus its share of the one harness process;
+# 4 per core flew without telemetry gaps over 0.5 s (bench/load.py), while twice that on
+# 2 cores overloaded the host: simulators slowed to a fraction of their speed-up and
+# protocol exchanges missed their vehicle-time deadlines.
+JOBS_PER_CORE = 4
+# Worker threads per concurrent flight for the event loop's default executor: every
+# blocking MAVSDK call (the asyncio binding runs each in that executor) holds one until
+# the autopilot answers, and the default (cores + 4) queued one flight's calls behind
+# another's.
+THREADS_PER_FLIGHT = 8
+
+
+def usable_cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:   # not on Linux
+        return os.cpu_count() or 1
+
+
+def max_jobs() -> int:
+    """The most flights `run` flies at once on this machine by default."""
+    return JOBS_PER_CORE * usable_cores()
+
+
+def concurrency(scenario: Scenario, jobs: int, *, capped: bool = True) -> int:
     """Flights at once: `jobs` where every flight gets its own SITL instance (embedded,
-    containers), one for an autopilot given by URL (there is only that vehicle)."""
-    return jobs if scenario.sitl.backend in BACKENDS else 1
+    containers) — at most `max_jobs()` unless not `capped` — and one for an autopilot
+    given by URL (there is only that vehicle)."""
+    if scenario.sitl.backend not in BACKENDS:
+        return 1
+    return min(jobs, max_jobs()) if capped else jobs
+
+
+def provide_threads(flights: int) -> None:
+    """Give the running event loop's default executor enough threads for `flights`
+    flights at once (see THREADS_PER_FLIGHT)."""
+    wanted = THREADS_PER_FLIGHT * flights + (os.cpu_count() or 1) + 4
+    loop = asyncio.get_running_loop()
+    current = getattr(loop, "_default_executor", None)   # asyncio keeps no public getter
+    if current is None or getattr(current, "_max_workers", 0) < wanted:
+        loop.set_default_executor(concurrent.futures.ThreadPoolExecutor(
+            max_workers=wanted, thread_name_prefix="flighttest-mavsdk"))
 
 
 async def preflight(scenario: Scenario) -> None:
@@ -113,6 +154,8 @@ async def run_scenario(scenario: Scenario, *, out: Path = Path("runs"), jobs: in
     (run_dir / "scenario.json").write_text(json.dumps(scenario.as_dict(), indent=1))
     todo = flight_jobs(scenario, run_dir)
     executor = executor or LocalExecutor(concurrency(scenario, jobs))
+    if isinstance(executor, LocalExecutor):   # its flights share this event loop's threads
+        provide_threads(executor.jobs)
     with RunProgress(scenario.name, len(todo), live=None if progress else False) as shown:
         events = _KeepingOutcomes(shown)
         try:
