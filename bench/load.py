@@ -11,8 +11,8 @@ its ratio to N = 1 (the baseline measured in this run), the kernel's UDP
 receive-buffer drops during the run (/proc/net/snmp RcvbufErrors), and the CPU the
 harness process and the simulator processes used (cores, i.e. CPU s per wall s).
 
-    .venv/bin/python bench/load.py                    # N = 1, 2, 4, 8, 16 at 30x
-    .venv/bin/python bench/load.py --n 1,8 --speedup 20
+    .venv/bin/python bench/load.py                    # N = 1, 2, 4, 8, 16 at 10x
+    .venv/bin/python bench/load.py --n 1,8 --speedup 30
 """
 from __future__ import annotations
 
@@ -28,6 +28,7 @@ import numpy as np
 from flighttest.backends import sitl
 from flighttest.flight import fly_mission
 from flighttest.recorder import read_recording
+from scenarios.runner import provide_threads
 from planner.geodesy import enu_to_geodetic
 from planner.mission import Mission, Waypoint
 from planner.proxy import GeoOrigin
@@ -75,6 +76,7 @@ async def fly_one(mission: Mission, speedup: float, out: Path):
 
 async def fly_many(n: int, speedup: float, folder: Path) -> dict:
     mission = short_mission()
+    provide_threads(n)   # as `flighttest run` does for its concurrent flights
     drops = udp_rcvbuf_errors()
     harness_cpu, sims_cpu = cpu_s(resource.RUSAGE_SELF), cpu_s(resource.RUSAGE_CHILDREN)
     wall = time.monotonic()
@@ -101,7 +103,7 @@ async def fly_many(n: int, speedup: float, folder: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", default="1,2,4,8,16", help="comma-separated flight counts")
-    parser.add_argument("--speedup", type=float, default=30.0, help="speed-up of every flight (default 30)")
+    parser.add_argument("--speedup", type=float, default=10.0, help="speed-up of every flight (default 10)")
     args = parser.parse_args()
     counts = [int(n) for n in args.n.split(",")]
     rows = []
