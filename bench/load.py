@@ -103,9 +103,10 @@ async def fly_many(n: int, speedup: float, folder: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", default="1,2,4,8,16", help="comma-separated flight counts")
+    parser.add_argument("--quick", action="store_true", help="N = 1, 4, 8 only")
     parser.add_argument("--speedup", type=float, default=10.0, help="speed-up of every flight (default 10)")
     args = parser.parse_args()
-    counts = [int(n) for n in args.n.split(",")]
+    counts = [1, 4, 8] if args.quick else [int(n) for n in args.n.split(",")]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in counts:

@@ -65,8 +65,8 @@ class FlightJob:
 
 @dataclass(frozen=True)
 class FlightOutcome:
-    """What became of one job. `status` is the flight's ("completed", "failed",
-    "aborted") or "error" when it never flew (planning or SITL start failed, `stage`
+    """What became of one job. `status` is the flight's ("completed", "degraded" —
+    flown, but its recording has telemetry gaps —, "failed", "aborted") or "error" when it never flew (planning or SITL start failed, `stage`
     says which); `facts` are the measured values criteria judge (see `facts_of`);
     `summary` is logs' FlightSummary when the MCAP could be read."""
 
