@@ -324,10 +324,13 @@ class Telemetry:
         """MAVSDK keeps another vehicle's messages on a System of its own, so they never
         reach this flight's pump: it is noticed (and recorded) as a new system."""
         new_systems = self._mavsdk.on_new_system()
-        while True:
-            for system_id in await other_systems(self._mavsdk, self.system_id):
-                self._foreign_system(system_id)
-            await new_systems.__anext__()
+        try:
+            while True:
+                for system_id in await other_systems(self._mavsdk, self.system_id):
+                    self._foreign_system(system_id)
+                await new_systems.__anext__()
+        finally:
+            await new_systems.aclose()   # unsubscribes now, not whenever it is collected
 
     def _foreign_system(self, system_id: int) -> None:
         if system_id not in self._foreign:   # once per intruder: its messages keep coming
