@@ -86,17 +86,19 @@ def free_udp_port() -> int:
         return probe.getsockname()[1]
 
 
-# MAVLink system ids for embedded vehicles: 1..200, none of the ground stations' ids
-# (MAVSDK 245, QGroundControl 255). Distinct for up to 200 vehicles of one harness at
-# once; a process starts at a pid-derived offset, so that harness processes side by
-# side (a process pool) rarely pick the same ones either.
+# MAVLink system ids for embedded vehicles: 2..201 — not 1, every autopilot's default
+# (another SITL on this host pushing to our socket would be taken for ours), nor the
+# ground stations' (MAVSDK 245, QGroundControl 255). Distinct for up to 200 vehicles of
+# one harness at once; a process starts at a pid-derived offset, so that harness
+# processes side by side (a process pool) rarely pick the same ones either.
 SYSTEM_IDS = 200
+FIRST_SYSTEM_ID = 2
 _system_ids = itertools.count(os.getpid() * 37 % SYSTEM_IDS)
 
 
 def next_system_id() -> int:
     """The MAVLink system id of the next embedded vehicle."""
-    return 1 + next(_system_ids) % SYSTEM_IDS
+    return FIRST_SYSTEM_ID + next(_system_ids) % SYSTEM_IDS
 
 
 @asynccontextmanager

@@ -140,4 +140,4 @@ async def test_embedded_vehicles_side_by_side_get_distinct_ports_and_system_ids(
     async with sitl("embedded", home=home_tuple(HOMES[0]), speedup=SPEEDUP) as a, \
             sitl("embedded", home=home_tuple(HOMES[1]), speedup=SPEEDUP) as b:
         assert a != b and a.system_id != b.system_id
-        assert {a.system_id, b.system_id}.isdisjoint({0, 245, 255})
+        assert {a.system_id, b.system_id}.isdisjoint({0, 1, 245, 255})   # 1: every autopilot's default
