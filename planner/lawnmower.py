@@ -23,6 +23,10 @@ from .proxy import ProxyError, ProxyMap
 LAWN_OVERLAPS = {"lawn30": 0.3, "lawn70": 0.7}
 
 
+# Two waypoints a transect: PX4 holds 2,000 mission items on a flight controller.
+MAX_TRANSECTS = 1_000
+
+
 def footprint_width(altitude: float, alpha_deg: float) -> float:
     """Ground footprint diameter (m) of the conic FOV at `altitude` (m above ground)."""
     return 2.0 * altitude * math.tan(math.radians(alpha_deg) / 2.0)
@@ -85,6 +89,10 @@ def _transects(area: Polygon, spacing: float, angle_deg: float, turnaround_m: fl
     # Lines centred on the area's extent across the transects: every point lies within
     # half a spacing of a transect and both margins are equal.
     count = max(1, math.ceil((c.max() - c.min()) / spacing))
+    if count > MAX_TRANSECTS:
+        raise ProxyError(f"transect spacing {spacing:.3g} m gives {count:,} transects across the area: more "
+                         f"waypoints than an autopilot holds ({MAX_TRANSECTS:,} transects, 2 waypoints each); "
+                         "widen the field of view, fly higher or lower the overlap")
     first = (c.min() + c.max()) / 2.0 - (count - 1) * spacing / 2.0
     reach = (a.min() - 1.0, a.max() + 1.0)
     result = []
