@@ -128,14 +128,15 @@ def estimate_mission_s(mission: Mission) -> float:
 
 
 def estimate_landing_s(mission: Mission) -> float:
-    """Vehicle seconds from the last waypoint back to launch (or straight down) and down."""
+    """Vehicle seconds from reaching the last waypoint (its hold, then back to launch or
+    straight down) to landed. MISSION_ITEM_REACHED comes on arrival, before the hold."""
     if not mission.waypoints:
         return mission.takeoff_alt_agl / 0.5
     last = mission.waypoints[-1]
     height = max(last.alt_amsl_m - mission.launch_amsl_m, mission.takeoff_alt_agl)
     distance = 0.0 if mission.end == "land" else _leg_m(
         (last.lat_deg, last.lon_deg, 0.0), (mission.launch_lat_deg, mission.launch_lon_deg, 0.0))
-    return distance / estimate_speed_ms(mission) + height / 0.5  # slow final descent
+    return last.hold_s + distance / estimate_speed_ms(mission) + height / 0.5  # slow final descent
 
 
 class _Story:

@@ -23,6 +23,8 @@ from .saferoute import FlightPath, clearance_summary, make_clear
 from .validation import polyhedron_label, validate_constraints, validate_map
 from .vwsga import plan_vwsga
 
+# Survey speeds a multirotor flies: slower never finishes, faster blurs every photo.
+CRUISE_SPEED_RANGE_MS = (0.5, 30.0)
 ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "lawn30", "lawn70")
 LAUNCH_RANGE_M = 10_000.0   # how far outside the boundary a launch point may be
 
@@ -67,6 +69,11 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     break an altitude limit (naming the leg, the polyhedron and the distance)."""
     if algorithm not in ALGORITHMS:
         raise ProxyError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")
+    low, high = CRUISE_SPEED_RANGE_MS
+    if not low <= cruise_speed_ms <= high:
+        raise ProxyError(f"cruise speed must be within {low:g}..{high:g} m/s, got {cruise_speed_ms:g}")
+    if not -360.0 <= transect_angle_deg <= 360.0:
+        raise ProxyError(f"transect angle must be within -360..360 degrees, got {transect_angle_deg:g}")
     proxy = validate_map(proxy)
     validate_constraints(constraints, proxy, algorithm=algorithm)
     if end not in ENDS:

@@ -22,6 +22,7 @@ from flighttest.sim.config import VEHICLES
 from planner.camera import CAMERAS, Camera
 from planner.constraints import FAA_CEILING_AGL_M, Constraints
 from planner.geodesy import enu_to_geodetic
+from planner.pipeline import CRUISE_SPEED_RANGE_MS
 from planner.proxy import GeoOrigin, ProxyMap
 
 if TYPE_CHECKING:
@@ -37,7 +38,6 @@ BACKENDS = ("embedded", "px4", "ardupilot")
 # typo, not a rehearsal. Local coordinates as in a map file (docs/map-format.md).
 MAX_TRIALS = 1_000
 MAX_EXTENT_M = 100_000.0
-MAX_SPEED_MS = 30.0          # faster than any survey multirotor's mission speed
 SPEEDUP_RANGE = (0.1, 1000.0)  # the embedded simulator's (flighttest.sim.SimConfig)
 
 
@@ -178,7 +178,7 @@ class FlightSpec:
         check_range(where, "alpha_deg", self.alpha_deg, 0.0, 180.0, open_low=True, open_high=True)
         check_range(where, "z_sm", self.z_sm, 0.0, 100.0)
         check_range(where, "transect_angle_deg", self.transect_angle_deg, -360.0, 360.0)
-        check_range(where, "cruise_speed_ms", self.cruise_speed_ms, 0.0, MAX_SPEED_MS, open_low=True)
+        check_range(where, "cruise_speed_ms", self.cruise_speed_ms, *CRUISE_SPEED_RANGE_MS)
 
     @property
     def camera_model(self) -> Camera | None:

@@ -147,6 +147,19 @@ async def test_planner_mission_flies_end_to_end_on_embedded_sitl(tmp_path):
 
 
 @pytest.mark.slow
+async def test_a_long_hold_at_the_last_waypoint_is_waited_for(tmp_path):
+    """MISSION_ITEM_REACHED comes on arrival: the landing deadline must start after the
+    last waypoint's hold (a 200 s hold once failed the flight as 'did not land')."""
+    square = square_mission()
+    last = dataclasses.replace(square.waypoints[-1], hold_s=200.0)
+    mission = dataclasses.replace(square, waypoints=(*square.waypoints[:-1], last))
+    async with sitl("embedded", home=HOME, speedup=SPEEDUP) as url:
+        result = await fly_mission(mission, url=url, out=tmp_path / "hold.mcap", speedup=SPEEDUP)
+    assert result.status == "completed", result.reason
+    assert result.vehicle_time_s > 200.0
+
+
+@pytest.mark.slow
 async def test_mission_ending_in_land_lands_at_the_last_waypoint(tmp_path):
     mission = dataclasses.replace(square_mission(), end="land")
     out = tmp_path / "land.mcap"
