@@ -2,7 +2,7 @@
 real `flighttest` process, against the exit-code contract (0 success, 1 a flight or
 criterion failed, 2 bad input, 3 internal error; never a traceback).
 
-    .venv/bin/python bench/fuzz.py [--quick] [--cases N] [--kinds map,mission,...] [--jobs 2]
+    .venv/bin/python bench/fuzz.py [--quick] [--cases N] [--kinds map,mission,...] [--jobs 2] [--in-process]
 
 Prints per kind: cases, clean, tracebacks (exit 3 or a traceback), wrong successes
 (certainly bad input accepted; for missions: an impossible mission flown rather than
@@ -22,7 +22,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-from fuzz_inputs import KINDS, run_as_process, seeds, small_las  # noqa: E402
+from fuzz_inputs import KINDS, run_as_process, run_in_process, seeds, small_las  # noqa: E402
 
 
 def main() -> int:
@@ -32,6 +32,9 @@ def main() -> int:
     parser.add_argument("--kinds", default=",".join(KINDS), help=f"comma-separated: {', '.join(KINDS)}")
     parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
     parser.add_argument("--jobs", type=int, default=2, help="cases run at once (default 2)")
+    parser.add_argument("--in-process", action="store_true",
+                        help="run each case through main() in this process, one at a time (no interpreter "
+                             "start per case: several times faster; the same contract)")
     args = parser.parse_args()
     cases_per_kind = 20 if args.quick else args.cases
     kinds = [k.strip() for k in args.kinds.split(",") if k.strip()]
@@ -50,13 +53,16 @@ def main() -> int:
             def run(case):
                 nonlocal done
                 folder = Path(tempfile.mkdtemp(dir=root))
-                result = run_as_process(case, folder)
+                result = run_in_process(case, folder) if args.in_process else run_as_process(case, folder)
                 done += 1
                 print(f"\r{kind}: {done}/{len(cases)}", end="", file=sys.stderr, flush=True)
                 return result
 
-            with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-                results = list(pool.map(run, cases))
+            if args.in_process:  # main() installs signal handlers: the main thread only
+                results = [run(case) for case in cases]
+            else:
+                with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+                    results = list(pool.map(run, cases))
             print(file=sys.stderr)
             elapsed = time.perf_counter() - started
             codes = collections.Counter("hung" if r.code is None else r.code for r in results)
