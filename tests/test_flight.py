@@ -471,7 +471,11 @@ def test_cli_rejects_bad_backend_and_options(tmp_path, capsys):
     assert main(["fly", str(plan), "--sitl", "px4", "--wind", "5@90"]) == 2
     assert "embedded simulator only" in capsys.readouterr().err
     assert main(["fly", str(plan), "--out", "/proc/nowhere/x.mcap"]) == 2
-    assert "--out /proc/nowhere/x.mcap: cannot create its folder" in capsys.readouterr().err
+    assert "--out /proc/nowhere/x.mcap: cannot write" in capsys.readouterr().err
+    assert main(["fly", str(plan), "--out", "/dev/full"]) == 2
+    assert "--out /dev/full: cannot write: No space left on device" in capsys.readouterr().err
+    assert main(["fly", str(plan), "--out", str(tmp_path)]) == 2
+    assert "is a directory" in capsys.readouterr().err
     assert main(["fly", str(plan), "--map", str(plan.with_suffix(".missing"))]) == 2
     assert "--map" in capsys.readouterr().err
 
