@@ -102,6 +102,22 @@ async def _autopilot_with_id(mavsdk: Mavsdk, system_id: int, timeout_s: float):
         await asyncio.sleep(SYSTEM_POLL_WALL_S)
 
 
+AUTOPILOT_SETTLE_WALL_S = 2.0
+
+
+async def autopilot_name(system) -> str:
+    """The autopilot type the system's heartbeat reports ("px4", "ardupilot", "generic").
+    MAVSDK says GENERIC for a moment after the autopilot component appears, before it
+    has read the heartbeat's type, so a generic answer is asked again for a while."""
+    loop = asyncio.get_running_loop()
+    give_up = loop.time() + AUTOPILOT_SETTLE_WALL_S
+    while True:
+        kind = await system.autopilot_type()
+        if kind.name not in ("GENERIC", "UNKNOWN") or loop.time() >= give_up:
+            return kind.name.lower()
+        await asyncio.sleep(SYSTEM_POLL_WALL_S)
+
+
 async def other_systems(mavsdk: Mavsdk, system_id: int) -> list[int]:
     """The ids of the systems MAVSDK has heard besides `system_id`."""
     ids = [await system.get_system_id() for system in await mavsdk.get_systems()]

@@ -37,7 +37,7 @@ from mavsdk.exceptions import MavsdkError
 from planner.mission import Mission
 
 from .adapter import Adapter, adapter_for, set_custom_mode
-from .connection import ConnectFailed, connect, route_mavsdk_log
+from .connection import ConnectFailed, autopilot_name, connect, route_mavsdk_log
 from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .mission_items import MissionItems, mission_items, plan_attachment
@@ -472,7 +472,7 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
             # An embedded vehicle's url names its MAVLink system id: that vehicle alone is flown.
             system = await connect(sdk, url, timeout_s=deadlines.connect_s,
                                    system_id=getattr(url, "system_id", None))
-            detected = autopilot or (await system.autopilot_type()).name.lower()
+            detected = autopilot or await autopilot_name(system)
             adapter = adapter_for(detected)
             items = mission_items(mission, adapter)
             recorder.metadata("flight", _flight_metadata(mission, url, detected,
