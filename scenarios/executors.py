@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import multiprocessing
 from typing import Protocol, Sequence
 
 from .definition import ScenarioError
@@ -84,8 +85,17 @@ class FuturesExecutor:
         self.pool, self.slots = pool, slots
 
     async def run(self, jobs: Sequence[FlightJob], events: Events) -> list[FlightOutcome]:
-        return await _run_in_slots(jobs, self.slots, events,
-                                   lambda job, i: asyncio.wrap_future(self.pool.submit(run_job_blocking, job, i)))
+        try:
+            return await _run_in_slots(jobs, self.slots, events,
+                                       lambda job, i: asyncio.wrap_future(self.pool.submit(run_job_blocking, job, i)))
+        except asyncio.CancelledError:
+            if isinstance(self.pool, concurrent.futures.ProcessPoolExecutor):
+                # A running job cannot be cancelled through its future: pass the stop on to
+                # the workers, which make their vehicles safe and close their recordings
+                # (run_job_blocking) while the pool is joined at exit.
+                for worker in multiprocessing.active_children():
+                    worker.terminate()
+            raise
 
 
 def make_executor(spec: str, jobs: int):

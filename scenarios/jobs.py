@@ -19,6 +19,7 @@ import numpy as np
 
 from flighttest.backends import simulator_log, sitl
 from flighttest.flight import fly_mission
+from flighttest import interrupts
 from flighttest.interrupts import stop_signal_of
 from logs.flightlog import read_flight
 from logs.report import summarize
@@ -143,8 +144,9 @@ def unstarted_outcome(job: FlightJob, why: str) -> FlightOutcome:
 
 def run_job_blocking(job: FlightJob, instance: int = 0) -> FlightOutcome:
     """`run_job` in a fresh event loop: what a worker process or a remote worker
-    (Dask, Ray) runs."""
-    return asyncio.run(run_job(job, instance=instance))
+    (Dask, Ray) runs. A stop signal to the worker (SIGTERM from the runner's pool when
+    the run is stopped) brings its vehicle home and closes its recording, as in the runner."""
+    return interrupts.run(run_job(job, instance=instance))
 
 
 def plan_job(job: FlightJob):

@@ -146,11 +146,14 @@ label = "third"
 
 
 @pytest.mark.slow
-def test_run_stopped_mid_flight_judges_and_reports_what_finished(tmp_path):
+@pytest.mark.parametrize("executor", ["local", "processes"])
+def test_run_stopped_mid_flight_judges_and_reports_what_finished(tmp_path, executor):
     """One flight at a time: the first finished, the second stopped in the air, the third
-    waiting (cancelled at once: the second is still waited for while it makes safe)."""
+    waiting (cancelled at once: the second is still waited for while it makes safe). With
+    a process pool the signal reaches the runner only, which passes it on to its worker."""
     (tmp_path / "three.toml").write_text(THREE_FLIGHTS)
-    proc = cli("run", "three.toml", "--jobs", "1", "--out", "runs", "--no-progress", cwd=tmp_path)
+    proc = cli("run", "three.toml", "--jobs", "1", "--out", "runs", "--no-progress", "--executor", executor,
+               cwd=tmp_path)
     give_up = time.monotonic() + WAIT_WALL_S
     while not list(tmp_path.glob("runs/three-*/t000-second.mcap")) and time.monotonic() < give_up:
         time.sleep(0.1)  # the first flight flies meanwhile
