@@ -385,19 +385,26 @@ def scenario_case(seed: int, seeds: dict) -> Case:
                 {"s.toml": data, "broken.json": b"{"}, bad, what)
 
 
+def _flip_or_cut(data: bytes, rng: random.Random, *, flips: int, flip_share: float):
+    """(data with up to `flips` bits flipped, or cut short; what was done; where it was
+    cut, None for flips)."""
+    if rng.random() < flip_share:
+        n = rng.randrange(1, flips)
+        for _ in range(n):
+            i = rng.randrange(len(data))
+            data = data[:i] + bytes([data[i] ^ (1 << rng.randrange(8))]) + data[i + 1:]
+        return data, f"{n} byte(s) flipped", None
+    cut = rng.randrange(0, len(data))
+    return data[:cut], f"truncated at {cut}", cut
+
+
 def mcap_case(seed: int, seeds: dict) -> Case:
     rng = random.Random(seed)
     data = seeds["mcap"]
     how = rng.random()
-    if how < 0.25:
-        n = rng.randrange(1, 8)
-        for _ in range(n):
-            i = rng.randrange(len(data))
-            data = data[:i] + bytes([data[i] ^ (1 << rng.randrange(8))]) + data[i + 1:]
-        what, bad = f"{n} byte(s) flipped", False
-    elif how < 0.45:
-        cut = rng.randrange(0, len(data))
-        data, what, bad = data[:cut], f"truncated at {cut}", cut < 8
+    if how < 0.45:  # a damaged file of ours: bad only when not even the magic is left
+        data, what, cut = _flip_or_cut(data, rng, flips=8, flip_share=0.55)
+        bad = cut is not None and cut < 8
     elif how < 0.6:
         data, what, bad = data[:rng.choice((0, 8, 30, 40))], "header only", True
     elif how < 0.8:
@@ -442,15 +449,9 @@ def lidar_case(seed: int, seeds: dict) -> Case:
     rng = random.Random(seed)
     data = seeds["las"]
     how = rng.random()
-    if how < 0.5:
-        n = rng.randrange(1, 20)
-        for _ in range(n):
-            i = rng.randrange(len(data))
-            data = data[:i] + bytes([data[i] ^ (1 << rng.randrange(8))]) + data[i + 1:]
-        what, bad = f"{n} byte(s) flipped", False
-    elif how < 0.75:
-        cut = rng.randrange(0, len(data))
-        data, what, bad = data[:cut], f"truncated at {cut}", cut < 227
+    if how < 0.75:  # bad when the LAS public header itself (227 bytes) is cut
+        data, what, cut = _flip_or_cut(data, rng, flips=20, flip_share=0.67)
+        bad = cut is not None and cut < 227
     elif how < 0.85:
         data, what, bad = b"", "empty", True
     else:

@@ -115,17 +115,25 @@ def test_killed_writer_without_summary_reads_completely(tmp_path):
     assert flight_metrics(log).distance_m == pytest.approx(140.0, abs=0.05)
 
 
-def test_foreign_and_non_mcap_files(tmp_path):
+def write_json_mcap(path, messages) -> None:
+    """An MCAP of JSON messages [(topic, payload), ...], one per 1 ns, any schema."""
     from mcap.writer import Writer
 
-    foreign = tmp_path / "foreign.mcap"
-    with foreign.open("wb") as f:
+    with path.open("wb") as f:
         w = Writer(f)
         w.start()
-        sid = w.register_schema("other.Thing", "jsonschema", b"{}")
-        cid = w.register_channel("/camera/image", "json", sid)
-        w.add_message(cid, log_time=1, publish_time=1, data=json.dumps({"x": 1}).encode())
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        channels = {}
+        for k, (topic, payload) in enumerate(messages):
+            if topic not in channels:
+                channels[topic] = w.register_channel(topic, "json", sid)
+            w.add_message(channels[topic], log_time=k, publish_time=k, data=json.dumps(payload).encode())
         w.finish()
+
+
+def test_foreign_and_non_mcap_files(tmp_path):
+    foreign = tmp_path / "foreign.mcap"
+    write_json_mcap(foreign, [("/camera/image", {"x": 1})])
     with pytest.raises(LogError, match=r"not a flighttest recording: .*'/camera/image'"):
         read_flight(foreign)
     header_only = tmp_path / "header.mcap"
@@ -141,30 +149,12 @@ def test_foreign_and_non_mcap_files(tmp_path):
 
 
 def test_our_topic_names_with_other_fields_are_skipped_with_a_warning(tmp_path):
-    from mcap.writer import Writer
-
     odd = tmp_path / "odd.mcap"
-    with odd.open("wb") as f:
-        w = Writer(f)
-        w.start()
-        sid = w.register_schema("x", "jsonschema", b"{}")
-        cid = w.register_channel("/vehicle/global_position", "json", sid)
-        for k in range(5):
-            w.add_message(cid, log_time=k, publish_time=k, data=json.dumps({"t": k, "lat": 1}).encode())
-        w.finish()
+    foreign_positions = [("/vehicle/global_position", {"t": k, "lat": 1}) for k in range(5)]
+    write_json_mcap(odd, foreign_positions)
     with pytest.raises(LogError, match="not a flighttest recording"):
         read_flight(odd)  # nothing of ours is left once the foreign messages go
-    with odd.open("wb") as f:
-        w = Writer(f)
-        w.start()
-        sid = w.register_schema("x", "jsonschema", b"{}")
-        cid = w.register_channel("/vehicle/global_position", "json", sid)
-        for k in range(5):
-            w.add_message(cid, log_time=k, publish_time=k, data=json.dumps({"t": k, "lat": 1}).encode())
-        eid = w.register_channel("/flight/event", "json", sid)
-        w.add_message(eid, log_time=9, publish_time=9,
-                      data=json.dumps({"t": 9, "event": "connected", "detail": ""}).encode())
-        w.finish()
+    write_json_mcap(odd, [*foreign_positions, ("/flight/event", {"t": 9, "event": "connected", "detail": ""})])
     log = read_flight(odd)
     assert log.channel("/vehicle/global_position") is None
     assert any("5 message(s) lack this topic's fields" in w for w in log.warnings)
