@@ -21,6 +21,8 @@ from shapely.geometry import LinearRing, Polygon
 from .constraints import Constraints
 from .proxy import Polyhedron, ProxyError, ProxyMap
 
+# A flat-ground tolerance (Eq. 3.1) beyond this is no flat ground at all.
+MAX_EPSILON_M = 1000.0
 # Lengths below this (m) count as zero: vertices closer than a millimetre are duplicates.
 _TOL = 1e-3
 
@@ -36,8 +38,8 @@ def validate_map(proxy: ProxyMap) -> ProxyMap:
     raise ProxyError naming the polyhedron or field at fault otherwise."""
     _check_origin(proxy)
     if not (isinstance(proxy.epsilon, (int, float)) and math.isfinite(proxy.epsilon)
-            and proxy.epsilon >= 0):
-        raise ProxyError(f"epsilon must be a finite, non-negative number of metres, got {proxy.epsilon!r}")
+            and 0 <= proxy.epsilon <= MAX_EPSILON_M):
+        raise ProxyError(f"epsilon must be a number of metres within 0..{MAX_EPSILON_M:g}, got {proxy.epsilon!r}")
     boundary = _ccw(_simple_ring(proxy.boundary, "boundary", dims=2))
     area = Polygon(boundary)
     polyhedra = tuple(_checked_polyhedron(i, p, proxy.epsilon) for i, p in enumerate(proxy.polyhedra))

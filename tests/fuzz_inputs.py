@@ -316,23 +316,24 @@ def mission_case(seed: int, seeds: dict) -> Case:
                 {"m.plan": data}, bad, what)
 
 
+# option -> (values tried, the certainly bad ones among them: refused before flying)
 _FLY_OPTIONS = {
-    "--speedup": ("40", "inf", "nan", "0", "-1", "1e-6", "1e9", "5000"),
-    "--vehicle": ("mavic2-ea", "generic-quad", "nope", ""),
-    "--wind": ("3@270", "1e9@270", "nan@0", "-1@0", "3@nan", "x", "3@270~1e9", "59@90"),
-    "--fault": ("battery_low@5:value=20", "nope@1", "battery_low@-1", "gps_loss@1e308", "battery_low@5:value=500",
-                "link_loss@2:duration=1e-9", "motor_failure@x"),
-    "--out": ("{dir}/f.mcap", "{dir}", "/dev/full", "/proc/x/f.mcap"),
-    "--max-distance": ("1000", "0", "-1", "nan", "inf", "1"),
-    "--autopilot": ("px4", "ardupilot", "inav"),
-    "--instance": ("0", "-1", "100000", "x"),
-    "--map": ("{dir}/nothing.json", "{dir}/m.plan"),
-    "--sitl": ("embedded", "udpin://nonsense", "bogus://x", "tcpout://127.0.0.1:1"),
+    "--speedup": (("40", "inf", "nan", "0", "-1", "1e-6", "1e9", "5000"), {"inf", "nan", "0", "-1", "1e-6", "1e9",
+                                                                          "5000"}),
+    "--vehicle": (("mavic2-ea", "generic-quad", "nope", ""), {"nope", ""}),
+    "--wind": (("3@270", "1e9@270", "nan@0", "-1@0", "3@nan", "x", "3@270~1e9", "59@90"),
+               {"1e9@270", "nan@0", "-1@0", "3@nan", "x", "3@270~1e9"}),
+    "--fault": (("battery_low@5:value=20", "nope@1", "battery_low@-1", "gps_loss@1e308", "battery_low@5:value=500",
+                 "link_loss@2:duration=1e-9", "motor_failure@x"),
+                {"nope@1", "battery_low@-1", "gps_loss@1e308", "battery_low@5:value=500", "motor_failure@x"}),
+    "--out": (("{dir}/f.mcap", "{dir}", "/dev/full", "/proc/x/f.mcap"), {"{dir}", "/dev/full", "/proc/x/f.mcap"}),
+    "--max-distance": (("1000", "0", "-1", "nan", "inf", "1"), {"0", "-1", "nan", "inf", "1"}),
+    "--autopilot": (("px4", "ardupilot", "inav"), {"inav"}),
+    "--instance": (("0", "-1", "100000", "x"), {"-1", "100000", "x"}),
+    "--map": (("{dir}/nothing.json", "{dir}/m.plan"), {"{dir}/nothing.json", "{dir}/m.plan"}),
+    "--sitl": (("embedded", "udpin://nonsense", "bogus://x", "tcpout://127.0.0.1:1"),
+               {"udpin://nonsense", "bogus://x", "tcpout://127.0.0.1:1"}),
 }
-_FLY_BAD = {"inf", "nan", "0", "-1", "1e-6", "1e9", "5000", "nope", "", "1e9@270", "nan@0", "-1@0", "3@nan", "x",
-            "3@270~1e9", "nope@1", "battery_low@-1", "gps_loss@1e308", "battery_low@5:value=500", "motor_failure@x",
-            "{dir}", "/dev/full", "/proc/x/f.mcap", "inav", "100000", "{dir}/nothing.json", "{dir}/m.plan",
-            "udpin://nonsense", "bogus://x", "tcpout://127.0.0.1:1", "1"}
 
 
 def fly_options_case(seed: int, seeds: dict) -> Case:
@@ -340,10 +341,8 @@ def fly_options_case(seed: int, seeds: dict) -> Case:
     options = {"--speedup": "40", "--out": "{dir}/f.mcap"}
     changed = rng.sample(sorted(_FLY_OPTIONS), k=rng.choice((1, 1, 2)))
     for name in changed:
-        options[name] = rng.choice(_FLY_OPTIONS[name])
-    # A fault or a 1 m --max-distance may legitimately end a flight in failure (exit 1):
-    # "bad" here means refused before flying.
-    bad = any(options[n] in _FLY_BAD for n in changed if n != "--fault" or options[n] != "battery_low@5:value=20")
+        options[name] = rng.choice(_FLY_OPTIONS[name][0])
+    bad = any(options[n] in _FLY_OPTIONS[n][1] for n in changed)
     argv = ["fly", "{dir}/m.plan"] + [f"{k}={v}" for k, v in options.items()]
     return Case("fly options", seed, tuple(argv), {"m.plan": seeds["mission"][0].encode()}, bad,
                 " ".join(f"{n}={options[n]}" for n in changed))
