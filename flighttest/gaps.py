@@ -7,7 +7,10 @@ across it. `GapDetector` is fed each channel's vehicle timestamps as they are re
 and returns a `Gap` whenever consecutive samples lie further apart than the channel's
 threshold: `periods` times its usual interval (learned as it goes, since the
 autopilot's rates differ — and the embedded simulator thins its streams at high
-speed-ups), and never under `min_gap_s`.
+speed-ups), and never under `min_gap_s`. A channel's first interval only teaches its
+rate, and the few seconds after the harness asks for new rates (`rates_changed`) are
+neither judged nor learned: a 1 Hz stream jitters about 1 s, and a switch-over skips a
+sample, which is no loss.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ from dataclasses import dataclass
 MIN_GAP_S = 1.0      # vehicle seconds: shorter holes are jitter at any rate we request
 PERIODS = 5.0        # a hole is this many usual intervals without a sample
 SMOOTHING = 0.05     # weight of each new interval in the learned usual interval
+SETTLE_S = 3.0       # vehicle seconds after a change of stream rates when no hole is judged
 
 
 @dataclass(frozen=True)
@@ -46,6 +50,14 @@ class GapDetector:
         self.periods = periods
         self._last: dict[str, float] = {}
         self._interval: dict[str, float] = {}
+        self._settle_until_s = -float("inf")
+
+    def rates_changed(self) -> None:
+        """The streams' rates are being changed (the harness's request at the start): the
+        usual intervals are learned afresh, and the switch-over (a sample or two skipped
+        or late, which is no loss) is not judged for SETTLE_S of vehicle time."""
+        self._interval.clear()
+        self._settle_until_s = max(self._last.values(), default=0.0) + SETTLE_S
 
     def threshold_s(self, channel: str) -> float:
         """The longest interval `channel` may have now without it being a gap."""
@@ -63,9 +75,14 @@ class GapDetector:
         if last is None or t_s == last:
             return None   # the first sample, or several stamped alike
         interval = t_s - last
+        if t_s <= self._settle_until_s:
+            return None   # the rates are switching over: neither judged nor learned
+        usual = self._interval.get(channel)
+        if usual is None:  # the first interval teaches the rate (a 1 Hz stream jitters about 1 s)
+            self._interval[channel] = interval
+            return None
         threshold = self.threshold_s(channel)
         if interval > threshold:
             return Gap(channel, last, t_s, threshold)
-        usual = self._interval.get(channel)
-        self._interval[channel] = interval if usual is None else usual + SMOOTHING * (interval - usual)
+        self._interval[channel] = usual + SMOOTHING * (interval - usual)
         return None

@@ -205,9 +205,11 @@ class Telemetry:
         """Ask for the stream rates of STREAM_RATES_HZ; returns the requests that failed
         or did not answer within `timeout_s` (an autopilot may refuse some; the streams
         then keep their own rates)."""
+        self._gap_detector.rates_changed()
         calls = {asyncio.ensure_future(getattr(self._telemetry, method)(hz)): f"{method}({hz})"
                  for method, hz in STREAM_RATES_HZ.items()}
         done, pending = await asyncio.wait(calls, timeout=timeout_s)
+        self._gap_detector.rates_changed()  # answered or not, the new rates start about now
         failed = [f"{calls[t]}: {t.exception()}" for t in done if t.exception() is not None]
         for task in pending:
             failed.append(f"{calls[task]}: no answer")

@@ -57,6 +57,23 @@ def test_first_samples_repeats_out_of_order_and_other_channels_are_not_gaps():
     assert detector.feed(POSITION, 101.4) is not None     # 1.1 s > the 1 s floor
 
 
+def test_a_1_hz_stream_and_a_change_of_rates_are_no_gap():
+    """A 1 Hz battery jitters about 1 s: its first interval teaches the rate and is never
+    a hole (it made every third clean flight 'degraded'); nor is the switch-over when the
+    harness asks for new rates."""
+    detector = GapDetector(["/vehicle/battery"])
+    assert detector.feed("/vehicle/battery", 4.92) is None
+    assert detector.feed("/vehicle/battery", 5.94) is None          # 1.02 s: the first interval
+    assert detector.threshold_s("/vehicle/battery") == pytest.approx(PERIODS * 1.02)
+    detector.rates_changed()                                        # rates asked for at 5.94
+    assert detector.feed("/vehicle/battery", 8.5) is None           # switching over: 2.56 s, not judged
+    assert detector.feed("/vehicle/battery", 8.9) is None
+    assert detector.feed("/vehicle/battery", 9.4) is None           # settled: 0.5 s teaches the new rate
+    assert detector.feed("/vehicle/battery", 9.9) is None
+    gap = detector.feed("/vehicle/battery", 9.9 + 3.0)              # 3 s > 5 x 0.5 s: a hole
+    assert gap is not None and gap.threshold_s == pytest.approx(PERIODS * 0.5)
+
+
 def square_mission() -> Mission:
     enu = np.array([[30.0, 0.0, 25.0], [30.0, 60.0, 25.0], [-20.0, 60.0, 25.0], [-20.0, 10.0, 25.0]])
     lla = enu_to_geodetic(ORIGIN, enu)

@@ -74,7 +74,7 @@ def _check_header(path: Path) -> None:
     with path.open("rb") as f:
         head = f.read(375)
     if len(head) < 227 or head[:4] != b"LASF":
-        raise CloudReadError(f"{path}: not a LAS/LAZ file (no LASF header)")
+        raise CloudReadError(f"{path}: not a readable LAS/LAZ file (no LASF header)")
     header_size, point_offset, n_vlrs = struct.unpack_from("<HII", head, 94)
     point_format, record_length, legacy_count = struct.unpack_from("<BHI", head, 104)
     compressed = bool(point_format & 0xC0)   # LAZ sets bit 7 (and 6) of the format
@@ -88,7 +88,7 @@ def _check_header(path: Path) -> None:
     if compressed and count > size * 64 or not compressed and count * record_length > size - point_offset:
         problems.append(f"{count:,} points of {record_length} bytes do not fit in {size:,} bytes")
     if problems:
-        raise CloudReadError(f"{path}: damaged LAS header: {'; '.join(problems)}")
+        raise CloudReadError(f"{path}: not a readable LAS/LAZ file (damaged header: {'; '.join(problems)})")
 
 
 def crop(cloud: PointCloud, area: tuple[float, float, float, float]) -> PointCloud:
