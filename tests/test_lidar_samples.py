@@ -78,7 +78,9 @@ def test_polyhedra_hold_most_of_lidrs_segmented_trees(shape):
 
 
 def test_vwsga_plus_plans_on_the_conifer_map(conifer):
-    result = plan_mission(conifer.proxy, Constraints(alpha_deg=85, z_min=40, z_max=80), "vwsga+")
+    # The corner (0, 0) stands 2.55 m from a crown: the crew launches 2 m outside it.
+    result = plan_mission(conifer.proxy, Constraints(alpha_deg=85, z_min=40, z_max=80), "vwsga+",
+                          launch_xy=(-2.0, -2.0))
     assert result.coverage.percent == pytest.approx(100.0)
     z = result.viewpoints.points[:, 2]
     assert z.min() >= 40 - 1e-6 and z.max() <= 80 + 1e-6
@@ -158,8 +160,11 @@ def test_flighttest_plan_accepts_the_proxy_map(tmp_path, capsys):
     out, mission = tmp_path / "conifer.json", tmp_path / "conifer.plan"
     assert main(["proxy", str(sample("lidR_MixedConifer.laz")), "--out", str(out), "--min-area", "8"]) == 0
     assert "trees (polyhedra)" in capsys.readouterr().out
-    assert main(["plan", str(out), "--algorithm", "vwsga+", "--alpha", "85", "--z-min", "40",
-                 "--z-max", "80", "--out", str(mission)]) == 0
+    argv = ["plan", str(out), "--algorithm", "vwsga+", "--alpha", "85", "--z-min", "40", "--z-max", "80",
+            "--out", str(mission)]
+    assert main(argv) == 2  # launching at the corner (0, 0), 2.55 m from a crown, is refused
+    assert "the nearest clear launch point is" in capsys.readouterr().err
+    assert main([*argv, "--launch=-2,-2"]) == 0
     assert "100.00 %" in capsys.readouterr().out and mission.stat().st_size > 1000
 
 
