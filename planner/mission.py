@@ -28,7 +28,9 @@ class Waypoint:
 class Mission:
     """A flyable mission: take off at `launch` (lat, lon, ground AMSL) to
     `takeoff_alt_agl`, visit `waypoints` in order at `cruise_speed_ms`, then `end`
-    ("rtl" returns to launch and lands, "land" lands at the last waypoint)."""
+    ("rtl" returns to launch and lands, "land" lands at the last waypoint). `fence` is
+    the inclusion geofence polygon the mission stays inside, (lat, lon) vertices, ()
+    for none."""
 
     name: str
     algorithm: str
@@ -40,6 +42,7 @@ class Mission:
     cruise_speed_ms: float = 5.0
     end: str = "rtl"
     meta: dict = field(default_factory=dict)
+    fence: tuple[tuple[float, float], ...] = ()
 
     @property
     def n(self) -> int:

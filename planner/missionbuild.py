@@ -7,6 +7,9 @@ import dataclasses
 import math
 
 import numpy as np
+from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry.polygon import orient
+from shapely.ops import unary_union
 
 from .constraints import Constraints
 from .geodesy import enu_to_geodetic
@@ -17,6 +20,9 @@ from .proxy import ProxyMap
 from .route import travel_yaw_deg
 
 ENDS = ("rtl", "land")
+# The geofence stands this far outside the area: a lawnmower's turns and a launch point
+# at the area's edge stay inside it (QGroundControl's survey leaves a margin too).
+FENCE_BUFFER_M = 5.0
 
 
 def build_mission(plan: ViewpointPlan, order: np.ndarray, proxy: ProxyMap, constraints: Constraints, *,
@@ -77,7 +83,25 @@ def mission_from_waypoints(points: np.ndarray, plan: ViewpointPlan, proxy: Proxy
                         for k, v in dataclasses.asdict(constraints).items()},
         "epsilon_m": float(proxy.epsilon),
     }
+    fence = fence_polygon(proxy, launch_xy)
+    fence_lla = enu_to_geodetic(origin, np.column_stack([fence, np.zeros(len(fence))]))
     return Mission(
         name=name or f"{plan.algorithm}-{proxy.name or 'map'}", algorithm=plan.algorithm,
         launch_lat_deg=float(launch[0]), launch_lon_deg=float(launch[1]), launch_amsl_m=origin.ground_amsl_m,
-        takeoff_alt_agl=takeoff, waypoints=waypoints, cruise_speed_ms=float(cruise_speed_ms), end=end, meta=meta)
+        takeoff_alt_agl=takeoff, waypoints=waypoints, cruise_speed_ms=float(cruise_speed_ms), end=end, meta=meta,
+        fence=tuple((float(g[0]), float(g[1])) for g in fence_lla))
+
+
+def fence_polygon(proxy: ProxyMap, launch_xy: tuple[float, float], *,
+                  buffer_m: float = FENCE_BUFFER_M) -> np.ndarray:
+    """The inclusion geofence, local (m, 2) vertices counter-clockwise, not closed: the
+    area's boundary `buffer_m` outside it (mitred corners keep its shape), joined by a
+    corridor of that width to a launch point that stands farther out."""
+    area = Polygon(proxy.boundary).buffer(buffer_m, join_style=2)
+    launch = Point(launch_xy)
+    if not area.covers(launch.buffer(buffer_m / 2)):
+        nearest = area.exterior.interpolate(area.exterior.project(launch))
+        corridor = LineString([launch, nearest]).buffer(buffer_m, join_style=2, cap_style=2)
+        area = unary_union([area, corridor, launch.buffer(buffer_m, join_style=2, cap_style=3)])
+    area = orient((area if area.geom_type == "Polygon" else area.convex_hull).simplify(0.01), sign=1.0)
+    return np.asarray(area.exterior.coords)[:-1]

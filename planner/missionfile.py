@@ -72,6 +72,7 @@ class MissionFile:
     home: tuple[float, float, float]   # lat, lon, AMSL
     items: tuple[FileItem, ...]
     custom: dict = field(default_factory=dict)
+    fence: tuple[tuple[float, float], ...] = ()   # a .plan's inclusion geofence polygon (lat, lon)
 
 
 # ----------------------------------------------------------------------------- items
@@ -148,7 +149,7 @@ def mission_from_file(file: MissionFile) -> Mission:
     return Mission(name=custom.get("name", file.name), algorithm=custom.get("algorithm", ""),
                    launch_lat_deg=home[0], launch_lon_deg=home[1], launch_amsl_m=home[2],
                    takeoff_alt_agl=takeoff_agl, waypoints=tuple(waypoints), cruise_speed_ms=speed, end=end,
-                   meta=custom.get("meta", {}))
+                   meta=custom.get("meta", {}), fence=file.fence)
 
 
 def mission_file_of(mission: Mission) -> MissionFile:
@@ -159,7 +160,7 @@ def mission_file_of(mission: Mission) -> MissionFile:
                   for i, item in enumerate(mission_items(mission)))
     return MissionFile(source=f"mission {mission.name!r}", name=mission.name,
                        home=(mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m),
-                       items=items, custom={"meta": mission.meta})
+                       items=items, custom={"meta": mission.meta}, fence=mission.fence)
 
 
 def _local_origin(meta, home: tuple[float, float, float]) -> GeoOrigin:
@@ -196,7 +197,10 @@ def plan_document(mission: Mission, *, firmware_type: int = FIRMWARE_PX4) -> dic
                     "cruiseSpeed": mission.cruise_speed_ms, "hoverSpeed": mission.cruise_speed_ms,
                     "plannedHomePosition": [mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m],
                     "items": simple},
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        # QGroundControl's geofence: an inclusion polygon of [lat, lon] vertices.
+        "geoFence": {"circles": [], "version": 2, "polygons": [
+            {"inclusion": True, "polygon": [[lat, lon] for lat, lon in mission.fence], "version": 1}]
+            if mission.fence else []},
         "rallyPoints": {"points": [], "version": 2},
         CUSTOM_KEY: {"version": 1, "name": mission.name, "algorithm": mission.algorithm,
                      "takeoff_alt_agl": mission.takeoff_alt_agl,
@@ -245,7 +249,28 @@ def _plan_file(text: str, source: str) -> MissionFile:
     items = tuple(_plan_item(entry, i + 1, f"mission.items[{i}]", source) for i, entry in enumerate(raw))
     custom = doc.get(CUSTOM_KEY) if isinstance(doc.get(CUSTOM_KEY), dict) else {}
     return MissionFile(source=source, name=Path(source).stem, home=tuple(float(v) for v in home),
-                       items=items, custom=custom)
+                       items=items, custom=custom, fence=_inclusion_fence(doc.get("geoFence"), source))
+
+
+def _inclusion_fence(doc, source: str) -> tuple[tuple[float, float], ...]:
+    """The first inclusion polygon of a .plan's geoFence, () when it has none."""
+    if doc is None:
+        return ()
+    polygons = doc.get("polygons", []) if isinstance(doc, dict) else None
+    if not isinstance(polygons, list):
+        raise MissionError(f"{source}: geoFence.polygons: expected a list")
+    for i, entry in enumerate(polygons):
+        where = f"{source}: geoFence.polygons[{i}]"
+        if not isinstance(entry, dict) or not isinstance(entry.get("polygon"), list):
+            raise MissionError(f"{where}: expected an object with a polygon of [lat, lon] vertices")
+        vertices = entry["polygon"]
+        if not (len(vertices) >= 3 and all(isinstance(v, list) and len(v) == 2 and all(_is_number(x) for x in v)
+                                           and abs(v[0]) <= 90 and abs(v[1]) <= 180 for v in vertices)):
+            raise MissionError(f"{where}.polygon: expected 3 or more [lat, lon] vertices within -90..90, "
+                               "-180..180")
+        if entry.get("inclusion", True) is True:
+            return tuple((float(v[0]), float(v[1])) for v in vertices)
+    return ()
 
 
 def _plan_item(entry, number: int, where: str, source: str) -> FileItem:

@@ -212,3 +212,31 @@ async def test_mavsdk_imports_our_plan(tmp_path):
         assert (item.x, item.y) == (round(wp.lat_deg * 1e7), round(wp.lon_deg * 1e7))
         assert item.z == pytest.approx(wp.alt_amsl_m, abs=1e-4)
         assert item.param2 == wp.acceptance_m and item.param4 == pytest.approx(wp.yaw_deg, abs=1e-4)
+
+
+def test_the_plan_carries_the_area_as_an_inclusion_geofence(tmp_path):
+    """QGroundControl's geoFence: one inclusion polygon, [lat, lon] vertices, version 1;
+    the boundary 5 m outside the area, reaching out to a launch point beyond it."""
+    from shapely.geometry import Point, Polygon
+
+    from planner.constraints import Constraints
+    from planner.generators import monte_carlo_map
+    from planner.geodesy import geodetic_to_enu
+    from planner.pipeline import plan_mission
+
+    proxy = monte_carlo_map(1)
+    for launch in ((-2.0, -2.0), (-60.0, 20.0)):
+        mission = plan_mission(proxy, Constraints(alpha_deg=46, z_min=25, z_max=45), "lawn30",
+                               launch_xy=launch).mission
+        path = tmp_path / "m.plan"
+        write_plan(mission, path)
+        fence = json.loads(path.read_text())["geoFence"]
+        assert fence["version"] == 2 and fence["circles"] == [] and len(fence["polygons"]) == 1
+        polygon = fence["polygons"][0]
+        assert polygon["inclusion"] is True and polygon["version"] == 1 and len(polygon["polygon"]) >= 4
+        local = geodetic_to_enu(proxy.origin, np.array([[*v, proxy.origin.ground_amsl_m] for v in polygon["polygon"]]))
+        area = Polygon(local[:, :2])
+        assert area.is_valid and area.contains(Polygon(proxy.boundary).buffer(4.9, join_style=2))
+        assert area.contains(Point(launch)) and not area.contains(Polygon(proxy.boundary).buffer(5.5).exterior)
+        assert all(area.contains(Point(w.x, w.y)) for w in mission.waypoints)
+        assert read_plan(path).fence == mission.fence   # and it reads back
