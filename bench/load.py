@@ -19,18 +19,20 @@ from __future__ import annotations
 import argparse
 import asyncio
 import resource
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from flighttest.backends import sitl
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from flight_fixtures import local_mission  # noqa: E402
+from flighttest.backends import sitl  # noqa: E402
 from flighttest.flight import fly_mission
 from flighttest.recorder import read_recording
 from scenarios.runner import provide_threads
-from planner.geodesy import enu_to_geodetic
-from planner.mission import Mission, Waypoint
+from planner.mission import Mission
 from planner.proxy import GeoOrigin
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
@@ -40,13 +42,8 @@ FAST_CHANNELS = ("/vehicle/global_position", "/vehicle/local_position", "/vehicl
 def short_mission() -> Mission:
     """Two 120 m transects at 30 m: about two and a half minutes of vehicle time."""
     corners = [(0.0, 10.0), (0.0, 130.0), (30.0, 130.0), (30.0, 10.0)]
-    enu = np.array([[x, y, 30.0] for x, y in corners])
-    lla = enu_to_geodetic(ORIGIN, enu)
-    waypoints = tuple(Waypoint(x=e[0], y=e[1], z=e[2], lat_deg=g[0], lon_deg=g[1], alt_amsl_m=g[2],
-                               acceptance_m=2.0) for e, g in zip(enu, lla))
-    return Mission(name="bench-load", algorithm="lawn", launch_lat_deg=ORIGIN.lat_deg,
-                   launch_lon_deg=ORIGIN.lon_deg, launch_amsl_m=ORIGIN.ground_amsl_m,
-                   takeoff_alt_agl=30.0, waypoints=waypoints, cruise_speed_ms=5.0)
+    return local_mission(ORIGIN, [[x, y, 30.0] for x, y in corners], name="bench-load", algorithm="lawn",
+                         takeoff_alt_agl=30.0)
 
 
 def udp_rcvbuf_errors() -> int:

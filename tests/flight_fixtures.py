@@ -15,6 +15,7 @@ import numpy as np
 from mcap.writer import Writer
 
 from planner.geodesy import enu_to_geodetic
+from planner.mission import Mission, Waypoint
 from planner.proxy import GeoOrigin
 
 MEADOWBROOK = GeoOrigin(47.5177, -121.8062, 126.9)
@@ -79,6 +80,18 @@ def climb_flight(**kw) -> SyntheticFlight:
 def hover_flight(hover_s: float = 60.0, **kw) -> SyntheticFlight:
     """Climb 10 m at 2 m/s, hover `hover_s`, descend at 2 m/s: 20 m in 10 + hover_s s."""
     return path_flight([(0, 0, 0), (0, 0, 10), (0, 0, 0)], [2.0, 2.0], holds={1: hover_s}, **kw)
+
+
+def local_mission(origin: GeoOrigin, enu, *, name: str, takeoff_alt_agl: float, algorithm: str = "test",
+                  acceptance_m: float = 2.0, cruise_speed_ms: float = 5.0) -> Mission:
+    """A Mission flying local ENU `enu` points (m, z above ground) from a launch at `origin`."""
+    enu = np.asarray(enu, dtype=float).reshape(-1, 3)
+    lla = enu_to_geodetic(origin, enu)
+    waypoints = tuple(Waypoint(x=e[0], y=e[1], z=e[2], lat_deg=g[0], lon_deg=g[1], alt_amsl_m=g[2],
+                               acceptance_m=acceptance_m) for e, g in zip(enu, lla))
+    return Mission(name=name, algorithm=algorithm, launch_lat_deg=origin.lat_deg, launch_lon_deg=origin.lon_deg,
+                   launch_amsl_m=origin.ground_amsl_m, takeoff_alt_agl=takeoff_alt_agl, waypoints=waypoints,
+                   cruise_speed_ms=cruise_speed_ms)
 
 
 def _schema(name: str) -> bytes:

@@ -65,20 +65,14 @@ def good_map_text() -> str:
 
 def good_mission_texts() -> tuple[str, str]:
     """A tiny flyable mission (two waypoints near home) as .plan and WPL text."""
-    from planner.geodesy import enu_to_geodetic
-    from planner.mission import Mission, Waypoint
     import tempfile
 
+    from flight_fixtures import local_mission
     from planner.missionfile import plan_document, write_wpl
     from planner.proxy import GeoOrigin
 
-    origin = GeoOrigin(47.4815, -121.8253, 130.0)
-    enu = [(15.0, 0.0, 12.0), (15.0, 15.0, 12.0)]
-    lla = enu_to_geodetic(origin, __import__("numpy").array(enu))
-    wps = tuple(Waypoint(x=e[0], y=e[1], z=e[2], lat_deg=g[0], lon_deg=g[1], alt_amsl_m=g[2], acceptance_m=2.0)
-                for e, g in zip(enu, lla))
-    mission = Mission(name="fuzz", algorithm="test", launch_lat_deg=origin.lat_deg, launch_lon_deg=origin.lon_deg,
-                      launch_amsl_m=origin.ground_amsl_m, takeoff_alt_agl=12.0, waypoints=wps, cruise_speed_ms=8.0)
+    mission = local_mission(GeoOrigin(47.4815, -121.8253, 130.0), [(15.0, 0.0, 12.0), (15.0, 15.0, 12.0)],
+                            name="fuzz", takeoff_alt_agl=12.0, cruise_speed_ms=8.0)
     with tempfile.TemporaryDirectory() as folder:
         write_wpl(mission, Path(folder) / "m.waypoints")
         wpl = (Path(folder) / "m.waypoints").read_text()

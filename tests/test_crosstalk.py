@@ -14,8 +14,9 @@ from flighttest.backends import SitlUrl, free_udp_port, sitl
 from flighttest.flight import fly_mission
 from flighttest.recorder import read_recording
 from flighttest.sim import SimConfig, SitlError, start_sitl
-from planner.geodesy import enu_to_geodetic, geodetic_to_enu
-from planner.mission import Mission, Waypoint
+from flight_fixtures import local_mission
+from planner.geodesy import geodetic_to_enu
+from planner.mission import Mission
 from planner.proxy import GeoOrigin
 
 SPEEDUP = 20.0
@@ -24,13 +25,7 @@ NEAR_M = 200.0   # every sample of a flight lies this close to its own home (the
 
 
 def mission(origin: GeoOrigin) -> Mission:
-    enu = np.array([[20.0, 0.0, 20.0], [20.0, 30.0, 20.0]])
-    lla = enu_to_geodetic(origin, enu)
-    waypoints = tuple(Waypoint(x=e[0], y=e[1], z=e[2], lat_deg=g[0], lon_deg=g[1], alt_amsl_m=g[2],
-                               acceptance_m=2.0) for e, g in zip(enu, lla))
-    return Mission(name="crosstalk", algorithm="test", launch_lat_deg=origin.lat_deg,
-                   launch_lon_deg=origin.lon_deg, launch_amsl_m=origin.ground_amsl_m,
-                   takeoff_alt_agl=20.0, waypoints=waypoints, cruise_speed_ms=5.0)
+    return local_mission(origin, [[20.0, 0.0, 20.0], [20.0, 30.0, 20.0]], name="crosstalk", takeoff_alt_agl=20.0)
 
 
 def home_tuple(origin: GeoOrigin) -> tuple[float, float, float]:

@@ -19,6 +19,7 @@ import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
+from flight_fixtures import local_mission
 from flighttest.backends import free_udp_port, sitl
 from flighttest.cli import main
 from flighttest.flight import Deadlines, fly_mission
@@ -27,9 +28,8 @@ from flighttest.recorder import read_recording
 from flighttest.sim import Fault, SimConfig, start_sitl
 from planner.constraints import Constraints
 from planner.generators import monte_carlo_map
-from planner.geodesy import enu_to_geodetic
 from planner.mapfile import dumps_map
-from planner.mission import Mission, Waypoint
+from planner.mission import Mission
 from planner.missionfile import read_plan, write_plan
 from planner.pipeline import plan_mission
 from planner.proxy import GeoOrigin
@@ -42,13 +42,8 @@ FOXGLOVE = Path("/work/shared/data/foxglove-schemas")
 
 def square_mission(origin: GeoOrigin = ORIGIN, acceptance_m=2.0) -> Mission:
     """A small survey: four corners at different heights, a sharp turn at each."""
-    enu = np.array([[30.0, 0.0, 25.0], [30.0, 40.0, 30.0], [-20.0, 40.0, 20.0], [-20.0, 10.0, 25.0]])
-    lla = enu_to_geodetic(origin, enu)
-    waypoints = tuple(Waypoint(x=e[0], y=e[1], z=e[2], lat_deg=g[0], lon_deg=g[1], alt_amsl_m=g[2],
-                               acceptance_m=acceptance_m) for e, g in zip(enu, lla))
-    return Mission(name="square", algorithm="test", launch_lat_deg=origin.lat_deg,
-                   launch_lon_deg=origin.lon_deg, launch_amsl_m=origin.ground_amsl_m,
-                   takeoff_alt_agl=20.0, waypoints=waypoints, cruise_speed_ms=5.0)
+    enu = [[30.0, 0.0, 25.0], [30.0, 40.0, 30.0], [-20.0, 40.0, 20.0], [-20.0, 10.0, 25.0]]
+    return local_mission(origin, enu, name="square", takeoff_alt_agl=20.0, acceptance_m=acceptance_m)
 
 
 async def home_of(url: str) -> GeoOrigin:
@@ -329,13 +324,8 @@ async def test_simulator_killed_mid_flight_is_reported_and_recorded(tmp_path):
 
 def out_and_back_mission() -> Mission:
     """150 m out, across and back: far enough that a return takes a while."""
-    enu = np.array([[0.0, 150.0, 25.0], [100.0, 150.0, 25.0], [100.0, 0.0, 25.0]])
-    lla = enu_to_geodetic(ORIGIN, enu)
-    waypoints = tuple(Waypoint(x=e[0], y=e[1], z=e[2], lat_deg=g[0], lon_deg=g[1], alt_amsl_m=g[2],
-                               acceptance_m=2.0) for e, g in zip(enu, lla))
-    return Mission(name="out-and-back", algorithm="test", launch_lat_deg=ORIGIN.lat_deg,
-                   launch_lon_deg=ORIGIN.lon_deg, launch_amsl_m=ORIGIN.ground_amsl_m,
-                   takeoff_alt_agl=20.0, waypoints=waypoints, cruise_speed_ms=5.0)
+    return local_mission(ORIGIN, [[0.0, 150.0, 25.0], [100.0, 150.0, 25.0], [100.0, 0.0, 25.0]],
+                         name="out-and-back", takeoff_alt_agl=20.0)
 
 
 @pytest.mark.slow

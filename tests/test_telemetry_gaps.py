@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
+from flight_fixtures import local_mission
 from flighttest.backends import sitl
 from flighttest.flight import fly_mission
 from flighttest.gaps import MIN_GAP_S, PERIODS, GapDetector
 from flighttest.recorder import read_recording
 from flighttest.sim import Fault
 from logs.report import format_table, summarize
-from planner.geodesy import enu_to_geodetic
-from planner.mission import Mission, Waypoint
+from planner.mission import Mission
 from planner.proxy import GeoOrigin
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
@@ -75,13 +75,8 @@ def test_a_1_hz_stream_and_a_change_of_rates_are_no_gap():
 
 
 def square_mission() -> Mission:
-    enu = np.array([[30.0, 0.0, 25.0], [30.0, 60.0, 25.0], [-20.0, 60.0, 25.0], [-20.0, 10.0, 25.0]])
-    lla = enu_to_geodetic(ORIGIN, enu)
-    waypoints = tuple(Waypoint(x=e[0], y=e[1], z=e[2], lat_deg=g[0], lon_deg=g[1], alt_amsl_m=g[2],
-                               acceptance_m=2.0) for e, g in zip(enu, lla))
-    return Mission(name="gap", algorithm="test", launch_lat_deg=ORIGIN.lat_deg,
-                   launch_lon_deg=ORIGIN.lon_deg, launch_amsl_m=ORIGIN.ground_amsl_m,
-                   takeoff_alt_agl=25.0, waypoints=waypoints, cruise_speed_ms=5.0)
+    enu = [[30.0, 0.0, 25.0], [30.0, 60.0, 25.0], [-20.0, 60.0, 25.0], [-20.0, 10.0, 25.0]]
+    return local_mission(ORIGIN, enu, name="gap", takeoff_alt_agl=25.0)
 
 
 @pytest.mark.slow
