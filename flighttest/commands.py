@@ -10,7 +10,8 @@ from pathlib import Path
 
 from rich.console import Console
 
-from planner.mapfile import load_map
+from planner.jsontext import JsonTextError, read_text_bounded
+from planner.mapfile import MAX_MAP_BYTES, loads_map
 from planner.missionfile import MissionError, mission_from_file, read_mission_file
 from planner.proxy import ProxyError
 
@@ -22,7 +23,6 @@ from .mission_check import MAX_DISTANCE_M, FlightLimits, check_flyable
 from .progress import ProgressDisplay, flight_summary, summary_table
 
 
-SPEEDUP_RANGE = (0.1, 1000.0)   # the embedded simulator's (flighttest.sim.SimConfig)
 MAX_INSTANCE = 100              # container instances: ports base + step * instance
 
 
@@ -76,10 +76,15 @@ def _read_map(path: Path | None) -> dict[str, bytes]:
     if path is None:
         return {}
     try:
-        load_map(path)  # what the recording carries must be a map the logs can read back
-    except ProxyError as exc:
+        text = read_text_bounded(path, max_bytes=MAX_MAP_BYTES, what="map file")
+        loads_map(text, source=str(path))  # what the recording carries must be a map the logs can read back
+    except OSError as exc:
+        raise FlyInputError(f"--map {path}: cannot read: {exc.strerror or exc}") from None
+    except JsonTextError as exc:
+        raise FlyInputError(f"--map {path}: {exc}") from None
+    except ProxyError as exc:  # its message names the file already
         raise FlyInputError(f"--map {exc}") from None
-    return {"map.json": path.read_bytes()}
+    return {"map.json": text.encode("utf-8")}
 
 
 def _simulator_options(args: argparse.Namespace):
@@ -102,7 +107,7 @@ def _limits(args: argparse.Namespace) -> FlightLimits:
 
 
 def _check_sitl_options(args: argparse.Namespace) -> None:
-    from .sim.config import VEHICLES  # the simulator is only needed to fly on it
+    from .sim.config import SPEEDUP_RANGE, VEHICLES  # the simulator is only needed to fly on it
     low, high = SPEEDUP_RANGE
     if not low <= args.speedup <= high:
         raise FlyInputError(f"--speedup must be within {low:g}..{high:g}, got {args.speedup:g}")

@@ -63,7 +63,8 @@ def read_text_bounded(path: str | Path, *, max_bytes: int, what: str) -> str:
     if size > max_bytes:
         raise JsonTextError(f"{size / 2**20:.1f} MiB is larger than any {what} this tool reads "
                             f"({max_bytes / 2**20:g} MiB)")
-    data = path.read_bytes()[:max_bytes + 1]  # a device or FIFO may not report its size
+    with path.open("rb") as f:
+        data = f.read(max_bytes + 1)  # a device or FIFO may not report its size
     if len(data) > max_bytes:
         raise JsonTextError(f"larger than any {what} this tool reads ({max_bytes / 2**20:g} MiB)")
     try:

@@ -14,7 +14,7 @@ import numpy as np
 
 from .jsontext import JsonTextError, parse_json, read_text_bounded
 from .proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
-from .validation import validate_map
+from .validation import MAX_EPSILON_M, validate_map
 
 FORMAT = "occlusion-proxy-map"
 VERSION = 1
@@ -98,7 +98,7 @@ def _parse(doc) -> ProxyMap:
         raise ProxyError("origin: missing (lat_deg, lon_deg, ground_amsl_m of local (0, 0, 0))")
     _require_object(origin, "origin", set(_ORIGIN_KEYS))
     geo = GeoOrigin(*(_number(origin.get(k), f"origin.{k}", _ORIGIN_RANGES[k]) for k in _ORIGIN_KEYS))
-    epsilon = _number(doc.get("epsilon_m", 0.0), "epsilon_m", (0.0, MAX_HEIGHT_M))
+    epsilon = _number(doc.get("epsilon_m", 0.0), "epsilon_m", (0.0, MAX_EPSILON_M))
     if "boundary" not in doc:
         raise ProxyError("boundary: missing (list of [x, y] vertices, metres)")
     boundary = _vertices(doc["boundary"], "boundary", dims=2)

@@ -18,10 +18,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from flighttest.sim import Fault, Wind
-from flighttest.sim.config import VEHICLES
+from flighttest.sim.config import SPEEDUP_RANGE, VEHICLES
 from planner.camera import CAMERAS, Camera
 from planner.constraints import FAA_CEILING_AGL_M, Constraints
 from planner.geodesy import enu_to_geodetic
+from planner.mapfile import MAX_EXTENT_M
 from planner.pipeline import CRUISE_SPEED_RANGE_MS
 from planner.proxy import GeoOrigin, ProxyMap
 
@@ -37,8 +38,6 @@ BACKENDS = ("embedded", "px4", "ardupilot")
 # Ranges of a scenario's numbers (README, "Scenario files"): beyond them a value is a
 # typo, not a rehearsal. Local coordinates as in a map file (docs/map-format.md).
 MAX_TRIALS = 1_000
-MAX_EXTENT_M = 100_000.0
-SPEEDUP_RANGE = (0.1, 1000.0)  # the embedded simulator's (flighttest.sim.SimConfig)
 
 
 class ScenarioError(ValueError):

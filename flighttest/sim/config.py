@@ -17,6 +17,7 @@ class SimConfigError(ValueError):
     """A simulator option is malformed or out of range; the message names it."""
 
 
+SPEEDUP_RANGE = (0.1, 1000.0)   # sim seconds per wall second the simulator can be asked for
 MAX_WIND_MS = 60.0   # beyond a hurricane's 1-minute mean; no multirotor flies in it
 
 
@@ -233,8 +234,9 @@ class SimConfig:
                 raise SimConfigError(f"{name} must be an integer 0..65535, got {value!r}")
         if not (isinstance(self.system_id, int) and 1 <= self.system_id <= 254):
             raise SimConfigError(f"system_id must be an integer 1..254, got {self.system_id!r}")
-        if not (math.isfinite(self.speedup) and 0.1 <= self.speedup <= 1000.0):
-            raise SimConfigError(f"speedup must be within 0.1..1000, got {self.speedup!r}")
+        if not (math.isfinite(self.speedup) and SPEEDUP_RANGE[0] <= self.speedup <= SPEEDUP_RANGE[1]):
+            raise SimConfigError(f"speedup must be within {SPEEDUP_RANGE[0]:g}..{SPEEDUP_RANGE[1]:g}, "
+                                 f"got {self.speedup!r}")
         if self.vehicle not in VEHICLES:
             raise SimConfigError(f"vehicle {self.vehicle!r} is unknown; known: {', '.join(VEHICLES)}")
         if self.autopilot not in AUTOPILOTS:
