@@ -105,7 +105,7 @@ def next_system_id() -> int:
 async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
                speedup: float = 1.0, instance: int = 0, vehicle: str = "mavic2-ea",
                wind=None, faults=(), autopilot: str = "px4", params=(),
-               log_path=None) -> AsyncIterator[SitlUrl]:
+               log_path=None, map_path=None) -> AsyncIterator[SitlUrl]:
     """Run a SITL for the duration of the block and yield the MAVSDK URL to fly
     (pass its `process_exit` to `fly_mission` so a dead simulator is told from a lost link).
 
@@ -114,9 +114,10 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
     "ardupilot", which boots with docker/ardupilot/flighttest-copter.parm as the SITL
     container does) and `params` ((name, value) pairs it boots with, after the persona's
     own) and `log_path` (where its stderr is kept, e.g. beside the flight's MCAP, and
-    quoted when it dies) apply to the embedded simulator only."""
+    quoted when it dies) and `map_path` (a map.json whose polyhedra the simulator makes
+    solid: flying into one is a crash) apply to the embedded simulator only."""
     if backend == "embedded":
-        async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path) as url:
+        async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path, map_path) as url:
             yield url
     elif backend in CONTAINERS:
         async with _container(CONTAINERS[backend], home, speedup, instance) as url:
@@ -132,7 +133,8 @@ def simulator_log(mcap_path) -> Path:
 
 
 @asynccontextmanager
-async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path) -> AsyncIterator[SitlUrl]:
+async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path,
+                    map_path) -> AsyncIterator[SitlUrl]:
     from .sim import SimConfig, Wind, start_sitl  # the simulator is only needed here
 
     # port 0: the simulator binds a port of its own, reports it, and answers whoever calls
@@ -141,7 +143,8 @@ async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log
     config = SimConfig(home_lat_deg=home[0], home_lon_deg=home[1], home_amsl_m=home[2],
                        port=0, speedup=speedup, vehicle=vehicle, system_id=system_id,
                        wind=wind or Wind(), faults=tuple(faults), autopilot=autopilot,
-                       params=embedded_boot_params(autopilot) + tuple(params))
+                       params=embedded_boot_params(autopilot) + tuple(params),
+                       map_path=str(map_path) if map_path else "")
     process = await asyncio.to_thread(start_sitl, config, log_path=log_path)  # waits for its READY line
     try:
         yield SitlUrl(process.url, process.exit_reason, system_id)

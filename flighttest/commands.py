@@ -13,7 +13,7 @@ from rich.console import Console
 from planner.jsontext import JsonTextError, read_text_bounded
 from planner.mapfile import MAX_MAP_BYTES, loads_map
 from planner.missionfile import MissionError, mission_from_file, read_mission_file
-from planner.proxy import ProxyError
+from planner.proxy import ProxyError, ProxyMap
 
 from . import interrupts
 from .backends import BackendUnavailable, backend_name, simulator_log, sitl
@@ -60,7 +60,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="embedded: steady wind, e.g. 8@270")
     fly.add_argument("--fault", action="append", default=[], metavar="KIND@AT_S[:duration=S][:value=V]",
                      help="embedded: inject a fault, e.g. battery_low@120:value=20 (repeatable)")
-    fly.add_argument("--map", type=Path, default=None, help="map.json to attach to the recording")
+    fly.add_argument("--map", type=Path, default=None,
+                     help="the mission's map.json: attached to the recording, its polyhedra solid in "
+                          "the embedded simulator, and watched by the harness on any autopilot (flying "
+                          "into one fails the flight as a collision, exit 1)")
     fly.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None,
                      help="with --sitl embedded: the autopilot the simulator speaks as (px4 default, "
                           "or ardupilot: the ArduCopter persona); otherwise: override the autopilot "
@@ -72,19 +75,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     fly.set_defaults(func=run_fly)
 
 
-def _read_map(path: Path | None) -> dict[str, bytes]:
+def _read_map(path: Path | None) -> tuple[ProxyMap | None, dict[str, bytes]]:
+    """The --map file's map and the recording's attachment of it."""
     if path is None:
-        return {}
+        return None, {}
     try:
         text = read_text_bounded(path, max_bytes=MAX_MAP_BYTES, what="map file")
-        loads_map(text, source=str(path))  # what the recording carries must be a map the logs can read back
+        proxy = loads_map(text, source=str(path))
     except OSError as exc:
         raise FlyInputError(f"--map {path}: cannot read: {exc.strerror or exc}") from None
     except JsonTextError as exc:
         raise FlyInputError(f"--map {path}: {exc}") from None
     except ProxyError as exc:  # its message names the file already
         raise FlyInputError(f"--map {exc}") from None
-    return {"map.json": text.encode("utf-8")}
+    return proxy, {"map.json": text.encode("utf-8")}
 
 
 def _simulator_options(args: argparse.Namespace):
@@ -115,6 +119,16 @@ def _check_sitl_options(args: argparse.Namespace) -> None:
         raise FlyInputError(f"--vehicle {args.vehicle!r} is not a vehicle profile (one of {', '.join(VEHICLES)})")
     if not 0 <= args.instance <= MAX_INSTANCE:
         raise FlyInputError(f"--instance must be within 0..{MAX_INSTANCE}, got {args.instance}")
+
+
+def _body_radius(args: argparse.Namespace) -> float:
+    """How close to a tree is a collision: the embedded profile's body radius, or the
+    harness's default for an airframe it does not know."""
+    from .obstacles import DEFAULT_BODY_RADIUS_M
+    if args.sitl != "embedded":
+        return DEFAULT_BODY_RADIUS_M
+    from .sim.config import VEHICLES
+    return VEHICLES[args.vehicle].body_radius_m
 
 
 def writable_output(path: Path) -> Path:
@@ -152,7 +166,7 @@ def run_fly(args: argparse.Namespace) -> int:
     wind, faults = _simulator_options(args)
     if args.sitl != "embedded" and (wind or faults):
         raise FlyInputError("--wind and --fault act on the embedded simulator only (--sitl embedded)")
-    attachments = _read_map(args.map)
+    trees, attachments = _read_map(args.map)
     _check_sitl_options(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     out = writable_output(args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap")
@@ -160,16 +174,19 @@ def run_fly(args: argparse.Namespace) -> int:
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     metadata = {"backend": backend_name(args.sitl),
                 "vehicle_profile": args.vehicle if args.sitl == "embedded" else ""}
+    radius = _body_radius(args)
 
     async def fly():
         async with sitl(args.sitl, home=home, speedup=args.speedup, instance=args.instance,
                         vehicle=args.vehicle, wind=wind, faults=faults,
-                        autopilot=args.autopilot or "px4", log_path=simulator_log(out)) as url:
+                        autopilot=args.autopilot or "px4", log_path=simulator_log(out),
+                        map_path=args.map) as url:
             with ProgressDisplay(console) as display:
                 return await fly_mission(mission, url=url, out=out, autopilot=args.autopilot,
                                          attachments=attachments, metadata=metadata,
                                          speedup=args.speedup, progress=display,
-                                         process_exit=url.process_exit, limits=limits)
+                                         process_exit=url.process_exit, limits=limits,
+                                         trees=trees, body_radius_m=radius)
 
     try:
         result = interrupts.run(fly())

@@ -35,12 +35,14 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.exceptions import MavsdkError
 
 from planner.mission import Mission
+from planner.proxy import ProxyMap
 
 from .adapter import Adapter, adapter_for, set_custom_mode
 from .connection import ConnectFailed, autopilot_name, connect, route_mavsdk_log
 from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .mission_items import MissionItems, mission_items, plan_attachment
+from .obstacles import DEFAULT_BODY_RADIUS_M, TrackWatch
 from .progress import ProgressEvent
 from .recorder import Recorder
 from .telemetry import STREAM_RATES_HZ, Telemetry, VehicleState
@@ -145,7 +147,8 @@ class _Story:
     def __init__(self, system, telemetry: Telemetry, adapter: Adapter, items: MissionItems,
                  mission: Mission, deadlines: Deadlines, speedup: float,
                  progress: Callable[[ProgressEvent], None] | None,
-                 process_exit: Callable[[], str | None] | None = None):
+                 process_exit: Callable[[], str | None] | None = None,
+                 trees: TrackWatch | None = None):
         self.tel = telemetry
         self.state: VehicleState = telemetry.state
         self.adapter = adapter
@@ -169,6 +172,10 @@ class _Story:
         self.silent_wall_s = 0.0                   # wall seconds of lost links so far
         self._watched_wall = 0.0                   # when watch_link last ran (wall)
         self.step_under_way = "connected"
+        self.trees = trees                         # the map's polyhedra, watched along the track
+        self._collision_told = False
+        if trees is not None:
+            telemetry.position_watchers.append(self._watch_trees)
 
     # -- the story ------------------------------------------------------------------------
 
@@ -255,6 +262,22 @@ class _Story:
             return "vehicle disarmed in flight"
         return None
 
+    def _watch_trees(self, s: VehicleState) -> None:
+        """Each position fix: did the vehicle fly into a tree since the last one? The
+        first collision is recorded as a `collision` event."""
+        had = self.trees.collision
+        hit = self.trees.advance(s.lat_deg, s.lon_deg, s.alt_amsl_m, airborne=s.in_air)
+        if hit is not None and had is None:
+            x, y, z = hit.map_xyz
+            self.tel.event("collision", hit.describe(), polyhedron=hit.name, x_m=x, y_m=y, z_m=z)
+
+    def collided(self) -> str | None:
+        """Why the flight failed, once, after the vehicle flew into a tree."""
+        if self.trees is None or self.trees.collision is None or self._collision_told:
+            return None
+        self._collision_told = True
+        return f"collision: the vehicle {self.trees.collision.describe()}"
+
     # -- steps ----------------------------------------------------------------------------
 
     async def step(self, name: str, deadline_s: float, *, action: Awaitable | None = None,
@@ -284,7 +307,7 @@ class _Story:
                     continue
                 if (task is None or task.done()) and (until is None or until()):
                     break
-                why = abort_if() if abort_if else None
+                why = self.collided() or (abort_if() if abort_if else None)
                 if why:
                     raise FlightError(name, f"{why} at waypoint {self.waypoints_passed()} of "
                                             f"{self.mission.n}; {s.describe()}")
@@ -449,7 +472,8 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                       progress: Callable[[ProgressEvent], None] | None = None,
                       deadlines: Deadlines = Deadlines(),
                       process_exit: Callable[[], str | None] | None = None,
-                      limits: FlightLimits | None = None) -> FlightResult:
+                      limits: FlightLimits | None = None, trees: ProxyMap | None = None,
+                      body_radius_m: float = DEFAULT_BODY_RADIUS_M) -> FlightResult:
     """Fly `mission` on the autopilot at `url` and record it to `out` (MCAP).
 
     The mission is checked first (flighttest.mission_check, against `limits`, by default
@@ -459,7 +483,10 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     `speedup` only scales the wall-clock backstops; deadlines are in vehicle time.
     `process_exit` (a backend's liveness probe, `SitlUrl.process_exit`) returns None while
     the SITL's process runs and how it ended once it has: telemetry silence is then told
-    from a lost link at once; without it a silence ends the flight after the grace period."""
+    from a lost link at once; without it a silence ends the flight after the grace period.
+    `trees` (the mission's map): a reported position within `body_radius_m` of one of its
+    polyhedra fails the flight as a collision (recorded as a `collision` event), whatever
+    the autopilot — the embedded simulator given the same map also crashes the vehicle."""
     check_mission_flyable(mission, limits or FlightLimits(autopilot=autopilot or "px4"))
     wall_start = time.monotonic()
     out = Path(out)
@@ -481,8 +508,9 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
             for name, data in (attachments or {}).items():
                 recorder.attach(name, data)
             async with Telemetry(system, recorder, mavsdk=sdk) as telemetry:
+                watch = TrackWatch(trees, radius_m=body_radius_m) if trees is not None else None
                 story = _Story(system, telemetry, adapter, items, mission, deadlines, speedup, progress,
-                               process_exit)
+                               process_exit, watch)
                 try:
                     try:
                         await story.run()

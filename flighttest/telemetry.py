@@ -164,6 +164,7 @@ class Telemetry:
         self._last_json: dict[str, str] = {}
         self._stragglers: set[asyncio.Future] = set()
         self._held_text: tuple[int, str, int, float] | None = None  # (id, text, severity, t) of a full chunk
+        self.position_watchers: list = []    # called with the state after each new position fix
 
     async def __aenter__(self) -> "Telemetry":
         self._loop = asyncio.get_running_loop()
@@ -418,6 +419,8 @@ class Telemetry:
             "frame_id": "wgs84", "latitude": s.lat_deg, "longitude": s.lon_deg,
             "altitude": s.alt_amsl_m, "position_covariance": [0.0] * 9,
             "position_covariance_type": 0})
+        for watch in self.position_watchers:
+            watch(s)
 
     def _on_local_position_ned(self, f: dict) -> None:
         self._write("/vehicle/local_position", self._stamp(f), {

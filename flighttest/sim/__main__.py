@@ -32,6 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(ArduCopter modes, streams off until requested, mission item 0 = home)")
     parser.add_argument("--param", action="append", default=[],
                         help="NAME=VALUE: set an autopilot parameter at boot (as a defaults file does)")
+    parser.add_argument("--map", default="", metavar="MAP.json",
+                        help="a map whose polyhedra are solid: flying into one is a crash (a collision)")
     return parser
 
 
@@ -42,7 +44,7 @@ def parse_config(argv: list[str] | None = None) -> SimConfig:
                      speedup=args.speedup, vehicle=args.vehicle, wind=parse_wind(args.wind),
                      faults=tuple(parse_fault(f) for f in args.fault), seed=args.seed,
                      autopilot=args.autopilot, params=tuple(parse_param(p) for p in args.param),
-                     system_id=args.sysid, bind_port=args.bind_port)
+                     system_id=args.sysid, bind_port=args.bind_port, map_path=args.map)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -384,7 +384,7 @@ class ArduCopter(SimVehicle):
             return "Arm: GPS 1: Bad fix"
         if self.battery.state_of_charge <= self.critical_state_of_charge():
             return "Arm: Battery 1 low voltage failsafe"
-        if self.motor_failed:
+        if self.wrecked:
             return "Arm: Motors: Check motor outputs"      # (wording not seen in SITL)
         if self.mode is CopterMode.AUTO and len(self.mission) <= 1:
             return "Arm: Mode requires mission"
@@ -884,7 +884,7 @@ class ArduCopter(SimVehicle):
         self._lifted, self._taking_off, self._climb, self._nav = False, False, None, None
         self._descent = Axis(0.0)
         self._landed_at = self.time_s
-        if self.motor_failed or self._last_fall_speed > CRASH_SPEED_MS:
+        if self.wrecked or self._last_fall_speed > CRASH_SPEED_MS:
             self.say("Crash: Disarming", SEVERITY_CRITICAL)
             self._disarm()
 

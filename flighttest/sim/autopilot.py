@@ -145,6 +145,8 @@ class Autopilot(SimVehicle):
             return "Arming denied: no valid global position (GPS)"
         if self.battery.state_of_charge <= self.param("BAT_CRIT_THR"):
             return "Arming denied: battery level too low"
+        if self.collision is not None:
+            return "Arming denied: airframe damaged (collision)"
         if self.motor_failed:
             return "Arming denied: motor failure"
         if self.mode in (Mode.MANUAL, Mode.ACRO, Mode.STABILIZED):
@@ -690,7 +692,7 @@ class Autopilot(SimVehicle):
         self.landed_state = LANDED_ON_GROUND
         self._ground_since = None
         self._lifted, self._ramp_from, self._traj = False, None, None
-        if self.motor_failed or self._last_fall_speed > CRASH_SPEED_MS:
+        if self.wrecked or self._last_fall_speed > CRASH_SPEED_MS:
             self.say(f"Crash detected: impact at {self._last_fall_speed:.1f} m/s", SEVERITY_CRITICAL)
             self._disarm("Disarmed: crash")
             return

@@ -120,6 +120,9 @@ class VehicleProfile:
     max_tilt_deg: float = 45.0     # MPC_TILTMAX_AIR
     px4_autostart: int = 4001      # SYS_AUTOSTART: the PX4 airframe this profile stands for
     rangefinder: bool = False      # a downward distance sensor (PX4 crawls the last metre, MPC_LAND_CRWL)
+    # Half the motor-to-motor diagonal plus a propeller: closer than this to a tree is a
+    # collision (a Mavic 2: 354 mm diagonal, 8.7" props).
+    body_radius_m: float = 0.3
 
 
 VEHICLES: dict[str, VehicleProfile] = {
@@ -220,6 +223,7 @@ class SimConfig:
     params: tuple[tuple[str, float], ...] = ()   # parameters set at boot (a defaults file)
     system_id: int = 1              # MAVLink system id (1..254; 255 is a GCS's by convention)
     bind_port: int = 0              # the simulator's own UDP port; 0: any free one
+    map_path: str = ""              # a map.json whose polyhedra are solid (flying into one is a crash)
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.home_lat_deg <= 90.0):
@@ -341,6 +345,8 @@ def to_argv(config: SimConfig) -> list[str]:
         "--sysid", str(config.system_id),
         "--bind-port", str(config.bind_port),
     ]
+    if config.map_path:
+        argv += ["--map", config.map_path]
     for name, value in config.params:
         argv += ["--param", f"{name}={value!r}"]
     for fault in config.faults:

@@ -142,6 +142,7 @@ class MavlinkLink:
         already taken: no SO_REUSEADDR, so two simulators never share one."""
         self.ap = autopilot
         self.persona = persona
+        self._text_id = 0          # id of the last chunked status text
         self.speedup = speedup
         self.system_id = system_id
         self.peer: tuple[str, int] | None = ("127.0.0.1", gcs_port) if gcs_port else None
@@ -264,7 +265,7 @@ class MavlinkLink:
         t = self.ap.time_s
         for event in self.ap.events:
             if event.kind == "text":
-                self.send(mavlink.MAVLink_statustext_message(event.severity, event.text[:50].encode(), 0, 0))
+                self._send_text(event)
             elif event.kind == "reached":
                 self.send(mavlink.MAVLink_mission_item_reached_message(event.seq))
                 self.send(self.build(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT))
@@ -313,7 +314,7 @@ class MavlinkLink:
             base |= mavlink.MAV_MODE_FLAG_AUTO_ENABLED
         if ap.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if ap.motor_failed or ap.link_lost or not ap.gps_ok:
+        if ap.wrecked or ap.link_lost or not ap.gps_ok:
             status = mavlink.MAV_STATE_CRITICAL
         else:
             status = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
@@ -538,7 +539,20 @@ class MavlinkLink:
         texts = [e for e in self.ap.events if e.kind == "text"]
         self.ap.events[:] = [e for e in self.ap.events if e.kind != "text"]
         for event in texts:
-            self.send(mavlink.MAVLink_statustext_message(event.severity, event.text[:50].encode(), 0, 0))
+            self._send_text(event)
+
+    def _send_text(self, event) -> None:
+        """One STATUSTEXT, or for a text longer than its 50 bytes, numbered chunks of
+        one id as MAVLink 2 allows (PX4 does the same); the last chunk is short or
+        NUL-padded, which tells the receiver the text ends there."""
+        data = event.text.encode()[:250]
+        if len(data) <= 50:
+            self.send(mavlink.MAVLink_statustext_message(event.severity, data, 0, 0))
+            return
+        self._text_id = self._text_id % 65535 + 1
+        for seq, start in enumerate(range(0, len(data) + 1, 50)):
+            self.send(mavlink.MAVLink_statustext_message(event.severity, data[start:start + 50],
+                                                         self._text_id, seq))
 
     def _set_interval(self, msg_id: int, interval_us: float) -> int:
         if msg_id not in DEFAULT_RATES_HZ:

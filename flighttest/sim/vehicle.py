@@ -11,15 +11,17 @@ drains `events` (status texts, items reached) after each `step`.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 from dataclasses import dataclass
 
 from . import dynamics
-from .config import UPLINK_ONLY, SimConfig
+from .config import UPLINK_ONLY, SimConfig, SimConfigError
 from .dynamics import Setpoint, State
 from .energy import Battery, discharge, electrical_power, full_battery
 from .frame import LocalFrame
+from ..obstacles import Collision, Obstacles
 from .params import Param
 from .wind import WindState, air_velocity, step_wind
 
@@ -27,7 +29,7 @@ from .wind import WindState, air_velocity, step_wind
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED = 0, 2, 3
 MAV_RESULT_FAILED = 4
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
-SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO = 2, 4, 5, 6
+SEVERITY_EMERGENCY, SEVERITY_CRITICAL, SEVERITY_WARNING, SEVERITY_NOTICE, SEVERITY_INFO = 0, 2, 4, 5, 6
 MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE = 1, 2, 3
 MISSION_STATE_PAUSED, MISSION_STATE_COMPLETE = 4, 5
 NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME = 16, 17, 19
@@ -35,6 +37,21 @@ NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 20, 21, 22, 178
 RELATIVE_FRAMES = (3, 6, 10, 11)  # relative to home (terrain = flat ground at home)
 
 CRASH_SPEED_MS = 3.0
+
+
+def _obstacles(path: str, frame: LocalFrame) -> tuple[Obstacles, tuple[float, float, float]]:
+    """The trees of the map file at `path`, and where the map's origin (on its ground)
+    stands in the simulator's `frame`: both are local tangent planes a few hundred
+    metres apart at most, so a shift places one in the other. SimConfigError (exit 2) if
+    the file is no map."""
+    from planner.mapfile import load_map    # only a simulator given a map needs the planner's reader
+    from planner.proxy import ProxyError
+    try:
+        proxy = load_map(path)
+    except ProxyError as exc:   # its message names the file
+        raise SimConfigError(f"--map {exc}") from None
+    origin = proxy.origin
+    return Obstacles(proxy), frame.to_local(origin.lat_deg, origin.lon_deg, origin.ground_amsl_m)
 
 
 @dataclass(frozen=True)
@@ -102,6 +119,8 @@ class SimVehicle:
         self.power_w = 0.0
         self.air = (0.0, 0.0)           # wind at the vehicle (east, north), gusts included
         self._dt = 0.02
+        self.obstacles, self._map_offset = _obstacles(config.map_path, self.frame) if config.map_path else (None, None)
+        self.collision: Collision | None = None   # where it hit one; the airframe is wrecked
 
     # ------------------------------------------------------------ persona hooks
     def default_parameters(self) -> dict[str, Param]:
@@ -208,6 +227,11 @@ class SimVehicle:
         return self.landed_state != LANDED_ON_GROUND
 
     @property
+    def wrecked(self) -> bool:
+        """No longer flyable: a motor failed or the airframe hit a tree."""
+        return self.motor_failed or self.collision is not None
+
+    @property
     def fault_clock_s(self) -> float:
         return 0.0 if self.first_armed_s is None else self.time_s - self.first_armed_s
 
@@ -252,10 +276,13 @@ class SimVehicle:
         self._apply_faults()
         self._failsafes()
         setpoint = self._navigate()
+        if self.collision is not None and self.armed:   # broken propellers: no thrust, it falls
+            setpoint = Setpoint(controlled=False, thrust_fraction=0.0)
         self.wind_state = step_wind(self.config.wind, self.wind_state, dt, self.rng)
         air = self.air = air_velocity(self.config.wind, self.wind_state)
         before = self.state
         self.state = dynamics.step(self.profile, self.state, setpoint, air, dt)
+        self._check_collision(before)
         self._detect_ground(before)
         self._auto_disarm()
         self._dead_reckon(dt)
@@ -297,6 +324,20 @@ class SimVehicle:
         if uplink_cut and not self.uplink_cut and self.gcs_heard_s is not None:
             self.gcs_heard_s = min(self.gcs_heard_s, self.time_s)
         self.uplink_cut, self.downlink_cut = uplink_cut, downlink_cut
+
+    def _check_collision(self, before: State) -> None:
+        """Flying into a polyhedron is a crash: the vehicle stops dead against it and
+        falls; the persona's land detector then reports the crash and disarms."""
+        if self.obstacles is None or self.collision is not None or not self.armed:
+            return
+        s, (dx, dy, dz) = self.state, self._map_offset
+        hit = self.obstacles.hit((before.east - dx, before.north - dy, before.up - dz),
+                                 (s.east - dx, s.north - dy, s.up - dz), self.profile.body_radius_m)
+        if hit is None:
+            return
+        self.collision = hit
+        self.state = dataclasses.replace(s, v_east=0.0, v_north=0.0, v_up=min(s.v_up, 0.0))
+        self.say(f"Collision: {hit.describe()}", SEVERITY_EMERGENCY)
 
     def _dead_reckon(self, dt: float) -> None:
         """Without GPS the position estimate walks away from the truth at a seeded

@@ -1,0 +1,84 @@
+"""Trees a vehicle can fly into: the map's polyhedra as solids, for the embedded
+simulator (which crashes the vehicle) and for the harness (which fails the flight).
+
+Both ask the same question of each stretch flown — did the segment from the last
+position to this one come within the vehicle's body radius of a polyhedron? — with the
+planner's exact segment-to-polyhedron distance (planner.clearance, the geometry the
+planner guarantees its clearance with), in the map's frame (x east, y north, z above the
+map's ground). A box test first keeps stretches far from every tree, nearly all of them,
+to a few microseconds.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.clearance import path_clearance, solids_of
+from planner.geodesy import geodetic_to_enu
+from planner.proxy import ProxyMap
+
+# The harness's body radius for an autopilot whose airframe it does not know (the
+# embedded simulator's profiles carry their own; the Mavic 2's is the same).
+DEFAULT_BODY_RADIUS_M = 0.3
+
+
+@dataclass(frozen=True)
+class Collision:
+    """Where a vehicle hit a polyhedron: its index and name in the map, and the position
+    in the map's frame when it did."""
+
+    index: int
+    name: str
+    map_xyz: tuple[float, float, float]
+
+    def describe(self) -> str:
+        x, y, z = self.map_xyz
+        return f"hit polyhedron {self.name!r} at x {x:.1f} m, y {y:.1f} m, z {z:.1f} m (map frame)"
+
+
+class Obstacles:
+    """The polyhedra of `proxy`, queried in its local frame."""
+
+    def __init__(self, proxy: ProxyMap):
+        self.proxy = proxy
+        self._box = solids_of(proxy).box
+        self.names = [p.name or f"polyhedron {i}" for i, p in enumerate(proxy.polyhedra)]
+
+    def hit(self, a, b, radius_m: float) -> Collision | None:
+        """The polyhedron the segment a -> b (map frame) comes within `radius_m` of, or
+        None; the collision is placed at b."""
+        if not len(self._box):
+            return None
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        lo, hi = np.minimum(a, b) - radius_m, np.maximum(a, b) + radius_m
+        if not ((self._box[:, :3] <= hi) & (lo <= self._box[:, 3:])).all(axis=1).any():
+            return None
+        report = path_clearance(np.vstack([a, b]), self.proxy, horizon=radius_m)
+        if report.polyhedron is None or report.min_m > radius_m:
+            return None
+        index = int(report.polyhedron)
+        return Collision(index, self.names[index], (float(b[0]), float(b[1]), float(b[2])))
+
+
+class TrackWatch:
+    """The harness's collision check of a flight's reported positions (any autopilot):
+    each new fix is joined to the last by a straight stretch, which is checked."""
+
+    def __init__(self, proxy: ProxyMap, *, radius_m: float = DEFAULT_BODY_RADIUS_M):
+        self.obstacles = Obstacles(proxy)
+        self.radius_m = radius_m
+        self.collision: Collision | None = None
+        self._last: np.ndarray | None = None
+
+    def advance(self, lat_deg: float, lon_deg: float, amsl_m: float, *, airborne: bool = True) -> Collision | None:
+        """Take the fix (lat, lon, alt AMSL); the first collision once it happens (then
+        kept). Fixes while on the ground only move the starting point."""
+        if self.collision is not None or not all(map(math.isfinite, (lat_deg, lon_deg, amsl_m))):
+            return self.collision
+        here = geodetic_to_enu(self.obstacles.proxy.origin, [[lat_deg, lon_deg, amsl_m]])[0]
+        if airborne and self._last is not None:
+            self.collision = self.obstacles.hit(self._last, here, self.radius_m)
+        self._last = here
+        return self.collision
