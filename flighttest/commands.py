@@ -20,6 +20,7 @@ from .backends import BackendUnavailable, backend_name, simulator_log, sitl
 from .connection import BadUrl
 from .flight import fly_mission
 from .mission_check import MAX_DISTANCE_M, FlightLimits, check_flyable
+from .obstacles import body_radius_m
 from .progress import ProgressDisplay, flight_summary, summary_table
 
 
@@ -121,16 +122,6 @@ def _check_sitl_options(args: argparse.Namespace) -> None:
         raise FlyInputError(f"--instance must be within 0..{MAX_INSTANCE}, got {args.instance}")
 
 
-def _body_radius(args: argparse.Namespace) -> float:
-    """How close to a tree is a collision: the embedded profile's body radius, or the
-    harness's default for an airframe it does not know."""
-    from .obstacles import DEFAULT_BODY_RADIUS_M
-    if args.sitl != "embedded":
-        return DEFAULT_BODY_RADIUS_M
-    from .sim.config import VEHICLES
-    return VEHICLES[args.vehicle].body_radius_m
-
-
 def writable_output(path: Path) -> Path:
     """`path` once it is known that a file can be written there: its folder made,
     not a directory itself, and (for a new file or a device) a first byte accepted,
@@ -174,7 +165,6 @@ def run_fly(args: argparse.Namespace) -> int:
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     metadata = {"backend": backend_name(args.sitl),
                 "vehicle_profile": args.vehicle if args.sitl == "embedded" else ""}
-    radius = _body_radius(args)
 
     async def fly():
         async with sitl(args.sitl, home=home, speedup=args.speedup, instance=args.instance,
@@ -186,7 +176,7 @@ def run_fly(args: argparse.Namespace) -> int:
                                          attachments=attachments, metadata=metadata,
                                          speedup=args.speedup, progress=display,
                                          process_exit=url.process_exit, limits=limits,
-                                         trees=trees, body_radius_m=radius)
+                                         trees=trees, body_radius_m=body_radius_m(args.sitl, args.vehicle))
 
     try:
         result = interrupts.run(fly())

@@ -266,7 +266,7 @@ class _Story:
         """Each position fix: did the vehicle fly into a tree since the last one? The
         first collision is recorded as a `collision` event."""
         had = self.trees.collision
-        hit = self.trees.advance(s.lat_deg, s.lon_deg, s.alt_amsl_m, airborne=s.in_air)
+        hit = self.trees.advance(s.t_s, s.lat_deg, s.lon_deg, s.alt_amsl_m, airborne=s.in_air)
         if hit is not None and had is None:
             x, y, z = hit.map_xyz
             self.tel.event("collision", hit.describe(), polyhedron=hit.name, x_m=x, y_m=y, z_m=z)

@@ -24,6 +24,16 @@ from planner.proxy import ProxyMap
 DEFAULT_BODY_RADIUS_M = 0.3
 
 
+def body_radius_m(backend: str, vehicle: str) -> float:
+    """How close to a tree is a collision for a flight on `backend`: the embedded
+    simulator's `vehicle` profile's body radius, or the default for an airframe the
+    harness does not know."""
+    if backend != "embedded":
+        return DEFAULT_BODY_RADIUS_M
+    from .sim.config import VEHICLES   # the simulator is only needed to fly on it
+    return VEHICLES[vehicle].body_radius_m if vehicle in VEHICLES else DEFAULT_BODY_RADIUS_M
+
+
 @dataclass(frozen=True)
 class Collision:
     """Where a vehicle hit a polyhedron: its index and name in the map, and the position
@@ -64,21 +74,26 @@ class Obstacles:
 
 class TrackWatch:
     """The harness's collision check of a flight's reported positions (any autopilot):
-    each new fix is joined to the last by a straight stretch, which is checked."""
+    each new fix is joined to the last by a straight stretch, which is checked — unless
+    more than `MAX_FIX_GAP_S` of vehicle time lies between them (a lost link: where the
+    vehicle flew meanwhile is unknown, and a chord across the gap would be invented)."""
+
+    MAX_FIX_GAP_S = 1.0
 
     def __init__(self, proxy: ProxyMap, *, radius_m: float = DEFAULT_BODY_RADIUS_M):
         self.obstacles = Obstacles(proxy)
         self.radius_m = radius_m
         self.collision: Collision | None = None
-        self._last: np.ndarray | None = None
+        self._last: tuple[float, np.ndarray] | None = None
 
-    def advance(self, lat_deg: float, lon_deg: float, amsl_m: float, *, airborne: bool = True) -> Collision | None:
-        """Take the fix (lat, lon, alt AMSL); the first collision once it happens (then
-        kept). Fixes while on the ground only move the starting point."""
-        if self.collision is not None or not all(map(math.isfinite, (lat_deg, lon_deg, amsl_m))):
+    def advance(self, t_s: float, lat_deg: float, lon_deg: float, amsl_m: float, *,
+                airborne: bool = True) -> Collision | None:
+        """Take the fix (vehicle time, lat, lon, alt AMSL); the first collision once it
+        happens (then kept). Fixes on the ground only move the starting point."""
+        if self.collision is not None or not all(map(math.isfinite, (t_s, lat_deg, lon_deg, amsl_m))):
             return self.collision
         here = geodetic_to_enu(self.obstacles.proxy.origin, [[lat_deg, lon_deg, amsl_m]])[0]
-        if airborne and self._last is not None:
-            self.collision = self.obstacles.hit(self._last, here, self.radius_m)
-        self._last = here
+        if airborne and self._last is not None and 0.0 <= t_s - self._last[0] <= self.MAX_FIX_GAP_S:
+            self.collision = self.obstacles.hit(self._last[1], here, self.radius_m)
+        self._last = (t_s, here)
         return self.collision

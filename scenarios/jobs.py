@@ -19,6 +19,7 @@ import numpy as np
 
 from flighttest.backends import simulator_log, sitl
 from flighttest.flight import fly_mission
+from flighttest.obstacles import body_radius_m
 from flighttest import interrupts
 from flighttest.interrupts import stop_signal_of
 from logs.flightlog import read_flight
@@ -184,11 +185,16 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
                                          "width_px": camera.width_px, "height_px": camera.height_px})
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     out = job.mcap_path
+    # The map beside the recording: the embedded simulator makes its trees solid.
+    map_path = out.with_name(out.stem + ".map.json")
+    map_path.parent.mkdir(parents=True, exist_ok=True)
+    map_path.write_bytes(attachments["map.json"])
     async with sitl(s.backend, home=home, speedup=s.speedup, instance=instance, vehicle=s.vehicle,
                     wind=wind, faults=faults, autopilot=s.autopilot, params=s.params,
-                    log_path=simulator_log(out)) as url:
+                    log_path=simulator_log(out), map_path=map_path) as url:
         return await fly_mission(mission, url=url, out=out, attachments=attachments, metadata=metadata,
-                                 speedup=s.speedup, progress=progress, process_exit=url.process_exit)
+                                 speedup=s.speedup, progress=progress, process_exit=url.process_exit,
+                                 trees=proxy, body_radius_m=body_radius_m(s.backend, s.vehicle))
 
 
 def summarise_job(job: FlightJob, proxy, mcap_path) -> tuple[Any, dict]:

@@ -52,10 +52,12 @@ def test_track_watch_joins_fixes_and_keeps_the_first_collision():
     proxy = one_tree_map()
     watch = TrackWatch(proxy, radius_m=0.3)
     before, beyond = enu_to_geodetic(proxy.origin, np.array([[10.0, 0, 10], [40.0, 0, 10]]))
-    assert watch.advance(*before) is None
-    hit = watch.advance(*beyond)          # the stretch between the two fixes crosses the block
+    assert watch.advance(0.0, *before) is None
+    hit = watch.advance(0.5, *beyond)          # the stretch between the two fixes crosses the block
     assert hit is not None and hit.name == "oak-1"
-    assert watch.advance(*before) is hit
+    assert watch.advance(0.6, *before) is hit
+    after_a_gap = TrackWatch(proxy)           # fixes 5 s apart (a lost link): no chord is invented
+    assert after_a_gap.advance(0.0, *before) is None and after_a_gap.advance(5.0, *beyond) is None
 
 
 @pytest.mark.slow
