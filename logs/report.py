@@ -23,6 +23,7 @@ import numpy as np
 from planner.camera import Camera
 from planner.proxy import ProxyMap
 
+from .clearance import TrackClearance, track_clearance
 from .dri import DRI_CLASSES, TargetResult, dri_table
 from .errors import LogError
 from .flightlog import FlightLog, read_flight
@@ -81,7 +82,10 @@ ROWS = (
     Row("energy_kj", "energy (kJ)", "min", "{:.1f}"),
     Row("thrust_kns", "thrust impulse (kN·s)", "min", "{:.2f}"),
     Row("max_alt_amsl_m", "max altitude (m AMSL)", None, "{:.1f}"),
+    Row("min_clearance_m", "min clearance to trees (m)", None, "{:.2f}"),
+    Row("inside_trees_s", "time inside trees (s)", None, "{:.1f}"),
 )
+CLEARANCE_KEYS = ("min_clearance_m", "inside_trees_s")
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,6 +104,7 @@ class FlightSummary:
     proxy: ProxyMap | None
     outcome: dict
     gaps: tuple[dict, ...] = ()   # the recording's telemetry_gap events (channel, from_s, to_s, length_s, ...)
+    clearance: TrackClearance | None = None   # of the flown track from the map's trees (logs.clearance)
 
     @property
     def degraded(self) -> bool:
@@ -139,6 +144,9 @@ class FlightSummary:
     def value(self, key: str) -> float | None:
         if key.endswith("_pct") and key[:-4] in DRI_CLASSES:
             return self.dri_pct(key[:-4])
+        if key in CLEARANCE_KEYS:
+            value = None if self.clearance is None else self.clearance.as_dict()[key]
+            return value
         return getattr(self.metrics, key)
 
     def as_dict(self) -> dict:
@@ -149,6 +157,7 @@ class FlightSummary:
                 **{f"{c}_pct": self.dri_pct(c) for c in DRI_CLASSES[1:]},
                 "targets": [r.as_dict() for r in self.dri], "outcome": self.outcome,
                 "degraded": self.degraded, "telemetry_gaps": list(self.gaps),
+                "clearance": None if self.clearance is None else self.clearance.as_dict(),
                 "warnings": list(self.warnings)}
 
 
@@ -187,8 +196,9 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
             warnings.append(str(exc))
     algorithm = log.flight.get("algorithm", "")
     gaps = telemetry_gaps(log)
+    clearance = track_clearance(log, proxy) if proxy is not None and proxy.polyhedra else None
     summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
-                            tuple(warnings), series, planned, proxy, log.outcome, gaps)
+                            tuple(warnings), series, planned, proxy, log.outcome, gaps, clearance)
     if summary.degraded:
         longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
         warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"
@@ -273,7 +283,15 @@ def format_table(summaries: Sequence[FlightSummary], seed_reference: dict | None
     if any(c["value"] is not None for r in rows if r["key"] == "thrust_kns" for c in r["cells"]):
         note += ("\nthrust impulse = Σ thrust·dt (simulator truth); Table 4.1's \"thrust (kN)\" "
                  "is the same sum over its time steps without the dt")
-    return "\n".join(line.rstrip() for line in lines) + "\n" + note + "\n" + format_degraded(cols)
+    return ("\n".join(line.rstrip() for line in lines) + "\n" + note + "\n" + format_degraded(cols)
+            + format_collisions(cols))
+
+
+def format_collisions(summaries: Sequence[FlightSummary]) -> str:
+    """The COLLISION flag of every flight whose track went inside a tree ("" if none)."""
+    lines = [f"COLLISION {s.label} ({s.path.name}): {s.clearance.describe()}"
+             for s in summaries if s.clearance is not None and s.clearance.penetrated]
+    return "\n".join(lines) + "\n" if lines else ""
 
 
 def format_degraded(summaries: Sequence[FlightSummary]) -> str:

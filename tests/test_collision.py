@@ -1,6 +1,7 @@
 """Trees in the simulator (issue 10, item 2): the map's polyhedra are solid in the embedded
 SITL, and the harness fails a flight that flies into one — on real MAVSDK flights,
 judged from the MCAP read back."""
+import json
 import subprocess
 import sys
 
@@ -14,7 +15,7 @@ from flighttest.flight import fly_mission
 from flighttest.obstacles import Obstacles, TrackWatch
 from flighttest.recorder import read_recording
 from planner.geodesy import enu_to_geodetic
-from planner.mapfile import save_map
+from planner.mapfile import dumps_map, save_map
 from planner.missionfile import write_plan
 from planner.proxy import Polyhedron, ProxyMap
 
@@ -136,3 +137,33 @@ def test_simulator_refuses_a_map_that_is_not_one(tmp_path):
                          capture_output=True, text=True, timeout=60)
     assert run.returncode == 2
     assert "--map" in run.stderr and str(bad) in run.stderr and "Traceback" not in run.stderr
+
+
+@pytest.mark.slow
+async def test_report_finds_the_trees_a_flight_flew_through_when_nobody_watched(tmp_path):
+    """A recording made without the tree watch (as of an old harness, or a flight flown by
+    hand) that carries its map: the report measures the track's clearance after the
+    fact — time inside, depth and the polyhedron entered — and flags the collision."""
+    from logs.report import format_table, summarize, write_report
+    mission = out_and_back(10.0)
+    out = tmp_path / "unwatched.mcap"
+    home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
+    async with sitl("embedded", home=home, speedup=SPEEDUP) as url:
+        result = await fly_mission(mission, url=url, out=out, speedup=SPEEDUP,
+                                   attachments={"map.json": dumps_map(one_tree_map()).encode()})
+    assert result.status == "completed"
+    summary = summarize(out)
+    c = summary.clearance
+    assert c is not None and c.penetrated and c.entered == ("oak-1",)
+    # 6 m of block at the 5 m/s cruise speed, its middle 3 m from either face.
+    assert 0.8 < c.inside_s < 2.0 and 2.5 < c.depth_m <= 3.0 and c.min_m == 0.0
+    assert "COLLISION" in format_table([summary]) and "oak-1" in format_table([summary])
+    table = json.loads(write_report([summary], tmp_path / "report")["table.json"].read_text())
+    row = next(r for r in table["rows"] if r["key"] == "inside_trees_s")
+    assert row["cells"][0]["value"] == pytest.approx(c.inside_s)
+    over = tmp_path / "over.mcap"
+    async with sitl("embedded", home=home, speedup=SPEEDUP) as url:
+        await fly_mission(out_and_back(20.0), url=url, out=over, speedup=SPEEDUP,
+                          attachments={"map.json": dumps_map(one_tree_map()).encode()})
+    clear = summarize(over).clearance
+    assert not clear.penetrated and 4.0 < clear.min_m < 5.5     # 20 m over a 15 m block
