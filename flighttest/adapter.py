@@ -63,6 +63,9 @@ class Adapter:
     arm_mode: tuple[str, int] | None              # (name, custom mode) to arm in; None: as it is
     min_hold_s: float = 0.0             # shortest hold at a waypoint (stop there rather than fly through)
     mode_names: dict[str, str] = field(default_factory=dict)  # MAVSDK name -> autopilot name
+    # Parameters that make an uploaded geofence count (ArduPilot ignores one while
+    # FENCE_ENABLE is 0, its default; PX4 enforces any uploaded fence with GF_ACTION).
+    fence_enable: tuple[tuple[str, float], ...] = ()
 
     def mode_label(self, mavsdk_mode: str) -> str:
         """The name the autopilot itself uses for a MAVSDK flight mode."""
@@ -87,6 +90,7 @@ ARDUPILOT = Adapter(
     acceptance_params=(ScaledParam("WP_RADIUS_M", 1.0, 0.05, 10.0),
                        ScaledParam("WPNAV_RADIUS", 100.0, 5.0, 1000.0)),
     arm_mode=("GUIDED", ARDUCOPTER_GUIDED),
+    fence_enable=(("FENCE_ENABLE", 1.0),),
     # MAVSDK 4.1 has no names for BRAKE, CIRCLE, SMART_RTL, ...: they come as UNKNOWN.
     mode_names={"OFFBOARD": "GUIDED", "MISSION": "AUTO", "RETURN_TO_LAUNCH": "RTL",
                 "HOLD": "LOITER", "POSCTL": "POSHOLD", "ALTCTL": "ALT_HOLD",

@@ -42,6 +42,7 @@ from .connection import ConnectFailed, autopilot_name, connect, route_mavsdk_log
 from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .mission_items import MissionItems, mission_items, plan_attachment
+from .geofence import FenceWatch, fence_items
 from .obstacles import DEFAULT_BODY_RADIUS_M, TrackWatch
 from .progress import ProgressEvent
 from .recorder import Recorder
@@ -173,9 +174,9 @@ class _Story:
         self._watched_wall = 0.0                   # when watch_link last ran (wall)
         self.step_under_way = "connected"
         self.trees = trees                         # the map's polyhedra, watched along the track
-        self._collision_told = False
-        if trees is not None:
-            telemetry.position_watchers.append(self._watch_trees)
+        self.fence = FenceWatch(mission) if mission.fence else None
+        self._violation_told = False
+        telemetry.position_watchers.append(self._watch_track)
 
     # -- the story ------------------------------------------------------------------------
 
@@ -220,9 +221,14 @@ class _Story:
                 break
             except MavsdkError as exc:  # the flight still works, with the default radius
                 notes.append(f"could not set {name}: {_refusal(exc)}")
-        self.upload_detail = "; ".join(notes)
         await self.mission_raw.upload_mission([item.to_mavsdk() for item in self.items.items])
         self.state.mission_total = self.items.total
+        if self.mission.fence:  # after the mission: an autopilot may check the mission against it
+            await self.mission_raw.upload_geofence(fence_items(self.mission))
+            for name, value in self.adapter.fence_enable:
+                await self.param.set_param_int(name, int(value))
+            notes.append(f"geofence: {len(self.mission.fence)}-vertex inclusion polygon")
+        self.upload_detail = "; ".join(notes)
 
     async def arm(self) -> None:
         if self.adapter.arm_mode is not None:
@@ -262,21 +268,32 @@ class _Story:
             return "vehicle disarmed in flight"
         return None
 
-    def _watch_trees(self, s: VehicleState) -> None:
-        """Each position fix: did the vehicle fly into a tree since the last one? The
-        first collision is recorded as a `collision` event."""
-        had = self.trees.collision
-        hit = self.trees.advance(s.t_s, s.lat_deg, s.lon_deg, s.alt_amsl_m, airborne=s.in_air)
-        if hit is not None and had is None:
-            x, y, z = hit.map_xyz
-            self.tel.event("collision", hit.describe(), polyhedron=hit.name, x_m=x, y_m=y, z_m=z)
+    def _watch_track(self, s: VehicleState) -> None:
+        """Each position fix: did the vehicle fly into a tree since the last one, or
+        leave the geofence? Each first time is recorded as an event."""
+        if self.trees is not None and self.trees.collision is None:
+            hit = self.trees.advance(s.t_s, s.lat_deg, s.lon_deg, s.alt_amsl_m, airborne=s.in_air)
+            if hit is not None:
+                x, y, z = hit.map_xyz
+                self.tel.event("collision", hit.describe(), polyhedron=hit.name, x_m=x, y_m=y, z_m=z)
+        if self.fence is not None and self.fence.breach is None:
+            breach = self.fence.advance(s.t_s, s.lat_deg, s.lon_deg, airborne=s.in_air)
+            if breach is not None:
+                self.tel.event("geofence_breach", breach.describe(), lat_deg=breach.lat_deg,
+                               lon_deg=breach.lon_deg, outside_m=breach.outside_m)
 
-    def collided(self) -> str | None:
-        """Why the flight failed, once, after the vehicle flew into a tree."""
-        if self.trees is None or self.trees.collision is None or self._collision_told:
+    def violation(self) -> str | None:
+        """Why the flight failed, once: the vehicle flew into a tree or out of its fence."""
+        if self._violation_told:
             return None
-        self._collision_told = True
-        return f"collision: the vehicle {self.trees.collision.describe()}"
+        if self.trees is not None and self.trees.collision is not None:
+            why = f"collision: the vehicle {self.trees.collision.describe()}"
+        elif self.fence is not None and self.fence.breach is not None:
+            why = f"geofence breach: the vehicle {self.fence.breach.describe()}"
+        else:
+            return None
+        self._violation_told = True
+        return why
 
     # -- steps ----------------------------------------------------------------------------
 
@@ -307,7 +324,7 @@ class _Story:
                     continue
                 if (task is None or task.done()) and (until is None or until()):
                     break
-                why = self.collided() or (abort_if() if abort_if else None)
+                why = self.violation() or (abort_if() if abort_if else None)
                 if why:
                     raise FlightError(name, f"{why} at waypoint {self.waypoints_passed()} of "
                                             f"{self.mission.n}; {s.describe()}")

@@ -129,6 +129,7 @@ def default_params(profile) -> dict[str, Param]:
         "FS_EKF_ACTION": 1, "FS_GCS_ENABLE": 0, "FS_THR_ENABLE": 1, "BATT_FS_LOW_ACT": 0,
         "BATT_FS_CRT_ACT": 0, "FRAME_CLASS": 1, "FRAME_TYPE": 0, "ARMING_SKIPCHK": 0,
         "SYSID_THISMAV": 1,
+        "FENCE_ENABLE": 0, "FENCE_ACTION": 1, "FENCE_TYPE": 7,
     }
     for stream in STREAM_GROUPS:
         for prefix in ("MAV1_", "SR0_"):
@@ -459,6 +460,8 @@ class ArduCopter(SimVehicle):
             east, north, _ = self.frame.to_local(lat, lon, self.frame.amsl0_m)
         if math.isfinite(amsl):
             up = amsl - self.frame.amsl0_m
+        if self.refuses_outside_fence(east, north):
+            return MAV_RESULT_DENIED
         start = self._climb_target() or self._nav_start()
         self.set_mode(CopterMode.GUIDED)
         self._taking_off, self._climb = False, None      # a new target ends a takeoff under way
@@ -478,6 +481,20 @@ class ArduCopter(SimVehicle):
             return False
         self._go_to_item(max(seq, 1))
         return True
+
+    def fence_enabled(self) -> bool:
+        return self.param("FENCE_ENABLE") >= 1 and int(self.param("FENCE_TYPE")) & 4 != 0   # 4: polygon
+
+    def _fence_breached(self) -> None:
+        """FENCE_ACTION: 0 report only, 1 and 3 RTL, 2 and 5 land, 4 brake (held here)."""
+        action = int(self.param("FENCE_ACTION"))
+        self.say("Fence Breached", SEVERITY_CRITICAL)
+        if action in (1, 3):
+            self.set_mode(CopterMode.RTL)
+        elif action in (2, 5):
+            self.set_mode(CopterMode.LAND)
+        elif action == 4:
+            self.set_mode(CopterMode.BRAKE)
 
     def set_mode(self, mode: CopterMode, reason: str = "") -> None:
         if mode is self.mode and not reason:

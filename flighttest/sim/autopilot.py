@@ -232,9 +232,28 @@ class Autopilot(SimVehicle):
             east, north, _ = self.frame.to_local(lat, lon, self.frame.amsl0_m)
         if math.isfinite(amsl):
             up = amsl - self.frame.amsl0_m
+        if self.refuses_outside_fence(east, north):
+            return MAV_RESULT_DENIED
         self.set_mode(Mode.HOLD)
         self._hold_point = (east, north, max(up, 1.0))
         return MAV_RESULT_ACCEPTED
+
+    def _fence_breached(self) -> None:
+        """GF_ACTION: 0 none, 1 warning, 2 hold where it is, 3 return, 4 flight
+        termination (motors off), 5 land."""
+        action = int(self.param("GF_ACTION"))
+        if action == 0:
+            return
+        words = {1: "", 2: ", holding", 3: ", returning", 4: ", terminating flight", 5: ", landing"}
+        self.say("Geofence violation" + words.get(action, ""), SEVERITY_CRITICAL)
+        if action == 2:
+            self.set_mode(Mode.HOLD)
+        elif action == 3:
+            self.set_mode(Mode.RTL)
+        elif action == 4:
+            self.motor_failed = True
+        elif action == 5:
+            self.set_mode(Mode.LAND)
 
     def set_mission(self, items: tuple[MissionItem, ...]) -> None:
         self.mission = items

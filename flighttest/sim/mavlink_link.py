@@ -47,6 +47,7 @@ HEARTBEAT_MAX_WALL_HZ = 20.0
 GCS_SILENCE_WALL_S = 2.5       # MAVSDK heartbeats at 1 Hz of wall time: this much silence is a loss
 LISTENER_TIMEOUT_WALL_S = 5.0  # nothing at all heard for this long: stream heartbeats only
 MISSION_RETRY_WALL_S = 0.5
+FENCE = mavlink.MAV_MISSION_TYPE_FENCE
 
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
            | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
@@ -641,8 +642,14 @@ class MavlinkLink:
             else:
                 self._request_next()
         elif kind == "MISSION_REQUEST_LIST":
-            count = len(self.ap.mission) if mission_type == 0 else 0
+            count = {0: len(self.ap.mission), FENCE: len(self.ap.fence_items)}.get(mission_type, 0)
             self.send(mavlink.MAVLink_mission_count_message(*src, count, mission_type))
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and mission_type == FENCE \
+                and 0 <= m.seq < len(self.ap.fence_items):
+            i = self.ap.fence_items[m.seq]
+            self.send(mavlink.MAVLink_mission_item_int_message(
+                *src, i.seq, i.frame, i.command, 0, i.autocontinue, i.param1, i.param2, i.param3, i.param4,
+                i.x, i.y, i.z, FENCE))
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             if mission_type == 0 and 0 <= m.seq < len(self.ap.mission):
                 i = self.ap.mission[m.seq]
@@ -659,6 +666,8 @@ class MavlinkLink:
         elif kind == "MISSION_CLEAR_ALL":
             if mission_type in (0, mavlink.MAV_MISSION_TYPE_ALL):
                 self.ap.set_mission(())
+            if mission_type in (FENCE, mavlink.MAV_MISSION_TYPE_ALL):
+                self.ap.set_fence(())
             self.send(mavlink.MAVLink_mission_ack_message(*src, mavlink.MAV_MISSION_ACCEPTED, mission_type))
         elif kind == "MISSION_SET_CURRENT":
             if self.ap.set_mission_current(m.seq):
@@ -673,6 +682,12 @@ class MavlinkLink:
         up, self._upload = self._upload, None
         if up["type"] == 0:
             self.ap.set_mission(tuple(up["items"]))
+        elif up["type"] == FENCE:
+            problem = self.ap.set_fence(tuple(up["items"]))
+            if problem is not None:   # refused whole, as PX4 and ArduPilot refuse a malformed fence
+                self.ap.say(f"Geofence rejected: {problem}", SEVERITY_CRITICAL)
+                self.send(mavlink.MAVLink_mission_ack_message(*up["src"], mavlink.MAV_MISSION_ERROR, FENCE))
+                return
         self.send(mavlink.MAVLink_mission_ack_message(*up["src"], mavlink.MAV_MISSION_ACCEPTED, up["type"]))
         if up["type"] == 0:
             self.send(self.build(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT))

@@ -74,6 +74,7 @@ def default_params(profile: VehicleProfile) -> dict[str, Param]:
         "MPC_YAW_MODE": 0,       # heading toward the next waypoint
         "RTL_CONE_ANG": 45,      # half-angle of the cone over home that lowers the return altitude
         "NAV_RCL_ACT": 2,
+        "GF_ACTION": 2,          # geofence breach: 0 none, 1 warning, 2 hold, 3 return, 4 terminate, 5 land
         "SYS_AUTOSTART": profile.px4_autostart,
         "MAV_TYPE": 2,
     }

@@ -21,6 +21,7 @@ from .config import UPLINK_ONLY, SimConfig, SimConfigError
 from .dynamics import Setpoint, State
 from .energy import Battery, discharge, electrical_power, full_battery
 from .frame import LocalFrame
+from .geofence import Fence, FenceError
 from ..obstacles import Collision, Obstacles
 from .params import Param
 from .wind import WindState, air_velocity, step_wind
@@ -121,6 +122,9 @@ class SimVehicle:
         self._dt = 0.02
         self.obstacles, self._map_offset = _obstacles(config.map_path, self.frame) if config.map_path else (None, None)
         self.collision: Collision | None = None   # where it hit one; the airframe is wrecked
+        self.fence: Fence | None = None           # the uploaded geofence (mission type 1)
+        self.fence_items: tuple[MissionItem, ...] = ()
+        self.outside_fence = False
 
     # ------------------------------------------------------------ persona hooks
     def default_parameters(self) -> dict[str, Param]:
@@ -145,6 +149,14 @@ class SimVehicle:
 
     def _auto_disarm(self) -> None:
         raise NotImplementedError
+
+    def _fence_breached(self) -> None:
+        """The persona's geofence action (PX4 GF_ACTION, ArduCopter FENCE_ACTION)."""
+        raise NotImplementedError
+
+    def fence_enabled(self) -> bool:
+        """Whether an uploaded fence is enforced (ArduCopter: FENCE_ENABLE)."""
+        return True
 
     # ----------------------------------------------------------------- helpers
     def param(self, name: str) -> float:
@@ -283,6 +295,7 @@ class SimVehicle:
         before = self.state
         self.state = dynamics.step(self.profile, self.state, setpoint, air, dt)
         self._check_collision(before)
+        self._check_fence()
         self._detect_ground(before)
         self._auto_disarm()
         self._dead_reckon(dt)
@@ -324,6 +337,34 @@ class SimVehicle:
         if uplink_cut and not self.uplink_cut and self.gcs_heard_s is not None:
             self.gcs_heard_s = min(self.gcs_heard_s, self.time_s)
         self.uplink_cut, self.downlink_cut = uplink_cut, downlink_cut
+
+    def set_fence(self, items: tuple[MissionItem, ...]) -> str | None:
+        """Take an uploaded fence (none: cleared); the problem with it, or None."""
+        try:
+            fence = Fence(items, self.frame) if items else None
+        except FenceError as exc:
+            return str(exc)
+        self.fence, self.fence_items, self.outside_fence = fence, tuple(items), False
+        return None
+
+    def refuses_outside_fence(self, east: float, north: float) -> bool:
+        """A go-to target outside an enforced fence is refused, as both autopilots do."""
+        if self.fence is None or not self.fence_enabled() or self.fence.contains(east, north):
+            return False
+        self.say("Geofence: target outside the fence, refused", SEVERITY_CRITICAL)
+        return True
+
+    def _check_fence(self) -> None:
+        """Leaving the fence in the air triggers the persona's action once; coming back
+        inside re-arms it."""
+        if self.fence is None or not self.fence_enabled() or not (self.armed and self.in_air):
+            return
+        outside = not self.fence.contains(self.state.east, self.state.north)
+        if outside and not self.outside_fence:
+            self.outside_fence = True
+            self._fence_breached()
+        elif not outside:
+            self.outside_fence = False
 
     def _check_collision(self, before: State) -> None:
         """Flying into a polyhedron is a crash: the vehicle stops dead against it and
