@@ -33,11 +33,15 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
+from shapely.geometry import Point, Polygon
+from shapely.validation import explain_validity
 
 from planner.missionfile import (DO_CHANGE_SPEED, FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, NAV_LAND,
                                  NAV_LOITER_TIME, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT, FileItem, MissionError,
                                  MissionFile, mission_file_of)
+from planner.geodesy import geodetic_to_enu
 from planner.mission import Mission
+from planner.proxy import GeoOrigin
 
 LATITUDE_RANGE_DEG = (-90.0, 90.0)
 LONGITUDE_RANGE_DEG = (-180.0, 180.0)
@@ -241,6 +245,33 @@ def _item_problems(item: FileItem, file: MissionFile, limits: FlightLimits, ceil
         yield from _position_problems(item, command, file, limits, ceiling)
 
 
+def _fence_problems(file: MissionFile) -> Iterator[str]:
+    """The fence must be a simple polygon holding home and every position: an autopilot
+    enforcing it would otherwise stop the flight at the first one outside."""
+    if not file.fence:
+        return
+    if len(file.fence) < 3 or not all(_real(v) for vertex in file.fence for v in vertex):
+        yield f"geofence: {len(file.fence)} vertices do not make a polygon"
+        return
+    origin = GeoOrigin(file.home[0], file.home[1], 0.0)
+    ring = geodetic_to_enu(origin, [[lat, lon, 0.0] for lat, lon in file.fence])[:, :2]
+    fence = Polygon(ring)
+    if not fence.is_valid or fence.area <= 0.0:
+        yield f"geofence: the polygon is not simple ({explain_validity(fence)})"
+        return
+    inside = fence.buffer(0.01)   # a point on the fence is inside
+    places = [("home position", file.home[0], file.home[1])]
+    places += [(f"item {item.number} ({command_label(item.command)})", item.params[4], item.params[5])
+               for item in file.items if COMMANDS.get(item.command) is not None
+               and COMMANDS[item.command].positioned and _real(item.params[4]) and _real(item.params[5])
+               and not (item.params[4] == 0.0 and item.params[5] == 0.0)]
+    for label, lat, lon in places:
+        x, y = geodetic_to_enu(origin, [[lat, lon, 0.0]])[0, :2]
+        if not inside.covers(Point(x, y)):
+            yield (f"{label}: position ({float(lat):.7f}, {float(lon):.7f}) is {fence.distance(Point(x, y)):.1f} m outside "
+                   "the mission's geofence")
+
+
 def mission_problems(file: MissionFile, limits: FlightLimits = FlightLimits()) -> Iterator[str]:
     """Every reason not to fly `file`, in file order, each naming the item and field."""
     most, who = limits.capacity
@@ -252,6 +283,8 @@ def mission_problems(file: MissionFile, limits: FlightLimits = FlightLimits()) -
     for item in file.items:
         for problem in _item_problems(item, file, limits, ceiling):
             yield f"{file.source}: item {item.number} ({command_label(item.command)}): {problem}"
+    for problem in _fence_problems(file):
+        yield f"{file.source}: {problem}"
 
 
 def check_flyable(file: MissionFile, limits: FlightLimits = FlightLimits()) -> MissionFile:

@@ -111,3 +111,21 @@ async def test_a_mission_inside_its_fence_flies_clean(tmp_path):
     result = await fly(fenced([[0, 0, 10], [30, 0, 10], [30, 30, 10], [30, 0, 10]]), out)
     assert result.status == "completed", result.reason
     assert not events(out, "geofence_breach")
+
+
+def test_a_mission_with_a_waypoint_or_home_outside_its_fence_is_refused_before_flight(tmp_path):
+    from flighttest.cli import main
+    from planner.missionfile import MissionError, write_plan
+    from flighttest.mission_check import check_mission_flyable
+    outside = fenced([[0, 0, 10], [15, 25, 10]])          # the second waypoint is in the notch
+    with pytest.raises(MissionError, match=r"item \d+ \(NAV_WAYPOINT\): position .* 5\.0 m outside the mission's geofence"):
+        check_mission_flyable(outside)
+    away = fenced([[0, 0, 10]], fence=U_FENCE + 10.0)     # home (0, 0) is 5 m outside the shifted fence
+    with pytest.raises(MissionError, match="home position: .* outside the mission's geofence"):
+        check_mission_flyable(away)
+    bowtie = fenced([[0, 0, 10]], fence=np.array([[-5, -5], [5, 5], [5, -5], [-5, 5]], float))
+    with pytest.raises(MissionError, match="geofence: the polygon is not simple"):
+        check_mission_flyable(bowtie)
+    write_plan(outside, tmp_path / "outside.plan")      # through the CLI: exit 2, nothing recorded
+    assert main(["fly", str(tmp_path / "outside.plan"), "--out", str(tmp_path / "x.mcap")]) == 2
+    assert not (tmp_path / "x.mcap").exists()
