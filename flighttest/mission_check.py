@@ -9,9 +9,14 @@ and the field: "m.plan: item 7 (NAV_WAYPOINT): latitude 95.0 is outside -90..90"
 The rules, with the limits below:
 - Commands: only those the planner writes and the harness flies: NAV_TAKEOFF 22,
   DO_CHANGE_SPEED 178, NAV_WAYPOINT 16, NAV_LOITER_TIME 19, NAV_RETURN_TO_LAUNCH 20,
-  NAV_LAND 21 (the planner writes no camera or gimbal commands).
-- Every parameter is a finite number, except a yaw: NaN (null in a .plan) there means
-  "the autopilot decides", as MAVLink defines it and the planner writes it.
+  NAV_LAND 21, and the camera items: DO_GIMBAL_MANAGER_PITCHYAW 1000 and DO_MOUNT_CONTROL
+  205 (pitch GIMBAL_PITCH_RANGE_DEG), DO_SET_CAM_TRIGG_DIST 206 (0: stop, else
+  TRIGGER_DISTANCE_RANGE_M), IMAGE_START_CAPTURE 2000 (interval 0..MAX_HOLD_S, images
+  0..MAX_IMAGES), IMAGE_STOP_CAPTURE 2001, VIDEO_START_CAPTURE 2500, VIDEO_STOP_CAPTURE
+  2501 and DO_DIGICAM_CONTROL 203.
+- Every parameter is a finite number, except a yaw and a gimbal's rates: NaN (null in
+  a .plan) there means "the autopilot decides" or "unused", as MAVLink defines it and
+  the planner writes it.
 - Home: latitude -90..90, longitude -180..180, altitude HOME_AMSL_RANGE_M.
 - Positions: latitude -90..90, longitude -180..180, within `max_distance_m` of home
   (MAX_DISTANCE_M by default); a takeoff or a landing at 0, 0 means "where the vehicle
@@ -34,9 +39,11 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from planner.missionfile import (DO_CHANGE_SPEED, FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT, NAV_LAND,
-                                 NAV_LOITER_TIME, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT, FileItem, MissionError,
-                                 MissionFile, mission_file_of)
+from planner.missionfile import (DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW,
+                                 DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST, FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT,
+                                 IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE, NAV_LAND, NAV_LOITER_TIME, NAV_RTL,
+                                 NAV_TAKEOFF, NAV_WAYPOINT, VIDEO_START_CAPTURE, VIDEO_STOP_CAPTURE, FileItem,
+                                 MissionError, MissionFile, mission_file_of)
 from planner.mission import Mission
 
 LATITUDE_RANGE_DEG = (-90.0, 90.0)
@@ -51,6 +58,9 @@ MAX_HOLD_S = 3600.0         # longer than any multirotor stays up
 MAX_ACCEPTANCE_M = 100.0    # a waypoint "reached" farther away is no survey point
 EARTH_RADIUS_M = 6_371_000.0
 SPEED_TYPES = {0: "airspeed", 1: "ground speed"}
+GIMBAL_PITCH_RANGE_DEG = (-90.0, 90.0)    # straight down to straight up
+TRIGGER_DISTANCE_RANGE_M = (0.5, 1000.0)  # closer than a still's blur; farther than any footprint
+MAX_IMAGES = 10_000                       # stills one IMAGE_START_CAPTURE may ask for
 
 # Mission items an autopilot can hold, and why.
 MISSION_CAPACITY = {
@@ -121,6 +131,18 @@ def _unused(*numbers: int) -> tuple[Param, ...]:
 
 YAW = Param("yaw", _within(-360.0, 360.0, " deg"), nan_is_default=True)
 HOLD = _not_negative(MAX_HOLD_S, " s")
+PITCH = Param("pitch", _within(*GIMBAL_PITCH_RANGE_DEG, " deg"))
+
+
+def _trigger_distance(v: float) -> str | None:
+    low, high = TRIGGER_DISTANCE_RANGE_M
+    if v == 0.0 or low <= v <= high:
+        return None
+    return f"{_show(v, ' m')} is neither 0 (stop triggering) nor within {low:g}..{high:g} m"
+
+
+def _count(high: int) -> Rule:
+    return lambda v: None if v == int(v) and 0 <= v <= high else f"{_show(v)} is not a whole number 0..{high:,}"
 COMMANDS = {
     NAV_TAKEOFF: Command("NAV_TAKEOFF", (Param("pitch"), *_unused(2, 3), YAW), zero_is_here=True),
     DO_CHANGE_SPEED: Command("DO_CHANGE_SPEED", (Param("speed type", _speed_type),
@@ -135,6 +157,23 @@ COMMANDS = {
     NAV_RTL: Command("NAV_RETURN_TO_LAUNCH", _unused(1, 2, 3, 4), positioned=False),
     NAV_LAND: Command("NAV_LAND", (Param("abort altitude"), Param("land mode"), *_unused(3), YAW),
                       zero_is_here=True),
+    DO_GIMBAL_MANAGER_PITCHYAW: Command("DO_GIMBAL_MANAGER_PITCHYAW", (
+        PITCH, YAW, Param("pitch rate", nan_is_default=True), Param("yaw rate", nan_is_default=True)),
+        positioned=False),
+    DO_MOUNT_CONTROL: Command("DO_MOUNT_CONTROL", (PITCH, Param("roll", _within(-180.0, 180.0, " deg")),
+                                                   YAW, Param("altitude", nan_is_default=True)), positioned=False),
+    DO_SET_CAM_TRIGG_DIST: Command("DO_SET_CAM_TRIGG_DIST", (
+        Param("distance", _trigger_distance), Param("shutter"), Param("trigger once"), *_unused(4)),
+        positioned=False),
+    IMAGE_START_CAPTURE: Command("IMAGE_START_CAPTURE", (
+        Param("camera id"), Param("interval", HOLD), Param("total images", _count(MAX_IMAGES)),
+        Param("sequence number")), positioned=False),
+    IMAGE_STOP_CAPTURE: Command("IMAGE_STOP_CAPTURE", _unused(1, 2, 3, 4), positioned=False),
+    VIDEO_START_CAPTURE: Command("VIDEO_START_CAPTURE", (Param("stream id"), Param("status frequency"),
+                                                         *_unused(3, 4)), positioned=False),
+    VIDEO_STOP_CAPTURE: Command("VIDEO_STOP_CAPTURE", (Param("stream id"), *_unused(2, 3, 4)), positioned=False),
+    DO_DIGICAM_CONTROL: Command("DO_DIGICAM_CONTROL", (Param("session"), Param("zoom position"),
+                                                       Param("zoom step"), Param("focus lock")), positioned=False),
 }
 SUPPORTED = ", ".join(f"{c.name} {n}" for n, c in COMMANDS.items())
 

@@ -2,7 +2,11 @@
 
 Waypoints stay in the global AMSL frame: the planner's altitudes are absolute (the
 Mission plugin could only write relative ones). The autopilot-specific parts — home as
-item 0, the takeoff frame — come from the adapter.
+item 0, the takeoff frame, the camera commands — come from the adapter: ArduPilot gets
+DO_MOUNT_CONTROL (205) for the gimbal manager's DO_GIMBAL_MANAGER_PITCHYAW (1000) and
+DO_DIGICAM_CONTROL (203, shoot) for a single IMAGE_START_CAPTURE (2000), the commands
+ArduCopter's mission has long run; PX4 takes the planner's items as they are.
+Items without a position (FRAME_MISSION) carry params 5 and 6 as plain integers in x, y.
 """
 from __future__ import annotations
 
@@ -14,10 +18,11 @@ from mavsdk.plugins.mission_raw import MissionItem
 from planner import missionfile
 from planner.mission import Mission
 
-from .adapter import FRAME_GLOBAL_AMSL, FRAME_GLOBAL_RELATIVE, Adapter
+from .adapter import FRAME_GLOBAL_AMSL, FRAME_GLOBAL_RELATIVE, FRAME_MISSION, Adapter
 
 NAV_WAYPOINT, NAV_TAKEOFF = missionfile.NAV_WAYPOINT, missionfile.NAV_TAKEOFF
 FIRMWARE_ARDUPILOT = 3  # QGroundControl's firmwareType for ArduPilot
+MOUNT_MODE_MAVLINK_TARGETING = 2   # MAV_MOUNT_MODE: angles from DO_MOUNT_CONTROL
 
 
 @dataclass(frozen=True)
@@ -78,6 +83,8 @@ def mission_items(mission: Mission, adapter: Adapter) -> MissionItems:
     waypoint_seqs = []
     takeoff_seq = len(items)  # the planner's missions start with NAV_TAKEOFF
     for planned in missionfile.mission_items(mission):
+        if adapter.autopilot == "ardupilot":
+            planned = ardupilot_camera_item(planned)
         p1, p2, p3, p4, lat, lon, alt = planned["params"]
         frame = planned["frame"]
         if planned["command"] == NAV_TAKEOFF and adapter.takeoff_frame == FRAME_GLOBAL_RELATIVE:
@@ -85,10 +92,23 @@ def mission_items(mission: Mission, adapter: Adapter) -> MissionItems:
         if planned["command"] == NAV_WAYPOINT:
             waypoint_seqs.append(len(items))
             p1 = max(p1, adapter.min_hold_s)
+        x, y = (int(round(lat)), int(round(lon))) if frame == FRAME_MISSION else (_deg_e7(lat), _deg_e7(lon))
         items.append(RawItem(seq=len(items), frame=frame, command=planned["command"],
                              param1=p1, param2=p2, param3=p3, param4=p4,
-                             x=_deg_e7(lat), y=_deg_e7(lon), z=alt, current=int(not items)))
+                             x=x, y=y, z=alt, current=int(not items)))
     return MissionItems(items=tuple(items), waypoint_seqs=tuple(waypoint_seqs), takeoff_seq=takeoff_seq)
+
+
+def ardupilot_camera_item(planned: dict) -> dict:
+    """A planner item as ArduCopter runs it: the gimbal by DO_MOUNT_CONTROL (pitch, roll
+    0, yaw, mode MAVLink targeting in p7) and a still by DO_DIGICAM_CONTROL (p5 shoot)."""
+    p = planned["params"]
+    if planned["command"] == missionfile.DO_GIMBAL_MANAGER_PITCHYAW:
+        params = [p[0], 0.0, p[1], 0.0, 0.0, 0.0, float(MOUNT_MODE_MAVLINK_TARGETING)]
+        return {**planned, "command": missionfile.DO_MOUNT_CONTROL, "params": params}
+    if planned["command"] == missionfile.IMAGE_START_CAPTURE and p[2] == 1.0:
+        return {**planned, "command": missionfile.DO_DIGICAM_CONTROL, "params": [0.0] * 4 + [1.0, 0.0, 0.0]}
+    return planned
 
 
 def plan_attachment(mission: Mission, adapter: Adapter) -> bytes:

@@ -5,13 +5,17 @@ the map's ground for analysis.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+
+from .camera import Camera, Capture
 
 
 @dataclass(frozen=True)
 class Waypoint:
     """One mission waypoint. x, y, z: local ENU metres (z above ground); lat/lon WGS84;
-    alt_amsl_m absolute altitude. yaw_deg None leaves heading to the autopilot."""
+    alt_amsl_m absolute altitude. yaw_deg None leaves heading to the autopilot. photo:
+    the camera takes a still here after the hold (a "photo" capture mission)."""
 
     x: float
     y: float
@@ -22,6 +26,7 @@ class Waypoint:
     yaw_deg: float | None = None
     hold_s: float = 0.0
     acceptance_m: float = 1.0
+    photo: bool = False
 
 
 @dataclass(frozen=True)
@@ -30,7 +35,8 @@ class Mission:
     `takeoff_alt_agl`, visit `waypoints` in order at `cruise_speed_ms`, then `end`
     ("rtl" returns to launch and lands, "land" lands at the last waypoint). `fence` is
     the inclusion geofence polygon the mission stays inside, (lat, lon) vertices, ()
-    for none."""
+    for none. `camera` is the camera flown (None: not recorded) and `capture` what it
+    does (planner/camera.py Capture: video, photo, distance or none)."""
 
     name: str
     algorithm: str
@@ -43,7 +49,21 @@ class Mission:
     end: str = "rtl"
     meta: dict = field(default_factory=dict)
     fence: tuple[tuple[float, float], ...] = ()
+    camera: Camera | None = None
+    capture: Capture = Capture()
 
     @property
     def n(self) -> int:
         return len(self.waypoints)
+
+
+def with_capture(mission: Mission, camera: Camera | None, capture: Capture, *, hold_s: float = 0.0,
+                 skip: frozenset[int] = frozenset()) -> Mission:
+    """`mission` flying `camera` with `capture`; a "photo" capture marks every waypoint
+    but those in `skip` (transit waypoints: no viewpoint) as a photo point holding
+    `hold_s` seconds first, so the still is taken standing."""
+    if capture.mode != "photo":
+        return dataclasses.replace(mission, camera=camera, capture=capture)
+    waypoints = tuple(w if i in skip else dataclasses.replace(w, photo=True, hold_s=hold_s)
+                      for i, w in enumerate(mission.waypoints))
+    return dataclasses.replace(mission, camera=camera, capture=capture, waypoints=waypoints)

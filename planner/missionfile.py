@@ -7,6 +7,16 @@ DO_CHANGE_SPEED (178) to the cruise speed, one NAV_WAYPOINT (16) per waypoint (p
 hold s, p2 acceptance radius m, p4 yaw deg, NaN/null for "autopilot decides"), then
 NAV_RETURN_TO_LAUNCH (20) or NAV_LAND (21).
 
+Camera items (a Mission's `capture`, as QGroundControl writes them) sit between those:
+unless the capture is "none", DO_GIMBAL_MANAGER_PITCHYAW (1000) points the gimbal down
+(pitch -90 deg) after the speed change and forward again (0) before the end item;
+"video" adds VIDEO_START_CAPTURE (2500) before the first waypoint and
+VIDEO_STOP_CAPTURE (2501) after the last; "photo" adds IMAGE_START_CAPTURE (2000, one
+still) after every photo waypoint (whose hold comes first); "distance" adds
+DO_SET_CAM_TRIGG_DIST (206, p1 the spacing, p3 1: trigger at once) after the first
+waypoint and again with spacing 0 after the last. Reading also accepts ArduPilot's
+DO_MOUNT_CONTROL (205) and DO_DIGICAM_CONTROL (203, a still) in their places.
+
 A file is read in two steps: `read_mission_file` (either format, told apart by its
 content) gives a `MissionFile`, the items as the file holds them, numbered as a ground
 station shows them, for a pre-flight check to judge (flighttest's `mission_check`);
@@ -14,9 +24,9 @@ station shows them, for a pre-flight check to judge (flighttest's `mission_check
 NAV_LOITER_TIME (19) items from other planners become waypoints holding for the loiter
 time (a multirotor loiters in place).
 
-A .plan also carries what MAVLink cannot: the Mission's name, algorithm, meta and
-local ENU coordinates under the top-level key "flighttest", which QGroundControl
-ignores, so our files re-read to an equal Mission. Local x, y, z are in the frame of
+A .plan also carries what MAVLink cannot: the Mission's name, algorithm, meta,
+camera ({name, fov_deg, width_px, height_px}, key "camera") and local ENU coordinates
+under the top-level key "flighttest", which QGroundControl ignores, so our files re-read to an equal Mission. Local x, y, z are in the frame of
 meta["origin"] ([lat, lon, ground AMSL], set by planner/missionbuild.py) when present,
 else relative to the planned home position (WPL files, other planners' .plan files).
 """
@@ -31,12 +41,20 @@ from pathlib import Path
 import numpy as np
 from shapely.geometry import Point, Polygon
 
+from .camera import Capture, camera_from_record, camera_record
 from .geodesy import geodetic_to_enu
 from .jsontext import JsonTextError, parse_json, read_text_bounded
 from .mission import Mission, Waypoint
 from .proxy import GeoOrigin
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 19, 20, 21, 22, 178
+DO_DIGICAM_CONTROL, DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST, DO_GIMBAL_MANAGER_PITCHYAW = 203, 205, 206, 1000
+IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE, VIDEO_START_CAPTURE, VIDEO_STOP_CAPTURE = 2000, 2001, 2500, 2501
+CAMERA_COMMANDS = (DO_DIGICAM_CONTROL, DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST, DO_GIMBAL_MANAGER_PITCHYAW,
+                   IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE, VIDEO_START_CAPTURE, VIDEO_STOP_CAPTURE)
+NADIR_PITCH_DEG = -90.0
+# QGroundControl's gimbal items: roll and pitch locked to the horizon, yaw following the vehicle.
+GIMBAL_FLAGS = 4 | 8   # MAV_GIMBAL_MANAGER_FLAGS_ROLL_LOCK | _PITCH_LOCK
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
 FIRMWARE_PX4, VEHICLE_MULTIROTOR = 12, 2
 CUSTOM_KEY = "flighttest"
@@ -83,6 +101,7 @@ def mission_items(mission: Mission) -> list[dict]:
     if mission.end not in _END_COMMANDS:
         raise MissionError(f"mission end must be one of {', '.join(_END_COMMANDS)}, got {mission.end!r}")
     nan = math.nan
+    mode = mission.capture.mode
     takeoff_amsl = mission.launch_amsl_m + mission.takeoff_alt_agl
     items = [
         {"command": NAV_TAKEOFF, "frame": FRAME_GLOBAL,
@@ -90,18 +109,45 @@ def mission_items(mission: Mission) -> list[dict]:
         {"command": DO_CHANGE_SPEED, "frame": FRAME_MISSION,
          "params": [1.0, mission.cruise_speed_ms, -1.0, 0.0, 0.0, 0.0, 0.0]},
     ]
-    for wp in mission.waypoints:
+    if mode != "none":
+        items.append(_gimbal_item(NADIR_PITCH_DEG))
+    if mode == "video":
+        items.append(_camera_item(VIDEO_START_CAPTURE))
+    last = len(mission.waypoints) - 1
+    for i, wp in enumerate(mission.waypoints):
         yaw = nan if wp.yaw_deg is None else wp.yaw_deg
         items.append({"command": NAV_WAYPOINT, "frame": FRAME_GLOBAL,
                       "params": [wp.hold_s, wp.acceptance_m, 0.0, yaw, wp.lat_deg, wp.lon_deg, wp.alt_amsl_m]})
+        if mode == "photo" and wp.photo:
+            items.append(_camera_item(IMAGE_START_CAPTURE, 0.0, 0.0, 1.0))   # one still
+        if mode == "distance" and i == 0:
+            items.append(_camera_item(DO_SET_CAM_TRIGG_DIST, mission.capture.trigger_distance_m, 0.0, 1.0))
+        if mode == "distance" and i == last:
+            items.append(_camera_item(DO_SET_CAM_TRIGG_DIST, 0.0))
+    if mode == "video":
+        items.append(_camera_item(VIDEO_STOP_CAPTURE))
+    if mode != "none":
+        items.append(_gimbal_item(0.0))
     if mission.end == "rtl":
         items.append({"command": NAV_RTL, "frame": FRAME_MISSION, "params": [0.0] * 7})
     else:
-        last = mission.waypoints[-1] if mission.waypoints else None
-        lat, lon = (last.lat_deg, last.lon_deg) if last else (mission.launch_lat_deg, mission.launch_lon_deg)
+        last_wp = mission.waypoints[-1] if mission.waypoints else None
+        lat, lon = (last_wp.lat_deg, last_wp.lon_deg) if last_wp else (mission.launch_lat_deg,
+                                                                        mission.launch_lon_deg)
         items.append({"command": NAV_LAND, "frame": FRAME_GLOBAL,
                       "params": [0.0, 0.0, 0.0, nan, lat, lon, mission.launch_amsl_m]})
     return items
+
+
+def _camera_item(command: int, p1: float = 0.0, p2: float = 0.0, p3: float = 0.0) -> dict:
+    return {"command": command, "frame": FRAME_MISSION, "params": [p1, p2, p3, 0.0, 0.0, 0.0, 0.0]}
+
+
+def _gimbal_item(pitch_deg: float) -> dict:
+    """Gimbal pitch (deg, -90 nadir), yaw 0 ahead; NaN rates: angles only; device 0: all gimbals."""
+    nan = math.nan
+    return {"command": DO_GIMBAL_MANAGER_PITCHYAW, "frame": FRAME_MISSION,
+            "params": [pitch_deg, 0.0, nan, nan, float(GIMBAL_FLAGS), 0.0, 0.0]}
 
 
 def mission_from_file(file: MissionFile) -> Mission:
@@ -109,6 +155,7 @@ def mission_from_file(file: MissionFile) -> Mission:
     a coverage mission (takeoff, change speed, waypoints, then RTL or land)."""
     home, custom, source = file.home, file.custom, file.source
     takeoff_agl, speed, end, waypoints = None, 5.0, None, []
+    mode, spacing, photos = "none", 0.0, set()
     origin = _local_origin(custom.get("meta", {}), home)
     for item in file.items:
         command, frame, p, where = item.command, item.frame, item.params, item.where
@@ -130,9 +177,20 @@ def mission_from_file(file: MissionFile) -> Mission:
                                       acceptance_m=acceptance))
         elif command in (NAV_RTL, NAV_LAND):
             end = "rtl" if command == NAV_RTL else "land"
-        else:
+        elif command == VIDEO_START_CAPTURE:
+            mode = "video"
+        elif command in (IMAGE_START_CAPTURE, DO_DIGICAM_CONTROL):
+            if not waypoints:
+                raise MissionError(f"{source}: {where}: a still (command {command}) before the first waypoint")
+            mode = "photo" if mode == "none" else mode
+            photos.add(len(waypoints) - 1)
+        elif command == DO_SET_CAM_TRIGG_DIST:
+            if math.isfinite(p[0]) and p[0] > 0 and mode != "distance":
+                mode, spacing = "distance", p[0]
+        elif command not in CAMERA_COMMANDS:   # gimbal and stop items follow from the capture
             raise MissionError(f"{source}: {where}: command {command} is not one a coverage mission uses "
-                               "(takeoff 22, change speed 178, waypoint 16, loiter time 19, RTL 20, land 21)")
+                               "(takeoff 22, change speed 178, waypoint 16, loiter time 19, RTL 20, land 21, "
+                               "camera and gimbal 203, 205, 206, 1000, 2000, 2001, 2500, 2501)")
     if takeoff_agl is None:
         raise MissionError(f"{source}: the mission has no takeoff item (command 22)")
     if end is None:
@@ -143,13 +201,20 @@ def mission_from_file(file: MissionFile) -> Mission:
             and abs(v[2] - w.z) < 0.05 for v, w in zip(local, waypoints)):
         # Our own file, untouched since: restore the exact local coordinates.
         waypoints = [dataclasses.replace(w, x=v[0], y=v[1], z=v[2]) for v, w in zip(local, waypoints)]
+    if photos and mode == "photo":
+        waypoints = [dataclasses.replace(w, photo=i in photos) for i, w in enumerate(waypoints)]
+    try:
+        camera = camera_from_record(custom["camera"]) if custom.get("camera") is not None else None
+    except ValueError as exc:
+        raise MissionError(f"{source}: {CUSTOM_KEY}.camera: {exc}") from None
     takeoff = custom.get("takeoff_alt_agl")
     if isinstance(takeoff, (int, float)) and abs(takeoff - takeoff_agl) < 0.05:
         takeoff_agl = takeoff
     return Mission(name=custom.get("name", file.name), algorithm=custom.get("algorithm", ""),
                    launch_lat_deg=home[0], launch_lon_deg=home[1], launch_amsl_m=home[2],
                    takeoff_alt_agl=takeoff_agl, waypoints=tuple(waypoints), cruise_speed_ms=speed, end=end,
-                   meta=custom.get("meta", {}), fence=file.fence)
+                   meta=custom.get("meta", {}), fence=file.fence, camera=camera,
+                   capture=Capture(mode, spacing if mode == "distance" else 0.0))
 
 
 def mission_file_of(mission: Mission) -> MissionFile:
@@ -204,7 +269,8 @@ def plan_document(mission: Mission, *, firmware_type: int = FIRMWARE_PX4) -> dic
         "rallyPoints": {"points": [], "version": 2},
         CUSTOM_KEY: {"version": 1, "name": mission.name, "algorithm": mission.algorithm,
                      "takeoff_alt_agl": mission.takeoff_alt_agl,
-                     "local_xyz": [[w.x, w.y, w.z] for w in mission.waypoints], "meta": mission.meta},
+                     "local_xyz": [[w.x, w.y, w.z] for w in mission.waypoints], "meta": mission.meta,
+                     "camera": None if mission.camera is None else camera_record(mission.camera)},
     }
 
 

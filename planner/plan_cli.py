@@ -8,15 +8,19 @@ import json
 import math
 import sys
 
+from .camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from .constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
 from .generators import monte_carlo_map, voronoi_map
 from .mapfile import load_map, save_map
+from .mission import with_capture
 from .missionfile import MissionError, write_plan, write_wpl
 from .pipeline import ALGORITHMS, PlanResult, check_launch, plan_mission
 from .proxy import ProxyError
 from .route import SOLVERS
 
 USER_ERRORS: tuple[type[BaseException], ...] = (ProxyError, MissionError)
+MAX_HOLD_S = 3600.0       # the pre-flight check's limit (flighttest.mission_check)
+DEFAULT_PHOTO_HOLD_S = 2.0
 GENERATORS = {"montecarlo": monte_carlo_map, "voronoi": voronoi_map}
 
 
@@ -80,6 +84,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="PATH.plan", help="QGroundControl .plan file to write")
     p.add_argument("--wpl", metavar="PATH", help="also write MAVLink WPL 110 text (QGC .waypoints)")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
+    p.add_argument("--camera", choices=(*CAMERAS, "none"),
+                   help="camera recorded in the .plan (and so in the flight's recording, for DRI): thermal "
+                   "(640x512, 46 deg) or visual (8000x6000, 85 deg); default: the one whose FOV is --alpha, "
+                   "else none")
+    p.add_argument("--capture", choices=CAPTURE_MODES,
+                   help="camera items in the mission (gimbal down after takeoff, level before the end, and): "
+                   "video (record the whole survey; default for vwsga variants), photo (a still at each "
+                   "viewpoint after a --hold), distance (trigger every footprint x (1 - overlap) metres along "
+                   "the transects, as QGroundControl's survey; lawnmowers only, their default) or none")
+    p.add_argument("--hold", type=float, metavar="S",
+                   help=f"with --capture photo: seconds to hold at each viewpoint before the still "
+                   f"(default {DEFAULT_PHOTO_HOLD_S:g})")
     p.set_defaults(func=run)
 
 
@@ -102,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     result = plan_mission(proxy, constraints, args.algorithm, solver=args.solver, launch_xy=args.launch,
                           top_faces=args.top_faces, transect_angle_deg=args.transect_angle, overlap=args.overlap,
                           cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage)
+    result = dataclasses.replace(result, mission=_with_camera(result, args))
     write_plan(result.mission, args.out)
     if args.wpl:
         write_wpl(result.mission, args.wpl)
@@ -112,6 +129,27 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(summary)
     return 0
+
+
+def _with_camera(result: PlanResult, args: argparse.Namespace):
+    """The planned mission with its camera and capture items (--camera, --capture, --hold)."""
+    lawnmower = result.viewpoints.method == "transects"
+    mode = args.capture or ("distance" if lawnmower else "video")
+    if args.hold is not None and mode != "photo":
+        raise MissionError(f"--hold applies to --capture photo, not to --capture {mode}")
+    hold = DEFAULT_PHOTO_HOLD_S if args.hold is None else args.hold
+    if not (math.isfinite(hold) and 0.0 <= hold <= MAX_HOLD_S):
+        raise MissionError(f"--hold must be within 0..{MAX_HOLD_S:g} s, got {hold:g}")
+    if mode == "distance" and not lawnmower:
+        raise MissionError(f"--capture distance triggers along lawnmower transects; {args.algorithm} flies "
+                           "viewpoints: use --capture photo or video")
+    camera = camera_for_fov(args.alpha) if args.camera is None else CAMERAS.get(args.camera)
+    stats = result.viewpoints.stats
+    # Front overlap as the side overlap (QGroundControl's default): one still per transect spacing.
+    capture = Capture(mode, trigger_distance_m(stats["altitude_m"], args.alpha, stats["overlap"])
+                      if mode == "distance" else 0.0)
+    transit = frozenset(result.stats.get("clearance", {}).get("transit_waypoints", ()))
+    return with_capture(result.mission, camera, capture, hold_s=hold, skip=transit)
 
 
 def _summary(result: PlanResult, args: argparse.Namespace) -> dict:

@@ -36,6 +36,7 @@ import math
 from dataclasses import dataclass, replace
 from enum import Enum
 
+from .camera import SimCamera
 from .config import SimConfig
 from .dynamics import Setpoint, State
 from .params import Param
@@ -324,6 +325,7 @@ class ArduCopter(SimVehicle):
         self._landed_at: float | None = None
         self._last_fall_speed = 0.0
         self._yaw_goal: float | None = None
+        self.camera = SimCamera()
         self._apply_faults()
 
     # ------------------------------------------------------------ persona hooks
@@ -699,6 +701,7 @@ class ArduCopter(SimVehicle):
                 self.mission_seq += 1
                 continue
             if item.command not in NAV_COMMANDS:
+                self.camera.run_mission_item(item, self.time_s, self.state)
                 self.mission_seq += 1     # other DO_* and conditions: nothing to fly here
                 continue
             break

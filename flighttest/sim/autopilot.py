@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 from enum import Enum
 
 from . import dynamics, px4_auto
+from .camera import SimCamera
 from .config import SimConfig
 from .dynamics import Setpoint, State
 from .energy import GRAVITY
@@ -93,6 +94,7 @@ class Autopilot(SimVehicle):
         self._ground_since: float | None = None
         self._landed_at: float | None = None
         self._last_fall_speed = 0.0
+        self.camera = SimCamera()
         self._apply_faults()
 
     # ----------------------------------------------------------------- helpers
@@ -567,6 +569,7 @@ class Autopilot(SimVehicle):
                 self.mission_state = MISSION_STATE_ACTIVE   # finished on landing
                 return self._rtl()
             if item.command not in (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LOITER_UNLIM, NAV_TAKEOFF, NAV_LAND):
+                self.camera.run_mission_item(item, self.time_s, self.state)
                 self.mission_seq += 1        # DO_* and conditions: nothing to fly
                 continue
             break

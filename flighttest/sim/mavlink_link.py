@@ -37,6 +37,7 @@ from .autopilot import (
     MAV_RESULT_UNSUPPORTED, SEVERITY_CRITICAL, MissionItem,
 )
 from .arducopter import STREAM_GROUPS
+from .camera import CAMERA_COMMANDS, Still
 from .energy import GRAVITY
 from .persona import PX4, Persona
 
@@ -159,6 +160,8 @@ class MavlinkLink:
         self._out = bytearray()         # messages waiting to go out in one datagram
         self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=1)
         self.mav.robust_parsing = True
+        # The camera manager speaks as a component of its own, as a real one does.
+        self.camera_mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=mavlink.MAV_COMP_ID_CAMERA)
         self.rates_hz = dict(DEFAULT_RATES_HZ) if persona.streams_from_boot else \
             rates_from_stream_params(autopilot.param)
         self._home_sent = persona.streams_from_boot   # ArduPilot announces home once, unasked
@@ -186,12 +189,12 @@ class MavlinkLink:
         self.sock.close()
 
     # ------------------------------------------------------------ transport
-    def send(self, message) -> None:
+    def send(self, message, *, camera: bool = False) -> None:
         """Queue `message` for the peer (it goes out at the next flush, or when the
-        datagram being packed is full)."""
+        datagram being packed is full); `camera`: from the camera's component."""
         if self.ap.downlink_cut or self.peer is None:
             return   # link_loss (out of radio range), or nobody has called yet
-        data = message.pack(self.mav)
+        data = message.pack(self.camera_mav if camera else self.mav)
         if len(self._out) + len(data) > MAX_DATAGRAM_BYTES:
             self.flush()
         self._out += data
@@ -271,6 +274,7 @@ class MavlinkLink:
             elif event.kind == "position":
                 self.send(self.build(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
         self.ap.events.clear()
+        self._camera_messages()
         mode = (self.ap.custom_mode, self.ap.armed)
         changed = mode != self._last_mode
         if t >= self.next_heartbeat_s or changed:
@@ -303,6 +307,26 @@ class MavlinkLink:
                 else:
                     self.send(self.build(msg_id))
         self._retry_upload(now_wall)
+
+    def _camera_messages(self) -> None:
+        """What a camera manager says after this step: per still CAMERA_TRIGGER (the
+        autopilot's) and CAMERA_IMAGE_CAPTURED (the camera's, geotagged, with the
+        gimbal's attitude in NED); per video start or stop CAMERA_CAPTURE_STATUS."""
+        camera = self.ap.camera
+        camera.follow(self.ap.time_s, self.ap.state)
+        for change in camera.drain():
+            boot_ms = int(change.time_s * 1000.0)
+            if isinstance(change, Still):
+                lat, lon, amsl = self.ap.frame.to_geodetic(*change.position)
+                q = [float(v) for v in QuaternionBase([0.0, math.radians(change.pitch_deg), change.yaw]).q]
+                self.send(mavlink.MAVLink_camera_trigger_message(int(change.time_s * 1e6), change.index))
+                self.send(mavlink.MAVLink_camera_image_captured_message(
+                    boot_ms, self.epoch_unix_us + int(change.time_s * 1e6), 1, round(lat * 1e7), round(lon * 1e7),
+                    round(amsl * 1000), round((change.position[2] - self.ap.home[2]) * 1000), q, change.index, 1,
+                    f"IMG_{change.index:05d}.jpg".encode()), camera=True)
+            else:
+                self.send(mavlink.MAVLink_camera_capture_status_message(
+                    boot_ms, 0, int(change.recording), 0.0, 0, 1e6, change.image_count), camera=True)
 
     def heartbeat(self):
         ap, persona = self.ap, self.persona
@@ -520,6 +544,8 @@ class MavlinkLink:
                 self._ack(m, MAV_RESULT_ACCEPTED)
                 self.send(reply)
                 return
+        elif c in CAMERA_COMMANDS:   # a camera or gimbal command outside a mission: acted on at once
+            ap.camera.run_item(c, (*p, p5, p6, p7), ap.time_s, ap.state)
         elif c == mavlink.MAV_CMD_INJECT_FAILURE:
             unit = {mavlink.FAILURE_UNIT_SENSOR_GPS: "gps_loss", mavlink.FAILURE_UNIT_SYSTEM_MOTOR: "motor_failure",
                     mavlink.FAILURE_UNIT_SYSTEM_BATTERY: "battery_low"}.get(_int(p[0]))
