@@ -83,6 +83,19 @@ SIM_TRUTH = _schema(
 FLIGHT_EVENT = _schema(
     "flighttest.FlightEvent", "A step of the flight story", event=_STR, detail=_STR)
 
+CAMERA_CAPTURE = _schema(
+    "flighttest.CameraCapture",
+    "A still taken: CAMERA_IMAGE_CAPTURED (geotagged by the camera, q its attitude in NED, "
+    "w x y z) or CAMERA_TRIGGER (the autopilot's trigger, with the vehicle's position then and "
+    "no camera attitude)",
+    source={"enum": ["CAMERA_IMAGE_CAPTURED", "CAMERA_TRIGGER"]}, image_index=_INT,
+    lat_deg=_NUM_OR_NULL, lon_deg=_NUM_OR_NULL, alt_amsl_m=_NUM_OR_NULL, alt_rel_m=_NUM_OR_NULL,
+    qw=_NUM_OR_NULL, qx=_NUM_OR_NULL, qy=_NUM_OR_NULL, qz=_NUM_OR_NULL)
+
+CAMERA_STATUS = _schema(
+    "flighttest.CameraStatus", "Camera capture state (CAMERA_CAPTURE_STATUS)",
+    video_on=_BOOL, image_count=_INT, recording_time_s=_NUM)
+
 # topic -> schema; the recorder registers exactly these channels.
 TOPICS: dict[str, dict] = {
     "/vehicle/global_position": GLOBAL_POSITION,
@@ -96,6 +109,8 @@ TOPICS: dict[str, dict] = {
     "/vehicle/status_text": LOG,
     "/sim/truth": SIM_TRUTH,
     "/flight/event": FLIGHT_EVENT,
+    "/camera/capture": CAMERA_CAPTURE,
+    "/camera/status": CAMERA_STATUS,
 }
 
 # Topics whose schema is Foxglove's: they carry a {sec, nsec} `timestamp` as well.

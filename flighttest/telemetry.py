@@ -59,7 +59,11 @@ SIM_TRUTH_NAMES = {"POWER_W": "power_w", "THRUST_N": "thrust_n", "WIND_MS": "win
 RAW_MESSAGES = ("HEARTBEAT", "SYSTEM_TIME", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED",
                 "ATTITUDE", "ATTITUDE_QUATERNION", "SYS_STATUS", "BATTERY_STATUS",
                 "EXTENDED_SYS_STATE", "MISSION_CURRENT", "MISSION_ITEM_REACHED",
-                "STATUSTEXT", "NAMED_VALUE_FLOAT", "HOME_POSITION")
+                "STATUSTEXT", "NAMED_VALUE_FLOAT", "HOME_POSITION",
+                "CAMERA_TRIGGER", "CAMERA_IMAGE_CAPTURED", "CAMERA_CAPTURE_STATUS")
+# Camera messages come from the autopilot (CAMERA_TRIGGER) or from a camera component
+# (id 100 and up): accepted from any component of the vehicle's system.
+CAMERA_MESSAGES = frozenset(("CAMERA_TRIGGER", "CAMERA_IMAGE_CAPTURED", "CAMERA_CAPTURE_STATUS"))
 # The recorded channels that stream several times a second: a hole in one is a gap.
 GAP_CHANNELS = ("/vehicle/global_position", "/vehicle/local_position", "/vehicle/attitude",
                 "/vehicle/battery", "/sim/truth")
@@ -292,7 +296,7 @@ class Telemetry:
         if name == "HEARTBEAT" and self._autopilot_component is None:
             if json.loads(message.fields_json).get("autopilot") != MAV_AUTOPILOT_INVALID:
                 self._autopilot_component = message.component_id
-        if message.component_id != self._autopilot_component:
+        if message.component_id != self._autopilot_component and name not in CAMERA_MESSAGES:
             return False, False  # cameras, gimbals, companions: not the autopilot
         now = time.monotonic()
         self.state.last_heard = now
@@ -511,6 +515,29 @@ class Telemetry:
         self._truth[key] = f["value"]
         if key == "power_w":  # one SimTruth sample per power sample, with the latest others
             self._write("/sim/truth", self._stamp(f), dict(self._truth))
+
+    def _on_camera_trigger(self, f: dict) -> None:
+        s = self.state   # no pose in the message: the vehicle's, as last heard
+        self._recorder.write("/camera/capture", s.t_s, {
+            "source": "CAMERA_TRIGGER", "image_index": f["seq"], "lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
+            "alt_amsl_m": s.alt_amsl_m, "alt_rel_m": s.alt_rel_m, "qw": None, "qx": None, "qy": None, "qz": None})
+
+    def _on_camera_image_captured(self, f: dict) -> None:
+        if f["capture_result"] != 1:
+            self.event("camera", f"image {f['image_index']} failed (capture_result {f['capture_result']})")
+            return
+        q = [float(v) for v in f["q"]]
+        if not any(q):   # all zeros: the camera does not know its attitude
+            q = [math.nan] * 4
+        self._recorder.write("/camera/capture", self._stamp(f), {
+            "source": "CAMERA_IMAGE_CAPTURED", "image_index": f["image_index"], "lat_deg": f["lat"] / 1e7,
+            "lon_deg": f["lon"] / 1e7, "alt_amsl_m": f["alt"] / 1000.0, "alt_rel_m": f["relative_alt"] / 1000.0,
+            "qw": q[0], "qx": q[1], "qy": q[2], "qz": q[3]})
+
+    def _on_camera_capture_status(self, f: dict) -> None:
+        self._recorder.write("/camera/status", self._stamp(f), {
+            "video_on": f["video_status"] == 1, "image_count": f.get("image_count", 0),
+            "recording_time_s": f["recording_time_ms"] / 1000.0})
 
     def _on_home_position(self, f: dict) -> None:
         self.state.home = (f["latitude"] / 1e7, f["longitude"] / 1e7, f["altitude"] / 1000.0)

@@ -8,6 +8,13 @@ span a box in the image, and its larger side is the pixels-on-target of that sam
 Like the seed's hand-drawn boxes the box is aligned with the image, so a target seen
 diagonally (yaw) spans up to √2 times its side. The best sample over the flight decides
 the target's class.
+
+Which poses count is what the camera recorded (`camera_views`): the stills of a photo
+or trigger-by-distance mission (/camera/capture: each CAMERA_IMAGE_CAPTURED at its
+geotag and the camera's attitude — a gimbal pointing down — or, from an autopilot that
+sends only CAMERA_TRIGGER, the vehicle's pose then); the track while the video was on
+(/camera/status); the whole track when the recording has neither (a camera that was not
+heard: the old, optimistic assumption).
 """
 from __future__ import annotations
 
@@ -119,6 +126,83 @@ def body_axes_enu(rpy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return to_enu(fwd_ned), to_enu(right_ned), to_enu(down_ned)
 
 
+def camera_axes_enu(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Image-up, image-right and optical axes in ENU for (n, 4) camera quaternions (w, x,
+    y, z; camera -> NED, MAVLink's camera frame: x along the optical axis, y to the
+    image's right, z to its bottom), in the order body_axes_enu gives a nadir camera's."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    optical = np.column_stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)])
+    right = np.column_stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)])
+    bottom = np.column_stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+    to_enu = lambda v: np.column_stack([v[:, 1], v[:, 0], -v[:, 2]])  # noqa: E731
+    return to_enu(-bottom), to_enu(right), to_enu(optical)
+
+
+@dataclass(frozen=True, eq=False)
+class CameraViews:
+    """The poses the camera saw from: vehicle times `t`, positions `pos` (k, 3) in the
+    analysis frame, the camera `axes` (image up, image right, optical axis; each (k, 3)),
+    `dt` the time each pose stands for (0 for a still) and `source` in words."""
+
+    t: np.ndarray
+    pos: np.ndarray
+    axes: tuple[np.ndarray, np.ndarray, np.ndarray]
+    dt: np.ndarray
+    source: str
+    stills: bool = False
+
+
+def camera_views(log: FlightLog, origin: GeoOrigin) -> CameraViews:
+    """The recorded stills, else the track while video was recording, else the whole
+    track (module docstring); LogError when no position was recorded at all."""
+    stills = _stills(log, origin)
+    if stills is not None:
+        return stills
+    t, pos = positions_enu(log, origin)
+    if len(t) == 0:
+        raise LogError(f"{log.path.name}: no usable global position samples")
+    source = f"the whole track ({len(t)} poses; no camera capture recorded)"
+    status = log.channel("/camera/status")
+    if status is not None and "video_on" in status:
+        # The state each status message announced holds until the next one.
+        idx = np.searchsorted(status.t, t, side="right") - 1
+        on = np.where(idx >= 0, status["video_on"][np.maximum(idx, 0)].astype(bool), False)
+        dt_all = np.diff(t, append=t[-1])
+        source = f"the track while video recorded ({float(dt_all[on].sum()):.0f} s, {int(on.sum())} poses)"
+        t, pos = t[on], pos[on]
+    rpy = attitude_at(log, t)
+    axes = body_axes_enu(rpy if rpy is not None else np.zeros((len(t), 3)))
+    return CameraViews(t, pos, axes, np.diff(t, append=t[-1]) if len(t) else np.zeros(0), source)
+
+
+def _stills(log: FlightLog, origin: GeoOrigin) -> CameraViews | None:
+    """The camera's geotagged stills (CAMERA_IMAGE_CAPTURED), else the autopilot's
+    triggers (CAMERA_TRIGGER, at the vehicle's pose); None when neither was recorded."""
+    ch = log.channel("/camera/capture")
+    if ch is None or "source" not in ch:
+        return None
+    lla = np.column_stack([ch["lat_deg"], ch["lon_deg"], ch["alt_amsl_m"]]).astype(float)
+    for source in ("CAMERA_IMAGE_CAPTURED", "CAMERA_TRIGGER"):
+        rows = np.flatnonzero((ch["source"] == source) & np.isfinite(lla).all(axis=1))
+        if len(rows):
+            break
+    else:
+        return None
+    t, pos = ch.t[rows], geodetic_to_enu(origin, lla[rows])
+    rpy = attitude_at(log, t)
+    fwd, right, down = body_axes_enu(rpy if rpy is not None else np.zeros((len(t), 3)))
+    q = np.column_stack([ch[k][rows] for k in ("qw", "qx", "qy", "qz")]).astype(float) \
+        if all(k in ch for k in ("qw", "qx", "qy", "qz")) else np.full((len(t), 4), np.nan)
+    known = np.isfinite(q).all(axis=1) & (np.abs(q).sum(axis=1) > 0)
+    if known.any():   # the camera's own attitude (a gimbal); else a nadir camera fixed to the body
+        cam = camera_axes_enu(q[known])
+        for axis, c in zip((fwd, right, down), cam):
+            axis[known] = c
+    return CameraViews(t, pos, (fwd, right, down), np.zeros(len(t)),
+                       f"{len(t)} stills ({source})", stills=True)
+
+
 def target_points(target: Target, xy: tuple[float, float], grid: int) -> np.ndarray:
     """(grid², 3) points on the target's top face, edges included."""
     gx = xy[0] + np.linspace(-target.width_m / 2, target.width_m / 2, grid)
@@ -155,23 +239,19 @@ def _target_xy(target: Target, origin: GeoOrigin, in_map_frame: bool) -> tuple[f
 
 def dri_table(log: FlightLog, targets: Sequence[Target], camera: Camera,
               proxy: ProxyMap | None, *, thresholds: DriThresholds | None = None,
-              grid: int = 5) -> list[TargetResult]:
+              grid: int = 5, views: CameraViews | None = None) -> list[TargetResult]:
     """Best pixels-on-target and DRI class of every target over the flight.
 
     Targets are placed by x, y in `proxy`'s frame; without a proxy, by lat/lon about the
     launch point (nothing occludes then). A target never in frame, or only ever behind
     polyhedra, is undetectable with pixels 0. Without recorded attitude the vehicle is
-    taken as level, heading north."""
+    taken as level, heading north. `views`: the poses to judge (default camera_views)."""
     thresholds = thresholds or mesnik_thresholds()
     origin = proxy.origin if proxy is not None else home_origin(log)
     if origin is None:
         raise LogError(f"{log.path.name}: no global position recorded: cannot place the camera")
-    t, pos = positions_enu(log, origin)
-    if len(t) == 0:
-        raise LogError(f"{log.path.name}: no usable global position samples")
-    rpy = attitude_at(log, t)
-    axes = body_axes_enu(rpy if rpy is not None else np.zeros((len(t), 3)))
-    dt = np.diff(t, append=t[-1])
+    views = views or camera_views(log, origin)
+    t, pos, axes, dt = views.t, views.pos, views.axes, views.dt
     occluders = proxy is not None and len(proxy.polyhedra) > 0
     results = []
     for target in targets:
@@ -189,11 +269,11 @@ def dri_table(log: FlightLog, targets: Sequence[Target], camera: Camera,
         ranges = np.linalg.norm(pos - centre, axis=1)
         # A level pinhole sees the same span from anywhere at one height: among equal
         # spans, the best sample sees most of the target, then from nearest.
-        tied = np.flatnonzero(pixels >= pixels.max() - 1e-6)
-        best = int(tied[np.lexsort((ranges[tied], -seen[tied].mean(axis=1)))[0]])
+        tied = np.flatnonzero(pixels >= pixels.max(initial=0.0) - 1e-6)
+        best = int(tied[np.lexsort((ranges[tied], -seen[tied].mean(axis=1)))[0]]) if len(tied) else 0
         where = tuple(float(c) for c in centre)
         in_frame_s, seen_s = float(dt[in_view].sum()), float(dt[seen.any(axis=1)].sum())
-        if pixels[best] <= 0:
+        if len(t) == 0 or pixels[best] <= 0:
             results.append(TargetResult(target, where, 0.0, "undetectable", None, None, None, 0.0,
                                         in_frame_s, seen_s))
             continue

@@ -18,7 +18,7 @@ from mcap.records import Attachment, Channel as McapChannel, Footer, Message, Me
 from mcap.stream_reader import StreamReader
 
 from flighttest.schemas import TOPICS
-from planner.camera import Camera
+from planner.camera import Camera, camera_from_record
 from planner.mapfile import loads_map
 from planner.proxy import ProxyError, ProxyMap
 
@@ -197,6 +197,19 @@ def _camera(flight: dict[str, str], warnings: list[str]) -> Camera | None:
         return None
 
 
+def _plan_camera(raw: bytes | None, warnings: list[str]) -> Camera | None:
+    """The camera a planner recorded in the uploaded mission (mission.plan's
+    "flighttest" block, planner/missionfile.py), None when it recorded none."""
+    if raw is None:
+        return None
+    try:
+        record = json.loads(raw).get("flighttest", {}).get("camera")
+        return None if record is None else camera_from_record(record)
+    except (UnicodeDecodeError, ValueError, AttributeError, RecursionError) as exc:
+        warnings.append(f"attachment mission.plan: flighttest.camera is unusable ({exc}); no camera from it")
+        return None
+
+
 def _proxy(text: bytes, source: str, warnings: list[str]) -> ProxyMap | None:
     try:
         return loads_map(text.decode("utf-8", errors="replace"), source=source)
@@ -284,8 +297,9 @@ def read_flight(path: str | Path) -> FlightLog:
         for needed in ("/vehicle/global_position", "/vehicle/battery", "/vehicle/state"):
             if needed not in by_topic or not len(by_topic[needed]):
                 warnings.append(f"channel {needed} is missing or empty")
-    camera = _camera(scan.metadata.get("flight", {}), warnings)
     attachments = scan.attachments
+    camera = _camera(scan.metadata.get("flight", {}), warnings) or _plan_camera(attachments.get("mission.plan"),
+                                                                                warnings)
     proxy = (_proxy(attachments["map.json"], f"{path.name}:map.json", warnings)
              if "map.json" in attachments else None)
     targets: tuple[Target, ...] = ()

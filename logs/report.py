@@ -23,7 +23,7 @@ import numpy as np
 from planner.camera import Camera
 from planner.proxy import ProxyMap
 
-from .dri import DRI_CLASSES, TargetResult, dri_table
+from .dri import DRI_CLASSES, TargetResult, camera_views, dri_table
 from .errors import LogError
 from .flightlog import FlightLog, read_flight
 from .metrics import FlightMetrics, flight_metrics, mmss
@@ -100,6 +100,7 @@ class FlightSummary:
     proxy: ProxyMap | None
     outcome: dict
     gaps: tuple[dict, ...] = ()   # the recording's telemetry_gap events (channel, from_s, to_s, length_s, ...)
+    dri_source: str = ""          # the poses DRI judged: stills, the video's track or the whole track
 
     @property
     def degraded(self) -> bool:
@@ -148,7 +149,7 @@ class FlightSummary:
                 "metrics": self.metrics.as_dict(),
                 **{f"{c}_pct": self.dri_pct(c) for c in DRI_CLASSES[1:]},
                 "targets": [r.as_dict() for r in self.dri], "outcome": self.outcome,
-                "degraded": self.degraded, "telemetry_gaps": list(self.gaps),
+                "degraded": self.degraded, "telemetry_gaps": list(self.gaps), "dri_source": self.dri_source,
                 "warnings": list(self.warnings)}
 
 
@@ -157,7 +158,9 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
               label: str | None = None, ceiling_amsl_m: float | None = None,
               log: FlightLog | None = None) -> FlightSummary:
     """Metrics and DRI for one file. Targets, camera and map default to the file's own
-    (targets.json, flight.camera, map.json); what cannot be computed is a warning."""
+    (targets.json, flight.camera or the camera mission.plan records, map.json); DRI
+    judges the poses the camera recorded (logs.dri.camera_views); what cannot be
+    computed is a warning."""
     log = log or read_flight(path)
     warnings = list(log.warnings)
     targets = tuple(log.targets if targets is None else targets)
@@ -166,13 +169,17 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
     metrics = flight_metrics(log, ceiling_amsl_m=ceiling_amsl_m)
     warnings += metrics.warnings
     dri: tuple[TargetResult, ...] = ()
+    dri_source = ""
     if camera is None:
         warnings.append("no camera (neither flight.camera metadata nor --camera): DRI skipped")
     elif not targets:
         warnings.append("no targets (neither targets.json attachment nor --targets): DRI skipped")
     else:
         try:
-            dri = tuple(dri_table(log, targets, camera, proxy))
+            origin = proxy.origin if proxy is not None else home_origin(log)
+            views = camera_views(log, origin) if origin is not None else None
+            dri = tuple(dri_table(log, targets, camera, proxy, views=views))
+            dri_source = views.source if views is not None else ""
             if log.channel("/vehicle/attitude") is None:
                 warnings.append("no attitude recorded: DRI assumed a level vehicle heading north")
         except LogError as exc:
@@ -188,7 +195,7 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
     algorithm = log.flight.get("algorithm", "")
     gaps = telemetry_gaps(log)
     summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
-                            tuple(warnings), series, planned, proxy, log.outcome, gaps)
+                            tuple(warnings), series, planned, proxy, log.outcome, gaps, dri_source)
     if summary.degraded:
         longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
         warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"
@@ -306,6 +313,7 @@ def format_targets(summaries: Sequence[FlightSummary]) -> str:
             cells.append("n/a" if r is None else
                          f"{r.box_px[0]:.0f}x{r.box_px[1]:.0f} {letter[r.dri_class]}")
         lines.append(name[:15].ljust(16) + occlusion.ljust(11) + "".join(c.ljust(width) for c in cells))
+    lines += [f"{s.column_key}: DRI from {s.dri_source}" for s in cols if s.dri_source]
     return "\n".join(line.rstrip() for line in lines) + (
         "\nimage box width x height (px) at the best sample; - undetectable, D detectable, "
         "R recognizable, I identifiable\n")
