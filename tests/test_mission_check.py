@@ -143,11 +143,11 @@ def test_too_many_items_and_unknown_commands(tmp_path, capsys):
 
     path = edited_plan(tmp_path, FIRST_WP, HOLD, 0.0)
     doc = json.loads(path.read_text())
-    doc["mission"]["items"][FIRST_WP]["command"] = 203  # a camera trigger: the planner writes none
+    doc["mission"]["items"][FIRST_WP]["command"] = 183  # a servo: nothing a survey (or the planner) uses
     path.write_text(json.dumps(doc))
     assert main(["fly", str(path), "--out", str(tmp_path / "x.mcap")]) == 2
     assert capsys.readouterr().err.startswith(
-        f"flighttest fly: error: {path}: item 4 (MAV_CMD_DO_DIGICAM_CONTROL 203): command not supported: "
+        f"flighttest fly: error: {path}: item 4 (MAV_CMD_DO_SET_SERVO 183): command not supported: "
         "the harness flies NAV_TAKEOFF 22, DO_CHANGE_SPEED 178, NAV_WAYPOINT 16, NAV_LOITER_TIME 19, "
         "NAV_RETURN_TO_LAUNCH 20, NAV_LAND 21")
     assert not (tmp_path / "x.mcap").exists()
