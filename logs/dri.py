@@ -89,7 +89,8 @@ class TargetResult:
     `visible_fraction` is the share of the target in frame and in line of sight then.
     `in_frame_s` / `seen_s`: vehicle time with any of the target in frame / seen.
     `position`: the target's top-face centre in the analysis frame; `box_px`: the image
-    box (width x height, px) at the best sample, as Table 5.2 lists them."""
+    box (width x height, px) at the best sample, as Table 5.2 lists them. `seen_stills`:
+    how many stills saw any of it (DRI from stills, where a pose stands for no time)."""
 
     target: Target
     position: tuple[float, float, float]
@@ -102,6 +103,7 @@ class TargetResult:
     in_frame_s: float
     seen_s: float
     box_px: tuple[float, float] = (0.0, 0.0)
+    seen_stills: int = 0
 
     def as_dict(self) -> dict:
         return {"name": self.target.name, "kind": self.target.kind,
@@ -110,7 +112,8 @@ class TargetResult:
                 "dri_class": self.dri_class, "best_t_s": self.best_t_s,
                 "best_position": self.best_position, "best_range_m": self.best_range_m,
                 "visible_fraction": round(self.visible_fraction, 3),
-                "in_frame_s": round(self.in_frame_s, 2), "seen_s": round(self.seen_s, 2)}
+                "in_frame_s": round(self.in_frame_s, 2), "seen_s": round(self.seen_s, 2),
+                "seen_stills": self.seen_stills}
 
 
 def body_axes_enu(rpy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -273,6 +276,7 @@ def dri_table(log: FlightLog, targets: Sequence[Target], camera: Camera,
         best = int(tied[np.lexsort((ranges[tied], -seen[tied].mean(axis=1)))[0]]) if len(tied) else 0
         where = tuple(float(c) for c in centre)
         in_frame_s, seen_s = float(dt[in_view].sum()), float(dt[seen.any(axis=1)].sum())
+        stills = int(seen.any(axis=1).sum()) if views.stills else 0
         if len(t) == 0 or pixels[best] <= 0:
             results.append(TargetResult(target, where, 0.0, "undetectable", None, None, None, 0.0,
                                         in_frame_s, seen_s))
@@ -280,5 +284,5 @@ def dri_table(log: FlightLog, targets: Sequence[Target], camera: Camera,
         results.append(TargetResult(
             target, where, float(pixels[best]), thresholds.classify(pixels[best]), float(t[best]),
             tuple(float(c) for c in pos[best]), float(ranges[best]), float(seen[best].mean()),
-            in_frame_s, seen_s, (float(box_w[best]), float(box_h[best]))))
+            in_frame_s, seen_s, (float(box_w[best]), float(box_h[best])), stills))
     return results

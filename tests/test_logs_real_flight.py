@@ -63,7 +63,9 @@ def test_dri_of_a_target_under_the_farthest_waypoint(flown, tmp_path):
     nadir = 640 / (2 * z * math.tan(math.radians(23)))
     assert nadir * 0.95 <= r.pixels <= nadir * math.sqrt(2) / math.cos(math.radians(25)) ** 2
     assert math.dist(r.best_position[:2], (x, y)) < 10 and abs(r.best_position[2] - z) < 3
-    assert r.visible_fraction == 1.0 and r.seen_s > 0
+    # The lawnmower triggers its camera by distance: DRI comes from its stills.
+    assert s.dri_source.endswith("stills (CAMERA_IMAGE_CAPTURED)")
+    assert r.visible_fraction == 1.0 and r.seen_stills > 0 and r.best_t_s in set(log.channel("/camera/capture").t)
     assert r.dri_class == ("recognizable" if r.pixels >= 24 else "detectable")
     saved = write_rerun([flown / "f.mcap"], save=tmp_path / "r.rrd", summaries=[s])
     assert saved.stat().st_size > 10_000
