@@ -203,7 +203,7 @@ def _stills(log: FlightLog, origin: GeoOrigin) -> CameraViews | None:
         for axis, c in zip((fwd, right, down), cam):
             axis[known] = c
     return CameraViews(t, pos, (fwd, right, down), np.zeros(len(t)),
-                       f"{len(t)} stills ({source})", stills=True)
+                       f"{len(t)} still{'s' if len(t) != 1 else ''} ({source})", stills=True)
 
 
 def target_points(target: Target, xy: tuple[float, float], grid: int) -> np.ndarray:
