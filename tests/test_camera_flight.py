@@ -7,11 +7,13 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import time
 
 import numpy as np
 import pytest
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from pymavlink import mavutil
 
 from flight_fixtures import local_mission
 from flighttest.adapter import adapter_for
@@ -20,7 +22,7 @@ from flighttest.cli import main
 from flighttest.flight import fly_mission
 from flighttest.mission_items import mission_items
 from flighttest.recorder import read_recording
-from flighttest.sim import SimConfig
+from flighttest.sim import SimConfig, SitlProcess
 from logs.flightlog import read_flight
 from logs.report import summarize
 from logs.targets import Target
@@ -152,3 +154,38 @@ def test_hand_fly_and_report_give_dri_with_no_camera_options(tmp_path, capsys):
     assert rows["camera"]["name"] == THERMAL_46.name and rows["targets"][0]["pixels"] > 0
     t_on, t_off = status[0]["t"], status[1]["t"]
     assert t_on <= rows["targets"][0]["best_t_s"] <= t_off
+
+
+def test_camera_commands_sent_directly_are_acknowledged_and_answered_by_the_camera_component():
+    port = free_udp_port()
+    cfg = SimConfig(home_lat_deg=HOME[0], home_lon_deg=HOME[1], home_amsl_m=HOME[2], port=port, speedup=SPEEDUP)
+    link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    try:
+        with SitlProcess(cfg):
+            link.wait_heartbeat(timeout=5)
+            answers = {}
+            for command, params in ((mavutil.mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, (-90, 0, math.nan, math.nan)),
+                                    (mavutil.mavlink.MAV_CMD_VIDEO_START_CAPTURE, (0, 0, 0, 0)),
+                                    (mavutil.mavlink.MAV_CMD_IMAGE_START_CAPTURE, (0, 0, 1, 0))):
+                link.mav.command_long_send(1, 1, command, 0, *params, 0, 0, 0)
+                deadline = time.monotonic() + 5.0
+                while command not in answers and time.monotonic() < deadline:
+                    m = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+                    if m is not None:
+                        answers[m.command] = m.result
+            assert set(answers.values()) == {mavutil.mavlink.MAV_RESULT_ACCEPTED} and len(answers) == 3
+            got = {}
+            deadline = time.monotonic() + 5.0
+            while len(got) < 3 and time.monotonic() < deadline:
+                m = link.recv_match(type=["CAMERA_CAPTURE_STATUS", "CAMERA_IMAGE_CAPTURED", "CAMERA_TRIGGER"],
+                                    blocking=True, timeout=0.2)
+                if m is not None:
+                    got[m.get_type()] = m
+    finally:
+        link.close()
+    assert got["CAMERA_CAPTURE_STATUS"].video_status == 1
+    assert got["CAMERA_CAPTURE_STATUS"].get_srcComponent() == mavutil.mavlink.MAV_COMP_ID_CAMERA
+    shot = got["CAMERA_IMAGE_CAPTURED"]
+    assert shot.get_srcComponent() == mavutil.mavlink.MAV_COMP_ID_CAMERA and shot.capture_result == 1
+    assert (shot.lat / 1e7, shot.lon / 1e7) == pytest.approx(HOME[:2], abs=1e-5)   # on the ground at home
+    assert got["CAMERA_TRIGGER"].seq == shot.image_index == 0
