@@ -11,6 +11,7 @@ import sys
 from .camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from .constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
 from .generators import monte_carlo_map, voronoi_map
+from .lawnmower import LAWN_OVERLAPS
 from .mapfile import load_map, save_map
 from .mission import with_capture
 from .missionfile import MissionError, write_plan, write_wpl
@@ -100,6 +101,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    capture_mode, hold = _capture_options(args)
     if args.generate:
         kind, seed = args.generate
         proxy = GENERATORS[kind](seed)
@@ -118,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     result = plan_mission(proxy, constraints, args.algorithm, solver=args.solver, launch_xy=args.launch,
                           top_faces=args.top_faces, transect_angle_deg=args.transect_angle, overlap=args.overlap,
                           cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage)
-    result = dataclasses.replace(result, mission=_with_camera(result, args))
+    result = dataclasses.replace(result, mission=_with_camera(result, args, capture_mode, hold))
     write_plan(result.mission, args.out)
     if args.wpl:
         write_wpl(result.mission, args.wpl)
@@ -131,9 +133,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _with_camera(result: PlanResult, args: argparse.Namespace):
-    """The planned mission with its camera and capture items (--camera, --capture, --hold)."""
-    lawnmower = result.viewpoints.method == "transects"
+def _capture_options(args: argparse.Namespace) -> tuple[str, float]:
+    """--capture (or the algorithm's default) and --hold, checked before any planning."""
+    lawnmower = args.algorithm in LAWN_OVERLAPS
     mode = args.capture or ("distance" if lawnmower else "video")
     if args.hold is not None and mode != "photo":
         raise MissionError(f"--hold applies to --capture photo, not to --capture {mode}")
@@ -143,6 +145,11 @@ def _with_camera(result: PlanResult, args: argparse.Namespace):
     if mode == "distance" and not lawnmower:
         raise MissionError(f"--capture distance triggers along lawnmower transects; {args.algorithm} flies "
                            "viewpoints: use --capture photo or video")
+    return mode, hold
+
+
+def _with_camera(result: PlanResult, args: argparse.Namespace, mode: str, hold: float):
+    """The planned mission with its camera (--camera) and capture items."""
     camera = camera_for_fov(args.alpha) if args.camera is None else CAMERAS.get(args.camera)
     stats = result.viewpoints.stats
     # Front overlap as the side overlap (QGroundControl's default): one still per transect spacing.
