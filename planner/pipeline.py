@@ -14,7 +14,7 @@ from .clearance import ClearanceReport, path_clearance
 from .coverage import CoverageReport, plan_coverage
 from .lawnmower import LAWN_OVERLAPS, plan_lawnmower
 from .mission import Mission
-from .missionbuild import ENDS, mission_from_waypoints
+from .missionbuild import ENDS, fence_polygon, mission_from_waypoints
 from .missionfile import MissionError, check_mission
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
@@ -123,7 +123,9 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
             cap_name = "z_max" if constraints.z_max <= constraints.ceiling_agl else "the ceiling"
         else:
             cap, cap_name = constraints.ceiling_agl, "the ceiling"
-    path, report = make_clear(path, proxy, margin, cap=cap, cap_name=cap_name, what=what)
+    # The fence the mission carries: every leg is kept inside it, and its waypoints are checked against it.
+    fence = fence_polygon(proxy, launch_xy)
+    path, report = make_clear(path, proxy, margin, cap=cap, cap_name=cap_name, what=what, fence=fence)
     viewpoint = path.source >= 0
     moved = np.asarray(plan.points, float)[path.source[viewpoint]]
     if not np.array_equal(moved, path.waypoints[viewpoint]):
@@ -134,11 +136,11 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
                                      takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
                                      name=name)
     try:
-        check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=proxy.boundary, origin=proxy.origin)
+        check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=fence, origin=proxy.origin)
     except MissionError as exc:
         raise MissionError(f"{what} refused: {exc}") from None
     report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
-    clearance = clearance_summary(path, report, proxy, margin)
+    clearance = clearance_summary(path, report, proxy, margin, fence)
     z = plan.points[:, 2] if len(plan.points) else np.zeros(1)
     stats = {
         "algorithm": algorithm,

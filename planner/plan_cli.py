@@ -53,8 +53,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clearance", type=float, default=DEFAULT_CLEARANCE_M, metavar="M",
                    help="least 3D distance, m, that every leg of the flown path (takeoff climb, waypoint legs, "
                    "RTL return and descent, landing) keeps from every polyhedron; closer legs are repaired "
-                   "(climb over, raised waypoints, moved landing, lawnmowers raised above the tallest "
-                   f"polyhedron) or the mission is refused (default {DEFAULT_CLEARANCE_M:g})")
+                   "(climb over, a lateral detour where climbing would break z_max or the ceiling, raised "
+                   "waypoints, moved landing, lawnmowers raised above the tallest polyhedron) or the mission "
+                   f"is refused (default {DEFAULT_CLEARANCE_M:g})")
     p.add_argument("--ceiling", type=float, default=FAA_CEILING_AGL_M, metavar="M",
                    help="refuse missions with any waypoint above this altitude, m AGL "
                    f"(default {FAA_CEILING_AGL_M:g}, the FAA limit; 'inf' for none)")
@@ -158,6 +159,11 @@ def _print_table(s: dict) -> None:
     if c:
         low = "no polyhedra" if c["min_m"] is None else f"{c['min_m']:.2f} m ({c['leg']}, {c['polyhedron']})"
         print(f"clearance: min {low}; margin {c['margin_m']:g} m")
+        if "outside_fence_m" in c:
+            detours = (f"; {c['detours']} detour{'s' if c['detours'] != 1 else ''} "
+                       f"(+{c['detour_added_m']:.1f} m)" if c["detours"] else "")
+            print(f"geofence: farthest outside {c['outside_fence_m']:.2f} m (the area's boundary: "
+                  f"{c['outside_area_m']:.2f} m){detours}")
         for note in c["repairs"]:
             print(f"  repaired: {note}")
         if c["transit_waypoints"]:

@@ -19,10 +19,25 @@ Repairs, in order, each re-checked:
   waypoint above its start and one above its end at the highest such polyhedron's top
   plus the margin (the takeoff altitude rises instead when the leg starts at the
   takeoff point; the RTL return gets one above the last waypoint);
+- a leg whose climb-over would need more than `cap` flies round the polyhedra instead:
+  transit waypoints on the shortest way inside the geofence that keeps the margin
+  horizontally from every polyhedron it is too low to pass over (planner/detour.py).
+  The climb-over stays the first choice where it fits: it keeps the leg's track over
+  the ground (its view and its place in the fence unchanged) and adds two waypoints
+  at most, while a detour lengthens the leg and runs along the margin's edge;
 - a landing descent closer than the margin ("land") moves to the nearest spot inside
   the boundary that is clear, one transit waypoint there at the last altitude.
 Every altitude stays at or below `cap` (the ceiling, and z_max for VWSGA+ and
-VWSGA-capped); a repair that would need more is refused with the altitude it needs.
+VWSGA-capped); a repair that would need more (and, for a leg, has no detour) is
+refused with the altitude it needs.
+
+Before all of these, every leg is kept inside the geofence (the polygon the mission
+carries, planner/missionbuild.py fence_polygon): a waypoint leg or RTL return that
+leaves it — across a concave notch, or from a launch point out in its corridor — is
+replaced by the shortest way inside the fence shrunk by FENCE_INSET_M (transit
+waypoints at altitudes along the leg; for the return, at its altitude, so that the
+autopilot's straight return from the last of them is inside). Climbing never helps
+there. Where no way through exists the leg is refused, naming it and what closes it.
 """
 from __future__ import annotations
 
@@ -30,21 +45,27 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import shapely
+from shapely.geometry import Polygon
 
-from .clearance import ClearanceReport, nearest_clear_xy, path_clearance, point_clearance
+from .clearance import ClearanceReport, nearest_clear_xy, path_clearance, point_clearance, solids_of
+from .detour import FENCE_INSET_M, farthest_outside, free_space, inner_fence, lift, obstacles, shortest_path
+from .missionbuild import fence_polygon
 from .missionfile import MissionError
 from .proxy import ProxyMap
 from .validation import polyhedron_label
 
 MAX_ROUNDS = 8
 _TOL = 1e-6
+_FENCE_TOL = 1e-3   # a leg this close outside the fence is on it (check_mission's tolerance)
 
 
 @dataclass(frozen=True, eq=False)
 class FlightPath:
     """launch_xy (2,), takeoff_alt (m AGL), waypoints (k, 3) local, source (k,) index
     of each waypoint's viewpoint in the plan (-1 for a transit waypoint added for
-    clearance), end "rtl" or "land"."""
+    clearance), end "rtl" or "land"; repairs: what was changed, in words; detour_m: the
+    length each lateral detour added."""
 
     launch_xy: np.ndarray
     takeoff_alt: float
@@ -52,6 +73,7 @@ class FlightPath:
     source: np.ndarray
     end: str = "rtl"
     repairs: tuple[str, ...] = field(default_factory=tuple)
+    detour_m: tuple[float, ...] = field(default_factory=tuple)
 
     @property
     def k(self) -> int:
@@ -100,9 +122,15 @@ class FlightPath:
         return f"waypoint {i} ({x:.2f}, {y:.2f}, {z:.2f} m AGL)"
 
 
-def clearance_summary(path: FlightPath, report: ClearanceReport, proxy: ProxyMap, margin: float) -> dict:
-    """What the plan's metadata and summaries say about clearance (JSON values)."""
+def clearance_summary(path: FlightPath, report: ClearanceReport, proxy: ProxyMap, margin: float,
+                      fence: np.ndarray | None = None) -> dict:
+    """What the plan's metadata and summaries say about clearance and the fence (JSON
+    values): outside_fence_m / outside_area_m are the farthest any leg gets outside the
+    geofence (`fence`, default the mission's) and outside the area's boundary (where a
+    launch point outside the area counts)."""
     finite = math.isfinite(report.min_m)
+    fence = fence_polygon(proxy, tuple(path.launch_xy)) if fence is None else fence
+    xy = path.vertices()[:, :2]
     return {
         "margin_m": float(margin),
         "min_m": float(report.min_m) if finite else None,
@@ -111,16 +139,31 @@ def clearance_summary(path: FlightPath, report: ClearanceReport, proxy: ProxyMap
         else polyhedron_label(report.polyhedron, proxy.polyhedra[report.polyhedron]),
         "repairs": list(path.repairs),
         "transit_waypoints": [int(i) for i in np.flatnonzero(path.source < 0)],
+        "outside_fence_m": farthest_outside(Polygon(np.asarray(fence, float)[:, :2]), xy),
+        "outside_area_m": farthest_outside(Polygon(np.asarray(proxy.boundary, float)[:, :2]), xy),
+        "detours": len(path.detour_m),
+        "detour_added_m": float(sum(path.detour_m)),
     }
 
 
 def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, cap_name: str,
-               what: str = "mission") -> tuple[FlightPath, ClearanceReport]:
-    """Repair `path` until every leg keeps `margin` from every polyhedron (see the module
-    docstring); MissionError names the leg, the polyhedron and the distance when it
-    cannot be done within `cap` (m AGL, described by `cap_name`)."""
+               what: str = "mission", fence: np.ndarray | None = None) -> tuple[FlightPath, ClearanceReport]:
+    """Repair `path` until every leg stays inside `fence` ((m, 2) local polygon; default
+    the one the mission carries, fence_polygon) and keeps `margin` from every
+    polyhedron (see the module docstring); MissionError names the leg, the polyhedron
+    and the distance when it cannot be done within `cap` (m AGL, described by
+    `cap_name`) or the fence."""
+    fence = fence_polygon(proxy, tuple(path.launch_xy)) if fence is None else np.asarray(fence, float)
+    fenced = _Fence(Polygon(fence[:, :2]), inner_fence(fence), Polygon(np.asarray(proxy.boundary, float)[:, :2]))
     landing_moved = False
     for _ in range(MAX_ROUNDS):
+        outside = _legs_outside(path, fenced.polygon)
+        if outside:
+            for leg in sorted(outside, reverse=True):
+                d = farthest_outside(fenced.polygon, path.vertices()[leg:leg + 2, :2])
+                path = _detour(path, leg, proxy, margin, cap, fenced, f"{path.leg_name(leg)} leaves the geofence "
+                               f"by {d:.2f} m", what, around=None)
+            continue
         report = path_clearance(path.vertices(), proxy, horizon=max(margin, _TOL))
         bad = report.violations(margin)
         if not len(bad):
@@ -136,7 +179,7 @@ def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, 
         legs = [int(i) for i in bad if path.leg_kind(int(i)) in ("waypoint", "return")]
         if legs:
             for leg in sorted(legs, reverse=True):
-                path = _climb_over(path, report, leg, proxy, margin, cap, cap_name, what)
+                path = _climb_over(path, report, leg, proxy, margin, cap, cap_name, fenced, what)
             continue
         # Only the landing descent is left.
         leg = int(bad[0])
@@ -159,7 +202,82 @@ def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, 
     if len(bad):
         raise MissionError(f"{what} refused: {_violation(path, report, int(bad[0]), proxy, margin)} "
                            f"after {MAX_ROUNDS} rounds of repair")
+    outside = _legs_outside(path, fenced.polygon)
+    if outside:
+        leg = outside[0]
+        d = farthest_outside(fenced.polygon, path.vertices()[leg:leg + 2, :2])
+        raise MissionError(f"{what} refused: {path.leg_name(leg)} leaves the geofence by {d:.2f} m "
+                           f"after {MAX_ROUNDS} rounds of repair")
     return path, report
+
+
+@dataclass(frozen=True, eq=False)
+class _Fence:
+    """The geofence, the region detours keep to (it, FENCE_INSET_M inside) and the
+    area's boundary polygon."""
+
+    polygon: Polygon
+    inner: object
+    area: Polygon
+
+
+def _legs_outside(path: FlightPath, fence: Polygon) -> list[int]:
+    """Legs (waypoint legs and the RTL return; the others are vertical at points inside
+    it) that leave `fence` by more than _FENCE_TOL."""
+    verts = path.vertices()
+    legs = [leg for leg in range(len(verts) - 1) if path.leg_kind(leg) in ("waypoint", "return")]
+    out = _outside(verts[:, :2], fence)
+    return [leg for leg in legs if out[leg]]
+
+
+def _outside(polyline: np.ndarray, fence: Polygon) -> np.ndarray:
+    """(m - 1,) whether each leg of the (m, 2+) polyline leaves `fence` by more than
+    _FENCE_TOL."""
+    xy = np.asarray(polyline, float)[:, :2]
+    lines = shapely.linestrings(np.stack([xy[:-1], xy[1:]], axis=1))
+    return ~shapely.covers(fence.buffer(_FENCE_TOL, join_style=2), lines)
+
+
+def _detour(path: FlightPath, leg: int, proxy: ProxyMap, margin: float, cap: float, fence: _Fence, why: str,
+            what: str, *, around: int | None) -> FlightPath:
+    """Leg `leg` (a waypoint leg or the RTL return) replaced by the shortest way from its
+    start to its end, `margin` clear of the polyhedra it flies too low to pass over —
+    or, where no way is, of those too tall to climb over within `cap` (the others are
+    then climbed over). The way keeps inside the area where it can (the fence's
+    buffer is then left for the autopilot's errors; an end outside the area, at the
+    launch point, enters it by the shortest hop), else inside the fence's inner
+    region. `around`: the polyhedron the detour is for (None: the fence). MissionError
+    says `why` the leg needed it and what closes the way."""
+    verts = path.vertices()
+    a, b = verts[leg], verts[leg + 1]
+    low = obstacles(proxy, margin, min(a[2], b[2]))
+    top = solids_of(proxy).top
+    tall = [i for i in low if top[i] + margin > cap + 1e-9]
+    route = None
+    for which in ([low, tall] if tall != low else [low]):
+        for room in (fence.area, fence.inner):
+            route = shortest_path(free_space(room, proxy, which, margin), a[:2], b[:2])
+            if route is not None and len(route) > 2 and not _outside(route, fence.polygon).any():
+                break
+            route = None
+        if route is not None:
+            break
+    if route is None:
+        closing = ", ".join(polyhedron_label(i, proxy.polyhedra[i]) for i in tall) or "the shape of the fence"
+        raise MissionError(f"{what} refused: {why}, and no detour inside the geofence ({FENCE_INSET_M:g} m inside "
+                           f"it) keeps {margin:g} m from the polyhedra too tall to pass over within the cap "
+                           f"({cap:g} m AGL): the way from ({a[0]:.2f}, {a[1]:.2f}) to ({b[0]:.2f}, {b[1]:.2f}) "
+                           f"is closed by {closing}")
+    flown = lift(route, a[2], b[2])[1:-1]
+    added = float(np.sum(np.hypot(*np.diff(route, axis=0).T)) - np.hypot(*(b[:2] - a[:2])))
+    at = path.k if path.leg_kind(leg) == "return" else leg - 1
+    target = ("keeps it inside the geofence" if around is None
+              else f"flies round {polyhedron_label(around, proxy.polyhedra[around])}")
+    note = (f"{path.leg_name(leg)} {target}: {len(flown)} transit waypoint{'s' if len(flown) > 1 else ''}, "
+            f"{added:.2f} m longer")
+    return replace(path, waypoints=np.insert(path.waypoints, at, flown, axis=0),
+                   source=np.insert(path.source, at, np.full(len(flown), -1)),
+                   repairs=path.repairs + (note,), detour_m=path.detour_m + (added,))
 
 
 def _violation(path: FlightPath, report: ClearanceReport, leg: int, proxy: ProxyMap, margin: float) -> str:
@@ -235,16 +353,18 @@ def _raise_waypoints(path: FlightPath, proxy: ProxyMap, margin: float, cap: floa
 
 
 def _climb_over(path: FlightPath, report: ClearanceReport, leg: int, proxy: ProxyMap, margin: float,
-                cap: float, cap_name: str, what: str) -> FlightPath:
+                cap: float, cap_name: str, fence: _Fence, what: str) -> FlightPath:
     """Fly leg `leg` (a waypoint leg or the RTL return) over every polyhedron it passes
-    closer than `margin`: at their highest top plus the margin."""
+    closer than `margin`: at their highest top plus the margin; round them (_detour)
+    where that is above `cap`."""
     legs, polys, dist = report.pairs
     near = polys[(legs == leg) & (dist < max(margin - 1e-6, 1e-9))]
     z_safe = float(max(proxy.polyhedra[int(p)].z_max for p in near)) + margin
-    if z_safe > cap + 1e-9:
-        raise MissionError(f"{what} refused: {_violation(path, report, leg, proxy, margin)}; flying over it needs "
-                           f"{z_safe:.2f} m AGL, above {cap_name} ({cap:g} m AGL)")
     poly = int(report.per_leg_poly[leg])
+    if z_safe > cap + 1e-9:
+        why = (f"{_violation(path, report, leg, proxy, margin)}; flying over it needs {z_safe:.2f} m AGL, "
+               f"above {cap_name} ({cap:g} m AGL)")
+        return _detour(path, leg, proxy, margin, cap, fence, why, what, around=poly)
     note = f"{path.leg_name(leg)} climbs over {polyhedron_label(poly, proxy.polyhedra[poly])} at {z_safe:.2f} m AGL"
     wps, src, takeoff = path.waypoints.copy(), path.source.copy(), path.takeoff_alt
     kind = path.leg_kind(leg)

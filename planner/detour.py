@@ -1,0 +1,143 @@
+"""Lateral detours: the shortest way between two points inside a region of the plane
+(the geofence less the trees a leg flies too low to pass over), lifted to 3D.
+
+The shortest path between two points of a polygon with holes is a polyline whose
+inner vertices are reflex vertices of the polygon (corners that point into the free
+space), so it is found exactly on the visibility graph: nodes are the two ends and
+those vertices, edges the straight segments the region covers, weighted by length;
+scipy's Dijkstra picks the path. Its altitudes run linearly with the distance flown
+from the leg's start altitude to its end altitude.
+
+A tree is an obstacle for a leg when the leg's lower end is below its top plus the
+clearance; its footprint (the xy projection of the solid) buffered by the clearance
+is then cut out of the region, so any path outside the cut keeps the clearance
+horizontally and hence in 3D. An end inside a cut (a waypoint above a frustum's
+sloping side is clear in 3D yet over its buffered footprint) leaves it by the
+shortest way out.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import shapely
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from shapely.geometry import Point, Polygon
+from shapely.geometry.polygon import orient
+from shapely.ops import nearest_points, unary_union
+
+from .clearance import solids_of
+from .proxy import ProxyMap
+
+# Detours keep this far inside the fence: room for the autopilot's cross-track error
+# (its acceptance radius is 1 m) before it reaches the fence.
+FENCE_INSET_M = 1.0
+_QUAD = 2      # buffer arcs: quarter circles in 2 chords (few waypoints), widened by the chord error
+_TOL = 1e-6    # a segment along the region's edge is inside it
+
+
+def inner_fence(fence_xy: np.ndarray, inset: float = FENCE_INSET_M):
+    """The fence polygon ((m, 2) vertices) shrunk by `inset` (mitred: its corners stay
+    corners); a shapely geometry."""
+    return Polygon(np.asarray(fence_xy, float)[:, :2]).buffer(-inset, join_style=2)
+
+
+def obstacles(proxy: ProxyMap, margin: float, z_low: float) -> list[int]:
+    """Polyhedra that a path no lower than `z_low` may come within `margin` of: those
+    whose top plus the margin stands above it."""
+    solids = solids_of(proxy)
+    return [int(i) for i in np.flatnonzero(solids.top + margin > z_low + _TOL)]
+
+
+def free_space(region, proxy: ProxyMap, which, margin: float):
+    """`region` less the footprints of polyhedra `which`, each buffered by `margin`
+    (widened by the chord error of the arcs, so every point left is `margin` clear)."""
+    feet = solids_of(proxy).footprint
+    widen = margin / math.cos(math.pi / (4 * _QUAD)) + 1e-2
+    cut = [feet[i].buffer(widen, quad_segs=_QUAD) for i in which]
+    return region.difference(unary_union(cut)) if cut else region
+
+
+def shortest_path(region, a, b) -> np.ndarray | None:
+    """The shortest polyline ((m, 2), from `a` to `b`) inside `region`, None if the two
+    lie in parts of it that do not connect. An end outside the region first goes to
+    the nearest point of it."""
+    a, b = np.asarray(a, float)[:2], np.asarray(b, float)[:2]
+    if region.is_empty:
+        return None
+    part_a, start = _entry(region, a)
+    part_b, goal = _entry(region, b)
+    if not part_a.equals(part_b):
+        return None
+    part = orient(part_a, sign=1.0)
+    tolerant = part.buffer(_TOL, join_style=2)
+    shapely.prepare(tolerant)
+    nodes = np.vstack([start, goal, _reflex_vertices(part)])
+    n = len(nodes)
+    i, j = np.triu_indices(n, k=1)
+    lines = shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1))
+    ok = shapely.covers(tolerant, lines)
+    i, j = i[ok], j[ok]
+    # Zero-length edges would vanish from a sparse matrix; a tiny weight keeps them.
+    w = np.maximum(np.hypot(*(nodes[j] - nodes[i]).T), 1e-12)
+    graph = coo_matrix((w, (i, j)), shape=(n, n)).tocsr()
+    dist, pred = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
+    if not np.isfinite(dist[1]):
+        return None
+    order = [1]
+    while order[-1] != 0:
+        order.append(int(pred[order[-1]]))
+    route = [a, *nodes[order[::-1]], b]
+    keep = [route[0]]
+    for p in route[1:]:
+        if np.hypot(*(p - keep[-1])) > 1e-9:
+            keep.append(p)
+    return np.array(keep if len(keep) > 1 else [a, b])
+
+
+def lift(xy: np.ndarray, z_from: float, z_to: float) -> np.ndarray:
+    """The (m, 2) polyline with altitudes running linearly with the distance flown
+    from `z_from` to `z_to`."""
+    xy = np.asarray(xy, float)
+    run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    t = run / run[-1] if run[-1] > 0 else np.zeros(len(xy))
+    return np.column_stack([xy, z_from + t * (z_to - z_from)])
+
+
+def farthest_outside(polygon, path_xy: np.ndarray, step: float = 0.05) -> float:
+    """How far (m) the polyline `path_xy` gets outside `polygon` (0 if never): its legs
+    sampled every `step` metres, ends included."""
+    pts = np.asarray(path_xy, float)[:, :2]
+    samples = [pts[:1]]
+    for p, q in zip(pts[:-1], pts[1:]):
+        k = max(1, int(math.ceil(np.hypot(*(q - p)) / step)))
+        samples.append(p + (q - p) * (np.arange(1, k + 1) / k)[:, None])
+    d = shapely.distance(polygon, shapely.points(np.vstack(samples)))
+    return float(d.max()) if len(d) else 0.0
+
+
+def _entry(region, p: np.ndarray):
+    """The polygon of `region` that `p` is in, or the nearest one, and the point of it
+    the path starts from (p itself, or the nearest point of that polygon)."""
+    parts = list(getattr(region, "geoms", [region]))
+    point = Point(p)
+    part = min(parts, key=point.distance)
+    if part.covers(point):
+        return part, p
+    near = nearest_points(part, point)[0]
+    return part, np.array([near.x, near.y])
+
+
+def _reflex_vertices(part: Polygon) -> np.ndarray:
+    """Vertices of an oriented polygon (exterior counter-clockwise, holes clockwise:
+    the inside on the left) where its boundary turns right: the only corners a
+    shortest path bends at."""
+    out = []
+    for ring in [part.exterior, *part.interiors]:
+        v = np.asarray(ring.coords)[:-1]
+        prev, nxt = np.roll(v, 1, axis=0), np.roll(v, -1, axis=0)
+        e1, e2 = v - prev, nxt - v
+        turn = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        out.append(v[turn < -1e-12])
+    return np.vstack(out) if out else np.zeros((0, 2))
