@@ -117,13 +117,15 @@ def test_low_lawnmower_refused_when_flying_over_would_break_the_ceiling():
         plan_mission(ONE_TREE, c, "lawn70")
 
 
-def test_climb_over_refused_above_the_cap():
+def test_climb_over_above_the_cap_flies_round_the_tree_instead():
     path = FlightPath(np.array([0.0, 0.0]), 10.0, np.array([[5.0, 12.0, 10.0], [30.0, 12.0, 10.0]]),
                       np.array([0, 1]), "rtl")
-    with pytest.raises(MissionError, match=r"the leg from waypoint 0 \(5.00, 12.00, 10.00 m AGL\) to waypoint 1 "
-                                           r"\(30.00, 12.00, 10.00 m AGL\) enters polyhedron 0 \('oak'\); flying over "
-                                           r"it needs 23.00 m AGL, above z_max \(21 m AGL\)"):
-        make_clear(path, ONE_TREE, 3.0, cap=21.0, cap_name="z_max")
+    fixed, report = make_clear(path, ONE_TREE, 3.0, cap=21.0, cap_name="z_max")   # over it needs 23 m
+    assert report.min_m >= 3.0 - 1e-6 and fixed.waypoints[:, 2].max() <= 21.0
+    assert list(fixed.source[[0, -1]]) == [0, 1] and np.all(fixed.source[1:-1] < 0) and fixed.k >= 3
+    assert fixed.repairs == (f"the leg from waypoint 0 (5.00, 12.00, 10.00 m AGL) to waypoint 1 (30.00, 12.00, "
+                             f"10.00 m AGL) flies round polyhedron 0 ('oak'): {fixed.k - 2} transit waypoints, "
+                             f"{fixed.detour_m[0]:.2f} m longer",)
 
 
 def test_landing_refused_when_no_spot_is_clear():
