@@ -62,7 +62,12 @@ def free_space(region, proxy: ProxyMap, which, margin: float):
 def shortest_path(region, a, b) -> np.ndarray | None:
     """The shortest polyline ((m, 2), from `a` to `b`) inside `region`, None if the two
     lie in parts of it that do not connect. An end outside the region first goes to
-    the nearest point of it."""
+    the nearest point of it.
+
+    Only corners within an ellipse about the two ends (foci) join the graph: a path
+    through a corner outside it is longer than the ellipse's string, so a path found
+    no longer than that is the shortest; else the ellipse grows to that path's length
+    (or doubles, when none was found)."""
     a, b = np.asarray(a, float)[:2], np.asarray(b, float)[:2]
     if region.is_empty:
         return None
@@ -71,13 +76,44 @@ def shortest_path(region, a, b) -> np.ndarray | None:
     if not part_a.equals(part_b):
         return None
     part = orient(part_a, sign=1.0)
-    tolerant = part.buffer(_TOL, join_style=2)
-    shapely.prepare(tolerant)
-    nodes = np.vstack([start, goal, _reflex_vertices(part)])
+    room = part.buffer(_TOL, join_style=2)
+    shapely.prepare(room)
+    corners, before, after = _reflex_vertices(part)
+    reach = np.hypot(*(corners - start).T) + np.hypot(*(corners - goal).T)
+    string = 1.5 * float(np.hypot(*(goal - start))) + 10.0
+    while True:
+        near = reach <= string
+        found = _graph_path(room, start, goal, corners[near], before[near], after[near])
+        if found is not None and found[1] <= string or near.all():
+            break
+        # A path found is no shorter than the shortest: its length bounds the next ellipse.
+        string = found[1] if found is not None else 2.0 * string
+    if found is None:
+        return None
+    route = [a, *found[0], b]
+    keep = [route[0]]
+    for p in route[1:]:
+        if np.hypot(*(p - keep[-1])) > 1e-9:
+            keep.append(p)
+    return np.array(keep if len(keep) > 1 else [a, b])
+
+
+def _graph_path(room, start: np.ndarray, goal: np.ndarray, corners: np.ndarray, before: np.ndarray,
+                after: np.ndarray):
+    """(polyline from start to goal, its length) on the visibility graph of `corners`
+    (with their neighbours on their rings, `before` and `after`) within the prepared
+    polygon `room`; None if the graph does not join them.
+
+    A shortest path only bends round a corner it is tangent to (both neighbours on
+    one side of the line), so edges that are not are dropped before the costlier
+    test that the room covers them."""
+    nodes = np.vstack([start, goal, corners])
     n = len(nodes)
     i, j = np.triu_indices(n, k=1)
+    ok = _tangent(nodes, i, j, before, after) & _tangent(nodes, j, i, before, after)
+    i, j = i[ok], j[ok]
     lines = shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1))
-    ok = shapely.covers(tolerant, lines)
+    ok = shapely.covers(room, lines)
     i, j = i[ok], j[ok]
     # Zero-length edges would vanish from a sparse matrix; a tiny weight keeps them.
     w = np.maximum(np.hypot(*(nodes[j] - nodes[i]).T), 1e-12)
@@ -88,12 +124,7 @@ def shortest_path(region, a, b) -> np.ndarray | None:
     order = [1]
     while order[-1] != 0:
         order.append(int(pred[order[-1]]))
-    route = [a, *nodes[order[::-1]], b]
-    keep = [route[0]]
-    for p in route[1:]:
-        if np.hypot(*(p - keep[-1])) > 1e-9:
-            keep.append(p)
-    return np.array(keep if len(keep) > 1 else [a, b])
+    return nodes[order[::-1]], float(dist[1])
 
 
 def lift(xy: np.ndarray, z_from: float, z_to: float) -> np.ndarray:
@@ -129,15 +160,31 @@ def _entry(region, p: np.ndarray):
     return part, np.array([near.x, near.y])
 
 
-def _reflex_vertices(part: Polygon) -> np.ndarray:
+def _tangent(nodes: np.ndarray, at: np.ndarray, to: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Whether the line from nodes[at] towards nodes[to] leaves both ring neighbours of
+    corner nodes[at] on one side (always true at the two ends, nodes 0 and 1)."""
+    corner = at >= 2
+    if not corner.any():
+        return np.ones(len(at), bool)
+    k = np.where(corner, at - 2, 0)
+    d = nodes[to] - nodes[at]
+    p, q = before[k] - nodes[at], after[k] - nodes[at]
+    side_p = d[:, 0] * p[:, 1] - d[:, 1] * p[:, 0]
+    side_q = d[:, 0] * q[:, 1] - d[:, 1] * q[:, 0]
+    scale = 1e-9 * (np.hypot(*d.T) * np.maximum(np.hypot(*p.T), np.hypot(*q.T)) + 1.0)
+    return ~corner | (side_p * side_q >= -scale ** 2) | (np.abs(side_p) <= scale) | (np.abs(side_q) <= scale)
+
+
+def _reflex_vertices(part: Polygon) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Vertices of an oriented polygon (exterior counter-clockwise, holes clockwise:
-    the inside on the left) where its boundary turns right: the only corners a
-    shortest path bends at."""
-    out = []
+    the inside on the left) where its boundary turns right — the only corners a
+    shortest path bends at — and their neighbours before and after on the ring."""
+    out = ([], [], [])
     for ring in [part.exterior, *part.interiors]:
         v = np.asarray(ring.coords)[:-1]
         prev, nxt = np.roll(v, 1, axis=0), np.roll(v, -1, axis=0)
         e1, e2 = v - prev, nxt - v
-        turn = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-        out.append(v[turn < -1e-12])
-    return np.vstack(out) if out else np.zeros((0, 2))
+        reflex = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0] < -1e-12
+        for acc, arr in zip(out, (v, prev, nxt)):
+            acc.append(arr[reflex])
+    return tuple(np.vstack(acc) if acc else np.zeros((0, 2)) for acc in out)

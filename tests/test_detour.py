@@ -69,6 +69,35 @@ def test_shortest_path_is_none_between_parts_that_do_not_connect():
     assert shortest_path(two, (10, 30), (50, 30)) is not None
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_pruned_graph_finds_the_same_length_as_every_vertex_to_every_vertex(seed):
+    """The ellipse and the tangency rule only drop edges no shortest path uses: the
+    length equals that of the full visibility graph over all the region's vertices."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+    from shapely import covers, linestrings, prepare
+    from shapely.geometry import Point
+    rng = np.random.default_rng(seed)
+    region = Polygon(U).buffer(5, join_style=2)
+    a, b = Point(10, 35), Point(50, 35)     # one in each arm of the U
+    for _ in range(12):
+        disc = Point(rng.uniform(-3, 63, 2)).buffer(rng.uniform(1.5, 4), quad_segs=2)
+        if not (disc.buffer(0.5).covers(a) or disc.buffer(0.5).covers(b)):
+            region = region.difference(disc)
+    region = next(g for g in getattr(region, "geoms", [region]) if g.covers(a))
+    route = shortest_path(region, (a.x, a.y), (b.x, b.y))
+    assert route is not None and len(route) > 2 and covers(region.buffer(1e-6), linestrings(route))
+    rings = [region.exterior, *region.interiors]
+    nodes = np.vstack([[a.x, a.y], [b.x, b.y], *[np.asarray(r.coords)[:-1] for r in rings]])
+    i, j = np.triu_indices(len(nodes), k=1)
+    tolerant = region.buffer(1e-6)
+    prepare(tolerant)
+    ok = covers(tolerant, linestrings(np.stack([nodes[i], nodes[j]], axis=1)))
+    w = np.hypot(*(nodes[j[ok]] - nodes[i[ok]]).T)
+    full = dijkstra(coo_matrix((w, (i[ok], j[ok])), shape=(len(nodes),) * 2).tocsr(), directed=False, indices=0)[1]
+    assert np.sum(np.hypot(*np.diff(route, axis=0).T)) == pytest.approx(full, abs=1e-6)
+
+
 def test_lift_runs_altitude_with_the_distance_flown():
     xyz = lift(np.array([[0, 0], [3, 4], [3, 14]], float), 10.0, 40.0)
     assert np.allclose(xyz[:, 2], [10.0, 20.0, 40.0])
