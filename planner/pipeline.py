@@ -53,7 +53,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     """Validate, plan viewpoints, sequence them from the launch point, make the flown
     path keep `constraints.clearance` from every polyhedron (planner/saferoute.py),
     build the mission, check it against the ceiling (constraints.ceiling_agl) and the
-    map boundary as geofence, and measure its coverage (Eq. 4.1).
+    geofence it carries, and measure its coverage (Eq. 4.1).
 
     Lawnmowers ("lawn30", "lawn70") fly their transects in order, entered from the end
     nearer the launch point; `overlap` overrides their side overlap. A lawnmower whose
@@ -62,7 +62,9 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     `solver` ("fast-tsp" or "2-opt"); `vantage` picks their vantage vertices
     ("colouring", the seed's recipe, or "fewest": the smallest valid set); their
     repairs (raised waypoints, climb-over transit waypoints, a moved landing) stay
-    within z_max for VWSGA+ and VWSGA-capped and within the ceiling for all.
+    within z_max for VWSGA+ and VWSGA-capped and within the ceiling for all; a leg
+    whose climb-over would not flies round the polyhedra instead. Every leg of every
+    algorithm is kept inside the geofence (detour waypoints at concave notches).
 
     A launch point inside or nearer than the clearance to a polyhedron is refused
     (MissionError, with the nearest clear launch point), as is a repair that would

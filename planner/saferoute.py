@@ -34,10 +34,12 @@ refused with the altitude it needs.
 Before all of these, every leg is kept inside the geofence (the polygon the mission
 carries, planner/missionbuild.py fence_polygon): a waypoint leg or RTL return that
 leaves it — across a concave notch, or from a launch point out in its corridor — is
-replaced by the shortest way inside the fence shrunk by FENCE_INSET_M (transit
-waypoints at altitudes along the leg; for the return, at its altitude, so that the
-autopilot's straight return from the last of them is inside). Climbing never helps
-there. Where no way through exists the leg is refused, naming it and what closes it.
+replaced by the shortest way round inside the area where there is one (the fence's
+buffer is then left for the autopilot's errors), else inside the fence shrunk by
+FENCE_INSET_M: transit waypoints at altitudes along the leg; for the return, at its
+altitude, so that the autopilot's straight return from the last of them is inside.
+Climbing never helps there. Where no way through exists the leg is refused, naming
+it and what closes it.
 """
 from __future__ import annotations
 
