@@ -167,7 +167,8 @@ def _print_table(s: dict) -> None:
         for note in c["repairs"]:
             print(f"  repaired: {note}")
         if c["transit_waypoints"]:
-            print(f"  transit waypoints (added for clearance): {', '.join(map(str, c['transit_waypoints']))}")
+            transit = ", ".join(map(str, c["transit_waypoints"]))
+            print(f"  transit waypoints (added for clearance and the fence): {transit}")
     print(f"coverage (Eq. 4.1): {cov['percent']:.2f} % (faces {cov['faces_seen']}/{cov['faces_total']}, "
           f"ground vertices {cov['vertices_seen']}/{cov['vertices_total']})")
     by_method = s["viewpoint_stats"].get("viewpoints_by_method")
