@@ -40,7 +40,24 @@ _TOL = 1e-6    # a segment along the region's edge is inside it
 def inner_fence(fence_xy: np.ndarray, inset: float = FENCE_INSET_M):
     """The fence polygon ((m, 2) vertices) shrunk by `inset` (mitred: its corners stay
     corners); a shapely geometry."""
-    return Polygon(np.asarray(fence_xy, float)[:, :2]).buffer(-inset, join_style=2)
+    return Polygon(without_spikes(fence_xy)).buffer(-inset, join_style=2)
+
+
+def without_spikes(ring_xy: np.ndarray) -> np.ndarray:
+    """The (m, 2) ring without vertices its neighbours are in line with. A ring that
+    runs back along itself (a union of the area and the launch corridor can, where the
+    two meet edge to edge) is the same set of points, but a negative buffer treats the
+    doubled edge as a wall and cuts the polygon in two there."""
+    v = np.asarray(ring_xy, float)[:, :2]
+    while len(v) > 3:
+        e1, e2 = v - np.roll(v, 1, axis=0), np.roll(v, -1, axis=0) - v
+        cross = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        scale = np.hypot(*e1.T) * np.hypot(*e2.T)
+        inline = np.abs(cross) <= 1e-9 * np.maximum(scale, 1e-12)
+        if not inline.any():
+            break
+        v = v[~(inline & (np.arange(len(v)) == np.flatnonzero(inline)[0]))]
+    return v
 
 
 def obstacles(proxy: ProxyMap, margin: float, z_low: float) -> list[int]:

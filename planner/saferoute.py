@@ -51,7 +51,8 @@ import shapely
 from shapely.geometry import Polygon
 
 from .clearance import ClearanceReport, nearest_clear_xy, path_clearance, point_clearance, solids_of
-from .detour import FENCE_INSET_M, farthest_outside, free_space, inner_fence, lift, obstacles, shortest_path
+from .detour import (FENCE_INSET_M, farthest_outside, free_space, inner_fence, lift, obstacles, shortest_path,
+                     without_spikes)
 from .missionbuild import fence_polygon
 from .missionfile import MissionError
 from .proxy import ProxyMap
@@ -156,7 +157,7 @@ def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, 
     and the distance when it cannot be done within `cap` (m AGL, described by
     `cap_name`) or the fence."""
     fence = fence_polygon(proxy, tuple(path.launch_xy)) if fence is None else np.asarray(fence, float)
-    fenced = _Fence(Polygon(fence[:, :2]), inner_fence(fence), Polygon(np.asarray(proxy.boundary, float)[:, :2]))
+    fenced = _Fence(Polygon(without_spikes(fence)), inner_fence(fence), Polygon(np.asarray(proxy.boundary, float)[:, :2]))
     landing_moved = False
     for _ in range(MAX_ROUNDS):
         outside = _legs_outside(path, fenced.polygon)
@@ -265,7 +266,9 @@ def _detour(path: FlightPath, leg: int, proxy: ProxyMap, margin: float, cap: flo
         if route is not None:
             break
     if route is None:
-        closing = ", ".join(polyhedron_label(i, proxy.polyhedra[i]) for i in tall) or "the shape of the fence"
+        closing = ", ".join(polyhedron_label(i, proxy.polyhedra[i]) for i in tall) or (
+            f"the geofence itself: it narrows to less than {2 * FENCE_INSET_M:g} m between them (as where the "
+            f"corridor to a launch point diagonally off a corner meets the fence at the corner alone)")
         raise MissionError(f"{what} refused: {why}, and no detour inside the geofence ({FENCE_INSET_M:g} m inside "
                            f"it) keeps {margin:g} m from the polyhedra too tall to pass over within the cap "
                            f"({cap:g} m AGL): the way from ({a[0]:.2f}, {a[1]:.2f}) to ({b[0]:.2f}, {b[1]:.2f}) "

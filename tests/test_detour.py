@@ -13,6 +13,7 @@ from shapely.geometry import LineString, Polygon
 from planner.clearance import path_clearance
 from planner.constraints import Constraints
 from planner.detour import farthest_outside, inner_fence, lift, shortest_path
+from planner.generators import monte_carlo_map
 from planner.geodesy import geodetic_to_enu
 from planner.mapfile import save_map
 from planner.missionbuild import fence_polygon
@@ -106,6 +107,17 @@ def test_lift_runs_altitude_with_the_distance_flown():
 def test_inner_fence_keeps_its_corners():
     inner = inner_fence(fence_polygon(U_TREES, (-2.0, -2.0)))
     assert inner.covers(Polygon(U)) and not inner.covers(Polygon(U).buffer(4.5, join_style=2))
+
+
+def test_a_fence_ring_that_runs_back_along_itself_stays_one_region_inside():
+    # This launch's corridor meets the area's fence edge to edge, and the union's ring
+    # doubles back along y = -5 (a spike), which a negative buffer takes for a wall.
+    proxy, launch = monte_carlo_map(4), (25.95124252076714, -36.692906410831796)
+    fence = fence_polygon(proxy, launch)
+    clean = inner_fence(fence)
+    assert clean.geom_type == "Polygon" and clean.covers(LineString([launch, (25.9, 30.0)]))
+    result = plan_mission(proxy, Constraints(60.0, 30.0, 40.0), "lawn70", launch_xy=launch)
+    assert result.stats["clearance"]["outside_fence_m"] < 1e-9
 
 
 # ----------------------------------------------------------------------------- the route
