@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+import shapely
 from shapely.geometry import LineString, Polygon
 
 from planner.clearance import path_clearance
@@ -239,3 +240,29 @@ def test_flighttest_plan_on_a_concave_area_writes_legs_inside_its_geofence(tmp_p
                            "--alpha", "46", "--z-min", "10", "--z-max", "40", "--transect-angle", "90",
                            "--launch=-2,-2", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and "geofence: farthest outside 0.00 m" in proc.stdout, proc.stdout
+
+
+# ----------------------------------------------------------------------------- flown
+
+@pytest.mark.slow
+async def test_a_detoured_mission_flown_on_the_embedded_sitl_stays_inside_its_fence(tmp_path):
+    """The autopilot flies the detour waypoints (no waypoint is skipped) and its recorded
+    track, corners cut at the acceptance radius included, never leaves the fence."""
+    from flighttest.backends import sitl
+    from flighttest.flight import fly_mission
+    from flighttest.recorder import read_recording
+    planned = plan_mission(U_TREES, Constraints(46.0, 10.0, 40.0), "vwsga", launch_xy=(-2.0, -2.0))
+    mission = planned.mission
+    assert planned.stats["clearance"]["detours"] >= 1
+    out = tmp_path / "u.mcap"
+    home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
+    async with sitl("embedded", home=home, speedup=30.0) as url:
+        result = await fly_mission(mission, url=url, out=out, speedup=30.0)
+    assert result.status == "completed", result.reason
+    assert result.waypoints_reached == mission.n
+    fixes = read_recording(out).topic("/vehicle/global_position")
+    track = geodetic_to_enu(ORIGIN, np.array([[f["lat_deg"], f["lon_deg"], f["alt_amsl_m"]] for f in fixes]))
+    fence = geodetic_to_enu(ORIGIN, np.array([[lat, lon, ORIGIN.ground_amsl_m] for lat, lon in mission.fence]))
+    assert len(track) > 100
+    outside = shapely.distance(Polygon(fence[:, :2]), shapely.points(track[:, :2]))
+    assert outside.max() == 0.0, f"the track leaves the fence by {outside.max():.2f} m"
