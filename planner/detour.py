@@ -1,5 +1,6 @@
 """Lateral detours: the shortest way between two points inside a region of the plane
-(the geofence less the trees a leg flies too low to pass over), lifted to 3D.
+(the area or the geofence, less the trees a leg flies too low to pass over), lifted to
+3D.
 
 The shortest path between two points of a polygon with holes is a polyline whose
 inner vertices are reflex vertices of the polygon (corners that point into the free
@@ -31,7 +32,7 @@ from .clearance import solids_of
 from .proxy import ProxyMap
 
 # Detours keep this far inside the fence: room for the autopilot's cross-track error
-# (its acceptance radius is 1 m) before it reaches the fence.
+# (it cuts each corner within the waypoint's 1 m acceptance radius) before the fence.
 FENCE_INSET_M = 1.0
 _QUAD = 2      # buffer arcs: quarter circles in 2 chords (few waypoints), widened by the chord error
 _TOL = 1e-6    # a segment along the region's edge is inside it
@@ -56,7 +57,7 @@ def without_spikes(ring_xy: np.ndarray) -> np.ndarray:
         inline = np.abs(cross) <= 1e-9 * np.maximum(scale, 1e-12)
         if not inline.any():
             break
-        v = v[~(inline & (np.arange(len(v)) == np.flatnonzero(inline)[0]))]
+        v = np.delete(v, np.flatnonzero(inline)[0], axis=0)   # one at a time: its neighbours change
     return v
 
 
