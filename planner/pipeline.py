@@ -14,7 +14,7 @@ from .clearance import ClearanceReport, path_clearance
 from .coverage import CoverageReport, plan_coverage
 from .lawnmower import LAWN_OVERLAPS, plan_lawnmower
 from .mission import Mission
-from .missionbuild import ENDS, mission_from_waypoints
+from .missionbuild import ENDS, fence_polygon, mission_from_waypoints
 from .missionfile import MissionError, check_mission
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
@@ -53,7 +53,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     """Validate, plan viewpoints, sequence them from the launch point, make the flown
     path keep `constraints.clearance` from every polyhedron (planner/saferoute.py),
     build the mission, check it against the ceiling (constraints.ceiling_agl) and the
-    map boundary as geofence, and measure its coverage (Eq. 4.1).
+    geofence it carries, and measure its coverage (Eq. 4.1).
 
     Lawnmowers ("lawn30", "lawn70") fly their transects in order, entered from the end
     nearer the launch point; `overlap` overrides their side overlap. A lawnmower whose
@@ -62,7 +62,9 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     `solver` ("fast-tsp" or "2-opt"); `vantage` picks their vantage vertices
     ("colouring", the seed's recipe, or "fewest": the smallest valid set); their
     repairs (raised waypoints, climb-over transit waypoints, a moved landing) stay
-    within z_max for VWSGA+ and VWSGA-capped and within the ceiling for all.
+    within z_max for VWSGA+ and VWSGA-capped and within the ceiling for all; a leg
+    whose climb-over would not flies round the polyhedra instead. Every leg of every
+    algorithm is kept inside the geofence (detour waypoints at concave notches).
 
     A launch point inside or nearer than the clearance to a polyhedron is refused
     (MissionError, with the nearest clear launch point), as is a repair that would
@@ -123,7 +125,9 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
             cap_name = "z_max" if constraints.z_max <= constraints.ceiling_agl else "the ceiling"
         else:
             cap, cap_name = constraints.ceiling_agl, "the ceiling"
-    path, report = make_clear(path, proxy, margin, cap=cap, cap_name=cap_name, what=what)
+    # The fence the mission carries: every leg is kept inside it, and its waypoints are checked against it.
+    fence = fence_polygon(proxy, launch_xy)
+    path, report = make_clear(path, proxy, margin, cap=cap, cap_name=cap_name, what=what, fence=fence)
     viewpoint = path.source >= 0
     moved = np.asarray(plan.points, float)[path.source[viewpoint]]
     if not np.array_equal(moved, path.waypoints[viewpoint]):
@@ -134,11 +138,11 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
                                      takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
                                      name=name)
     try:
-        check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=proxy.boundary, origin=proxy.origin)
+        check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=fence, origin=proxy.origin)
     except MissionError as exc:
         raise MissionError(f"{what} refused: {exc}") from None
     report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
-    clearance = clearance_summary(path, report, proxy, margin)
+    clearance = clearance_summary(path, report, proxy, margin, fence)
     z = plan.points[:, 2] if len(plan.points) else np.zeros(1)
     stats = {
         "algorithm": algorithm,
