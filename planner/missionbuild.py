@@ -97,10 +97,13 @@ def fence_polygon(proxy: ProxyMap, launch_xy: tuple[float, float], *,
     """The inclusion geofence, local (m, 2) vertices counter-clockwise, not closed: the
     area's boundary `buffer_m` outside it (mitred corners keep its shape), joined by a
     corridor of that width to a launch point that stands farther out."""
-    area = Polygon(proxy.boundary).buffer(buffer_m, join_style=2)
+    boundary = Polygon(proxy.boundary)
+    area = boundary.buffer(buffer_m, join_style=2)
     launch = Point(launch_xy)
     if not area.covers(launch.buffer(buffer_m / 2)):
-        nearest = area.exterior.interpolate(area.exterior.project(launch))
+        # To the area's own edge, not the buffered fence's: off a corner the fence's
+        # nearest point is its mitred tip, which a corridor would meet in a point only.
+        nearest = boundary.exterior.interpolate(boundary.exterior.project(launch))
         corridor = LineString([launch, nearest]).buffer(buffer_m, join_style=2, cap_style=2)
         area = unary_union([area, corridor, launch.buffer(buffer_m, join_style=2, cap_style=3)])
     area = orient((area if area.geom_type == "Polygon" else area.convex_hull).simplify(0.01), sign=1.0)
