@@ -14,11 +14,13 @@ import numpy as np
 
 from .jsontext import JsonTextError, parse_json, read_text_bounded
 from .proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
+from .terrain import AMSL_RANGE_M, CELL_RANGE_M, MAX_NODES, Terrain, check_terrain, check_terrain_fits
 from .validation import MAX_EPSILON_M, validate_map
 
 FORMAT = "occlusion-proxy-map"
 VERSION = 1
-_TOP_KEYS = {"format", "version", "name", "origin", "epsilon_m", "boundary", "polyhedra", "meta"}
+_TOP_KEYS = {"format", "version", "name", "origin", "epsilon_m", "boundary", "polyhedra", "meta", "terrain"}
+_TERRAIN_KEYS = ("x0_m", "y0_m", "cell_m", "heights_amsl_m")
 _ORIGIN_KEYS = ("lat_deg", "lon_deg", "ground_amsl_m")
 _POLY_KEYS = {"name", "bottom", "top"}
 MAX_MAP_BYTES = 1 << 30   # a LiDAR-derived map of 100,000 trees is ~250 MiB
@@ -38,8 +40,10 @@ def loads_map(text: str, *, source: str = "<string>") -> ProxyMap:
     except JsonTextError as exc:
         raise ProxyError(f"{source}: {exc}") from None
     try:
-        proxy = _parse(doc)
-        return validate_map(proxy)
+        proxy = validate_map(_parse(doc))
+        if proxy.terrain is not None:
+            check_terrain_fits(proxy.terrain, proxy.boundary, proxy.origin.ground_amsl_m)
+        return proxy
     except ProxyError as exc:
         raise ProxyError(f"{source}: {exc}") from None
 
@@ -58,6 +62,8 @@ def load_map(path: str | Path) -> ProxyMap:
 def dumps_map(proxy: ProxyMap) -> str:
     """Serialise a (valid) map to JSON text; numbers keep full precision."""
     proxy = validate_map(proxy)
+    if proxy.terrain is not None:
+        check_terrain_fits(proxy.terrain, proxy.boundary, proxy.origin.ground_amsl_m)
     doc = {
         "format": FORMAT,
         "version": VERSION,
@@ -70,6 +76,10 @@ def dumps_map(proxy: ProxyMap) -> str:
                        "top": np.asarray(p.top, dtype=float).tolist()} for p in proxy.polyhedra],
         "meta": proxy.meta,
     }
+    if proxy.terrain is not None:
+        t = proxy.terrain
+        doc["terrain"] = {"x0_m": float(t.x0), "y0_m": float(t.y0), "cell_m": float(t.cell_m),
+                          "heights_amsl_m": np.asarray(t.heights_amsl, dtype=float).tolist()}
     try:
         return json.dumps(doc, indent=1, allow_nan=False) + "\n"
     except (TypeError, ValueError) as exc:
@@ -112,7 +122,38 @@ def _parse(doc) -> ProxyMap:
     meta = doc.get("meta", {})
     if not isinstance(meta, dict):
         raise ProxyError(f"meta: expected an object, got {type(meta).__name__}")
-    return ProxyMap(boundary=boundary, polyhedra=polyhedra, origin=geo, epsilon=epsilon, name=name, meta=meta)
+    terrain = _terrain(doc["terrain"]) if "terrain" in doc else None
+    return ProxyMap(boundary=boundary, polyhedra=polyhedra, origin=geo, epsilon=epsilon, name=name, meta=meta,
+                    terrain=terrain)
+
+
+def _terrain(doc) -> Terrain:
+    """The optional terrain grid (docs/map-format.md, "Terrain"): rows of equal length,
+    every height a finite number in range."""
+    _require_object(doc, "terrain", set(_TERRAIN_KEYS))
+    for key in _TERRAIN_KEYS:
+        if key not in doc:
+            raise ProxyError(f"terrain.{key}: missing (terrain needs {', '.join(_TERRAIN_KEYS)})")
+    x0 = _number(doc["x0_m"], "terrain.x0_m", _AXIS_RANGES[0])
+    y0 = _number(doc["y0_m"], "terrain.y0_m", _AXIS_RANGES[1])
+    cell = _number(doc["cell_m"], "terrain.cell_m", CELL_RANGE_M)
+    rows = doc["heights_amsl_m"]
+    if not isinstance(rows, list) or not rows:
+        raise ProxyError("terrain.heights_amsl_m: expected a list of rows (south first) of heights, m AMSL")
+    width = None
+    values = []
+    for r, row in enumerate(rows):
+        where = f"terrain.heights_amsl_m[{r}]"
+        if not isinstance(row, list):
+            raise ProxyError(f"{where}: expected a row (list) of heights, got {json.dumps(row)[:80]}")
+        if width is None:
+            width = len(row)
+        elif len(row) != width:
+            raise ProxyError(f"{where}: {len(row)} heights, but row 0 has {width} (rows must be equally long)")
+        values.append([_number(v, f"{where}[{c}]", AMSL_RANGE_M) for c, v in enumerate(row)])
+        if len(values) * width > MAX_NODES:
+            raise ProxyError(f"terrain.heights_amsl_m: more than {MAX_NODES:,} nodes")
+    return check_terrain(Terrain(x0, y0, cell, np.array(values, dtype=float).reshape(len(values), width)))
 
 
 def _polyhedron(doc, where: str) -> Polyhedron:

@@ -2,13 +2,18 @@
 
 Local metric frame: x east, y north, z up, metres, z = 0 on the (flat) ground, tied to
 a geodetic origin. Non-flat areas are polyhedra: a bottom polygon and a top polygon of
-the same vertex count whose xy projection lies inside the bottom polygon.
+the same vertex count whose xy projection lies inside the bottom polygon. A map may
+also carry a terrain (planner/terrain.py): z is then a height above the terrain below.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # terrain.py imports ProxyError from here
+    from .terrain import Terrain
 
 
 @dataclass(frozen=True)
@@ -43,7 +48,8 @@ class Polyhedron:
 @dataclass(frozen=True, eq=False)
 class ProxyMap:
     """Area-of-interest `boundary` ((m, 2), counter-clockwise), polyhedra inside it,
-    flat-ground tolerance `epsilon` (m) and the geodetic `origin`."""
+    flat-ground tolerance `epsilon` (m) and the geodetic `origin`. `terrain` None is the
+    flat ground at origin.ground_amsl_m; a Terrain makes every z a height above it."""
 
     boundary: np.ndarray
     polyhedra: tuple[Polyhedron, ...]
@@ -51,6 +57,7 @@ class ProxyMap:
     epsilon: float = 0.0
     name: str = ""
     meta: dict = field(default_factory=dict)
+    terrain: Terrain | None = None
 
     @property
     def z_top(self) -> float:

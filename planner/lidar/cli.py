@@ -48,10 +48,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--origin", type=_floats, help="LAT,LON[,ALT] of the local origin "
                    "(default the south-west corner, ALT the DTM there; required when the input "
                    "has no CRS); write --origin=-33.9,151.2 when it starts with a minus")
+    p.add_argument("--ground-amsl", type=float, metavar="M", help="the ground altitude AMSL at the origin "
+                   "(default the DTM there); required, unless --origin gives ALT or --dtm a DTM, for a "
+                   "height-normalised cloud (ground near 0 m) and a CHM without a DTM")
     p.add_argument("--area", type=_floats, help="area of interest (the map boundary) in the input's "
                    "CRS units: XMIN,YMIN,XMAX,YMAX or a polygon X1,Y1,X2,Y2,X3,Y3,... "
                    "(default the whole input; --area=-10,... when negative)")
-    p.add_argument("--dtm", help="a DTM GeoTIFF on the CHM's grid (with a .tif CHM)")
+    p.add_argument("--dtm", help="a DTM GeoTIFF in the input's CRS: on the CHM's grid for a .tif CHM, "
+                   "covering the area for a cloud (e.g. the DTM a normalised cloud was normalised by)")
     p.add_argument("--figure", help="write a PNG like Fig. 4.2 (d), (f)")
     p.set_defaults(func=run)
 
@@ -70,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
                            min_height=args.min_height, min_area=args.min_area,
                            shape=args.shape, rdp=args.rdp)
     result = proxy_from_file(args.source, resolution=args.resolution, area=args.area,
-                             params=params, origin=args.origin, dtm=args.dtm, gap=args.gap,
+                             params=params, origin=args.origin, ground_amsl=args.ground_amsl,
+                             dtm=args.dtm, gap=args.gap,
                              inset=args.inset, max_cover=args.max_cover)
     for note in result.canopy.notes:
         print(f"flighttest proxy: warning: {note}", file=sys.stderr)
@@ -86,6 +91,17 @@ def run(args: argparse.Namespace) -> int:
           f"{len(result.segmentation.crowns)} crowns, heights {min(heights):.1f}-{max(heights):.1f} m, "
           f"proxy covers {result.cover:.1%} of the area, ground {result.canopy.ground}, "
           f"epsilon {proxy.epsilon:.2f} m")
+    o, meta = proxy.origin, proxy.meta
+    print(f"origin {o.lat_deg:.6f}, {o.lon_deg:.6f} ({meta.get('origin_from', '?')}); ground "
+          f"{o.ground_amsl_m:.2f} m AMSL ({meta.get('ground_amsl_from', '?')})")
+    t = proxy.terrain
+    if t is None:
+        print(f"terrain: flat at {o.ground_amsl_m:.2f} m AMSL (relief inside the area {proxy.epsilon:.2f} m, "
+              "taken as epsilon)")
+    else:
+        print(f"terrain: {t.shape[1]} x {t.shape[0]} nodes every {t.cell_m:g} m, "
+              f"{t.heights_amsl.min():.2f}..{t.heights_amsl.max():.2f} m AMSL (relief {t.relief_m:.2f} m); "
+              "heights are above it")
     print(f"wrote {args.out}" + (f" and {args.figure}" if args.figure else "")
           + f" in {elapsed:.2f} s{rate}")
     return 0

@@ -31,3 +31,8 @@ class NoCanopyError(LidarError):
 
 class CanopyCoverError(LidarError):
     """The canopy covers (nearly) the whole area, leaving no flat ground to plan over."""
+
+
+class UnknownGroundError(LidarError):
+    """The input's ground altitude AMSL is unknown (a height-normalised cloud or DTM, or
+    a CHM without a DTM) and none was given."""

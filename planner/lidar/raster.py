@@ -69,6 +69,19 @@ class Raster:
         rows = np.clip(((xy[:, 1] - y0) / dy).astype(int), 0, self.shape[0] - 1)
         return self.values[rows, cols]
 
+    def interpolate(self, xy: np.ndarray) -> np.ndarray:
+        """Bilinear values between the pixel centres at the CRS points `xy` (n, 2); beyond
+        the outermost centres the edge values are held."""
+        rows, cols = self.shape
+        uv = self.to_pixels(xy) - 0.5   # centres at whole numbers
+        u, v = np.clip(uv[:, 0], 0.0, cols - 1), np.clip(uv[:, 1], 0.0, rows - 1)
+        c0, r0 = np.minimum(u.astype(int), cols - 2), np.minimum(v.astype(int), rows - 2)
+        fu, fv = u - c0, v - r0
+        z = self.values
+        upper = z[r0, c0] * (1 - fu) + z[r0, c0 + 1] * fu
+        lower = z[r0 + 1, c0] * (1 - fu) + z[r0 + 1, c0 + 1] * fu
+        return upper * (1 - fv) + lower * fv
+
 
 def crop_raster(grid: Raster, area: tuple[float, float, float, float]) -> Raster:
     """The whole pixels of `grid` that meet `area` (xmin, ymin, xmax, ymax, CRS units)."""
