@@ -18,6 +18,7 @@ from .missionfile import MissionError
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
 from .route import travel_yaw_deg
+from .terrain import ground_amsl
 
 ENDS = ("rtl", "land")
 # The geofence stands this far outside the area: a lawnmower's turns and a launch point
@@ -31,8 +32,8 @@ def build_mission(plan: ViewpointPlan, order: np.ndarray, proxy: ProxyMap, const
                   name: str | None = None) -> Mission:
     """The Mission visiting `plan.points[order]` from a launch at local `launch_xy`.
 
-    Altitudes AMSL are the map's ground altitude plus the local z (flat ground,
-    Sec. 3.1.1); takeoff climbs vertically to `takeoff_alt_agl` (default z_min, the
+    Altitudes AMSL are the ground altitude below plus the local z: the map's flat
+    ground (Sec. 3.1.1) or its terrain grid at the waypoint (planner/terrain.py); takeoff climbs vertically to `takeoff_alt_agl` (default z_min, the
     lowest altitude the constraints allow); each waypoint's yaw is the heading of the
     leg flown into it. meta records the algorithm, map, constraints and map origin, so
     the mission file says how it was made."""
@@ -68,10 +69,13 @@ def mission_from_waypoints(points: np.ndarray, plan: ViewpointPlan, proxy: Proxy
     yaw = travel_yaw_deg(points, start)
     lla = enu_to_geodetic(origin, points)
     launch = enu_to_geodetic(origin, np.array([[launch_xy[0], launch_xy[1], 0.0]]))[0]
+    # z is a height above the ground below (flat, or the map's terrain there)
+    ground = ground_amsl(proxy.terrain, origin.ground_amsl_m, points[:, :2])
+    launch_amsl = float(ground_amsl(proxy.terrain, origin.ground_amsl_m, [launch_xy])[0])
     waypoints = tuple(
         Waypoint(x=float(p[0]), y=float(p[1]), z=float(p[2]), lat_deg=float(g[0]), lon_deg=float(g[1]),
-                 alt_amsl_m=origin.ground_amsl_m + float(p[2]), yaw_deg=float(h), acceptance_m=acceptance_m)
-        for p, g, h in zip(points, lla, yaw))
+                 alt_amsl_m=float(below) + float(p[2]), yaw_deg=float(h), acceptance_m=acceptance_m)
+        for p, g, h, below in zip(points, lla, yaw, ground))
     meta = {
         "algorithm": plan.algorithm,
         "method": plan.method,
@@ -82,14 +86,25 @@ def mission_from_waypoints(points: np.ndarray, plan: ViewpointPlan, proxy: Proxy
         "constraints": {k: float(v) if math.isfinite(v) else None
                         for k, v in dataclasses.asdict(constraints).items()},
         "epsilon_m": float(proxy.epsilon),
+        "terrain": _terrain_meta(proxy),
     }
     fence = fence_polygon(proxy, launch_xy)
     fence_lla = enu_to_geodetic(origin, np.column_stack([fence, np.zeros(len(fence))]))
     return Mission(
         name=name or f"{plan.algorithm}-{proxy.name or 'map'}", algorithm=plan.algorithm,
-        launch_lat_deg=float(launch[0]), launch_lon_deg=float(launch[1]), launch_amsl_m=origin.ground_amsl_m,
+        launch_lat_deg=float(launch[0]), launch_lon_deg=float(launch[1]), launch_amsl_m=launch_amsl,
         takeoff_alt_agl=takeoff, waypoints=waypoints, cruise_speed_ms=float(cruise_speed_ms), end=end, meta=meta,
         fence=tuple((float(g[0]), float(g[1])) for g in fence_lla))
+
+
+def _terrain_meta(proxy: ProxyMap) -> dict:
+    """How the mission's altitudes AMSL were made: over flat ground, or over the map's
+    terrain grid (z above the terrain below each waypoint)."""
+    t = proxy.terrain
+    if t is None:
+        return {"used": False, "model": "flat", "ground_amsl_m": proxy.origin.ground_amsl_m}
+    return {"used": True, "model": "grid", "cell_m": float(t.cell_m), "nodes": [int(n) for n in t.shape],
+            "ground_amsl_range_m": [float(t.heights_amsl.min()), float(t.heights_amsl.max())]}
 
 
 def fence_polygon(proxy: ProxyMap, launch_xy: tuple[float, float], *,

@@ -35,6 +35,7 @@ from .geodesy import geodetic_to_enu
 from .jsontext import JsonTextError, parse_json, read_text_bounded
 from .mission import Mission, Waypoint
 from .proxy import GeoOrigin
+from .terrain import Terrain, agl_along, height_at
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 19, 20, 21, 22, 178
 FRAME_GLOBAL, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 2, 3
@@ -359,36 +360,78 @@ def _wpl_field(value) -> str:
 # ----------------------------------------------------------------------------- checks
 
 def check_mission(mission: Mission, *, ceiling_agl: float = 122.0, geofence: np.ndarray | None = None,
-                  origin: GeoOrigin | None = None) -> Mission:
+                  origin: GeoOrigin | None = None, terrain: Terrain | None = None) -> Mission:
     """Return `mission` if every waypoint (and the takeoff) stays at or below
     `ceiling_agl` above the ground and inside `geofence` ((m, 2) local ENU polygon of
     `origin`'s frame); raise MissionError naming the first waypoint that does not.
 
     Ground is `origin.ground_amsl_m` when given, else the launch altitude; without an
-    origin, the waypoints' own local x, y are checked against the fence."""
-    ground = origin.ground_amsl_m if origin is not None else mission.launch_amsl_m
+    origin, the waypoints' own local x, y are checked against the fence. With a
+    `terrain` (in `origin`'s frame) the ground is the terrain below each point, and
+    every leg flown straight between them (the climb's end to the first waypoint, one
+    waypoint to the next, and an RTL's return at the last waypoint's altitude) is
+    checked too, every half terrain cell: the first leg that rises above the ceiling
+    or sinks into the ground is named with the height and place."""
+    if terrain is not None and origin is None:
+        raise MissionError("a terrain check needs the map origin the terrain is in")
+    if origin is not None and mission.waypoints:
+        lla = np.array([[w.lat_deg, w.lon_deg, w.alt_amsl_m] for w in mission.waypoints])
+        xy = geodetic_to_enu(origin, lla)[:, :2]
+    else:
+        xy = np.array([[w.x, w.y] for w in mission.waypoints]).reshape(-1, 2)
+    if terrain is None:
+        launch_ground = origin.ground_amsl_m if origin is not None else mission.launch_amsl_m
+        ground, launch_xy = np.full(len(xy), launch_ground), None
+    else:
+        launch_xy = geodetic_to_enu(origin, [[mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m]])[0, :2]
+        ground = height_at(terrain, xy) if len(xy) else np.zeros(0)
+        launch_ground = float(height_at(terrain, [launch_xy])[0])
     tolerance = 1e-6 * max(1.0, abs(ceiling_agl))
-    takeoff_agl = mission.launch_amsl_m + mission.takeoff_alt_agl - ground
+    takeoff_agl = mission.launch_amsl_m + mission.takeoff_alt_agl - launch_ground
     if takeoff_agl > ceiling_agl + tolerance:
         raise MissionError(f"takeoff altitude {takeoff_agl:.2f} m AGL exceeds the ceiling of {ceiling_agl:g} m AGL")
     for i, wp in enumerate(mission.waypoints):
-        agl = wp.alt_amsl_m - ground
+        agl = wp.alt_amsl_m - ground[i]
         if agl > ceiling_agl + tolerance:
             raise MissionError(f"waypoint {i}: altitude {agl:.2f} m AGL ({wp.alt_amsl_m:.2f} m AMSL) exceeds "
-                               f"the ceiling of {ceiling_agl:g} m AGL ({ground + ceiling_agl:.2f} m AMSL)")
+                               f"the ceiling of {ceiling_agl:g} m AGL ({ground[i] + ceiling_agl:.2f} m AMSL)")
+    if terrain is not None:
+        _check_legs(mission, xy, launch_xy, terrain, ceiling_agl, tolerance)
     if geofence is not None:
         fence = Polygon(np.asarray(geofence, dtype=float)[:, :2]).buffer(1e-3)
-        if origin is not None and mission.waypoints:
-            lla = np.array([[w.lat_deg, w.lon_deg, w.alt_amsl_m] for w in mission.waypoints])
-            xy = geodetic_to_enu(origin, lla)[:, :2]
-        else:
-            xy = np.array([[w.x, w.y] for w in mission.waypoints]).reshape(-1, 2)
         for i, (x, y) in enumerate(xy):
             if not fence.covers(Point(x, y)):
                 wp = mission.waypoints[i]
-                raise MissionError(f"waypoint {i} at ({x:.2f}, {y:.2f}) m, altitude {wp.alt_amsl_m - ground:.2f} m AGL, "
-                                   "is outside the geofence")
+                raise MissionError(f"waypoint {i} at ({x:.2f}, {y:.2f}) m, altitude {wp.alt_amsl_m - ground[i]:.2f} m "
+                                   "AGL, is outside the geofence")
     return mission
+
+
+def _check_legs(mission: Mission, xy: np.ndarray, launch_xy: np.ndarray, terrain: Terrain, ceiling_agl: float,
+                tolerance: float) -> None:
+    """MissionError for the first straight leg (local x, y, altitude AMSL at both ends)
+    that rises above `ceiling_agl` over the terrain below it or goes under the terrain."""
+    top = np.array([*launch_xy, mission.launch_amsl_m + mission.takeoff_alt_agl])
+    points = [np.array([x, y, w.alt_amsl_m]) for (x, y), w in zip(xy, mission.waypoints)]
+    legs = [("leg 0 (the climb's top to waypoint 0)", top, points[0])] if points else []
+    legs += [(f"leg {i} (waypoint {i - 1} to waypoint {i})", points[i - 1], points[i]) for i in range(1, len(points))]
+    if mission.end == "rtl" and points:
+        last = points[-1]
+        legs.append((f"the return (waypoint {len(points) - 1} to the launch point at {last[2]:.2f} m AMSL)",
+                     last, np.array([*launch_xy, last[2]])))
+    for name, a, b in legs:
+        t, where, agl = agl_along(terrain, a, b)
+        k = int(np.argmax(agl))
+        along = float(t[k] * np.hypot(*(b[:2] - a[:2])))
+        if agl[k] > ceiling_agl + tolerance:
+            raise MissionError(f"{name}: {agl[k]:.2f} m AGL at ({where[k, 0]:.1f}, {where[k, 1]:.1f}) m, {along:.1f} m "
+                               f"along it over ground at {a[2] + t[k] * (b[2] - a[2]) - agl[k]:.2f} m AMSL, exceeds "
+                               f"the ceiling of {ceiling_agl:g} m AGL")
+        k = int(np.argmin(agl))
+        if agl[k] < 0:
+            along = float(t[k] * np.hypot(*(b[:2] - a[:2])))
+            raise MissionError(f"{name}: {-agl[k]:.2f} m below the terrain at ({where[k, 0]:.1f}, {where[k, 1]:.1f}) m, "
+                               f"{along:.1f} m along it")
 
 
 # ----------------------------------------------------------------------------- files

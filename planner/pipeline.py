@@ -19,6 +19,7 @@ from .missionfile import MissionError, check_mission
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 from .route import polyline_length, sequence
+from .terrain import follow_terrain
 from .saferoute import FlightPath, clearance_summary, make_clear
 from .validation import polyhedron_label, validate_constraints, validate_map
 from .vwsga import plan_vwsga
@@ -52,8 +53,11 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
                  end: str = "rtl", name: str | None = None, vantage: str = "colouring") -> PlanResult:
     """Validate, plan viewpoints, sequence them from the launch point, make the flown
     path keep `constraints.clearance` from every polyhedron (planner/saferoute.py),
-    build the mission, check it against the ceiling (constraints.ceiling_agl) and the
-    map boundary as geofence, and measure its coverage (Eq. 4.1).
+    build the mission, check it against the ceiling (constraints.ceiling_agl; over a
+    map's terrain along every leg) and the map boundary as geofence, and measure its
+    coverage (Eq. 4.1). Over a terrain, waypoints are added where a leg between two
+    waypoints, flown straight in AMSL, would stray more than 0.5 m from its planned
+    height above the terrain.
 
     Lawnmowers ("lawn30", "lawn70") fly their transects in order, entered from the end
     nearer the launch point; `overlap` overrides their side overlap. A lawnmower whose
@@ -130,11 +134,15 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         points = np.asarray(plan.points, float).copy()
         points[path.source[viewpoint]] = path.waypoints[viewpoint]
         plan = dataclasses.replace(plan, points=points)
-    mission = mission_from_waypoints(path.waypoints, plan, proxy, constraints, launch_xy=launch_xy,
+    flown = path.waypoints
+    if proxy.terrain is not None:  # legs flown straight in AMSL keep to the heights planned above the terrain
+        flown, _ = follow_terrain(proxy.terrain, flown)
+    mission = mission_from_waypoints(flown, plan, proxy, constraints, launch_xy=launch_xy,
                                      takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
                                      name=name)
     try:
-        check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=proxy.boundary, origin=proxy.origin)
+        check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=proxy.boundary, origin=proxy.origin,
+                      terrain=proxy.terrain)
     except MissionError as exc:
         raise MissionError(f"{what} refused: {exc}") from None
     report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
