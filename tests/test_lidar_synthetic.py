@@ -120,8 +120,9 @@ def test_recovers_known_trees(cloud, shape):
         assert abs(poly.z_max - height) < HEIGHT_TOL_M, (kind, poly.z_max, height)
         assert np.allclose(poly.bottom[:, 2], 0.0)
     assert result.canopy.ground == "classified"
-    # the slope gives 9 m of relief; epsilon reports it, the origin stands on the DTM
-    assert 8.5 < proxy.epsilon < 9.5
+    # the slope's 9 m of relief become the map's terrain (epsilon: what its grid misses),
+    # the origin stands on the DTM
+    assert 8.5 < proxy.terrain.relief_m < 9.5 and proxy.epsilon < 0.5
     assert abs(proxy.origin.ground_amsl_m - ground_z(0.0, 0.0)) < 0.5
 
 
@@ -170,7 +171,7 @@ def test_numpy_chm_with_its_transform():
     for cx, cy, h in [(500_115.0, 5_200_040.0, 12.0), (500_140.0, 5_200_030.0, 20.0)]:
         chm = np.maximum(chm, h * np.clip(1 - np.hypot(x - cx, y - cy) ** 2 / 9.0, 0, None))
     canopy = canopy_from_raster(raster(chm, (500_100, 0.5, 0, 5_200_060, 0, -0.5), crs=32633))
-    proxy = proxy_from_canopy(canopy).proxy
+    proxy = proxy_from_canopy(canopy, ground_amsl=150.0).proxy   # a bare CHM has no elevation
     assert sorted(round(p.z_max) for p in proxy.polyhedra) == [12, 20]
     # the origin is the SW corner (500100, 5200020): the 20 m crown is 40 m east, 10 m north
     tall = max(proxy.polyhedra, key=lambda p: p.z_max)
@@ -190,7 +191,7 @@ def test_cloud_in_us_survey_feet(tmp_path):
     assert len(proxy.polyhedra) == len(TREES)
     assert sorted(round(p.z_max) for p in proxy.polyhedra) == pytest.approx(
         sorted(t[2] for t in TREES), abs=HEIGHT_TOL_M)
-    assert 8.5 < proxy.epsilon < 9.5 and abs(proxy.origin.ground_amsl_m - 300.0) < 0.5
+    assert 8.5 < proxy.terrain.relief_m < 9.5 and abs(proxy.origin.ground_amsl_m - 300.0) < 0.5
 
 
 def test_cloud_without_crs_needs_an_origin(tmp_path):
@@ -225,7 +226,8 @@ def test_polygon_area_of_interest_is_the_boundary(cloud, shape):
         if tx + ty > 68:
             assert k is None, (tx, ty)       # well outside: not in the map
     # the DTM inside the triangle spans less relief than the whole plot's 9 m
-    assert proxy.epsilon < 8.0
+    low, high = proxy.meta["dtm_range_m"]
+    assert high - low < 8.0
     with pytest.raises(LidarError, match="polygon"):
         proxy_from_file(cloud, area=[X0, Y0, X0 + 10, Y0 + 10, X0, Y0 + 10, X0 + 10, Y0])  # bow tie
 

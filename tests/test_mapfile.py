@@ -37,6 +37,19 @@ def test_documented_example_loads(tmp_path):
     assert proxy.meta == {"source": "hand-made"}
 
 
+def test_documented_terrain_example_loads_and_round_trips():
+    """docs/map-format.md's terrain: 5 m rise to the east, 1 m to the north over 40 m."""
+    doc = json.loads(json.dumps(EXAMPLE))
+    doc["terrain"] = {"x0_m": 0, "y0_m": 0, "cell_m": 20,
+                      "heights_amsl_m": [[126.9, 129.4, 131.9], [127.4, 129.9, 132.4], [127.9, 130.4, 132.9]]}
+    proxy = loads_map(json.dumps(doc))
+    assert proxy.terrain.shape == (3, 3) and proxy.terrain.relief_m == pytest.approx(6.0)
+    again = loads_map(dumps_map(proxy))
+    same_map(again, proxy)
+    assert np.array_equal(again.terrain.heights_amsl, proxy.terrain.heights_amsl)
+    assert loads_map(json.dumps(EXAMPLE)).terrain is None
+
+
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 10_000), st.booleans())
 def test_generated_maps_round_trip_exactly(seed, voronoi):

@@ -87,13 +87,13 @@ def proxy_from_file(path: str | Path, *, resolution: float = 0.5, area=None,
 
 def _resampled(dtm: Raster, grid: Raster, path: Path) -> Raster:
     """`dtm` bilinearly at the cell centres of `grid`; the two must share a CRS and the
-    DTM must cover the grid (to half a cell)."""
+    DTM must cover the grid to within one of its pixels (beyond, its edge is held)."""
     if (dtm.crs is None) != (grid.crs is None) or (dtm.crs is not None and not dtm.crs.equals(grid.crs)):
         name = lambda r: r.crs.to_string() if r.crs else "none"
         raise LidarError(f"{path}: the DTM's CRS ({name(dtm)}) is not the cloud's ({name(grid)})")
     (gx0, gy0, gx1, gy1), (dx0, dy0, dx1, dy1) = grid.extent, dtm.extent
-    half = 0.5 * max(abs(dtm.transform[1]), abs(dtm.transform[5]))
-    if gx0 < dx0 - half or gy0 < dy0 - half or gx1 > dx1 + half or gy1 > dy1 + half:
+    pixel = max(abs(dtm.transform[1]), abs(dtm.transform[5]))
+    if gx0 < dx0 - pixel or gy0 < dy0 - pixel or gx1 > dx1 + pixel or gy1 > dy1 + pixel:
         raise LidarError(f"{path}: the DTM (x {dx0:.1f}..{dx1:.1f}, y {dy0:.1f}..{dy1:.1f}) does not cover "
                          f"the cloud's area (x {gx0:.1f}..{gx1:.1f}, y {gy0:.1f}..{gy1:.1f})")
     rows, cols = grid.shape
@@ -135,6 +135,7 @@ def proxy_from_canopy(canopy: CanopyModel, *, params: SegmentParams = SegmentPar
                              ("--max-cover", max_cover, 0 < max_cover <= 1)):
         if not (math.isfinite(value) and ok):
             raise LidarError(f"{label} out of range: {value}")
+    params.check()
     given = ground_amsl is not None or (origin is not None and len(origin) == 3)
     problem = None if given else ground_problem(canopy)
     if problem:  # before the segmentation, which takes the time
