@@ -15,6 +15,12 @@ $FLIGHTTEST_LIDAR_DIR).
 
 The MixedConifer window is also planned with RDP contours instead of boxes.
 
+MixedConifer, Megaplot and pycrown_POINTS are height-normalised and pycrown_CHM.tif
+has no elevation: `flighttest proxy` refuses them without a ground altitude, so the
+bench gives them an assumed one (ASSUMED_GROUND_AMSL_M, not the sites' altitude). The
+others carry real elevations; where their ground has relief the map keeps a terrain
+grid ("terrain" column: its relief, or "flat").
+
 --quick: MixedConifer and the pycrown CHM raster only, tiling MixedConifer to 4x.
 """
 from __future__ import annotations
@@ -40,7 +46,10 @@ from planner.pipeline import plan_mission
 ALL = ["lidR_MixedConifer.laz", "lidR_Megaplot.laz", "lidR_Topography.laz", "lasR_bcts_1.laz",
        "lasR_bcts_2.laz", "lasR_bcts_3.laz", "lasR_bcts_4.laz", "pycrown_POINTS.laz", "pycrown_CHM.tif"]
 QUICK = ["lidR_MixedConifer.laz", "pycrown_CHM.tif"]
+NO_ELEVATION = {"lidR_MixedConifer.laz", "lidR_Megaplot.laz", "pycrown_POINTS.laz", "pycrown_CHM.tif"}
+ASSUMED_GROUND_AMSL_M = 2000.0
 WINDOW_M = 130.0
+LAUNCH_XY = (-2.0, -2.0)   # 2 m outside the window's corner, clear of any crown (as the README's recipe)
 ALPHA_DEG, CLEARANCE_M, WINDOW_HEIGHT_M = 46.0, 3.0, 35.0
 
 
@@ -48,6 +57,8 @@ def file_to_map(path: Path, out: Path, **options) -> tuple[LidarProxy, float]:
     """The map and the best of up to 3 timings (runs under a second are repeated: the
     machine is shared, and the fastest run is the least disturbed)."""
     best = math.inf
+    if any(path.name.endswith(name) for name in NO_ELEVATION):   # tiled copies end with the sample's name
+        options.setdefault("ground_amsl", ASSUMED_GROUND_AMSL_M)
     for _ in range(3):
         started = time.perf_counter()
         result = proxy_from_file(path, **options)
@@ -92,7 +103,7 @@ def centre_window(path: Path) -> tuple[float, float, float, float] | None:
 def throughput(folder: Path, names: list[str], tmp: Path) -> None:
     print(f"\n1. file -> map (defaults: 0.5 m CHM, boxes)   samples: {folder}")
     print(f"{'sample':24} {'points':>9} {'s':>6} {'points/s':>10} {'x base':>7} {'trees':>6} "
-          f"{'heights m':>11} {'cover':>6} {'eps m':>6}  ground")
+          f"{'heights m':>11} {'cover':>6} {'eps m':>6} {'terrain':>8}  ground")
     file_to_map(folder / names[0], tmp / "warm-up.json")  # imports and caches out of the timing
     base = None
     for name in names:
@@ -104,7 +115,7 @@ def throughput(folder: Path, names: list[str], tmp: Path) -> None:
         rates = f"{rate:>10,.0f} {rate / base:7.2f}" if result.points else f"{'-':>10} {'-':>7}"
         print(f"{name:24} {result.points:>9,} {seconds:6.2f} {rates} "
               f"{len(heights):>6} {min(heights):5.1f}-{max(heights):<5.1f} {result.cover:6.1%} "
-              f"{proxy.epsilon:6.1f}  {result.canopy.ground}")
+              f"{proxy.epsilon:6.1f} {_terrain(proxy):>8}  {result.canopy.ground}")
 
 
 def scaling(folder: Path, names: list[str], sides: list[int], tmp: Path) -> None:
@@ -124,7 +135,7 @@ def plans(folder: Path, runs: list[tuple[str, str]], tmp: Path) -> None:
     """`runs`: (sample, polyhedron shape) pairs."""
     print(f"\n3. VWSGA+ on a {WINDOW_M:g} m window (Table 5.1 size), alpha {ALPHA_DEG:g} deg, "
           f"z window from {CLEARANCE_M:g} m above the canopy, {WINDOW_HEIGHT_M:g} m tall")
-    print(f"{'sample':24} {'shape':>7} {'area m2':>8} {'trees':>6} {'z_P m':>6} {'eps m':>6} {'z_min':>6} "
+    print(f"{'sample':24} {'shape':>7} {'area m2':>8} {'trees':>6} {'z_P m':>6} {'eps m':>6} {'terrain':>8} {'z_min':>6} "
           f"{'z_max':>6} {'waypoints':>9} {'coverage':>9} {'route m':>8} {'plan s':>7}")
     for name, shape in runs:
         area = centre_window(folder / name)
@@ -134,12 +145,17 @@ def plans(folder: Path, runs: list[tuple[str, str]], tmp: Path) -> None:
         z_min = math.ceil(proxy.z_top) + CLEARANCE_M
         constraints = Constraints(alpha_deg=ALPHA_DEG, z_min=z_min, z_max=z_min + WINDOW_HEIGHT_M)
         started = time.perf_counter()
-        plan = plan_mission(proxy, constraints, "vwsga+")
+        plan = plan_mission(proxy, constraints, "vwsga+", launch_xy=LAUNCH_XY)
         seconds = time.perf_counter() - started
         boundary_area = _area(proxy.boundary)
         print(f"{name:24} {shape:>7} {boundary_area:8,.0f} {len(proxy.polyhedra):>6} {proxy.z_top:6.1f} "
-              f"{proxy.epsilon:6.1f} {constraints.z_min:6.0f} {constraints.z_max:6.0f} "
+              f"{proxy.epsilon:6.1f} {_terrain(proxy):>8} {constraints.z_min:6.0f} {constraints.z_max:6.0f} "
               f"{plan.mission.n:>9} {plan.coverage.percent:8.2f}% {plan.route_length_m:8.0f} {seconds:7.2f}")
+
+
+def _terrain(proxy) -> str:
+    """The map's terrain relief ("51.2 m"), or "flat" without a terrain grid."""
+    return "flat" if proxy.terrain is None else f"{proxy.terrain.relief_m:.1f} m"
 
 
 def _area(ring: np.ndarray) -> float:
