@@ -164,8 +164,9 @@ def _terrain(canopy: CanopyModel, frame: _Frame, boundary: np.ndarray) -> tuple[
         return None, relief
     x0, y0, x1, y1 = chm.extent
     corners = frame.to_local(np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], float))
-    low = np.floor(np.minimum(corners.min(axis=0), boundary.min(axis=0)))
-    high = np.maximum(corners.max(axis=0), boundary.max(axis=0))
+    # the grid spans the CHM, the boundary and the origin (whose ground it must agree with)
+    low = np.floor(np.minimum.reduce([corners.min(axis=0), boundary.min(axis=0), np.zeros(2)]))
+    high = np.maximum.reduce([corners.max(axis=0), boundary.max(axis=0), np.zeros(2)])
     cell = max(TERRAIN_CELL_M, min(chm.pixel_m))
     while np.prod(np.ceil((high - low) / cell) + 1) > TERRAIN_MAX_NODES:
         cell *= 1.5
@@ -191,7 +192,7 @@ def _local_frame(canopy: CanopyModel, origin: tuple[float, ...] | None,
         if origin is None:
             raise NoCrsError("the input has no CRS: pass --origin LAT,LON (the south-west "
                              "corner's position; x, y are then taken as metres east, north)")
-        at_origin = float(canopy.dtm.sample([[xmin, ymin]])[0])
+        at_origin = float(canopy.dtm.interpolate(np.array([[xmin, ymin]]))[0])
         ground, ground_from = _ground_amsl(canopy, origin, ground_amsl, at_origin)
         geo = GeoOrigin(float(origin[0]), float(origin[1]), ground)
         unit = chm.xy_unit_m
@@ -216,7 +217,7 @@ def _local_frame(canopy: CanopyModel, origin: tuple[float, ...] | None,
                              f"local frame is flat, so its origin must be within "
                              f"{MAX_ORIGIN_DISTANCE_M / 1000:g} km of it")
         origin_from = "--origin"
-    at_origin = float(canopy.dtm.sample(np.array([origin_crs]))[0])
+    at_origin = float(canopy.dtm.interpolate(np.array([origin_crs]))[0])
     ground, ground_from = _ground_amsl(canopy, origin, ground_amsl, at_origin)
     geo = GeoOrigin(float(lat), float(lon), ground)
 
