@@ -231,6 +231,24 @@ def test_ceiling_is_caught_along_a_leg_over_a_valley():
     assert check_mission(mission, ceiling_agl=122.0, origin=proxy.origin, terrain=proxy.terrain) is mission
 
 
+def test_plan_mission_follows_the_valley_and_refuses_an_rtl_high_over_it():
+    """A lawnmower transect across the valley at 100 m above the terrain: the planner adds
+    waypoints at the valley's rims and floor, so no leg rises above the ceiling; an RTL
+    return straight back at 500 m AMSL would pass 200 m above the floor, and is refused."""
+    proxy = valley_map()
+    constraints = Constraints(alpha_deg=85, z_min=100, z_max=110)
+    result = plan_mission(proxy, constraints, "lawn30", launch_xy=(-2.0, -2.0), end="land", transect_angle_deg=90)
+    w = result.mission.waypoints
+    assert [round(p.x) for p in w] == [0, 20, 50, 80, 100]
+    assert [p.alt_amsl_m for p in w] == pytest.approx([500.0, 500.0, 400.0, 500.0, 500.0])
+    for a, b in zip(w[:-1], w[1:]):
+        _, _, agl = agl_along(proxy.terrain, [a.x, a.y, a.alt_amsl_m], [b.x, b.y, b.alt_amsl_m])
+        assert np.abs(agl - 100.0).max() < 0.5
+    with pytest.raises(MissionError, match=r"the return \(waypoint 4 to the launch point at 500\.00 m AMSL\): "
+                       r"19\d\.\d\d m AGL .* exceeds the ceiling of 122 m AGL"):
+        plan_mission(proxy, constraints, "lawn30", launch_xy=(-2.0, -2.0), end="rtl", transect_angle_deg=90)
+
+
 def test_a_leg_into_a_hill_is_refused():
     proxy = valley_map()
     hill = Terrain(proxy.terrain.x0, proxy.terrain.y0, proxy.terrain.cell_m,
