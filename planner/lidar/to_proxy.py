@@ -1,9 +1,10 @@
 """Crowns in pixel space -> a ProxyMap in the local ENU frame of a geodetic origin.
 
 Vertex convention (documented for the planners): every bottom polygon lies at z = 0,
-the flat ground of Sec. 3.1.1; its top polygon is the same outline moved `inset`
-metres inwards (mitre offset, so a box stays a box) at the crown's height, so the top
-projects strictly inside the bottom; both counter-clockwise, vertex i above vertex i.
+on the ground (the flat ground of Sec. 3.1.1, or the terrain grid); its top polygon is
+the same outline moved `inset` metres inwards (mitre offset, so a box stays a box) at
+the crown's height, so the top projects strictly inside the bottom; both
+counter-clockwise, vertex i above vertex i.
 Against a polygonal area of interest a box that crosses its edge keeps only its part
 inside (no longer a box).
 
