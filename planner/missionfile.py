@@ -413,12 +413,12 @@ def _check_legs(mission: Mission, xy: np.ndarray, launch_xy: np.ndarray, terrain
     that rises above `ceiling_agl` over the terrain below it or goes under the terrain."""
     top = np.array([*launch_xy, mission.launch_amsl_m + mission.takeoff_alt_agl])
     points = [np.array([x, y, w.alt_amsl_m]) for (x, y), w in zip(xy, mission.waypoints)]
-    legs = [("leg 0 (the climb's top to waypoint 0)", top, points[0])] if points else []
-    legs += [(f"leg {i} (waypoint {i - 1} to waypoint {i})", points[i - 1], points[i]) for i in range(1, len(points))]
+    legs = [("the leg from the takeoff point to waypoint 0", top, points[0])] if points else []
+    legs += [(f"the leg from waypoint {i - 1} to waypoint {i}", points[i - 1], points[i]) for i in range(1, len(points))]
     if mission.end == "rtl" and points:
         last = points[-1]
-        legs.append((f"the return (waypoint {len(points) - 1} to the launch point at {last[2]:.2f} m AMSL)",
-                     last, np.array([*launch_xy, last[2]])))
+        legs.append((f"the RTL return from waypoint {len(points) - 1} to above the launch point (at {last[2]:.2f} m "
+                     "AMSL)", last, np.array([*launch_xy, last[2]])))
     for name, a, b in legs:
         t, where, agl = agl_along(terrain, a, b)
         k = int(np.argmax(agl))
