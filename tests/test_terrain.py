@@ -340,7 +340,7 @@ def test_cli_prints_the_terrain_of_a_sloped_cloud(sloped, tmp_path, capsys):
 
     assert main(["proxy", str(sloped), "--out", str(tmp_path / "m.json")]) == 0
     printed = capsys.readouterr().out
-    assert "(the DTM at the origin (classified ground returns))" in printed
+    assert "(the DTM at the origin, from classified ground returns)" in printed
     assert "terrain: " in printed and "heights are above it" in printed
 
 

@@ -44,8 +44,8 @@ TERRAIN_RELIEF_M = 1.0      # less relief inside the area: flat ground at the or
 TERRAIN_CELL_M = 1.0        # the terrain grid's finest spacing (coarser for large areas)
 TERRAIN_MAX_NODES = 250_000  # ~2 MB of map file
 ASK_GROUND = "give --ground-amsl M or --origin LAT,LON,ALT or --dtm FILE"
-_GROUND_FROM = {"classified": "classified ground returns", "estimated": "ground estimated by the "
-                "morphological filter (no ground class)", "given": "the DTM given with --dtm"}
+_GROUND_FROM = {"classified": "classified ground returns", "estimated": "ground found by the "
+                "morphological filter", "given": "--dtm"}
 
 
 def proxy_from_segmentation(seg: Segmentation, canopy: CanopyModel, *,
@@ -152,7 +152,7 @@ def _ground_amsl(canopy: CanopyModel, origin: tuple[float, ...] | None, ground_a
     problem = ground_problem(canopy)
     if problem:
         raise UnknownGroundError(f"{problem}; {ASK_GROUND}")
-    return at_origin, f"the DTM at the origin ({_GROUND_FROM[canopy.ground]})"
+    return at_origin, f"the DTM at the origin, from {_GROUND_FROM[canopy.ground]}"
 
 
 def _terrain(canopy: CanopyModel, frame: _Frame, boundary: np.ndarray) -> tuple[Terrain | None, float]:
