@@ -189,6 +189,19 @@ def test_sloped_cloud_gives_a_terrain_that_missions_follow(sloped, tmp_path):
     assert flat.waypoints[0].alt_amsl_m == flat.waypoints[1].alt_amsl_m and flat.meta["terrain"]["used"] is False
 
 
+def test_a_given_ground_altitude_shifts_the_whole_terrain(sloped):
+    """The cloud's heights in another vertical datum: --ground-amsl at the origin moves
+    the terrain by the same offset, keeping its relief."""
+    own = proxy_from_file(sloped).proxy
+    given = proxy_from_file(sloped, ground_amsl=1000.0).proxy
+    offset = 1000.0 - own.origin.ground_amsl_m
+    assert given.meta["datum_offset_m"] == pytest.approx(offset, abs=0.01)
+    xy = np.array([[5.0, 5.0], [30.0, 20.0], [55.0, 50.0]])
+    assert height_at(given.terrain, xy) == pytest.approx(height_at(own.terrain, xy) + offset, abs=0.05)
+    assert given.terrain.relief_m == pytest.approx(own.terrain.relief_m, abs=0.05)
+    assert height_at(given.terrain, [[0.0, 0.0]])[0] == pytest.approx(1000.0, abs=0.05)
+
+
 def test_planned_mission_over_the_slope_keeps_its_heights_above_the_terrain(sloped):
     proxy = proxy_from_file(sloped).proxy
     result = plan_mission(proxy, Constraints(alpha_deg=85, z_min=25, z_max=60), "lawn70", launch_xy=(-3.0, -3.0))
