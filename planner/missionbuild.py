@@ -33,9 +33,10 @@ def build_mission(plan: ViewpointPlan, order: np.ndarray, proxy: ProxyMap, const
     """The Mission visiting `plan.points[order]` from a launch at local `launch_xy`.
 
     Altitudes AMSL are the ground altitude below plus the local z: the map's flat
-    ground (Sec. 3.1.1) or its terrain grid at the waypoint (planner/terrain.py); takeoff climbs vertically to `takeoff_alt_agl` (default z_min, the
-    lowest altitude the constraints allow); each waypoint's yaw is the heading of the
-    leg flown into it. meta records the algorithm, map, constraints and map origin, so
+    ground (Sec. 3.1.1) or its terrain grid at the waypoint (planner/terrain.py);
+    takeoff climbs vertically to `takeoff_alt_agl` (default z_min, the lowest altitude
+    the constraints allow) above the ground at the launch point; each waypoint's yaw
+    is the heading of the leg flown into it. meta records the algorithm, map, constraints and map origin, so
     the mission file says how it was made."""
     if end not in ENDS:
         raise MissionError(f"end must be one of {', '.join(ENDS)}, got {end!r}")

@@ -421,17 +421,16 @@ def _check_legs(mission: Mission, xy: np.ndarray, launch_xy: np.ndarray, terrain
                      "AMSL)", last, np.array([*launch_xy, last[2]])))
     for name, a, b in legs:
         t, where, agl = agl_along(terrain, a, b)
+        along = t * np.hypot(*(b[:2] - a[:2]))
         k = int(np.argmax(agl))
-        along = float(t[k] * np.hypot(*(b[:2] - a[:2])))
         if agl[k] > ceiling_agl + tolerance:
-            raise MissionError(f"{name}: {agl[k]:.2f} m AGL at ({where[k, 0]:.1f}, {where[k, 1]:.1f}) m, {along:.1f} m "
-                               f"along it over ground at {a[2] + t[k] * (b[2] - a[2]) - agl[k]:.2f} m AMSL, exceeds "
-                               f"the ceiling of {ceiling_agl:g} m AGL")
+            raise MissionError(f"{name}: {agl[k]:.2f} m AGL at ({where[k, 0]:.1f}, {where[k, 1]:.1f}) m, "
+                               f"{along[k]:.1f} m along it over ground at {a[2] + t[k] * (b[2] - a[2]) - agl[k]:.2f} m "
+                               f"AMSL, exceeds the ceiling of {ceiling_agl:g} m AGL")
         k = int(np.argmin(agl))
         if agl[k] < 0:
-            along = float(t[k] * np.hypot(*(b[:2] - a[:2])))
             raise MissionError(f"{name}: {-agl[k]:.2f} m below the terrain at ({where[k, 0]:.1f}, {where[k, 1]:.1f}) m, "
-                               f"{along:.1f} m along it")
+                               f"{along[k]:.1f} m along it")
 
 
 # ----------------------------------------------------------------------------- files

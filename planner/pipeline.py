@@ -19,8 +19,8 @@ from .missionfile import MissionError, check_mission
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 from .route import polyline_length, sequence
-from .terrain import follow_terrain
 from .saferoute import FlightPath, clearance_summary, make_clear
+from .terrain import follow_terrain
 from .validation import polyhedron_label, validate_constraints, validate_map
 from .vwsga import plan_vwsga
 
