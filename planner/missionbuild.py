@@ -68,11 +68,13 @@ def mission_from_waypoints(points: np.ndarray, plan: ViewpointPlan, proxy: Proxy
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     start = np.array([launch_xy[0], launch_xy[1], takeoff], dtype=float)
     yaw = travel_yaw_deg(points, start)
-    lla = enu_to_geodetic(origin, points)
-    launch = enu_to_geodetic(origin, np.array([[launch_xy[0], launch_xy[1], 0.0]]))[0]
-    # z is a height above the ground below (flat, or the map's terrain there)
+    # z is a height above the ground below (flat, or the map's terrain there); the
+    # geodetic position is that of the point at its altitude AMSL
     ground = ground_amsl(proxy.terrain, origin.ground_amsl_m, points[:, :2])
     launch_amsl = float(ground_amsl(proxy.terrain, origin.ground_amsl_m, [launch_xy])[0])
+    up = ground - origin.ground_amsl_m
+    lla = enu_to_geodetic(origin, points + np.column_stack([np.zeros((len(points), 2)), up]))
+    launch = enu_to_geodetic(origin, np.array([[launch_xy[0], launch_xy[1], launch_amsl - origin.ground_amsl_m]]))[0]
     waypoints = tuple(
         Waypoint(x=float(p[0]), y=float(p[1]), z=float(p[2]), lat_deg=float(g[0]), lon_deg=float(g[1]),
                  alt_amsl_m=float(below) + float(p[2]), yaw_deg=float(h), acceptance_m=acceptance_m)

@@ -57,7 +57,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     map's terrain along every leg) and the map boundary as geofence, and measure its
     coverage (Eq. 4.1). Over a terrain, waypoints are added where a leg between two
     waypoints, flown straight in AMSL, would stray more than 0.5 m from its planned
-    height above the terrain.
+    height above the terrain or rise above the ceiling.
 
     Lawnmowers ("lawn30", "lawn70") fly their transects in order, entered from the end
     nearer the launch point; `overlap` overrides their side overlap. A lawnmower whose
@@ -136,7 +136,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         plan = dataclasses.replace(plan, points=points)
     flown = path.waypoints
     if proxy.terrain is not None:  # legs flown straight in AMSL keep to the heights planned above the terrain
-        flown, _ = follow_terrain(proxy.terrain, flown)
+        flown, _ = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl)
     mission = mission_from_waypoints(flown, plan, proxy, constraints, launch_xy=launch_xy,
                                      takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
                                      name=name)

@@ -144,32 +144,40 @@ def check_terrain_fits(terrain: Terrain, boundary, ground_at_origin_amsl: float,
     return terrain
 
 
-def follow_terrain(terrain: Terrain, points, tolerance_m: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def follow_terrain(terrain: Terrain, points, tolerance_m: float = 0.5,
+                   ceiling_agl: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
     """Waypoints that keep a straight flight within `tolerance_m` of the heights the
     planner meant. `points` (k, 3) are local x, y and heights above the terrain, flown
     in order; an autopilot flies each leg straight in altitude AMSL, so over a ridge
     the aircraft sinks towards the ground and over a valley rises away from it. Where
     a leg's height above the terrain strays more than `tolerance_m` from the straight
-    line between its ends' heights, a waypoint is put at the worst place, on that
-    line, and both halves are looked at again.
-    Returns (the (m, 3) waypoints, (m,) True where a waypoint was added)."""
+    line between its ends' heights, or rises above `ceiling_agl` between them, a
+    waypoint is put at the worst place, on that line, and both halves are looked at
+    again. Returns (the (m, 3) waypoints, (m,) True where a waypoint was added)."""
     points = np.asarray(points, float).reshape(-1, 3)
     out, added = list(points[:1]), [False] * min(1, len(points))
     for a, b in zip(points[:-1], points[1:]):
-        extra = _split(terrain, a, b, tolerance_m)
+        extra = _split(terrain, a, b, tolerance_m, ceiling_agl)
         out += [*extra, b]
         added += [True] * len(extra) + [False]
     return np.array(out, float).reshape(-1, 3), np.array(added, bool)
 
 
-def _split(terrain: Terrain, a: np.ndarray, b: np.ndarray, tolerance_m: float, depth: int = 0) -> list[np.ndarray]:
+def _split(terrain: Terrain, a: np.ndarray, b: np.ndarray, tolerance_m: float, ceiling_agl: float,
+           depth: int = 0) -> list[np.ndarray]:
     """The points to add strictly between a and b (heights above the terrain), in order."""
     ga, gb = height_at(terrain, [a[:2], b[:2]])
     t, xy, agl = agl_along(terrain, [*a[:2], ga + a[2]], [*b[:2], gb + b[2]])
-    stray = np.abs(agl - (a[2] + t * (b[2] - a[2])))
-    k = int(np.argmax(stray))
-    if stray[k] <= tolerance_m or depth > 30 or len(t) <= 2:
+    planned = a[2] + t * (b[2] - a[2])
+    over = agl[1:-1] - ceiling_agl
+    if len(over) and over.max() > 1e-6:   # above the ceiling between the ends: there first
+        k = 1 + int(np.argmax(over))
+    else:
+        k = int(np.argmax(np.abs(agl - planned)))
+        if abs(agl[k] - planned[k]) <= tolerance_m:
+            return []
+    if depth > 30 or len(t) <= 2:
         return []
-    middle = np.array([*xy[k], a[2] + t[k] * (b[2] - a[2])])
-    return [*_split(terrain, a, middle, tolerance_m, depth + 1), middle,
-            *_split(terrain, middle, b, tolerance_m, depth + 1)]
+    middle = np.array([*xy[k], planned[k]])
+    return [*_split(terrain, a, middle, tolerance_m, ceiling_agl, depth + 1), middle,
+            *_split(terrain, middle, b, tolerance_m, ceiling_agl, depth + 1)]

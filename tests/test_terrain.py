@@ -262,6 +262,28 @@ def test_plan_mission_follows_the_valley_and_refuses_an_rtl_high_over_it():
         plan_mission(proxy, constraints, "lawn30", launch_xy=(-2.0, -2.0), end="rtl", transect_angle_deg=90)
 
 
+def test_legs_at_the_ceiling_over_a_bowl_are_kept_under_it():
+    """Waypoints at exactly 122 m AGL on the rims of a round bowl: within the 0.5 m
+    tolerance a leg could still rise above the ceiling; follow_terrain also splits there."""
+    gx, gy = np.meshgrid(-10.0 + 2.0 * np.arange(61), -10.0 + 2.0 * np.arange(21))
+    bowl = Terrain(-10.0, -10.0, 2.0, 300.0 + 0.02 * (gx - 50.0) ** 2)   # 50 m deep at x = 50
+    proxy = ProxyMap(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 20.0], [0.0, 20.0]]), (),
+                     GeoOrigin(46.0, 7.0, 350.0), terrain=bowl)
+    points = np.array([[0.0, 10.0, 122.0], [100.0, 10.0, 122.0]])
+    plan = ViewpointPlan(algorithm="hand", points=points, method="hand")
+    constraints = Constraints(alpha_deg=46, z_min=30, z_max=122)
+
+    def mission(waypoints):
+        return mission_from_waypoints(waypoints, plan, proxy, constraints, launch_xy=(0.0, 0.0), end="land")
+
+    loose, _ = follow_terrain(bowl, points)
+    with pytest.raises(MissionError, match="exceeds the ceiling of 122 m AGL"):
+        check_mission(mission(loose), ceiling_agl=122.0, origin=proxy.origin, terrain=bowl)
+    tight, added = follow_terrain(bowl, points, ceiling_agl=122.0)
+    assert added.sum() < 200
+    assert check_mission(mission(tight), ceiling_agl=122.0, origin=proxy.origin, terrain=bowl)
+
+
 def test_a_leg_into_a_hill_is_refused():
     proxy = valley_map()
     hill = Terrain(proxy.terrain.x0, proxy.terrain.y0, proxy.terrain.cell_m,
