@@ -18,6 +18,7 @@ import numpy as np
 from planner.clearance import path_clearance, solids_of
 from planner.geodesy import geodetic_to_enu
 from planner.proxy import ProxyMap
+from planner.terrain import ground_amsl
 
 # The harness's body radius for an autopilot whose airframe it does not know (the
 # embedded simulator's profiles carry their own; the Mavic 2's is the same).
@@ -56,6 +57,12 @@ class Obstacles:
         self._box = solids_of(proxy).box
         self.names = [p.name or f"polyhedron {i}" for i, p in enumerate(proxy.polyhedra)]
 
+    def map_point(self, x: float, y: float, amsl_m: float) -> np.ndarray:
+        """A point at local (x, y) and altitude AMSL in the map's frame, whose z is the
+        height above the ground under it (the terrain's, where the map has one)."""
+        ground = ground_amsl(self.proxy.terrain, self.proxy.origin.ground_amsl_m, [[x, y]])
+        return np.array([x, y, amsl_m - float(np.asarray(ground).reshape(-1)[0])])
+
     def hit(self, a, b, radius_m: float) -> Collision | None:
         """The polyhedron the segment a -> b (map frame) comes within `radius_m` of, or
         None; the collision is placed at b."""
@@ -92,7 +99,8 @@ class TrackWatch:
         happens (then kept). Fixes on the ground only move the starting point."""
         if self.collision is not None or not all(map(math.isfinite, (t_s, lat_deg, lon_deg, amsl_m))):
             return self.collision
-        here = geodetic_to_enu(self.obstacles.proxy.origin, [[lat_deg, lon_deg, amsl_m]])[0]
+        x, y, _ = geodetic_to_enu(self.obstacles.proxy.origin, [[lat_deg, lon_deg, amsl_m]])[0]
+        here = self.obstacles.map_point(x, y, amsl_m)
         if airborne and self._last is not None and 0.0 <= t_s - self._last[0] <= self.MAX_FIX_GAP_S:
             self.collision = self.obstacles.hit(self._last[1], here, self.radius_m)
         self._last = (t_s, here)

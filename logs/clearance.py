@@ -17,6 +17,7 @@ import numpy as np
 
 from planner.clearance import inside, path_clearance, segment_triangle_distance, solids_of
 from planner.proxy import ProxyMap
+from planner.terrain import ground_amsl
 
 from .flightlog import FlightLog
 from .track import flight_window, positions_enu
@@ -66,6 +67,10 @@ def track_clearance(log: FlightLog, proxy: ProxyMap) -> TrackClearance | None:
     t, xyz = t[keep], xyz[keep]
     if not len(t):
         return None
+    # Heights above the ground under each fix (the map's terrain, where it has one), as
+    # the polyhedra's are.
+    xyz[:, 2] += proxy.origin.ground_amsl_m - np.asarray(
+        ground_amsl(proxy.terrain, proxy.origin.ground_amsl_m, xyz[:, :2])).reshape(-1)
     names = [p.name or f"polyhedron {i}" for i, p in enumerate(proxy.polyhedra)]
     best, nearest, at = math.inf, None, None
     pieces = np.split(np.arange(len(t)), np.flatnonzero(np.diff(t) > MAX_FIX_GAP_S) + 1)

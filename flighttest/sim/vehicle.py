@@ -40,9 +40,9 @@ RELATIVE_FRAMES = (3, 6, 10, 11)  # relative to home (terrain = flat ground at h
 CRASH_SPEED_MS = 3.0
 
 
-def _obstacles(path: str, frame: LocalFrame) -> tuple[Obstacles, tuple[float, float, float]]:
-    """The trees of the map file at `path`, and where the map's origin (on its ground)
-    stands in the simulator's `frame`: both are local tangent planes a few hundred
+def _obstacles(path: str, frame: LocalFrame) -> tuple[Obstacles, tuple[float, float]]:
+    """The trees of the map file at `path`, and where the map's origin stands in the
+    simulator's `frame` (east, north): both are local tangent planes a few hundred
     metres apart at most, so a shift places one in the other. SimConfigError (exit 2) if
     the file is no map."""
     from planner.mapfile import load_map    # only a simulator given a map needs the planner's reader
@@ -52,7 +52,7 @@ def _obstacles(path: str, frame: LocalFrame) -> tuple[Obstacles, tuple[float, fl
     except ProxyError as exc:   # its message names the file
         raise SimConfigError(f"--map {exc}") from None
     origin = proxy.origin
-    return Obstacles(proxy), frame.to_local(origin.lat_deg, origin.lon_deg, origin.ground_amsl_m)
+    return Obstacles(proxy), frame.to_local(origin.lat_deg, origin.lon_deg, frame.amsl0_m)[:2]
 
 
 @dataclass(frozen=True)
@@ -371,9 +371,10 @@ class SimVehicle:
         falls; the persona's land detector then reports the crash and disarms."""
         if self.obstacles is None or self.collision is not None or not self.armed:
             return
-        s, (dx, dy, dz) = self.state, self._map_offset
-        hit = self.obstacles.hit((before.east - dx, before.north - dy, before.up - dz),
-                                 (s.east - dx, s.north - dy, s.up - dz), self.profile.body_radius_m)
+        s, (dx, dy), home = self.state, self._map_offset, self.frame.amsl0_m
+        hit = self.obstacles.hit(self.obstacles.map_point(before.east - dx, before.north - dy, home + before.up),
+                                 self.obstacles.map_point(s.east - dx, s.north - dy, home + s.up),
+                                 self.profile.body_radius_m)
         if hit is None:
             return
         self.collision = hit
