@@ -46,13 +46,21 @@ class RunResult:
 
     @property
     def passed(self) -> bool:
-        return self.interrupted is None and all(v.passed for _, vs in self.verdicts for v in vs)
+        """No criterion failed, the run was not stopped, and every flight was at least
+        planned and flown: a flight that could not be (status "error", e.g. a map the
+        planner refuses) fails the scenario even where no criterion speaks of it."""
+        return self.interrupted is None and not self._errors() and \
+            all(v.passed for _, vs in self.verdicts for v in vs)
+
+    def _errors(self) -> list[str]:
+        return [f"{o.label}#{o.trial}: not flown — {o.stage}: {o.reason}" for o, _ in self.verdicts
+                if o.status == "error"]
 
     @property
     def failures(self) -> list[str]:
         stopped = [f"run {self.interrupted}"] if self.interrupted else []
-        return stopped + [f"{o.label}#{o.trial}: {v.criterion} — {v.detail}" for o, vs in self.verdicts
-                          for v in vs if not v.passed]
+        return stopped + self._errors() + [f"{o.label}#{o.trial}: {v.criterion} — {v.detail}"
+                                           for o, vs in self.verdicts for v in vs if not v.passed]
 
 
 class _KeepingOutcomes:

@@ -11,6 +11,7 @@
     seed = 7                             # generators and meadowbrook
     path = "area.json"                   # file (planner map) and canopy (CHM .tif / .laz); relative to this file
     epsilon = 0.5                        # overrides the map's flat-ground tolerance (m)
+    ground_amsl = 1200                   # canopy: the ground's altitude (m AMSL) of a height-normalised cloud or a CHM
 
     [sitl]
     backend = "embedded"                 # embedded | px4 | ardupilot | a MAVSDK URL
@@ -93,7 +94,7 @@ _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "a
                 "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column"}
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
              "flights"}
-_MAP_KEYS = {"source", "seed", "path", "epsilon"}
+_MAP_KEYS = {"source", "seed", "path", "epsilon", "ground_amsl"}
 _SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults", "autopilot", "params"}
 _WIND_KEYS = {"speed_ms", "direction_deg", "gust_ms"}
 _FAULT_KEYS = {"kind", "at_s", "duration_s", "value"}
@@ -274,8 +275,14 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
             load_map(map_path)
         except ProxyError as exc:
             raise r.fail(("map", "path"), str(exc)) from None
+    ground = r.number(m, "ground_amsl", ("map",))
+    if ground is not None and kind != "canopy":
+        raise r.fail(("map", "ground_amsl"), "applies to a canopy source only (other maps carry their ground)")
+    if ground is not None and not -500.0 <= ground <= 9000.0:
+        raise r.fail(("map", "ground_amsl"), f"must be within -500..9000 m AMSL, got {ground:g}")
     source = r.build(("map",), MapSource, kind, map_path, r.integer(m, "seed", ("map",), 0),
-                     r.number(m, "epsilon", ("map",)))
+                     r.number(m, "epsilon", ("map",)),
+                     (("ground_amsl", ground),) if ground is not None else ())
 
     s = r.table(doc.get("sitl", {}), ("sitl",), _SITL_KEYS)
     backend = r.string(s, "backend", ("sitl",), "embedded")

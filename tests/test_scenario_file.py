@@ -188,3 +188,42 @@ def test_builtin_files_parse_and_registry_lists_them():
         assert load_scenario(path).name in names
     assert {"meadowbrook", "table41", "smoke", "drill-battery", "drill-link", "drill-gps", "drill-wind"} <= set(names)
     assert find_scenario("smoke").flights[0].algorithm == "vwsga+"
+
+
+def _canopy_scenario(tmp_path, extra: str = "") -> Path:
+    from planner.lidar.samples import sample_dir
+    folder = sample_dir()
+    if folder is None or not (folder / "lidR_MixedConifer.laz").is_file():
+        pytest.skip("LiDAR samples not present")
+    path = tmp_path / "conifer.toml"
+    path.write_text(f'''name = "conifer"
+launch = [-2.0, -2.0]
+[map]
+source = "canopy"
+path = "{folder / 'lidR_MixedConifer.laz'}"
+{extra}
+[[flights]]
+label = "lawn30"
+algorithm = "lawn30"
+camera = "thermal"
+z_min = 45
+z_max = 60
+''')
+    return path
+
+
+def test_a_normalised_cloud_needs_the_scenario_to_give_its_ground(tmp_path):
+    from scenarios.mapsource import resolve_map
+    s = load_scenario(_canopy_scenario(tmp_path, "ground_amsl = 2000"))
+    assert dict(s.map.options) == {"ground_amsl": 2000.0}
+    assert resolve_map(s.map).origin.ground_amsl_m == 2000.0
+    with pytest.raises(ScenarioFileError, match="map.ground_amsl.*canopy source only"):
+        loads_scenario(GOOD.replace("seed = 5", "seed = 5\nground_amsl = 10"), tmp_path / "x.toml")
+
+
+def test_a_flight_that_cannot_be_planned_fails_the_scenario(tmp_path, capsys):
+    from flighttest.cli import main
+    code = main(["run", str(_canopy_scenario(tmp_path)), "--out", str(tmp_path / "runs")])
+    out = capsys.readouterr()
+    assert code == 1
+    assert "FAIL" in out.out + out.err and "height-normalised" in out.out + out.err
