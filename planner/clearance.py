@@ -22,6 +22,7 @@ over pairs: hundreds of legs by hundreds of polyhedra cost milliseconds.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -259,12 +260,71 @@ def inside(points: np.ndarray, proxy: ProxyMap) -> np.ndarray:
     return result
 
 
-def path_clearance(path_xyz: np.ndarray, proxy: ProxyMap, *, horizon: float = DEFAULT_CLEARANCE_M) -> ClearanceReport:
+# How PX4 runs a leg's horizontal and vertical parts (see as_flown), each at its own
+# acceleration and speed limit. Vertical: the fastest descent and slowest climb of the
+# vehicle profiles flown here (the Mavic 2's 3 m/s down, the x500-like quad's 2.5 m/s up);
+# horizontal: PX4's MPC_ACC_HOR of 3 m/s^2 up to the mission's cruise speed.
+FLOWN_DESCENT_MS = 3.0
+FLOWN_CLIMB_MS = 2.5
+FLOWN_ACCEL_MS2 = 3.0
+_FLOWN_SAMPLES = 6        # points on the curve while both parts are under way
+
+
+def _travelled(t: np.ndarray, total: float, speed: float, accel: float) -> np.ndarray:
+    """Distance covered by time t from a stop, accelerating at `accel` up to `speed`,
+    never past `total` (the braking at the end is left out: it only delays arriving)."""
+    ramp = speed / accel
+    s = np.where(t < ramp, 0.5 * accel * t * t, 0.5 * accel * ramp * ramp + speed * (t - ramp))
+    return np.minimum(s, total)
+
+
+def as_flown(path_xyz: np.ndarray, *, cruise_ms: float, climb_ms: float = FLOWN_CLIMB_MS,
+             descent_ms: float = FLOWN_DESCENT_MS, accel_ms2: float = FLOWN_ACCEL_MS2
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The polyline a multirotor may fly along the planned one when, as PX4 does, it runs
+    each leg's horizontal part (up to `cruise_ms`) and vertical part (up to `climb_ms` or
+    `descent_ms`) at their own speeds: the part that needs less time ends first, so a
+    descending leg reaches its lower height early and a climbing one climbs on after
+    arriving over its end — below the planned line, where the trees are. Taken at its
+    worst: the part that lowers the path (the descent; the level flight of a climb) at
+    full speed from the start, the other from a stop at `accel_ms2` (the vehicle came
+    out of the last waypoint's turn, or was descending already within its acceptance
+    radius). Returns the vertices and, for each of its legs, the planned leg it is part of."""
+    xyz = np.asarray(path_xyz, dtype=float).reshape(-1, 3)
+    if len(xyz) < 2:
+        return xyz, np.zeros(max(len(xyz) - 1, 0), dtype=int)
+    vertices, legs = [xyz[:1]], []
+    for i, (a, b) in enumerate(zip(xyz[:-1], xyz[1:])):
+        flat, rise = float(np.hypot(*(b[:2] - a[:2]))), float(b[2] - a[2])
+        inner = np.zeros((0, 3))
+        if flat > 1e-6 and abs(rise) > 1e-6:
+            v_z = climb_ms if rise > 0 else descent_ms
+            if rise < 0:   # the descent at once, the horizontal part from a stop
+                t = np.linspace(0.0, abs(rise) / v_z, _FLOWN_SAMPLES + 1)[1:]
+                h = _travelled(t, flat, cruise_ms, accel_ms2) / flat
+                z = a[2] - np.minimum(v_z * t, abs(rise))
+            else:          # level at once, the climb from a stop
+                t = np.linspace(0.0, flat / cruise_ms, _FLOWN_SAMPLES + 1)[1:]
+                h = np.minimum(cruise_ms * t, flat) / flat
+                z = a[2] + _travelled(t, rise, v_z, accel_ms2)
+            inner = np.column_stack([a[0] + (b[0] - a[0]) * h, a[1] + (b[1] - a[1]) * h, z])
+            inner = inner[np.linalg.norm(inner - b, axis=1) > 1e-6]
+        vertices += [inner, b[None, :]]
+        legs += [i] * (len(inner) + 1)
+    return np.vstack(vertices), np.array(legs, dtype=int)
+
+
+def path_clearance(path_xyz: np.ndarray, proxy: ProxyMap, *, horizon: float = DEFAULT_CLEARANCE_M,
+                   flown_at_ms: float | None = None) -> ClearanceReport:
     """Clearance of the polyline `path_xyz` ((n, 3) local x, y, z; n >= 1, a single
     vertex counts as one zero-length leg) from every polyhedron of `proxy`.
 
     Pairs whose exact distance is under `horizon` are all reported (per leg and in
-    `pairs`); the overall minimum is exact whatever its size."""
+    `pairs`); the overall minimum is exact whatever its size. With `flown_at_ms` (a
+    cruise speed) each leg is measured as PX4 flies it (as_flown), still reported per
+    planned leg."""
+    if flown_at_ms is not None:
+        return _per_planned_leg(path_xyz, proxy, horizon, flown_at_ms)
     xyz = np.asarray(path_xyz, dtype=float).reshape(-1, 3)
     if len(xyz) == 1:
         xyz = np.vstack([xyz, xyz])
@@ -313,6 +373,24 @@ def path_clearance(path_xyz: np.ndarray, proxy: ProxyMap, *, horizon: float = DE
     return ClearanceReport(best, None if best_pair is None else best_pair[0],
                            None if best_pair is None else best_pair[1], depth, per_leg, per_poly, horizon,
                            (legs, polys, dist))
+
+
+def _per_planned_leg(path_xyz, proxy: ProxyMap, horizon: float, cruise_ms: float) -> ClearanceReport:
+    """path_clearance of the path as flown, its per-leg figures folded back onto the
+    planned legs (the depth is the flown part's: the climb that part lacks)."""
+    planned = np.asarray(path_xyz, dtype=float).reshape(-1, 3)
+    if len(planned) < 2:
+        return path_clearance(planned, proxy, horizon=horizon)
+    flown, leg_of = as_flown(planned, cruise_ms=cruise_ms)
+    r = path_clearance(flown, proxy, horizon=horizon)
+    n = len(planned) - 1
+    per_leg, per_poly = np.full(n, np.inf), np.full(n, -1)
+    for k in np.argsort(-r.per_leg_m, kind="stable"):   # nearest last: it wins
+        if r.per_leg_m[k] <= per_leg[leg_of[k]]:
+            per_leg[leg_of[k]], per_poly[leg_of[k]] = r.per_leg_m[k], r.per_leg_poly[k]
+    legs, polys, dist = r.pairs
+    return dataclasses.replace(r, leg=None if r.leg is None else int(leg_of[r.leg]), per_leg_m=per_leg,
+                               per_leg_poly=per_poly, pairs=(leg_of[legs], polys, dist))
 
 
 def penetration_depth(a: np.ndarray, b: np.ndarray, solids: Solids, poly: int) -> float:

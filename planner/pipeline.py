@@ -10,7 +10,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from .constraints import Constraints
-from .clearance import ClearanceReport, path_clearance
+from .clearance import ClearanceReport
 from .coverage import CoverageReport, plan_coverage
 from .lawnmower import LAWN_OVERLAPS, plan_lawnmower
 from .mission import Mission
@@ -96,10 +96,11 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
             order = np.arange(len(plan.points))
             if len(order) and _xy_distance(plan.points[-1], launch) < _xy_distance(plan.points[0], launch):
                 order = order[::-1]
-            return plan, FlightPath(np.asarray(launch_xy, float), altitude, plan.points[order], order, end, repairs)
+            return plan, FlightPath(np.asarray(launch_xy, float), altitude, plan.points[order], order, end, repairs,
+                                    cruise_ms=cruise_speed_ms)
 
         plan, path = lawn(constraints.z_min)
-        report = path_clearance(path.vertices(), proxy, horizon=max(margin, 1e-6))
+        report = path.clearance(proxy, max(margin, 1e-6))
         crossing = [int(i) for i in report.violations(margin) if path.leg_kind(int(i)) in ("waypoint", "return")]
         if crossing:
             z = proxy.z_top + margin
@@ -123,7 +124,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         order = sequence(plan.points, launch, solver=solver)
         used_solver = solver
         path = FlightPath(np.asarray(launch_xy, float), constraints.z_min, np.asarray(plan.points, float)[order],
-                          np.asarray(order), end)
+                          np.asarray(order), end, cruise_ms=cruise_speed_ms)
         if algorithm in ("vwsga+", "vwsga-capped"):
             cap = min(constraints.z_max, constraints.ceiling_agl)
             cap_name = "z_max" if constraints.z_max <= constraints.ceiling_agl else "the ceiling"

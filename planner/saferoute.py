@@ -77,6 +77,9 @@ class FlightPath:
     end: str = "rtl"
     repairs: tuple[str, ...] = field(default_factory=tuple)
     detour_m: tuple[float, ...] = field(default_factory=tuple)
+    # The mission's cruise speed: each leg's clearance is measured as PX4 flies it at that
+    # speed (planner.clearance.as_flown: a descent reaches its lower end's height early).
+    cruise_ms: float = 5.0
 
     @property
     def k(self) -> int:
@@ -94,6 +97,10 @@ class FlightPath:
         else:
             path.append(np.array([last[0], last[1], 0.0]))
         return np.array(path, dtype=float)
+
+    def clearance(self, proxy: ProxyMap, horizon: float) -> ClearanceReport:
+        """The clearance of every leg of the path as flown (as_flown), per planned leg."""
+        return path_clearance(self.vertices(), proxy, horizon=horizon, flown_at_ms=self.cruise_ms)
 
     def leg_kind(self, leg: int) -> str:
         """"climb", "waypoint" (ends at waypoint leg - 1), "return", "descent" (RTL at
@@ -167,7 +174,7 @@ def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, 
                 path = _detour(path, leg, proxy, margin, cap, fenced, f"{path.leg_name(leg)} leaves the geofence "
                                f"by {d:.2f} m", what, around=None)
             continue
-        report = path_clearance(path.vertices(), proxy, horizon=max(margin, _TOL))
+        report = path.clearance(proxy, max(margin, _TOL))
         bad = report.violations(margin)
         if not len(bad):
             return path, report
@@ -200,7 +207,7 @@ def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, 
                                                f"({last[0]:.2f}, {last[1]:.2f}) to the clear spot "
                                                f"({spot[0]:.2f}, {spot[1]:.2f})",))
         landing_moved = True
-    report = path_clearance(path.vertices(), proxy, horizon=max(margin, _TOL))
+    report = path.clearance(proxy, max(margin, _TOL))
     bad = report.violations(margin)
     if len(bad):
         raise MissionError(f"{what} refused: {_violation(path, report, int(bad[0]), proxy, margin)} "
