@@ -57,11 +57,15 @@ class Obstacles:
         self._box = solids_of(proxy).box
         self.names = [p.name or f"polyhedron {i}" for i, p in enumerate(proxy.polyhedra)]
 
+    def ground_amsl(self, x: float, y: float) -> float:
+        """The ground's altitude AMSL at local (x, y): the map's terrain, or its flat ground."""
+        return float(np.asarray(ground_amsl(self.proxy.terrain, self.proxy.origin.ground_amsl_m,
+                                            [[x, y]])).reshape(-1)[0])
+
     def map_point(self, x: float, y: float, amsl_m: float) -> np.ndarray:
         """A point at local (x, y) and altitude AMSL in the map's frame, whose z is the
         height above the ground under it (the terrain's, where the map has one)."""
-        ground = ground_amsl(self.proxy.terrain, self.proxy.origin.ground_amsl_m, [[x, y]])
-        return np.array([x, y, amsl_m - float(np.asarray(ground).reshape(-1)[0])])
+        return np.array([x, y, amsl_m - self.ground_amsl(x, y)])
 
     def hit(self, a, b, radius_m: float) -> Collision | None:
         """The polyhedron the segment a -> b (map frame) comes within `radius_m` of, or

@@ -167,3 +167,25 @@ async def test_report_finds_the_trees_a_flight_flew_through_when_nobody_watched(
                           attachments={"map.json": dumps_map(one_tree_map()).encode()})
     clear = summarize(over).clearance
     assert not clear.penetrated and 4.0 < clear.min_m < 5.5     # 20 m over a 15 m block
+
+
+@pytest.mark.slow
+def test_the_simulator_lands_on_the_maps_terrain_not_on_flat_ground_at_home(tmp_path):
+    """Over a map with a terrain the simulated ground is the terrain: a mission that
+    lands 60 m east, where the ground stands 15 m above home, touches down there."""
+    import dataclasses
+    from planner.terrain import Terrain
+    gx, gy = np.meshgrid(-20.0 + 2.0 * np.arange(61), -20.0 + 2.0 * np.arange(21))
+    terrain = Terrain(-20.0, -20.0, 2.0, MEADOWBROOK.ground_amsl_m + 0.25 * gx)
+    proxy = ProxyMap(boundary=np.array([[-10, -10], [80, -10], [80, 10], [-10, 10]], dtype=float),
+                     polyhedra=(), origin=MEADOWBROOK, name="slope", terrain=terrain)
+    save_map(proxy, tmp_path / "slope.json")
+    mission = local_mission(MEADOWBROOK, [[30, 0, 20], [60, 0, 20]], name="uphill", takeoff_alt_agl=20)
+    mission = dataclasses.replace(mission, end="land", waypoints=tuple(
+        dataclasses.replace(w, alt_amsl_m=MEADOWBROOK.ground_amsl_m + 0.25 * w.x + w.z) for w in mission.waypoints))
+    write_plan(mission, tmp_path / "uphill.plan")
+    out = tmp_path / "uphill.mcap"
+    assert main(["fly", str(tmp_path / "uphill.plan"), "--map", str(tmp_path / "slope.json"),
+                 "--speedup", str(SPEEDUP), "--out", str(out)]) == 0
+    last = read_recording(out).topic("/vehicle/global_position")[-1]
+    assert last["alt_amsl_m"] == pytest.approx(MEADOWBROOK.ground_amsl_m + 15.0, abs=0.5)

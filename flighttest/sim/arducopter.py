@@ -630,7 +630,7 @@ class ArduCopter(SimVehicle):
                 return Setpoint(idle=True)
             self._throttle = min(1.0, self._throttle + self._dt / max(self.param("TKOFF_SLEW_TIME"), 0.1))
             thrust = self._throttle_thrust(self._throttle)
-            lifting = s.v_up >= 0.1 * self.param("WPNAV_SPEED_UP") / 100.0 or s.up > 0.05
+            lifting = s.v_up >= 0.1 * self.param("WPNAV_SPEED_UP") / 100.0 or self.height_above_ground > 0.05
             if not lifting and self._throttle < 0.9:
                 accel_up = thrust / self.profile.mass_kg - 9.80665
                 return Setpoint(accel=(0.0, 0.0, accel_up), max_tilt_rad=0.0)

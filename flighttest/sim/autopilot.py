@@ -672,7 +672,7 @@ class Autopilot(SimVehicle):
             if s.on_ground:
                 self.landed_state = LANDED_ON_GROUND
             return
-        if s.up > 0.3 and not self._lifted:
+        if self.height_above_ground > 0.3 and not self._lifted:
             self._lifted = True
             self.say("Takeoff detected")
         ramping = self._ramp_from is not None and self.time_s >= self._ramp_from and not self._lifted

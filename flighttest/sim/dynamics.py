@@ -72,14 +72,16 @@ def _clamp_norm(x: float, y: float, limit: float) -> tuple[float, float]:
     return x, y
 
 
-def step(profile: VehicleProfile, s: State, sp: Setpoint, air: tuple[float, float], dt: float) -> State:
+def step(profile: VehicleProfile, s: State, sp: Setpoint, air: tuple[float, float], dt: float, *,
+         ground_up: float = 0.0) -> State:
     """Advance the vehicle by `dt` seconds under setpoint `sp` in air moving at `air`
-    (east, north m/s)."""
+    (east, north m/s), over ground at height `ground_up` (m, in the frame's up: 0 is
+    flat ground at home; a terrain's ground differs)."""
     m = profile.mass_kg
     weight = m * GRAVITY
     if sp.idle and s.on_ground:
         return replace(s, v_east=0.0, v_north=0.0, v_up=0.0, roll=0.0, pitch=0.0,
-                       yaw_rate=0.0, thrust_n=0.0, up=0.0)
+                       yaw_rate=0.0, thrust_n=0.0, up=ground_up)
     if sp.idle:   # motors stopped in the air: it falls
         sp = Setpoint(controlled=False, thrust_fraction=0.0)
 
@@ -130,8 +132,8 @@ def step(profile: VehicleProfile, s: State, sp: Setpoint, air: tuple[float, floa
     v_e, v_n, v_u = s.v_east + acc_e * dt, s.v_north + acc_n * dt, s.v_up + acc_u * dt
     east, north, up = s.east + v_e * dt, s.north + v_n * dt, s.up + v_u * dt
     on_ground = False
-    if up <= 0.0:
-        up, on_ground = 0.0, True
+    if up <= ground_up:
+        up, on_ground = ground_up, True
         v_u = max(v_u, 0.0)
         if v_u == 0.0:
             v_e = v_n = 0.0

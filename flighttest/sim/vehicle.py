@@ -293,7 +293,8 @@ class SimVehicle:
         self.wind_state = step_wind(self.config.wind, self.wind_state, dt, self.rng)
         air = self.air = air_velocity(self.config.wind, self.wind_state)
         before = self.state
-        self.state = dynamics.step(self.profile, self.state, setpoint, air, dt)
+        self.state = dynamics.step(self.profile, self.state, setpoint, air, dt,
+                                   ground_up=self.ground_up(self.state.east, self.state.north))
         self._check_collision(before)
         self._check_fence()
         self._detect_ground(before)
@@ -365,6 +366,19 @@ class SimVehicle:
             self._fence_breached()
         elif not outside:
             self.outside_fence = False
+
+    @property
+    def height_above_ground(self) -> float:
+        """How high the vehicle is above the ground under it (what lifting off means)."""
+        return self.state.up - self.ground_up(self.state.east, self.state.north)
+
+    def ground_up(self, east: float, north: float) -> float:
+        """The ground's height (m, in the frame's up) at a point: the map's terrain where
+        the simulator was given a map that has one, else flat at home."""
+        if self.obstacles is None or self.obstacles.proxy.terrain is None:
+            return 0.0
+        dx, dy = self._map_offset
+        return float(self.obstacles.ground_amsl(east - dx, north - dy)) - self.frame.amsl0_m
 
     def _check_collision(self, before: State) -> None:
         """Flying into a polyhedron is a crash: the vehicle stops dead against it and
