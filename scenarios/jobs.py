@@ -8,6 +8,7 @@ is the plain function a process pool or a Dask/Ray worker calls).
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import json
 import math
 import time
@@ -26,7 +27,9 @@ from logs.flightlog import read_flight
 from logs.report import summarize
 from logs.targets import target_from_dict
 from logs.track import flight_window, home_origin, positions_enu
+from planner.camera import Capture
 from planner.mapfile import dumps_map
+from planner.mission import with_capture
 from planner.pipeline import plan_mission
 
 from .definition import FlightSpec, GroundTarget, MapSource, SitlSpec
@@ -157,6 +160,11 @@ def plan_job(job: FlightJob):
     planned = plan_mission(proxy, spec.constraints(proxy), spec.planned_algorithm, solver=spec.solver,
                            launch_xy=job.launch_xy, transect_angle_deg=spec.transect_angle_deg,
                            cruise_speed_ms=spec.cruise_speed_ms, name=f"{job.scenario}-{job.file_stem}")
+    if spec.camera_model is not None:
+        # The gimbal down and video over the whole survey, as `flighttest plan` writes a
+        # viewpoint mission: DRI then judges the track while the camera recorded.
+        planned = dataclasses.replace(planned, mission=with_capture(planned.mission, spec.camera_model,
+                                                                    Capture("video")))
     return proxy, planned
 
 
