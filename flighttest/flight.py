@@ -176,6 +176,7 @@ class _Story:
         self.trees = trees                         # the map's polyhedra, watched along the track
         self.fence = FenceWatch(mission) if mission.fence else None
         self._violation_told = False
+        self.making_safe = False
         telemetry.position_watchers.append(self._watch_track)
 
     # -- the story ------------------------------------------------------------------------
@@ -283,8 +284,10 @@ class _Story:
                                lon_deg=breach.lon_deg, outside_m=breach.outside_m)
 
     def violation(self) -> str | None:
-        """Why the flight failed, once: the vehicle flew into a tree or out of its fence."""
-        if self._violation_told:
+        """Why the flight failed, once: the vehicle flew into a tree or out of its fence.
+        Once the flight has failed for another reason (making safe), a violation is only
+        recorded: the vehicle is followed down all the same."""
+        if self._violation_told or self.making_safe:
             return None
         if self.trees is not None and self.trees.collision is not None:
             why = f"collision: the vehicle {self.trees.collision.describe()}"
@@ -404,6 +407,7 @@ class _Story:
         did not end) if airborne and still reachable, and follow the vehicle down so the
         recording ends on the ground; disarm on the ground."""
         s = self.state
+        self.making_safe = True
         if self.link_lost_t_s is not None:
             return  # nobody to command; the autopilot's own link-loss failsafe applies
         try:

@@ -163,24 +163,27 @@ def test_camera_commands_sent_directly_are_acknowledged_and_answered_by_the_came
     try:
         with SitlProcess(cfg):
             link.wait_heartbeat(timeout=5)
-            answers = {}
+            answers, got = {}, {}
+            camera = ["CAMERA_CAPTURE_STATUS", "CAMERA_IMAGE_CAPTURED", "CAMERA_TRIGGER"]
+
+            def receive(until, deadline):
+                # One loop for acks and camera messages: a camera message that comes
+                # while an ack is awaited must not be dropped.
+                while not until() and time.monotonic() < deadline:
+                    m = link.recv_match(type=["COMMAND_ACK", *camera], blocking=True, timeout=0.2)
+                    if m is None:
+                        continue
+                    if m.get_type() == "COMMAND_ACK":
+                        answers[m.command] = m.result
+                    else:
+                        got.setdefault(m.get_type(), m)
             for command, params in ((mavutil.mavlink.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, (-90, 0, math.nan, math.nan)),
                                     (mavutil.mavlink.MAV_CMD_VIDEO_START_CAPTURE, (0, 0, 0, 0)),
                                     (mavutil.mavlink.MAV_CMD_IMAGE_START_CAPTURE, (0, 0, 1, 0))):
                 link.mav.command_long_send(1, 1, command, 0, *params, 0, 0, 0)
-                deadline = time.monotonic() + 5.0
-                while command not in answers and time.monotonic() < deadline:
-                    m = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
-                    if m is not None:
-                        answers[m.command] = m.result
+                receive(lambda: command in answers, time.monotonic() + 5.0)
             assert set(answers.values()) == {mavutil.mavlink.MAV_RESULT_ACCEPTED} and len(answers) == 3
-            got = {}
-            deadline = time.monotonic() + 5.0
-            while len(got) < 3 and time.monotonic() < deadline:
-                m = link.recv_match(type=["CAMERA_CAPTURE_STATUS", "CAMERA_IMAGE_CAPTURED", "CAMERA_TRIGGER"],
-                                    blocking=True, timeout=0.2)
-                if m is not None:
-                    got[m.get_type()] = m
+            receive(lambda: len(got) == 3, time.monotonic() + 5.0)
     finally:
         link.close()
     assert got["CAMERA_CAPTURE_STATUS"].video_status == 1
