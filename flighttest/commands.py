@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 from datetime import datetime, timezone
@@ -10,7 +11,7 @@ from pathlib import Path
 
 from rich.console import Console
 
-from planner.jsontext import JsonTextError, read_text_bounded
+from planner.jsontext import JsonTextError, parse_json, read_text_bounded
 from planner.mapfile import MAX_MAP_BYTES, loads_map
 from planner.missionfile import MissionError, mission_from_file, read_mission_file
 from planner.proxy import ProxyError, ProxyMap
@@ -65,6 +66,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="the mission's map.json: attached to the recording, its polyhedra solid in "
                           "the embedded simulator, and watched by the harness on any autopilot (flying "
                           "into one fails the flight as a collision, exit 1)")
+    fly.add_argument("--targets", type=Path, default=None, metavar="targets.json",
+                     help="ground targets (docs/mcap-format.md) attached to the recording, so that "
+                          "`flighttest report` gives their DRI with no options")
     fly.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None,
                      help="with --sitl embedded: the autopilot the simulator speaks as (px4 default, "
                           "or ardupilot: the ArduCopter persona); otherwise: override the autopilot "
@@ -90,6 +94,36 @@ def _read_map(path: Path | None) -> tuple[ProxyMap | None, dict[str, bytes]]:
     except ProxyError as exc:  # its message names the file already
         raise FlyInputError(f"--map {exc}") from None
     return proxy, {"map.json": text.encode("utf-8")}
+
+
+MAX_TARGETS_BYTES = 1 << 20
+TARGET_NUMBERS = ("x", "y", "width_m", "length_m")
+
+
+def _read_targets(path: Path | None) -> dict[str, bytes]:
+    """The --targets file as the recording's targets.json attachment, once it is a list
+    of uniquely named targets with their position and size (logs reads the rest)."""
+    if path is None:
+        return {}
+    try:
+        doc = parse_json(read_text_bounded(path, max_bytes=MAX_TARGETS_BYTES, what="targets file"))
+    except OSError as exc:
+        raise FlyInputError(f"--targets {path}: cannot read: {exc.strerror or exc}") from None
+    except JsonTextError as exc:
+        raise FlyInputError(f"--targets {path}: {exc}") from None
+    if not isinstance(doc, list) or not doc:
+        raise FlyInputError(f"--targets {path}: expected a non-empty list of targets")
+    names = []
+    for i, item in enumerate(doc):
+        if not isinstance(item, dict) or not isinstance(item.get("name"), str) or not item["name"]:
+            raise FlyInputError(f"--targets {path}: [{i}] must be an object with a non-empty 'name'")
+        bad = [k for k in TARGET_NUMBERS if isinstance(item.get(k), bool) or not isinstance(item.get(k), (int, float))]
+        if bad:
+            raise FlyInputError(f"--targets {path}: [{i}] ({item['name']!r}): {', '.join(bad)} must be numbers")
+        names.append(item["name"])
+    if len(set(names)) != len(names):
+        raise FlyInputError(f"--targets {path}: target names must be unique, got {names}")
+    return {"targets.json": json.dumps(doc, indent=1).encode()}
 
 
 def _simulator_options(args: argparse.Namespace):
@@ -158,6 +192,7 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.sitl != "embedded" and (wind or faults):
         raise FlyInputError("--wind and --fault act on the embedded simulator only (--sitl embedded)")
     trees, attachments = _read_map(args.map)
+    attachments.update(_read_targets(args.targets))
     _check_sitl_options(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     out = writable_output(args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap")

@@ -137,18 +137,18 @@ def test_hand_fly_and_report_give_dri_with_no_camera_options(tmp_path, capsys):
                  "--z-max", "40", "--launch=-5,-5", "--out", str(plan), "--save-map", str(tmp_path / "m.json")]) == 0
     mission = read_plan(plan)
     assert mission.capture.mode == "video" and mission.camera == THERMAL_46
-    fly = ["fly", str(plan), "--speedup", str(SPEEDUP), "--out", str(mcap), "--map", str(tmp_path / "m.json")]
-    assert main(fly) == 0 or main(fly) == 0   # a loaded machine may degrade one flight: once more
-    status = read_recording(mcap).topic("/camera/status")
-    assert [s["video_on"] for s in status] == [True, False]
     first = mission.waypoints[0]
     (tmp_path / "targets.json").write_text(json.dumps([{"name": "T", "x": first.x, "y": first.y,
                                                         "width_m": 0.6, "length_m": 1.8, "kind": "person"}]))
+    fly = ["fly", str(plan), "--speedup", str(SPEEDUP), "--out", str(mcap), "--map", str(tmp_path / "m.json"),
+           "--targets", str(tmp_path / "targets.json")]
+    assert main(fly) == 0 or main(fly) == 0   # a loaded machine may degrade one flight: once more
+    status = read_recording(mcap).topic("/camera/status")
+    assert [s["video_on"] for s in status] == [True, False]
     capsys.readouterr()
-    assert main(["report", str(mcap), "--out", str(tmp_path / "report"),
-                 "--targets", str(tmp_path / "targets.json")]) == 0
+    assert main(["report", str(mcap), "--out", str(tmp_path / "report")]) == 0   # camera and targets: the file's
     out = capsys.readouterr()
-    assert "no camera" not in out.err
+    assert "no camera" not in out.err and "no targets" not in out.err
     assert "DRI from the track while video recorded" in out.out
     rows = json.loads((tmp_path / "report" / "table.json").read_text())["flights"][0]
     assert rows["camera"]["name"] == THERMAL_46.name and rows["targets"][0]["pixels"] > 0
@@ -192,3 +192,23 @@ def test_camera_commands_sent_directly_are_acknowledged_and_answered_by_the_came
     assert shot.get_srcComponent() == mavutil.mavlink.MAV_COMP_ID_CAMERA and shot.capture_result == 1
     assert (shot.lat / 1e7, shot.lon / 1e7) == pytest.approx(HOME[:2], abs=1e-5)   # on the ground at home
     assert got["CAMERA_TRIGGER"].seq == shot.image_index == 0
+
+
+@pytest.mark.parametrize("content, message", [
+    ("{", "not valid JSON"),
+    ("[]", "non-empty list"),
+    ('[{"x": 1, "y": 2, "width_m": 1, "length_m": 1}]', "non-empty 'name'"),
+    ('[{"name": "A", "x": "east", "y": 2, "width_m": 1, "length_m": 1}]', "x must be numbers"),
+    ('[{"name": "A", "x": 1, "y": 2, "width_m": 1, "length_m": 1}, '
+     '{"name": "A", "x": 1, "y": 2, "width_m": 1, "length_m": 1}]', "unique"),
+])
+def test_fly_refuses_a_targets_file_that_is_not_one_before_anything_starts(tmp_path, capsys, content, message):
+    plan = tmp_path / "m.plan"
+    assert main(["plan", "--generate", "montecarlo:3", "--algorithm", "lawn30", "--alpha", "46", "--z-min", "30",
+                 "--z-max", "40", "--launch=-5,-5", "--out", str(plan)]) == 0
+    (tmp_path / "t.json").write_text(content)
+    capsys.readouterr()
+    assert main(["fly", str(plan), "--targets", str(tmp_path / "t.json"), "--out", str(tmp_path / "x.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert "--targets" in err and message in err and "Traceback" not in err
+    assert not (tmp_path / "x.mcap").exists()
