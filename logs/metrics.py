@@ -13,6 +13,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from planner.geodesy import geodetic_to_enu
+from planner.terrain import ground_amsl
+
 from .flightlog import FlightLog
 from .track import FlightWindow, cumulative_distance, flight_window, integrate, local_track, series_at
 
@@ -117,9 +120,12 @@ def flight_metrics(log: FlightLog, *, ceiling_amsl_m: float | None = None) -> Fl
         m = w.mask(gp.t) & np.isfinite(gp["alt_amsl_m"])
         amsl = gp["alt_amsl_m"][m]
         if len(amsl):
-            # AGL above the map's ground where a map is attached, else above home.
+            # AGL above the map's ground where a map is attached (its terrain under each
+            # fix, where it has one), else above home.
             if log.proxy is not None:
-                agl = amsl - log.proxy.origin.ground_amsl_m
+                proxy = log.proxy
+                xy = geodetic_to_enu(proxy.origin, np.column_stack([gp["lat_deg"][m], gp["lon_deg"][m], amsl]))[:, :2]
+                agl = amsl - ground_amsl(proxy.terrain, proxy.origin.ground_amsl_m, xy)
             else:
                 agl = gp["alt_rel_m"][m] if gp.has_values("alt_rel_m") else amsl - amsl[0]
             alt.update(max_agl=float(np.nanmax(agl)), min_agl=float(np.nanmin(agl)),

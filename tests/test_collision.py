@@ -189,3 +189,7 @@ def test_the_simulator_lands_on_the_maps_terrain_not_on_flat_ground_at_home(tmp_
                  "--speedup", str(SPEEDUP), "--out", str(out)]) == 0
     last = read_recording(out).topic("/vehicle/global_position")[-1]
     assert last["alt_amsl_m"] == pytest.approx(MEADOWBROOK.ground_amsl_m + 15.0, abs=0.5)
+    from logs.report import summarize
+    metrics = summarize(out, proxy=proxy).metrics     # heights above the terrain under the track
+    # flat ground at home would give 35 m: 20 m over ground 15 m up (climbs run ahead: a little more)
+    assert metrics.min_alt_agl_m == pytest.approx(0.0, abs=0.5) and 19.5 < metrics.max_alt_agl_m < 25.0
