@@ -1,0 +1,363 @@
+"""`optimal`: viewpoints chosen by weighted set cover (issue 13; VWSGA+'s limitation, Sec. 3.2).
+
+VWSGA+ guarantees Eq. 4.1 coverage by construction, at the price of one vantage vertex
+per few triangles of a d_hat mesh (Eq. 3.3). Here the same faces are covered by
+optimisation instead:
+1. the faces to see are VWSGA+'s: its Eq. 3.3 subdivision of the boundary and side
+   faces, its flat-ground Steiner vertices, and (optionally) the top faces;
+2. candidate viewpoints inside [z_min, min(z_max, ceiling)]: VWSGA+'s own viewpoints
+   (so a cover always exists when VWSGA+ has one), every triangulation vertex and a
+   lattice over the area at several altitudes, minus those inside the flight
+   clearance of a polyhedron or outside the boundary, minus those that see nothing;
+3. a sparse visibility matrix (element x candidate) from the ray caster with exactly
+   the Eq. 4.1 rule (planner.coverage): a flat vertex is an element seen when it is in
+   the FOV cone and unoccluded, a side face when one candidate sees all its corners;
+4. a weighted set cover: exact MILP with HiGHS under a time limit, started from a
+   greedy answer improved by redundancy elimination and 2-for-1 swaps (the answer on
+   its own for large maps or when the MILP finds nothing better), and the LP lower
+   bound, so every plan reports its gap.
+The plan is then re-checked with planner.coverage.plan_coverage (100.00 % or PlanError).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import shapely
+from shapely.geometry import Polygon
+
+from .clearance import point_clearance
+from .constraints import Constraints
+from .coverage import CONE_TOLERANCE_M, plan_coverage
+from .occlusion import line_of_sight
+from .plan import ViewpointPlan
+from .proxy import PlanError, ProxyMap
+from .vwsga import plan_vwsga
+
+DEFAULT_TIME_LIMIT_S = 60.0
+DEFAULT_LEVELS = 3              # lattice altitudes between z_min and the top of the window
+DEFAULT_GRID_M = 1.0            # lattice spacing, widened so the lattice stays under MAX_LATTICE
+MAX_LATTICE = 20_000
+MILP_MAX_NONZEROS = 5_000_000   # above this the greedy + local answer stands alone
+CHUNK = 512                     # candidates ray-cast at once (bounds the dense mask)
+
+
+@dataclass(frozen=True, eq=False)
+class CoverProblem:
+    """matrix: (elements x candidates) sparse 0/1, CSC; cost (n,) of each candidate;
+    names: one readable name per element (for the refusal of an unseeable one)."""
+
+    candidates: np.ndarray
+    cost: np.ndarray
+    matrix: sp.csc_matrix
+    names: list[str]
+
+
+@dataclass(frozen=True)
+class CoverSolution:
+    """chosen: candidate indices; objective: their total cost; bound: a proven lower
+    bound on the optimum; gap = (objective - bound) / objective; method names the
+    solver that found `chosen` ("milp-highs" proven optimal, "milp-highs-timelimit"
+    stopped by the time limit, "greedy-local" the heuristic)."""
+
+    chosen: np.ndarray
+    objective: float
+    bound: float
+    method: str
+    lp_bound: float
+    solve_s: float
+
+    @property
+    def gap(self) -> float:
+        return max(0.0, (self.objective - self.bound) / self.objective) if self.objective > 0 else 0.0
+
+
+def _targets(sub: ProxyMap, extra: np.ndarray, top_faces: bool):
+    """Eq. 4.1's points and faces over the subdivided proxy, as planner.coverage counts them:
+    flat (boundary, then extra) vertices at ground level, then every polyhedron's bottom and top."""
+    flat = np.column_stack([np.concatenate([np.asarray(sub.boundary, float)[:, :2], extra[:, :2]]),
+                            np.zeros(len(sub.boundary) + len(extra))])
+    pts, faces, names, offset = [flat], [], [], len(flat)
+    for p, ph in enumerate(sub.polyhedra):
+        n, label = ph.n, ph.name or f"polyhedron {p}"
+        b, t = offset + np.arange(n), offset + n + np.arange(n)
+        pts += [np.asarray(ph.bottom, float), np.asarray(ph.top, float)]
+        faces += [[b[i], b[(i + 1) % n], t[(i + 1) % n], t[i]] for i in range(n)]
+        names += [f"{label} side piece {i} (of the Eq. 3.3 subdivision)" for i in range(n)]
+        if top_faces:
+            faces.append(list(t))
+            names.append(f"{label} top")
+        offset += 2 * n
+    names = [f"ground vertex ({x:.2f}, {y:.2f})" for x, y, _ in flat] + names
+    return np.concatenate(pts), len(flat), faces, names
+
+
+def _lattice(sub: ProxyMap, vwsga_points: np.ndarray, extra: np.ndarray, constraints: Constraints,
+             levels: int, grid_m: float) -> np.ndarray:
+    """Candidate viewpoints, before pruning (see the module docstring)."""
+    top = min(constraints.z_max, constraints.ceiling_agl)
+    zs = np.linspace(constraints.z_min, top, max(1, levels))
+    ring = np.asarray(sub.boundary, float)[:, :2]
+    lo, hi = ring.min(0), ring.max(0)
+    step = max(grid_m, math.sqrt(np.prod(hi - lo) * len(zs) / MAX_LATTICE))
+    gx, gy = np.arange(lo[0], hi[0] + 1e-9, step), np.arange(lo[1], hi[1] + 1e-9, step)
+    grid = np.array(np.meshgrid(gx, gy)).reshape(2, -1).T
+    mesh = np.concatenate([ring, extra[:, :2]] + [np.asarray(ph.bottom, float)[:, :2] for ph in sub.polyhedra]
+                          + [np.asarray(ph.top, float)[:, :2] for ph in sub.polyhedra])
+    xy = np.unique(np.round(np.concatenate([grid, mesh]), 6), axis=0)
+    cands = np.column_stack([np.repeat(xy, len(zs), axis=0), np.tile(zs, len(xy))])
+    return np.concatenate([vwsga_points[vwsga_points[:, 2] <= top + 1e-9], cands])
+
+
+def _prune(sub: ProxyMap, cands: np.ndarray, constraints: Constraints, n_keep: int) -> np.ndarray:
+    """Indices of candidates inside the boundary and at least the clearance from every
+    polyhedron (so the route's repairs never move them); the first n_keep (VWSGA+'s own
+    viewpoints) are kept whatever their clearance, as VWSGA+ flies them."""
+    area = Polygon(np.asarray(sub.boundary, float)[:, :2]).buffer(1e-6)
+    ok = shapely.contains_xy(area, cands[:, 0], cands[:, 1])
+    if constraints.clearance > 0 and sub.polyhedra:
+        dist, _ = point_clearance(cands, sub, horizon=constraints.clearance)
+        ok &= dist >= constraints.clearance
+    ok[:n_keep] = True
+    return np.flatnonzero(ok)
+
+
+def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constraints: Constraints, *,
+                  top_faces: bool = False, altitude_weight: float = 0.0) -> CoverProblem:
+    """The visibility matrix of Eq. 4.1 (element x candidate) and each candidate's cost
+    1 + altitude_weight x (z - z_min) / (z_max - z_min). Candidates that see nothing
+    are dropped."""
+    pts, n_flat, faces, names = _targets(sub, extra, top_faces)
+    width = max((len(f) for f in faces), default=4)  # pad with repeats: "all corners seen" is unchanged
+    faces = np.array([list(f) + [f[0]] * (width - len(f)) for f in faces], dtype=np.int64).reshape(-1, width)
+    tan_half = constraints.tan_half
+    rows, cols, kept = [], [], []
+    for s in range(0, len(cands), CHUNK):
+        views = cands[s:s + CHUNK]
+        reach = np.linalg.norm(views[:, None, :2] - pts[None, :, :2], axis=2)
+        in_cone = reach <= (views[:, None, 2] - pts[None, :, 2]) * tan_half + CONE_TOLERANCE_M
+        seen = line_of_sight(sub, views, pts, mask=in_cone)
+        elements = np.concatenate([seen[:, :n_flat], seen[:, faces].all(axis=2)], axis=1)
+        c, e = np.nonzero(elements)
+        rows.append(e)
+        cols.append(c + s)
+        kept.append(np.unique(c + s))
+    rows, cols, kept = np.concatenate(rows), np.concatenate(cols), np.concatenate(kept)
+    remap = np.full(len(cands), -1)
+    remap[kept] = np.arange(len(kept))
+    matrix = sp.csc_matrix((np.ones(len(rows), dtype=np.float64), (rows, remap[cols])),
+                           shape=(n_flat + len(faces), len(kept)))
+    z = cands[kept, 2]
+    cost = 1.0 + altitude_weight * (z - constraints.z_min) / (constraints.z_max - constraints.z_min)
+    return CoverProblem(cands[kept], cost, matrix, names)
+
+
+def _greedy(a_csr: sp.csr_matrix, a_csc: sp.csc_matrix, cost: np.ndarray) -> list[int]:
+    """Chvatal's greedy: the candidate with the most newly seen elements per unit cost."""
+    gain = np.diff(a_csc.indptr).astype(float)
+    covered = np.zeros(a_csr.shape[0], dtype=bool)
+    chosen = []
+    while not covered.all():
+        j = int(np.argmax(gain / cost))
+        chosen.append(j)
+        new = a_csc.indices[a_csc.indptr[j]:a_csc.indptr[j + 1]]
+        new = new[~covered[new]]
+        covered[new] = True
+        np.subtract.at(gain, a_csr[new].indices, 1.0)
+    return chosen
+
+
+def _drop_redundant(a_csc: sp.csc_matrix, cost: np.ndarray, chosen: list[int], count: np.ndarray) -> list[int]:
+    """Remove chosen candidates all of whose elements another chosen one sees (dearest first)."""
+    keep = list(chosen)
+    for j in sorted(chosen, key=lambda j: -cost[j]):
+        col = a_csc.indices[a_csc.indptr[j]:a_csc.indptr[j + 1]]
+        if count[col].min(initial=2) >= 2:
+            count[col] -= 1
+            keep.remove(j)
+    return keep
+
+
+def _swaps(a_csr, a_csc, cost, chosen: list[int], reach: float, cands: np.ndarray, deadline: float) -> list[int]:
+    """2-for-1 moves: replace two nearby chosen candidates by one cheaper candidate that
+    sees every element only they saw; repeat until none helps or the deadline passes."""
+    chosen = list(chosen)
+    count = np.asarray(a_csc[:, chosen].sum(axis=1)).ravel()
+    improved = True
+    while improved and time.monotonic() < deadline:
+        improved = False
+        for ia in range(len(chosen)):
+            for ib in range(ia + 1, len(chosen)):
+                a, b = chosen[ia], chosen[ib]
+                if np.hypot(*(cands[a, :2] - cands[b, :2])) > 2 * reach:
+                    continue
+                ca = a_csc.indices[a_csc.indptr[a]:a_csc.indptr[a + 1]]
+                cb = a_csc.indices[a_csc.indptr[b]:a_csc.indptr[b + 1]]
+                lost = count.copy()
+                lost[ca] -= 1
+                lost[cb] -= 1
+                need = np.flatnonzero(lost == 0)
+                hits = np.bincount(a_csr[need].indices, minlength=a_csc.shape[1]) if len(need) else None
+                if hits is None:
+                    continue
+                fits = np.flatnonzero((hits == len(need)) & (cost < cost[a] + cost[b] - 1e-9))
+                if not len(fits):
+                    continue
+                c = int(fits[np.argmin(cost[fits])])
+                cc = a_csc.indices[a_csc.indptr[c]:a_csc.indptr[c + 1]]
+                count = lost
+                count[cc] += 1
+                chosen = [j for j in chosen if j not in (a, b)] + [c]
+                improved = True
+                break
+            if improved or time.monotonic() > deadline:
+                break
+        chosen = _drop_redundant(a_csc, cost, chosen, count)
+    return chosen
+
+
+def _highs(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_limit: float,
+           start: list[int] | None = None):
+    """Solve min cost.x s.t. matrix x >= 1, 0 <= x <= 1 (integer or relaxed) with HiGHS;
+    (highs, x) after the run."""
+    import highspy
+
+    m, n = matrix.shape
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = n, m
+    lp.col_cost_ = cost
+    lp.col_lower_, lp.col_upper_ = np.zeros(n), np.ones(n)
+    lp.row_lower_, lp.row_upper_ = np.ones(m), np.full(m, highspy.kHighsInf)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = matrix.indptr, matrix.indices, matrix.data
+    if integer:
+        lp.integrality_ = [highspy.HighsVarType.kInteger] * n
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("time_limit", float(max(time_limit, 0.01)))
+    h.setOptionValue("threads", 1)
+    h.passModel(lp)
+    if integer and start is not None:
+        x0 = np.zeros(n)
+        x0[start] = 1.0
+        sol = highspy.HighsSolution()
+        sol.col_value = list(x0)
+        h.setSolution(sol)
+    h.run()
+    return h, np.asarray(h.getSolution().col_value, float)
+
+
+def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT_S, exact: bool | None = None,
+                reach: float = math.inf) -> CoverSolution:
+    """Greedy + local improvement, the LP bound, then (when `exact`, by default when the
+    matrix is small enough) the MILP under `time_limit`, keeping the better answer.
+    reach: how far apart (xy) two candidates can both see one element (limits swaps)."""
+    import highspy
+
+    t0 = time.monotonic()
+    a_csc = problem.matrix.tocsc()
+    a_csr = a_csc.tocsr()
+    cost = problem.cost
+    uniform = bool(np.all(cost == cost[0]))
+    chosen = _greedy(a_csr, a_csc, cost)
+    count = np.asarray(a_csc[:, chosen].sum(axis=1)).ravel()
+    chosen = _drop_redundant(a_csc, cost, chosen, count)
+    chosen = _swaps(a_csr, a_csc, cost, chosen, reach, problem.candidates, t0 + max(1.0, time_limit / 4))
+    best, method = np.array(sorted(chosen)), "greedy-local"
+    h, _ = _highs(a_csc, cost, integer=False, time_limit=max(1.0, time_limit))
+    lp_bound = h.getInfo().objective_function_value if h.getModelStatus() == highspy.HighsModelStatus.kOptimal else 0.0
+    bound = lp_bound
+    if exact is None:
+        exact = a_csc.nnz <= MILP_MAX_NONZEROS
+    remaining = time_limit - (time.monotonic() - t0)
+    if exact and remaining > 0:
+        h, x = _highs(a_csc, cost, integer=True, time_limit=remaining, start=list(best))
+        status = h.getModelStatus()
+        info = h.getInfo()
+        if len(x) == len(cost) and info.primal_solution_status == 2:
+            pick = np.flatnonzero(x > 0.5)
+            if cost[pick].sum() < cost[best].sum() - 1e-9 or status == highspy.HighsModelStatus.kOptimal:
+                best = pick
+                method = "milp-highs" if status == highspy.HighsModelStatus.kOptimal else "milp-highs-timelimit"
+        if status == highspy.HighsModelStatus.kOptimal:
+            bound = max(bound, info.objective_function_value)
+            method = "milp-highs" if abs(cost[best].sum() - info.objective_function_value) < 1e-6 else method
+        elif math.isfinite(info.mip_dual_bound):
+            bound = max(bound, info.mip_dual_bound)
+    objective = float(cost[best].sum())
+    if uniform:  # a count is an integer: so is its bound
+        bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
+    return CoverSolution(best, objective, float(min(bound, objective)), method, float(lp_bound),
+                         time.monotonic() - t0)
+
+
+def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool = False,
+                 time_limit: float = DEFAULT_TIME_LIMIT_S, altitude_weight: float = 0.0,
+                 levels: int = DEFAULT_LEVELS, grid_m: float = DEFAULT_GRID_M,
+                 exact: bool | None = None) -> ViewpointPlan:
+    """Fewest (cheapest) viewpoints that see VWSGA+'s faces by the Eq. 4.1 rule.
+    Raises PlanError naming an element no candidate sees, or if the plan falls short of
+    100 % Eq. 4.1 coverage or leaves [z_min, min(z_max, ceiling)]."""
+    if not time_limit > 0:
+        raise PlanError(f"time_limit must be positive seconds, got {time_limit!r}")
+    if not altitude_weight >= 0:
+        raise PlanError(f"altitude_weight must not be negative, got {altitude_weight!r}")
+    if not (isinstance(levels, int) and levels >= 1):
+        raise PlanError(f"levels must be a positive integer, got {levels!r}")
+    if not grid_m > 0:
+        raise PlanError(f"grid_m must be positive metres, got {grid_m!r}")
+    ref = plan_vwsga(proxy, constraints, variant="vwsga+", top_faces=top_faces, vantage="fewest")
+    sub = ref.coverage_proxy
+    extra = np.asarray(ref.extra_vertices, float).reshape(-1, 3)
+    t0 = time.monotonic()
+    raw = _lattice(sub, np.asarray(ref.points, float), extra, constraints, levels, grid_m)
+    keep = _prune(sub, raw, constraints, int(np.sum(ref.points[:, 2] <= min(constraints.z_max, constraints.ceiling_agl) + 1e-9)))
+    problem = cover_problem(sub, extra, raw[keep], constraints, top_faces=top_faces, altitude_weight=altitude_weight)
+    seen_by = np.diff(problem.matrix.tocsr().indptr)
+    if (seen_by == 0).any():
+        blind = [problem.names[i] for i in np.flatnonzero(seen_by == 0)]
+        raise PlanError(f"optimal: no candidate viewpoint in [{constraints.z_min:g}, "
+                        f"{min(constraints.z_max, constraints.ceiling_agl):g}] m sees {blind[0]}"
+                        + (f" (and {len(blind) - 1} more)" if len(blind) > 1 else "")
+                        + "; widen the altitude window or the field of view")
+    visibility_s = time.monotonic() - t0
+    reach = 2 * min(constraints.z_max, constraints.ceiling_agl) * constraints.tan_half
+    sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
+    points = problem.candidates[sol.chosen]
+    stats = {
+        "candidates": int(len(raw)),
+        "candidates_kept": int(problem.matrix.shape[1]),
+        "elements": int(problem.matrix.shape[0]),
+        "visibility_nonzeros": int(problem.matrix.nnz),
+        "objective": sol.objective,
+        "bound": sol.bound,
+        "lp_bound": sol.lp_bound,
+        "gap": sol.gap,
+        "time_limit_s": float(time_limit),
+        "solve_s": sol.solve_s,
+        "visibility_s": visibility_s,
+        "altitude_weight": float(altitude_weight),
+        "vwsga_plus_viewpoints": int(len(ref.points)),
+        "d_hat": ref.stats.get("d_hat"),
+        "top_faces": top_faces,
+    }
+    plan = ViewpointPlan(algorithm="optimal", points=points, extra_vertices=ref.extra_vertices,
+                         method=sol.method, stats=stats, coverage_proxy=sub)
+    check_optimal(proxy, plan, constraints, top_faces=top_faces)
+    return plan
+
+
+def check_optimal(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, *, top_faces: bool = False) -> None:
+    """The invariant: 100.00 % Eq. 4.1 coverage, every altitude inside [z_min, min(z_max, ceiling)]."""
+    top = min(constraints.z_max, constraints.ceiling_agl)
+    z = plan.points[:, 2]
+    if len(z) and (z.min() < constraints.z_min - 1e-9 or z.max() > top + 1e-9):
+        raise PlanError(f"optimal: a viewpoint at {z.min():.2f}..{z.max():.2f} m leaves [{constraints.z_min:g}, {top:g}] m")
+    report = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
+    if report.faces_seen < report.faces_total or report.vertices_seen < report.vertices_total:
+        missed = report.missed_faces(plan.coverage_proxy or proxy)
+        raise PlanError(f"optimal: Eq. 4.1 coverage {report.percent:.2f} % < 100 %"
+                        + (f"; first unseen face: {missed[0]}" if missed else ""))
