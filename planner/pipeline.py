@@ -12,7 +12,7 @@ from shapely.geometry import Point, Polygon
 from .constraints import Constraints
 from .clearance import ClearanceReport
 from .coverage import CoverageReport, plan_coverage
-from .lawnmower import LAWN_OVERLAPS, plan_lawnmower
+from .algorithms import NAMES, algorithm as registered, plan_viewpoints
 from .mission import Mission
 from .missionbuild import ENDS, fence_polygon, mission_from_waypoints
 from .missionfile import MissionError, check_mission
@@ -22,11 +22,10 @@ from .route import polyline_length, sequence
 from .saferoute import FlightPath, clearance_summary, make_clear
 from .terrain import follow_terrain
 from .validation import polyhedron_label, validate_constraints, validate_map
-from .vwsga import plan_vwsga
 
 # Survey speeds a multirotor flies: slower never finishes, faster blurs every photo.
 CRUISE_SPEED_RANGE_MS = (0.5, 30.0)
-ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "lawn30", "lawn70")
+ALGORITHMS = NAMES  # planner/algorithms.py
 LAUNCH_RANGE_M = 10_000.0   # how far outside the boundary a launch point may be
 
 
@@ -50,7 +49,8 @@ class PlanResult:
 def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, solver: str = "fast-tsp",
                  launch_xy: tuple[float, float] = (0.0, 0.0), top_faces: bool = False,
                  transect_angle_deg: float = 0.0, overlap: float | None = None, cruise_speed_ms: float = 5.0,
-                 end: str = "rtl", name: str | None = None, vantage: str = "colouring") -> PlanResult:
+                 end: str = "rtl", name: str | None = None, vantage: str = "colouring",
+                 options: dict | None = None) -> PlanResult:
     """Validate, plan viewpoints, sequence them from the launch point, make the flown
     path keep `constraints.clearance` from every polyhedron (planner/saferoute.py),
     build the mission, check it against the ceiling (constraints.ceiling_agl; over a
@@ -72,9 +72,13 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
 
     A launch point inside or nearer than the clearance to a polyhedron is refused
     (MissionError, with the nearest clear launch point), as is a repair that would
-    break an altitude limit (naming the leg, the polyhedron and the distance)."""
-    if algorithm not in ALGORITHMS:
-        raise ProxyError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")
+    break an altitude limit (naming the leg, the polyhedron and the distance).
+
+    "optimal" (planner/optimal.py) is sequenced and repaired like VWSGA+; `options`
+    carries an algorithm's own keyword options (e.g. optimal's time_limit and
+    altitude_weight), refused by name where the algorithm takes no such option."""
+    algo = registered(algorithm)
+    options = dict(options or {})
     low, high = CRUISE_SPEED_RANGE_MS
     if not low <= cruise_speed_ms <= high:
         raise ProxyError(f"cruise speed must be within {low:g}..{high:g} m/s, got {cruise_speed_ms:g}")
@@ -88,11 +92,10 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     launch = np.array([launch_xy[0], launch_xy[1], constraints.z_min], dtype=float)
     margin = constraints.clearance
     what = f"{algorithm} mission"
-    if algorithm in LAWN_OVERLAPS:
-        side = LAWN_OVERLAPS[algorithm] if overlap is None else overlap
-
+    if algo.ordered:
         def lawn(altitude: float, repairs: tuple[str, ...] = ()) -> tuple[ViewpointPlan, FlightPath]:
-            plan = plan_lawnmower(proxy, constraints, angle_deg=transect_angle_deg, overlap=side, altitude=altitude)
+            plan = plan_viewpoints(algorithm, proxy, constraints, angle_deg=transect_angle_deg, overlap=overlap,
+                                   altitude=altitude, **options)
             order = np.arange(len(plan.points))
             if len(order) and _xy_distance(plan.points[-1], launch) < _xy_distance(plan.points[0], launch):
                 order = order[::-1]
@@ -120,12 +123,14 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     else:
         if overlap is not None:
             raise ProxyError(f"overlap applies to the lawnmowers only, not to {algorithm}")
-        plan = plan_vwsga(proxy, constraints, variant=algorithm, top_faces=top_faces, vantage=vantage)
+        defaults = {"top_faces": top_faces, "vantage": vantage}
+        plan = plan_viewpoints(algorithm, proxy, constraints,
+                               **{k: v for k, v in defaults.items() if k in algo.options}, **options)
         order = sequence(plan.points, launch, solver=solver)
         used_solver = solver
         path = FlightPath(np.asarray(launch_xy, float), constraints.z_min, np.asarray(plan.points, float)[order],
                           np.asarray(order), end, cruise_ms=cruise_speed_ms)
-        if algorithm in ("vwsga+", "vwsga-capped"):
+        if algo.windowed:
             cap = min(constraints.z_max, constraints.ceiling_agl)
             cap_name = "z_max" if constraints.z_max <= constraints.ceiling_agl else "the ceiling"
         else:
@@ -163,8 +168,10 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         "viewpoint_plan": dict(plan.stats),
         "clearance": clearance,
     }
+    # The .plan carries the planner's scalar stats (optimal's bound and gap among them).
+    scalars = {k: v for k, v in plan.stats.items() if v is None or isinstance(v, (bool, int, float, str))}
     mission = dataclasses.replace(mission, meta={**mission.meta, "coverage_percent": float(report_cov.percent),
-                                                 "clearance": clearance})
+                                                 "clearance": clearance, "viewpoint_stats": scalars})
     return PlanResult(mission=mission, viewpoints=plan, coverage=report_cov,
                       route_length_m=flight_length(mission), solver=used_solver, stats=stats, clearance=report)
 

@@ -15,6 +15,7 @@ from .lawnmower import LAWN_OVERLAPS
 from .mapfile import load_map, save_map
 from .mission import with_capture
 from .missionfile import MissionError, write_plan, write_wpl
+from .optimal import DEFAULT_TIME_LIMIT_S
 from .pipeline import ALGORITHMS, PlanResult, check_launch, plan_mission
 from .proxy import ProxyError
 from .route import SOLVERS
@@ -44,7 +45,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algorithm", required=True, choices=ALGORITHMS,
                    help="viewpoint planner: vwsga (Sec. 3.1, altitudes unbounded), vwsga-capped (clipped to "
                    "z-max), vwsga+ (Sec. 3.2, within [z-min, z-max]), lawn30 / lawn70 (lawnmower, 30 %% / 70 %% "
-                   "side overlap)")
+                   "side overlap), optimal (fewest viewpoints seeing VWSGA+'s faces, by weighted set cover, "
+                   "within [z-min, z-max])")
+    p.add_argument("--time-limit", type=float, metavar="S",
+                   help=f"optimal: seconds the exact set cover (HiGHS MILP) may take before the best answer "
+                   f"found stands, with its gap to the LP bound (default {DEFAULT_TIME_LIMIT_S:g})")
+    p.add_argument("--altitude-weight", type=float, metavar="W",
+                   help="optimal: a viewpoint costs 1 + W x (z - z_min) / (z_max - z_min), so W > 0 prefers "
+                   "lower viewpoints over fewer ones (default 0: fewest viewpoints)")
     p.add_argument("--alpha", type=float, required=True, metavar="DEG",
                    help="conic field of view of the camera, full angle in degrees (e.g. 46 thermal, 85 visual)")
     p.add_argument("--z-min", type=float, required=True, metavar="M",
@@ -120,7 +128,8 @@ def run(args: argparse.Namespace) -> int:
                               ceiling_agl=args.ceiling, clearance=args.clearance)
     result = plan_mission(proxy, constraints, args.algorithm, solver=args.solver, launch_xy=args.launch,
                           top_faces=args.top_faces, transect_angle_deg=args.transect_angle, overlap=args.overlap,
-                          cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage)
+                          cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage,
+                          options=_algorithm_options(args))
     result = dataclasses.replace(result, mission=_with_camera(result, args, capture_mode, hold))
     write_plan(result.mission, args.out)
     if args.wpl:
@@ -132,6 +141,18 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(summary)
     return 0
+
+
+def _algorithm_options(args: argparse.Namespace) -> dict:
+    """The algorithm-specific options given on the command line (plan_mission refuses
+    them, by name, for an algorithm that takes none such)."""
+    given = {"time_limit": args.time_limit, "altitude_weight": args.altitude_weight}
+    for key, value in given.items():
+        if value is not None and not (math.isfinite(value) and (value > 0 if key == "time_limit" else value >= 0)):
+            flag = "--" + key.replace("_", "-")
+            raise ProxyError(f"{flag} must be a {'positive' if key == 'time_limit' else 'non-negative'} "
+                             f"finite number, got {value:g}")
+    return {k: v for k, v in given.items() if v is not None}
 
 
 def _capture_options(args: argparse.Namespace) -> tuple[str, float]:
@@ -220,6 +241,11 @@ def _print_table(s: dict) -> None:
     if by_method:
         counts = ", ".join(f"{k} {'n/a' if v is None else v}" for k, v in by_method.items())
         print(f"viewpoint counts by method: {counts} (used: {s['method']})")
+    vs = s["viewpoint_stats"]
+    if "bound" in vs:
+        print(f"set cover: {vs['objective']:g} (cost), lower bound {vs['bound']:g} (LP {vs['lp_bound']:.2f}), "
+              f"gap {100 * vs['gap']:.1f} %, {vs['candidates_kept']} candidates x {vs['elements']} faces and "
+              f"vertices, solved in {vs['solve_s']:.1f} s (VWSGA+: {vs['vwsga_plus_viewpoints']} viewpoints)")
     if s["viewpoint_stats"].get("d_hat") is not None:
         print(f"d_hat (Eq. 3.3): {s['viewpoint_stats']['d_hat']:.2f} m")
     written = ", ".join(f"{k} {v}" for k, v in s["files"].items() if v)

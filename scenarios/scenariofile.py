@@ -34,7 +34,7 @@
 
     [[flights]]
     label = "vwsga+"                     # required, unique
-    algorithm = "vwsga+"                 # required: vwsga | vwsga-capped | vwsga+ | lawn30 | lawn70
+    algorithm = "vwsga+"                 # required: vwsga | vwsga-capped | vwsga+ | lawn30 | lawn70 | optimal
     alpha_deg = 46                       # default: the camera's field of view
     z_sm = 0.5
     ceiling = 122                        # regulatory ceiling the mission is checked against
@@ -70,6 +70,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from planner.algorithms import NAMES as ALGORITHM_NAMES
 from planner.jsontext import JsonTextError, read_text_bounded
 from planner.mapfile import load_map
 from planner.proxy import ProxyError
@@ -99,7 +100,7 @@ _SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults", "autopilot", "p
 _WIND_KEYS = {"speed_ms", "direction_deg", "gust_ms"}
 _FAULT_KEYS = {"kind", "at_s", "duration_s", "value"}
 _TARGET_KEYS = {"name", "kind", "x", "y", "width_m", "length_m", "height_m", "occlusion", "description"}
-_ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "lawn30", "lawn70")
+_ALGORITHMS = ALGORITHM_NAMES
 _NUMERIC_FLIGHT = ("z_min", "z_max", "alpha_deg", "z_sm", "ceiling", "cap", "transect_angle_deg", "cruise_speed_ms")
 
 MAX_SCENARIO_BYTES = 1 << 20   # a scenario is a page of TOML
