@@ -3,7 +3,8 @@
 Cells: alpha in {40, 60} deg x altitude window dz = z_max - z_min in {5, ..., 30} m,
 `--trials` Monte Carlo maps per cell (the seed: 15, n = 180 per algorithm). Map t is
 monte_carlo_map(SEED + t) in every cell, so cells differ only by their constraints.
-For VWSGA, LAWN30, LAWN70, VWSGA-capped and VWSGA+ it runs planner.pipeline's
+For VWSGA, LAWN30, LAWN70, VWSGA-capped, VWSGA+ and optimal (issue 13: set cover over
+VWSGA+'s faces; no seed value) it runs planner.pipeline's
 plan_mission (validation, viewpoints, fast-tsp route from the launch point (-2, -2)
 just outside the south-west corner, clear of every generated map's polyhedra,
 clearance repairs, mission, Eq. 4.1 coverage) and prints coverage, waypoints, route
@@ -41,9 +42,10 @@ from planner.vwsga import plan_vwsga  # noqa: E402
 
 ALPHAS = (40.0, 60.0)
 WINDOWS = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
-ALGORITHMS = ("vwsga", "lawn30", "lawn70", "vwsga-capped", "vwsga+")
+ALGORITHMS = ("vwsga", "lawn30", "lawn70", "vwsga-capped", "vwsga+", "optimal")
 LABELS = {"vwsga": "VWSGA", "lawn30": "LAWN30", "lawn70": "LAWN70", "vwsga-capped": "VWSGA-capped",
-          "vwsga+": "VWSGA+"}
+          "vwsga+": "VWSGA+", "optimal": "optimal"}
+OPTIMAL_TIME_LIMIT_S = 20.0
 SEED = 4100
 Z_MIN_M = 25.0
 Z_SM_M = 0.5
@@ -62,14 +64,15 @@ SEED_TABLE = {
 
 
 def run_map(job: tuple[int, float, float, float, float]) -> list[dict]:
-    """Plan all five algorithms on one map of one cell; one row per algorithm."""
-    trial, alpha, dz, z_min, two_opt_s = job
+    """Plan every algorithm on one map of one cell; one row per algorithm."""
+    trial, alpha, dz, z_min, two_opt_s, optimal_s = job
     proxy = monte_carlo_map(SEED + trial)
     c = Constraints(alpha_deg=alpha, z_min=z_min, z_max=z_min + dz, z_sm=Z_SM_M, ceiling_agl=math.inf)
     rows = []
     for alg in ALGORITHMS:
         t0 = time.perf_counter()
-        result = plan_mission(proxy, c, alg, launch_xy=CLEAR_LAUNCH_XY)
+        result = plan_mission(proxy, c, alg, launch_xy=CLEAR_LAUNCH_XY,
+                              options={"time_limit": optimal_s} if alg == "optimal" else None)
         clearance = result.stats["clearance"]
         row = {"trial": trial, "alpha": alpha, "dz": dz, "alg": alg, "coverage": result.coverage.percent,
                "waypoints": result.mission.n, "distance": result.route_length_m,
@@ -118,12 +121,15 @@ def print_table(rows: list[dict]) -> None:
         print(("All trials" if section == "all" else f"{section:g}° FOV") + f" (n={n})")
         for alg in ALGORITHMS:
             mine = [r for r in sub if r["alg"] == alg]
-            (cm, cs), (dm, dsd) = SEED_TABLE[section][alg]
             low = min(r["clearance"] for r in mine)
             fixed = sum(r["repaired"] for r in mine)
+            seed = "(not in the seed)"
+            if alg in SEED_TABLE[section]:
+                (cm, cs), (dm, dsd) = SEED_TABLE[section][alg]
+                seed = f"{cm:7.2f} ± {cs:6.2f} {dm:7.2f} ± {dsd:6.2f}"
             print(f"{LABELS[alg]:<13} {ms([r['coverage'] for r in mine]):>17} {ms([r['waypoints'] for r in mine]):>17}"
                   f" {ms([r['distance'] for r in mine]):>17} {low:>13.2f} {fixed:>4}/{len(mine):<3}"
-                  f"   |       {cm:7.2f} ± {cs:6.2f} {dm:7.2f} ± {dsd:6.2f}")
+                  f"   |       {seed}")
 
 
 def mean_of(rows, alg, key, alpha=None):
@@ -136,6 +142,13 @@ def print_checks(rows: list[dict]) -> bool:
     checks = [
         ("VWSGA coverage 100.00 ± 0.00 %", bool(np.all(cov["vwsga"] == 100.0))),
         ("VWSGA+ coverage 100.00 ± 0.00 %", bool(np.all(cov["vwsga+"] == 100.0))),
+        ("optimal coverage 100.00 ± 0.00 %", bool(np.all(cov["optimal"] == 100.0))),
+        (f"optimal never above z_max (max z - z_max = "
+         f"{max(r['z_max'] - r['z_cap'] for r in rows if r['alg'] == 'optimal'):+.3f} m)",
+         max(r["z_max"] - r["z_cap"] for r in rows if r["alg"] == "optimal") <= 1e-9),
+        ("optimal never more waypoints than VWSGA+ on a map", all(
+            o["waypoints"] <= p["waypoints"] for o, p in zip([r for r in rows if r["alg"] == "optimal"],
+                                                             [r for r in rows if r["alg"] == "vwsga+"]))),
         (f"VWSGA+ never above z_max (max z - z_max = {over:+.3f} m)", over <= 1e-9),
         (f"VWSGA-capped below 100 % on average ({cov['vwsga-capped'].mean():.2f} %)", cov["vwsga-capped"].mean() < 100),
         (f"every plan keeps the 3 m clearance (least {min(r['clearance'] for r in rows):.3f} m)",
@@ -185,11 +198,12 @@ def print_timing(rows: list[dict], wall_s: float, two_opt_s: float) -> None:
 def print_differences(rows: list[dict], z_min: float) -> None:
     print("\nWhere and why we differ from the seed")
     for alpha in ALPHAS:
-        d = {a: mean_of(rows, a, "distance", alpha) for a in ALGORITHMS}
-        c = {a: mean_of(rows, a, "coverage", alpha) for a in ALGORITHMS}
+        seeded = [a for a in ALGORITHMS if a in SEED_TABLE[alpha]]
+        d = {a: mean_of(rows, a, "distance", alpha) for a in seeded}
+        c = {a: mean_of(rows, a, "coverage", alpha) for a in seeded}
         print(f"  {alpha:g}°: " + ", ".join(
             f"{LABELS[a]} cov {c[a] - SEED_TABLE[alpha][a][0][0]:+.1f} pt / dist {d[a] - SEED_TABLE[alpha][a][1][0]:+.0f} m"
-            for a in ALGORITHMS))
+            for a in seeded))
     whole = [r["whole_faces_pct"] for r in rows if "whole_faces_pct" in r]
     print(f"""  - Lawnmowers are seen from their camera triggers (one every transect spacing along each
     transect, QGroundControl's trigger-by-distance with front overlap = side overlap), flown at
@@ -219,11 +233,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--z-min", type=float, default=Z_MIN_M, help=f"z_min in m (default {Z_MIN_M:g})")
     ap.add_argument("--two-opt-s", type=float, default=10.0,
                     help="time budget of python-tsp 2-opt per route comparison (map 0 of each cell); 0 skips")
+    ap.add_argument("--optimal-time-limit", type=float, default=OPTIMAL_TIME_LIMIT_S,
+                    help=f"optimal's MILP time limit per map, s (default {OPTIMAL_TIME_LIMIT_S:g})")
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (the machine is shared: default 1)")
     args = ap.parse_args(argv)
     trials = 2 if args.quick else args.trials
     two_opt = min(args.two_opt_s, 2.0) if args.quick else args.two_opt_s
-    jobs = [(t, a, dz, args.z_min, two_opt) for a in ALPHAS for dz in WINDOWS for t in range(trials)]
+    jobs = [(t, a, dz, args.z_min, two_opt, args.optimal_time_limit) for a in ALPHAS for dz in WINDOWS for t in range(trials)]
     print(f"Table 4.1 (planned): {trials} maps per cell x {len(ALPHAS) * len(WINDOWS)} cells, z_min = {args.z_min:g} m, "
           f"z_sm = {Z_SM_M:g} m, maps monte_carlo_map({SEED} + t)\n")
     t0 = time.perf_counter()

@@ -3,7 +3,7 @@
 Cells: field of view α in {40°, 60°} x altitude window Δz = z_max - z_min in
 {5, 10, ..., 30} m; each trial of a cell is a fresh Monte Carlo map (40 x 40 m, 4-10
 polyhedra of 3-6 sides, 10-25 m tall; seed = SEED + trial number). On every map the
-five algorithms are planned, flown on the embedded SITL and measured from their MCAP:
+six algorithms (the seed's five and issue 13's `optimal`, which has no seed value) are planned, flown on the embedded SITL and measured from their MCAP:
 distance, time (takeoff to landing), energy and thrust impulse (from the
 simulator's /sim/truth power and thrust); coverage (Eq. 4.1) comes from the planner.
 The seed flew 15 maps per cell (n = 180 per algorithm); `--trials N` flies N per cell.
@@ -35,7 +35,7 @@ from .definition import FlightSpec, MapSource, Scenario, SitlSpec
 
 ALPHAS = (40.0, 60.0)
 WINDOWS = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
-ALGORITHMS = ("vwsga", "lawn30", "lawn70", "vwsga-capped", "vwsga+")
+ALGORITHMS = ("vwsga", "lawn30", "lawn70", "vwsga-capped", "vwsga+", "optimal")
 Z_MIN_M = 25.0
 SEED = 4100
 MEASURES = ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kns")
@@ -135,7 +135,7 @@ def aggregate(outcomes: list, campaign: Campaign) -> list[dict]:
             flown = [o for o in picked if o.status == "completed"]
             row = {"section": section, "algorithm": algorithm, "n": len(picked), "flown": len(flown),
                    "over_battery": sum(1 for o in picked if past_critical_battery(o.facts)),
-                   "seed": SEED_TABLE_4_1[section][algorithm]}
+                   "seed": SEED_TABLE_4_1[section].get(algorithm, {})}
             for m in MEASURES:
                 pool = picked if m == "coverage_pct" else flown
                 values = np.array([o.facts[m] for o in pool if o.facts.get(m) is not None], dtype=float)
@@ -191,14 +191,14 @@ def format_table41(rows: list[dict]) -> str:
         for r in (r for r in rows if r["section"] == section):
             low, mean = r.get("clearance_m", (None, None))
             ours = [_pm(r[m]) for m in MEASURES] + ["-" if low is None else f"{low:.2f} (mean {mean:.2f})"]
-            seed = [_pm(r["seed"][m]) for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")]
+            seed = [_pm(r["seed"].get(m, (None, None))) for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")]
             flown = "" if r["flown"] == r["n"] else f"  ({r['n'] - r['flown']} not completed)"
             if r.get("over_battery"):
                 flown += f"  ({r['over_battery']} past the critical battery level)"
             lines.append(f"  {r['algorithm']}".ljust(24) + "".join(c.ljust(22) for c in ours) + flown)
             lines.append("    seed".ljust(24) + "".join(c.ljust(22) for c in seed))
     ratios = [r["seed"]["thrust_kn"][0] / r["thrust_kns"][0] for r in rows
-              if r["section"] == "all" and r["thrust_kns"][0]]
+              if r["section"] == "all" and r["thrust_kns"][0] and "thrust_kn" in r["seed"]]
     if ratios:
         lines.append(f"thrust: seed / ours = {min(ratios):.0f}-{max(ratios):.0f} across the algorithms.")
     return "\n".join(line.rstrip() for line in lines) + "\n" + NOTES
@@ -247,11 +247,11 @@ How ours differs from the seed's Table 4.1, and why:
 TABLE41 = Campaign(
     name="table41",
     description="Sec. 4.2 Monte Carlo campaign (Table 4.1): 2 FOV x 6 altitude windows x N maps, "
-                "5 algorithms each, flown on the embedded SITL",
+                f"{len(ALGORITHMS)} algorithms each, flown on the embedded SITL",
     map=MapSource("montecarlo", seed=SEED),
-    # VWSGA and VWSGA+ guarantee full coverage of the proxy (Sec. 3.1, 3.2).
+    # VWSGA and VWSGA+ guarantee full coverage of the proxy (Sec. 3.1, 3.2); optimal checks it on every plan.
     flights=tuple(FlightSpec(a, a, camera=None, alpha_deg=ALPHAS[0], z_min=Z_MIN_M, z_max=Z_MIN_M + 5.0,
-                             criteria=(CoverageAtLeast(100.0),) if a in ("vwsga", "vwsga+") else ())
+                             criteria=(CoverageAtLeast(100.0),) if a in ("vwsga", "vwsga+", "optimal") else ())
                   for a in ALGORITHMS),
     # The seed's simulation had no battery limit: with the low-battery failsafe off
     # (COM_LOW_BAT_ACT 0, warnings only) the largest VWSGA+ missions are flown to the
