@@ -96,8 +96,9 @@ def _targets(sub: ProxyMap, extra: np.ndarray, top_faces: bool):
 
 
 def _lattice(sub: ProxyMap, vwsga_points: np.ndarray, extra: np.ndarray, constraints: Constraints,
-             levels: int, grid_m: float) -> np.ndarray:
-    """Candidate viewpoints, before pruning (see the module docstring)."""
+             levels: int, grid_m: float) -> tuple[np.ndarray, int]:
+    """Candidate viewpoints before pruning (see the module docstring), and how many of
+    them, first, are VWSGA+'s own."""
     top = min(constraints.z_max, constraints.ceiling_agl)
     zs = np.linspace(constraints.z_min, top, max(1, levels))
     ring = np.asarray(sub.boundary, float)[:, :2]
@@ -109,7 +110,8 @@ def _lattice(sub: ProxyMap, vwsga_points: np.ndarray, extra: np.ndarray, constra
                           + [np.asarray(ph.top, float)[:, :2] for ph in sub.polyhedra])
     xy = np.unique(np.round(np.concatenate([grid, mesh]), 6), axis=0)
     cands = np.column_stack([np.repeat(xy, len(zs), axis=0), np.tile(zs, len(xy))])
-    return np.concatenate([vwsga_points[vwsga_points[:, 2] <= top + 1e-9], cands])
+    own = vwsga_points[vwsga_points[:, 2] <= top + 1e-9]
+    return np.concatenate([own, cands]), len(own)
 
 
 def _prune(sub: ProxyMap, cands: np.ndarray, constraints: Constraints, n_keep: int) -> np.ndarray:
@@ -200,9 +202,9 @@ def _swaps(a_csr, a_csc, cost, chosen: list[int], reach: float, cands: np.ndarra
                 lost[ca] -= 1
                 lost[cb] -= 1
                 need = np.flatnonzero(lost == 0)
-                hits = np.bincount(a_csr[need].indices, minlength=a_csc.shape[1]) if len(need) else None
-                if hits is None:
+                if not len(need):  # both redundant: _drop_redundant takes them
                     continue
+                hits = np.bincount(a_csr[need].indices, minlength=a_csc.shape[1])
                 fits = np.flatnonzero((hits == len(need)) & (cost < cost[a] + cost[b] - 1e-9))
                 if not len(fits):
                     continue
@@ -275,18 +277,16 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
     remaining = time_limit - (time.monotonic() - t0)
     if exact and remaining > 0:
         h, x = _highs(a_csc, cost, integer=True, time_limit=remaining, start=list(best))
-        status = h.getModelStatus()
         info = h.getInfo()
-        if len(x) == len(cost) and info.primal_solution_status == 2:
+        proven = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+        if len(x) == len(cost) and info.primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
             pick = np.flatnonzero(x > 0.5)
-            if cost[pick].sum() < cost[best].sum() - 1e-9 or status == highspy.HighsModelStatus.kOptimal:
-                best = pick
-                method = "milp-highs" if status == highspy.HighsModelStatus.kOptimal else "milp-highs-timelimit"
-        if status == highspy.HighsModelStatus.kOptimal:
-            bound = max(bound, info.objective_function_value)
-            method = "milp-highs" if abs(cost[best].sum() - info.objective_function_value) < 1e-6 else method
-        elif math.isfinite(info.mip_dual_bound):
-            bound = max(bound, info.mip_dual_bound)
+            covers = bool((np.asarray(a_csc[:, pick].sum(axis=1)).ravel() >= 1).all())
+            if covers and (proven or cost[pick].sum() < cost[best].sum() - 1e-9):
+                best, method = pick, "milp-highs" if proven else "milp-highs-timelimit"
+        dual = info.objective_function_value if proven else info.mip_dual_bound
+        if math.isfinite(dual):
+            bound = max(bound, dual)
     objective = float(cost[best].sum())
     if uniform:  # a count is an integer: so is its bound
         bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
@@ -313,8 +313,8 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
     sub = ref.coverage_proxy
     extra = np.asarray(ref.extra_vertices, float).reshape(-1, 3)
     t0 = time.monotonic()
-    raw = _lattice(sub, np.asarray(ref.points, float), extra, constraints, levels, grid_m)
-    keep = _prune(sub, raw, constraints, int(np.sum(ref.points[:, 2] <= min(constraints.z_max, constraints.ceiling_agl) + 1e-9)))
+    raw, n_own = _lattice(sub, np.asarray(ref.points, float), extra, constraints, levels, grid_m)
+    keep = _prune(sub, raw, constraints, n_own)
     problem = cover_problem(sub, extra, raw[keep], constraints, top_faces=top_faces, altitude_weight=altitude_weight)
     seen_by = np.diff(problem.matrix.tocsr().indptr)
     if (seen_by == 0).any():
