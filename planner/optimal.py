@@ -7,7 +7,7 @@ optimisation instead:
    faces, its flat-ground Steiner vertices, and (optionally) the top faces;
 2. candidate viewpoints inside [z_min, min(z_max, ceiling)]: VWSGA+'s own viewpoints
    (so a cover always exists when VWSGA+ has one), every triangulation vertex and a
-   lattice over the area at several altitudes, minus those inside the flight
+   lattice over the area at several altitudes (twice as fine at the top of the window), minus those inside the flight
    clearance of a polyhedron or outside the boundary, minus those that see nothing;
 3. a sparse visibility matrix (element x candidate) from the ray caster with exactly
    the Eq. 4.1 rule (planner.coverage): a flat vertex is an element seen when it is in
@@ -103,13 +103,19 @@ def _lattice(sub: ProxyMap, vwsga_points: np.ndarray, extra: np.ndarray, constra
     zs = np.linspace(constraints.z_min, top, max(1, levels))
     ring = np.asarray(sub.boundary, float)[:, :2]
     lo, hi = ring.min(0), ring.max(0)
-    step = max(grid_m, math.sqrt(np.prod(hi - lo) * len(zs) / MAX_LATTICE))
-    gx, gy = np.arange(lo[0], hi[0] + 1e-9, step), np.arange(lo[1], hi[1] + 1e-9, step)
-    grid = np.array(np.meshgrid(gx, gy)).reshape(2, -1).T
+    # The top of the window has the widest cones, which a count prefers: it gets a lattice
+    # twice as fine (four times the points) as the lower levels.
+    step = max(grid_m, math.sqrt(np.prod(hi - lo) * (len(zs) + 3) / MAX_LATTICE))
     mesh = np.concatenate([ring, extra[:, :2]] + [np.asarray(ph.bottom, float)[:, :2] for ph in sub.polyhedra]
                           + [np.asarray(ph.top, float)[:, :2] for ph in sub.polyhedra])
-    xy = np.unique(np.round(np.concatenate([grid, mesh]), 6), axis=0)
-    cands = np.column_stack([np.repeat(xy, len(zs), axis=0), np.tile(zs, len(xy))])
+    cands = []
+    for z in zs:
+        d = step / 2 if z == zs[-1] else step
+        gx, gy = np.arange(lo[0], hi[0] + 1e-9, d), np.arange(lo[1], hi[1] + 1e-9, d)
+        grid = np.array(np.meshgrid(gx, gy)).reshape(2, -1).T
+        xy = np.unique(np.round(np.concatenate([grid, mesh]), 6), axis=0)
+        cands.append(np.column_stack([xy, np.full(len(xy), z)]))
+    cands = np.concatenate(cands)
     own = vwsga_points[vwsga_points[:, 2] <= top + 1e-9]
     return np.concatenate([own, cands]), len(own)
 
