@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from planner.algorithms import NAMES, plan_viewpoints
 from planner.constraints import Constraints
@@ -149,3 +150,15 @@ def test_scenario_file_accepts_optimal_and_plans_it():
     assert result.coverage.percent == 100.0 and result.viewpoints.method.startswith(("milp", "greedy"))
     with pytest.raises(ScenarioFileError, match="optimal"):
         loads_scenario(SCENARIO.format(algorithm="optimum"))
+
+
+@settings(max_examples=5, deadline=None)
+@given(seed=st.integers(0, 10_000), alpha=st.sampled_from([40.0, 60.0]), dz=st.sampled_from([8.0, 20.0]))
+def test_property_full_coverage_never_more_than_vwsga_plus_never_outside_the_box(seed, alpha, dz):
+    proxy = small_map(seed)
+    c = Constraints(alpha_deg=alpha, z_min=25.0, z_max=25.0 + dz)
+    plan = plan_optimal(proxy, c, time_limit=5.0, grid_m=2.0)
+    assert plan_coverage(proxy, plan, alpha).percent == 100.0
+    assert len(plan.points) <= plan.stats["vwsga_plus_viewpoints"]
+    assert c.z_min <= plan.points[:, 2].min() and plan.points[:, 2].max() <= c.z_max
+    assert 0.0 <= plan.stats["gap"] and (plan.method != "milp-highs" or plan.stats["gap"] == 0.0)
