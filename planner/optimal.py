@@ -59,15 +59,17 @@ class CoverProblem:
 @dataclass(frozen=True)
 class CoverSolution:
     """chosen: candidate indices; objective: their total cost; bound: a proven lower
-    bound on the optimum; gap = (objective - bound) / objective; method names the
-    solver that found `chosen` ("milp-highs" proven optimal, "milp-highs-timelimit"
-    stopped by the time limit, "greedy-local" the heuristic)."""
+    bound on the optimum (the MILP's dual bound, which starts at the LP relaxation's;
+    the LP relaxation's when the MILP is skipped; at least a disjoint-element packing
+    bound); gap = (objective - bound) / objective; method names the solver that found
+    `chosen` ("milp-highs" proven optimal, "milp-highs-timelimit" stopped by the time
+    limit, "greedy-local" the heuristic)."""
 
     chosen: np.ndarray
     objective: float
     bound: float
     method: str
-    lp_bound: float
+    lp_bound: float | None
     solve_s: float
 
     @property
@@ -260,8 +262,9 @@ def _highs(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_limit
 
 def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT_S, exact: bool | None = None,
                 reach: float = math.inf) -> CoverSolution:
-    """Greedy + local improvement, the LP bound, then (when `exact`, by default when the
-    matrix is small enough) the MILP under `time_limit`, keeping the better answer.
+    """Greedy + local improvement, then (when `exact`, by default when the matrix is
+    small enough) the MILP under `time_limit`, keeping the better answer; else the LP
+    relaxation for the bound.
     reach: how far apart (xy) two candidates can both see one element (limits swaps)."""
     import highspy
 
@@ -275,13 +278,12 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
     chosen = _drop_redundant(a_csc, cost, chosen, count)
     chosen = _swaps(a_csr, a_csc, cost, chosen, reach, problem.candidates, t0 + max(1.0, time_limit / 4))
     best, method = np.array(sorted(chosen)), "greedy-local"
-    h, _ = _highs(a_csc, cost, integer=False, time_limit=max(1.0, time_limit))
-    lp_bound = h.getInfo().objective_function_value if h.getModelStatus() == highspy.HighsModelStatus.kOptimal else 0.0
-    bound = lp_bound
+    bound, lp_bound = _packing_bound(a_csr, cost), None
     if exact is None:
         exact = a_csc.nnz <= MILP_MAX_NONZEROS
     remaining = time_limit - (time.monotonic() - t0)
     if exact and remaining > 0:
+        # The MILP's dual bound starts at its root LP relaxation's, so no separate LP is solved.
         h, x = _highs(a_csc, cost, integer=True, time_limit=remaining, start=list(best))
         info = h.getInfo()
         proven = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
@@ -293,11 +295,30 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
         dual = info.objective_function_value if proven else info.mip_dual_bound
         if math.isfinite(dual):
             bound = max(bound, dual)
+    elif not exact:
+        h, _ = _highs(a_csc, cost, integer=False, time_limit=max(1.0, remaining))
+        if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+            lp_bound = float(h.getInfo().objective_function_value)
+            bound = max(bound, lp_bound)
     objective = float(cost[best].sum())
     if uniform:  # a count is an integer: so is its bound
         bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
-    return CoverSolution(best, objective, float(min(bound, objective)), method, float(lp_bound),
+    return CoverSolution(best, objective, float(min(bound, objective)), method, lp_bound,
                          time.monotonic() - t0)
+
+
+def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
+    """A lower bound that needs no solver: elements no two of which any one candidate
+    sees each need their own viewpoint (picked greedily, the hardest to see first)."""
+    seen_by = np.diff(a_csr.indptr)
+    used = np.zeros(a_csr.shape[1], dtype=bool)
+    total = 0.0
+    for e in np.argsort(seen_by, kind="stable"):
+        cols = a_csr.indices[a_csr.indptr[e]:a_csr.indptr[e + 1]]
+        if len(cols) and not used[cols].any():
+            used[cols] = True
+            total += float(cost[cols].min())
+    return total
 
 
 def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool = False,

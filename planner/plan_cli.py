@@ -243,7 +243,8 @@ def _print_table(s: dict) -> None:
         print(f"viewpoint counts by method: {counts} (used: {s['method']})")
     vs = s["viewpoint_stats"]
     if "bound" in vs:
-        print(f"set cover: {vs['objective']:g} (cost), lower bound {vs['bound']:g} (LP {vs['lp_bound']:.2f}), "
+        lp = "" if vs.get("lp_bound") is None else f" (LP {vs['lp_bound']:.2f})"
+        print(f"set cover: {vs['objective']:g} (cost), lower bound {vs['bound']:g}{lp}, "
               f"gap {100 * vs['gap']:.1f} %, {vs['candidates_kept']} candidates x {vs['elements']} faces and "
               f"vertices, solved in {vs['solve_s']:.1f} s (VWSGA+: {vs['vwsga_plus_viewpoints']} viewpoints)")
     if s["viewpoint_stats"].get("d_hat") is not None:
