@@ -8,6 +8,7 @@ import json
 import math
 import sys
 
+from .algorithms import algorithm
 from .camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from .constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
 from .generators import monte_carlo_map, voronoi_map
@@ -148,6 +149,8 @@ def _algorithm_options(args: argparse.Namespace) -> dict:
     them, by name, for an algorithm that takes none such)."""
     given = {"time_limit": args.time_limit, "altitude_weight": args.altitude_weight}
     for key, value in given.items():
+        if value is not None and key not in algorithm(args.algorithm).options:
+            raise ProxyError(f"--{key.replace('_', '-')} applies to optimal only, not to {args.algorithm}")
         if value is not None and not (math.isfinite(value) and (value > 0 if key == "time_limit" else value >= 0)):
             flag = "--" + key.replace("_", "-")
             raise ProxyError(f"{flag} must be a {'positive' if key == 'time_limit' else 'non-negative'} "

@@ -125,6 +125,9 @@ def test_cli_plans_optimal_end_to_end(tmp_path):
     bad = subprocess.run(args[:-3] + ["--time-limit", "-1", "--out", str(out)], capture_output=True, text=True,
                          timeout=300)
     assert bad.returncode == 2 and "--time-limit must be a positive" in bad.stderr
+    other = [a.replace("optimal", "vwsga+") for a in args]
+    foreign = subprocess.run(other, capture_output=True, text=True, timeout=300)
+    assert foreign.returncode == 2 and "--time-limit applies to optimal only, not to vwsga+" in foreign.stderr
 
 
 SCENARIO = """\
