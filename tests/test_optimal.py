@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from flighttest.recorder import read_recording
 from planner.algorithms import NAMES, plan_viewpoints
 from planner.constraints import Constraints
 from planner.coverage import plan_coverage
 from planner.generators import monte_carlo_map
+from planner.missionfile import read_plan
 from planner.optimal import plan_optimal
 from planner.pipeline import plan_mission
 from planner.proxy import GeoOrigin, PlanError, Polyhedron, ProxyError, ProxyMap
@@ -165,3 +167,21 @@ def test_property_full_coverage_never_more_than_vwsga_plus_never_outside_the_box
     assert len(plan.points) <= plan.stats["vwsga_plus_viewpoints"]
     assert c.z_min <= plan.points[:, 2].min() and plan.points[:, 2].max() <= c.z_max
     assert 0.0 <= plan.stats["gap"] and (plan.method != "milp-highs" or plan.stats["gap"] == 0.0)
+
+
+def test_an_optimal_mission_flies_on_the_embedded_sitl(tmp_path):
+    """Plan with `flighttest plan --algorithm optimal`, fly it through MAVSDK on the
+    embedded simulator, and read the recording back: every waypoint reached."""
+    plan, mcap, map_file = tmp_path / "opt.plan", tmp_path / "opt.mcap", tmp_path / "map.json"
+    cli = [sys.executable, "-m", "flighttest.cli"]
+    subprocess.run(cli + ["plan", "--generate", "montecarlo:3", "--algorithm", "optimal", "--alpha", "60",
+                          "--z-min", "25", "--z-max", "55", "--launch=-2,-2", "--save-map", str(map_file),
+                          "--out", str(plan)], check=True, capture_output=True, timeout=300)
+    flown = subprocess.run(cli + ["fly", str(plan), "--map", str(map_file), "--speedup", "30", "--out", str(mcap)],
+                           capture_output=True, text=True, timeout=600)
+    assert flown.returncode == 0, flown.stdout + flown.stderr
+    recording = read_recording(mcap)
+    mission = read_plan(plan)
+    assert recording.metadata["outcome"]["status"] == "completed"
+    assert recording.metadata["flight"]["algorithm"] == "optimal"
+    assert f"{mission.n} of {mission.n}" in flown.stdout
