@@ -219,5 +219,9 @@ def run_fly(args: argparse.Namespace) -> int:
         if out.exists():
             console.print(f"recording: {out}", highlight=False)
         raise
-    Console().print(summary_table(flight_summary(result), title=f"flight {mission.name}"))
+    rows = flight_summary(result)
+    log = simulator_log(out)
+    if args.sitl == "embedded" and log.exists():
+        rows.append(("simulator log", str(log)))
+    Console().print(summary_table(rows, title=f"flight {mission.name}"))
     return 0 if result.status == "completed" else 1

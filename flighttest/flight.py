@@ -44,6 +44,7 @@ from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .mission_items import MissionItems, mission_items, plan_attachment
 from .geofence import FenceWatch, fence_items
 from .obstacles import DEFAULT_BODY_RADIUS_M, TrackWatch
+from .phase import TURN_S, flight_phase, ground_m, leg_m, remaining
 from .progress import ProgressEvent
 from .recorder import Recorder
 from .telemetry import STREAM_RATES_HZ, Telemetry, VehicleState
@@ -100,13 +101,6 @@ class FlightError(Exception):
         self.step = step
 
 
-def _leg_m(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
-    """3D distance between two (lat, lon, alt) points, equirectangular (legs are short)."""
-    north = math.radians(b[0] - a[0]) * 6_371_000.0
-    east = math.radians(b[1] - a[1]) * 6_371_000.0 * math.cos(math.radians(a[0]))
-    return math.sqrt(north * north + east * east + (b[2] - a[2]) ** 2)
-
-
 def estimate_speed_ms(mission: Mission) -> float:
     """The speed the estimates divide by: the mission's cruise speed, no slower than the
     pre-flight check allows; the autopilot's default where it is no speed at all (0,
@@ -125,7 +119,7 @@ def estimate_mission_s(mission: Mission) -> float:
     speed, total = estimate_speed_ms(mission), 0.0
     for wp in mission.waypoints:
         there = (wp.lat_deg, wp.lon_deg, wp.alt_amsl_m)
-        total += _leg_m(here, there) / speed + wp.hold_s + 4.0
+        total += leg_m(here, there) / speed + wp.hold_s + TURN_S
         here = there
     return total
 
@@ -137,7 +131,7 @@ def estimate_landing_s(mission: Mission) -> float:
         return mission.takeoff_alt_agl / 0.5
     last = mission.waypoints[-1]
     height = max(last.alt_amsl_m - mission.launch_amsl_m, mission.takeoff_alt_agl)
-    distance = 0.0 if mission.end == "land" else _leg_m(
+    distance = 0.0 if mission.end == "land" else leg_m(
         (last.lat_deg, last.lon_deg, 0.0), (mission.launch_lat_deg, mission.launch_lon_deg, 0.0))
     return last.hold_s + distance / estimate_speed_ms(mission) + height / 0.5  # slow final descent
 
@@ -175,6 +169,9 @@ class _Story:
         self.step_under_way = "connected"
         self.trees = trees                         # the map's polyhedra, watched along the track
         self.fence = FenceWatch(mission) if mission.fence else None
+        self.flown_m = 0.0                         # along the reported track, in the air
+        self._last_fix: tuple[float, float, float] | None = None
+        self._been_airborne = False
         self._violation_told = False
         self.making_safe = False
         telemetry.position_watchers.append(self._watch_track)
@@ -270,8 +267,15 @@ class _Story:
         return None
 
     def _watch_track(self, s: VehicleState) -> None:
-        """Each position fix: did the vehicle fly into a tree since the last one, or
-        leave the geofence? Each first time is recorded as an event."""
+        """Each position fix: the distance flown, and did the vehicle fly into a tree
+        since the last one, or leave the geofence? Each first time is recorded as an event."""
+        fix = (s.lat_deg, s.lon_deg, s.alt_amsl_m)
+        if all(map(math.isfinite, fix)):
+            if s.in_air:
+                self._been_airborne = True
+                if self._last_fix is not None:
+                    self.flown_m += leg_m(self._last_fix, fix)
+            self._last_fix = fix
         if self.trees is not None and self.trees.collision is None:
             hit = self.trees.advance(s.t_s, s.lat_deg, s.lon_deg, s.alt_amsl_m, airborne=s.in_air)
             if hit is not None:
@@ -396,11 +400,23 @@ class _Story:
         if self.progress is None or (not force and now - self._last_progress < 0.25):
             return
         self._last_progress = now
-        s = self.state
+        s, m = self.state, self.mission
+        passed = self.waypoints_passed()
+        here = (s.lat_deg, s.lon_deg, s.alt_amsl_m)
+        home = (m.launch_lat_deg, m.launch_lon_deg)
+        phase = flight_phase(armed=s.armed, in_air=s.in_air, landed_state=s.landed_state, mode=s.mode,
+                             flown_before=self._been_airborne, waypoint=passed, total=m.n,
+                             mission_started=passed > 0 or s.mission_current > self.items.takeoff_seq,
+                             distance_home_m=ground_m(here[:2], home) if math.isfinite(here[0]) else math.inf) \
+            if s.t_s > 0 else ""
+        left = remaining(m, here=here, passed=passed, speed_ms=estimate_speed_ms(m)) if s.in_air else None
         self.progress(ProgressEvent(step=step, t_s=s.t_s, mode=self.adapter.mode_label(s.mode),
-                                    waypoint=self.waypoints_passed(), total=self.mission.n,
+                                    waypoint=passed, total=m.n,
                                     battery_pct=s.battery_pct, alt_rel_m=s.alt_rel_m,
-                                    armed=s.armed, status_text=s.status_text))
+                                    armed=s.armed, status_text=s.status_text, phase=phase,
+                                    flown_m=self.flown_m,
+                                    remaining_m=left.distance_m if left else math.nan,
+                                    remaining_s=left.time_s if left else math.nan))
 
     async def make_safe(self, error: FlightError) -> None:
         """After a failure: return (or land, without home, or when the return itself

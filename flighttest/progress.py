@@ -25,6 +25,15 @@ class ProgressEvent:
     alt_rel_m: float
     armed: bool
     status_text: str
+    phase: str = ""           # what the vehicle is doing (flighttest.phase), "" before it is heard
+    flown_m: float = math.nan       # along the reported track so far
+    remaining_m: float = math.nan   # still to fly along the plan (in the air only)
+    remaining_s: float = math.nan   # estimated time left
+
+    @property
+    def doing(self) -> str:
+        """The phase, or before the vehicle is heard the step the harness is at."""
+        return self.phase or self.step.replace("_", " ")
 
 
 def _num(value: float, fmt: str) -> str:
@@ -36,10 +45,23 @@ def mmss(seconds: float) -> str:
     return f"{seconds // 60:02d}:{seconds % 60:02d}"
 
 
+def distance_text(metres: float) -> str:
+    return "?" if metres is None or math.isnan(metres) else (
+        f"{metres / 1000:.1f} km" if metres >= 1000 else f"{metres:.0f} m")
+
+
+def left_text(event: ProgressEvent) -> str:
+    """'1.2 km, ~03:10 left' while in the air, '' otherwise."""
+    if math.isnan(event.remaining_m):
+        return ""
+    return f"{distance_text(event.remaining_m)}, ~{mmss(event.remaining_s)} left"
+
+
 def progress_line(event: ProgressEvent) -> str:
-    return (f"{event.step:<16} wp {event.waypoint}/{event.total} {event.mode:<8} "
-            f"alt {_num(event.alt_rel_m, '5.1f')} m  bat {_num(event.battery_pct, '3.0f')} %  "
-            f"t {mmss(event.t_s)}")
+    left = left_text(event)
+    return (f"{event.doing} ({event.mode}), {_num(event.alt_rel_m, '.1f')} m, "
+            f"bat {_num(event.battery_pct, '.0f')} %, flown {distance_text(event.flown_m)}"
+            + (f", {left}" if left else "") + f", t {mmss(event.t_s)}")
 
 
 class ProgressDisplay:

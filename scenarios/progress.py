@@ -10,6 +10,8 @@ from rich.console import Console
 from rich.live import Live
 from rich.table import Table
 
+from flighttest.progress import distance_text, left_text
+
 from .jobs import FlightJob, FlightOutcome
 
 
@@ -37,7 +39,8 @@ class RunProgress:
 
     def started(self, job: FlightJob) -> None:
         self.started_n += 1
-        self.running[job.key] = {"stage": "starting", "waypoint": "", "mode": "", "battery": ""}
+        self.running[job.key] = {"stage": "starting", "waypoint": "", "mode": "", "battery": "", "flown": "",
+                                 "left": ""}
         self._say(f"started {job.key}")
 
     def progress(self, key: str, stage: str, detail) -> None:
@@ -45,13 +48,15 @@ class RunProgress:
         if row is None:
             return
         row["stage"] = stage
-        if detail is not None:  # a flighttest ProgressEvent
-            row["stage"] = f"{stage}: {detail.step}"
+        if detail is not None:  # a flighttest ProgressEvent: what the vehicle is doing
+            row["stage"] = detail.doing
             if detail.total:
                 row["waypoint"] = f"{detail.waypoint}/{detail.total}"
             row["mode"] = detail.mode
             if math.isfinite(detail.battery_pct):
                 row["battery"] = f"{detail.battery_pct:.0f} %"
+            row["flown"] = distance_text(detail.flown_m)
+            row["left"] = left_text(detail)
         self._refresh()
 
     def finished(self, job: FlightJob, outcome: FlightOutcome) -> None:
@@ -83,8 +88,8 @@ class RunProgress:
 
     def _table(self) -> Table:
         table = Table(title=self.headline(), title_justify="left", expand=False)
-        for column in ("flight", "stage", "waypoint", "mode", "battery"):
+        for column in ("flight", "doing", "waypoints", "mode", "battery", "flown", "left"):
             table.add_column(column)
         for key, row in self.running.items():
-            table.add_row(key, row["stage"], row["waypoint"], row["mode"], row["battery"])
+            table.add_row(key, row["stage"], row["waypoint"], row["mode"], row["battery"], row["flown"], row["left"])
         return table
