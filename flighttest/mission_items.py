@@ -21,7 +21,7 @@ from planner.mission import Mission
 from .adapter import FRAME_GLOBAL_AMSL, FRAME_GLOBAL_RELATIVE, FRAME_MISSION, Adapter
 
 NAV_WAYPOINT, NAV_TAKEOFF = missionfile.NAV_WAYPOINT, missionfile.NAV_TAKEOFF
-FIRMWARE_ARDUPILOT = 3  # QGroundControl's firmwareType for ArduPilot
+FIRMWARE_ARDUPILOT = missionfile.FIRMWARE_ARDUPILOT
 MOUNT_MODE_MAVLINK_TARGETING = 2   # MAV_MOUNT_MODE: angles from DO_MOUNT_CONTROL
 
 

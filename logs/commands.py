@@ -1,14 +1,17 @@
 """Subcommands that the `logs` package adds to the `flighttest` console script:
-`review` (Rerun replay) and `report` (Table 5.3-style tables and plots)."""
+`review` (Rerun replay), `report` (Table 5.3-style tables and plots) and `extract` (a
+recording's attachments and metadata back out as files)."""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 from planner.camera import CAMERAS
 
 from .errors import LogError
+from .flightlog import read_flight
 from .report import TABLE_5_3, format_table, format_targets, summarize, write_report
 from .review import write_rerun
 from .targets import load_targets
@@ -58,6 +61,32 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def extract(path: Path, out: Path) -> list[Path]:
+    """Write `path`'s attachments (mission.plan, map.json, targets.json, scenario.json,
+    ...) into `out` under their own names, and its metadata records as metadata.json;
+    the files written. A name is reduced to its last part: nothing lands outside `out`."""
+    log = read_flight(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        for name, data in log.attachments.items():
+            target = out / (Path(name).name or "attachment")
+            target.write_bytes(data)
+            written.append(target)
+        meta = out / "metadata.json"
+        meta.write_text(json.dumps({k: dict(v) for k, v in log.metadata.items()}, indent=1))
+    except OSError as exc:
+        raise LogError(f"extract --out {out}: cannot write: {exc.strerror or exc}") from None
+    return written + [meta]
+
+
+def _extract(args: argparse.Namespace) -> int:
+    written = extract(args.flight, args.out)
+    for path in written:
+        print(path)
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands to the console script."""
     p = sub.add_parser("review", help="replay recorded flights in Rerun (viewer, or --save FILE.rrd)",
@@ -79,3 +108,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed-reference", action="store_true",
                    help="show the seed's Table 5.3 values beside matching columns (46/vwsga+ ...)")
     p.set_defaults(func=_report)
+
+    p = sub.add_parser("extract", help="write a recording's attachments (the flown .plan, map, targets) as files",
+                       description="Write every attachment of a recorded flight (mission.plan — the mission "
+                       "as flown, ready for QGroundControl —, map.json, targets.json, scenario.json) and its "
+                       "metadata (metadata.json) into --out; prints the files written.")
+    p.add_argument("flight", type=Path, metavar="FLIGHT.mcap", help="a recorded flight")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory to write the files into")
+    p.set_defaults(func=_extract)

@@ -30,6 +30,7 @@ from logs.track import flight_window, home_origin, positions_enu
 from planner.camera import Capture
 from planner.mapfile import dumps_map
 from planner.mission import with_capture
+from planner.missionfile import FIRMWARE_ARDUPILOT, FIRMWARE_PX4, write_plan, write_wpl
 from planner.pipeline import plan_mission
 
 from .definition import FlightSpec, GroundTarget, MapSource, SitlSpec
@@ -193,10 +194,14 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
                                          "width_px": camera.width_px, "height_px": camera.height_px})
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     out = job.mcap_path
-    # The map beside the recording: the embedded simulator makes its trees solid.
+    # Beside the recording: the map (the embedded simulator makes its trees solid) and
+    # the mission as QGroundControl and MAVProxy open it, ready to fly for real.
     map_path = out.with_name(out.stem + ".map.json")
     map_path.parent.mkdir(parents=True, exist_ok=True)
     map_path.write_bytes(attachments["map.json"])
+    write_plan(mission, out.with_name(out.stem + ".plan"),
+               firmware_type=FIRMWARE_ARDUPILOT if s.autopilot == "ardupilot" else FIRMWARE_PX4)
+    write_wpl(mission, out.with_name(out.stem + ".waypoints"))
     async with sitl(s.backend, home=home, speedup=s.speedup, instance=instance, vehicle=s.vehicle,
                     wind=wind, faults=faults, autopilot=s.autopilot, params=s.params,
                     log_path=simulator_log(out), map_path=map_path) as url:

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from logs.flightlog import read_flight
+from scenarios.registry import find_scenario
 from scenarios.scenariofile import loads_scenario
 
 SCENARIO = """\
@@ -98,3 +99,20 @@ def test_cli_lists_scenarios_and_rejects_bad_files(tmp_path):
     bad_url = _cli("run", "smoke", "--sitl", "bogus://x", "--out", str(tmp_path), cwd=tmp_path)
     assert bad_url.returncode == 2 and "connection URL 'bogus://x'" in bad_url.stderr
     assert not list(tmp_path.glob("smoke-*"))  # refused before any run folder or planning
+
+
+@pytest.mark.slow
+async def test_run_folders_keep_each_flights_mission_files_and_extract_gives_the_flown_plan(tmp_path):
+    """Every run folder keeps each flight's .plan and .waypoints beside its MCAP, and
+    `flighttest extract` writes the recording's own attachments back out."""
+    from flighttest.cli import main
+    from planner.missionfile import read_plan, read_wpl
+    result = await find_scenario("smoke").run(out=tmp_path, progress=False)
+    mcap = next(result.run_dir.rglob("*.mcap"))
+    plan, wpl = mcap.with_suffix(".plan"), mcap.with_suffix(".waypoints")
+    assert read_plan(plan).n == read_wpl(wpl).n > 0
+    assert main(["extract", str(mcap), "--out", str(tmp_path / "x")]) == 0
+    names = {p.name for p in (tmp_path / "x").iterdir()}
+    assert {"mission.plan", "map.json", "scenario.json", "metadata.json"} <= names
+    assert read_plan(tmp_path / "x" / "mission.plan").n == read_plan(plan).n
+    assert main(["extract", str(tmp_path / "missing.mcap"), "--out", str(tmp_path / "y")]) == 2
