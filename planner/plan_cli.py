@@ -15,6 +15,7 @@ from .lawnmower import LAWN_OVERLAPS
 from .mapfile import load_map, save_map
 from .mission import with_capture
 from .missionfile import MissionError, write_plan, write_wpl
+from .plan_figure import plot_plan
 from .pipeline import ALGORITHMS, PlanResult, check_launch, plan_mission
 from .proxy import ProxyError
 from .route import SOLVERS
@@ -85,6 +86,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--name", help="mission name (default ALGORITHM-MAPNAME)")
     p.add_argument("--out", required=True, metavar="PATH.plan", help="QGroundControl .plan file to write")
     p.add_argument("--wpl", metavar="PATH", help="also write MAVLink WPL 110 text (QGC .waypoints)")
+    p.add_argument("--figure", metavar="PATH.png",
+                   help="also draw the plan: top view (trees, area, geofence, route, launch, waypoints by "
+                   "altitude) and the altitude profile along the route with z-min, z-max and the ceiling")
     p.add_argument("--json", action="store_true", help="print a JSON summary instead of the table")
     p.add_argument("--camera", choices=(*CAMERAS, "none"),
                    help="camera recorded in the .plan (and so in the flight's recording, for DRI): thermal "
@@ -125,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
     write_plan(result.mission, args.out)
     if args.wpl:
         write_wpl(result.mission, args.wpl)
+    if args.figure:
+        plot_plan(proxy, result.mission, constraints, args.figure)
     summary = _summary(result, args)
     if args.json:
         json.dump(summary, sys.stdout, indent=1)

@@ -105,3 +105,14 @@ def test_bad_input_exits_2_with_message(tmp_path, capsys, monkeypatch, args, fra
     err = capsys.readouterr().err
     assert "flighttest plan: error:" in err and fragment in err
     assert not (tmp_path / "x.plan").exists()
+
+
+def test_plan_figure_draws_the_plan_before_it_flies(tmp_path):
+    import matplotlib.image
+    from flighttest.cli import main
+    png = tmp_path / "plan.png"
+    assert main(["plan", "--generate", "montecarlo:3", "--algorithm", "vwsga+", "--alpha", "46", "--z-min", "25",
+                 "--z-max", "40", "--launch=-2,-2", "--out", str(tmp_path / "p.plan"), "--figure", str(png)]) == 0
+    image = matplotlib.image.imread(png)
+    assert image.shape[0] > 500 and image.shape[1] > 1200
+    assert image[..., :3].std() > 0.1          # drawn, not blank

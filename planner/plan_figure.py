@@ -1,0 +1,96 @@
+"""The picture of a plan before it flies: a top view (trees shaded by height, the area,
+the geofence, the route from the launch point, waypoints numbered and coloured by
+altitude) beside the altitude profile along the route with z_min, z_max and the
+ceiling — what `flighttest plan --figure` writes."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.colors import Normalize
+from matplotlib.figure import Figure  # no pyplot: leaves the caller's backend alone
+
+from .constraints import Constraints
+from .geodesy import geodetic_to_enu
+from .mission import Mission
+from .proxy import ProxyMap
+
+MAX_LABELS = 60     # waypoint numbers beyond this many would hide the route: label every k-th
+
+
+def route_xyz(mission: Mission, proxy: ProxyMap) -> np.ndarray:
+    """The flown route as local (x, y, height above ground) vertices: the launch, the
+    takeoff climb, every waypoint, then the return and descent (RTL) or the landing."""
+    launch = geodetic_to_enu(proxy.origin, [[mission.launch_lat_deg, mission.launch_lon_deg,
+                                             proxy.origin.ground_amsl_m]])[0]
+    lx, ly = float(launch[0]), float(launch[1])
+    points = [[lx, ly, 0.0], [lx, ly, mission.takeoff_alt_agl]] + [[w.x, w.y, w.z] for w in mission.waypoints]
+    last = points[-1]
+    points += [[lx, ly, last[2]], [lx, ly, 0.0]] if mission.end == "rtl" else [[last[0], last[1], 0.0]]
+    return np.array(points, dtype=float)
+
+
+def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path: str | Path, *,
+              title: str = "") -> Path:
+    """Write the two-panel PNG of `mission` over `proxy` to `path`."""
+    route = route_xyz(mission, proxy)
+    wps = np.array([[w.x, w.y, w.z] for w in mission.waypoints]).reshape(-1, 3)
+    fig = Figure(figsize=(15, 6.2), layout="constrained")
+    top, side = fig.subplots(1, 2, width_ratios=(1.1, 1))
+
+    heights = [p.z_max for p in proxy.polyhedra]
+    trees = Normalize(0.0, max(heights, default=1.0))
+    greens = colormaps["Greens"]
+    for p in proxy.polyhedra:
+        ring = np.vstack([p.bottom[:, :2], p.bottom[:1, :2]])
+        top.fill(ring[:, 0], ring[:, 1], color=greens(0.25 + 0.6 * trees(p.z_max)), ec="darkgreen", lw=0.6, zorder=1)
+    ring = np.vstack([proxy.boundary, proxy.boundary[:1]])
+    top.plot(ring[:, 0], ring[:, 1], color="tab:red", lw=1.6, label="area", zorder=2)
+    if mission.fence:
+        fence = geodetic_to_enu(proxy.origin, [[lat, lon, proxy.origin.ground_amsl_m] for lat, lon in mission.fence])
+        fence = np.vstack([fence[:, :2], fence[:1, :2]])
+        top.plot(fence[:, 0], fence[:, 1], color="tab:red", lw=1.0, ls="--", label="geofence", zorder=2)
+    top.plot(route[:, 0], route[:, 1], color="0.25", lw=1.0, label="route", zorder=3)
+    low, high = (float(wps[:, 2].min()), float(wps[:, 2].max())) if len(wps) else (0.0, 1.0)
+    altitude = Normalize(low, max(high, low + 1e-6))
+    dots = top.scatter(wps[:, 0], wps[:, 1], c=wps[:, 2], cmap="viridis", norm=altitude, s=22, zorder=4,
+                       edgecolors="k", linewidths=0.3)
+    step = max(1, math.ceil(len(wps) / MAX_LABELS))
+    for i in range(0, len(wps), step):
+        top.annotate(str(i + 1), wps[i, :2], textcoords="offset points", xytext=(3, 3), fontsize=7, zorder=5)
+    top.plot(route[0, 0], route[0, 1], marker="^", ms=11, color="tab:orange", mec="k", ls="", label="launch",
+             zorder=6)
+    top.set_aspect("equal")
+    top.set_xlabel("x east (m)")
+    top.set_ylabel("y north (m)")
+    top.grid(alpha=0.3)
+    top.legend(loc="upper left", bbox_to_anchor=(0.0, -0.08), ncols=4, fontsize=8, frameon=False)
+    fig.colorbar(dots, ax=top, shrink=0.8, label="waypoint altitude (m AGL)")
+    top.set_title(f"{len(wps)} waypoints, trees shaded by height (up to {max(heights, default=0.0):.1f} m)")
+
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route[:, :2], axis=0).T))])
+    side.plot(along, route[:, 2], color="0.25", lw=1.2, label="route")
+    side.scatter(along[2:2 + len(wps)], wps[:, 2], c=wps[:, 2], cmap="viridis", norm=altitude, s=14, zorder=3)
+    levels = [("z_min", constraints.z_min, "tab:blue"), ("z_max", constraints.z_max, "tab:purple"),
+              ("ceiling", constraints.ceiling_agl, "tab:red")]
+    shown = max(route[:, 2].max(), constraints.z_max if math.isfinite(constraints.z_max) else 0.0) * 1.15 + 1.0
+    for name, z, colour in levels:
+        if math.isfinite(z) and z <= shown * 1.5:
+            side.axhline(z, color=colour, ls="--", lw=1.0, label=f"{name} {z:g} m")
+        elif math.isfinite(z):   # far above the route: named, not drawn (it would flatten the profile)
+            side.plot([], [], color=colour, ls="--", lw=1.0, label=f"{name} {z:g} m (above the chart)")
+    if heights:
+        side.axhline(max(heights), color="darkgreen", ls=":", lw=1.0, label=f"tallest tree {max(heights):.1f} m")
+    side.set_xlabel("distance along the route (m, horizontal)")
+    side.set_ylabel("altitude (m AGL)")
+    side.set_ylim(0.0, None)
+    side.grid(alpha=0.3)
+    side.legend(fontsize=8, loc="lower right")
+    side.set_title(f"altitude profile, {along[-1]:.0f} m of route")
+    fig.suptitle(title or f"{mission.algorithm} plan: {mission.name}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    return path
