@@ -12,6 +12,7 @@ from planner.camera import CAMERAS
 
 from .errors import LogError
 from .flightlog import read_flight
+from .html_report import write_html
 from .report import TABLE_5_3, format_table, format_targets, summarize, write_report
 from .review import write_rerun
 from .targets import load_targets
@@ -57,6 +58,9 @@ def _report(args: argparse.Namespace) -> int:
     print(format_table(summaries, seed))
     print(format_targets(summaries))
     paths = write_report(summaries, args.out, seed_reference=seed)
+    if args.html:
+        paths["report.html"] = write_html(summaries, Path(args.out) / "report.html", images=list(paths.values()),
+                                          seed_reference=seed)
     print(f"wrote {len(paths)} files to {args.out}")
     return 0
 
@@ -105,6 +109,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory for the report files")
     p.add_argument("--ceiling-amsl", type=float, metavar="M", dest="ceiling_amsl",
                    help="report the share of airborne time above this altitude (e.g. 245)")
+    p.add_argument("--html", action="store_true",
+                   help="also write report.html: one self-contained page with the table, DRI, every plot "
+                   "and the run metadata")
     p.add_argument("--seed-reference", action="store_true",
                    help="show the seed's Table 5.3 values beside matching columns (46/vwsga+ ...)")
     p.set_defaults(func=_report)

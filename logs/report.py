@@ -106,6 +106,7 @@ class FlightSummary:
     gaps: tuple[dict, ...] = ()   # the recording's telemetry_gap events (channel, from_s, to_s, length_s, ...)
     dri_source: str = ""          # the poses DRI judged: stills, the video's track or the whole track
     clearance: TrackClearance | None = None   # of the flown track from the map's trees (logs.clearance)
+    flight: dict = dataclasses.field(default_factory=dict)   # the recording's `flight` metadata
 
     @property
     def degraded(self) -> bool:
@@ -205,7 +206,8 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
     gaps = telemetry_gaps(log)
     clearance = track_clearance(log, proxy) if proxy is not None and proxy.polyhedra else None
     summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
-                            tuple(warnings), series, planned, proxy, log.outcome, gaps, dri_source, clearance)
+                            tuple(warnings), series, planned, proxy, log.outcome, gaps, dri_source, clearance,
+                            dict(log.flight))
     if summary.degraded:
         longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
         warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"

@@ -25,6 +25,7 @@ from pathlib import Path
 from flighttest.backends import BACKENDS, CONTAINERS, require_container_engine
 from flighttest.connection import check_url
 
+from logs.html_report import write_html
 from logs.report import write_report
 from logs.review import write_rerun
 
@@ -197,6 +198,14 @@ def finish_run(scenario: Scenario, todo: list[FlightJob], outcomes: list[FlightO
         files["report_error"] = f"{type(exc).__name__}: {exc}"
     result = RunResult(scenario.name, run_dir, tuple(outcomes), tuple(verdicts), files, interrupted)
     files["verdicts"] = write_verdicts(result, run_dir / "verdicts.txt")
+    summaries = [o.summary for o in outcomes if o.trial == 0 and o.summary is not None]
+    if summaries:
+        files["report.html"] = write_html(
+            summaries, run_dir / "report.html", images=[p for p in files.values() if isinstance(p, Path)],
+            seed_reference=scenario.reference,
+            title=f"scenario {scenario.name}: {'PASS' if result.passed else 'FAIL'}",
+            verdicts=[(f"{o.label}#{o.trial}", o.status, [(v.criterion, v.passed, v.detail) for v in vs])
+                      for o, vs in result.verdicts])
     files["run"] = write_run_json(result, run_dir / "run.json")
     return result
 
