@@ -107,6 +107,9 @@ class FlightSummary:
     dri_source: str = ""          # the poses DRI judged: stills, the video's track or the whole track
     clearance: TrackClearance | None = None   # of the flown track from the map's trees (logs.clearance)
     flight: dict = dataclasses.field(default_factory=dict)   # the recording's `flight` metadata
+    # What happened, in time order: (vehicle time, level, text) of the harness's events
+    # ("event: detail", level "warn" for failures) and the autopilot's status texts.
+    texts: tuple[tuple[float, str, str], ...] = ()
 
     @property
     def degraded(self) -> bool:
@@ -207,7 +210,7 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
     clearance = track_clearance(log, proxy) if proxy is not None and proxy.polyhedra else None
     summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
                             tuple(warnings), series, planned, proxy, log.outcome, gaps, dri_source, clearance,
-                            dict(log.flight))
+                            dict(log.flight), flight_texts(log))
     if summary.degraded:
         longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
         warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"
@@ -215,6 +218,28 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
                            f" ({log.outcome.get('reason', '')})"))
         summary = dataclasses.replace(summary, warnings=tuple(warnings))
     return summary
+
+
+ALARMING_EVENTS = ("error", "failsafe", "collision", "geofence_breach", "link_lost", "telemetry_gap")
+STATUS_LEVELS = {1: "debug", 2: "info", 3: "warn", 4: "error", 5: "critical"}   # foxglove.Log levels
+
+
+def flight_texts(log: FlightLog) -> tuple[tuple[float, str, str], ...]:
+    """The flight's events and status texts as (t, level, text), in time order."""
+    rows = []
+    events = log.channel("/flight/event")
+    if events is not None and "event" in events:
+        details = events["detail"] if "detail" in events else [""] * len(events.t)
+        for t, name, detail in zip(events.t, events["event"], details):
+            level = "warn" if name in ALARMING_EVENTS else "info"
+            rows.append((float(t), level, f"{name}: {detail}" if detail else str(name)))
+    texts = log.channel("/vehicle/status_text")
+    if texts is not None and "message" in texts:
+        levels = texts["level"] if "level" in texts else [2] * len(texts.t)
+        for t, level, message in zip(texts.t, levels, texts["message"]):
+            rows.append((float(t), STATUS_LEVELS.get(int(level) if level is not None else 2, "info"),
+                         f"autopilot: {message}"))
+    return tuple(sorted(rows, key=lambda r: r[0]))
 
 
 def telemetry_gaps(log: FlightLog) -> tuple[dict, ...]:

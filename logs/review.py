@@ -3,10 +3,12 @@
 One recording holds every flight given: the map (boundary and polyhedra as meshes) once
 under /world/map (a flight over a different map gets its own /world/<flight>/map), and
 per flight /world/<flight>/{planned,flown,vehicle,footprint,targets}, time series
-/series/<quantity>/<flight>, and the geodetic track and targets under /geo/<flight>.
+/series/<quantity>/<flight> (in the flight's colour, named in the legend), its events
+and status texts as a TextLog under /log/<flight>, and the geodetic track and targets
+under /geo/<flight>.
 Time-varying data sits on two timelines: `vehicle_time` (as recorded) and `mission_time`
 (since takeoff, so flights line up). A blueprint lays out a 3D view, the four time
-series and a map view.
+series (on the whole flight), the text log and a map view.
 """
 from __future__ import annotations
 
@@ -122,7 +124,21 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour) -> Non
     for quantity, tt, values in (("altitude", sr.t, sr.alt_amsl_m), ("speed", sr.t, sr.speed_ms),
                                  ("battery", sr.battery_t, sr.battery_pct),
                                  ("distance", sr.t, sr.distance_m)):
+        # The flight's own colour and name in every plot (the legend names it).
+        rec.log(f"series/{quantity}/{name}", rr.SeriesLines(colors=[colour], names=[s.label]), static=True)
         _series(rec, f"series/{quantity}/{name}", tt, t0, values)
+    if s.texts:
+        t_text = np.array([r[0] for r in s.texts])
+        rec.send_columns(f"log/{name}", indexes=[rr.TimeColumn("vehicle_time", duration=t_text),
+                                                 rr.TimeColumn("mission_time", duration=t_text - t0)],
+                         columns=rr.TextLog.columns(text=[r[2] for r in s.texts], level=[r[1].upper() for r in s.texts]))
+
+
+def _whole_flight() -> list:
+    """Time series show the whole flight on both timelines, not a window round the cursor."""
+    return [rrb.VisibleTimeRange(timeline, start=rrb.TimeRangeBoundary.infinite(),
+                                 end=rrb.TimeRangeBoundary.infinite())
+            for timeline in ("vehicle_time", "mission_time")]
 
 
 def blueprint() -> rrb.Blueprint:
@@ -131,7 +147,11 @@ def blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Horizontal(
         rrb.Vertical(rrb.Spatial3DView(origin="/world", name="map, paths, footprint, targets"),
                      rrb.MapView(origin="/geo", name="geodetic track"), row_shares=[3, 2]),
-        rrb.Vertical(*(rrb.TimeSeriesView(origin=f"/series/{q}", name=units[q]) for q in QUANTITIES)),
+        rrb.Vertical(*(rrb.TimeSeriesView(origin=f"/series/{q}", name=units[q], time_ranges=_whole_flight(),
+                                          plot_legend=rrb.PlotLegend(visible=True))
+                       for q in QUANTITIES),
+                     rrb.TextLogView(origin="/log", name="events and status texts"),
+                     row_shares=[1, 1, 1, 1, 1.2]),
         column_shares=[3, 2]))
 
 

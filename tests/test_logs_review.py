@@ -94,3 +94,32 @@ def test_review_without_save_on_a_headless_machine_says_so(tmp_path, monkeypatch
     path = write_flight(tmp_path / "f.mcap", leg_flight())
     assert main(["review", str(path)]) == 2
     assert "use --save FILE.rrd" in capsys.readouterr().err
+
+
+def test_events_and_status_texts_come_as_a_text_log_and_series_carry_the_flights_colour(tmp_path):
+    """A real flight (embedded SITL through MAVSDK) reviewed: its story as a TextLog on
+    the flight's timelines, each series named and coloured after its flight."""
+    import asyncio
+    from flight_fixtures import MEADOWBROOK, local_mission
+    from flighttest.backends import sitl
+    from flighttest.flight import fly_mission
+    from logs.review import PALETTE, write_rerun
+
+    async def fly():
+        mission = local_mission(MEADOWBROOK, [[0, 0, 15], [30, 0, 15]], name="line", takeoff_alt_agl=15)
+        home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
+        async with sitl("embedded", home=home, speedup=20.0) as url:
+            return await fly_mission(mission, url=url, out=tmp_path / "f.mcap", speedup=20.0)
+    assert asyncio.run(fly()).status == "completed"
+    out = write_rerun([tmp_path / "f.mcap"], save=tmp_path / "f.rrd")
+    chunks = list(RrdReader(out).stream())
+    logs = [c for c in chunks if c.entity_path == "/log/test"]
+    assert logs and "mission_time" in logs[0].timeline_names
+    texts = [text for c in logs for row in c.to_record_batch().column(
+        next(n for n in c.to_record_batch().schema.names if n.endswith("TextLog:text"))).to_pylist() for text in row]
+    assert any(t.startswith("takeoff") for t in texts) and any(t.startswith("autopilot: Takeoff detected") for t in texts)
+    style = next(c for c in chunks if c.entity_path == "/series/altitude/test"
+                 and any("SeriesLines:colors" in n for n in c.to_record_batch().schema.names)).to_record_batch()
+    colour = style.column(next(n for n in style.schema.names if "SeriesLines:colors" in n)).to_pylist()[0][0]
+    r, g, b = PALETTE[0]
+    assert colour == (r << 24) | (g << 16) | (b << 8) | 0xFF
