@@ -38,7 +38,9 @@ class Recorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        # enable_data_crcs: DataEnd carries the data section's CRC (0 means "not computed").
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD,
+                              enable_data_crcs=True)
         self._writer.start(profile="", library="flighttest")
         self._channels: dict[str, int] = {}
         for topic, schema in TOPICS.items():

@@ -101,3 +101,21 @@ def test_sigkilled_recorder_leaves_a_readable_file(tmp_path):
     assert list(times) == sorted(times) and times[0] == 0
     assert all(math.isclose(f["t"], i * 0.01) for i, f in enumerate(fixes))
     assert recording.attachments == {"mission.plan": b"{}"}
+
+
+def test_data_end_carries_the_data_sections_crc(tmp_path):
+    """Foxglove's and mcap's readers check DataEnd's CRC when it is not 0 (not computed)."""
+    import zlib
+    from mcap.records import DataEnd, Footer
+    from mcap.stream_reader import StreamReader
+    from flighttest.recorder import Recorder
+    path = tmp_path / "crc.mcap"
+    with Recorder(path) as rec:
+        rec.write("/flight/event", 1.0, {"event": "connected", "detail": ""})
+        rec.close(outcome={"status": "completed", "reason": ""})
+    records = list(StreamReader(path.open("rb")).records)
+    footer = next(r for r in records if isinstance(r, Footer))
+    data_end = next(r for r in records if isinstance(r, DataEnd))
+    data = path.read_bytes()
+    assert data_end.data_section_crc != 0
+    assert data_end.data_section_crc == zlib.crc32(data[:footer.summary_start - 13])   # DataEnd is 13 bytes
