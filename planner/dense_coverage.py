@@ -1,0 +1,170 @@
+"""Dense coverage: the fraction of side-face area and of open ground a plan sees.
+
+Eq. 4.1 checks only face vertices, so a face whose corners are seen can still hide a
+gap in between, and fewer viewpoints can hide more of them. This module samples the
+surfaces instead: every side face of every polyhedron on a grid of about `spacing_m`
+(each sample weighted by the area it stands for and lifted `offset_m` outward along
+the face normal, so its own face does not hide it), and the open ground (the
+boundary polygon less the polyhedra's bottom footprints) on a square grid of the
+same spacing. A sample is seen when some viewpoint has it inside the conic FOV of
+Eq. 4.1 (horizontal distance <= (z_view - z) tan(alpha/2)), in front of its face, and
+in line of sight past every polyhedron (planner.occlusion, the ray caster Eq. 4.1 uses).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from .coverage import CONE_TOLERANCE_M
+from .occlusion import _scene, _visible  # the ray caster of Eq. 4.1, its scene built once
+from .plan import ViewpointPlan
+from .proxy import ProxyError, ProxyMap
+
+DEFAULT_SPACING_M = 0.5
+OFFSET_M = 0.05        # outward lift of a sample: far beyond the ray caster's 1e-6 m contact tolerance
+TILE_M = 8.0           # samples are ray cast in xy tiles of this size (see seen_by_any)
+RAY_EPS_M = 1e-6      # the ray caster's contact tolerance, as Eq. 4.1 uses it
+
+
+@dataclass(frozen=True)
+class DenseCoverage:
+    """side_fraction: seen share of all side-face area; ground_fraction: seen share of
+    the open ground (both 1.0 when there is none to see). per_polyhedron: each
+    polyhedron's seen share of its own side area, in map order."""
+
+    side_fraction: float
+    ground_fraction: float
+    side_points: int
+    side_points_seen: int
+    ground_points: int
+    ground_points_seen: int
+    spacing_m: float
+    per_polyhedron: tuple[float, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceSamples:
+    """Sample points (n, 3), outward unit normals (n, 3) (zeros: no facing test), the
+    area each stands for (n,) and its polyhedron (n,) (-1 for the ground)."""
+
+    xyz: np.ndarray
+    normal: np.ndarray
+    area: np.ndarray
+    polyhedron: np.ndarray
+
+
+def side_samples(proxy: ProxyMap, spacing_m: float = DEFAULT_SPACING_M, offset_m: float = OFFSET_M) -> SurfaceSamples:
+    """Cell centres of a (u along the edge, v up the face) grid on every side quad
+    (b_i, b_j, t_j, t_i), bilinear in u and v, about `spacing_m` apart along both."""
+    xyz, normal, area, owner = [], [], [], []
+    for p, ph in enumerate(proxy.polyhedra):
+        b, t = np.asarray(ph.bottom, float), np.asarray(ph.top, float)
+        for i in range(ph.n):
+            j = (i + 1) % ph.n
+            nu = max(1, int(np.ceil(max(np.linalg.norm(b[j] - b[i]), np.linalg.norm(t[j] - t[i])) / spacing_m)))
+            nv = max(1, int(np.ceil(max(np.linalg.norm(t[i] - b[i]), np.linalg.norm(t[j] - b[j])) / spacing_m)))
+            u, v = np.meshgrid((np.arange(nu) + 0.5) / nu, (np.arange(nv) + 0.5) / nv)
+            u, v = u.reshape(-1, 1), v.reshape(-1, 1)
+            point = (1 - v) * ((1 - u) * b[i] + u * b[j]) + v * ((1 - u) * t[i] + u * t[j])
+            du = (1 - v) * (b[j] - b[i]) + v * (t[j] - t[i])
+            dv = (1 - u) * (t[i] - b[i]) + u * (t[j] - b[j])
+            cross = np.cross(du, dv)  # outward for a counter-clockwise ring; |cross| du dv is the cell's area
+            size = np.linalg.norm(cross, axis=1)
+            unit = cross / np.maximum(size, 1e-300)[:, None]
+            xyz.append(point + offset_m * unit)
+            normal.append(unit)
+            area.append(size / (nu * nv))
+            owner.append(np.full(len(point), p))
+    if not xyz:
+        return SurfaceSamples(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64))
+    return SurfaceSamples(np.concatenate(xyz), np.concatenate(normal), np.concatenate(area),
+                          np.concatenate(owner).astype(np.int64))
+
+
+def ground_samples(proxy: ProxyMap, spacing_m: float = DEFAULT_SPACING_M, offset_m: float = OFFSET_M) -> SurfaceSamples:
+    """Centres of a square grid of `spacing_m` over the boundary's bounding box that lie
+    inside the boundary and under no polyhedron's bottom footprint, `offset_m` up."""
+    boundary = np.asarray(proxy.boundary, float)[:, :2]
+    (x0, y0), (x1, y1) = boundary.min(0), boundary.max(0)
+    xs = np.arange(x0 + spacing_m / 2, x1, spacing_m)
+    ys = np.arange(y0 + spacing_m / 2, y1, spacing_m)
+    gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+    inside = shapely.contains_xy(shapely.Polygon(boundary), gx, gy)
+    if proxy.polyhedra:
+        footprints = shapely.union_all([shapely.Polygon(np.asarray(p.bottom, float)[:, :2]) for p in proxy.polyhedra])
+        inside &= ~shapely.contains_xy(footprints, gx, gy)
+    n = int(inside.sum())
+    xyz = np.column_stack([gx[inside], gy[inside], np.full(n, offset_m)])
+    return SurfaceSamples(xyz, np.zeros((n, 3)), np.full(n, spacing_m**2), np.full(n, -1, np.int64))
+
+
+def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples, alpha_deg: float) -> np.ndarray:
+    """(n,) bool: some viewpoint has the sample in its FOV cone, in front of its face
+    (when it has a normal) and in line of sight.
+
+    One scene of the ray caster serves every ray. Samples are taken tile by tile
+    (TILE_M squares in xy) with only the viewpoints whose cone can reach the tile, in
+    two rounds: each sample's first candidate viewpoint, then the rest for those it did
+    not see, so a sample seen by its first candidate costs one ray, not one per
+    viewpoint in reach."""
+    views = np.ascontiguousarray(np.atleast_2d(np.asarray(viewpoints, float)).reshape(-1, 3))
+    seen = np.zeros(len(samples.xyz), dtype=bool)
+    if not len(views) or not len(seen):
+        return seen
+    tan_half = np.tan(np.radians(alpha_deg) / 2)
+    scene = _scene(proxy, RAY_EPS_M)
+
+    def cast(origins, targets, mask):
+        return _visible(origins, np.ascontiguousarray(targets), np.ascontiguousarray(mask), *scene, RAY_EPS_M)
+
+    tile = np.floor(samples.xyz[:, :2] / TILE_M).astype(np.int64)
+    _, tile_of = np.unique(tile, axis=0, return_inverse=True)
+    order = np.argsort(tile_of.ravel(), kind="stable")
+    for members in np.split(order, np.flatnonzero(np.diff(tile_of.ravel()[order])) + 1):
+        xyz, normal = samples.xyz[members], samples.normal[members]
+        lo, hi = xyz[:, :2].min(0), xyz[:, :2].max(0)
+        gap = np.linalg.norm(np.maximum(0, np.maximum(lo - views[:, :2], views[:, :2] - hi)), axis=1)
+        near = views[gap <= (views[:, 2] - xyz[:, 2].min()) * tan_half + CONE_TOLERANCE_M]
+        if not len(near):
+            continue
+        to_view = near[:, None, :] - xyz[None, :, :]
+        candidate = ((np.hypot(to_view[..., 0], to_view[..., 1]) <= to_view[..., 2] * tan_half + CONE_TOLERANCE_M)
+                     & (np.einsum("kmc,mc->km", to_view, normal) >= 0))
+        first = candidate & (np.cumsum(candidate, axis=0) == 1)
+        hit = cast(near, xyz, first).any(axis=0)
+        rest = ~hit & (candidate.sum(axis=0) > 1)
+        if rest.any():
+            hit[rest] = cast(near, xyz[rest], candidate[:, rest] & ~first[:, rest]).any(axis=0)
+        seen[members] = hit
+    return seen
+
+
+def dense_coverage(proxy: ProxyMap, viewpoints: np.ndarray, alpha_deg: float, *,
+                   spacing_m: float = DEFAULT_SPACING_M) -> DenseCoverage:
+    """Seen shares of side-face area and open ground from `viewpoints` (k, 3)."""
+    if not np.isfinite(spacing_m) or spacing_m <= 0:
+        raise ProxyError(f"dense coverage spacing must be a positive number of metres, got {spacing_m!r}")
+    side, ground = side_samples(proxy, spacing_m), ground_samples(proxy, spacing_m)
+    side_seen = seen_by_any(proxy, viewpoints, side, alpha_deg)
+    ground_seen = seen_by_any(proxy, viewpoints, ground, alpha_deg)
+    total = np.bincount(side.polyhedron, weights=side.area, minlength=len(proxy.polyhedra))
+    got = np.bincount(side.polyhedron, weights=side.area * side_seen, minlength=len(proxy.polyhedra))
+    return DenseCoverage(
+        side_fraction=float(got.sum() / total.sum()) if total.sum() > 0 else 1.0,
+        ground_fraction=float(ground_seen.mean()) if len(ground_seen) else 1.0,
+        side_points=len(side_seen), side_points_seen=int(side_seen.sum()),
+        ground_points=len(ground_seen), ground_points_seen=int(ground_seen.sum()),
+        spacing_m=float(spacing_m),
+        per_polyhedron=tuple(float(g / a) if a > 0 else 1.0 for g, a in zip(got, total)),
+    )
+
+
+def plan_dense_coverage(proxy: ProxyMap, plan: ViewpointPlan, alpha_deg: float, *,
+                        spacing_m: float = DEFAULT_SPACING_M) -> DenseCoverage:
+    """Dense coverage of a plan from its camera positions (its viewpoints unless it
+    photographs along a path). The solids are the map's own: VWSGA+'s subdivided
+    coverage proxy has the same faces, cut into pieces."""
+    views = plan.points if plan.camera_points is None else plan.camera_points
+    return dense_coverage(proxy, views, alpha_deg, spacing_m=spacing_m)
