@@ -12,6 +12,7 @@ from shapely.geometry import Point, Polygon
 from .constraints import Constraints
 from .clearance import ClearanceReport
 from .coverage import CoverageReport, plan_coverage
+from .dense_coverage import DEFAULT_SPACING_M, DenseCoverage, plan_dense_coverage
 from .lawnmower import LAWN_OVERLAPS, plan_lawnmower
 from .mission import Mission
 from .missionbuild import ENDS, fence_polygon, mission_from_waypoints
@@ -45,19 +46,23 @@ class PlanResult:
     solver: str
     stats: dict = field(default_factory=dict)
     clearance: ClearanceReport | None = None
+    dense: DenseCoverage | None = None
 
 
 def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, solver: str = "fast-tsp",
                  launch_xy: tuple[float, float] = (0.0, 0.0), top_faces: bool = False,
                  transect_angle_deg: float = 0.0, overlap: float | None = None, cruise_speed_ms: float = 5.0,
-                 end: str = "rtl", name: str | None = None, vantage: str = "colouring") -> PlanResult:
+                 end: str = "rtl", name: str | None = None, vantage: str = "colouring",
+                 dense_spacing_m: float = DEFAULT_SPACING_M) -> PlanResult:
     """Validate, plan viewpoints, sequence them from the launch point, make the flown
     path keep `constraints.clearance` from every polyhedron (planner/saferoute.py),
     build the mission, check it against the ceiling (constraints.ceiling_agl; over a
     map's terrain along every leg) and the geofence it carries, and measure its
-    coverage (Eq. 4.1). Over a terrain, waypoints are added where a leg between two
-    waypoints, flown straight in AMSL, would stray more than 0.5 m from its planned
-    height above the terrain or rise above the ceiling.
+    coverage (Eq. 4.1) and, sampled every `dense_spacing_m`, the seen shares of
+    side-face area and open ground (planner/dense_coverage.py). Over a terrain,
+    waypoints are added where a leg between two waypoints, flown straight in AMSL,
+    would stray more than 0.5 m from its planned height above the terrain or rise
+    above the ceiling.
 
     Lawnmowers ("lawn30", "lawn70") fly their transects in order, entered from the end
     nearer the launch point; `overlap` overrides their side overlap. A lawnmower whose
@@ -151,6 +156,8 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     except MissionError as exc:
         raise MissionError(f"{what} refused: {exc}") from None
     report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
+    # Eq. 4.1 checks face vertices only; the sampled surfaces show the gaps between them.
+    dense = plan_dense_coverage(proxy, plan, constraints.alpha_deg, spacing_m=dense_spacing_m)
     clearance = clearance_summary(path, report, proxy, margin, fence)
     z = plan.points[:, 2] if len(plan.points) else np.zeros(1)
     stats = {
@@ -162,11 +169,16 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         "ground_amsl_m": proxy.origin.ground_amsl_m,
         "viewpoint_plan": dict(plan.stats),
         "clearance": clearance,
+        "dense_coverage": dataclasses.asdict(dense),
     }
     mission = dataclasses.replace(mission, meta={**mission.meta, "coverage_percent": float(report_cov.percent),
-                                                 "clearance": clearance})
+                                                 "clearance": clearance,
+                                                 "dense_coverage": {"side_percent": 100.0 * dense.side_fraction,
+                                                                    "ground_percent": 100.0 * dense.ground_fraction,
+                                                                    "spacing_m": dense.spacing_m}})
     return PlanResult(mission=mission, viewpoints=plan, coverage=report_cov,
-                      route_length_m=flight_length(mission), solver=used_solver, stats=stats, clearance=report)
+                      route_length_m=flight_length(mission), solver=used_solver, stats=stats, clearance=report,
+                      dense=dense)
 
 
 def check_launch(proxy: ProxyMap, launch_xy) -> tuple[float, float]:

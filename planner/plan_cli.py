@@ -10,14 +10,16 @@ import sys
 
 from .camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from .constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
+from .dense_coverage import DEFAULT_SPACING_M, DenseCoverage
 from .generators import monte_carlo_map, voronoi_map
 from .lawnmower import LAWN_OVERLAPS
 from .mapfile import load_map, save_map
 from .mission import with_capture
 from .missionfile import MissionError, write_plan, write_wpl
 from .pipeline import ALGORITHMS, PlanResult, check_launch, plan_mission
-from .proxy import ProxyError
+from .proxy import ProxyError, ProxyMap
 from .route import SOLVERS
+from .validation import polyhedron_label
 
 USER_ERRORS: tuple[type[BaseException], ...] = (ProxyError, MissionError)
 MAX_HOLD_S = 3600.0       # the pre-flight check's limit (flighttest.mission_check)
@@ -79,6 +81,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="VWSGA variants: how vantage vertices are chosen: colouring (the seed's minimum colour "
                         "class, a hitting set of the triangles where the colouring fails; default) or fewest "
                         "(the smallest valid set of the colour class and the hitting sets: fewer waypoints)")
+    p.add_argument("--dense-spacing", type=float, default=DEFAULT_SPACING_M, metavar="M",
+                   help="spacing of the samples on side faces and open ground for the dense coverage printed "
+                   f"beside Eq. 4.1's (default {DEFAULT_SPACING_M:g}; smaller is finer and slower)")
     p.add_argument("--speed", type=float, default=5.0, metavar="M/S", help="cruise speed, m/s (default 5)")
     p.add_argument("--end", choices=("rtl", "land"), default="rtl",
                    help="after the last waypoint: rtl (return to launch and land, default) or land there")
@@ -116,16 +121,19 @@ def run(args: argparse.Namespace) -> int:
         check_launch(proxy, args.launch)
     except ProxyError as exc:
         raise ProxyError(f"--launch={args.launch[0]:g},{args.launch[1]:g}: {exc}") from None
+    if not (math.isfinite(args.dense_spacing) and args.dense_spacing > 0):
+        raise ProxyError(f"--dense-spacing must be a positive number of metres, got {args.dense_spacing:g}")
     constraints = Constraints(alpha_deg=args.alpha, z_min=args.z_min, z_max=args.z_max, z_sm=args.z_sm,
                               ceiling_agl=args.ceiling, clearance=args.clearance)
     result = plan_mission(proxy, constraints, args.algorithm, solver=args.solver, launch_xy=args.launch,
                           top_faces=args.top_faces, transect_angle_deg=args.transect_angle, overlap=args.overlap,
-                          cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage)
+                          cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage,
+                          dense_spacing_m=args.dense_spacing)
     result = dataclasses.replace(result, mission=_with_camera(result, args, capture_mode, hold))
     write_plan(result.mission, args.out)
     if args.wpl:
         write_wpl(result.mission, args.wpl)
-    summary = _summary(result, args)
+    summary = _summary(result, args, proxy)
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
         print()
@@ -160,7 +168,7 @@ def _with_camera(result: PlanResult, args: argparse.Namespace, mode: str, hold: 
     return with_capture(result.mission, camera, capture, hold_s=hold, skip=transit)
 
 
-def _summary(result: PlanResult, args: argparse.Namespace) -> dict:
+def _summary(result: PlanResult, args: argparse.Namespace, proxy: ProxyMap) -> dict:
     m, cov = result.mission, result.coverage
     agl = [w.z for w in m.waypoints] or [0.0]
     amsl = [w.alt_amsl_m for w in m.waypoints] or [m.launch_amsl_m]
@@ -183,6 +191,7 @@ def _summary(result: PlanResult, args: argparse.Namespace) -> dict:
         "clearance": dict(result.stats.get("clearance", {})),
         "coverage": {"percent": cov.percent, "faces_seen": cov.faces_seen, "faces_total": cov.faces_total,
                      "vertices_seen": cov.vertices_seen, "vertices_total": cov.vertices_total},
+        "dense_coverage": _dense_summary(result.dense, proxy),
         "viewpoint_stats": _jsonable(result.viewpoints.stats),
         "files": {"plan": args.out, "wpl": args.wpl, "map": args.save_map},
     }
@@ -216,6 +225,13 @@ def _print_table(s: dict) -> None:
             print(f"  transit waypoints (added for clearance and the fence): {transit}")
     print(f"coverage (Eq. 4.1): {cov['percent']:.2f} % (faces {cov['faces_seen']}/{cov['faces_total']}, "
           f"ground vertices {cov['vertices_seen']}/{cov['vertices_total']})")
+    d = s["dense_coverage"]
+    if d:
+        least = min(d["per_polyhedron"], key=lambda row: row["side_percent"], default=None)
+        worst = f"; least seen {least['polyhedron']} {least['side_percent']:.1f} %" if least else ""
+        print(f"coverage (sampled every {d['spacing_m']:g} m): side-face area {d['side_percent']:.2f} % "
+              f"({d['side_points_seen']}/{d['side_points']} samples), open ground {d['ground_percent']:.2f} % "
+              f"({d['ground_points_seen']}/{d['ground_points']}){worst}")
     by_method = s["viewpoint_stats"].get("viewpoints_by_method")
     if by_method:
         counts = ", ".join(f"{k} {'n/a' if v is None else v}" for k, v in by_method.items())
@@ -224,6 +240,18 @@ def _print_table(s: dict) -> None:
         print(f"d_hat (Eq. 3.3): {s['viewpoint_stats']['d_hat']:.2f} m")
     written = ", ".join(f"{k} {v}" for k, v in s["files"].items() if v)
     print(f"wrote {written}")
+
+
+def _dense_summary(dense: DenseCoverage | None, proxy: ProxyMap) -> dict:
+    """Dense coverage as percentages, each polyhedron named as error messages name it."""
+    if dense is None:
+        return {}
+    return {"side_percent": 100.0 * dense.side_fraction, "ground_percent": 100.0 * dense.ground_fraction,
+            "side_points": dense.side_points, "side_points_seen": dense.side_points_seen,
+            "ground_points": dense.ground_points, "ground_points_seen": dense.ground_points_seen,
+            "spacing_m": dense.spacing_m,
+            "per_polyhedron": [{"polyhedron": polyhedron_label(i, proxy.polyhedra[i]),
+                                "side_percent": 100.0 * f} for i, f in enumerate(dense.per_polyhedron)]}
 
 
 def _jsonable(value):
