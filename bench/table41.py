@@ -6,8 +6,9 @@ monte_carlo_map(SEED + t) in every cell, so cells differ only by their constrain
 For VWSGA, LAWN30, LAWN70, VWSGA-capped and VWSGA+ it runs planner.pipeline's
 plan_mission (validation, viewpoints, fast-tsp route from the launch point (-2, -2)
 just outside the south-west corner, clear of every generated map's polyhedra,
-clearance repairs, mission, Eq. 4.1 coverage) and prints coverage, waypoints, route
-distance and the least planned clearance beside the seed's values, then the checks
+clearance repairs, mission, Eq. 4.1 coverage) and prints coverage, the seen shares of
+side-face area and open ground sampled every 0.5 m (planner/dense_coverage.py),
+waypoints, route distance and the least planned clearance beside the seed's values, then the checks
 the issue asks for, timing, and the route length of the default solver against
 python-tsp 2-opt.
 
@@ -72,6 +73,7 @@ def run_map(job: tuple[int, float, float, float, float]) -> list[dict]:
         result = plan_mission(proxy, c, alg, launch_xy=CLEAR_LAUNCH_XY)
         clearance = result.stats["clearance"]
         row = {"trial": trial, "alpha": alpha, "dz": dz, "alg": alg, "coverage": result.coverage.percent,
+               "side": 100.0 * result.dense.side_fraction, "ground": 100.0 * result.dense.ground_fraction,
                "waypoints": result.mission.n, "distance": result.route_length_m,
                "clearance": clearance["min_m"], "transit": len(clearance["transit_waypoints"]),
                "repaired": bool(clearance["repairs"]),
@@ -108,7 +110,8 @@ def ms(values) -> str:
 
 
 def print_table(rows: list[dict]) -> None:
-    head = (f"{'algorithm':<13} {'coverage (%, ↑)':>17} {'waypoints':>17} {'distance (m, ↓)':>17}"
+    head = (f"{'algorithm':<13} {'coverage (%, ↑)':>17} {'side area (%)':>17} {'ground (%)':>17}"
+            f" {'waypoints':>17} {'distance (m, ↓)':>17}"
             f" {'min clear (m)':>13} {'repaired':>8}   | seed: {'coverage':>16} {'distance':>17}")
     print(head)
     print("-" * len(head))
@@ -121,7 +124,8 @@ def print_table(rows: list[dict]) -> None:
             (cm, cs), (dm, dsd) = SEED_TABLE[section][alg]
             low = min(r["clearance"] for r in mine)
             fixed = sum(r["repaired"] for r in mine)
-            print(f"{LABELS[alg]:<13} {ms([r['coverage'] for r in mine]):>17} {ms([r['waypoints'] for r in mine]):>17}"
+            print(f"{LABELS[alg]:<13} {ms([r['coverage'] for r in mine]):>17} {ms([r['side'] for r in mine]):>17}"
+                  f" {ms([r['ground'] for r in mine]):>17} {ms([r['waypoints'] for r in mine]):>17}"
                   f" {ms([r['distance'] for r in mine]):>17} {low:>13.2f} {fixed:>4}/{len(mine):<3}"
                   f"   |       {cm:7.2f} ± {cs:6.2f} {dm:7.2f} ± {dsd:6.2f}")
 

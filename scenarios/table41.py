@@ -5,7 +5,8 @@ Cells: field of view α in {40°, 60°} x altitude window Δz = z_max - z_min in
 polyhedra of 3-6 sides, 10-25 m tall; seed = SEED + trial number). On every map the
 five algorithms are planned, flown on the embedded SITL and measured from their MCAP:
 distance, time (takeoff to landing), energy and thrust impulse (from the
-simulator's /sim/truth power and thrust); coverage (Eq. 4.1) comes from the planner.
+simulator's /sim/truth power and thrust); coverage (Eq. 4.1) and the dense coverage
+(side-face area and open ground seen) come from the planner.
 The seed flew 15 maps per cell (n = 180 per algorithm); `--trials N` flies N per cell.
 
 z_min is not stated in the seed. Its lawnmowers cover the same distance on every map
@@ -39,6 +40,8 @@ ALGORITHMS = ("vwsga", "lawn30", "lawn70", "vwsga-capped", "vwsga+")
 Z_MIN_M = 25.0
 SEED = 4100
 MEASURES = ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kns")
+# Dense coverage of the planned mission (mission meta key -> row key): side-face area and open ground seen.
+DENSE = (("side_percent", "side_area_pct"), ("ground_percent", "ground_pct"))
 LAUNCH_XY = CLEAR_LAUNCH_XY
 
 # Table 4.1 of the seed: section -> algorithm -> measure -> (mean, std).
@@ -112,12 +115,14 @@ class Campaign(Scenario):
             w = csv.writer(f)
             w.writerow(["section", "algorithm", "n", "flown", *(f"{m}_{s}" for m in MEASURES for s in ("mean", "std")),
                         "min_clearance_m", "mean_min_clearance_m",
+                        *(f"{name}_{s}" for _, name in DENSE for s in ("mean", "std")),
                         *(f"seed_{m}_{s}" for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")
                           for s in ("mean", "std"))])
             for r in rows:
                 seed = r["seed"]
                 w.writerow([r["section"], r["algorithm"], r["n"], r["flown"],
                             *(v for m in MEASURES for v in r[m]), *r["clearance_m"],
+                            *(v for _, name in DENSE for v in r[name]),
                             *(v for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")
                               for v in seed.get(m, (None, None)))])
         paths["table41.json"].write_text(json.dumps(rows, indent=1))
@@ -140,6 +145,9 @@ def aggregate(outcomes: list, campaign: Campaign) -> list[dict]:
                 pool = picked if m == "coverage_pct" else flown
                 values = np.array([o.facts[m] for o in pool if o.facts.get(m) is not None], dtype=float)
                 row[m] = (float(values.mean()), float(values.std())) if len(values) else (None, None)
+            for key, name in DENSE:
+                values = np.array([v for v in (dense_percent(o, key) for o in picked) if v is not None], dtype=float)
+                row[name] = (float(values.mean()), float(values.std())) if len(values) else (None, None)
             clear = np.array([c for c in (min_clearance(o) for o in picked) if c is not None], dtype=float)
             row["clearance_m"] = (float(clear.min()), float(clear.mean())) if len(clear) else (None, None)
             rows.append(row)
@@ -153,20 +161,35 @@ def min_clearance(outcome) -> float | None:
     for source in (outcome.facts, getattr(outcome, "plan", None) or {}):
         if source.get("min_clearance_m") is not None:
             return float(source["min_clearance_m"])
+    value = recorded_meta(outcome).get("clearance", {}).get("min_m")
+    return None if value is None else float(value)
+
+
+def dense_percent(outcome, key: str) -> float | None:
+    """The planned mission's dense coverage `key` ("side_percent" or "ground_percent",
+    planner/dense_coverage.py): the outcome's facts when they hold it, else the
+    mission's metadata in the recording; None when there is none."""
+    if outcome.facts.get(key) is not None:
+        return float(outcome.facts[key])
+    value = recorded_meta(outcome).get("dense_coverage", {}).get(key)
+    return None if value is None else float(value)
+
+
+def recorded_meta(outcome) -> dict:
+    """The planner's metadata of the mission in the recording's mission.plan attachment
+    ({} without a readable recording)."""
     path = getattr(outcome, "mcap_path", None)
     if path is None or not Path(path).exists():
-        return None
+        return {}
     try:
         from mcap.reader import make_reader
         with open(path, "rb") as f:
             for attachment in make_reader(f).iter_attachments():
                 if attachment.name == "mission.plan":
-                    meta = json.loads(attachment.data)["flighttest"]["meta"]
-                    value = meta.get("clearance", {}).get("min_m")
-                    return None if value is None else float(value)
+                    return json.loads(attachment.data)["flighttest"]["meta"]
     except Exception:   # an unreadable recording: the table says "-"
-        return None
-    return None
+        return {}
+    return {}
 
 
 def past_critical_battery(facts: dict) -> bool:
@@ -182,7 +205,8 @@ def _pm(pair) -> str:
 
 def format_table41(rows: list[dict]) -> str:
     """Table 4.1's layout, ours on one line and the seed's below it."""
-    head = ("algorithm", "coverage (%)", "distance (m)", "time (s)", "energy (kJ)", "thrust", "min clearance (m)")
+    head = ("algorithm", "coverage (%)", "distance (m)", "time (s)", "energy (kJ)", "thrust", "min clearance (m)",
+            "side area (%)", "ground (%)")
     lines = ["".join(h.ljust(22 if i else 24) for i, h in enumerate(head))]
     titles = {"all": "All trials", "40": "40° FOV", "60": "60° FOV"}
     for section in ("all", "40", "60"):
@@ -190,7 +214,8 @@ def format_table41(rows: list[dict]) -> str:
         lines.append(f"{titles[section]} (n={n} per algorithm)")
         for r in (r for r in rows if r["section"] == section):
             low, mean = r.get("clearance_m", (None, None))
-            ours = [_pm(r[m]) for m in MEASURES] + ["-" if low is None else f"{low:.2f} (mean {mean:.2f})"]
+            ours = ([_pm(r[m]) for m in MEASURES] + ["-" if low is None else f"{low:.2f} (mean {mean:.2f})"]
+                    + [_pm(r.get(name, (None, None))) for _, name in DENSE])
             seed = [_pm(r["seed"][m]) for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")]
             flown = "" if r["flown"] == r["n"] else f"  ({r['n'] - r['flown']} not completed)"
             if r.get("over_battery"):
@@ -235,6 +260,9 @@ How ours differs from the seed's Table 4.1, and why:
   tallest tree where a transect would pass nearer than the 3 m clearance, where few
   side faces fall wholly inside one viewpoint's cone; the seed does not state its
   lawnmower altitude.
+- side area and ground: not in the seed. The planned mission's share of side-face
+  area and of open ground seen, sampled every 0.5 m (planner/dense_coverage.py): Eq.
+  4.1 credits a face when its corners are seen, these show what lies between them.
 - min clearance: the least 3D distance of any planned leg to any polyhedron, at least
   the planner's 3 m by construction (repairs add transit waypoints to climb over trees,
   most for VWSGA+ at small altitude windows, whose viewpoints sit just over the tops).

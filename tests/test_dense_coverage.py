@@ -139,3 +139,27 @@ def test_halving_the_spacing_changes_the_fractions_little():
 def test_bad_spacing_is_refused_by_name(spacing):
     with pytest.raises(ProxyError, match="dense coverage spacing"):
         dense_coverage(area(), np.array([[0.0, 0.0, 30.0]]), 40.0, spacing_m=spacing)
+
+
+def test_table41_reads_dense_coverage_from_the_recorded_mission(tmp_path):
+    from mcap.writer import Writer
+
+    from planner.missionfile import plan_document
+    from scenarios.jobs import FlightOutcome
+    from scenarios.table41 import TABLE41, aggregate, format_table41
+
+    planned = plan_mission(monte_carlo_map(2), Constraints(40.0, 25.0, 35.0), "lawn30", launch_xy=TABLE41.launch_xy)
+    path = tmp_path / "f.mcap"
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        writer.add_attachment(create_time=0, log_time=0, name="mission.plan", media_type="application/json",
+                              data=json.dumps(plan_document(planned.mission)).encode())
+        writer.finish()
+    outcomes = [FlightOutcome("lawn30", 0, "lawn30", "completed", "", "summarising", mcap_path=path,
+                              facts={"coverage_pct": planned.coverage.percent})]
+    row = next(r for r in aggregate(outcomes, TABLE41) if r["section"] == "all" and r["algorithm"] == "lawn30")
+    assert row["side_area_pct"] == (pytest.approx(100 * planned.dense.side_fraction), 0.0)
+    assert row["ground_pct"] == (pytest.approx(100 * planned.dense.ground_fraction), 0.0)
+    text = format_table41(aggregate(outcomes, TABLE41))
+    assert "side area (%)" in text and f"{100 * planned.dense.side_fraction:.2f} ± 0.00" in text
