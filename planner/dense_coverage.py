@@ -106,9 +106,9 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
 
     One scene of the ray caster serves every ray. Samples are taken tile by tile
     (TILE_M squares in xy) with only the viewpoints whose cone can reach the tile, in
-    two rounds: each sample's first candidate viewpoint, then the rest for those it did
-    not see, so a sample seen by its first candidate costs one ray, not one per
-    viewpoint in reach."""
+    two rounds: each sample's most nearly overhead candidate viewpoint, then the rest
+    for those it did not see, so a sample seen by its first candidate costs one ray,
+    not one per viewpoint in reach."""
     views = np.ascontiguousarray(np.atleast_2d(np.asarray(viewpoints, float)).reshape(-1, 3))
     seen = np.zeros(len(samples.xyz), dtype=bool)
     if not len(views) or not len(seen):
@@ -119,10 +119,10 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     def cast(origins, targets, mask):
         return _visible(origins, np.ascontiguousarray(targets), np.ascontiguousarray(mask), *scene, RAY_EPS_M)
 
-    tile = np.floor(samples.xyz[:, :2] / TILE_M).astype(np.int64)
-    _, tile_of = np.unique(tile, axis=0, return_inverse=True)
-    order = np.argsort(tile_of.ravel(), kind="stable")
-    for members in np.split(order, np.flatnonzero(np.diff(tile_of.ravel()[order])) + 1):
+    cell = np.floor((samples.xyz[:, :2] - samples.xyz[:, :2].min(0)) / TILE_M).astype(np.int64)
+    tile = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
+    order = np.argsort(tile, kind="stable")
+    for members in np.split(order, np.flatnonzero(np.diff(tile[order])) + 1):
         xyz, normal = samples.xyz[members], samples.normal[members]
         lo, hi = xyz[:, :2].min(0), xyz[:, :2].max(0)
         gap = np.linalg.norm(np.maximum(0, np.maximum(lo - views[:, :2], views[:, :2] - hi)), axis=1)
@@ -130,9 +130,13 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
         if not len(near):
             continue
         to_view = near[:, None, :] - xyz[None, :, :]
-        candidate = ((np.hypot(to_view[..., 0], to_view[..., 1]) <= to_view[..., 2] * tan_half + CONE_TOLERANCE_M)
-                     & (np.einsum("kmc,mc->km", to_view, normal) >= 0))
-        first = candidate & (np.cumsum(candidate, axis=0) == 1)
+        reach = np.hypot(to_view[..., 0], to_view[..., 1])
+        candidate = (reach <= to_view[..., 2] * tan_half + CONE_TOLERANCE_M) & (np.einsum("kmc,mc->km", to_view, normal) >= 0)
+        # First try the candidate most nearly overhead: the steepest ray is the likeliest clear one.
+        first = np.zeros_like(candidate)
+        column = np.arange(len(members))
+        steepest = np.where(candidate, reach, np.inf).argmin(axis=0)
+        first[steepest, column] = candidate[steepest, column]
         hit = cast(near, xyz, first).any(axis=0)
         rest = ~hit & (candidate.sum(axis=0) > 1)
         if rest.any():
