@@ -131,8 +131,9 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
             continue
         to_view = near[:, None, :] - xyz[None, :, :]
         reach = np.hypot(to_view[..., 0], to_view[..., 1])
-        candidate = (reach <= to_view[..., 2] * tan_half + CONE_TOLERANCE_M) & (np.einsum("kmc,mc->km", to_view, normal) >= 0)
-        # First try the candidate most nearly overhead: the steepest ray is the likeliest clear one.
+        facing = np.einsum("kmc,mc->km", to_view, normal) >= 0
+        candidate = (reach <= to_view[..., 2] * tan_half + CONE_TOLERANCE_M) & facing
+        # First the candidate nearest in xy, the most nearly overhead: its ray is the likeliest clear one.
         first = np.zeros_like(candidate)
         column = np.arange(len(members))
         steepest = np.where(candidate, reach, np.inf).argmin(axis=0)
