@@ -24,7 +24,8 @@ from .proxy import ProxyError, ProxyMap
 
 DEFAULT_SPACING_M = 0.5
 OFFSET_M = 0.05        # outward lift of a sample: far beyond the ray caster's 1e-6 m contact tolerance
-TILE_M = 8.0           # samples are ray cast in xy tiles of this size (see seen_by_any)
+MAX_SAMPLES = 4_000_000  # a km-wide area at 0.5 m would be hundreds of millions: the spacing widens instead
+TILE_SAMPLES = 16      # samples are ray cast in xy tiles this many spacings wide (see seen_by_any)
 RAY_EPS_M = 1e-6      # the ray caster's contact tolerance, as Eq. 4.1 uses it
 
 
@@ -100,15 +101,16 @@ def ground_samples(proxy: ProxyMap, spacing_m: float = DEFAULT_SPACING_M, offset
     return SurfaceSamples(xyz, np.zeros((n, 3)), np.full(n, spacing_m**2), np.full(n, -1, np.int64))
 
 
-def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples, alpha_deg: float) -> np.ndarray:
+def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples, alpha_deg: float, *,
+                tile_m: float = TILE_SAMPLES * DEFAULT_SPACING_M) -> np.ndarray:
     """(n,) bool: some viewpoint has the sample in its FOV cone, in front of its face
     (when it has a normal) and in line of sight.
 
     One scene of the ray caster serves every ray. Samples are taken tile by tile
-    (TILE_M squares in xy) with only the viewpoints whose cone can reach the tile, in
-    two rounds: each sample's most nearly overhead candidate viewpoint, then the rest
-    for those it did not see, so a sample seen by its first candidate costs one ray,
-    not one per viewpoint in reach."""
+    (squares `tile_m` wide in xy) with only the viewpoints whose cone can reach the
+    tile, in two rounds: each sample's most nearly overhead candidate viewpoint, then
+    the rest for those it did not see, so a sample seen by its first candidate costs
+    one ray, not one per viewpoint in reach."""
     views = np.ascontiguousarray(np.atleast_2d(np.asarray(viewpoints, float)).reshape(-1, 3))
     seen = np.zeros(len(samples.xyz), dtype=bool)
     if not len(views) or not len(seen):
@@ -119,7 +121,7 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     def cast(origins, targets, mask):
         return _visible(origins, np.ascontiguousarray(targets), np.ascontiguousarray(mask), *scene, RAY_EPS_M)
 
-    cell = np.floor((samples.xyz[:, :2] - samples.xyz[:, :2].min(0)) / TILE_M).astype(np.int64)
+    cell = np.floor((samples.xyz[:, :2] - samples.xyz[:, :2].min(0)) / tile_m).astype(np.int64)
     tile = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
     order = np.argsort(tile, kind="stable")
     for members in np.split(order, np.flatnonzero(np.diff(tile[order])) + 1):
@@ -146,14 +148,31 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     return seen
 
 
+def _surface_area(proxy: ProxyMap) -> float:
+    """The boundary's bounding-box area plus every side face's (bounds on what is sampled)."""
+    extent = np.ptp(np.asarray(proxy.boundary, float)[:, :2], axis=0)
+    sides = 0.0
+    for ph in proxy.polyhedra:
+        b, t = np.asarray(ph.bottom, float), np.asarray(ph.top, float)
+        b1, t1 = np.roll(b, -1, axis=0), np.roll(t, -1, axis=0)
+        edge = np.maximum(np.linalg.norm(b1 - b, axis=1), np.linalg.norm(t1 - t, axis=1))
+        rise = np.maximum(np.linalg.norm(t - b, axis=1), np.linalg.norm(t1 - b1, axis=1))
+        sides += float(np.sum(edge * rise))
+    return float(extent[0] * extent[1]) + sides
+
+
 def dense_coverage(proxy: ProxyMap, viewpoints: np.ndarray, alpha_deg: float, *,
                    spacing_m: float = DEFAULT_SPACING_M) -> DenseCoverage:
-    """Seen shares of side-face area and open ground from `viewpoints` (k, 3)."""
+    """Seen shares of side-face area and open ground from `viewpoints` (k, 3), sampled
+    every `spacing_m`, or more widely where that would take over about MAX_SAMPLES samples
+    (the result's spacing_m is the one used)."""
     if not np.isfinite(spacing_m) or spacing_m <= 0:
         raise ProxyError(f"dense coverage spacing must be a positive number of metres, got {spacing_m!r}")
+    spacing_m = max(spacing_m, np.sqrt(_surface_area(proxy) / MAX_SAMPLES))
     side, ground = side_samples(proxy, spacing_m), ground_samples(proxy, spacing_m)
-    side_seen = seen_by_any(proxy, viewpoints, side, alpha_deg)
-    ground_seen = seen_by_any(proxy, viewpoints, ground, alpha_deg)
+    tile_m = TILE_SAMPLES * spacing_m
+    side_seen = seen_by_any(proxy, viewpoints, side, alpha_deg, tile_m=tile_m)
+    ground_seen = seen_by_any(proxy, viewpoints, ground, alpha_deg, tile_m=tile_m)
     total = np.bincount(side.polyhedron, weights=side.area, minlength=len(proxy.polyhedra))
     got = np.bincount(side.polyhedron, weights=side.area * side_seen, minlength=len(proxy.polyhedra))
     return DenseCoverage(

@@ -163,3 +163,14 @@ def test_table41_reads_dense_coverage_from_the_recorded_mission(tmp_path):
     assert row["ground_pct"] == (pytest.approx(100 * planned.dense.ground_fraction), 0.0)
     text = format_table41(aggregate(outcomes, TABLE41))
     assert "side area (%)" in text and f"{100 * planned.dense.side_fraction:.2f} ± 0.00" in text
+
+
+def test_a_spacing_that_would_take_too_many_samples_widens(monkeypatch):
+    import planner.dense_coverage as dc
+
+    monkeypatch.setattr(dc, "MAX_SAMPLES", 10_000)
+    proxy = monte_carlo_map(4101)
+    report = dense_coverage(proxy, np.array([[20.0, 20.0, 60.0]]), 60.0, spacing_m=0.1)
+    assert report.spacing_m > 0.1
+    assert report.side_points + report.ground_points <= 12_000  # about the cap: faces round their grids up
+    assert 0 < report.ground_fraction <= 1
