@@ -60,7 +60,10 @@ RAW_MESSAGES = ("HEARTBEAT", "SYSTEM_TIME", "GLOBAL_POSITION_INT", "LOCAL_POSITI
                 "ATTITUDE", "ATTITUDE_QUATERNION", "SYS_STATUS", "BATTERY_STATUS",
                 "EXTENDED_SYS_STATE", "MISSION_CURRENT", "MISSION_ITEM_REACHED",
                 "STATUSTEXT", "NAMED_VALUE_FLOAT", "HOME_POSITION",
-                "CAMERA_TRIGGER", "CAMERA_IMAGE_CAPTURED", "CAMERA_CAPTURE_STATUS")
+                "CAMERA_TRIGGER", "CAMERA_IMAGE_CAPTURED", "CAMERA_CAPTURE_STATUS", "GPS_RAW_INT")
+# A GPS's horizontal error from its dilution of precision when it reports no accuracy:
+# HDOP times a user-equivalent range error of 5 m (a single-frequency receiver).
+UERE_M = 5.0
 # Camera messages come from the autopilot (CAMERA_TRIGGER) or from a camera component
 # (id 100 and up): accepted from any component of the vehicle's system.
 CAMERA_MESSAGES = frozenset(("CAMERA_TRIGGER", "CAMERA_IMAGE_CAPTURED", "CAMERA_CAPTURE_STATUS"))
@@ -169,6 +172,7 @@ class Telemetry:
         self._stragglers: set[asyncio.Future] = set()
         self._held_text: tuple[int, str, int, float] | None = None  # (id, text, severity, t) of a full chunk
         self.position_watchers: list = []    # called with the state after each new position fix
+        self._position_covariance: tuple[list[float], int] = ([0.0] * 9, 0)   # from GPS_RAW_INT
 
     async def __aenter__(self) -> "Telemetry":
         self._loop = asyncio.get_running_loop()
@@ -419,12 +423,29 @@ class Telemetry:
         self._write("/vehicle/global_position", t, {
             "lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
             "alt_amsl_m": s.alt_amsl_m, "alt_rel_m": s.alt_rel_m})
+        covariance, kind = self._position_covariance
         self._write("/vehicle/location_fix", t, {
             "frame_id": "wgs84", "latitude": s.lat_deg, "longitude": s.lon_deg,
-            "altitude": s.alt_amsl_m, "position_covariance": [0.0] * 9,
-            "position_covariance_type": 0})
+            "altitude": s.alt_amsl_m, "position_covariance": covariance,
+            "position_covariance_type": kind})
         for watch in self.position_watchers:
             watch(s)
+
+    def _on_gps_raw_int(self, f: dict) -> None:
+        """The receiver's accuracy, for the LocationFix covariance (ENU, m^2): its own
+        h_acc / v_acc (mm) where it reports them (type 2, diagonal known), else from
+        its dilution of precision (type 1, approximated), else unknown (type 0)."""
+        h_acc, v_acc = f.get("h_acc") or 0, f.get("v_acc") or 0
+        eph, epv = f.get("eph", 65535), f.get("epv", 65535)
+        if f.get("fix_type", 0) < 2:
+            self._position_covariance = ([0.0] * 9, 0)
+        elif h_acc > 0 and v_acc > 0:
+            h, v = (h_acc / 1000.0) ** 2, (v_acc / 1000.0) ** 2
+            self._position_covariance = ([h, 0.0, 0.0, 0.0, h, 0.0, 0.0, 0.0, v], 2)
+        elif 0 < eph < 65535:
+            h = (eph / 100.0 * UERE_M) ** 2
+            v = (epv / 100.0 * UERE_M) ** 2 if 0 < epv < 65535 else 4.0 * h
+            self._position_covariance = ([h, 0.0, 0.0, 0.0, h, 0.0, 0.0, 0.0, v], 1)
 
     def _on_local_position_ned(self, f: dict) -> None:
         self._write("/vehicle/local_position", self._stamp(f), {

@@ -69,6 +69,11 @@ async def test_a_flight_reports_its_phases_in_order_with_distance_flown_and_left
     left = [e for e in seen if math.isfinite(e.remaining_m)]
     assert left[0].remaining_m > left[-1].remaining_m and left[-1].remaining_m < 25.0
     assert any("left" in progress_line(e) and "surveying" in progress_line(e) for e in seen)
+    # Foxglove's LocationFix says how good the fix is: the receiver's 0.5 m / 0.8 m accuracy.
+    from flighttest.recorder import read_recording
+    fix = read_recording(tmp_path / "f.mcap").topic("/vehicle/location_fix")[-1]
+    assert fix["position_covariance_type"] == 2
+    assert fix["position_covariance"] == pytest.approx([0.25, 0, 0, 0, 0.25, 0, 0, 0, 0.64])
 
 
 def test_run_table_shows_what_the_vehicle_is_doing():
