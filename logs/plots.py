@@ -16,10 +16,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from planner.constraints import FAA_CEILING_AGL_M  # noqa: E402
+
 from .dri import DRI_CLASSES  # noqa: E402
 
-DRI_COLOURS = {"undetectable": "#d62728", "detectable": "#ff7f0e", "recognizable": "#bcbd22",
-               "identifiable": "#2ca02c"}
+# Target classes in colours no flight line uses (tab10 takes C0..C9 for the flights):
+# black ring white (undetectable), light blue, gold, deep green, and each with its own marker.
+DRI_STYLE = {"undetectable": ("#ffffff", "X"), "detectable": ("#9ecae1", "o"), "recognizable": ("#fdd835", "D"),
+             "identifiable": ("#1b5e20", "s")}
+DRI_COLOURS = {cls: colour for cls, (colour, _) in DRI_STYLE.items()}
 
 
 def _slug(text: str) -> str:
@@ -32,34 +37,78 @@ def _minutes(summary) -> np.ndarray:
     return (s.t - t0) / 60.0
 
 
-def _time_plot(group: str, flights, y_of, ylabel: str, title: str, path: Path, t_of=None) -> Path:
+def _time_plot(group: str, flights, y_of, ylabel: str, title: str, path: Path, t_of=None, decorate=None) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for s in flights:
+    for i, s in enumerate(flights):
         t, y = (t_of or _minutes)(s), y_of(s)
         if len(t) and len(y):
-            ax.plot(t, y, label=s.label, linewidth=1.4)
+            ax.plot(t, y, label=s.label, linewidth=1.4, color=f"C{i % 10}")
+    if decorate is not None:
+        decorate(ax, flights)
     ax.set_xlabel("mission time since takeoff (min)")
     ax.set_ylabel(ylabel)
     ax.set_title(f"{title} — {group}")
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
-        ax.legend()
+        ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def _battery_minutes(summary) -> np.ndarray:
+def _ground_amsl(flights) -> float | None:
+    proxy = next((s.proxy for s in flights if s.proxy is not None), None)
+    return None if proxy is None else proxy.origin.ground_amsl_m
+
+
+def _altitude_axes(ax, flights) -> None:
+    """A second axis in metres above the map's ground, and the FAA ceiling line on it."""
+    ground = _ground_amsl(flights)
+    if ground is None:
+        return
+    agl = ax.secondary_yaxis("right", functions=(lambda a: a - ground, lambda h: h + ground))
+    agl.set_ylabel("altitude (m above the map's ground)")
+    top = max((float(np.nanmax(s.series.alt_amsl_m)) for s in flights if len(s.series.alt_amsl_m)), default=ground)
+    ceiling = ground + FAA_CEILING_AGL_M
+    if ceiling <= top + 0.25 * (top - ground) + 10.0:   # drawn where it is in sight
+        ax.axhline(ceiling, color="tab:red", ls="--", lw=1.0, label=f"ceiling {FAA_CEILING_AGL_M:g} m AGL")
+
+
+def smooth_levels(t: np.ndarray, pct: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A battery reported in whole percent as the line through the middle of each step:
+    the level is crossed between two reports, so the staircase says less than it shows."""
+    t, pct = np.asarray(t, float), np.asarray(pct, float)
+    ok = np.isfinite(pct)
+    t, pct = t[ok], pct[ok]
+    if len(t) < 3:
+        return t, pct
+    change = np.flatnonzero(np.diff(pct) != 0) + 1
+    if not len(change):
+        return t, pct
+    # Each new level is reached halfway between the last report of the old one and the first of the new.
+    mid_t = (t[change - 1] + t[change]) / 2.0
+    mid_v = (pct[change - 1] + pct[change]) / 2.0
+    return np.concatenate([[t[0]], mid_t, [t[-1]]]), np.concatenate([[pct[0]], mid_v, [pct[-1]]])
+
+
+def _battery_t0(summary) -> float:
     s = summary.series
-    t0 = s.takeoff_s if s.takeoff_s is not None else (s.battery_t[0] if len(s.battery_t) else 0.0)
-    return (s.battery_t - t0) / 60.0
+    return s.takeoff_s if s.takeoff_s is not None else (s.battery_t[0] if len(s.battery_t) else 0.0)
+
+
+def _battery_plot(group: str, flights, path: Path) -> Path:
+    smooth = {id(s): smooth_levels(s.series.battery_t, s.series.battery_pct) for s in flights}
+    return _time_plot(group, flights, lambda s: smooth[id(s)][1], "battery remaining (%)", "battery", path,
+                      lambda s: (smooth[id(s)][0] - _battery_t0(s)) / 60.0)
 
 
 def map_plot(group: str, flights, path: Path) -> Path:
-    """Top-down local frame: polyhedra (bottom filled, top outlined), planned (dashed)
-    and flown (solid) paths, targets coloured by the best DRI class any flight reached."""
-    fig, ax = plt.subplots(figsize=(7, 7))
+    """Top-down local frame: polyhedra (bottom filled, top outlined), flown (solid) and
+    planned (dashed, drawn over it) paths with home and waypoint markers, targets
+    coloured and shaped by the best DRI class any flight reached; the legend beside the
+    map, not over it."""
+    fig, ax = plt.subplots(figsize=(9.5, 7))
     proxy = next((s.proxy for s in flights if s.proxy is not None), None)
     if proxy is not None:
         b = np.asarray(proxy.boundary)
@@ -69,11 +118,17 @@ def map_plot(group: str, flights, path: Path) -> Path:
             ax.fill(poly.top[:, 0], poly.top[:, 1], facecolor="none", edgecolor="#1b5e20", linewidth=0.8)
     for i, s in enumerate(flights):
         colour = f"C{i % 10}"
-        if len(s.planned):
-            ax.plot(s.planned[:, 0], s.planned[:, 1], "--", color=colour, linewidth=1, alpha=0.8)
         if len(s.series.xyz):
-            ax.plot(s.series.xyz[:, 0], s.series.xyz[:, 1], "-", color=colour, linewidth=1.3,
-                    label=f"{s.label} flown (dashed: planned)")
+            ax.plot(s.series.xyz[:, 0], s.series.xyz[:, 1], "-", color=colour, linewidth=1.2, alpha=0.75,
+                    label=f"{s.label} flown", zorder=2)
+        if len(s.planned):
+            ax.plot(s.planned[:, 0], s.planned[:, 1], "--", color=colour, linewidth=1.0, zorder=3,
+                    label=f"{s.label} planned")
+            ax.scatter(s.planned[:, 0], s.planned[:, 1], s=9, color=colour, edgecolor="black", linewidths=0.3,
+                       zorder=4)
+    home = next((s.series.xyz[0] for s in flights if len(s.series.xyz)), None)
+    if home is not None:
+        ax.plot(home[0], home[1], marker="^", ms=10, color="tab:orange", mec="black", ls="", label="home", zorder=6)
     best: dict[str, tuple[int, object]] = {}
     for s in flights:
         for r in s.dri:
@@ -81,19 +136,21 @@ def map_plot(group: str, flights, path: Path) -> Path:
             if r.target.name not in best or rank > best[r.target.name][0]:
                 best[r.target.name] = (rank, r)
     for rank, r in best.values():
-        ax.scatter([r.position[0]], [r.position[1]], s=60, marker="s", edgecolor="black",
-                   color=DRI_COLOURS[DRI_CLASSES[rank]], zorder=5)
-        ax.annotate(r.target.name, r.position[:2], xytext=(4, 4), textcoords="offset points")
-    for cls, colour in DRI_COLOURS.items():
+        colour, marker = DRI_STYLE[DRI_CLASSES[rank]]
+        ax.scatter([r.position[0]], [r.position[1]], s=70, marker=marker, edgecolor="black",
+                   color=colour, zorder=5)
+        ax.annotate(r.target.name, r.position[:2], xytext=(5, 5), textcoords="offset points", fontsize=9,
+                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7}, zorder=7)
+    for cls, (colour, marker) in DRI_STYLE.items():
         if any(DRI_CLASSES[rank] == cls for rank, _ in best.values()):
-            ax.scatter([], [], s=60, marker="s", color=colour, edgecolor="black", label=f"target: {cls}")
+            ax.scatter([], [], s=70, marker=marker, color=colour, edgecolor="black", label=f"target: {cls}")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
     ax.set_title(f"planned vs flown — {group}")
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, loc="best")
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -113,13 +170,11 @@ def write_plots(summaries: Sequence, out_dir: Path) -> dict[str, Path]:
         figures = {
             f"altitude_{slug}.png": lambda p: _time_plot(
                 group, flights, lambda s: s.series.alt_amsl_m, "altitude (m AMSL)",
-                "altitude", p),
+                "altitude", p, decorate=_altitude_axes),
             f"distance_{slug}.png": lambda p: _time_plot(
                 group, flights, lambda s: s.series.distance_m, "cumulative distance (m)",
                 "distance travelled", p),
-            f"battery_{slug}.png": lambda p: _time_plot(
-                group, flights, lambda s: s.series.battery_pct, "battery remaining (%)",
-                "battery", p, _battery_minutes),
+            f"battery_{slug}.png": lambda p: _battery_plot(group, flights, p),
             f"map_{slug}.png": lambda p: map_plot(group, flights, p),
         }
         for name, draw in figures.items():

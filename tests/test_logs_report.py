@@ -99,3 +99,13 @@ def test_report_command_bad_input_is_a_message_not_a_traceback(study, tmp_path, 
     bad_targets.write_text('[{"name": "A", "x": 0}]')
     assert main(["report", str(study[0]), "--targets", str(bad_targets), "--out", str(tmp_path / "z")]) == 2
     assert "'y' must be a number" in capsys.readouterr().err
+
+
+def test_battery_in_whole_percent_is_drawn_through_the_middle_of_each_step():
+    import numpy as np
+    from logs.plots import smooth_levels
+    t = np.arange(0.0, 10.0)
+    pct = np.array([100, 100, 100, 99, 99, 99, 98, 98, 98, 98], dtype=float)
+    st, sp = smooth_levels(t, pct)
+    assert list(sp) == [100.0, 99.5, 98.5, 98.0] and list(st) == [0.0, 2.5, 5.5, 9.0]
+    assert np.all(np.diff(sp) <= 0)
