@@ -1,6 +1,7 @@
 """Subcommands that the `logs` package adds to the `flighttest` console script:
-`review` (Rerun replay), `report` (Table 5.3-style tables and plots) and `extract` (a
-recording's attachments and metadata back out as files)."""
+`review` (Rerun replay), `report` (Table 5.3-style tables and plots), `extract` (a
+recording's attachments and metadata back out as files) and `repair` (a truncated
+recording rewritten complete and indexed)."""
 from __future__ import annotations
 
 import argparse
@@ -13,6 +14,7 @@ from planner.camera import CAMERAS
 from .errors import LogError
 from .flightlog import read_flight
 from .html_report import write_html
+from .repair import repair
 from .report import TABLE_5_3, format_table, format_targets, summarize, write_report
 from .review import write_rerun
 from .targets import load_targets
@@ -91,6 +93,16 @@ def _extract(args: argparse.Namespace) -> int:
     return 0
 
 
+def _repair(args: argparse.Namespace) -> int:
+    out = args.out or args.flight.with_name(args.flight.stem + "-repaired.mcap")
+    done = repair(args.flight, out)
+    state = "was complete; rewritten" if done.was_complete else \
+        f"was truncated ({done.damage or 'no footer'}); everything before that kept"
+    print(f"{args.flight}: {state}: {done.messages} messages, {done.attachments} attachments, "
+          f"{done.metadata} metadata records -> {done.path}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands to the console script."""
     p = sub.add_parser("review", help="replay recorded flights in Rerun (viewer, or --save FILE.rrd)",
@@ -123,3 +135,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("flight", type=Path, metavar="FLIGHT.mcap", help="a recorded flight")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory to write the files into")
     p.set_defaults(func=_extract)
+
+    p = sub.add_parser("repair", help="rewrite a truncated recording (a killed writer) as a complete, indexed MCAP",
+                       description="Read every record of a recording up to its damage and write them again "
+                       "with chunk indexes, statistics, summary and footer, so that indexed readers (Foxglove, "
+                       "mcap's SeekingReader) open it. The source is left as it is.")
+    p.add_argument("flight", type=Path, metavar="FLIGHT.mcap", help="a (truncated) recording")
+    p.add_argument("--out", type=Path, metavar="FIXED.mcap", help="where to write (default FLIGHT-repaired.mcap)")
+    p.set_defaults(func=_repair)

@@ -1,0 +1,77 @@
+"""A truncated recording (its writer killed: no summary, no footer) rewritten as a
+complete, indexed MCAP file that every reader opens — what `mcap recover` does: every
+record up to the damage is read in file order and written again through a fresh
+writer, which adds chunk and message indexes, statistics, the summary and the footer."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.exceptions import InvalidMagic
+from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from .errors import LogError
+from .flightlog import MCAP_MAGIC
+
+
+@dataclass(frozen=True)
+class Repaired:
+    path: Path
+    messages: int
+    attachments: int
+    metadata: int
+    was_complete: bool      # the source already had its footer (rewritten all the same)
+    damage: str             # what ended the reading of a damaged source, "" if nothing
+
+
+def repair(source: str | Path, out: str | Path) -> Repaired:
+    """Rewrite `source` into `out` (a new file; never the source itself)."""
+    source, out = Path(source), Path(out)
+    if out.resolve() == source.resolve():
+        raise LogError(f"repair: --out {out} is the recording itself; write the repaired file elsewhere")
+    try:
+        f = source.open("rb")
+    except OSError as exc:
+        raise LogError(f"{source}: cannot open ({exc.strerror})") from None
+    with f:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise LogError(f"{source}: not an MCAP file (bad magic bytes)")
+        f.seek(0)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with out.open("wb") as g:
+            writer = Writer(g, compression=CompressionType.ZSTD, enable_data_crcs=True)
+            writer.start(profile="", library="flighttest repair")
+            counts = {"messages": 0, "attachments": 0, "metadata": 0}
+            schemas: dict[int, int] = {}
+            channels: dict[int, int] = {}
+            complete, damage = False, ""
+            try:
+                for record in StreamReader(f, record_size_limit=1 << 30).records:
+                    if isinstance(record, Schema) and record.id not in schemas:
+                        schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+                    elif isinstance(record, Channel) and record.id not in channels:
+                        channels[record.id] = writer.register_channel(
+                            record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
+                            dict(record.metadata))
+                    elif isinstance(record, Message) and record.channel_id in channels:
+                        writer.add_message(channels[record.channel_id], log_time=record.log_time,
+                                           data=record.data, publish_time=record.publish_time,
+                                           sequence=record.sequence)
+                        counts["messages"] += 1
+                    elif isinstance(record, Attachment):
+                        writer.add_attachment(record.create_time, record.log_time, record.name,
+                                              record.media_type, record.data)
+                        counts["attachments"] += 1
+                    elif isinstance(record, Metadata):
+                        writer.add_metadata(record.name, dict(record.metadata))
+                        counts["metadata"] += 1
+                    elif isinstance(record, Footer):
+                        complete = True
+            except InvalidMagic:
+                complete = True   # only the trailing magic is damaged
+            except Exception as exc:   # the damage: everything before it is kept
+                damage = (type(exc).__name__ + (f": {exc}" if str(exc) else ""))[:200]
+            writer.finish()
+    return Repaired(out, counts["messages"], counts["attachments"], counts["metadata"], complete, damage)
