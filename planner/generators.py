@@ -132,3 +132,53 @@ def voronoi_map(
         polys.append(_frustum(xy, float(rng.uniform(*height)), float(rng.uniform(*top_scale)), f"V{len(polys)}"))
     return ProxyMap(_square(size), tuple(polys), origin, name=f"voronoi-{seed}",
                     meta={"generator": "voronoi", "seed": seed})
+
+
+def forest_map(
+    width_m: float,
+    height_m: float,
+    trees_per_ha: float,
+    seed: int,
+    *,
+    sides: tuple[int, int] = (3, 6),
+    height: tuple[float, float] = (10.0, 25.0),
+    radius: tuple[float, float] = (1.5, 3.0),
+    top_scale: tuple[float, float] = (0.75, 0.95),
+    origin: GeoOrigin = DEFAULT_ORIGIN,
+) -> ProxyMap:
+    """A forest stand for measuring the planner at scale: a width x height m area with
+    round(trees_per_ha x area) Sec. 4.2 frustums, placed by rejection like
+    monte_carlo_map but with a grid of placed footprints, so that checking a candidate
+    costs its neighbours, not every tree. Raises ProxyError if they cannot be placed."""
+    if not (width_m > 0 and height_m > 0 and trees_per_ha > 0):
+        raise ProxyError(f"forest_map: width, height and trees_per_ha must be positive, got "
+                         f"{width_m:g}, {height_m:g}, {trees_per_ha:g}")
+    rng = np.random.default_rng(seed)
+    target = int(round(trees_per_ha * width_m * height_m / 10_000))
+    cell = 2 * radius[1] + CLEARANCE_M
+    grid: dict[tuple[int, int], list[Polygon]] = {}
+    polys: list[Polyhedron] = []
+    low, high = np.array([CLEARANCE_M, CLEARANCE_M]), np.array([width_m, height_m]) - CLEARANCE_M
+    for _ in range(200 * target):
+        if len(polys) == target:
+            break
+        n = int(rng.integers(sides[0], sides[1] + 1))
+        angles = (np.arange(n) + rng.uniform(-0.3, 0.3, n)) * 2 * np.pi / n + rng.uniform(0, 2 * np.pi)
+        r = rng.uniform(*radius)
+        centre = rng.uniform(0, 1, 2) * [width_m, height_m]
+        xy = centre + r * np.column_stack([np.cos(angles), np.sin(angles)])
+        if (xy < low).any() or (xy > high).any():
+            continue
+        shape = Polygon(xy)
+        gx, gy = int(centre[0] // cell), int(centre[1] // cell)
+        near = [q for i in (-1, 0, 1) for j in (-1, 0, 1) for q in grid.get((gx + i, gy + j), ())]
+        if any(shape.distance(q) <= CLEARANCE_M for q in near):
+            continue
+        grid.setdefault((gx, gy), []).append(shape)
+        polys.append(_frustum(xy, float(rng.uniform(*height)), float(rng.uniform(*top_scale)), f"T{len(polys)}"))
+    if len(polys) < target:
+        raise ProxyError(f"forest_map(seed={seed}): placed {len(polys)} of {target} trees "
+                         f"({trees_per_ha:g}/ha is too dense for crowns of radius {radius[1]:g} m)")
+    boundary = np.array([[0.0, 0.0], [width_m, 0.0], [width_m, height_m], [0.0, height_m]])
+    return ProxyMap(boundary, tuple(polys), origin, name=f"forest-{seed}",
+                    meta={"generator": "forest", "seed": seed, "trees_per_ha": trees_per_ha})

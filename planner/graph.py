@@ -56,53 +56,157 @@ def _ring_edges(start: int, n: int) -> np.ndarray:
     return np.column_stack([start + i, start + (i + 1) % n])
 
 
-def _bridge_is_clear(a: np.ndarray, b: np.ndarray, obstacles, bridges: list[LineString], inside) -> bool:
-    """A bridge may touch rings and other bridges only at its own end points."""
+class _Bridges:
+    """The accepted bridges with their bounding boxes, so that a candidate is tested
+    (with shapely's own predicate) only against the bridges whose boxes it overlaps."""
+
+    def __init__(self):
+        self.lines: list[LineString] = []
+        self.boxes = np.zeros((0, 4))
+
+    def add(self, line: LineString) -> None:
+        self.lines.append(line)
+        self.boxes = np.vstack([self.boxes, line.bounds])
+
+    def crossed_by(self, seg: LineString) -> bool:
+        x0, y0, x1, y1 = seg.bounds
+        b = self.boxes
+        near = np.flatnonzero((b[:, 0] <= x1) & (b[:, 2] >= x0) & (b[:, 1] <= y1) & (b[:, 3] >= y0))
+        return any(seg.intersects(self.lines[i]) for i in near)
+
+
+def _shrunk(a: np.ndarray, b: np.ndarray) -> LineString:
     shrink = 1e-7 * (b - a)
-    seg = LineString([a + shrink, b - shrink])
-    return inside.contains(seg) and not obstacles.intersects(seg) and not any(seg.intersects(s) for s in bridges)
+    return LineString([a + shrink, b - shrink])
+
+
+def _bridge_is_clear(seg: LineString, obstacles, bridges: _Bridges, inside) -> bool:
+    """A bridge (`seg`, shrunk by _shrunk) may touch rings and other bridges only at its
+    own end points."""
+    return inside.contains(seg) and not obstacles.intersects(seg) and not bridges.crossed_by(seg)
+
+
+class _Pool:
+    """The vertices of the rings linked so far, for k-nearest queries: a KD-tree over
+    most of them plus a short list of the latest, merged, so the tree is rebuilt only
+    when that list grows long (not once per linked hole)."""
+
+    def __init__(self, xy: np.ndarray, first: np.ndarray):
+        self.xy = xy
+        self.tree_idx, self.recent = first, np.zeros(0, np.int64)
+        self.tree = cKDTree(xy[first])
+
+    def __len__(self) -> int:
+        return len(self.tree_idx) + len(self.recent)
+
+    def add(self, idx: np.ndarray) -> None:
+        self.recent = np.concatenate([self.recent, idx])
+        if len(self.recent) > max(256, len(self.tree_idx) // 4):
+            self.tree_idx, self.recent = np.concatenate([self.tree_idx, self.recent]), np.zeros(0, np.int64)
+            self.tree = cKDTree(self.xy[self.tree_idx])
+
+    def query(self, pts: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(m, k) distances (ascending per row) and global indices of the k nearest."""
+        kt = min(k, len(self.tree_idx))
+        dist, j = self.tree.query(pts, k=kt)
+        dist, idx = dist.reshape(len(pts), kt), self.tree_idx[j.reshape(len(pts), kt)]
+        if len(self.recent):
+            d_new = np.linalg.norm(pts[:, None, :] - self.xy[self.recent][None, :, :], axis=2)
+            dist = np.concatenate([dist, d_new], axis=1)
+            idx = np.concatenate([idx, np.broadcast_to(self.recent, d_new.shape)], axis=1)
+            keep = np.argsort(dist, axis=1, kind="stable")[:, :k]
+            dist, idx = np.take_along_axis(dist, keep, 1), np.take_along_axis(idx, keep, 1)
+        return dist, idx
 
 
 def cut_and_merge(rings: list[np.ndarray], *, names: list[str] | None = None, candidates: int = 8) -> np.ndarray:
     """Algorithm 1: (h, 2) bridges between global vertex indices (rings numbered in
     order, ring 0 the boundary) that link every hole to the boundary as a tree; each
-    bridge is the closest clear vertex pair between an unlinked hole and the linked set.
+    bridge is the closest clear vertex pair between an unlinked hole and the linked set,
+    among each hole vertex's `candidates` nearest linked vertices (ties: the lower hole).
     Raises ProxyError naming the holes (`names`, one per hole) that cannot be linked
-    without crossing geometry."""
+    without crossing geometry.
+
+    Each hole keeps its best clear pair from one round to the next: it is searched again
+    only when a newly linked ring enters some vertex's candidate set or the new bridge
+    crosses that pair, and holes are searched in the order of a lower bound on their
+    distance (Prim's rule with lazy keys), so a round costs the holes near the new
+    bridge, not every hole."""
     starts = np.cumsum([0] + [len(r) for r in rings])
     xy = np.concatenate(rings)
+    n_holes = len(rings) - 1
     inside = shapely.prepared.prep(Polygon(rings[0]))
     holes = [Polygon(r) for r in rings[1:]]
     obstacles = shapely.prepared.prep(shapely.union_all(holes)) if holes else None
-    linked, unlinked = [0], list(range(1, len(rings)))
-    bridges: list[tuple[int, int]] = []
-    lines: list[LineString] = []
-    while unlinked:
-        pool = np.concatenate([np.arange(starts[r], starts[r + 1]) for r in linked])
-        tree = cKDTree(xy[pool])
+    pool = _Pool(xy, np.arange(starts[0], starts[1]))
+    lines = _Bridges()
+    # Per ring h (index 0 unused): key[h] the best clear distance if exact[h], else a lower
+    # bound on it; pair[h] / seg[h] that pair; kth[v] the candidate radius of hole vertex v.
+    key = np.full(n_holes + 1, np.inf)
+    ring_of = np.repeat(np.arange(len(rings)), np.diff(starts))
+    if n_holes:  # the first bound: each hole's distance to the boundary's vertices
+        np.minimum.at(key, ring_of[starts[1]:], pool.query(xy[starts[1]:], 1)[0][:, 0])
+    exact = np.zeros(n_holes + 1, bool)
+    pair: list[tuple[int, int] | None] = [None] * (n_holes + 1)
+    seg = np.full(n_holes + 1, None, dtype=object)
+    seg_box = np.full((n_holes + 1, 4), np.nan)
+    kth = np.full(len(xy), np.inf)
+    searched_k = np.zeros(n_holes + 1, np.int64)
+    unlinked = np.ones(n_holes + 1, bool)
+    unlinked[0] = False
+
+    def search(h: int) -> None:
+        mine = np.arange(starts[h], starts[h + 1])
         k = min(candidates, len(pool))
-        best = None
-        for h in unlinked:
-            mine = np.arange(starts[h], starts[h + 1])
-            dist, j = tree.query(xy[mine], k=k)
-            dist, j = dist.reshape(len(mine), k), j.reshape(len(mine), k)
-            for flat in np.argsort(dist, axis=None):
-                r, c = np.unravel_index(flat, dist.shape)
-                if best is not None and dist[r, c] >= best[0]:
-                    break
-                a, b = mine[r], pool[j[r, c]]
-                if _bridge_is_clear(xy[a], xy[b], obstacles, lines, inside):
-                    best = (dist[r, c], h, a, b)
-                    break
-        if best is None:
-            stuck = ", ".join(names[h - 1] if names else f"polygon {h - 1}" for h in unlinked)
+        dist, idx = pool.query(xy[mine], k)
+        kth[mine], searched_k[h] = dist[:, -1], k
+        exact[h], key[h], pair[h], seg[h], seg_box[h] = True, np.inf, None, None, np.nan
+        for flat in np.argsort(dist, axis=None):
+            r, c = np.unravel_index(flat, dist.shape)
+            a, b = mine[r], idx[r, c]
+            s = _shrunk(xy[a], xy[b])
+            if _bridge_is_clear(s, obstacles, lines, inside):
+                key[h], pair[h], seg[h], seg_box[h] = dist[r, c], (int(a), int(b)), s, s.bounds
+                return
+
+    bridges: list[tuple[int, int]] = []
+    for _ in range(n_holes):
+        while True:
+            live = np.flatnonzero(unlinked)
+            h = int(live[np.argmin(key[live])])   # argmin takes the first, i.e. the lower hole, on ties
+            if exact[h]:
+                break
+            search(h)
+        if not np.isfinite(key[h]):
+            stuck = ", ".join(names[i - 1] if names else f"polygon {i - 1}" for i in live)
             raise ProxyError(f"cut and merge: cannot link {stuck} to the boundary without crossing other "
                              "polygons (overlapping or touching polyhedra?)")
-        _, h, a, b = best
-        bridges.append((int(a), int(b)))
-        lines.append(LineString([xy[a], xy[b]]))
-        linked.append(h)
-        unlinked.remove(h)
+        a, b = pair[h]
+        bridges.append((a, b))
+        line = LineString([xy[a], xy[b]])
+        lines.add(line)
+        unlinked[h] = False
+        new = np.arange(starts[h], starts[h + 1])
+        pool.add(new)
+        # The new ring can only lower a hole's distance to what it is from that ring, and
+        # changes a hole's candidates only if it comes within some vertex's kth radius.
+        verts = np.flatnonzero(unlinked[ring_of])
+        if len(verts):
+            d = np.linalg.norm(xy[verts][:, None, :] - xy[new][None, :, :], axis=2).min(axis=1)
+            owner = ring_of[verts]
+            nearest = np.full(n_holes + 1, np.inf)
+            np.minimum.at(nearest, owner, d)
+            entered = np.zeros(n_holes + 1, bool)
+            entered[owner[d <= kth[verts]]] = True
+            entered |= searched_k < min(candidates, len(pool))
+            exact[unlinked & entered] = False
+            loose = unlinked & ~exact
+            key[loose] = np.minimum(key[loose], nearest[loose])
+            # A crossed pair: every closer candidate was already blocked, so its key stays a bound.
+            x0, y0, x1, y1 = line.bounds
+            near = np.flatnonzero(unlinked & exact & (seg_box[:, 0] <= x1) & (seg_box[:, 2] >= x0)
+                                  & (seg_box[:, 1] <= y1) & (seg_box[:, 3] >= y0))
+            exact[near[shapely.intersects(line, seg[near])]] = False
     return np.array(bridges, dtype=np.int64).reshape(-1, 2)
 
 
