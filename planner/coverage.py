@@ -8,15 +8,18 @@ coverage = (faces seen + vertices seen) / (faces + vertices) x 100.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
 
 from .occlusion import line_of_sight
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
 
 CONE_TOLERANCE_M = 1e-6  # Eq. 3.1 puts some vertices exactly on the cone's rim
+_BOX_MARGIN_M = 1e-3     # wider than line_of_sight's eps, so no polyhedron it would test is left out
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,6 +52,44 @@ def _flat(points: np.ndarray | None) -> np.ndarray:
     return points if points.shape[1] == 3 else np.column_stack([points, np.zeros(len(points))])
 
 
+def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float) -> sparse.csr_matrix:
+    """(k, m) sparse: viewpoint i sees target j (in its FOV cone and in line of sight).
+    Only targets within the widest cone radius of a viewpoint are tried (a KD-tree), and
+    the rays are cast per tile of viewpoints against the polyhedra inside that tile's
+    rays' bounding box: a polyhedron outside it cannot block them, so the answer is the
+    same as casting every pair against every polyhedron."""
+    k, m = len(views), len(targets)
+    if k == 0 or m == 0:
+        return sparse.csr_matrix((k, m), dtype=bool)
+    radius = np.maximum((views[:, 2] - targets[:, 2].min()) * tan_half + CONE_TOLERANCE_M, 0.0) * (1 + 1e-9) + 1e-9
+    near = cKDTree(targets[:, :2]).query_ball_point(views[:, :2], radius)
+    tile = max(float(radius.max()), 10.0)
+    cells: dict[tuple[int, int], list[int]] = {}
+    for i, (x, y) in enumerate(views[:, :2]):
+        cells.setdefault((int(x // tile), int(y // tile)), []).append(i)
+    boxes = np.array([[*np.min(p.bottom, 0)[:2], *np.max(p.bottom, 0)[:2]] for p in proxy.polyhedra] +
+                     [[*np.min(p.top, 0)[:2], *np.max(p.top, 0)[:2]] for p in proxy.polyhedra]).reshape(2, -1, 4)
+    boxes = np.column_stack([np.minimum(boxes[0, :, :2], boxes[1, :, :2]), np.maximum(boxes[0, :, 2:], boxes[1, :, 2:])])
+    rows, cols = [], []
+    for members in cells.values():
+        vi = np.array(members)
+        ti = np.unique(np.concatenate([np.asarray(near[i], dtype=np.int64) for i in members]))
+        if len(ti) == 0:
+            continue
+        reach = np.linalg.norm(views[vi, None, :2] - targets[None, ti, :2], axis=2)
+        in_cone = reach <= (views[vi, None, 2] - targets[None, ti, 2]) * tan_half + CONE_TOLERANCE_M
+        pts = np.concatenate([views[vi, :2], targets[ti, :2]])
+        lo, hi = pts.min(0) - _BOX_MARGIN_M, pts.max(0) + _BOX_MARGIN_M
+        inside = np.flatnonzero((boxes[:, 0] <= hi[0]) & (boxes[:, 2] >= lo[0]) &
+                                (boxes[:, 1] <= hi[1]) & (boxes[:, 3] >= lo[1])) if len(boxes) else []
+        local = replace(proxy, polyhedra=tuple(proxy.polyhedra[p] for p in inside))
+        r, c = np.nonzero(line_of_sight(local, views[vi], targets[ti], mask=in_cone))
+        rows.append(vi[r])
+        cols.append(ti[c])
+    rows, cols = np.concatenate(rows or [np.zeros(0, np.int64)]), np.concatenate(cols or [np.zeros(0, np.int64)])
+    return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(k, m))
+
+
 def coverage(
     proxy: ProxyMap,
     viewpoints: np.ndarray,
@@ -78,11 +119,17 @@ def coverage(
         offset += 2 * n
     targets = np.concatenate([counted] + poly_pts) if poly_pts else counted
     views = np.atleast_2d(np.asarray(viewpoints, float)).reshape(-1, 3)
-    reach = np.linalg.norm(views[:, None, :2] - targets[None, :, :2], axis=2)
-    in_cone = reach <= (views[:, None, 2] - targets[None, :, 2]) * np.tan(np.radians(alpha_deg) / 2) + CONE_TOLERANCE_M
-    seen = line_of_sight(proxy, views, targets, mask=in_cone)
-    vertex_seen = seen[:, : len(counted)].any(axis=0)
-    face_seen = np.array([seen[:, f].all(axis=1).any() for f in faces], dtype=bool)
+    seen = _seen_pairs(proxy, views, targets, np.tan(np.radians(alpha_deg) / 2))
+    vertex_seen = np.asarray(seen[:, : len(counted)].sum(axis=0)).ravel() > 0
+    # A face is seen when some viewpoint sees all its vertices: count them per viewpoint.
+    sizes = np.array([len(f) for f in faces], dtype=np.int64)
+    corners = np.concatenate(faces + [[]]).astype(np.int64)
+    incidence = sparse.csr_matrix((np.ones(len(corners)), (corners, np.repeat(np.arange(len(faces)), sizes))),
+                                  shape=(len(targets), len(faces)))
+    counts = (seen @ incidence).tocsc()
+    face_seen = np.zeros(len(faces), bool)
+    if len(views) and faces:
+        face_seen = np.asarray(counts.max(axis=0).todense()).ravel() >= sizes
     f_seen, v_seen = int(face_seen.sum()), int(vertex_seen.sum())
     total = len(faces) + len(counted)
     return CoverageReport(

@@ -152,6 +152,9 @@ def cut_and_merge(rings: list[np.ndarray], *, names: list[str] | None = None, ca
     seg_box = np.full((n_holes + 1, 4), np.nan)
     kth = np.full(len(xy), np.inf)
     searched_k = np.zeros(n_holes + 1, np.int64)
+    reach = np.zeros(n_holes + 1)   # the largest kth radius of each hole's vertices
+    centre = np.array([r.mean(0) for r in rings])
+    spread = np.array([np.linalg.norm(r - r.mean(0), axis=1).max() for r in rings])
     unlinked = np.ones(n_holes + 1, bool)
     unlinked[0] = False
 
@@ -159,7 +162,7 @@ def cut_and_merge(rings: list[np.ndarray], *, names: list[str] | None = None, ca
         mine = np.arange(starts[h], starts[h + 1])
         k = min(candidates, len(pool))
         dist, idx = pool.query(xy[mine], k)
-        kth[mine], searched_k[h] = dist[:, -1], k
+        kth[mine], searched_k[h], reach[h] = dist[:, -1], k, dist[:, -1].max()
         exact[h], key[h], pair[h], seg[h], seg_box[h] = True, np.inf, None, None, np.nan
         for flat in np.argsort(dist, axis=None):
             r, c = np.unravel_index(flat, dist.shape)
@@ -190,23 +193,22 @@ def cut_and_merge(rings: list[np.ndarray], *, names: list[str] | None = None, ca
         pool.add(new)
         # The new ring can only lower a hole's distance to what it is from that ring, and
         # changes a hole's candidates only if it comes within some vertex's kth radius.
-        verts = np.flatnonzero(unlinked[ring_of])
-        if len(verts):
+        # Ring centres and radii bound that distance from below, cheaply for every hole.
+        gap = np.maximum(np.linalg.norm(centre - centre[h], axis=1) - spread - spread[h] - 1e-6, 0.0)  # 1e-6: rounding
+        entered = unlinked & (searched_k < min(candidates, len(pool)))
+        check = np.flatnonzero(unlinked & exact & ~entered & (gap <= reach))
+        if len(check):
+            verts = np.concatenate([np.arange(starts[i], starts[i + 1]) for i in check])
             d = np.linalg.norm(xy[verts][:, None, :] - xy[new][None, :, :], axis=2).min(axis=1)
-            owner = ring_of[verts]
-            nearest = np.full(n_holes + 1, np.inf)
-            np.minimum.at(nearest, owner, d)
-            entered = np.zeros(n_holes + 1, bool)
-            entered[owner[d <= kth[verts]]] = True
-            entered |= searched_k < min(candidates, len(pool))
-            exact[unlinked & entered] = False
-            loose = unlinked & ~exact
-            key[loose] = np.minimum(key[loose], nearest[loose])
-            # A crossed pair: every closer candidate was already blocked, so its key stays a bound.
-            x0, y0, x1, y1 = line.bounds
-            near = np.flatnonzero(unlinked & exact & (seg_box[:, 0] <= x1) & (seg_box[:, 2] >= x0)
-                                  & (seg_box[:, 1] <= y1) & (seg_box[:, 3] >= y0))
-            exact[near[shapely.intersects(line, seg[near])]] = False
+            entered[ring_of[verts[d <= kth[verts]]]] = True
+        exact[entered] = False
+        loose = unlinked & ~exact
+        key[loose] = np.minimum(key[loose], gap[loose])
+        # A crossed pair: every closer candidate was already blocked, so its key stays a bound.
+        x0, y0, x1, y1 = line.bounds
+        near = np.flatnonzero(unlinked & exact & (seg_box[:, 0] <= x1) & (seg_box[:, 2] >= x0)
+                              & (seg_box[:, 1] <= y1) & (seg_box[:, 3] >= y0))
+        exact[near[shapely.intersects(line, seg[near])]] = False
     return np.array(bridges, dtype=np.int64).reshape(-1, 2)
 
 

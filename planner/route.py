@@ -44,7 +44,7 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
     if k <= 1:
         return np.arange(k)
     nodes = np.vstack([start, points])
-    dist = np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=2)
+    dist = distance_matrix(nodes)
     if solver == "fast-tsp":
         budget = time_limit_s if time_limit_s is not None else min(2.0, max(0.05, 0.002 * k))
         path = _two_opt_polish(dist, _fast_tsp_path(dist, budget))
@@ -56,6 +56,15 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
                                          else time_limit_s)
         path = np.asarray(path)
     return path[1:] - 1
+
+
+def distance_matrix(nodes: np.ndarray, *, chunk: int = 256) -> np.ndarray:
+    """(n, n) 3D distances, built a block of rows at a time: the (n, n, 3) difference
+    array of one broadcast would need three times the matrix's memory."""
+    dist = np.empty((len(nodes), len(nodes)))
+    for i in range(0, len(nodes), chunk):
+        dist[i:i + chunk] = np.linalg.norm(nodes[i:i + chunk, None, :] - nodes[None, :, :], axis=2)
+    return dist
 
 
 def route_length(points: np.ndarray, order: np.ndarray, start: np.ndarray) -> float:
@@ -94,10 +103,12 @@ def _fast_tsp_path(dist: np.ndarray, budget_s: float) -> np.ndarray:
     # Half the range holds the distances; the dummy's cost M to non-start nodes is
     # the top of the range, above any distance (see the module docstring).
     scale = min(_MM_PER_M, (_UINT16_MAX // 2) / max(dist.max(), 1e-9))
-    ints = np.full((n + 1, n + 1), _UINT16_MAX, dtype=np.int64)
-    ints[:n, :n] = np.rint(dist * scale)
+    # A uint16 array, not a list of lists: 2 bytes an entry instead of a Python int's ~36.
+    ints = np.full((n + 1, n + 1), _UINT16_MAX, dtype=np.uint16)
+    for i in range(0, n, 256):
+        ints[i:i + 256, :n] = np.rint(dist[i:i + 256] * scale)
     ints[n, 0] = ints[0, n] = ints[n, n] = 0
-    tour = fast_tsp.find_tour(ints.tolist(), duration_seconds=budget_s)
+    tour = list(fast_tsp.find_tour(ints, duration_seconds=budget_s))
     tour = np.roll(tour, -tour.index(0))
     if tour[1] == n:   # walk away from the dummy so that it comes last
         tour = np.concatenate([[0], tour[1:][::-1]])
