@@ -106,7 +106,8 @@ def _fast_tsp_path(dist: np.ndarray, budget_s: float) -> np.ndarray:
     # A uint16 array, not a list of lists: 2 bytes an entry instead of a Python int's ~36.
     ints = np.full((n + 1, n + 1), _UINT16_MAX, dtype=np.uint16)
     for i in range(0, n, 256):
-        ints[i:i + 256, :n] = np.rint(dist[i:i + 256] * scale)
+        block = dist[i:i + 256]
+        ints[i:i + len(block), :n] = np.rint(block * scale)
     ints[n, 0] = ints[0, n] = ints[n, n] = 0
     tour = list(fast_tsp.find_tour(ints, duration_seconds=budget_s))
     tour = np.roll(tour, -tour.index(0))
