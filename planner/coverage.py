@@ -8,18 +8,19 @@ coverage = (faces seen + vertices seen) / (faces + vertices) x 100.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from .occlusion import line_of_sight
+from .occlusion import _scene, _visible  # line_of_sight's scene and kernel, to cast per tile
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
 
 CONE_TOLERANCE_M = 1e-6  # Eq. 3.1 puts some vertices exactly on the cone's rim
-_BOX_MARGIN_M = 1e-3     # wider than line_of_sight's eps, so no polyhedron it would test is left out
+_EPS = 1e-6             # line_of_sight's default contact tolerance
+_BOX_MARGIN_M = 1e-3     # wider than _EPS, so no polyhedron the kernel would test is left out
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,9 +68,9 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
     cells: dict[tuple[int, int], list[int]] = {}
     for i, (x, y) in enumerate(views[:, :2]):
         cells.setdefault((int(x // tile), int(y // tile)), []).append(i)
-    boxes = np.array([[*np.min(p.bottom, 0)[:2], *np.max(p.bottom, 0)[:2]] for p in proxy.polyhedra] +
-                     [[*np.min(p.top, 0)[:2], *np.max(p.top, 0)[:2]] for p in proxy.polyhedra]).reshape(2, -1, 4)
-    boxes = np.column_stack([np.minimum(boxes[0, :, :2], boxes[1, :, :2]), np.maximum(boxes[0, :, 2:], boxes[1, :, 2:])])
+    # line_of_sight's own scene, built once; each tile casts against the part of it in reach.
+    tris, starts, boxes = _scene(proxy, _EPS)
+    xy_boxes = boxes[:, [0, 1, 3, 4]]
     rows, cols = [], []
     for members in cells.values():
         vi = np.array(members)
@@ -80,10 +81,13 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
         in_cone = reach <= (views[vi, None, 2] - targets[None, ti, 2]) * tan_half + CONE_TOLERANCE_M
         pts = np.concatenate([views[vi, :2], targets[ti, :2]])
         lo, hi = pts.min(0) - _BOX_MARGIN_M, pts.max(0) + _BOX_MARGIN_M
-        inside = np.flatnonzero((boxes[:, 0] <= hi[0]) & (boxes[:, 2] >= lo[0]) &
-                                (boxes[:, 1] <= hi[1]) & (boxes[:, 3] >= lo[1])) if len(boxes) else []
-        local = replace(proxy, polyhedra=tuple(proxy.polyhedra[p] for p in inside))
-        r, c = np.nonzero(line_of_sight(local, views[vi], targets[ti], mask=in_cone))
+        inside = np.flatnonzero((xy_boxes[:, 0] <= hi[0]) & (xy_boxes[:, 2] >= lo[0]) &
+                                (xy_boxes[:, 1] <= hi[1]) & (xy_boxes[:, 3] >= lo[1]))
+        faces = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in inside] + [np.zeros(0, np.int64)])
+        local_starts = np.concatenate([[0], np.cumsum(starts[inside + 1] - starts[inside])]).astype(np.int64)
+        r, c = np.nonzero(_visible(np.ascontiguousarray(views[vi]), np.ascontiguousarray(targets[ti]), in_cone,
+                                   np.ascontiguousarray(tris[faces]), local_starts,
+                                   np.ascontiguousarray(boxes[inside]), _EPS))
         rows.append(vi[r])
         cols.append(ti[c])
     rows, cols = np.concatenate(rows or [np.zeros(0, np.int64)]), np.concatenate(cols or [np.zeros(0, np.int64)])
