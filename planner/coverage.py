@@ -64,10 +64,13 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
         return sparse.csr_matrix((k, m), dtype=bool)
     radius = np.maximum((views[:, 2] - targets[:, 2].min()) * tan_half + CONE_TOLERANCE_M, 0.0) * (1 + 1e-9) + 1e-9
     near = cKDTree(targets[:, :2]).query_ball_point(views[:, :2], radius)
-    tile = max(float(radius.max()), 10.0)
-    cells: dict[tuple[int, int], list[int]] = {}
-    for i, (x, y) in enumerate(views[:, :2]):
-        cells.setdefault((int(x // tile), int(y // tile)), []).append(i)
+    # Tiles of viewpoints with like radii (powers of two), each about as wide as their
+    # cones, so a high viewpoint's wide cone does not widen its low neighbours' tile.
+    band = np.ceil(np.log2(np.maximum(radius, 4.0))).astype(np.int64)
+    cell = 2.0 ** band
+    cells: dict[tuple[int, int, int], list[int]] = {}
+    for i, key in enumerate(zip(band.tolist(), (views[:, 0] // cell).tolist(), (views[:, 1] // cell).tolist())):
+        cells.setdefault(key, []).append(i)
     # line_of_sight's own scene, built once; each tile casts against the part of it in reach.
     tris, starts, boxes = _scene(proxy, _EPS)
     xy_boxes = boxes[:, [0, 1, 3, 4]]
