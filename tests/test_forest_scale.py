@@ -1,0 +1,93 @@
+"""Forest-scale planner speed-ups (issue 13) give the results of the pre-change code:
+the same cut-and-merge bridges and the same Eq. 4.1 coverage report, compared against
+the reference implementations kept in bench/forest_bench.py, on several seeds."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from bench.forest_bench import reference_coverage, reference_cut_and_merge, stand
+from planner import graph
+from planner.constraints import Constraints
+from planner.coverage import coverage
+from planner.generators import CLEARANCE_M, forest_map, monte_carlo_map, voronoi_map
+from planner.proxy import ProxyError
+from planner.route import distance_matrix, route_length, sequence
+from planner.steiner import checked_d_hat, subdivide_proxy
+from planner.vwsga import plan_vwsga
+
+CONSTRAINTS = Constraints(alpha_deg=60, z_min=30, z_max=40)
+
+
+def test_forest_map_places_the_asked_density_apart_and_inside():
+    m = forest_map(100, 60, 106, 3)
+    assert len(m.polyhedra) == round(106 * 100 * 60 / 10_000)
+    feet = [Polygon(p.bottom[:, :2]) for p in m.polyhedra]
+    inner = Polygon(m.boundary).buffer(-CLEARANCE_M)
+    assert all(inner.contains(f) for f in feet)
+    closest = min(a.distance(b) for i, a in enumerate(feet) for b in feet[i + 1:])
+    assert closest > CLEARANCE_M
+    again = forest_map(100, 60, 106, 3)
+    assert all(np.array_equal(p.bottom, q.bottom) and np.array_equal(p.top, q.top)
+               for p, q in zip(m.polyhedra, again.polyhedra))
+
+
+@pytest.mark.parametrize("args, words", [((0, 50, 100, 1), "positive"), ((50, 50, 900, 1), "too dense")])
+def test_forest_map_refuses_impossible_stands(args, words):
+    with pytest.raises(ProxyError, match=words):
+        forest_map(*args)
+
+
+def _maps():
+    return ([monte_carlo_map(s) for s in (0, 3)] + [voronoi_map(s) for s in (1, 2)]
+            + [forest_map(80, 80, 106, s) for s in (0, 1, 2)])
+
+
+@pytest.mark.parametrize("m", _maps(), ids=lambda m: m.name)
+def test_cut_and_merge_gives_the_reference_bridges(m):
+    rings = graph._rings(m)
+    assert np.array_equal(graph.cut_and_merge(rings), reference_cut_and_merge(rings))
+
+
+def test_cut_and_merge_gives_the_reference_bridges_on_subdivided_rings():
+    # VWSGA+'s rings: many vertices per hole, so candidates change as holes get linked
+    m = stand(150, seed=4)
+    rings = graph._rings(subdivide_proxy(m, checked_d_hat(m, CONSTRAINTS)))
+    assert np.array_equal(graph.cut_and_merge(rings), reference_cut_and_merge(rings))
+
+
+@pytest.mark.parametrize("m", _maps()[::2], ids=lambda m: m.name)
+@pytest.mark.parametrize("variant", ["vwsga", "vwsga+"])
+def test_coverage_gives_the_reference_report(m, variant):
+    plan = plan_vwsga(m, CONSTRAINTS, variant=variant)
+    proxy = plan.coverage_proxy or m
+    rng = np.random.default_rng(len(m.polyhedra))
+    lowered = plan.points - np.column_stack([np.zeros((len(plan.points), 2)), rng.uniform(0, 12, len(plan.points))])
+    for views in (plan.points, lowered, lowered[::3]):
+        new = coverage(proxy, views, CONSTRAINTS.alpha_deg, extra_vertices=plan.extra_vertices)
+        old = reference_coverage(proxy, views, CONSTRAINTS.alpha_deg, extra_vertices=plan.extra_vertices)
+        assert new.percent == old.percent
+        assert np.array_equal(new.face_seen, old.face_seen)
+        assert np.array_equal(new.vertex_seen, old.vertex_seen)
+    assert new.percent < 100.0   # the thinned, lowered set misses something: the comparison is not vacuous
+
+
+def test_coverage_without_viewpoints_sees_nothing():
+    report = coverage(monte_carlo_map(0), np.zeros((0, 3)), 60)
+    assert report.percent == 0.0 and report.faces_total > 0
+
+
+def test_chunked_distance_matrix_is_the_dense_one():
+    nodes = np.random.default_rng(7).uniform(0, 300, (700, 3))
+    assert np.array_equal(distance_matrix(nodes), np.linalg.norm(nodes[:, None] - nodes[None], axis=2))
+
+
+def test_route_on_a_uint16_matrix_visits_every_point_in_a_short_tour():
+    # points on a circle: the best open route walks round it, about one circumference
+    angles = np.random.default_rng(2).permutation(np.linspace(0, 2 * np.pi, 300, endpoint=False))
+    points = np.column_stack([100 * np.cos(angles), 100 * np.sin(angles), np.full(300, 30.0)])
+    start = np.array([100.0, 0.0, 30.0])
+    order = sequence(points, start)
+    assert sorted(order.tolist()) == list(range(300))
+    assert route_length(points, order, start) < 1.02 * 2 * np.pi * 100
