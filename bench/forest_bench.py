@@ -126,6 +126,27 @@ def reference_coverage(proxy: ProxyMap, viewpoints: np.ndarray, alpha_deg: float
                           len(counted), np.array(face_poly), np.array(face_side), face_seen, counted, vertex_seen)
 
 
+def reference_two_opt_polish(dist: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """route._two_opt_polish before issue 13, in numpy: O(n) temporaries per i."""
+    path = np.asarray(path).copy()
+    n = len(path)
+    improved = True
+    while improved:
+        improved = False
+        for i in range(n - 2):
+            a, b = path[i], path[i + 1]
+            c = path[i + 2:]
+            d = np.append(path[i + 3:], -1)
+            before = dist[a, b] + np.where(d >= 0, dist[c, np.maximum(d, 0)], 0.0)
+            after = dist[a, c] + np.where(d >= 0, dist[b, np.maximum(d, 0)], 0.0)
+            gain = before - after
+            j = int(np.argmax(gain))
+            if gain[j] > 1e-9 * max(1.0, before[j]):
+                path[i + 1:i + 3 + j] = path[i + 1:i + 3 + j][::-1]
+                improved = True
+    return path
+
+
 # --- one run, in its own process ---------------------------------------------------
 
 def stand(n: int, seed: int = 1) -> ProxyMap:

@@ -24,6 +24,7 @@ from .proxy import ProxyError, ProxyMap
 
 BOUNDARY, BOTTOM, TOP, STEINER = 0, 1, 2, 3  # vertex kinds
 KIND_NAMES = ("boundary", "bottom", "top", "steiner")
+_RECENT_MAX = 128  # linked vertices searched by brute force before the KD-tree is rebuilt
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,7 +102,7 @@ class _Pool:
 
     def add(self, idx: np.ndarray) -> None:
         self.recent = np.concatenate([self.recent, idx])
-        if len(self.recent) > max(256, len(self.tree_idx) // 4):
+        if len(self.recent) > _RECENT_MAX:
             self.tree_idx, self.recent = np.concatenate([self.tree_idx, self.recent]), np.zeros(0, np.int64)
             self.tree = cKDTree(self.xy[self.tree_idx])
 

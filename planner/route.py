@@ -18,6 +18,7 @@ from __future__ import annotations
 
 
 import fast_tsp
+import numba
 import numpy as np
 from python_tsp.heuristics import solve_tsp_local_search
 
@@ -118,21 +119,36 @@ def _fast_tsp_path(dist: np.ndarray, budget_s: float) -> np.ndarray:
 
 def _two_opt_polish(dist: np.ndarray, path: np.ndarray) -> np.ndarray:
     """First-improvement 2-opt on an open path with fixed first node, on float costs."""
-    path = np.asarray(path).copy()
+    return _two_opt_kernel(np.ascontiguousarray(dist, dtype=np.float64), np.asarray(path, dtype=np.int64).copy())
+
+
+@numba.njit(cache=True)
+def _two_opt_kernel(dist, path):
+    # For each i, the best reversal of path[i+1 .. i+2+j] (the first on ties), taken if it
+    # gains; passes repeat until none does. Compiled: in numpy this loop was O(n) array
+    # temporaries per i, seconds on thousands of points.
     n = len(path)
     improved = True
     while improved:
         improved = False
         for i in range(n - 2):
             a, b = path[i], path[i + 1]
-            c = path[i + 2:]                                  # candidate segment ends
-            d = np.append(path[i + 3:], -1)                   # their successors (-1: path end)
-            before = dist[a, b] + np.where(d >= 0, dist[c, np.maximum(d, 0)], 0.0)
-            after = dist[a, c] + np.where(d >= 0, dist[b, np.maximum(d, 0)], 0.0)
-            gain = before - after
-            j = int(np.argmax(gain))
-            if gain[j] > 1e-9 * max(1.0, before[j]):
-                # reverse path[i+1 .. i+2+j]
-                path[i + 1:i + 3 + j] = path[i + 1:i + 3 + j][::-1]
+            best_j, best_gain, best_before = -1, -np.inf, 0.0
+            for j in range(n - 2 - i):
+                c = path[i + 2 + j]
+                before = dist[a, b]
+                after = dist[a, c]
+                if i + 3 + j < n:
+                    d = path[i + 3 + j]
+                    before = before + dist[c, d]
+                    after = after + dist[b, d]
+                else:
+                    before = before + 0.0
+                    after = after + 0.0
+                gain = before - after
+                if gain > best_gain:
+                    best_j, best_gain, best_before = j, gain, before
+            if best_j >= 0 and best_gain > 1e-9 * max(1.0, best_before):
+                path[i + 1:i + 3 + best_j] = path[i + 1:i + 3 + best_j][::-1].copy()
                 improved = True
     return path

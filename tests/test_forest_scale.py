@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from bench.forest_bench import reference_coverage, reference_cut_and_merge, stand
+from bench.forest_bench import reference_coverage, reference_cut_and_merge, reference_two_opt_polish, stand
 from planner import graph
 from planner.constraints import Constraints
 from planner.coverage import coverage
 from planner.generators import CLEARANCE_M, forest_map, monte_carlo_map, voronoi_map
 from planner.proxy import ProxyError
-from planner.route import distance_matrix, route_length, sequence
+from planner.route import _two_opt_polish, distance_matrix, route_length, sequence
 from planner.steiner import checked_d_hat, subdivide_proxy
 from planner.vwsga import plan_vwsga
 
@@ -91,3 +91,15 @@ def test_route_on_a_uint16_matrix_visits_every_point_in_a_short_tour():
     order = sequence(points, start)
     assert sorted(order.tolist()) == list(range(300))
     assert route_length(points, order, start) < 1.02 * 2 * np.pi * 100
+
+
+@pytest.mark.parametrize("n", [3, 4, 40, 400])
+def test_compiled_two_opt_makes_the_reference_moves(n):
+    rng = np.random.default_rng(n)
+    nodes = rng.uniform(0, 100, (n + 1, 3))
+    dist = distance_matrix(nodes)
+    for _ in range(3):
+        start = np.concatenate([[0], rng.permutation(np.arange(1, n + 1))])
+        polished = _two_opt_polish(dist, start)
+        assert np.array_equal(polished, reference_two_opt_polish(dist, start))
+    assert n < 40 or not np.array_equal(polished, start)   # it did move something
