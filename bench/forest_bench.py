@@ -2,11 +2,11 @@
 n = 200, 500, 1000, 1700 polyhedra (--quick: 200, 500).
 
 Each map is planner.generators.forest_map at 106 trees/ha on a square sized for n
-trees (1,700 polyhedra: the 16 ha, 400 x 400 m stand). Per run it prints the time
-of each stage (graph: proxy_graph with cut and merge; triangulation: Steiner
+trees (1,700 polyhedra: the 16 ha, 400 x 400 m stand). Per run it prints the CPU
+time of each stage (graph: proxy_graph with cut and merge; triangulation: Steiner
 subdivision and points, CDT, top extension; viewpoints: colouring, vantage vertices,
 altitudes, the invariant check; coverage: plan_coverage; route: sequence with
-fast-tsp, whose search budget is min(2 s, 2 ms per point) by design), the total, the
+fast-tsp, whose search budget is min(2 s, 2 ms per point) by design), the total in wall and CPU seconds, the
 process's peak resident memory (each run is its own process), then the fitted growth
 exponent of each stage in n. For n <= --reference-max it also runs the pre-change
 cut and merge and coverage (kept below as reference functions) on the same input and
@@ -157,11 +157,11 @@ def stand(n: int, seed: int = 1) -> ProxyMap:
 
 def _timed(name: str, fn, spent: dict, captured: dict):
     def wrapper(*args, **kwargs):
-        start = time.perf_counter()
+        start = time.process_time()
         try:
             return fn(*args, **kwargs)
         finally:
-            spent[_STAGE_OF[name]] += time.perf_counter() - start
+            spent[_STAGE_OF[name]] += time.process_time() - start
             if name == "proxy_graph":
                 captured["proxy"] = args[0]
     return wrapper
@@ -177,27 +177,27 @@ def one_run(n: int, variant: str, constraints: Constraints, reference: bool) -> 
         setattr(vwsga, name, _timed(name, getattr(vwsga, name), spent, captured))
     cpu0, wall0 = time.process_time(), time.perf_counter()
     plan = vwsga.plan_vwsga(proxy, constraints, variant=variant)
-    start = time.perf_counter()
+    start = time.process_time()
     report = plan_coverage(proxy, plan, constraints.alpha_deg)
-    spent["coverage"] = time.perf_counter() - start
-    start = time.perf_counter()
+    spent["coverage"] = time.process_time() - start
+    start = time.process_time()
     sequence(plan.points, np.array([-2.0, -2.0, constraints.z_min]))
-    spent["route"] = time.perf_counter() - start
+    spent["route"] = time.process_time() - start
     out = {"n": len(proxy.polyhedra), "variant": variant, "stages": spent, "total": time.perf_counter() - wall0,
            "cpu": time.process_time() - cpu0, "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
            "viewpoints": len(plan.points), "coverage": report.percent}
     if reference:
         rings = graph._rings(captured["proxy"])
-        start = time.perf_counter()
+        start = time.process_time()
         new = graph.cut_and_merge(rings)
-        new_s = time.perf_counter() - start
-        start = time.perf_counter()
+        new_s = time.process_time() - start
+        start = time.process_time()
         old = reference_cut_and_merge(rings)
-        out["ref_graph"] = {"new_s": new_s, "old_s": time.perf_counter() - start, "same": bool(np.array_equal(new, old))}
+        out["ref_graph"] = {"new_s": new_s, "old_s": time.process_time() - start, "same": bool(np.array_equal(new, old))}
         cov_proxy = plan.coverage_proxy or proxy
-        start = time.perf_counter()
+        start = time.process_time()
         old_cov = reference_coverage(cov_proxy, plan.points, constraints.alpha_deg, extra_vertices=plan.extra_vertices)
-        out["ref_coverage"] = {"new_s": spent["coverage"], "old_s": time.perf_counter() - start,
+        out["ref_coverage"] = {"new_s": spent["coverage"], "old_s": time.process_time() - start,
                                "same": bool(old_cov.percent == report.percent
                                             and np.array_equal(old_cov.face_seen, report.face_seen)
                                             and np.array_equal(old_cov.vertex_seen, report.vertex_seen))}
@@ -231,9 +231,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     ns = [int(v) for v in args.n.split(",")] if args.n else ([200, 500] if args.quick else [200, 500, 1000, 1700])
     print(f"forest_map at {TREES_PER_HA:g} trees/ha, alpha {args.alpha:g} deg, z {args.z_min:g}-{args.z_max:g} m; "
-          "seconds (wall) per stage")
+          "CPU seconds per stage (the machine may be shared), total in wall and CPU seconds")
     head = f"{'variant':8} {'n':>5} " + " ".join(f"{s:>13}" for s in STAGES) + \
-        f" {'total':>7} {'cpu':>7} {'peak MB':>8} {'views':>6} {'cov %':>7}"
+        f" {'wall':>7} {'cpu':>7} {'peak MB':>8} {'views':>6} {'cov %':>7}"
     for variant in args.variants.split(","):
         print(head)
         rows = []
@@ -258,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
             got = [r["n"] for r in rows]
             print("growth exponent in n: " + ", ".join(
                 f"{s} {_exponent(got, [r['stages'][s] for r in rows]):.2f}" for s in STAGES) +
-                f", total {_exponent(got, [r['total'] for r in rows]):.2f}")
+                f", total cpu {_exponent(got, [r['cpu'] for r in rows]):.2f}")
         print()
     return 0
 
