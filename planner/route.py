@@ -59,12 +59,18 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
     return path[1:] - 1
 
 
-def distance_matrix(nodes: np.ndarray, *, chunk: int = 256) -> np.ndarray:
-    """(n, n) 3D distances, built a block of rows at a time: the (n, n, 3) difference
-    array of one broadcast would need three times the matrix's memory."""
+def distance_matrix(nodes: np.ndarray, *, chunk: int = 512) -> np.ndarray:
+    """(n, n) 3D distances, a block of rows at a time and one axis at a time: the (n, n, 3)
+    difference array of one broadcast would need three times the matrix's memory. The
+    sum runs x, y, z in order, as np.linalg.norm's does, so the values are the same."""
+    nodes = np.asarray(nodes, dtype=float)
     dist = np.empty((len(nodes), len(nodes)))
     for i in range(0, len(nodes), chunk):
-        dist[i:i + chunk] = np.linalg.norm(nodes[i:i + chunk, None, :] - nodes[None, :, :], axis=2)
+        block = dist[i:i + chunk]
+        block[:] = np.square(nodes[i:i + chunk, None, 0] - nodes[None, :, 0])
+        for axis in (1, 2):
+            block += np.square(nodes[i:i + chunk, None, axis] - nodes[None, :, axis])
+        np.sqrt(block, out=block)
     return dist
 
 
