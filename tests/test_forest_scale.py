@@ -103,3 +103,11 @@ def test_compiled_two_opt_makes_the_reference_moves(n):
         polished = _two_opt_polish(dist, start)
         assert np.array_equal(polished, reference_two_opt_polish(dist, start))
     assert n < 40 or not np.array_equal(polished, start)   # it did move something
+
+
+def test_cut_and_merge_names_a_hole_it_cannot_link():
+    def square(lo, hi):
+        return np.array([[lo, lo], [hi, lo], [hi, hi], [lo, hi]], float)
+    rings = [square(0, 10), square(2, 8), square(4, 6)]   # the last polygon lies inside the second
+    with pytest.raises(ProxyError, match="cannot link inner to the boundary"):
+        graph.cut_and_merge(rings, names=["outer", "inner"])
