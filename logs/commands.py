@@ -1,14 +1,20 @@
 """Subcommands that the `logs` package adds to the `flighttest` console script:
-`review` (Rerun replay) and `report` (Table 5.3-style tables and plots)."""
+`review` (Rerun replay), `report` (Table 5.3-style tables and plots), `extract` (a
+recording's attachments and metadata back out as files) and `repair` (a truncated
+recording rewritten complete and indexed)."""
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
 from planner.camera import CAMERAS
 
 from .errors import LogError
+from .flightlog import read_flight
+from .html_report import write_html
+from .repair import repair
 from .report import TABLE_5_3, format_table, format_targets, summarize, write_report
 from .review import write_rerun
 from .targets import load_targets
@@ -54,7 +60,46 @@ def _report(args: argparse.Namespace) -> int:
     print(format_table(summaries, seed))
     print(format_targets(summaries))
     paths = write_report(summaries, args.out, seed_reference=seed)
+    if args.html:
+        paths["report.html"] = write_html(summaries, Path(args.out) / "report.html", images=list(paths.values()),
+                                          seed_reference=seed)
     print(f"wrote {len(paths)} files to {args.out}")
+    return 0
+
+
+def extract(path: Path, out: Path) -> list[Path]:
+    """Write `path`'s attachments (mission.plan, map.json, targets.json, scenario.json,
+    ...) into `out` under their own names, and its metadata records as metadata.json;
+    the files written. A name is reduced to its last part: nothing lands outside `out`."""
+    log = read_flight(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        written = []
+        for name, data in log.attachments.items():
+            target = out / (Path(name).name or "attachment")
+            target.write_bytes(data)
+            written.append(target)
+        meta = out / "metadata.json"
+        meta.write_text(json.dumps({k: dict(v) for k, v in log.metadata.items()}, indent=1))
+    except OSError as exc:
+        raise LogError(f"extract --out {out}: cannot write: {exc.strerror or exc}") from None
+    return written + [meta]
+
+
+def _extract(args: argparse.Namespace) -> int:
+    written = extract(args.flight, args.out)
+    for path in written:
+        print(path)
+    return 0
+
+
+def _repair(args: argparse.Namespace) -> int:
+    out = args.out or args.flight.with_name(args.flight.stem + "-repaired.mcap")
+    done = repair(args.flight, out)
+    state = "was complete; rewritten" if done.was_complete else \
+        f"was truncated ({done.damage or 'no footer'}); everything before that kept"
+    print(f"{args.flight}: {state}: {done.messages} messages, {done.attachments} attachments, "
+          f"{done.metadata} metadata records -> {done.path}")
     return 0
 
 
@@ -76,6 +121,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory for the report files")
     p.add_argument("--ceiling-amsl", type=float, metavar="M", dest="ceiling_amsl",
                    help="report the share of airborne time above this altitude (e.g. 245)")
+    p.add_argument("--html", action="store_true",
+                   help="also write report.html: one self-contained page with the table, DRI, every plot "
+                   "and the run metadata")
     p.add_argument("--seed-reference", action="store_true",
                    help="show the seed's Table 5.3 values beside matching columns (46/vwsga+ ...)")
     p.set_defaults(func=_report)
+
+    p = sub.add_parser("extract", help="write a recording's attachments (the flown .plan, map, targets) as files",
+                       description="Write every attachment of a recorded flight (mission.plan — the mission "
+                       "as flown, ready for QGroundControl —, map.json, targets.json, scenario.json) and its "
+                       "metadata (metadata.json) into --out; prints the files written.")
+    p.add_argument("flight", type=Path, metavar="FLIGHT.mcap", help="a recorded flight")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory to write the files into")
+    p.set_defaults(func=_extract)
+
+    p = sub.add_parser("repair", help="rewrite a truncated recording (a killed writer) as a complete, indexed MCAP",
+                       description="Read every record of a recording up to its damage and write them again "
+                       "with chunk indexes, statistics, summary and footer, so that indexed readers (Foxglove, "
+                       "mcap's SeekingReader) open it. The source is left as it is.")
+    p.add_argument("flight", type=Path, metavar="FLIGHT.mcap", help="a (truncated) recording")
+    p.add_argument("--out", type=Path, metavar="FIXED.mcap", help="where to write (default FLIGHT-repaired.mcap)")
+    p.set_defaults(func=_repair)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 
 import fast_tsp
+import numba
 import numpy as np
 from python_tsp.heuristics import solve_tsp_local_search
 
@@ -44,7 +45,7 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
     if k <= 1:
         return np.arange(k)
     nodes = np.vstack([start, points])
-    dist = np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=2)
+    dist = distance_matrix(nodes)
     if solver == "fast-tsp":
         budget = time_limit_s if time_limit_s is not None else min(2.0, max(0.05, 0.002 * k))
         path = _two_opt_polish(dist, _fast_tsp_path(dist, budget))
@@ -56,6 +57,21 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
                                          else time_limit_s)
         path = np.asarray(path)
     return path[1:] - 1
+
+
+def distance_matrix(nodes: np.ndarray, *, chunk: int = 512) -> np.ndarray:
+    """(n, n) 3D distances, a block of rows at a time and one axis at a time: the (n, n, 3)
+    difference array of one broadcast would need three times the matrix's memory. The
+    sum runs x, y, z in order, as np.linalg.norm's does, so the values are the same."""
+    nodes = np.asarray(nodes, dtype=float)
+    dist = np.empty((len(nodes), len(nodes)))
+    for i in range(0, len(nodes), chunk):
+        block = dist[i:i + chunk]
+        block[:] = np.square(nodes[i:i + chunk, None, 0] - nodes[None, :, 0])
+        for axis in (1, 2):
+            block += np.square(nodes[i:i + chunk, None, axis] - nodes[None, :, axis])
+        np.sqrt(block, out=block)
+    return dist
 
 
 def route_length(points: np.ndarray, order: np.ndarray, start: np.ndarray) -> float:
@@ -94,10 +110,13 @@ def _fast_tsp_path(dist: np.ndarray, budget_s: float) -> np.ndarray:
     # Half the range holds the distances; the dummy's cost M to non-start nodes is
     # the top of the range, above any distance (see the module docstring).
     scale = min(_MM_PER_M, (_UINT16_MAX // 2) / max(dist.max(), 1e-9))
-    ints = np.full((n + 1, n + 1), _UINT16_MAX, dtype=np.int64)
-    ints[:n, :n] = np.rint(dist * scale)
+    # A uint16 array, not a list of lists: 2 bytes an entry instead of a Python int's ~36.
+    ints = np.full((n + 1, n + 1), _UINT16_MAX, dtype=np.uint16)
+    for i in range(0, n, 256):
+        block = dist[i:i + 256]
+        ints[i:i + len(block), :n] = np.rint(block * scale)
     ints[n, 0] = ints[0, n] = ints[n, n] = 0
-    tour = fast_tsp.find_tour(ints.tolist(), duration_seconds=budget_s)
+    tour = list(fast_tsp.find_tour(ints, duration_seconds=budget_s))
     tour = np.roll(tour, -tour.index(0))
     if tour[1] == n:   # walk away from the dummy so that it comes last
         tour = np.concatenate([[0], tour[1:][::-1]])
@@ -106,21 +125,36 @@ def _fast_tsp_path(dist: np.ndarray, budget_s: float) -> np.ndarray:
 
 def _two_opt_polish(dist: np.ndarray, path: np.ndarray) -> np.ndarray:
     """First-improvement 2-opt on an open path with fixed first node, on float costs."""
-    path = np.asarray(path).copy()
+    return _two_opt_kernel(np.ascontiguousarray(dist, dtype=np.float64), np.asarray(path, dtype=np.int64).copy())
+
+
+@numba.njit(cache=True)
+def _two_opt_kernel(dist, path):
+    # For each i, the best reversal of path[i+1 .. i+2+j] (the first on ties), taken if it
+    # gains; passes repeat until none does. Compiled: in numpy this loop was O(n) array
+    # temporaries per i, seconds on thousands of points.
     n = len(path)
     improved = True
     while improved:
         improved = False
         for i in range(n - 2):
             a, b = path[i], path[i + 1]
-            c = path[i + 2:]                                  # candidate segment ends
-            d = np.append(path[i + 3:], -1)                   # their successors (-1: path end)
-            before = dist[a, b] + np.where(d >= 0, dist[c, np.maximum(d, 0)], 0.0)
-            after = dist[a, c] + np.where(d >= 0, dist[b, np.maximum(d, 0)], 0.0)
-            gain = before - after
-            j = int(np.argmax(gain))
-            if gain[j] > 1e-9 * max(1.0, before[j]):
-                # reverse path[i+1 .. i+2+j]
-                path[i + 1:i + 3 + j] = path[i + 1:i + 3 + j][::-1]
+            best_j, best_gain, best_before = -1, -np.inf, 0.0
+            for j in range(n - 2 - i):
+                c = path[i + 2 + j]
+                before = dist[a, b]
+                after = dist[a, c]
+                if i + 3 + j < n:
+                    d = path[i + 3 + j]
+                    before = before + dist[c, d]
+                    after = after + dist[b, d]
+                else:
+                    before = before + 0.0
+                    after = after + 0.0
+                gain = before - after
+                if gain > best_gain:
+                    best_j, best_gain, best_before = j, gain, before
+            if best_j >= 0 and best_gain > 1e-9 * max(1.0, best_before):
+                path[i + 1:i + 3 + best_j] = path[i + 1:i + 3 + best_j][::-1].copy()
                 improved = True
     return path
