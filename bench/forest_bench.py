@@ -100,20 +100,7 @@ def reference_coverage(proxy: ProxyMap, viewpoints: np.ndarray, alpha_deg: float
                        extra_vertices: np.ndarray | None = None) -> CoverageReport:
     """coverage() before issue 13: dense (viewpoints x targets) cone and visibility
     matrices, every ray tested against every polyhedron's box (side faces only)."""
-    counted = np.concatenate([coverage_module._flat(proxy.boundary[:, :2]), coverage_module._flat(extra_vertices)])
-    poly_pts, faces, face_poly, face_side = [], [], [], []
-    offset = len(counted)
-    for p, ph in enumerate(proxy.polyhedra):
-        n = ph.n
-        b, t = offset + np.arange(n), offset + n + np.arange(n)
-        poly_pts += [np.asarray(ph.bottom, float), np.asarray(ph.top, float)]
-        for i in range(n):
-            j = (i + 1) % n
-            faces.append([b[i], b[j], t[j], t[i]])
-            face_poly.append(p)
-            face_side.append(i)
-        offset += 2 * n
-    targets = np.concatenate([counted] + poly_pts) if poly_pts else counted
+    counted, targets, faces, face_poly, face_side = coverage_module.eq41_targets(proxy, extra_vertices=extra_vertices)
     views = np.atleast_2d(np.asarray(viewpoints, float)).reshape(-1, 3)
     reach = np.linalg.norm(views[:, None, :2] - targets[None, :, :2], axis=2)
     in_cone = reach <= (views[:, None, 2] - targets[None, :, 2]) * np.tan(np.radians(alpha_deg) / 2) + CONE_TOLERANCE_M

@@ -97,16 +97,10 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
     return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(k, m))
 
 
-def coverage(
-    proxy: ProxyMap,
-    viewpoints: np.ndarray,
-    alpha_deg: float,
-    *,
-    extra_vertices: np.ndarray | None = None,
-    include_top_faces: bool = False,
-) -> CoverageReport:
-    """Eq. 4.1 for viewpoints (k, 3) over the side faces (and, optionally, top faces)
-    of `proxy`, its boundary vertices and `extra_vertices` ((s, 2) on the ground or (s, 3))."""
+def eq41_targets(proxy: ProxyMap, *, extra_vertices: np.ndarray | None = None, include_top_faces: bool = False):
+    """What Eq. 4.1 counts: (counted flat-ground vertices (c, 3), every target point
+    (counted first, then each polyhedron's bottom and top vertices), the faces as lists of
+    target indices, each face's polyhedron and side (-1: its top))."""
     counted = np.concatenate([_flat(proxy.boundary[:, :2]), _flat(extra_vertices)])
     poly_pts, faces, face_poly, face_side = [], [], [], []
     offset = len(counted)
@@ -125,6 +119,21 @@ def coverage(
             face_side.append(-1)
         offset += 2 * n
     targets = np.concatenate([counted] + poly_pts) if poly_pts else counted
+    return counted, targets, faces, face_poly, face_side
+
+
+def coverage(
+    proxy: ProxyMap,
+    viewpoints: np.ndarray,
+    alpha_deg: float,
+    *,
+    extra_vertices: np.ndarray | None = None,
+    include_top_faces: bool = False,
+) -> CoverageReport:
+    """Eq. 4.1 for viewpoints (k, 3) over the side faces (and, optionally, top faces)
+    of `proxy`, its boundary vertices and `extra_vertices` ((s, 2) on the ground or (s, 3))."""
+    counted, targets, faces, face_poly, face_side = eq41_targets(proxy, extra_vertices=extra_vertices,
+                                                                 include_top_faces=include_top_faces)
     views = np.atleast_2d(np.asarray(viewpoints, float)).reshape(-1, 3)
     seen = _seen_pairs(proxy, views, targets, np.tan(np.radians(alpha_deg) / 2))
     vertex_seen = np.asarray(seen[:, : len(counted)].sum(axis=0)).ravel() > 0
