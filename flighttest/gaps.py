@@ -7,10 +7,12 @@ across it. `GapDetector` is fed each channel's vehicle timestamps as they are re
 and returns a `Gap` whenever consecutive samples lie further apart than the channel's
 threshold: `periods` times its usual interval (learned as it goes, since the
 autopilot's rates differ — and the embedded simulator thins its streams at high
-speed-ups), and never under `min_gap_s`. A channel's first interval only teaches its
-rate, and the few seconds after the harness asks for new rates (`rates_changed`) are
-neither judged nor learned: a 1 Hz stream jitters about 1 s, and a switch-over skips a
-sample, which is no loss.
+speed-ups), and never under `min_gap_s`. A channel's first intervals only teach its
+rate — their median, so that one burst (two messages feeding one channel while the
+autopilot switches between them) or one late sample does not set it — and the few
+seconds after the harness asks for new rates (`rates_changed`) are neither judged nor
+learned: a 1 Hz stream jitters about 1 s, and a switch-over skips a sample, which is no
+loss.
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ MIN_GAP_S = 1.0      # vehicle seconds: shorter holes are jitter at any rate we 
 PERIODS = 5.0        # a hole is this many usual intervals without a sample
 SMOOTHING = 0.05     # weight of each new interval in the learned usual interval
 SETTLE_S = 3.0       # vehicle seconds after a change of stream rates when no hole is judged
+WARMUP_INTERVALS = 3  # a channel's first intervals: their median is its usual interval
 
 
 @dataclass(frozen=True)
@@ -50,6 +53,7 @@ class GapDetector:
         self.periods = periods
         self._last: dict[str, float] = {}
         self._interval: dict[str, float] = {}
+        self._warmup: dict[str, list[float]] = {}
         self._settle_until_s = -float("inf")
 
     def rates_changed(self) -> None:
@@ -57,6 +61,7 @@ class GapDetector:
         usual intervals are learned afresh, and the switch-over (a sample or two skipped
         or late, which is no loss) is not judged for SETTLE_S of vehicle time."""
         self._interval.clear()
+        self._warmup.clear()
         self._settle_until_s = max(self._last.values(), default=0.0) + SETTLE_S
 
     def threshold_s(self, channel: str) -> float:
@@ -78,8 +83,11 @@ class GapDetector:
         if t_s <= self._settle_until_s:
             return None   # the rates are switching over: neither judged nor learned
         usual = self._interval.get(channel)
-        if usual is None:  # the first interval teaches the rate (a 1 Hz stream jitters about 1 s)
-            self._interval[channel] = interval
+        if usual is None:  # the first intervals teach the rate (a 1 Hz stream jitters about 1 s)
+            first = self._warmup.setdefault(channel, [])
+            first.append(interval)
+            if len(first) == WARMUP_INTERVALS:
+                self._interval[channel] = sorted(first)[len(first) // 2]
             return None
         threshold = self.threshold_s(channel)
         if interval > threshold:

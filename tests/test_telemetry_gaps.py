@@ -58,20 +58,30 @@ def test_first_samples_repeats_out_of_order_and_other_channels_are_not_gaps():
 
 
 def test_a_1_hz_stream_and_a_change_of_rates_are_no_gap():
-    """A 1 Hz battery jitters about 1 s: its first interval teaches the rate and is never
+    """A 1 Hz battery jitters about 1 s: its first intervals teach the rate and are never
     a hole (it made every third clean flight 'degraded'); nor is the switch-over when the
     harness asks for new rates."""
     detector = GapDetector(["/vehicle/battery"])
-    assert detector.feed("/vehicle/battery", 4.92) is None
-    assert detector.feed("/vehicle/battery", 5.94) is None          # 1.02 s: the first interval
+    for t in (4.92, 5.94, 6.95, 7.97):                              # 1.02 s, 1.01 s, 1.02 s: teaching
+        assert detector.feed("/vehicle/battery", t) is None
     assert detector.threshold_s("/vehicle/battery") == pytest.approx(PERIODS * 1.02)
-    detector.rates_changed()                                        # rates asked for at 5.94
-    assert detector.feed("/vehicle/battery", 8.5) is None           # switching over: 2.56 s, not judged
-    assert detector.feed("/vehicle/battery", 8.9) is None
-    assert detector.feed("/vehicle/battery", 9.4) is None           # settled: 0.5 s teaches the new rate
-    assert detector.feed("/vehicle/battery", 9.9) is None
-    gap = detector.feed("/vehicle/battery", 9.9 + 3.0)              # 3 s > 5 x 0.5 s: a hole
+    detector.rates_changed()                                        # rates asked for at 7.97
+    assert detector.feed("/vehicle/battery", 10.5) is None          # switching over: 2.53 s, not judged
+    assert detector.feed("/vehicle/battery", 10.9) is None
+    for t in (11.4, 11.9, 12.4):                                    # settled: 0.5 s teaches the new rate
+        assert detector.feed("/vehicle/battery", t) is None
+    gap = detector.feed("/vehicle/battery", 12.4 + 3.0)             # 3 s > 5 x 0.5 s: a hole
     assert gap is not None and gap.threshold_s == pytest.approx(PERIODS * 0.5)
+
+
+def test_a_burst_while_two_messages_feed_one_channel_does_not_set_its_rate():
+    """Before the autopilot's BATTERY_STATUS supersedes SYS_STATUS both write the battery
+    channel: one 0.1 s interval among 1 s ones must not make a 1.02 s interval a hole
+    (a clean reference flight came out 'degraded' so)."""
+    detector = GapDetector(["/vehicle/battery"])
+    for t in (8.0, 8.1, 9.1, 10.1):                                 # 0.1 s, 1.0 s, 1.0 s
+        assert detector.feed("/vehicle/battery", t) is None
+    assert detector.feed("/vehicle/battery", 11.12) is None         # 1.02 s: jitter, not a hole
 
 
 def square_mission() -> Mission:
