@@ -270,3 +270,18 @@ def small_study(directory: Path) -> list[Path]:
         paths.append(write_flight(directory / name, flight, algorithm=algorithm,
                                   camera=vars(camera), attachments=attachments))
     return paths
+
+
+def mission_recording(path: Path, mission) -> Path:
+    """An MCAP holding only `mission` as its mission.plan attachment (what readers of a
+    recorded mission's meta need)."""
+    from mcap.writer import Writer
+
+    from planner.missionfile import plan_document
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        writer.add_attachment(create_time=0, log_time=0, name="mission.plan", media_type="application/json",
+                              data=json.dumps(plan_document(mission)).encode())
+        writer.finish()
+    return Path(path)

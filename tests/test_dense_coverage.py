@@ -142,20 +142,12 @@ def test_bad_spacing_is_refused_by_name(spacing):
 
 
 def test_table41_reads_dense_coverage_from_the_recorded_mission(tmp_path):
-    from mcap.writer import Writer
-
-    from planner.missionfile import plan_document
+    from flight_fixtures import mission_recording
     from scenarios.jobs import FlightOutcome
     from scenarios.table41 import TABLE41, aggregate, format_table41
 
     planned = plan_mission(monte_carlo_map(2), Constraints(40.0, 25.0, 35.0), "lawn30", launch_xy=TABLE41.launch_xy)
-    path = tmp_path / "f.mcap"
-    with open(path, "wb") as f:
-        writer = Writer(f)
-        writer.start()
-        writer.add_attachment(create_time=0, log_time=0, name="mission.plan", media_type="application/json",
-                              data=json.dumps(plan_document(planned.mission)).encode())
-        writer.finish()
+    path = mission_recording(tmp_path / "f.mcap", planned.mission)
     outcomes = [FlightOutcome("lawn30", 0, "lawn30", "completed", "", "summarising", mcap_path=path,
                               facts={"coverage_pct": planned.coverage.percent})]
     row = next(r for r in aggregate(outcomes, TABLE41) if r["section"] == "all" and r["algorithm"] == "lawn30")

@@ -52,23 +52,13 @@ def test_aggregate_reports_the_least_planned_clearance():
 
 
 def test_least_clearance_read_from_the_recorded_mission(tmp_path):
-    import json
-
-    from mcap.writer import Writer
-
     from planner.constraints import Constraints
     from planner.generators import monte_carlo_map
-    from planner.missionfile import plan_document
     from planner.pipeline import plan_mission
+    from flight_fixtures import mission_recording
     from scenarios.table41 import min_clearance
 
     planned = plan_mission(monte_carlo_map(2), Constraints(40.0, 25.0, 35.0), "lawn30", launch_xy=TABLE41.launch_xy)
-    path = tmp_path / "f.mcap"
-    with open(path, "wb") as f:
-        writer = Writer(f)
-        writer.start()
-        writer.add_attachment(create_time=0, log_time=0, name="mission.plan", media_type="application/json",
-                              data=json.dumps(plan_document(planned.mission)).encode())
-        writer.finish()
+    path = mission_recording(tmp_path / "f.mcap", planned.mission)
     outcome = FlightOutcome("lawn30", 0, "lawn30", "completed", "", "summarising", mcap_path=path)
     assert min_clearance(outcome) == pytest.approx(planned.clearance.min_m) and planned.clearance.min_m >= 3.0
