@@ -59,10 +59,13 @@ def _report(args: argparse.Namespace) -> int:
     seed = TABLE_5_3 if args.seed_reference else None
     print(format_table(summaries, seed))
     print(format_targets(summaries))
-    paths = write_report(summaries, args.out, seed_reference=seed)
-    if args.html:
-        paths["report.html"] = write_html(summaries, Path(args.out) / "report.html", images=list(paths.values()),
-                                          seed_reference=seed)
+    try:
+        paths = write_report(summaries, args.out, seed_reference=seed)
+        if args.html:
+            paths["report.html"] = write_html(summaries, Path(args.out) / "report.html",
+                                              images=list(paths.values()), seed_reference=seed)
+    except OSError as exc:
+        raise LogError(f"report --out {args.out}: cannot write: {exc.strerror or exc}") from None
     print(f"wrote {len(paths)} files to {args.out}")
     return 0
 

@@ -147,7 +147,10 @@ def run(args: argparse.Namespace) -> int:
     if args.wpl:
         write_wpl(result.mission, args.wpl)
     if args.figure:
-        plot_plan(proxy, result.mission, constraints, args.figure)
+        try:
+            plot_plan(proxy, result.mission, constraints, args.figure)
+        except OSError as exc:
+            raise MissionError(f"--figure {args.figure}: cannot write: {exc.strerror or exc}") from None
     summary = _summary(result, args, proxy)
     if args.json:
         json.dump(summary, sys.stdout, indent=1)

@@ -116,3 +116,15 @@ def test_plan_figure_draws_the_plan_before_it_flies(tmp_path):
     image = matplotlib.image.imread(png)
     assert image.shape[0] > 500 and image.shape[1] > 1200
     assert image[..., :3].std() > 0.1          # drawn, not blank
+
+
+def test_an_unwritable_figure_or_report_folder_is_bad_input_not_an_internal_error(tmp_path, capsys):
+    from flighttest.cli import main
+    from flight_fixtures import small_study
+    assert main(["plan", "--generate", "montecarlo:3", "--algorithm", "lawn30", "--alpha", "46", "--z-min", "30",
+                 "--z-max", "40", "--launch=-2,-2", "--out", str(tmp_path / "p.plan"),
+                 "--figure", "/proc/no-such-dir/plan.png"]) == 2
+    assert "--figure /proc/no-such-dir/plan.png: cannot write" in capsys.readouterr().err
+    flights = small_study(tmp_path)
+    assert main(["report", str(flights[0]), "--out", "/proc/no-such-dir", "--html"]) == 2
+    assert "report --out /proc/no-such-dir: cannot write" in capsys.readouterr().err
