@@ -41,6 +41,7 @@ from .adapter import Adapter, adapter_for, set_custom_mode
 from .connection import ConnectFailed, autopilot_name, connect, route_mavsdk_log
 from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
+from .foxglove import FoxgloveView
 from .mission_items import MissionItems, mission_items, plan_attachment
 from .geofence import FenceWatch, fence_items
 from .obstacles import DEFAULT_BODY_RADIUS_M, TrackWatch
@@ -528,7 +529,7 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     wall_start = time.monotonic()
     out = Path(out)
     route_mavsdk_log()
-    recorder = Recorder(out)
+    recorder = Recorder(out, view=FoxgloveView(mission, trees))
     status, reason, detected = "failed", "", autopilot or "unknown"
     story: _Story | None = None
     try:

@@ -1,8 +1,12 @@
 """One MCAP file per flight, as docs/mcap-format.md specifies.
 
-`log_time` is vehicle time; `publish_time` is the ground station's wall clock. Chunks are
-small and flushed at least every `flush_interval_s` of wall time, so a recorder that is
-killed leaves a file readable message by message up to its last chunk.
+`log_time` is UTC: the vehicle time of the sample plus the UTC instant of vehicle time
+zero, fixed at the first sample (wall clock then, minus that sample's vehicle time) and
+written as the `clock` metadata record, so flights sit at their real date on a viewer's
+timeline and vehicle time stays exact (every payload's `t`). `publish_time` is the ground
+station's wall clock. Chunks are small and flushed at least every `flush_interval_s` of
+wall time, so a recorder that is killed leaves a file readable message by message up to
+its last chunk.
 """
 from __future__ import annotations
 
@@ -17,6 +21,7 @@ from mcap.records import Attachment, Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from .foxglove import FoxgloveView
 from .schemas import FOXGLOVE_TIMESTAMPED, TOPICS
 
 CHUNK_BYTES = 64 * 1024
@@ -32,9 +37,10 @@ def _finite(value):
 class Recorder:
     """Writes the channels of schemas.TOPICS, attachments and metadata records to `path`.
 
-    Use as a context manager; `close(outcome=...)` writes the `outcome` record."""
+    Use as a context manager; `close(outcome=...)` writes the `outcome` record. `view`
+    derives the Foxglove viewer channels (schemas.VIEWER_TOPICS) from the samples."""
 
-    def __init__(self, path: Path, *, flush_interval_s: float = 1.0):
+    def __init__(self, path: Path, *, flush_interval_s: float = 1.0, view: FoxgloveView | None = None):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
@@ -53,6 +59,8 @@ class Recorder:
         self._writer.flush()  # schemas and channels reach the disk before any data
         self.closed = False
         self.counts: dict[str, int] = {topic: 0 for topic in TOPICS}
+        self.utc_at_zero_ns: int | None = None   # UTC of vehicle time 0, from the first sample
+        self._view = view
 
     def write(self, topic: str, t_s: float, payload: dict) -> bool:
         """Record `payload` on `topic` at vehicle time `t_s` (seconds since boot).
@@ -61,19 +69,39 @@ class Recorder:
         returns whether it was written."""
         if self.closed:
             return False
-        log_ns = int(round(t_s * 1e9))
-        if log_ns < self._last_ns.get(topic, 0):
+        vehicle_ns = int(round(t_s * 1e9))
+        if self.utc_at_zero_ns is None:
+            self._start_clock(vehicle_ns)
+        if not self._add(topic, vehicle_ns, payload):
             return False
-        self._last_ns[topic] = log_ns
+        if self._view is not None:
+            for derived, body in self._view.derive(topic, payload):
+                self._add(derived, vehicle_ns, body)
+        if time.monotonic() - self._last_flush >= self._flush_interval_s:
+            self.flush()
+        return True
+
+    def _start_clock(self, vehicle_ns: int) -> None:
+        self.utc_at_zero_ns = time.time_ns() - vehicle_ns
+        self._writer.add_metadata("clock", {"log_time": "utc", "utc_at_vehicle_zero_ns": str(self.utc_at_zero_ns)})
+        if self._view is not None:
+            # Just before the first sample, so the first transform of the vehicle is not older.
+            static_ns = max(0, vehicle_ns - 1_000_000_000)
+            for topic, body in self._view.statics():
+                self._add(topic, static_ns, body)
+
+    def _add(self, topic: str, vehicle_ns: int, payload: dict) -> bool:
+        if vehicle_ns < self._last_ns.get(topic, 0):
+            return False
+        self._last_ns[topic] = vehicle_ns
+        log_ns = self.utc_at_zero_ns + vehicle_ns
         body = {key: _finite(value) for key, value in payload.items()}
-        body["t"] = log_ns / 1e9
+        body["t"] = vehicle_ns / 1e9
         if topic in FOXGLOVE_TIMESTAMPED:
             body["timestamp"] = {"sec": log_ns // 1_000_000_000, "nsec": log_ns % 1_000_000_000}
         self._writer.add_message(self._channels[topic], log_time=log_ns,
                                  publish_time=time.time_ns(), data=json.dumps(body).encode())
         self.counts[topic] += 1
-        if time.monotonic() - self._last_flush >= self._flush_interval_s:
-            self.flush()
         return True
 
     def flush(self) -> None:
@@ -114,6 +142,16 @@ class Recording:
     log_times_ns: dict[str, tuple[int, ...]]
     attachments: dict[str, bytes]
     metadata: dict[str, dict[str, str]]
+
+    @property
+    def utc_at_zero_ns(self) -> int:
+        """The UTC instant of vehicle time zero (the `clock` record; 0 in files older
+        than it, whose log time was vehicle time)."""
+        return int(self.metadata.get("clock", {}).get("utc_at_vehicle_zero_ns", 0))
+
+    def vehicle_times_ns(self, topic: str) -> tuple[int, ...]:
+        zero = self.utc_at_zero_ns
+        return tuple(t - zero for t in self.log_times_ns.get(topic, ()))
 
     def topic(self, name: str) -> tuple[dict, ...]:
         return self.messages.get(name, ())

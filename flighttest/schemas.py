@@ -1,7 +1,9 @@
 """JSON schemas of the recorded channels (docs/mcap-format.md is the contract).
 
 Foxglove's well-known schemas (`foxglove.LocationFix`, `foxglove.Log`) are used where one
-fits so that a recording opens in Foxglove's Map and Log panels; the rest are ours.
+fits so that a recording opens in Foxglove's Map and Log panels; the rest are ours. The
+viewer channels (VIEWER_TOPICS: FrameTransform, PoseInFrame, SceneUpdate, GeoJSON) are
+derived from the others for Foxglove's 3D and Map panels (flighttest/foxglove.py).
 Every payload also carries `t`, the vehicle time in seconds.
 """
 from __future__ import annotations
@@ -96,6 +98,49 @@ CAMERA_STATUS = _schema(
     "flighttest.CameraStatus", "Camera capture state (CAMERA_CAPTURE_STATUS)",
     video_on=_BOOL, image_count=_INT, recording_time_s=_NUM)
 
+_VECTOR3 = {"title": "foxglove.Vector3", "type": "object", "properties": {"x": _NUM, "y": _NUM, "z": _NUM}}
+_QUATERNION = {"title": "foxglove.Quaternion", "type": "object",
+               "properties": {"x": _NUM, "y": _NUM, "z": _NUM, "w": _NUM}}
+_POSE = {"title": "foxglove.Pose", "type": "object", "properties": {"position": _VECTOR3, "orientation": _QUATERNION}}
+_COLOR = {"title": "foxglove.Color", "type": "object", "properties": {"r": _NUM, "g": _NUM, "b": _NUM, "a": _NUM}}
+_POINTS = {"type": "array", "items": {"title": "foxglove.Point3", "type": "object",
+                                      "properties": {"x": _NUM, "y": _NUM, "z": _NUM}}}
+
+
+def _foxglove(name: str, description: str, **properties) -> dict:
+    return {"title": f"foxglove.{name}", "description": f"{description} (Foxglove well-known schema, plus t)",
+            "type": "object", "properties": {"t": _NUM, **properties}}
+
+
+FRAME_TRANSFORM = _foxglove(
+    "FrameTransform", "A transform between two reference frames: map -> home, home -> base_link",
+    timestamp=_TIME, parent_frame_id=_STR, child_frame_id=_STR, translation=_VECTOR3, rotation=_QUATERNION)
+
+POSE_IN_FRAME = _foxglove("PoseInFrame", "The vehicle's pose in the home frame (ENU, FLU body)",
+                          timestamp=_TIME, frame_id=_STR, pose=_POSE)
+
+SCENE_UPDATE = _foxglove(
+    "SceneUpdate", "The map's polyhedra, boundary and the planned route, in the map frame",
+    deletions={"type": "array", "items": {"title": "foxglove.SceneEntityDeletion", "type": "object",
+                                          "properties": {"timestamp": _TIME, "type": _INT, "id": _STR}}},
+    entities={"type": "array", "items": {
+        "title": "foxglove.SceneEntity", "type": "object",
+        "properties": {
+            "timestamp": _TIME, "frame_id": _STR, "id": _STR, "frame_locked": _BOOL,
+            "metadata": {"type": "array", "items": {"title": "foxglove.KeyValuePair", "type": "object",
+                                                    "properties": {"key": _STR, "value": _STR}}},
+            "lines": {"type": "array", "items": {
+                "title": "foxglove.LinePrimitive", "type": "object",
+                "properties": {"type": _INT, "pose": _POSE, "thickness": _NUM, "scale_invariant": _BOOL,
+                               "points": _POINTS, "color": _COLOR}}},
+            "triangles": {"type": "array", "items": {
+                "title": "foxglove.TriangleListPrimitive", "type": "object",
+                "properties": {"pose": _POSE, "points": _POINTS, "color": _COLOR}}},
+        }}})
+
+GEOJSON = _foxglove("GeoJSON", "The planned route, waypoints, launch point and geofence",
+                    geojson={"type": "string", "description": "a GeoJSON FeatureCollection"})
+
 # topic -> schema; the recorder registers exactly these channels.
 TOPICS: dict[str, dict] = {
     "/vehicle/global_position": GLOBAL_POSITION,
@@ -111,7 +156,15 @@ TOPICS: dict[str, dict] = {
     "/flight/event": FLIGHT_EVENT,
     "/camera/capture": CAMERA_CAPTURE,
     "/camera/status": CAMERA_STATUS,
+    "/tf": FRAME_TRANSFORM,
+    "/vehicle/pose": POSE_IN_FRAME,
+    "/map/scene": SCENE_UPDATE,
+    "/mission/geojson": GEOJSON,
 }
 
-# Topics whose schema is Foxglove's: they carry a {sec, nsec} `timestamp` as well.
-FOXGLOVE_TIMESTAMPED = frozenset(t for t, s in TOPICS.items() if s["title"].startswith("foxglove."))
+# Channels derived from the others for the viewers; nothing reads them back.
+VIEWER_TOPICS = frozenset({"/tf", "/vehicle/pose", "/map/scene", "/mission/geojson"})
+
+# Topics whose Foxglove schema has a {sec, nsec} `timestamp` (UTC, like the log time).
+FOXGLOVE_TIMESTAMPED = frozenset(t for t, s in TOPICS.items()
+                                 if s["title"].startswith("foxglove.") and "timestamp" in s["properties"])

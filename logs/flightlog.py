@@ -17,7 +17,7 @@ from mcap.exceptions import InvalidMagic
 from mcap.records import Attachment, Channel as McapChannel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
-from flighttest.schemas import TOPICS
+from flighttest.schemas import TOPICS, VIEWER_TOPICS
 from planner.camera import Camera, camera_from_record
 from planner.mapfile import loads_map
 from planner.proxy import ProxyError, ProxyMap
@@ -129,7 +129,9 @@ def _columns(payloads: list[dict]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     return cols.pop("t"), cols
 
 
-def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[str]) -> list[dict]:
+def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[str], zero_ns: int) -> list[dict]:
+    """Each message as a dict; one without a usable `t` gets its log time less `zero_ns`
+    (the clock record's UTC of vehicle time zero) as its vehicle time."""
     schema = TOPICS.get(topic)
     payloads = []
     bad = foreign = 0
@@ -144,7 +146,7 @@ def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[st
             continue
         t = p.get("t")
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
-            p["t"] = log_time / 1e9
+            p["t"] = (log_time - zero_ns) / 1e9
         if schema is not None and not _conforms(p, schema):
             foreign += 1
             continue
@@ -229,7 +231,7 @@ class _Scan:
     attachments: dict[str, bytes] = field(default_factory=dict)
     complete: bool = False
     n_messages: int = 0
-    last_ns: int = 0
+    damage: str = ""   # why reading stopped before the footer
 
 
 def _scan(f, warnings: list[str]) -> _Scan:
@@ -240,7 +242,6 @@ def _scan(f, warnings: list[str]) -> _Scan:
             if isinstance(record, Message):
                 scan.raw.setdefault(record.channel_id, []).append((record.log_time, record.data))
                 scan.n_messages += 1
-                scan.last_ns = max(scan.last_ns, record.log_time)
             elif isinstance(record, McapChannel):
                 scan.channels[record.id] = (record.topic, scan.schemas.get(record.schema_id, ""),
                                             record.message_encoding)
@@ -255,10 +256,19 @@ def _scan(f, warnings: list[str]) -> _Scan:
     except InvalidMagic:
         scan.complete = True  # the leading magic was fine: only the trailing one is damaged
     except Exception as exc:  # a damaged record can fail the parser in any way (a flipped byte: OverflowError)
-        warnings.append(
-            f"recording is truncated or damaged ({type(exc).__name__}); read {scan.n_messages} "
-            f"messages up to vehicle time {scan.last_ns / 1e9:.1f} s — metrics cover only that part")
+        scan.damage = type(exc).__name__
     return scan
+
+
+def _utc_at_zero_ns(clock: dict[str, str], warnings: list[str]) -> int:
+    """The clock record's UTC of vehicle time zero; 0 (log time was vehicle time) in
+    recordings older than it."""
+    text = clock.get("utc_at_vehicle_zero_ns", "0")
+    try:
+        return int(text)
+    except ValueError:
+        warnings.append(f"clock record: utc_at_vehicle_zero_ns {text!r} is not an integer; taken as 0")
+        return 0
 
 
 def read_flight(path: str | Path) -> FlightLog:
@@ -277,11 +287,14 @@ def read_flight(path: str | Path) -> FlightLog:
         scan = _scan(f, warnings)
 
     by_topic: dict[str, Channel] = {}
+    zero_ns = _utc_at_zero_ns(scan.metadata.get("clock", {}), warnings)
     for cid, (topic, schema, encoding) in scan.channels.items():
+        if topic in VIEWER_TOPICS:   # derived from the others, for Foxglove alone
+            continue
         if encoding != "json":
             warnings.append(f"{topic}: message encoding {encoding!r} is not json; skipped")
             continue
-        payloads = _decode_payloads(topic, scan.raw.get(cid, []), warnings)
+        payloads = _decode_payloads(topic, scan.raw.get(cid, []), warnings, zero_ns)
         if not payloads:
             by_topic[topic] = Channel(topic, schema, np.zeros(0), {})
             continue
@@ -289,6 +302,10 @@ def read_flight(path: str | Path) -> FlightLog:
         order = np.argsort(t, kind="stable")
         by_topic[topic] = Channel(topic, schema, t[order], {k: v[order] for k, v in cols.items()})
 
+    if scan.damage:
+        end = max((float(ch.t[-1]) for ch in by_topic.values() if len(ch)), default=0.0)
+        warnings.insert(0, f"recording is truncated or damaged ({scan.damage}); read {scan.n_messages} "
+                           f"messages up to vehicle time {end:.1f} s — metrics cover only that part")
     if not any(len(by_topic.get(topic, ())) for topic in KNOWN_TOPICS) and "flight" not in scan.metadata:
         found = sorted(by_topic) or "no channels"
         raise LogError(f"{path}: not a flighttest recording: no message on any flighttest topic and no "

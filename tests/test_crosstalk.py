@@ -110,7 +110,7 @@ async def test_two_harnesses_calling_one_simulator_only_the_first_is_answered(tm
         else:
             assert result.status == "completed"
             assert assert_only_own_vehicle(result.mcap_path, HOMES[0]) > 50
-            t = read_recording(result.mcap_path).log_times_ns["/vehicle/global_position"]
+            t = read_recording(result.mcap_path).vehicle_times_ns("/vehicle/global_position")
             spans.append((t[0], t[-1]))
     if len(spans) == 2:   # one after the other, in the simulator's own vehicle time
         (a0, a1), (b0, b1) = sorted(spans)

@@ -70,10 +70,13 @@ def assert_flown_as_planned(mission: Mission, path: Path, *, autopilot: str) -> 
     assert recording.metadata["flight"]["autopilot"] == autopilot
     assert read_plan_bytes(recording.attachments["mission.plan"]).n == mission.n
 
-    # Vehicle-time stamps: increasing on every channel, payload "t" equal to log_time.
+    # Stamps increasing on every channel; log time is UTC, payload "t" the vehicle time
+    # that log time minus the clock record's zero gives back.
+    zero = recording.utc_at_zero_ns
+    assert zero > 1.7e18   # a real date (after 2023), not time since boot
     for topic, times in recording.log_times_ns.items():
         assert list(times) == sorted(times), topic
-        assert all(abs(m["t"] - ns / 1e9) < 1e-6 for m, ns in zip(recording.topic(topic), times))
+        assert all(abs(m["t"] - (ns - zero) / 1e9) < 1e-6 for m, ns in zip(recording.topic(topic), times))
     fixes = recording.topic("/vehicle/global_position")
     fix_times = np.array(recording.log_times_ns["/vehicle/global_position"])
     assert len(fixes) > 100 and np.all(np.diff(fix_times) > 0)
@@ -98,10 +101,36 @@ def assert_flown_as_planned(mission: Mission, path: Path, *, autopilot: str) -> 
     assert events == ["connected", "healthy", "uploaded", "armed"] + events[4:6] + [
         "mission_finished", "landed", "disarmed"]
     assert set(events[4:6]) == {"takeoff", "mission_started"}
-    for topic, name in (("/vehicle/location_fix", "LocationFix"), ("/vehicle/status_text", "Log")):
+    for topic, name in (("/vehicle/location_fix", "LocationFix"), ("/vehicle/status_text", "Log"),
+                        ("/tf", "FrameTransform"), ("/vehicle/pose", "PoseInFrame"),
+                        ("/map/scene", "SceneUpdate"), ("/mission/geojson", "GeoJSON")):
         schema = json.loads((FOXGLOVE / f"{name}.json").read_text())
+        assert recording.topic(topic), topic
         for message in recording.topic(topic)[:20]:
             jsonschema.validate(message, schema)
+    assert_foxglove_scene(mission, recording)
+
+
+def assert_foxglove_scene(mission: Mission, recording) -> None:
+    """Foxglove's 3D panel has a frame tree (map -> home -> base_link) that follows the
+    local position, and its Map panel the planned route."""
+    tf = recording.topic("/tf")
+    assert (tf[0]["parent_frame_id"], tf[0]["child_frame_id"]) == ("map", "home")
+    body = [m for m in tf if m["child_frame_id"] == "base_link"]
+    local = recording.topic("/vehicle/local_position")
+    assert body and len(body) == len(local) - sum(1 for m in local if m["t"] < tf[0]["t"])
+    by_t = {m["t"]: m for m in local}
+    for m in body[::25]:
+        p = by_t[m["t"]]
+        assert (m["translation"]["x"], m["translation"]["y"], m["translation"]["z"]) == pytest.approx(
+            (p["east_m"], p["north_m"], -p["down_m"]), abs=1e-9)
+        q = m["rotation"]
+        assert q["x"] ** 2 + q["y"] ** 2 + q["z"] ** 2 + q["w"] ** 2 == pytest.approx(1.0)
+    geo = json.loads(recording.topic("/mission/geojson")[0]["geojson"])
+    route = next(f for f in geo["features"] if f["geometry"]["type"] == "LineString")
+    assert len(route["geometry"]["coordinates"]) == mission.n + 1 + (mission.end == "rtl")
+    scene = recording.topic("/map/scene")[0]
+    assert "planned_route" in {e["id"] for e in scene["entities"]}
 
 
 def read_plan_bytes(data: bytes) -> Mission:
@@ -123,7 +152,7 @@ async def test_planner_mission_flies_end_to_end_on_embedded_sitl(tmp_path):
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     map_json = dumps_map(proxy).encode()
     async with sitl("embedded", home=home, speedup=30.0) as url:
-        result = await fly_mission(mission, url=url, out=out, speedup=30.0,
+        result = await fly_mission(mission, url=url, out=out, speedup=30.0, trees=proxy,
                                    attachments={"map.json": map_json},
                                    metadata={"backend": "embedded"}, progress=seen.append)
     assert result.status == "completed", result.reason
@@ -139,6 +168,8 @@ async def test_planner_mission_flies_end_to_end_on_embedded_sitl(tmp_path):
     assert max(t["thrust_n"] or 0.0 for t in truth) > 0.909 * 9.81 * 0.9  # ~ the weight in hover
     assert recording.attachments["map.json"] == map_json
     assert recording.metadata["flight"]["algorithm"] == mission.algorithm
+    trees = next(e for e in recording.topic("/map/scene")[0]["entities"] if e["id"] == "trees")
+    assert len(trees["triangles"][0]["points"]) == sum(9 * p.n - 6 for p in proxy.polyhedra)
 
 
 @pytest.mark.slow

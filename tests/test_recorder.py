@@ -38,12 +38,15 @@ def test_roundtrip_keeps_vehicle_time_and_contract_fields(tmp_path):
         reader = make_reader(f)
         got = [(c.topic, m.log_time) for _, c, m in reader.iter_messages()]
         assert reader.get_summary().statistics.message_count == 2
-    assert got == [("/vehicle/global_position", 1_500_000_000), ("/vehicle/status_text", 2_250_000_000)]
     recording = read_recording(path)
+    zero = recording.utc_at_zero_ns   # log time is UTC: vehicle time plus the clock record's zero
+    assert abs(zero + 1_500_000_000 - time.time_ns()) < 60e9
+    assert got == [("/vehicle/global_position", zero + 1_500_000_000), ("/vehicle/status_text", zero + 2_250_000_000)]
     position = recording.topic("/vehicle/global_position")[0]
     assert position["t"] == 1.5 and position["alt_rel_m"] is None  # NaN -> null
     log = recording.topic("/vehicle/status_text")[0]
-    assert log["timestamp"] == {"sec": 2, "nsec": 250_000_000}
+    stamp = zero + 2_250_000_000   # Foxglove's timestamp is the UTC log time
+    assert log["timestamp"] == {"sec": stamp // 10**9, "nsec": stamp % 10**9}
     assert recording.attachments["mission.plan"] == b'{"fileType": "Plan"}'
     assert recording.metadata["flight"]["speedup"] == "10"
     assert recording.metadata["outcome"]["status"] == "completed"
@@ -97,7 +100,7 @@ def test_sigkilled_recorder_leaves_a_readable_file(tmp_path):
     recording = read_recording(path)
     fixes = recording.topic("/vehicle/global_position")
     assert len(fixes) >= 200  # everything up to a flush that happened after "writing"
-    times = recording.log_times_ns["/vehicle/global_position"]
+    times = recording.vehicle_times_ns("/vehicle/global_position")
     assert list(times) == sorted(times) and times[0] == 0
     assert all(math.isclose(f["t"], i * 0.01) for i, f in enumerate(fixes))
     assert recording.attachments == {"mission.plan": b"{}"}
