@@ -305,7 +305,8 @@ def read_flight(path: str | Path) -> FlightLog:
     if scan.damage:
         end = max((float(ch.t[-1]) for ch in by_topic.values() if len(ch)), default=0.0)
         warnings.insert(0, f"recording is truncated or damaged ({scan.damage}); read {scan.n_messages} "
-                           f"messages up to vehicle time {end:.1f} s — metrics cover only that part")
+                           f"messages up to vehicle time {end:.1f} s — metrics cover only that part "
+                           f"(`flighttest repair {path.name}` writes it out complete and indexed)")
     if not any(len(by_topic.get(topic, ())) for topic in KNOWN_TOPICS) and "flight" not in scan.metadata:
         found = sorted(by_topic) or "no channels"
         raise LogError(f"{path}: not a flighttest recording: no message on any flighttest topic and no "

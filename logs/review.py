@@ -1,14 +1,18 @@
 """Replay recorded flights into Rerun (0.41) for review.
 
 One recording holds every flight given: the map (boundary and polyhedra as meshes) once
-under /world/map (a flight over a different map gets its own /world/<flight>/map), and
-per flight /world/<flight>/{planned,flown,vehicle,footprint,targets}, time series
+under /world/map, with its outlines under /geo/map so the map view shows the area
+offline too (a flight over a different map gets its own /world/<flight>/map), the
+target names once under /world/targets, and per flight
+/world/<flight>/{planned,flown,vehicle,footprint,targets} (a flight's DRI balls stacked
+above each target in flight order, their labels on hover), time series
 /series/<quantity>/<flight> (in the flight's colour, named in the legend), its events
 and status texts as a TextLog under /log/<flight>, and the geodetic track and targets
 under /geo/<flight>.
 Time-varying data sits on two timelines: `vehicle_time` (as recorded) and `mission_time`
-(since takeoff, so flights line up). A blueprint lays out a 3D view, the four time
-series (on the whole flight), the text log and a map view.
+(since takeoff, so flights line up). A blueprint lays out a 3D view (all flights, and a
+tab per flight to look at one alone), the four time series (on the whole flight), the
+text log and a map view.
 """
 from __future__ import annotations
 
@@ -36,7 +40,10 @@ from .targets import Target
 QUANTITIES = ("altitude", "speed", "battery", "distance")
 DRI_RGB = {"undetectable": (214, 39, 40), "detectable": (255, 127, 14),
            "recognizable": (188, 189, 34), "identifiable": (44, 160, 44)}
+BOUNDARY_RGB, TREE_RGB = (220, 30, 30), (46, 125, 50)
 APP_ID = "flighttest-review"
+TARGET_STACK_M = 2.5
+MAX_FLIGHT_TABS = 12   # one 3D tab per flight up to this many (a campaign has hundreds)
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
            (227, 119, 194), (127, 127, 127), (23, 190, 207))
 
@@ -69,10 +76,15 @@ def same_map(a: ProxyMap, b: ProxyMap) -> bool:
                     for p, q in zip(a.polyhedra, b.polyhedra)))
 
 
-def _map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map") -> None:
+def _map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map", geo: str = "geo/map") -> None:
+    """The boundary and polyhedra in 3D, and their outlines on the map view too, so the
+    map view shows the area even offline (where no map tiles load)."""
     b = np.asarray(proxy.boundary, dtype=float)
     ring = np.column_stack([b[:, 0], b[:, 1], np.zeros(len(b))])
-    rec.log(f"{entity}/boundary", rr.LineStrips3D([np.vstack([ring, ring[:1]])], colors=[(220, 30, 30)]),
+    closed = np.vstack([ring, ring[:1]])
+    rec.log(f"{entity}/boundary", rr.LineStrips3D([closed], colors=[BOUNDARY_RGB]), static=True)
+    rec.log(f"{geo}/boundary", rr.GeoLineStrings(lat_lon=[enu_to_geodetic(proxy.origin, closed)[:, :2]],
+                                                 colors=[BOUNDARY_RGB], radii=rr.Radius.ui_points(2.0)),
             static=True)
     if proxy.polyhedra:
         tris = np.concatenate([polyhedron_triangles(p) for p in proxy.polyhedra])
@@ -80,6 +92,10 @@ def _map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map") ->
             vertex_positions=tris.reshape(-1, 3),
             triangle_indices=np.arange(len(tris) * 3).reshape(-1, 3),
             albedo_factor=(46, 125, 50, 170)), static=True)
+        outlines = [enu_to_geodetic(proxy.origin, np.vstack([p.bottom, p.bottom[:1]]))[:, :2]
+                    for p in proxy.polyhedra]
+        rec.log(f"{geo}/polyhedra", rr.GeoLineStrings(lat_lon=outlines, colors=[TREE_RGB],
+                                                      radii=rr.Radius.ui_points(1.0)), static=True)
 
 
 def _series(rec: rr.RecordingStream, entity: str, t: np.ndarray, t0: float, values: np.ndarray) -> None:
@@ -91,7 +107,7 @@ def _series(rec: rr.RecordingStream, entity: str, t: np.ndarray, t0: float, valu
                      columns=rr.Scalars.columns(scalars=values[ok]))
 
 
-def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour) -> None:
+def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index: int) -> None:
     sr = s.series
     t, pos = sr.t, sr.xyz
     t0 = sr.takeoff_s if sr.takeoff_s is not None else (t[0] if len(t) else 0.0)
@@ -117,10 +133,13 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour) -> Non
             lat_lon=target_lla[:, :2], radii=rr.Radius.ui_points(8.0),
             colors=[DRI_RGB[r.dri_class] for r in s.dri]), static=True)
     if s.dri:
+        # One ball per flight stacked above each target (flight i at i x 2.5 m), its DRI
+        # class's colour; the label shows on hover, so six flights' labels do not overlap.
+        lift = np.array([0.0, 0.0, 1.0 + TARGET_STACK_M * index])
         rec.log(f"{world}/targets", rr.Points3D(
-            [r.position for r in s.dri], radii=[1.0] * len(s.dri),
-            colors=[DRI_RGB[r.dri_class] for r in s.dri],
-            labels=[f"{r.target.name}: {r.pixels:.0f} px {r.dri_class}" for r in s.dri]), static=True)
+            [np.asarray(r.position, float) + lift for r in s.dri], radii=[1.0] * len(s.dri),
+            colors=[DRI_RGB[r.dri_class] for r in s.dri], show_labels=False,
+            labels=[f"{s.label}: {r.target.name} {r.pixels:.0f} px {r.dri_class}" for r in s.dri]), static=True)
     for quantity, tt, values in (("altitude", sr.t, sr.alt_amsl_m), ("speed", sr.t, sr.speed_ms),
                                  ("battery", sr.battery_t, sr.battery_pct),
                                  ("distance", sr.t, sr.distance_m)):
@@ -141,12 +160,27 @@ def _whole_flight() -> list:
             for timeline in ("vehicle_time", "mission_time")]
 
 
-def blueprint() -> rrb.Blueprint:
+def _target_names(rec: rr.RecordingStream, summaries: Sequence[FlightSummary]) -> None:
+    """Each target's name once, on the ground under its stack of per-flight balls."""
+    first = next((s for s in summaries if s.dri), None)
+    if first is not None:
+        rec.log("world/targets", rr.Points3D([r.position for r in first.dri], radii=[0.4] * len(first.dri),
+                                             colors=[(60, 60, 60)], labels=[r.target.name for r in first.dri],
+                                             show_labels=True), static=True)
+
+
+def blueprint(names: Sequence[str] = ()) -> rrb.Blueprint:
+    """3D (all flights, then one tab per flight so each can be looked at alone), the map
+    view, the four time series on the whole flight and the text log."""
     units = {"altitude": "altitude (m AMSL)", "speed": "speed (m/s)", "battery": "battery (%)",
              "distance": "distance (m)"}
+    everything = rrb.Spatial3DView(origin="/world", name="all flights: map, paths, footprints, targets")
+    alone = [rrb.Spatial3DView(origin="/world", name=name, contents=["+ /world/map/**", "+ /world/targets",
+                                                                      f"+ /world/{name}/**"])
+             for name in names[:MAX_FLIGHT_TABS]] if len(names) > 1 else []
+    space = rrb.Tabs(everything, *alone, active_tab=0) if alone else everything
     return rrb.Blueprint(rrb.Horizontal(
-        rrb.Vertical(rrb.Spatial3DView(origin="/world", name="map, paths, footprint, targets"),
-                     rrb.MapView(origin="/geo", name="geodetic track"), row_shares=[3, 2]),
+        rrb.Vertical(space, rrb.MapView(origin="/geo", name="geodetic track"), row_shares=[3, 2]),
         rrb.Vertical(*(rrb.TimeSeriesView(origin=f"/series/{q}", name=units[q], time_ranges=_whole_flight(),
                                           plot_legend=rrb.PlotLegend(visible=True))
                        for q in QUANTITIES),
@@ -168,6 +202,19 @@ def _spawn_viewer(rec: rr.RecordingStream) -> None:
         raise LogError(f"review: cannot spawn the Rerun viewer ({exc}); use --save FILE.rrd") from None
 
 
+def flight_names(summaries: Sequence[FlightSummary]) -> list[str]:
+    """One entity name per flight: its label (with the FOV where flights of several
+    groups mix), numbered where two would be the same."""
+    seen: dict[str, int] = {}
+    several_groups = len({s.group for s in summaries}) > 1
+    names = []
+    for s in summaries:
+        name = _entity(f"{s.label}_{s.fov_key}deg" if several_groups else s.label)
+        seen[name] = seen.get(name, 0) + 1
+        names.append(name if seen[name] == 1 else f"{name}_{seen[name]}")
+    return names
+
+
 def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool = False,
                 targets: Sequence[Target] | None = None, camera: Camera | None = None,
                 summaries: Sequence[FlightSummary] | None = None) -> Path | None:
@@ -185,20 +232,16 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
         save = Path(save)
         save.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(save)))
-    rec.set_sinks(*sinks, default_blueprint=blueprint())
+    names = flight_names(summaries)
+    rec.set_sinks(*sinks, default_blueprint=blueprint(names))
     proxy = next((s.proxy for s in summaries if s.proxy is not None), None)
     if proxy is not None:
         _map(rec, proxy)
-    names: dict[str, int] = {}
-    several_groups = len({s.group for s in summaries}) > 1
-    for i, s in enumerate(summaries):
-        name = _entity(f"{s.label}_{s.fov_key}deg" if several_groups else s.label)
-        names[name] = names.get(name, 0) + 1
-        if names[name] > 1:
-            name = f"{name}_{names[name]}"
+    _target_names(rec, summaries)
+    for i, (s, name) in enumerate(zip(summaries, names)):
         if s.proxy is not None and not same_map(s.proxy, proxy):
-            _map(rec, s.proxy, f"world/{name}/map")  # flown over another map
-        _flight(rec, s, name, PALETTE[i % len(PALETTE)])
+            _map(rec, s.proxy, f"world/{name}/map", f"geo/{name}/map")  # flown over another map
+        _flight(rec, s, name, PALETTE[i % len(PALETTE)], i)
     try:
         rec.flush()
     except RuntimeError as exc:  # the spawned viewer went away (or never came up)

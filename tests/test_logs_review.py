@@ -34,6 +34,8 @@ def test_recording_holds_every_entity(rrd):
             assert sum(c.num_rows for c in series) > 10
         for entity in ("track", "vehicle", "targets"):
             assert f"/geo/{name}/{entity}" in by_entity
+    # The map view has the area without tiles: boundary and tree outlines as geo lines.
+    assert {"/geo/map/boundary", "/geo/map/polyhedra"} <= set(by_entity)
     mesh = by_entity["/world/map/polyhedra"][0].to_record_batch()
     assert any("Mesh3D:vertex_positions" in n for n in mesh.schema.names)
     # Footprint over time: one closed outline per pose sample, on the vehicle timeline.
@@ -47,7 +49,15 @@ def test_targets_are_coloured_by_dri_class(rrd):
     col = next(n for n in batch.schema.names if n.endswith("Points3D:colors"))
     colours = batch.column(col).to_pylist()[0]
     labels = batch.column(next(n for n in batch.schema.names if n.endswith("Points3D:labels"))).to_pylist()[0]
-    assert "A: 25 px recognizable" in labels[0] and "undetectable" in labels[1]
+    assert labels[0] == "vwsga+: A 25 px recognizable" and "undetectable" in labels[1]
+    # Flight 2 of 2: its balls stand on the second level of each target's stack, and the
+    # target names are written once, on the ground.
+    z = batch.column(next(n for n in batch.schema.names if n.endswith("Points3D:positions"))).to_pylist()[0]
+    names = next(c for c in RrdReader(rrd).stream() if c.entity_path == "/world/targets").to_record_batch()
+    ground = names.column(next(n for n in names.schema.names if n.endswith("Points3D:positions"))).to_pylist()[0]
+    assert [p[2] - g[2] for p, g in zip(z, ground)] == pytest.approx([1.0 + 2.5] * 2)
+    assert names.column(next(n for n in names.schema.names if n.endswith("Points3D:labels"))).to_pylist()[0] == [
+        "A", "G"]
 
     def rgba(rgb):
         r, g, b = rgb
