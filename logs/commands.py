@@ -10,13 +10,15 @@ import sys
 from pathlib import Path
 
 from planner.camera import CAMERAS
+from planner.mapfile import load_map
+from planner.missionfile import read_mission
 
 from .errors import LogError
 from .flightlog import read_flight
 from .html_report import write_html
 from .repair import repair
 from .report import TABLE_5_3, format_table, format_targets, summarize, write_report
-from .review import write_rerun
+from .review import write_plan_rerun, write_rerun
 from .targets import load_targets
 
 # Exceptions whose message is meant for the user: the console script prints them
@@ -51,6 +53,31 @@ def _review(args: argparse.Namespace) -> int:
     if saved is not None:
         print(f"saved Rerun recording of {len(summaries)} flight(s) to {saved} "
               f"(open with: rerun {saved})")
+    return 0
+
+
+PLAN_SUFFIXES = (".plan", ".waypoints")
+
+
+def _show(args: argparse.Namespace) -> int:
+    kinds = {"plan" if f.suffix.lower() in PLAN_SUFFIXES else "mcap" if f.suffix.lower() == ".mcap" else f.suffix
+             for f in args.files}
+    if kinds == {"mcap"}:
+        if args.map is not None:
+            raise LogError("show --map: a recording brings its own map (map.json attachment); --map is for a plan")
+        summaries = [summarize(path) for path in args.files]
+        saved = write_rerun(args.files, save=args.save, spawn=args.save is None, summaries=summaries)
+        what = f"{len(summaries)} flight(s)"
+    elif kinds == {"plan"} and len(args.files) == 1:
+        mission = read_mission(args.files[0])
+        proxy = load_map(args.map) if args.map is not None else None
+        saved = write_plan_rerun(mission, proxy, save=args.save, spawn=args.save is None)
+        what = f"plan {args.files[0].name} ({mission.n} waypoints)"
+    else:
+        raise LogError(f"show: give one plan (.plan or .waypoints) or recordings (.mcap), got "
+                       f"{', '.join(str(f) for f in args.files)}")
+    if saved is not None:
+        print(f"saved Rerun recording of {what} to {saved} (open with: rerun {saved})")
     return 0
 
 
@@ -115,6 +142,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     _common(p)
     p.add_argument("--save", type=Path, metavar="FILE.rrd", help="write an .rrd file instead of spawning")
     p.set_defaults(func=_review)
+
+    p = sub.add_parser("show", help="open a plan before flying it, or recorded flights, in Rerun",
+                       description="A plan (.plan or .waypoints, with --map for its trees): the route coloured "
+                       "by altitude with numbered waypoints, the geofence, the map view, and the height "
+                       "profile along the route with z_min, z_max and the ceiling. Recordings (.mcap): what "
+                       "`review` shows. Without --save the viewer is spawned.",
+                       epilog="Example: flighttest show mission.plan --map map.json --save plan.rrd")
+    p.add_argument("files", nargs="+", type=Path, metavar="PLAN|FLIGHT.mcap", help="one plan, or recordings")
+    p.add_argument("--map", type=Path, metavar="MAP.json", help="the map a plan was made on (docs/map-format.md)")
+    p.add_argument("--save", type=Path, metavar="FILE.rrd", help="write an .rrd file instead of spawning")
+    p.set_defaults(func=_show)
 
     p = sub.add_parser("report", help="Table 5.3-style comparison of recorded flights, plus plots",
                        description="Metrics (distance, time, speed, battery, energy, thrust), DRI "

@@ -29,11 +29,13 @@ import rerun.blueprint as rrb
 
 from planner.camera import Camera
 from planner.geodesy import enu_to_geodetic
+from planner.mission import Mission
 from planner.occlusion import polyhedron_triangles
 from planner.proxy import ProxyMap
 
 from .dri import body_axes_enu
 from .errors import LogError
+from .plan_view import log_plan, plan_blueprint
 from .report import FlightSummary, summarize
 from .targets import Target
 
@@ -107,7 +109,7 @@ def _series(rec: rr.RecordingStream, entity: str, t: np.ndarray, t0: float, valu
                      columns=rr.Scalars.columns(scalars=values[ok]))
 
 
-def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index: int) -> None:
+def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index: int, title: str) -> None:
     sr = s.series
     t, pos = sr.t, sr.xyz
     t0 = sr.takeoff_s if sr.takeoff_s is not None else (t[0] if len(t) else 0.0)
@@ -139,12 +141,12 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
         rec.log(f"{world}/targets", rr.Points3D(
             [np.asarray(r.position, float) + lift for r in s.dri], radii=[1.0] * len(s.dri),
             colors=[DRI_RGB[r.dri_class] for r in s.dri], show_labels=False,
-            labels=[f"{s.label}: {r.target.name} {r.pixels:.0f} px {r.dri_class}" for r in s.dri]), static=True)
+            labels=[f"{title}: {r.target.name} {r.pixels:.0f} px {r.dri_class}" for r in s.dri]), static=True)
     for quantity, tt, values in (("altitude", sr.t, sr.alt_amsl_m), ("speed", sr.t, sr.speed_ms),
                                  ("battery", sr.battery_t, sr.battery_pct),
                                  ("distance", sr.t, sr.distance_m)):
         # The flight's own colour and name in every plot (the legend names it).
-        rec.log(f"series/{quantity}/{name}", rr.SeriesLines(colors=[colour], names=[s.label]), static=True)
+        rec.log(f"series/{quantity}/{name}", rr.SeriesLines(colors=[colour], names=[title]), static=True)
         _series(rec, f"series/{quantity}/{name}", tt, t0, values)
     if s.texts:
         t_text = np.array([r[0] for r in s.texts])
@@ -186,7 +188,9 @@ def blueprint(names: Sequence[str] = ()) -> rrb.Blueprint:
                        for q in QUANTITIES),
                      rrb.TextLogView(origin="/log", name="events and status texts"),
                      row_shares=[1, 1, 1, 1, 1.2]),
-        column_shares=[3, 2]))
+        column_shares=[3, 2]),
+        # Paused: a playing (or following) viewer pans the plots to a window round the cursor.
+        rrb.TimePanel(timeline="vehicle_time", play_state="paused"))
 
 
 def _spawn_viewer(rec: rr.RecordingStream) -> None:
@@ -220,9 +224,42 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
                 summaries: Sequence[FlightSummary] | None = None) -> Path | None:
     """Log the flights to one Rerun recording: saved to `save` (.rrd, headless) and/or
     streamed to a spawned viewer. Returns the saved path, if any."""
+    _check_sinks(save, spawn)
+    summaries = list(summaries or [summarize(p, targets=targets, camera=camera) for p in paths])
+    names = flight_names(summaries)
+    rec = _recording(save, spawn, blueprint(names))
+    proxy = next((s.proxy for s in summaries if s.proxy is not None), None)
+    if proxy is not None:
+        _map(rec, proxy)
+    _target_names(rec, summaries)
+    several_groups = len({s.group for s in summaries}) > 1
+    for i, (s, name) in enumerate(zip(summaries, names)):
+        if s.proxy is not None and not same_map(s.proxy, proxy):
+            _map(rec, s.proxy, f"world/{name}/map", f"geo/{name}/map")  # flown over another map
+        title = f"{s.label} {s.fov_key}°" if several_groups else s.label   # the legend's name
+        _flight(rec, s, name, PALETTE[i % len(PALETTE)], i, title)
+    _finish(rec)
+    return save
+
+
+def write_plan_rerun(mission: Mission, proxy: ProxyMap | None, *, save: Path | None = None,
+                     spawn: bool = False) -> Path | None:
+    """A plan before any flight (logs/plan_view.py), saved and/or shown like write_rerun."""
+    _check_sinks(save, spawn)
+    rec = _recording(save, spawn, plan_blueprint())
+    if proxy is not None:
+        _map(rec, proxy)
+    log_plan(rec, mission, proxy)
+    _finish(rec)
+    return save
+
+
+def _check_sinks(save: Path | None, spawn: bool) -> None:
     if save is None and not spawn:
         raise LogError("review: nothing to do: give a file to save to (--save) or spawn the viewer")
-    summaries = list(summaries or [summarize(p, targets=targets, camera=camera) for p in paths])
+
+
+def _recording(save: Path | None, spawn: bool, layout: rrb.Blueprint) -> rr.RecordingStream:
     rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
     sinks = []
     if spawn:
@@ -232,16 +269,11 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
         save = Path(save)
         save.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(str(save)))
-    names = flight_names(summaries)
-    rec.set_sinks(*sinks, default_blueprint=blueprint(names))
-    proxy = next((s.proxy for s in summaries if s.proxy is not None), None)
-    if proxy is not None:
-        _map(rec, proxy)
-    _target_names(rec, summaries)
-    for i, (s, name) in enumerate(zip(summaries, names)):
-        if s.proxy is not None and not same_map(s.proxy, proxy):
-            _map(rec, s.proxy, f"world/{name}/map", f"geo/{name}/map")  # flown over another map
-        _flight(rec, s, name, PALETTE[i % len(PALETTE)], i)
+    rec.set_sinks(*sinks, default_blueprint=layout)
+    return rec
+
+
+def _finish(rec: rr.RecordingStream) -> None:
     try:
         rec.flush()
     except RuntimeError as exc:  # the spawned viewer went away (or never came up)
@@ -249,5 +281,3 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
                        "use --save FILE.rrd") from None
     finally:
         rec.disconnect()
-    return save
-

@@ -230,6 +230,11 @@ def mission_file_of(mission: Mission) -> MissionFile:
                        items=items, custom={"meta": mission.meta}, fence=mission.fence)
 
 
+def mission_origin(mission: Mission) -> GeoOrigin:
+    """The frame of `mission`'s waypoint x, y, z (see _local_origin)."""
+    return _local_origin(mission.meta, (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m))
+
+
 def _local_origin(meta, home: tuple[float, float, float]) -> GeoOrigin:
     """The frame of the waypoints' x, y, z: the map origin a planner recorded in
     meta["origin"] ([lat, lon, ground AMSL]), else the home position."""

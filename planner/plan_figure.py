@@ -15,16 +15,16 @@ from matplotlib.figure import Figure  # no pyplot: leaves the caller's backend a
 from .constraints import Constraints
 from .geodesy import geodetic_to_enu
 from .mission import Mission
-from .proxy import ProxyMap
+from .proxy import GeoOrigin, ProxyMap
 
 MAX_LABELS = 60     # waypoint numbers beyond this many would hide the route: label every k-th
 
 
-def route_xyz(mission: Mission, proxy: ProxyMap) -> np.ndarray:
-    """The flown route as local (x, y, height above ground) vertices: the launch, the
-    takeoff climb, every waypoint, then the return and descent (RTL) or the landing."""
-    launch = geodetic_to_enu(proxy.origin, [[mission.launch_lat_deg, mission.launch_lon_deg,
-                                             proxy.origin.ground_amsl_m]])[0]
+def route_xyz(mission: Mission, origin: GeoOrigin) -> np.ndarray:
+    """The flown route as local (x, y, height above ground) vertices about `origin` (the
+    frame of the waypoints' x, y): the launch, the takeoff climb, every waypoint, then
+    the return and descent (RTL) or the landing."""
+    launch = geodetic_to_enu(origin, [[mission.launch_lat_deg, mission.launch_lon_deg, origin.ground_amsl_m]])[0]
     lx, ly = float(launch[0]), float(launch[1])
     points = [[lx, ly, 0.0], [lx, ly, mission.takeoff_alt_agl]] + [[w.x, w.y, w.z] for w in mission.waypoints]
     last = points[-1]
@@ -35,7 +35,7 @@ def route_xyz(mission: Mission, proxy: ProxyMap) -> np.ndarray:
 def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path: str | Path, *,
               title: str = "") -> Path:
     """Write the two-panel PNG of `mission` over `proxy` to `path`."""
-    route = route_xyz(mission, proxy)
+    route = route_xyz(mission, proxy.origin)
     wps = np.array([[w.x, w.y, w.z] for w in mission.waypoints]).reshape(-1, 3)
     fig = Figure(figsize=(15, 6.2), layout="constrained")
     top, side = fig.subplots(1, 2, width_ratios=(1.1, 1))

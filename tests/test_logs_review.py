@@ -133,3 +133,51 @@ def test_events_and_status_texts_come_as_a_text_log_and_series_carry_the_flights
     colour = style.column(next(n for n in style.schema.names if "SeriesLines:colors" in n)).to_pylist()[0][0]
     r, g, b = PALETTE[0]
     assert colour == (r << 24) | (g << 16) | (b << 8) | 0xFF
+
+
+def test_show_a_plan_before_flying_it(tmp_path, capsys):
+    """`flighttest show PLAN --map MAP`: the route, numbered waypoints, geofence, map view
+    and the height profile with the limits the planner recorded."""
+    from planner.constraints import Constraints
+    from planner.generators import monte_carlo_map
+    from planner.mapfile import save_map
+    from planner.missionfile import write_plan
+    from planner.pipeline import plan_mission
+
+    proxy = monte_carlo_map(5)
+    mission = plan_mission(proxy, Constraints(alpha_deg=60.0, z_min=30.0, z_max=40.0), "vwsga+").mission
+    write_plan(mission, tmp_path / "m.plan")
+    save_map(proxy, tmp_path / "map.json")
+    out = tmp_path / "plan.rrd"
+    assert main(["show", str(tmp_path / "m.plan"), "--map", str(tmp_path / "map.json"), "--save", str(out)]) == 0
+    assert f"plan m.plan ({mission.n} waypoints)" in capsys.readouterr().out
+    reader = RrdReader(out)
+    assert reader.blueprints()
+    by_entity: dict[str, list] = {}
+    for c in reader.stream():
+        by_entity.setdefault(c.entity_path, []).append(c)
+    assert {"/world/map/polyhedra", "/world/plan/route", "/world/plan/waypoints", "/world/plan/launch",
+            "/world/plan/geofence", "/geo/plan/route", "/geo/plan/geofence", "/geo/map/polyhedra"} <= set(by_entity)
+    batch = by_entity["/world/plan/waypoints"][0].to_record_batch()
+    labels = batch.column(next(n for n in batch.schema.names if n.endswith("Points3D:labels"))).to_pylist()[0]
+    assert labels[0].startswith("1: ") and len(labels) == mission.n
+    # The profile: every route vertex (launch, climb, waypoints, return, descent) and the limits.
+    rows = sum(c.num_rows for c in by_entity["/profile/height"] if "route_m" in c.timeline_names)
+    assert rows == mission.n + 4
+    limit = by_entity["/profile/z_max"][0].to_record_batch()
+    values = limit.column(next(n for n in limit.schema.names if n.endswith("Scalars:scalars"))).to_pylist()
+    assert values[0] == [40.0]
+
+
+def test_show_recordings_and_refuses_a_mix(tmp_path, capsys):
+    study = small_study(tmp_path)
+    out = tmp_path / "flights.rrd"
+    assert main(["show", *map(str, study[:2]), "--save", str(out)]) == 0
+    assert "/world/vwsga_plus/flown" in {c.entity_path for c in RrdReader(out).stream()}
+    (tmp_path / "m.plan").write_text("{}")
+    assert main(["show", str(study[0]), str(tmp_path / "m.plan"), "--save", str(out)]) == 2
+    assert "give one plan" in capsys.readouterr().err
+    assert main(["show", str(study[0]), "--map", "x.json", "--save", str(out)]) == 2
+    assert "brings its own map" in capsys.readouterr().err
+    assert main(["show", str(tmp_path / "m.plan"), "--save", str(out)]) == 2   # not a plan: named
+    assert "m.plan" in capsys.readouterr().err

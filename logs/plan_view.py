@@ -1,0 +1,102 @@
+"""A plan in Rerun before it flies (`flighttest show PLAN`): the map, the route from the
+launch point with its waypoints numbered and coloured by altitude, the geofence, the same
+on the map view, and the altitude profile along the route with z_min, z_max and the
+ceiling — the 3D counterpart of `flighttest plan --figure`."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from planner.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.mission import Mission
+from planner.missionfile import mission_origin
+from planner.plan_figure import MAX_LABELS, route_xyz
+from planner.proxy import GeoOrigin, ProxyMap
+
+ROUTE_RGB, LAUNCH_RGB, FENCE_RGB = (70, 70, 70), (255, 140, 0), (220, 30, 30)
+LIMITS = (("z_min", (31, 119, 180)), ("z_max", (148, 103, 189)), ("ceiling_agl", (214, 39, 40)))
+
+
+def altitude_colours(z: np.ndarray) -> np.ndarray:
+    """(n, 3) uint8 colours from low (dark blue) to high (yellow) over z's own range."""
+    z = np.asarray(z, dtype=float)
+    low, high = (float(z.min()), float(z.max())) if len(z) else (0.0, 1.0)
+    f = (z - low) / max(high - low, 1e-6)
+    stops = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=float)
+    k = np.clip(f * (len(stops) - 1), 0.0, len(stops) - 1 - 1e-9)
+    i = k.astype(int)
+    return (stops[i] + (stops[i + 1] - stops[i]) * (k - i)[:, None]).astype(np.uint8)
+
+
+def limits(mission: Mission) -> dict[str, float]:
+    """The constraints the planner recorded in the mission's meta (finite ones only)."""
+    recorded = mission.meta.get("constraints", {}) if isinstance(mission.meta, dict) else {}
+    return {name: float(recorded[name]) for name, _ in LIMITS
+            if isinstance(recorded.get(name), (int, float)) and math.isfinite(recorded[name])}
+
+
+def log_plan(rec: rr.RecordingStream, mission: Mission, proxy: ProxyMap | None) -> None:
+    """Log `mission` (and `proxy`'s trees, when given) as static entities under
+    /world/plan, /geo/plan and the profile under /profile on the `route_m` timeline."""
+    origin: GeoOrigin = proxy.origin if proxy is not None else mission_origin(mission)
+    route = route_xyz(mission, origin)
+    wps = np.array([[w.x, w.y, w.z] for w in mission.waypoints], dtype=float).reshape(-1, 3)
+    segments = np.stack([route[:-1], route[1:]], axis=1)
+    rec.log("world/plan/route", rr.LineStrips3D(list(segments), colors=altitude_colours(segments[:, :, 2].mean(1)),
+                                                radii=[0.12]), static=True)
+    step = max(1, math.ceil(len(wps) / MAX_LABELS))
+    rec.log("world/plan/waypoints", rr.Points3D(
+        wps, colors=altitude_colours(wps[:, 2]), radii=[0.5] * len(wps),
+        labels=[f"{i + 1}: {w[2]:.1f} m" if i % step == 0 else "" for i, w in enumerate(wps)],
+        show_labels=len(wps) <= MAX_LABELS), static=True)
+    rec.log("world/plan/launch", rr.Points3D([route[0]], colors=[LAUNCH_RGB], radii=[1.2], labels=["launch"],
+                                             show_labels=True), static=True)
+    if mission.fence:
+        fence = geodetic_to_enu(origin, [[lat, lon, origin.ground_amsl_m] for lat, lon in mission.fence])
+        fence[:, 2] = 0.0
+        rec.log("world/plan/geofence", rr.LineStrips3D([np.vstack([fence, fence[:1]])], colors=[FENCE_RGB],
+                                                       radii=[0.2]), static=True)
+        rec.log("geo/plan/geofence", rr.GeoLineStrings(lat_lon=[[(lat, lon) for lat, lon in
+                                                                 (*mission.fence, mission.fence[0])]],
+                                                       colors=[FENCE_RGB], radii=rr.Radius.ui_points(2.0)),
+                static=True)
+    lla = enu_to_geodetic(origin, route)
+    rec.log("geo/plan/route", rr.GeoLineStrings(lat_lon=[lla[:, :2]], colors=[ROUTE_RGB],
+                                                radii=rr.Radius.ui_points(2.0)), static=True)
+    rec.log("geo/plan/waypoints", rr.GeoPoints(lat_lon=[(w.lat_deg, w.lon_deg) for w in mission.waypoints],
+                                               colors=altitude_colours(wps[:, 2]),
+                                               radii=rr.Radius.ui_points(5.0)), static=True)
+    _profile(rec, mission, route)
+
+
+def _profile(rec: rr.RecordingStream, mission: Mission, route: np.ndarray) -> None:
+    """Height above ground along the route (horizontal metres flown, the `route_m`
+    timeline) beside the recorded altitude limits."""
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route[:, :2], axis=0).T))])
+    # Vertical legs (takeoff, descent) have no horizontal length: nudge them apart so
+    # each vertex keeps its own place on the timeline.
+    metres = np.maximum.accumulate(np.round(along).astype(np.int64) + np.arange(len(along)))
+    index = [rr.TimeColumn("route_m", sequence=metres)]
+    rec.log("profile/height", rr.SeriesLines(colors=[ROUTE_RGB], names=["route (m AGL)"]), static=True)
+    rec.send_columns("profile/height", indexes=index, columns=rr.Scalars.columns(scalars=route[:, 2]))
+    for name, colour in LIMITS:
+        value = limits(mission).get(name)
+        if value is None:
+            continue
+        rec.log(f"profile/{name}", rr.SeriesLines(colors=[colour], names=[name.replace("_agl", "")]), static=True)
+        rec.send_columns(f"profile/{name}", indexes=index, columns=rr.Scalars.columns(scalars=np.full(len(route),
+                                                                                                        value)))
+
+
+def plan_blueprint() -> rrb.Blueprint:
+    whole = [rrb.VisibleTimeRange("route_m", start=rrb.TimeRangeBoundary.infinite(),
+                                  end=rrb.TimeRangeBoundary.infinite())]
+    return rrb.Blueprint(rrb.Horizontal(
+        rrb.Vertical(rrb.Spatial3DView(origin="/world", name="plan: map, route, waypoints, geofence"),
+                     rrb.MapView(origin="/geo", name="plan on the map"), row_shares=[3, 2]),
+        rrb.TimeSeriesView(origin="/profile", name="height along the route (m AGL)", time_ranges=whole,
+                           plot_legend=rrb.PlotLegend(visible=True)),
+        column_shares=[3, 2]), rrb.TimePanel(timeline="route_m", play_state="paused"))
