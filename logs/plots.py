@@ -166,16 +166,17 @@ def write_plots(summaries: Sequence, out_dir: Path) -> dict[str, Path]:
         groups.setdefault(s.group, []).append(s)
     paths: dict[str, Path] = {}
     for group, flights in groups.items():
-        slug = _slug(flights[0].fov_key + "deg" if flights[0].camera is not None else group)
+        # altitude_46deg.png per camera group; flights without a camera: altitude.png.
+        slug = "_" + _slug(flights[0].fov_key + "deg") if flights[0].camera is not None else ""
         figures = {
-            f"altitude_{slug}.png": lambda p: _time_plot(
+            f"altitude{slug}.png": lambda p: _time_plot(
                 group, flights, lambda s: s.series.alt_amsl_m, "altitude (m AMSL)",
                 "altitude", p, decorate=_altitude_axes),
-            f"distance_{slug}.png": lambda p: _time_plot(
+            f"distance{slug}.png": lambda p: _time_plot(
                 group, flights, lambda s: s.series.distance_m, "cumulative distance (m)",
                 "distance travelled", p),
-            f"battery_{slug}.png": lambda p: _battery_plot(group, flights, p),
-            f"map_{slug}.png": lambda p: map_plot(group, flights, p),
+            f"battery{slug}.png": lambda p: _battery_plot(group, flights, p),
+            f"map{slug}.png": lambda p: map_plot(group, flights, p),
         }
         for name, draw in figures.items():
             paths[name] = draw(out_dir / name)

@@ -339,11 +339,25 @@ def format_degraded(summaries: Sequence[FlightSummary]) -> str:
     return "\n".join(lines) + "\n" if lines else ""
 
 
+def no_dri_reason(summaries: Sequence[FlightSummary]) -> str:
+    """Why there are no DRI results, naming the flights: no camera recorded, or no
+    ground targets (neither attached nor given)."""
+    no_camera = [s.label for s in summaries if s.camera is None]
+    no_targets = [s.label for s in summaries if s.camera is not None and not s.dri]
+    parts = []
+    if no_camera:
+        parts.append(f"no camera recorded for {', '.join(no_camera)} (fly with a camera, or give --camera)")
+    if no_targets:
+        parts.append(f"no ground targets for {', '.join(no_targets)} (give --targets targets.json, or fly "
+                     "with targets attached)")
+    return "no DRI results: " + "; ".join(parts or ["no flights"])
+
+
 def format_targets(summaries: Sequence[FlightSummary]) -> str:
     """Per-target pixels and DRI class per flight, like Table 5.2."""
     cols = [s for s in _columns(summaries) if s.dri]
     if not cols:
-        return "no DRI results (no camera or no targets)\n"
+        return no_dri_reason(summaries) + "\n"
     names: list[str] = []
     for s in cols:
         names += [r.target.name for r in s.dri if r.target.name not in names]

@@ -109,3 +109,17 @@ def test_battery_in_whole_percent_is_drawn_through_the_middle_of_each_step():
     st, sp = smooth_levels(t, pct)
     assert list(sp) == [100.0, 99.5, 98.5, 98.0] and list(st) == [0.0, 2.5, 5.5, 9.0]
     assert np.all(np.diff(sp) <= 0)
+
+
+def test_flights_without_camera_or_targets_say_which_is_missing(tmp_path):
+    """No camera: plots named plainly (altitude.png) and the DRI line names the flights
+    without a camera; a camera but no targets is told apart."""
+    from flight_fixtures import leg_flight, write_flight
+
+    bare = summarize(write_flight(tmp_path / "bare.mcap", leg_flight(), algorithm="lawn70"))
+    camera = {"name": "thermal", "fov_deg": 46.0, "width_px": 640, "height_px": 512}
+    seeing = summarize(write_flight(tmp_path / "cam.mcap", leg_flight(), algorithm="vwsga", camera=camera))
+    text = format_targets([bare, seeing])
+    assert "no camera recorded for lawn70" in text and "no ground targets for vwsga" in text
+    paths = write_report([bare], tmp_path / "r")
+    assert {"altitude.png", "distance.png", "battery.png", "map.png"} <= set(paths)
