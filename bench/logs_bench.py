@@ -2,22 +2,32 @@
 
 A lawnmower over a 300 m x 300 m forest of 36 trees with 8 ground targets, flown for an
 hour (`--quick`: ten minutes) with position, local position and attitude at 10 Hz and
-battery at 1 Hz, written as a real MCAP file. Timed, each as a ratio to merely reading
-the file (read_flight): all metrics plus the DRI table, and writing the Rerun recording.
+battery at 1 Hz, written as a real MCAP file. Timed, in seconds and each as a ratio to
+merely reading the file (read_flight): the pre-change reader (mcap's StreamReader and a
+JSON decode and schema check per message, kept below as the reference), all metrics
+plus the DRI table, and writing the Rerun recording; then the `flighttest report` and
+`flighttest review --save` commands end to end (their own processes: imports included)
+and `flighttest --help`. Figures, not assertions.
 """
 from __future__ import annotations
 
 import argparse
+import json
+import math
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from mcap.records import Channel, Message
+from mcap.stream_reader import StreamReader
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from flight_fixtures import MEADOWBROOK, path_flight, write_flight  # noqa: E402
 
+from flighttest.schemas import TOPICS  # noqa: E402
 from logs.dri import dri_table  # noqa: E402
 from logs.flightlog import read_flight  # noqa: E402
 from logs.metrics import flight_metrics  # noqa: E402
@@ -54,6 +64,73 @@ def lawnmower_flight(duration_s: float):
     return path_flight(pts, length / (duration_s - 10.0))
 
 
+# --- the pre-change reader, kept only to measure against -------------------------
+
+_JSON_TYPES = {"number": (int, float), "integer": (int,), "string": (str,), "boolean": (bool,),
+               "object": (dict,), "array": (list,), "null": (type(None),)}
+
+
+def _reference_conforms(payload: dict, schema: dict) -> bool:
+    props = schema["properties"]
+    if any(key not in payload for key in schema.get("required", ())):
+        return False
+    for key, value in payload.items():
+        spec = props.get(key)
+        if spec is None:
+            continue
+        if "enum" in spec:
+            if value not in spec["enum"]:
+                return False
+            continue
+        kinds = spec.get("type", ())
+        kinds = (kinds,) if isinstance(kinds, str) else kinds
+        allowed = tuple(t for k in kinds for t in _JSON_TYPES.get(k, ()))
+        if not isinstance(value, allowed) or (isinstance(value, bool) and "boolean" not in kinds):
+            return False
+    return True
+
+
+def _reference_column(values: list) -> np.ndarray:
+    present = [v for v in values if v is not None]
+    if present and all(isinstance(v, bool) for v in present):
+        return np.array([bool(v) for v in values], dtype=bool)
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+        return np.array([np.nan if v is None else v for v in values], dtype=float)
+    return np.array(values, dtype=object)
+
+
+def reference_read(path: Path) -> dict[str, dict[str, np.ndarray]]:
+    """Messages through mcap's StreamReader, one json.loads and schema check each, then
+    columns per channel: what read_flight did before this reader."""
+    topics: dict[int, str] = {}
+    raw: dict[str, list[bytes]] = {}
+    with open(path, "rb") as f:
+        for record in StreamReader(f, record_size_limit=1 << 30).records:
+            if isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Message):
+                raw.setdefault(topics[record.channel_id], []).append(record.data)
+    out = {}
+    for topic, datas in raw.items():
+        payloads = []
+        for data in datas:
+            p = json.loads(data)
+            if isinstance(p.get("t"), (int, float)) and math.isfinite(p["t"]) and \
+                    (topic not in TOPICS or _reference_conforms(p, TOPICS[topic])):
+                payloads.append(p)
+        keys = dict.fromkeys(k for p in payloads for k, v in p.items()
+                             if v is None or isinstance(v, (bool, int, float, str)))
+        out[topic] = {k: _reference_column([p.get(k) for p in payloads]) for k in keys}
+    return out
+
+
+def command_s(*argv: str) -> float:
+    """Wall seconds of one `flighttest` command in its own process (imports included)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "flighttest.cli", *argv], check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
 def timed(fn):
     t0 = time.perf_counter()
     out = fn()
@@ -80,18 +157,29 @@ def main() -> None:
         read_flight(path)  # warm caches and the numba line-of-sight kernel's compile
         dri_table(read_flight(path), targets[:1], camera, proxy)
         log, t_read = timed(lambda: read_flight(path))
+        _, t_reference = timed(lambda: reference_read(path))
         n = sum(len(c) for c in log.channels.values())
         (_, results), t_analyse = timed(lambda: (flight_metrics(log),
                                                  dri_table(log, targets, camera, proxy)))
         summary = summarize(path, log=log)
         _, t_rerun = timed(lambda: write_rerun([path], save=Path(tmp) / "bench.rrd", summaries=[summary]))
         rrd_mb = (Path(tmp) / "bench.rrd").stat().st_size / 1e6
+        t_report = command_s("report", str(path), "--out", str(Path(tmp) / "report"))
+        t_review = command_s("review", str(path), "--save", str(Path(tmp) / "cli.rrd"))
+        t_help = min(command_s("--help") for _ in range(3))
     print(f"flight: {duration / 60:.0f} min, {n} messages, {size_mb:.1f} MB MCAP, "
           f"{len(proxy.polyhedra)} polyhedra, {len(targets)} targets, {camera.name} camera "
           f"({sum(r.dri_class != 'undetectable' for r in results)} detectable)")
-    print("read MCAP (baseline)        1.00x")
-    print(f"metrics + DRI table         {t_analyse / t_read:.2f}x read")
-    print(f"write Rerun recording       {t_rerun / t_read:.2f}x read ({rrd_mb:.1f} MB .rrd)")
+    print(f"read MCAP (baseline)        {t_read:6.2f} s   1.00x")
+    print(f"pre-change reader           {t_reference:6.2f} s   {t_reference / t_read:.2f}x read "
+          f"(this reader is {t_reference / t_read:.1f}x faster; target >= 3x)")
+    print(f"metrics + DRI table         {t_analyse:6.2f} s   {t_analyse / t_read:.2f}x read")
+    print(f"write Rerun recording       {t_rerun:6.2f} s   {t_rerun / t_read:.2f}x read ({rrd_mb:.1f} MB .rrd)")
+    print(f"flighttest report (process) {t_report:6.2f} s   {t_report / t_read:.2f}x read "
+          f"(beyond reading: {t_report - t_read:.2f} s)")
+    print(f"flighttest review --save    {t_review:6.2f} s   {t_review / t_read:.2f}x read "
+          f"(beyond reading: {t_review - t_read:.2f} s)")
+    print(f"flighttest --help           {t_help:6.2f} s   (target <= 0.5 s)")
 
 
 if __name__ == "__main__":

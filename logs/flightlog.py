@@ -1,6 +1,7 @@
 """Read a flighttest MCAP recording (docs/mcap-format.md) into arrays per channel.
 
-The file is read record by record with mcap's StreamReader, so a recording whose writer
+The file is read record by record (MCAP's record layout parsed with struct), so a
+recording whose writer
 was killed (no summary, or a chunk cut in half) still yields every message before the
 damage, plus a warning that says how far the reading got.
 """
@@ -8,14 +9,13 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-from mcap.exceptions import InvalidMagic
-from mcap.records import Attachment, Channel as McapChannel, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+import zstandard
 
 from flighttest.schemas import TOPICS, VIEWER_TOPICS
 from planner.camera import Camera, camera_from_record
@@ -108,82 +108,113 @@ class FlightLog:
         return ch.t[ch["event"] == name]
 
 
-def _column(values: list[Any]) -> np.ndarray:
-    present = [v for v in values if v is not None]
-    if present and all(isinstance(v, bool) for v in present):
-        return np.array([bool(v) for v in values], dtype=bool)
-    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
-        return np.array([np.nan if v is None else v for v in values], dtype=float)
-    return np.array(values, dtype=object)
-
-
-def _columns(payloads: list[dict]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    keys: dict[str, None] = {}
-    for p in payloads:
-        for k, v in p.items():
-            # Nested objects (timestamp{sec,nsec}, covariance lists) are not needed:
-            # `t` carries the vehicle time.
-            if v is None or isinstance(v, (bool, int, float, str)):
-                keys.setdefault(k)
-    cols = {k: _column([p.get(k) for p in payloads]) for k in keys}
-    return cols.pop("t"), cols
-
-
-def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[str], zero_ns: int) -> list[dict]:
-    """Each message as a dict; one without a usable `t` gets its log time less `zero_ns`
-    (the clock record's UTC of vehicle time zero) as its vehicle time."""
-    schema = TOPICS.get(topic)
-    payloads = []
-    bad = foreign = 0
-    for log_time, data in raw:
-        try:
-            p = json.loads(data)
-        except (UnicodeDecodeError, ValueError, RecursionError):
-            bad += 1
-            continue
-        if not isinstance(p, dict):
-            bad += 1
-            continue
-        t = p.get("t")
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
-            p["t"] = (log_time - zero_ns) / 1e9
-        if schema is not None and not _conforms(p, schema):
-            foreign += 1
-            continue
-        payloads.append(p)
-    if bad:
-        warnings.append(f"{topic}: {bad} message(s) are not JSON objects and were skipped")
-    if foreign:
-        warnings.append(f"{topic}: {foreign} message(s) lack this topic's fields (docs/mcap-format.md) "
-                        "and were skipped")
-    return payloads
-
-
+_MISSING = object()   # a field a message lacks
+_SCALARS = (bool, int, float, str, type(None))
 _JSON_TYPES = {"number": (int, float), "integer": (int,), "string": (str,), "boolean": (bool,),
                "object": (dict,), "array": (list,), "null": (type(None),)}
 
 
-def _conforms(payload: dict, schema: dict) -> bool:
-    """Whether a message holds its topic's required fields with their JSON types (a
-    file with our topic names but other fields is someone else's, or damaged)."""
-    props = schema["properties"]
+def _column(values: list[Any]) -> np.ndarray:
+    """A column of one field: bool, float (NaN for null) or object (strings)."""
+    kinds = set(map(type, values))
+    if kinds <= {bool, type(None)} and bool in kinds:
+        return np.array([bool(v) for v in values], dtype=bool)
+    if kinds <= {int, float, type(None)}:
+        if type(None) not in kinds:
+            return np.array(values, dtype=float)
+        return np.array([np.nan if v is None else v for v in values], dtype=float)
+    return np.array(values, dtype=object)
+
+
+def _allowed(spec: dict) -> tuple[frozenset[type], tuple | None]:
+    """The Python types a schema property admits (a bool is no number), and its enum."""
+    if "enum" in spec:
+        return frozenset(), tuple(spec["enum"])
+    kinds = spec.get("type", ())
+    kinds = (kinds,) if isinstance(kinds, str) else kinds
+    types = {t for k in kinds for t in _JSON_TYPES.get(k, ())}
+    if "boolean" not in kinds:
+        types.discard(bool)
+    return frozenset(types), None
+
+
+def _conforming(payloads: list[dict], schema: dict | None) -> tuple[np.ndarray, dict[str, list]]:
+    """Which messages hold their topic's required fields with their JSON types (a file
+    with our topic names but other fields is someone else's, or damaged), checked a
+    field at a time over the whole channel; and every field's values."""
+    keys: dict[str, None] = {}
+    for p in payloads:
+        keys.update(dict.fromkeys(p))
+    values = {k: [p.get(k, _MISSING) for p in payloads] for k in keys}
+    ok = np.ones(len(payloads), dtype=bool)
+    if schema is None:
+        return ok, values
     for key in schema.get("required", ()):
-        if key not in payload:
-            return False
-    for key, value in payload.items():
-        spec = props.get(key)
-        if spec is None:
+        if key not in values:
+            return np.zeros(len(payloads), dtype=bool), values
+        if _MISSING in values[key]:
+            ok &= np.array([v is not _MISSING for v in values[key]])
+    for key, spec in schema["properties"].items():
+        col = values.get(key)
+        if col is None:
             continue
-        if "enum" in spec:
-            if value not in spec["enum"]:
-                return False
-            continue
-        kinds = spec.get("type", ())
-        kinds = (kinds,) if isinstance(kinds, str) else kinds
-        allowed = tuple(t for k in kinds for t in _JSON_TYPES.get(k, ()))
-        if not isinstance(value, allowed) or (isinstance(value, bool) and "boolean" not in kinds):
-            return False
-    return True
+        types, enum = _allowed(spec)
+        if enum is not None:
+            ok &= np.array([v is _MISSING or v in enum for v in col])
+        elif not set(map(type, col)) <= types | {type(_MISSING)}:
+            ok &= np.array([v is _MISSING or type(v) in types for v in col])
+    return ok, values
+
+
+def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[str],
+                     zero_ns: int) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """A channel's messages as columns: `t` (vehicle time; a message without a usable
+    one gets its log time less `zero_ns`, the clock record's UTC of vehicle time zero)
+    and one array per scalar field. Messages that are not JSON objects, or lack the
+    topic's fields, are skipped with a warning. None when no message is left."""
+    try:  # one parse of the whole channel: the C decoder instead of a call per message
+        payloads = json.loads(b"[" + b",".join(data for _, data in raw) + b"]")
+        log_ns = [ns for ns, _ in raw]
+        if len(payloads) != len(raw):   # a message like `1, 2` is two elements: not one object
+            raise ValueError("message count")
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        payloads, log_ns = [], []
+        for ns, data in raw:
+            try:
+                payloads.append(json.loads(data))
+                log_ns.append(ns)
+            except (UnicodeDecodeError, ValueError, RecursionError):
+                pass
+    bad = len(raw) - len(payloads)
+    if any(type(p) is not dict for p in payloads):
+        keep = [i for i, p in enumerate(payloads) if type(p) is dict]
+        bad += len(payloads) - len(keep)
+        payloads, log_ns = [payloads[i] for i in keep], [log_ns[i] for i in keep]
+    if bad:
+        warnings.append(f"{topic}: {bad} message(s) are not JSON objects and were skipped")
+    given = [p.get("t") for p in payloads]
+    t = [v if type(v) in (int, float) and math.isfinite(v) else (ns - zero_ns) / 1e9 for v, ns in zip(given, log_ns)]
+    for p, v in zip(payloads, t):
+        p["t"] = v
+    ok, values = _conforming(payloads, TOPICS.get(topic))
+    if not ok.all():
+        warnings.append(f"{topic}: {int((~ok).sum())} message(s) lack this topic's fields (docs/mcap-format.md) "
+                        "and were skipped")
+    if not ok.any():
+        return None
+    rows = np.flatnonzero(ok) if not ok.all() else None
+    del values["t"]
+    cols = {}
+    for key, col in values.items():
+        if rows is not None:
+            col = [col[i] for i in rows]
+        kinds = set(map(type, col))
+        # Nested objects (timestamp{sec,nsec}, covariance lists) are not needed: `t`
+        # carries the vehicle time. A field some messages lack reads as null there.
+        if kinds <= set(_SCALARS) | {type(_MISSING)} and kinds - {type(_MISSING), type(None)}:
+            cols[key] = _column([None if v is _MISSING else v for v in col] if type(_MISSING) in kinds else col)
+    t = np.array(t if rows is None else [t[i] for i in rows], dtype=float)
+    return t, cols
 
 
 def _camera(flight: dict[str, str], warnings: list[str]) -> Camera | None:
@@ -234,30 +265,101 @@ class _Scan:
     damage: str = ""   # why reading stopped before the footer
 
 
-def _scan(f, warnings: list[str]) -> _Scan:
-    """Every record up to the footer, or up to the damage in a truncated file."""
+_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
+_OP_ATTACHMENT, _OP_METADATA, _OP_DATA_END = 0x09, 0x0C, 0x0F
+MAX_RECORD_BYTES = 1 << 30
+
+
+class _Damage(Exception):
+    """Where and why a recording stops being readable."""
+
+
+def _scan(data: bytes) -> _Scan:
+    """Every record of the data section up to the footer, or up to the damage in a
+    truncated file (MCAP spec: magic, then records of opcode u8, length u64 and
+    little-endian fields). Parsed here with struct rather than through mcap's record
+    objects: a one-hour flight reads several times faster."""
     scan = _Scan()
     try:
-        for record in StreamReader(f, record_size_limit=1 << 30).records:
-            if isinstance(record, Message):
-                scan.raw.setdefault(record.channel_id, []).append((record.log_time, record.data))
-                scan.n_messages += 1
-            elif isinstance(record, McapChannel):
-                scan.channels[record.id] = (record.topic, scan.schemas.get(record.schema_id, ""),
-                                            record.message_encoding)
-            elif isinstance(record, Schema):
-                scan.schemas[record.id] = record.name
-            elif isinstance(record, Metadata):
-                scan.metadata[record.name] = dict(record.metadata)
-            elif isinstance(record, Attachment):
-                scan.attachments[record.name] = bytes(record.data)
-            elif isinstance(record, Footer):
-                scan.complete = True
-    except InvalidMagic:
-        scan.complete = True  # the leading magic was fine: only the trailing one is damaged
-    except Exception as exc:  # a damaged record can fail the parser in any way (a flipped byte: OverflowError)
-        scan.damage = type(exc).__name__
+        _records(data, len(MCAP_MAGIC), len(data), scan, top=True)
+    except _Damage as exc:
+        scan.damage = str(exc)
+    except (struct.error, UnicodeDecodeError, zstandard.ZstdError, ValueError, EOFError) as exc:
+        scan.damage = type(exc).__name__   # a flipped byte can fail a field in any way
     return scan
+
+
+def _records(data: bytes, pos: int, end: int, scan: _Scan, *, top: bool) -> None:
+    unpack = struct.unpack_from
+    raw = scan.raw
+    while pos < end:
+        if pos + 9 > end:
+            raise _Damage("a record cut short")
+        opcode, length = unpack("<BQ", data, pos)
+        body, pos = pos + 9, pos + 9 + length
+        if length > MAX_RECORD_BYTES or pos > end:
+            raise _Damage("a record cut short" if length <= MAX_RECORD_BYTES else "a record longer than 1 GiB")
+        if opcode == _OP_MESSAGE:
+            channel, log_time = unpack("<H4xQ", data, body)
+            messages = raw.get(channel)
+            if messages is None:
+                messages = raw[channel] = []
+            messages.append((log_time, data[body + 22:pos]))
+            scan.n_messages += 1
+        elif opcode == _OP_CHUNK:
+            size, _, compression_n = unpack("<QIi", data, body + 16)
+            compression = data[body + 32:body + 32 + compression_n].decode()
+            at = body + 32 + compression_n
+            (n,) = unpack("<Q", data, at)
+            content = _decompressed(compression, data[at + 8:at + 8 + n], size)
+            _records(content, 0, len(content), scan, top=False)
+        elif opcode == _OP_CHANNEL:
+            channel, schema = unpack("<HH", data, body)
+            topic, at = _string(data, body + 4)
+            encoding, _ = _string(data, at)
+            scan.channels[channel] = (topic, scan.schemas.get(schema, ""), encoding)
+        elif opcode == _OP_SCHEMA:
+            (schema,) = unpack("<H", data, body)
+            scan.schemas[schema], _ = _string(data, body + 2)
+        elif not top:
+            continue
+        elif opcode == _OP_METADATA:
+            name, at = _string(data, body)
+            scan.metadata[name] = _string_map(data, at)
+        elif opcode == _OP_ATTACHMENT:
+            name, at = _string(data, body + 16)
+            _, at = _string(data, at)   # media type
+            (n,) = unpack("<Q", data, at)
+            scan.attachments[name] = bytes(data[at + 8:at + 8 + n])
+        elif opcode in (_OP_DATA_END, _OP_FOOTER):
+            # The summary after DataEnd repeats what the data section held.
+            scan.complete = True
+            return
+
+
+def _decompressed(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "zstd":
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "":
+        return data
+    if compression == "lz4":
+        import lz4.frame   # mcap's own dependency; the recorder writes zstd
+        return lz4.frame.decompress(data)
+    raise _Damage(f"a chunk compressed with {compression!r}")
+
+
+def _string(data: bytes, at: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", data, at)
+    return data[at + 4:at + 4 + n].decode("utf-8"), at + 4 + n
+
+
+def _string_map(data: bytes, at: int) -> dict[str, str]:
+    (n,) = struct.unpack_from("<I", data, at)
+    out, at, end = {}, at + 4, at + 4 + n
+    while at < end:
+        key, at = _string(data, at)
+        out[key], at = _string(data, at)
+    return out
 
 
 def _utc_at_zero_ns(clock: dict[str, str], warnings: list[str]) -> int:
@@ -281,10 +383,10 @@ def read_flight(path: str | Path) -> FlightLog:
         raise LogError(f"{path}: cannot open ({exc.strerror})") from None
     warnings: list[str] = []
     with f:
-        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-            raise LogError(f"{path}: not an MCAP file (bad magic bytes)")
-        f.seek(0)
-        scan = _scan(f, warnings)
+        data = f.read()
+    if data[:len(MCAP_MAGIC)] != MCAP_MAGIC:
+        raise LogError(f"{path}: not an MCAP file (bad magic bytes)")
+    scan = _scan(data)
 
     by_topic: dict[str, Channel] = {}
     zero_ns = _utc_at_zero_ns(scan.metadata.get("clock", {}), warnings)
@@ -294,11 +396,11 @@ def read_flight(path: str | Path) -> FlightLog:
         if encoding != "json":
             warnings.append(f"{topic}: message encoding {encoding!r} is not json; skipped")
             continue
-        payloads = _decode_payloads(topic, scan.raw.get(cid, []), warnings, zero_ns)
-        if not payloads:
+        decoded = _decode_payloads(topic, scan.raw.get(cid, []), warnings, zero_ns)
+        if decoded is None:
             by_topic[topic] = Channel(topic, schema, np.zeros(0), {})
             continue
-        t, cols = _columns(payloads)
+        t, cols = decoded
         order = np.argsort(t, kind="stable")
         by_topic[topic] = Channel(topic, schema, t[order], {k: v[order] for k, v in cols.items()})
 
