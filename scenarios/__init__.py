@@ -16,10 +16,21 @@ A scenario in Python (the same can be written as TOML, see scenarios.scenariofil
         criteria=(Completed(),))
     result = asyncio.run(quick.run(out="runs"))   # RunResult: .passed, .run_dir, .files
 """
-from .criteria import (BatteryUsedAtMost, Completed, CoverageAtLeast, EventsSeen, Exceeds, FailsafeSeen, Landed,
-                       LandedNearHome, RecordingAfter, StatusTextSeen, TargetsAtLeast)
-from .definition import FlightSpec, GroundTarget, MapSource, Scenario, ScenarioError, SitlSpec
+from importlib import import_module
 
-__all__ = ["BatteryUsedAtMost", "Completed", "CoverageAtLeast", "EventsSeen", "Exceeds", "FailsafeSeen",
-           "FlightSpec", "GroundTarget", "Landed", "LandedNearHome", "MapSource", "RecordingAfter", "Scenario",
-           "ScenarioError", "SitlSpec", "StatusTextSeen", "TargetsAtLeast"]
+# Imported on first use, so that `import scenarios.commands` (the console script's start)
+# stays light.
+_HOME = {**dict.fromkeys(("BatteryUsedAtMost", "Completed", "CoverageAtLeast", "EventsSeen", "Exceeds",
+                          "FailsafeSeen", "Landed", "LandedNearHome", "RecordingAfter", "StatusTextSeen",
+                          "TargetsAtLeast"), "criteria"),
+         **dict.fromkeys(("FlightSpec", "GroundTarget", "MapSource", "Scenario", "ScenarioError", "SitlSpec"),
+                         "definition")}
+__all__ = sorted(_HOME)
+
+
+def __getattr__(name: str):
+    if name not in _HOME:
+        raise AttributeError(f"module 'scenarios' has no attribute {name!r}")
+    value = getattr(import_module(f".{_HOME[name]}", __name__), name)
+    globals()[name] = value
+    return value
