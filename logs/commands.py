@@ -16,6 +16,9 @@ from planner.missionfile import read_mission
 from .errors import LogError
 from .flightlog import read_flight
 from .html_report import write_html
+from .operation_review import (OperationReview, format_operation, operation_summary_path, review_operation,
+                               write_operation_report)
+from .plots import vehicle_colour
 from .repair import repair
 from .report import TABLE_5_3, format_table, format_targets, summarize, write_report
 from .review import write_plan_rerun, write_rerun
@@ -27,7 +30,9 @@ USER_ERRORS: tuple[type[BaseException], ...] = (LogError,)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("flights", nargs="+", type=Path, metavar="FLIGHT.mcap", help="recorded flight(s)")
+    p.add_argument("flights", nargs="+", type=Path, metavar="FLIGHT.mcap",
+                   help="recorded flight(s), or one operation: its run folder or operation-summary.json "
+                   "(docs/operations.md)")
     p.add_argument("--targets", type=Path, metavar="targets.json",
                    help="ground targets (default: the targets.json attached to each flight)")
     p.add_argument("--camera", choices=sorted(CAMERAS),
@@ -47,9 +52,28 @@ def _summaries(args: argparse.Namespace, command: str) -> list:
     return out
 
 
+def _operation(args: argparse.Namespace) -> OperationReview | None:
+    """The operation that `report` / `review` were given (its run folder or its
+    operation-summary.json, alone), else None: plain recordings."""
+    if len(args.flights) != 1 or operation_summary_path(args.flights[0]) is None:
+        return None
+    review = review_operation(args.flights[0])
+    for r in review.rows:
+        for w in (r.summary.warnings if r.summary is not None else (f"{r.flight.mcap}: no recording",)):
+            print(f"flighttest {args.command}: warning: {r.flight.name}: {w}", file=sys.stderr)
+    return review
+
+
 def _review(args: argparse.Namespace) -> int:
-    summaries = _summaries(args, "review")
-    saved = write_rerun(args.flights, save=args.save, spawn=args.save is None, summaries=summaries)
+    operation = _operation(args)
+    if operation is not None:
+        flown = [r for r in operation.rows if r.summary is not None]
+        summaries = [r.summary for r in flown]
+        saved = write_rerun([s.path for s in summaries], save=args.save, spawn=args.save is None,
+                            summaries=summaries, colours=[vehicle_colour(r.flight.vehicle) for r in flown])
+    else:
+        summaries = _summaries(args, "review")
+        saved = write_rerun(args.flights, save=args.save, spawn=args.save is None, summaries=summaries)
     if saved is not None:
         print(f"saved Rerun recording of {len(summaries)} flight(s) to {saved} "
               f"(open with: rerun {saved})")
@@ -82,15 +106,23 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    summaries = _summaries(args, "report")
+    operation = _operation(args)
+    summaries = ([r.summary for r in operation.rows if r.summary is not None] if operation is not None
+                 else _summaries(args, "report"))
     seed = TABLE_5_3 if args.seed_reference else None
+    preface = format_operation(operation) if operation is not None else ""
+    if preface:
+        print(preface)
     print(format_table(summaries, seed))
     print(format_targets(summaries))
     try:
-        paths = write_report(summaries, args.out, seed_reference=seed)
-        if args.html:
-            paths["report.html"] = write_html(summaries, Path(args.out) / "report.html",
-                                              images=list(paths.values()), seed_reference=seed)
+        paths = write_operation_report(operation, args.out) if operation is not None else {}
+        paths.update(write_report(summaries, args.out, seed_reference=seed))
+        if args.html or operation is not None:
+            images = [p for p in paths.values() if p.suffix == ".png"]
+            paths["report.html"] = write_html(summaries, Path(args.out) / "report.html", images=images,
+                                              seed_reference=seed, preface=preface,
+                                              title="Operation report" if operation is not None else "Flight report")
     except OSError as exc:
         raise LogError(f"report --out {args.out}: cannot write: {exc.strerror or exc}") from None
     print(f"wrote {len(paths)} files to {args.out}")

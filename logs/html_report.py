@@ -12,7 +12,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Sequence
 
-from .report import FlightSummary, _columns, format_collisions, format_degraded, table_rows
+from .report import FlightSummary, _columns, format_collisions, format_degraded, no_dri_reason, table_rows
 
 STYLE = """
 body{font-family:system-ui,sans-serif;margin:24px;color:#222;max-width:1500px}
@@ -55,8 +55,7 @@ def _table53(summaries: Sequence[FlightSummary], seed_reference: dict | None) ->
 def _targets(summaries: Sequence[FlightSummary]) -> str:
     cols = [s for s in _columns(summaries) if s.dri]
     if not cols:
-        missing = "no camera" if all(s.camera is None for s in summaries) else "no targets"
-        return f"<p>No DRI results ({missing}).</p>"
+        return f"<p>{_e(no_dri_reason(summaries))}.</p>"
     names = list(dict.fromkeys(r.target.name for s in cols for r in s.dri))
     head = "".join(f"<th>{_e(s.column_key)}</th>" for s in cols)
     rows = []
@@ -97,15 +96,18 @@ def _metadata(summaries: Sequence[FlightSummary]) -> str:
 
 def write_html(summaries: Sequence[FlightSummary], path: str | Path, *, images: Sequence[Path] = (),
                seed_reference: dict | None = None, title: str = "Flight report",
-               verdicts: Sequence[tuple[str, str, Sequence[tuple[str, bool, str]]]] = ()) -> Path:
+               verdicts: Sequence[tuple[str, str, Sequence[tuple[str, bool, str]]]] = (),
+               preface: str = "") -> Path:
     """Write the page to `path`. `images`: PNGs to embed (the report's plots, a plan
-    figure); `verdicts`: (flight, status, [(criterion, passed, detail)]) of a scenario run."""
+    figure); `verdicts`: (flight, status, [(criterion, passed, detail)]) of a scenario run;
+    `preface`: text shown first as it is (an operation's sortie table and totals)."""
     flags = (format_degraded(list(summaries)) + format_collisions(list(summaries))).strip()
     warnings = [f"{s.label}: {w}" for s in summaries for w in s.warnings]
     body = [
         f"<h1>{_e(title)}</h1>",
         f"<p>{len(summaries)} flight(s); written {datetime.now(timezone.utc).isoformat(timespec='seconds')}.</p>",
         f"<pre class=flag>{_e(flags)}</pre>" if flags else "",
+        f"<h2>Operation</h2><pre>{_e(preface)}</pre>" if preface else "",
         _verdicts(verdicts),
         "<h2>Table 5.3 comparison</h2>", _table53(summaries, seed_reference),
         "<p class=seed>Bold: best in its FOV group." + (" (seed …): the seed's Table 5.3 value." if seed_reference

@@ -157,6 +157,52 @@ def map_plot(group: str, flights, path: Path) -> Path:
     return path
 
 
+# One colour per vehicle of an operation, in every plot and in Rerun: tab10's order.
+VEHICLE_RGB = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+               (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+
+
+def vehicle_colour(vehicle: int) -> tuple[int, int, int]:
+    return VEHICLE_RGB[(vehicle - 1) % len(VEHICLE_RGB)]
+
+
+def operation_map(flights: Sequence[tuple[object, int]], path: Path, *, title: str = "") -> Path:
+    """Top view of an operation: the trees and area, every sortie's flown track in its
+    vehicle's colour (a vehicle's later sorties dashed, then dotted), each home, and
+    every sortie's name at its first waypoint. `flights`: (summary, vehicle) pairs."""
+    fig, ax = plt.subplots(figsize=(10, 7.5))
+    proxy = next((s.proxy for s, _ in flights if s.proxy is not None), None)
+    if proxy is not None:
+        b = np.vstack([proxy.boundary, proxy.boundary[:1]])
+        ax.plot(b[:, 0], b[:, 1], color="red", linewidth=1.2, label="area of interest")
+        for poly in proxy.polyhedra:
+            ax.fill(poly.bottom[:, 0], poly.bottom[:, 1], color="#2e7d32", alpha=0.3, linewidth=0)
+    styles = ("-", "--", ":", "-.")
+    count: dict[int, int] = {}
+    for s, vehicle in flights:
+        k = count[vehicle] = count.get(vehicle, -1) + 1
+        colour = tuple(c / 255 for c in vehicle_colour(vehicle))
+        xyz = s.series.xyz
+        if len(xyz):
+            ax.plot(xyz[:, 0], xyz[:, 1], styles[k % len(styles)], color=colour, linewidth=1.3,
+                    label=s.label, zorder=3)
+            ax.plot(xyz[0, 0], xyz[0, 1], marker="^", ms=11, color=colour, mec="black", ls="", zorder=5)
+        if len(s.planned):
+            ax.annotate(s.label, s.planned[min(1, len(s.planned) - 1), :2], fontsize=8, zorder=6,
+                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": colour, "alpha": 0.8})
+    ax.plot([], [], marker="^", ms=10, color="white", mec="black", ls="", label="home (launch)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.set_title(title or f"operation: {len(flights)} sortie(s) on {len(count)} vehicle(s)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_plots(summaries: Sequence, out_dir: Path) -> dict[str, Path]:
     """All figures for every FOV group; returns file name -> path."""
     out_dir = Path(out_dir)

@@ -221,9 +221,11 @@ def flight_names(summaries: Sequence[FlightSummary]) -> list[str]:
 
 def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool = False,
                 targets: Sequence[Target] | None = None, camera: Camera | None = None,
-                summaries: Sequence[FlightSummary] | None = None) -> Path | None:
+                summaries: Sequence[FlightSummary] | None = None,
+                colours: Sequence[tuple[int, int, int]] | None = None) -> Path | None:
     """Log the flights to one Rerun recording: saved to `save` (.rrd, headless) and/or
-    streamed to a spawned viewer. Returns the saved path, if any."""
+    streamed to a spawned viewer. Returns the saved path, if any. `colours`: one per
+    flight (an operation's vehicle colours); default the palette in flight order."""
     _check_sinks(save, spawn)
     summaries = list(summaries or [summarize(p, targets=targets, camera=camera) for p in paths])
     names = flight_names(summaries)
@@ -237,7 +239,8 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
         if s.proxy is not None and not same_map(s.proxy, proxy):
             _map(rec, s.proxy, f"world/{name}/map", f"geo/{name}/map")  # flown over another map
         title = f"{s.label} {s.fov_key}°" if several_groups else s.label   # the legend's name
-        _flight(rec, s, name, PALETTE[i % len(PALETTE)], i, title)
+        colour = colours[i] if colours is not None else PALETTE[i % len(PALETTE)]
+        _flight(rec, s, name, colour, i, title)
     _finish(rec)
     return save
 
