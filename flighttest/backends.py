@@ -36,16 +36,18 @@ class SitlUrl(str):
     None where the process is out of reach (containers, URLs). `system_id`: the MAVLink
     system id the vehicle was given (embedded), whose messages alone the harness
     accepts; None where it is not known beforehand (the first autopilot heard is then
-    the one)."""
+    the one). `pid`: the simulator's process id (embedded), None elsewhere."""
 
     process_exit: Callable[[], str | None] | None
     system_id: int | None
+    pid: int | None
 
     def __new__(cls, url: str, process_exit: Callable[[], str | None] | None = None,
-                system_id: int | None = None) -> "SitlUrl":
+                system_id: int | None = None, pid: int | None = None) -> "SitlUrl":
         self = super().__new__(cls, url)
         self.process_exit = process_exit
         self.system_id = system_id
+        self.pid = pid
         return self
 
 
@@ -147,7 +149,7 @@ async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log
                        map_path=str(map_path) if map_path else "")
     process = await asyncio.to_thread(start_sitl, config, log_path=log_path)  # waits for its READY line
     try:
-        yield SitlUrl(process.url, process.exit_reason, system_id)
+        yield SitlUrl(process.url, process.exit_reason, system_id, process.pid)
     finally:
         await asyncio.to_thread(process.stop)
 

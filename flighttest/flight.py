@@ -510,7 +510,8 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                       deadlines: Deadlines = Deadlines(),
                       process_exit: Callable[[], str | None] | None = None,
                       limits: FlightLimits | None = None, trees: ProxyMap | None = None,
-                      body_radius_m: float = DEFAULT_BODY_RADIUS_M) -> FlightResult:
+                      body_radius_m: float = DEFAULT_BODY_RADIUS_M,
+                      telemetry_hook: Callable[[Telemetry], None] | None = None) -> FlightResult:
     """Fly `mission` on the autopilot at `url` and record it to `out` (MCAP).
 
     The mission is checked first (flighttest.mission_check, against `limits`, by default
@@ -523,7 +524,10 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     from a lost link at once; without it a silence ends the flight after the grace period.
     `trees` (the mission's map): a reported position within `body_radius_m` of one of its
     polyhedra fails the flight as a collision (recorded as a `collision` event), whatever
-    the autopilot — the embedded simulator given the same map also crashes the vehicle."""
+    the autopilot — the embedded simulator given the same map also crashes the vehicle.
+    `telemetry_hook` is called with the flight's Telemetry once it streams, before the
+    story begins: an operation's separation monitor watches positions and records its
+    events through it (flighttest.operation_flight)."""
     check_mission_flyable(mission, limits or FlightLimits(autopilot=autopilot or "px4"))
     wall_start = time.monotonic()
     out = Path(out)
@@ -545,6 +549,8 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
             for name, data in (attachments or {}).items():
                 recorder.attach(name, data)
             async with Telemetry(system, recorder, mavsdk=sdk) as telemetry:
+                if telemetry_hook is not None:
+                    telemetry_hook(telemetry)
                 watch = TrackWatch(trees, radius_m=body_radius_m) if trees is not None else None
                 story = _Story(system, telemetry, adapter, items, mission, deadlines, speedup, progress,
                                process_exit, watch)

@@ -1,0 +1,334 @@
+"""Several missions flown as one operation (docs/operations.md).
+
+- sequential: one vehicle flies every flight, one after another (in order of start
+  time). Between two flights the battery is swapped: the vehicle's SITL is taken down
+  and a fresh one, charged, is started at the next flight's home (embedded; a container
+  backend restarts its container the same way). An autopilot given by URL cannot be
+  restarted: its next flight connects to the same vehicle, which the previous flight
+  left landed and disarmed, on the battery it has left.
+- concurrent: each vehicle number flies its own flights (one after another, as above)
+  on its own SITL — embedded: a process each, with its own port and MAVLink system
+  id; containers: instance k; URLs: one per vehicle — all at once, in one airspace.
+
+A flight starts no earlier than its `start_s` on the operation's clock: vehicle seconds
+since the operation began (wall seconds times the speed-up). Every flight is flown by
+flighttest.flight as `fly` flies one, to its own MCAP, its positions fed to the
+separation monitor (flighttest.separation), which writes its events into the
+recordings of both vehicles concerned. A flight that fails (its SITL dies, say) ends
+with its recording closed; that vehicle's later flights are skipped ("skipped") and the
+other vehicles fly on. Then `operation-summary.json` lists every flight and the
+separation seen; the operation passes when every flight completed and no two vehicles
+lost separation.
+"""
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from planner.mission import Mission
+from planner.proxy import GeoOrigin
+
+from .backends import BACKENDS, CONTAINERS, backend_name, require_container_engine, simulator_log, sitl
+from .connection import check_url
+from .flight import Deadlines, FlightResult, fly_mission
+from .interrupts import stop_signal_of
+from .mission_check import FlightLimits, check_mission_flyable
+from .obstacles import body_radius_m
+from .progress import ProgressEvent
+from .recorder import read_recording
+from .separation import Encounter, SeparationMonitor, Thresholds
+
+MODES = ("sequential", "concurrent")
+SUMMARY_NAME = "operation-summary.json"
+FLOWN = ("completed", "degraded")   # the vehicle came down and may fly its next flight
+
+
+class OperationError(ValueError):
+    """An operation that cannot be flown as given (the message names the flight or option)."""
+
+
+@dataclass(frozen=True)
+class OperationFlight:
+    """One mission of an operation: flown by vehicle number `vehicle` (1, 2, ...), not
+    before `start_s` seconds of the operation's clock."""
+
+    name: str
+    vehicle: int
+    mission: Mission
+    start_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class FlownFlight:
+    """What became of one flight of the operation. `status`: the flight's ("completed",
+    "degraded", "failed", "aborted"), "skipped" (an earlier flight of its vehicle did not
+    come down as planned) or "error" (its SITL did not start)."""
+
+    flight: OperationFlight
+    vehicle: int                    # the vehicle that flew it (sequential: the one vehicle)
+    status: str
+    reason: str
+    mcap_path: Path | None = None
+    sitl: str = ""                  # the URL flown
+    started_op_s: float | None = None
+    ended_op_s: float | None = None
+    result: FlightResult | None = None
+    battery_start_pct: float | None = None
+    battery_landing_pct: float | None = None
+
+    def as_dict(self) -> dict:
+        r = self.result
+        return {"name": self.flight.name, "vehicle": self.vehicle, "planned_vehicle": self.flight.vehicle,
+                "mission": self.flight.mission.name, "status": self.status, "reason": self.reason,
+                "mcap": str(self.mcap_path) if self.mcap_path else None, "sitl": self.sitl,
+                "start_s": self.flight.start_s, "started_op_s": _round(self.started_op_s),
+                "ended_op_s": _round(self.ended_op_s),
+                "waypoints_reached": r.waypoints_reached if r else 0, "waypoints_total": self.flight.mission.n,
+                "vehicle_time_s": _round(r.vehicle_time_s) if r else None,
+                "wall_time_s": _round(r.wall_time_s) if r else None,
+                "battery_start_pct": self.battery_start_pct, "battery_landing_pct": self.battery_landing_pct}
+
+
+@dataclass(frozen=True)
+class OperationResult:
+    mode: str
+    flights: tuple[FlownFlight, ...]
+    separation: dict                # SeparationMonitor.report()
+    summary_path: Path
+    interrupted: str | None = None
+
+    @property
+    def failures(self) -> list[str]:
+        """One line per problem, each naming the vehicle."""
+        lines = [f"operation {self.interrupted}"] if self.interrupted else []
+        lines += [f"vehicle {f.vehicle} flight {f.flight.name}: {f.status}" + (f" — {f.reason}" if f.reason else "")
+                  for f in self.flights if f.status != "completed"]
+        for event in self.separation["events"]:
+            a, b = event["vehicles"]
+            closest = event["closest"]
+            lines.append(f"vehicles {a} and {b}: loss of separation at operation time {event['began_op_s']:.1f} s, "
+                         f"closest {closest['horizontal_m']:.1f} m horizontally and "
+                         f"{closest['vertical_m']:.1f} m vertically")
+        return lines
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+
+class OperationClock:
+    """Vehicle seconds since the operation began: wall time times the speed-up."""
+
+    def __init__(self, speedup: float):
+        self.speedup, self._t0 = speedup, time.monotonic()
+
+    def now(self) -> float:
+        return (time.monotonic() - self._t0) * self.speedup
+
+    async def until(self, op_s: float) -> None:
+        await asyncio.sleep(max(0.0, (op_s - self.now()) / self.speedup))
+
+
+def vehicle_lanes(flights: Sequence[OperationFlight], mode: str) -> dict[int, list[OperationFlight]]:
+    """The flights each vehicle flies, in order of start time: all on one vehicle (the
+    lowest number given) in sequential mode, by vehicle number when concurrent."""
+    if mode not in MODES:
+        raise OperationError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if not flights:
+        raise OperationError("an operation needs at least one flight")
+    names = [f.name for f in flights]
+    for f in flights:
+        if not f.name or names.count(f.name) > 1:
+            raise OperationError(f"flight names must be unique and non-empty, got {f.name!r}")
+        if isinstance(f.vehicle, bool) or not isinstance(f.vehicle, int) or f.vehicle < 1:
+            raise OperationError(f"flight {f.name}: vehicle must be a number 1, 2, ..., got {f.vehicle!r}")
+        if not (isinstance(f.start_s, (int, float)) and math.isfinite(f.start_s) and f.start_s >= 0):
+            raise OperationError(f"flight {f.name}: start_s must be a number of seconds >= 0, got {f.start_s!r}")
+    ordered = sorted(flights, key=lambda f: f.start_s)
+    if mode == "sequential":
+        return {min(f.vehicle for f in flights): ordered}
+    lanes: dict[int, list[OperationFlight]] = {}
+    for f in ordered:
+        lanes.setdefault(f.vehicle, []).append(f)
+    return dict(sorted(lanes.items()))
+
+
+def lane_backends(backend: str | Sequence[str], vehicles: Sequence[int]) -> dict[int, str]:
+    """The SITL backend of each vehicle: "embedded" or a container service for all
+    (each its own instance), or one autopilot URL per vehicle."""
+    if isinstance(backend, str):
+        if backend in BACKENDS:
+            return dict.fromkeys(vehicles, backend)
+        backend = [backend]
+    urls = [check_url(url) for url in backend]
+    if len(urls) != len(vehicles):
+        raise OperationError(f"{len(vehicles)} vehicle(s) fly at once but {len(urls)} autopilot URL(s) were "
+                             "given: each vehicle needs its own autopilot, one URL per vehicle")
+    return dict(zip(vehicles, urls))
+
+
+def flight_file(out_dir: Path, vehicle: int, flight: OperationFlight) -> Path:
+    safe = "".join(c if c.isalnum() or c in "-_." else "_" for c in flight.name)
+    return Path(out_dir) / f"v{vehicle}-{safe}.mcap"
+
+
+def battery_levels(path: Path) -> tuple[float | None, float | None]:
+    """(remaining % at the first battery sample, at the landing) from a recording: the
+    last sample up to its `landed` event, or the lowest when it never landed (an
+    autopilot's battery may refill once disarmed)."""
+    recording = read_recording(path)
+    samples = [(b["t"], b["remaining_pct"]) for b in recording.topic("/vehicle/battery")
+               if b.get("remaining_pct") is not None]
+    if not samples:
+        return None, None
+    landed = [e["t"] for e in recording.topic("/flight/event") if e["event"] == "landed"]
+    if landed:
+        at_landing = [pct for t, pct in samples if t <= landed[-1]] or [samples[0][1]]
+        return samples[0][1], at_landing[-1]
+    return samples[0][1], min(pct for _, pct in samples)
+
+
+async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequential", out_dir: Path,
+                        backend: str | Sequence[str] = "embedded", speedup: float = 1.0,
+                        vehicle_profile: str = "mavic2-ea", autopilot: str = "px4",
+                        origin: GeoOrigin | None = None, thresholds: Thresholds = Thresholds(),
+                        limits: FlightLimits | None = None, deadlines: Deadlines = Deadlines(),
+                        progress: Callable[[OperationFlight, ProgressEvent], None] | None = None,
+                        say: Callable[[str], None] | None = None,
+                        on_sitl: Callable[[int, str], None] | None = None) -> OperationResult:
+    """Fly `flights` as one operation into `out_dir` (one MCAP per flight and
+    operation-summary.json); see the module. `origin`: the shared local frame the
+    separation monitor measures in (default: the first flight's launch point).
+    `progress(flight, event)` gets each flight's progress; `say(line)` the operation's
+    own news (a flight starting or ending, a battery swap, a loss of separation);
+    `on_sitl(vehicle, url)` each SITL as it comes up (e.g. to connect a ground station,
+    or for a crash drill to kill it). Bad input (OperationError, MissionError, BadUrl,
+    BackendUnavailable) is raised before anything flies."""
+    lanes = vehicle_lanes(flights, mode)
+    backends = lane_backends(backend, list(lanes))
+    for f in flights:
+        check_mission_flyable(f.mission, limits or FlightLimits(autopilot=autopilot))
+    if any(b in CONTAINERS for b in backends.values()):
+        await require_container_engine()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    first = min(flights, key=lambda f: f.start_s).mission
+    origin = origin or GeoOrigin(first.launch_lat_deg, first.launch_lon_deg, first.launch_amsl_m)
+    clock = OperationClock(speedup)
+    tell = say or (lambda line: None)
+
+    def told(encounter: Encounter) -> None:
+        s = encounter.first
+        tell(f"loss of separation: vehicles {s.a.vehicle} ({s.a.flight}) and {s.b.vehicle} ({s.b.flight}) "
+             f"{s.horizontal_m:.1f} m apart horizontally, {s.vertical_m:.1f} m vertically, "
+             f"at operation time {s.op_s:.1f} s")
+
+    monitor = SeparationMonitor(origin, thresholds, clock=clock.now, speedup=speedup, on_encounter=told)
+
+    async def fly_one(vehicle: int, instance: int, flight: OperationFlight, swap: bool) -> FlownFlight:
+        await clock.until(flight.start_s)
+        m, out, url_or_backend = flight.mission, flight_file(out_dir, vehicle, flight), backends[vehicle]
+        home = (float(m.launch_lat_deg), float(m.launch_lon_deg), float(m.launch_amsl_m))
+        started = clock.now()
+        if swap and url_or_backend in BACKENDS:
+            tell(f"vehicle {vehicle}: battery swap — a fresh {url_or_backend} SITL, charged, at "
+                 f"{home[0]:.6f}, {home[1]:.6f}, {home[2]:.1f} m for {flight.name}")
+        elif swap:
+            tell(f"vehicle {vehicle}: {flight.name} on the same autopilot ({url_or_backend}), no battery swap")
+        metadata = {"backend": backend_name(url_or_backend), "operation_mode": mode,
+                    "operation_flight": flight.name, "operation_vehicle": str(vehicle),
+                    "operation_start_s": f"{flight.start_s:g}",
+                    "vehicle_profile": vehicle_profile if url_or_backend == "embedded" else ""}
+
+        def watch(telemetry) -> None:
+            telemetry.position_watchers.append(monitor.join(vehicle, flight.name, telemetry.event))
+
+        async with contextlib.AsyncExitStack() as stack:
+            try:
+                url = await stack.enter_async_context(sitl(
+                    url_or_backend, home=home, speedup=speedup, instance=instance, vehicle=vehicle_profile,
+                    autopilot=autopilot, log_path=simulator_log(out)))
+            except RuntimeError as exc:   # SitlError, BackendUnavailable: nothing flew
+                tell(f"vehicle {vehicle}: {flight.name} not flown: {exc}")
+                return FlownFlight(flight, vehicle, "error", f"SITL did not start: {exc}", started_op_s=started)
+            if on_sitl is not None:
+                on_sitl(vehicle, url)
+            started = clock.now()
+            tell(f"vehicle {vehicle}: {flight.name} starts at operation time {started:.1f} s ({url})")
+            try:
+                result = await fly_mission(
+                    m, url=url, out=out, metadata=metadata, speedup=speedup,
+                    progress=(lambda ev: progress(flight, ev)) if progress else None,
+                    deadlines=deadlines, process_exit=url.process_exit, limits=limits,
+                    body_radius_m=body_radius_m(url_or_backend, vehicle_profile), telemetry_hook=watch)
+            finally:
+                monitor.leave(vehicle)
+        start_pct, landing_pct = battery_levels(out)
+        done = FlownFlight(flight, vehicle, result.status, result.reason, out, str(url), started, clock.now(),
+                           result, start_pct, landing_pct)
+        tell(f"vehicle {vehicle}: {flight.name} {result.status}" + (f" — {result.reason}" if result.reason else "")
+             + f"; battery {_pct(start_pct)} -> {_pct(landing_pct)} at landing; {out}")
+        return done
+
+    flown: dict[int, list[FlownFlight]] = {vehicle: [] for vehicle in lanes}   # as they end
+
+    async def fly_lane(instance: int, vehicle: int, lane: list[OperationFlight]) -> None:
+        done = flown[vehicle]
+        for k, flight in enumerate(lane):
+            if done and done[-1].status not in FLOWN:
+                done.append(FlownFlight(flight, vehicle, "skipped", f"not flown: vehicle {vehicle}'s flight "
+                                        f"{done[-1].flight.name} ended {done[-1].status}"))
+            else:
+                done.append(await fly_one(vehicle, instance, flight, swap=k > 0))
+
+    tasks = [asyncio.ensure_future(fly_lane(i, v, lane)) for i, (v, lane) in enumerate(lanes.items())]
+    interrupted = None
+    try:
+        await asyncio.wait(tasks)
+    except asyncio.CancelledError as cancelled:   # a stop signal: every vehicle is brought home first
+        name = stop_signal_of(cancelled)
+        interrupted = f"interrupted by {name}" if name else "cancelled"
+        for task in tasks:
+            task.cancel(name)
+        await asyncio.wait(tasks)
+        raise
+    finally:
+        result = _finish(mode, lanes, flown, monitor, out_dir, interrupted)
+    bugs = [t.exception() for t in tasks if not t.cancelled() and t.exception() is not None]
+    if bugs:
+        raise bugs[0]
+    return result
+
+
+def _finish(mode: str, lanes: dict[int, list[OperationFlight]], flown: dict[int, list[FlownFlight]],
+            monitor: SeparationMonitor, out_dir: Path, interrupted: str | None) -> OperationResult:
+    """Every flight's outcome (those a stop or a harness bug cut short "aborted", with
+    their recording if they had begun) and the summary file."""
+    outcomes: list[FlownFlight] = []
+    for vehicle, lane in lanes.items():
+        outcomes += flown[vehicle]
+        for flight in lane[len(flown[vehicle]):]:
+            out = flight_file(out_dir, vehicle, flight)
+            why = interrupted or "the harness failed (internal error)"
+            outcomes.append(FlownFlight(flight, vehicle, "aborted", why, out if out.exists() else None))
+    path = out_dir / SUMMARY_NAME
+    result = OperationResult(mode, tuple(outcomes), monitor.report(), path, interrupted)
+    summary = {"mode": mode, "passed": result.passed, "interrupted": interrupted, "failures": result.failures,
+               "origin": {"lat_deg": monitor.origin.lat_deg, "lon_deg": monitor.origin.lon_deg,
+                          "ground_amsl_m": monitor.origin.ground_amsl_m},
+               "vehicles": list(lanes), "flights": [f.as_dict() for f in outcomes], "separation": result.separation}
+    path.write_text(json.dumps(summary, indent=1))
+    return result
+
+def _round(value: float | None) -> float | None:
+    return None if value is None else round(value, 2)
+
+
+def _pct(value: float | None) -> str:
+    return "?" if value is None else f"{value:.0f} %"
