@@ -1,5 +1,6 @@
 """Subcommands that the `flighttest` package adds to the `flighttest` console script:
-`fly MISSION.plan|MISSION.waypoints --sitl embedded|px4|ardupilot|URL --speedup N --out FILE.mcap`."""
+`fly MISSION.plan|MISSION.waypoints --sitl embedded|px4|ardupilot|URL --speedup N --out FILE.mcap`
+and `fly-operation MISSION... --mode sequential|concurrent --out DIR`."""
 from __future__ import annotations
 
 import argparse
@@ -10,6 +11,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from rich.console import Console
+from rich.table import Table
 
 from planner.jsontext import JsonTextError, parse_json, read_text_bounded
 from planner.mapfile import MAX_MAP_BYTES, loads_map
@@ -20,9 +22,11 @@ from . import interrupts
 from .backends import BackendUnavailable, backend_name, simulator_log, sitl
 from .connection import BadUrl
 from .flight import fly_mission
+from .operation_flight import SUMMARY_NAME, OperationError, OperationFlight, fly_operation
 from .mission_check import MAX_DISTANCE_M, FlightLimits, check_flyable
 from .obstacles import body_radius_m
-from .progress import ProgressDisplay, flight_summary, summary_table
+from .progress import OperationDisplay, ProgressDisplay, flight_summary, mmss, summary_table
+from .separation import Thresholds
 
 
 MAX_INSTANCE = 100              # container instances: ports base + step * instance
@@ -34,7 +38,8 @@ class FlyInputError(ValueError):
 
 # Exceptions whose message is meant for the user: the console script prints them
 # without a traceback and exits 2.
-USER_ERRORS: tuple[type[BaseException], ...] = (MissionError, BadUrl, BackendUnavailable, FlyInputError)
+USER_ERRORS: tuple[type[BaseException], ...] = (MissionError, BadUrl, BackendUnavailable, FlyInputError,
+                                                 OperationError)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -78,6 +83,45 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="refuse a mission with a position farther than this from home, m "
                           f"(default {MAX_DISTANCE_M:g})")
     fly.set_defaults(func=run_fly)
+    register_fly_operation(sub)
+
+
+def register_fly_operation(sub: argparse._SubParsersAction) -> None:
+    op = sub.add_parser(
+        "fly-operation", help="fly several missions as one operation: one after another or several vehicles at once",
+        description="Fly several missions as one operation (docs/operations.md): --mode sequential flies them "
+                    "one after another on one vehicle, with a battery swap between them (the embedded SITL "
+                    "restarts charged at the next mission's home; an autopilot URL flies on, no swap); "
+                    "--mode concurrent flies mission i on vehicle i (or as --vehicles says), each on its own "
+                    "SITL, all at once in one airspace. A separation monitor watches every pair of vehicles: "
+                    "closer than --separation-horizontal and --separation-vertical at once is a loss of "
+                    "separation, recorded as a `separation` event in both vehicles' MCAPs and the summary. "
+                    "Writes one MCAP per mission and operation-summary.json into --out. Exit status: 0 every "
+                    "flight completed and no loss of separation, 1 otherwise, 2 bad input.")
+    op.add_argument("missions", type=Path, nargs="+", metavar="MISSION", help="mission files (.plan or .waypoints)")
+    op.add_argument("--mode", choices=("sequential", "concurrent"), default="sequential",
+                    help="sequential (one vehicle, battery swaps; default) or concurrent (a vehicle each)")
+    op.add_argument("--out", type=Path, default=None,
+                    help="folder for the recordings and operation-summary.json (default runs/operation-<UTC time>)")
+    op.add_argument("--start-s", default=None, metavar="S,S,...",
+                    help="each mission's start on the operation's clock, vehicle seconds (default all 0)")
+    op.add_argument("--vehicles", default=None, metavar="N,N,...",
+                    help="concurrent: each mission's vehicle number (default: mission i on vehicle i); "
+                         "a vehicle's missions fly one after another")
+    op.add_argument("--sitl", action="append", default=None, metavar="BACKEND",
+                    help="embedded (default), px4, ardupilot, or an autopilot URL; concurrent with URLs: "
+                         "repeat it, one URL per vehicle")
+    op.add_argument("--speedup", type=float, default=10.0, help="simulation speed factor (default 10)")
+    op.add_argument("--vehicle", default="mavic2-ea", help="embedded vehicle profile")
+    op.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None,
+                    help="the autopilot the embedded simulator speaks as, or the type to assume")
+    op.add_argument("--separation-horizontal", type=float, default=Thresholds().horizontal_m, metavar="M",
+                    help="horizontal separation threshold, m (default %(default)g)")
+    op.add_argument("--separation-vertical", type=float, default=Thresholds().vertical_m, metavar="M",
+                    help="vertical separation threshold, m (default %(default)g)")
+    op.add_argument("--max-distance", type=float, default=MAX_DISTANCE_M, metavar="M",
+                    help=f"refuse a mission with a position farther than this from home, m (default {MAX_DISTANCE_M:g})")
+    op.set_defaults(func=run_fly_operation, instance=0)
 
 
 def _read_map(path: Path | None) -> tuple[ProxyMap | None, dict[str, bytes]]:
@@ -225,3 +269,102 @@ def run_fly(args: argparse.Namespace) -> int:
         rows.append(("simulator log", str(log)))
     Console().print(summary_table(rows, title=f"flight {mission.name}"))
     return 0 if result.status == "completed" else 1
+
+
+def _numbers(text: str | None, option: str, count: int, kind=float) -> list | None:
+    """A comma-separated list of `count` numbers given to `option`, or None."""
+    if text is None:
+        return None
+    try:
+        values = [kind(part) for part in text.split(",")]
+    except ValueError:
+        raise FlyInputError(f"{option} {text!r}: expected {count} comma-separated numbers") from None
+    if len(values) != count:
+        raise FlyInputError(f"{option} {text!r}: {len(values)} value(s) for {count} mission(s)")
+    return values
+
+
+def operation_flights(args: argparse.Namespace, limits: FlightLimits) -> list[OperationFlight]:
+    """One OperationFlight per mission file, named after the file (made unique)."""
+    n = len(args.missions)
+    starts = _numbers(args.start_s, "--start-s", n) or [0.0] * n
+    vehicles = _numbers(args.vehicles, "--vehicles", n, int) or list(range(1, n + 1))
+    if args.mode == "sequential" and args.vehicles is not None:
+        raise FlyInputError("--vehicles applies to --mode concurrent (sequential flies every mission on one vehicle)")
+    flights, names = [], set()
+    for path, start, vehicle in zip(args.missions, starts, vehicles):
+        name, k = path.stem, 1
+        while name in names:
+            k += 1
+            name = f"{path.stem}-{k}"
+        names.add(name)
+        flights.append(OperationFlight(name, vehicle, read_flyable_mission(path, limits), start))
+    return flights
+
+
+def _operation_dir(path: Path | None) -> Path:
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    path = path or Path("runs") / f"operation-{stamp}"
+    if path.exists() and not path.is_dir():
+        raise FlyInputError(f"--out {path}: is a file; give a folder for the recordings")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise FlyInputError(f"--out {path}: cannot create: {exc.strerror or exc}") from None
+    writable_output(path / SUMMARY_NAME)
+    return path
+
+
+def run_fly_operation(args: argparse.Namespace) -> int:
+    limits = _limits(args)
+    flights = operation_flights(args, limits)
+    backends = args.sitl or ["embedded"]
+    args.sitl = backends[0]
+    _check_sitl_options(args)
+    for option, value in (("--separation-horizontal", args.separation_horizontal),
+                          ("--separation-vertical", args.separation_vertical)):
+        if not (math.isfinite(value) and value > 0):
+            raise FlyInputError(f"{option} must be a positive number of metres, got {value:g}")
+    thresholds = Thresholds(args.separation_horizontal, args.separation_vertical)
+    out_dir = _operation_dir(args.out)
+    console = Console(stderr=True)
+    backend = backends[0] if len(backends) == 1 else backends
+    try:
+        with OperationDisplay(console) as display:
+            result = interrupts.run(fly_operation(
+                flights, mode=args.mode, out_dir=out_dir, backend=backend, speedup=args.speedup,
+                vehicle_profile=args.vehicle, autopilot=args.autopilot or "px4", thresholds=thresholds,
+                limits=limits, progress=display.progress, say=display.say))
+    except interrupts.Interrupted:
+        if (out_dir / SUMMARY_NAME).exists():
+            console.print(f"summary: {out_dir / SUMMARY_NAME}", highlight=False)
+        raise
+    Console().print(operation_table(result))
+    written = [p for f in result.flights if f.mcap_path for p in (f.mcap_path, simulator_log(f.mcap_path))]
+    Console().print("files written:\n" + "\n".join(f"  {p}" for p in [*written, result.summary_path] if p.exists()),
+                    highlight=False, markup=False, soft_wrap=True)   # paths whole, to copy
+    for line in result.failures:
+        console.print(f"flighttest fly-operation: {line}", highlight=False, markup=False, soft_wrap=True)
+    return 0 if result.passed else 1
+
+
+def operation_table(result) -> Table:
+    """Every flight of an operation and the separation seen."""
+    table = Table(title=f"operation ({result.mode}): {'PASS' if result.passed else 'FAIL'}", title_justify="left")
+    for column in ("vehicle", "flight", "status", "waypoints", "vehicle time", "battery"):
+        table.add_column(column, overflow="fold")
+    for f in result.flights:
+        r = f.result
+        battery = "" if f.battery_start_pct is None else f"{f.battery_start_pct:.0f} -> {f.battery_landing_pct:.0f} %"
+        table.add_row(str(f.vehicle), f.flight.name, f.status + (f" — {f.reason}" if f.reason else ""),
+                      f"{r.waypoints_reached}/{r.waypoints_total}" if r else "", mmss(r.vehicle_time_s) if r else "",
+                      battery)
+    sep = result.separation
+    least = sep["least"]
+    closest = (f"least separation {least['horizontal_m']:.1f} m horizontally, {least['vertical_m']:.1f} m vertically "
+               f"(vehicles {least['vehicles'][0]} and {least['vehicles'][1]})") if least else "no two vehicles in the air at once"
+    table.caption = (f"{sep['losses']} loss(es) of separation (closer than {sep['thresholds']['horizontal_m']:g} m "
+                     f"horizontally and {sep['thresholds']['vertical_m']:g} m vertically); {closest}; "
+                     f"summary: {result.summary_path}")
+    table.caption_justify = "left"
+    return table

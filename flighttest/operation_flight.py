@@ -166,6 +166,10 @@ def lane_backends(backend: str | Sequence[str], vehicles: Sequence[int]) -> dict
         if backend in BACKENDS:
             return dict.fromkeys(vehicles, backend)
         backend = [backend]
+    named = [b for b in backend if b in BACKENDS]
+    if named and len(backend) > 1:
+        raise OperationError(f"backend {named[0]!r} is given once for every vehicle; several backends are "
+                             "autopilot URLs, one per vehicle")
     urls = [check_url(url) for url in backend]
     if len(urls) != len(vehicles):
         raise OperationError(f"{len(vehicles)} vehicle(s) fly at once but {len(urls)} autopilot URL(s) were "

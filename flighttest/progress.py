@@ -7,7 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 import pymap3d
 from rich.console import Console
+from rich.live import Live
 from rich.table import Table
+from rich.text import Text
 
 from .recorder import Recording, read_recording
 
@@ -140,3 +142,37 @@ def summary_table(rows: list[tuple[str, str]], *, title: str) -> Table:
     for key, value in rows:
         table.add_row(key, value)
     return table
+
+
+class OperationDisplay:
+    """Progress of an operation (flighttest.operation_flight): one live line per vehicle
+    on a terminal, with the operation's news printed above them; elsewhere (CI logs) the
+    news and a line each time a vehicle's phase changes."""
+
+    def __init__(self, console: Console):
+        self.console = console
+        self.lines: dict[int, str] = {}
+        self._phases: dict[int, str] = {}
+        self._live = Live(console=console, refresh_per_second=4, transient=True) if console.is_terminal else None
+
+    def __enter__(self) -> "OperationDisplay":
+        if self._live:
+            self._live.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._live:
+            self._live.stop()
+
+    def progress(self, flight, event: ProgressEvent) -> None:
+        """`flight`: an OperationFlight; the line is its vehicle's."""
+        line = f"vehicle {flight.vehicle} {flight.name}: {progress_line(event)}"
+        self.lines[flight.vehicle] = line
+        if self._live:
+            self._live.update(Text("\n".join(self.lines[v] for v in sorted(self.lines))))
+        elif self._phases.get(flight.vehicle) != event.doing:
+            self._phases[flight.vehicle] = event.doing
+            self.console.print(line, highlight=False, markup=False, soft_wrap=True)
+
+    def say(self, line: str) -> None:
+        self.console.print(line, highlight=False, markup=False, soft_wrap=True)

@@ -1,0 +1,221 @@
+"""Operations: several missions flown as one — two vehicles at once on their own
+embedded SITLs, one vehicle with a battery swap between two missions, a SITL killed
+part way — with the separation monitor watching every pair of vehicles.
+
+The missions are short and built by hand in one local frame around ORIGIN; the
+vehicles launch from their own homes in it."""
+import dataclasses
+import json
+import math
+import os
+import signal
+
+import numpy as np
+
+from flight_fixtures import local_mission
+from flighttest import cli
+from flighttest.backends import simulator_log
+from flighttest.operation_flight import OperationFlight, fly_operation
+from flighttest.recorder import read_recording
+from flighttest.separation import SeparationMonitor, Thresholds
+from flighttest.telemetry import VehicleState
+from planner.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.missionfile import write_plan
+from planner.proxy import GeoOrigin
+
+SPEEDUP = 40.0
+ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
+ALT_M = 15.0
+
+
+def home(x: float, y: float) -> GeoOrigin:
+    lat, lon, amsl = enu_to_geodetic(ORIGIN, [[x, y, 0.0]])[0]
+    return GeoOrigin(float(lat), float(lon), float(amsl))
+
+
+def mission(name: str, launch_xy, points, *, hold_last_s: float = 0.0):
+    """Fly `points` ((x, y) in ORIGIN's frame, at ALT_M) from a launch at `launch_xy`."""
+    x0, y0 = launch_xy
+    m = local_mission(home(x0, y0), [[x - x0, y - y0, ALT_M] for x, y in points], name=name,
+                      takeoff_alt_agl=ALT_M)
+    last = dataclasses.replace(m.waypoints[-1], hold_s=hold_last_s)
+    return dataclasses.replace(m, waypoints=(*m.waypoints[:-1], last))
+
+
+# Two halves of a 100 m square: west of x = -10 and east of x = +10, each vehicle from
+# its own launch point in its half.
+WEST = mission("west", (-20.0, 0.0), [(-30.0, -10.0), (-30.0, 10.0)])
+EAST = mission("east", (20.0, 0.0), [(30.0, -10.0), (30.0, 10.0)])
+
+
+def events(path, name: str) -> list[dict]:
+    return [e for e in read_recording(path).topic("/flight/event") if e["event"] == name]
+
+
+def track_xy(path) -> np.ndarray:
+    fixes = read_recording(path).topic("/vehicle/global_position")
+    lla = np.array([[f["lat_deg"], f["lon_deg"], f["alt_amsl_m"]] for f in fixes])
+    return geodetic_to_enu(ORIGIN, lla)[:, :2]
+
+
+def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tmp_path, capsys):
+    plans = []
+    for m in (WEST, EAST):
+        write_plan(m, tmp_path / f"{m.name}.plan")
+        plans.append(str(tmp_path / f"{m.name}.plan"))
+    out = tmp_path / "op"
+    code = cli.main(["fly-operation", *plans, "--mode", "concurrent", "--speedup", f"{SPEEDUP:g}",
+                     "--out", str(out)])
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "operation-summary.json").read_text())
+    assert code == 0, summary["failures"]
+    assert summary["passed"] and summary["mode"] == "concurrent" and summary["vehicles"] == [1, 2]
+    flights = {f["name"]: f for f in summary["flights"]}
+    assert set(flights) == {"west", "east"}
+    for name, side in (("west", -1), ("east", 1)):
+        f = flights[name]
+        assert f["status"] == "completed" and f["waypoints_reached"] == f["waypoints_total"] == 2
+        assert f["mcap"] in printed and str(out / "operation-summary.json") in printed
+        recording = read_recording(f["mcap"])
+        assert recording.metadata["outcome"]["status"] == "completed"
+        assert recording.metadata["flight"]["operation_vehicle"] == str(f["vehicle"])
+        xy = track_xy(f["mcap"])
+        assert np.all(side * xy[:, 0] > 10.0), f"{name} left its half"   # each stayed in its half
+        assert not events(f["mcap"], "separation")
+        assert f["battery_start_pct"] == recording.topic("/vehicle/battery")[0]["remaining_pct"]
+        assert f["battery_landing_pct"] < f["battery_start_pct"]
+    # At once: each vehicle was in the air while the other flew.
+    w, e = flights["west"], flights["east"]
+    assert w["started_op_s"] < e["ended_op_s"] and e["started_op_s"] < w["ended_op_s"]
+    sep = summary["separation"]
+    assert sep["losses"] == 0 and sep["events"] == []
+    assert sep["thresholds"] == {"horizontal_m": 10.0, "vertical_m": 5.0}
+    assert sep["least"]["horizontal_m"] > 10.0 and sorted(sep["least"]["vehicles"]) == [1, 2]
+
+
+async def test_crossing_routes_at_one_altitude_are_one_loss_of_separation_in_both_recordings(tmp_path):
+    """Two vehicles from homes 30 m south and 30 m west of a crossing point fly to it at
+    one altitude, from the same start time, and hold there: the monitor sees them meet."""
+    speedup = 20.0   # the holds outlast the two SITLs' start-up skew (wall seconds x speed-up)
+    north = mission("north", (0.0, -30.0), [(0.0, -1.0)], hold_last_s=40.0)
+    east = mission("east", (-30.0, 0.0), [(-1.0, 0.0)], hold_last_s=40.0)
+    flights = [OperationFlight("north", 1, north), OperationFlight("east", 2, east)]
+    news = []
+    result = await fly_operation(flights, mode="concurrent", out_dir=tmp_path, speedup=speedup, origin=ORIGIN,
+                                 say=news.append)
+    assert [f.status for f in result.flights] == ["completed", "completed"], result.failures
+    sep = result.separation
+    assert sep["losses"] == 1, sep["events"]
+    encounter = sep["events"][0]
+    assert encounter["vehicles"] == [1, 2] and encounter["ended_op_s"] is not None
+    assert encounter["closest"]["horizontal_m"] < 10.0 and encounter["closest"]["vertical_m"] < 5.0
+    assert sep["least"]["horizontal_m"] < 10.0 and sep["least"]["vertical_m"] < 5.0
+    assert sep["least"]["distance_m"] <= encounter["first"]["distance_m"]
+    for flown, other in zip(result.flights, (2, 1)):
+        [event] = events(flown.mcap_path, "separation")   # once, not once per sample
+        assert event["other_vehicle"] == other
+        assert event["horizontal_m"] < 10.0 and event["vertical_m"] < 5.0
+        own = geodetic_to_enu(ORIGIN, [[event["lat_deg"], event["lon_deg"], event["alt_amsl_m"]]])[0]
+        theirs = geodetic_to_enu(ORIGIN, [[event["other_lat_deg"], event["other_lon_deg"],
+                                           event["other_alt_amsl_m"]]])[0]
+        assert math.isclose(math.hypot(*(own - theirs)[:2]), event["horizontal_m"], abs_tol=0.01)
+        assert len(events(flown.mcap_path, "separation_regained")) == 1
+    assert not result.passed
+    assert any("vehicles 1 and 2: loss of separation" in line for line in result.failures)
+    assert any(line.startswith("loss of separation: vehicles 1 (north) and 2 (east)") for line in news)
+    saved = json.loads(result.summary_path.read_text())
+    assert saved["separation"]["losses"] == 1 and not saved["passed"]
+
+
+async def test_sequential_flights_swap_the_battery_and_start_at_the_next_home(tmp_path):
+    flights = [OperationFlight("first", 1, WEST), OperationFlight("second", 1, EAST)]
+    result = await fly_operation(flights, mode="sequential", out_dir=tmp_path, speedup=SPEEDUP)
+    assert result.passed, result.failures
+    first, second = result.flights
+    assert first.ended_op_s <= second.started_op_s   # one after the other
+    assert first.battery_landing_pct < 100.0
+    battery = read_recording(second.mcap_path).topic("/vehicle/battery")
+    assert battery[0]["remaining_pct"] == 100.0 == second.battery_start_pct   # charged again
+    assert second.battery_landing_pct < 100.0
+    start = track_xy(second.mcap_path)[0]
+    assert np.hypot(start[0] - 20.0, start[1]) < 1.0   # the fresh SITL stood at the second home
+    assert all(simulator_log(f.mcap_path).exists() for f in (first, second))   # a SITL each
+    assert result.separation["least"] is None   # one vehicle: nobody to meet
+
+
+async def test_a_sitl_killed_mid_operation_fails_its_vehicle_and_the_other_finishes(tmp_path):
+    flights = [OperationFlight("west", 1, WEST), OperationFlight("east", 2, EAST),
+               OperationFlight("east-again", 2, EAST, start_s=1.0)]
+    pids = {}
+    killed = []
+
+    def kill_vehicle_2(flight, event):
+        if flight.vehicle == 2 and event.waypoint >= 1 and not killed:
+            killed.append(event.t_s)
+            os.kill(pids[2], signal.SIGKILL)
+
+    result = await fly_operation(flights, mode="concurrent", out_dir=tmp_path, speedup=SPEEDUP,
+                                 on_sitl=lambda vehicle, url: pids.__setitem__(vehicle, url.pid),
+                                 progress=kill_vehicle_2)
+    assert killed
+    by_name = {f.flight.name: f for f in result.flights}
+    assert by_name["west"].status == "completed"
+    dead = by_name["east"]
+    assert dead.status == "failed" and "SITL process killed by signal 9" in dead.reason
+    recording = read_recording(dead.mcap_path)   # readable, up to the kill
+    assert recording.metadata["outcome"]["status"] == "failed"
+    assert recording.topic("/vehicle/global_position")[-1]["alt_rel_m"] > 5.0
+    assert by_name["east-again"].status == "skipped" and by_name["east-again"].mcap_path is None
+    assert not result.passed
+    assert any(line.startswith("vehicle 2 flight east: failed") for line in result.failures)
+    assert not any(line.startswith("vehicle 1") for line in result.failures)
+
+
+def _state(x: float, y: float, z: float, *, t_s: float, in_air: bool = True) -> VehicleState:
+    lat, lon, amsl = enu_to_geodetic(ORIGIN, [[x, y, z]])[0]
+    return VehicleState(t_s=t_s, lat_deg=lat, lon_deg=lon, alt_amsl_m=amsl,
+                        landed_state="IN_AIR" if in_air else "ON_GROUND")
+
+
+def test_a_loss_is_closer_than_both_thresholds_and_one_encounter_lasts_until_clear_of_them():
+    recorded = {1: [], 2: []}
+    monitor = SeparationMonitor(ORIGIN, Thresholds(10.0, 5.0))
+    feed = {v: monitor.join(v, f"f{v}", lambda name, detail, v=v, **fields: recorded[v].append((name, fields)))
+            for v in (1, 2)}
+    feed[1](_state(0, 0, 20, t_s=1))
+    for t, (x, z) in enumerate([(30, 20), (8, 30), (8, 24.5), (6, 22), (9, 24), (10.5, 20), (11.5, 20), (3, 20)]):
+        feed[2](_state(x, 0, z, t_s=t))   # apart; above (10 m up); in; closer; still in; at the edge; clear; in again
+    names = [name for name, _ in recorded[1]]
+    assert names == ["separation", "separation_regained", "separation"] == [n for n, _ in recorded[2]]
+    first = monitor.encounters[0]
+    assert math.isclose(first.first.horizontal_m, 8.0, abs_tol=0.01)
+    assert math.isclose(first.closest.horizontal_m, 6.0, abs_tol=0.01) and first.ended
+    assert recorded[1][0][1]["other_vehicle"] == 2 and recorded[2][0][1]["other_vehicle"] == 1
+    assert math.isclose(monitor.least.distance_m, 3.0, abs_tol=0.01)
+    assert monitor.report()["losses"] == 2
+
+
+def test_vehicles_on_the_ground_are_not_an_encounter_and_a_silent_vehicle_is_not_compared():
+    recorded = []
+    monitor = SeparationMonitor(ORIGIN, Thresholds(), speedup=1.0)
+    feed = {v: monitor.join(v, f"f{v}", lambda name, detail, **f: recorded.append(name)) for v in (1, 2, 3)}
+    feed[1](_state(0, 0, 0, t_s=1, in_air=False))
+    feed[2](_state(2, 0, 0, t_s=1, in_air=False))
+    assert recorded == [] and monitor.least is None   # parked side by side
+    monitor.leave(2)
+    feed[3](_state(1, 0, 1, t_s=1))
+    assert recorded == ["separation", "separation"]   # 3 (airborne) over 1; 2 left the board
+
+
+def test_fly_operation_bad_input_exits_2_naming_the_option(tmp_path, capsys):
+    write_plan(WEST, tmp_path / "w.plan")
+    write_plan(EAST, tmp_path / "e.plan")
+    plans = [str(tmp_path / "w.plan"), str(tmp_path / "e.plan")]
+    cases = [(["--start-s", "0"], "--start-s '0': 1 value(s) for 2 mission(s)"),
+             (["--separation-horizontal", "-1"], "--separation-horizontal must be a positive number of metres, got -1"),
+             (["--mode", "concurrent", "--sitl", "udpin://0.0.0.0:14540"], "one URL per vehicle"),
+             (["--mode", "concurrent", "--vehicles", "1,x"], "--vehicles '1,x'")]
+    for extra, message in cases:
+        assert cli.main(["fly-operation", *plans, "--out", str(tmp_path / "op"), *extra]) == 2, extra
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "op" / "operation-summary.json").exists()
