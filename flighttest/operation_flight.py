@@ -28,7 +28,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from planner.mission import Mission
@@ -216,82 +216,18 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
     BackendUnavailable) is raised before anything flies."""
     lanes = vehicle_lanes(flights, mode)
     backends = lane_backends(backend, list(lanes))
+    limits = limits or FlightLimits(autopilot=autopilot)
     for f in flights:
-        check_mission_flyable(f.mission, limits or FlightLimits(autopilot=autopilot))
+        check_mission_flyable(f.mission, limits)
     if any(b in CONTAINERS for b in backends.values()):
         await require_container_engine()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     first = min(flights, key=lambda f: f.start_s).mission
     origin = origin or GeoOrigin(first.launch_lat_deg, first.launch_lon_deg, first.launch_amsl_m)
-    clock = OperationClock(speedup)
-    tell = say or (lambda line: None)
-
-    def told(encounter: Encounter) -> None:
-        s = encounter.first
-        tell(f"loss of separation: vehicles {s.a.vehicle} ({s.a.flight}) and {s.b.vehicle} ({s.b.flight}) "
-             f"{s.horizontal_m:.1f} m apart horizontally, {s.vertical_m:.1f} m vertically, "
-             f"at operation time {s.op_s:.1f} s")
-
-    monitor = SeparationMonitor(origin, thresholds, clock=clock.now, speedup=speedup, on_encounter=told)
-
-    async def fly_one(vehicle: int, instance: int, flight: OperationFlight, swap: bool) -> FlownFlight:
-        await clock.until(flight.start_s)
-        m, out, url_or_backend = flight.mission, flight_file(out_dir, vehicle, flight), backends[vehicle]
-        home = (float(m.launch_lat_deg), float(m.launch_lon_deg), float(m.launch_amsl_m))
-        started = clock.now()
-        if swap and url_or_backend in BACKENDS:
-            tell(f"vehicle {vehicle}: battery swap — a fresh {url_or_backend} SITL, charged, at "
-                 f"{home[0]:.6f}, {home[1]:.6f}, {home[2]:.1f} m for {flight.name}")
-        elif swap:
-            tell(f"vehicle {vehicle}: {flight.name} on the same autopilot ({url_or_backend}), no battery swap")
-        metadata = {"backend": backend_name(url_or_backend), "operation_mode": mode,
-                    "operation_flight": flight.name, "operation_vehicle": str(vehicle),
-                    "operation_start_s": f"{flight.start_s:g}",
-                    "vehicle_profile": vehicle_profile if url_or_backend == "embedded" else ""}
-
-        def watch(telemetry) -> None:
-            telemetry.position_watchers.append(monitor.join(vehicle, flight.name, telemetry.event))
-
-        async with contextlib.AsyncExitStack() as stack:
-            try:
-                url = await stack.enter_async_context(sitl(
-                    url_or_backend, home=home, speedup=speedup, instance=instance, vehicle=vehicle_profile,
-                    autopilot=autopilot, log_path=simulator_log(out)))
-            except RuntimeError as exc:   # SitlError, BackendUnavailable: nothing flew
-                tell(f"vehicle {vehicle}: {flight.name} not flown: {exc}")
-                return FlownFlight(flight, vehicle, "error", f"SITL did not start: {exc}", started_op_s=started)
-            if on_sitl is not None:
-                on_sitl(vehicle, url)
-            started = clock.now()
-            tell(f"vehicle {vehicle}: {flight.name} starts at operation time {started:.1f} s ({url})")
-            try:
-                result = await fly_mission(
-                    m, url=url, out=out, metadata=metadata, speedup=speedup,
-                    progress=(lambda ev: progress(flight, ev)) if progress else None,
-                    deadlines=deadlines, process_exit=url.process_exit, limits=limits,
-                    body_radius_m=body_radius_m(url_or_backend, vehicle_profile), telemetry_hook=watch)
-            finally:
-                monitor.leave(vehicle)
-        start_pct, landing_pct = battery_levels(out)
-        done = FlownFlight(flight, vehicle, result.status, result.reason, out, str(url), started, clock.now(),
-                           result, start_pct, landing_pct)
-        tell(f"vehicle {vehicle}: {flight.name} {result.status}" + (f" — {result.reason}" if result.reason else "")
-             + f"; battery {_pct(start_pct)} -> {_pct(landing_pct)} at landing; {out}")
-        return done
-
-    flown: dict[int, list[FlownFlight]] = {vehicle: [] for vehicle in lanes}   # as they end
-
-    async def fly_lane(instance: int, vehicle: int, lane: list[OperationFlight]) -> None:
-        done = flown[vehicle]
-        for k, flight in enumerate(lane):
-            if done and done[-1].status not in FLOWN:
-                done.append(FlownFlight(flight, vehicle, "skipped", f"not flown: vehicle {vehicle}'s flight "
-                                        f"{done[-1].flight.name} ended {done[-1].status}"))
-            else:
-                done.append(await fly_one(vehicle, instance, flight, swap=k > 0))
-
-    tasks = [asyncio.ensure_future(fly_lane(i, v, lane)) for i, (v, lane) in enumerate(lanes.items())]
+    operation = _Operation(mode, out_dir, backends, speedup, vehicle_profile, autopilot, limits, deadlines,
+                           progress, say or (lambda line: None), on_sitl, origin, thresholds)
+    tasks = [asyncio.ensure_future(operation.fly_lane(i, v, lane)) for i, (v, lane) in enumerate(lanes.items())]
     interrupted = None
     try:
         await asyncio.wait(tasks)
@@ -303,11 +239,105 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
         await asyncio.wait(tasks)
         raise
     finally:
-        result = _finish(mode, lanes, flown, monitor, out_dir, interrupted)
+        result = _finish(mode, lanes, operation.flown, operation.monitor, out_dir, interrupted)
     bugs = [t.exception() for t in tasks if not t.cancelled() and t.exception() is not None]
     if bugs:
         raise bugs[0]
     return result
+
+
+@dataclass
+class _Operation:
+    """What every vehicle's flights share: the options, the clock, the separation board
+    and the outcomes so far (per vehicle, as they end)."""
+
+    mode: str
+    out_dir: Path
+    backends: dict[int, str]
+    speedup: float
+    vehicle_profile: str
+    autopilot: str
+    limits: FlightLimits
+    deadlines: Deadlines
+    progress: Callable[[OperationFlight, ProgressEvent], None] | None
+    tell: Callable[[str], None]
+    on_sitl: Callable[[int, str], None] | None
+    origin: GeoOrigin
+    thresholds: Thresholds
+    clock: OperationClock = field(init=False)
+    monitor: SeparationMonitor = field(init=False)
+    flown: dict[int, list[FlownFlight]] = field(init=False)
+
+    def __post_init__(self):
+        self.clock = OperationClock(self.speedup)
+        self.monitor = SeparationMonitor(self.origin, self.thresholds, clock=self.clock.now, speedup=self.speedup,
+                                         on_encounter=self.tell_encounter)
+        self.flown = {vehicle: [] for vehicle in self.backends}
+
+    async def fly_lane(self, instance: int, vehicle: int, lane: list[OperationFlight]) -> None:
+        """One vehicle's flights, one after another; after one that did not come down as
+        planned, the rest are skipped."""
+        done = self.flown[vehicle]
+        for k, flight in enumerate(lane):
+            if done and done[-1].status not in FLOWN:
+                done.append(FlownFlight(flight, vehicle, "skipped", f"not flown: vehicle {vehicle}'s flight "
+                                        f"{done[-1].flight.name} ended {done[-1].status}"))
+            else:
+                done.append(await self.fly_one(vehicle, instance, flight, swap=k > 0))
+
+    async def fly_one(self, vehicle: int, instance: int, flight: OperationFlight, swap: bool) -> FlownFlight:
+        """At its start time: a SITL at the flight's home (a fresh battery), the flight
+        flown and recorded as `fly` does, its positions on the separation board."""
+        await self.clock.until(flight.start_s)
+        m, out, where = flight.mission, flight_file(self.out_dir, vehicle, flight), self.backends[vehicle]
+        home = (float(m.launch_lat_deg), float(m.launch_lon_deg), float(m.launch_amsl_m))
+        if swap and where in BACKENDS:
+            self.tell(f"vehicle {vehicle}: battery swap — a fresh {where} SITL, charged, at "
+                      f"{home[0]:.6f}, {home[1]:.6f}, {home[2]:.1f} m for {flight.name}")
+        elif swap:
+            self.tell(f"vehicle {vehicle}: {flight.name} on the same autopilot ({where}), no battery swap")
+        metadata = {"backend": backend_name(where), "operation_mode": self.mode,
+                    "operation_flight": flight.name, "operation_vehicle": str(vehicle),
+                    "operation_start_s": f"{flight.start_s:g}",
+                    "vehicle_profile": self.vehicle_profile if where == "embedded" else ""}
+
+        def watch(telemetry) -> None:
+            telemetry.position_watchers.append(self.monitor.join(vehicle, flight.name, telemetry.event))
+
+        async with contextlib.AsyncExitStack() as stack:
+            try:
+                url = await stack.enter_async_context(sitl(
+                    where, home=home, speedup=self.speedup, instance=instance, vehicle=self.vehicle_profile,
+                    autopilot=self.autopilot, log_path=simulator_log(out)))
+            except RuntimeError as exc:   # SitlError, BackendUnavailable: nothing flew
+                self.tell(f"vehicle {vehicle}: {flight.name} not flown: {exc}")
+                return FlownFlight(flight, vehicle, "error", f"SITL did not start: {exc}",
+                                   started_op_s=self.clock.now())
+            if self.on_sitl is not None:
+                self.on_sitl(vehicle, url)
+            started = self.clock.now()
+            self.tell(f"vehicle {vehicle}: {flight.name} starts at operation time {started:.1f} s ({url})")
+            progress = self.progress
+            try:
+                result = await fly_mission(
+                    m, url=url, out=out, metadata=metadata, speedup=self.speedup,
+                    progress=(lambda event: progress(flight, event)) if progress else None,
+                    deadlines=self.deadlines, process_exit=url.process_exit, limits=self.limits,
+                    body_radius_m=body_radius_m(where, self.vehicle_profile), telemetry_hook=watch)
+            finally:
+                self.monitor.leave(vehicle)
+        # Off the event loop: the other vehicles' telemetry keeps flowing meanwhile.
+        start_pct, landing_pct = await asyncio.to_thread(battery_levels, out)
+        self.tell(f"vehicle {vehicle}: {flight.name} {result.status}" + (f" — {result.reason}" if result.reason else "")
+                  + f"; battery {_pct(start_pct)} -> {_pct(landing_pct)} at landing; {out}")
+        return FlownFlight(flight, vehicle, result.status, result.reason, out, str(url), started, self.clock.now(),
+                           result, start_pct, landing_pct)
+
+    def tell_encounter(self, encounter: Encounter) -> None:
+        s = encounter.first
+        self.tell(f"loss of separation: vehicles {s.a.vehicle} ({s.a.flight}) and {s.b.vehicle} ({s.b.flight}) "
+                  f"{s.horizontal_m:.1f} m apart horizontally, {s.vertical_m:.1f} m vertically, "
+                  f"at operation time {s.op_s:.1f} s")
 
 
 def _finish(mode: str, lanes: dict[int, list[OperationFlight]], flown: dict[int, list[FlownFlight]],

@@ -33,11 +33,11 @@ def home(x: float, y: float) -> GeoOrigin:
     return GeoOrigin(float(lat), float(lon), float(amsl))
 
 
-def mission(name: str, launch_xy, points, *, hold_last_s: float = 0.0):
-    """Fly `points` ((x, y) in ORIGIN's frame, at ALT_M) from a launch at `launch_xy`."""
+def mission(name: str, launch_xy, points, *, hold_last_s: float = 0.0, alt_m: float = ALT_M):
+    """Fly `points` ((x, y) in ORIGIN's frame, at `alt_m`) from a launch at `launch_xy`."""
     x0, y0 = launch_xy
-    m = local_mission(home(x0, y0), [[x - x0, y - y0, ALT_M] for x, y in points], name=name,
-                      takeoff_alt_agl=ALT_M)
+    m = local_mission(home(x0, y0), [[x - x0, y - y0, alt_m] for x, y in points], name=name,
+                      takeoff_alt_agl=alt_m)
     last = dataclasses.replace(m.waypoints[-1], hold_s=hold_last_s)
     return dataclasses.replace(m, waypoints=(*m.waypoints[:-1], last))
 
@@ -95,10 +95,13 @@ def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tm
 
 async def test_crossing_routes_at_one_altitude_are_one_loss_of_separation_in_both_recordings(tmp_path):
     """Two vehicles from homes 30 m south and 30 m west of a crossing point fly to it at
-    one altitude, from the same start time, and hold there: the monitor sees them meet."""
+    one altitude, from the same start time, and hold there: the monitor sees them meet.
+    They fly above PX4's return altitude (RTL_RETURN_ALT 30 m), so that each returns
+    home straight away from the other instead of climbing through the other's height
+    (a second, real, encounter when one climbs while the other still holds)."""
     speedup = 20.0   # the holds outlast the two SITLs' start-up skew (wall seconds x speed-up)
-    north = mission("north", (0.0, -30.0), [(0.0, -1.0)], hold_last_s=40.0)
-    east = mission("east", (-30.0, 0.0), [(-1.0, 0.0)], hold_last_s=40.0)
+    north = mission("north", (0.0, -30.0), [(0.0, -1.0)], hold_last_s=40.0, alt_m=32.0)
+    east = mission("east", (-30.0, 0.0), [(-1.0, 0.0)], hold_last_s=40.0, alt_m=32.0)
     flights = [OperationFlight("north", 1, north), OperationFlight("east", 2, east)]
     news = []
     result = await fly_operation(flights, mode="concurrent", out_dir=tmp_path, speedup=speedup, origin=ORIGIN,
