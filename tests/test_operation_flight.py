@@ -11,11 +11,12 @@ import os
 import signal
 
 import numpy as np
+import pytest
 
 from flight_fixtures import local_mission
 from flighttest import cli
 from flighttest.backends import simulator_log
-from flighttest.operation_flight import OperationFlight, fly_operation
+from flighttest.operation_flight import OperationError, OperationFlight, fly_operation, vehicle_lanes
 from flighttest.recorder import read_recording
 from flighttest.separation import SeparationMonitor, Thresholds
 from flighttest.telemetry import VehicleState
@@ -58,6 +59,7 @@ def track_xy(path) -> np.ndarray:
     return geodetic_to_enu(ORIGIN, lla)[:, :2]
 
 
+@pytest.mark.slow
 def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tmp_path, capsys):
     plans = []
     for m in (WEST, EAST):
@@ -93,6 +95,7 @@ def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tm
     assert sep["least"]["horizontal_m"] > 10.0 and sorted(sep["least"]["vehicles"]) == [1, 2]
 
 
+@pytest.mark.slow
 async def test_crossing_routes_at_one_altitude_are_one_loss_of_separation_in_both_recordings(tmp_path):
     """Two vehicles from homes 30 m south and 30 m west of a crossing point fly to it at
     one altitude, from the same start time, and hold there: the monitor sees them meet.
@@ -130,6 +133,7 @@ async def test_crossing_routes_at_one_altitude_are_one_loss_of_separation_in_bot
     assert saved["separation"]["losses"] == 1 and not saved["passed"]
 
 
+@pytest.mark.slow
 async def test_sequential_flights_swap_the_battery_and_start_at_the_next_home(tmp_path):
     flights = [OperationFlight("first", 1, WEST), OperationFlight("second", 1, EAST)]
     result = await fly_operation(flights, mode="sequential", out_dir=tmp_path, speedup=SPEEDUP)
@@ -146,6 +150,7 @@ async def test_sequential_flights_swap_the_battery_and_start_at_the_next_home(tm
     assert result.separation["least"] is None   # one vehicle: nobody to meet
 
 
+@pytest.mark.slow
 async def test_a_sitl_killed_mid_operation_fails_its_vehicle_and_the_other_finishes(tmp_path):
     flights = [OperationFlight("west", 1, WEST), OperationFlight("east", 2, EAST),
                OperationFlight("east-again", 2, EAST, start_s=1.0)]
@@ -222,3 +227,16 @@ def test_fly_operation_bad_input_exits_2_naming_the_option(tmp_path, capsys):
         assert cli.main(["fly-operation", *plans, "--out", str(tmp_path / "op"), *extra]) == 2, extra
         assert message in capsys.readouterr().err
     assert not (tmp_path / "op" / "operation-summary.json").exists()
+
+
+def test_concurrent_vehicles_fly_their_own_flights_in_start_order_and_sequential_flies_all_on_one():
+    a, b, c = (OperationFlight("a", 2, WEST, 60.0), OperationFlight("b", 1, EAST), OperationFlight("c", 2, EAST, 0.0))
+    lanes = vehicle_lanes([a, b, c], "concurrent")
+    assert list(lanes) == [1, 2] and lanes[1] == [b] and lanes[2] == [c, a]
+    assert vehicle_lanes([a, b, c], "sequential") == {1: [b, c, a]}
+    for flights, message in (([a, OperationFlight("a", 1, EAST)], "flight names must be unique"),
+                             ([OperationFlight("z", 0, WEST)], "flight z: vehicle must be a number 1, 2, ..."),
+                             ([OperationFlight("z", 1, WEST, math.nan)], "flight z: start_s must be"),
+                             ([], "at least one flight")):
+        with pytest.raises(OperationError, match=message):
+            vehicle_lanes(flights, "concurrent")
