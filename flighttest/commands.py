@@ -104,7 +104,8 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
     op.add_argument("--out", type=Path, default=None,
                     help="folder for the recordings and operation-summary.json (default runs/operation-<UTC time>)")
     op.add_argument("--start-s", default=None, metavar="S,S,...",
-                    help="each mission's start on the operation's clock, vehicle seconds (default all 0)")
+                    help="each mission's takeoff on the operation's clock, vehicle seconds (default all 0: "
+                         "as soon as ready); a vehicle waits on the ground, ready, until then")
     op.add_argument("--vehicles", default=None, metavar="N,N,...",
                     help="concurrent: each mission's vehicle number (default: mission i on vehicle i); "
                          "a vehicle's missions fly one after another")

@@ -174,6 +174,7 @@ class _Story:
         self._been_airborne = False
         self._violation_told = False
         self.making_safe = False
+        self.before_arming: Callable[[], Awaitable[None]] | None = None
         telemetry.position_watchers.append(self._watch_track)
 
     # -- the story ------------------------------------------------------------------------
@@ -189,6 +190,8 @@ class _Story:
         # sped-up vehicle clock turns into more vehicle seconds.
         upload_s = d.upload_s + UPLOAD_WALL_S_PER_ITEM * self.items.total * self.speedup
         await self.step("uploaded", upload_s, action=self.upload(), detail=lambda: self.upload_detail)
+        if self.before_arming is not None:   # ready on the ground: an operation's start time
+            await self.before_arming()
         await self.step("armed", d.arm_s, action=self.arm(), until=lambda: s.armed)
         airborne = lambda: s.in_air and (s.alt_rel_m >= 0.8 * m.takeoff_alt_agl
                                          or s.mission_current > self.items.takeoff_seq)
@@ -511,7 +514,8 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                       process_exit: Callable[[], str | None] | None = None,
                       limits: FlightLimits | None = None, trees: ProxyMap | None = None,
                       body_radius_m: float = DEFAULT_BODY_RADIUS_M,
-                      telemetry_hook: Callable[[Telemetry], None] | None = None) -> FlightResult:
+                      telemetry_hook: Callable[[Telemetry], None] | None = None,
+                      before_arming: Callable[[], Awaitable[None]] | None = None) -> FlightResult:
     """Fly `mission` on the autopilot at `url` and record it to `out` (MCAP).
 
     The mission is checked first (flighttest.mission_check, against `limits`, by default
@@ -554,6 +558,7 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                 watch = TrackWatch(trees, radius_m=body_radius_m) if trees is not None else None
                 story = _Story(system, telemetry, adapter, items, mission, deadlines, speedup, progress,
                                process_exit, watch)
+                story.before_arming = before_arming
                 try:
                     try:
                         await story.run()

@@ -10,8 +10,10 @@
   on its own SITL — embedded: a process each, with its own port and MAVLink system
   id; containers: instance k; URLs: one per vehicle — all at once, in one airspace.
 
-A flight starts no earlier than its `start_s` on the operation's clock: vehicle seconds
-since the operation began (wall seconds times the speed-up). Every flight is flown by
+A flight takes off at its `start_s` on the operation's clock (vehicle seconds since the
+operation began: wall seconds times the speed-up), or as soon after it as its vehicle
+is ready: its SITL is started, connected, healthy and given its mission beforehand,
+and held on the ground until then. Every flight is flown by
 flighttest.flight as `fly` flies one, to its own MCAP, its positions fed to the
 separation monitor (flighttest.separation), which writes its events into the
 recordings of both vehicles concerned. A flight that fails (its SITL dies, say) ends
@@ -55,8 +57,8 @@ class OperationError(ValueError):
 
 @dataclass(frozen=True)
 class OperationFlight:
-    """One mission of an operation: flown by vehicle number `vehicle` (1, 2, ...), not
-    before `start_s` seconds of the operation's clock."""
+    """One mission of an operation: flown by vehicle number `vehicle` (1, 2, ...), taking
+    off `start_s` seconds into the operation's clock (or as soon after as it is ready)."""
 
     name: str
     vehicle: int
@@ -76,7 +78,7 @@ class FlownFlight:
     reason: str
     mcap_path: Path | None = None
     sitl: str = ""                  # the URL flown
-    started_op_s: float | None = None
+    started_op_s: float | None = None   # when it was cleared to arm and take off
     ended_op_s: float | None = None
     result: FlightResult | None = None
     battery_start_pct: float | None = None
@@ -286,9 +288,9 @@ class _Operation:
                 done.append(await self.fly_one(vehicle, instance, flight, swap=k > 0))
 
     async def fly_one(self, vehicle: int, instance: int, flight: OperationFlight, swap: bool) -> FlownFlight:
-        """At its start time: a SITL at the flight's home (a fresh battery), the flight
-        flown and recorded as `fly` does, its positions on the separation board."""
-        await self.clock.until(flight.start_s)
+        """A SITL at the flight's home (a fresh battery), the flight flown and recorded as
+        `fly` does — held on the ground, ready, until its start time — with its positions
+        on the separation board."""
         m, out, where = flight.mission, flight_file(self.out_dir, vehicle, flight), self.backends[vehicle]
         home = (float(m.launch_lat_deg), float(m.launch_lon_deg), float(m.launch_amsl_m))
         if swap and where in BACKENDS:
@@ -300,9 +302,15 @@ class _Operation:
                     "operation_flight": flight.name, "operation_vehicle": str(vehicle),
                     "operation_start_s": f"{flight.start_s:g}",
                     "vehicle_profile": self.vehicle_profile if where == "embedded" else ""}
+        started: list[float] = []
 
         def watch(telemetry) -> None:
             telemetry.position_watchers.append(self.monitor.join(vehicle, flight.name, telemetry.event))
+
+        async def release() -> None:
+            await self.clock.until(flight.start_s)
+            started.append(self.clock.now())
+            self.tell(f"vehicle {vehicle}: {flight.name} takes off at operation time {started[0]:.1f} s")
 
         async with contextlib.AsyncExitStack() as stack:
             try:
@@ -311,27 +319,26 @@ class _Operation:
                     autopilot=self.autopilot, log_path=simulator_log(out)))
             except RuntimeError as exc:   # SitlError, BackendUnavailable: nothing flew
                 self.tell(f"vehicle {vehicle}: {flight.name} not flown: {exc}")
-                return FlownFlight(flight, vehicle, "error", f"SITL did not start: {exc}",
-                                   started_op_s=self.clock.now())
+                return FlownFlight(flight, vehicle, "error", f"SITL did not start: {exc}")
             if self.on_sitl is not None:
                 self.on_sitl(vehicle, url)
-            started = self.clock.now()
-            self.tell(f"vehicle {vehicle}: {flight.name} starts at operation time {started:.1f} s ({url})")
+            self.tell(f"vehicle {vehicle}: {flight.name} on {url}")
             progress = self.progress
             try:
                 result = await fly_mission(
                     m, url=url, out=out, metadata=metadata, speedup=self.speedup,
                     progress=(lambda event: progress(flight, event)) if progress else None,
                     deadlines=self.deadlines, process_exit=url.process_exit, limits=self.limits,
-                    body_radius_m=body_radius_m(where, self.vehicle_profile), telemetry_hook=watch)
+                    body_radius_m=body_radius_m(where, self.vehicle_profile), telemetry_hook=watch,
+                    before_arming=release)
             finally:
                 self.monitor.leave(vehicle)
         # Off the event loop: the other vehicles' telemetry keeps flowing meanwhile.
         start_pct, landing_pct = await asyncio.to_thread(battery_levels, out)
         self.tell(f"vehicle {vehicle}: {flight.name} {result.status}" + (f" — {result.reason}" if result.reason else "")
                   + f"; battery {_pct(start_pct)} -> {_pct(landing_pct)} at landing; {out}")
-        return FlownFlight(flight, vehicle, result.status, result.reason, out, str(url), started, self.clock.now(),
-                           result, start_pct, landing_pct)
+        return FlownFlight(flight, vehicle, result.status, result.reason, out, str(url),
+                           started[0] if started else None, self.clock.now(), result, start_pct, landing_pct)
 
     def tell_encounter(self, encounter: Encounter) -> None:
         s = encounter.first

@@ -67,7 +67,7 @@ def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tm
         plans.append(str(tmp_path / f"{m.name}.plan"))
     out = tmp_path / "op"
     code = cli.main(["fly-operation", *plans, "--mode", "concurrent", "--speedup", f"{SPEEDUP:g}",
-                     "--out", str(out)])
+                     "--start-s", "0,40", "--out", str(out)])
     printed = capsys.readouterr().out
     summary = json.loads((out / "operation-summary.json").read_text())
     assert code == 0, summary["failures"]
@@ -86,8 +86,10 @@ def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tm
         assert not events(f["mcap"], "separation")
         assert f["battery_start_pct"] == recording.topic("/vehicle/battery")[0]["remaining_pct"]
         assert f["battery_landing_pct"] < f["battery_start_pct"]
-    # At once: each vehicle was in the air while the other flew.
+    # East held on the ground until its start time; at once all the same: each vehicle in
+    # the air while the other flew.
     w, e = flights["west"], flights["east"]
+    assert e["start_s"] == 40.0 <= e["started_op_s"] and w["start_s"] == 0.0
     assert w["started_op_s"] < e["ended_op_s"] and e["started_op_s"] < w["ended_op_s"]
     sep = summary["separation"]
     assert sep["losses"] == 0 and sep["events"] == []
