@@ -217,6 +217,8 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
     or for a crash drill to kill it). Bad input (OperationError, MissionError, BadUrl,
     BackendUnavailable) is raised before anything flies."""
     lanes = vehicle_lanes(flights, mode)
+    if not (math.isfinite(speedup) and speedup > 0):
+        raise OperationError(f"speedup must be a positive number, got {speedup!r}")
     backends = lane_backends(backend, list(lanes))
     limits = limits or FlightLimits(autopilot=autopilot)
     for f in flights:
