@@ -122,6 +122,11 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
                     help="vertical separation threshold, m (default %(default)g)")
     op.add_argument("--max-distance", type=float, default=MAX_DISTANCE_M, metavar="M",
                     help=f"refuse a mission with a position farther than this from home, m (default {MAX_DISTANCE_M:g})")
+    op.add_argument("--map", type=Path, default=None,
+                    help="the operation's map.json: attached to every recording, its polyhedra solid and watched "
+                         "(as fly --map); its origin is the frame separation is measured in")
+    op.add_argument("--targets", type=Path, default=None, metavar="targets.json",
+                    help="ground targets attached to every recording (as fly --targets)")
     op.set_defaults(func=run_fly_operation, instance=0)
 
 
@@ -327,6 +332,8 @@ def run_fly_operation(args: argparse.Namespace) -> int:
         if not (math.isfinite(value) and value > 0):
             raise FlyInputError(f"{option} must be a positive number of metres, got {value:g}")
     thresholds = Thresholds(args.separation_horizontal, args.separation_vertical)
+    _read_map(args.map)   # refused here naming --map, before anything starts
+    attachments = _read_targets(args.targets)
     out_dir = _operation_dir(args.out)
     console = Console(stderr=True)
     backend = backends[0] if len(backends) == 1 else backends
@@ -335,7 +342,8 @@ def run_fly_operation(args: argparse.Namespace) -> int:
             result = interrupts.run(fly_operation(
                 flights, mode=args.mode, out_dir=out_dir, backend=backend, speedup=args.speedup,
                 vehicle_profile=args.vehicle, autopilot=args.autopilot or "px4", thresholds=thresholds,
-                limits=limits, progress=display.progress, say=display.say))
+                limits=limits, progress=display.progress, say=display.say, map_path=args.map,
+                attachments=attachments))
     except interrupts.Interrupted:
         if (out_dir / SUMMARY_NAME).exists():
             console.print(f"summary: {out_dir / SUMMARY_NAME}", highlight=False)

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from planner.mission import Mission
-from planner.proxy import GeoOrigin
+from planner.mapfile import loads_map
+from planner.proxy import GeoOrigin, ProxyError, ProxyMap
 
 from .backends import BACKENDS, CONTAINERS, backend_name, require_container_engine, simulator_log, sitl
 from .connection import check_url
@@ -207,10 +208,16 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
                         limits: FlightLimits | None = None, deadlines: Deadlines = Deadlines(),
                         progress: Callable[[OperationFlight, ProgressEvent], None] | None = None,
                         say: Callable[[str], None] | None = None,
-                        on_sitl: Callable[[int, str], None] | None = None) -> OperationResult:
+                        on_sitl: Callable[[int, str], None] | None = None,
+                        map_path: Path | None = None, attachments: dict[str, bytes] | None = None,
+                        name: str | None = None) -> OperationResult:
     """Fly `flights` as one operation into `out_dir` (one MCAP per flight and
     operation-summary.json); see the module. `origin`: the shared local frame the
-    separation monitor measures in (default: the first flight's launch point).
+    separation monitor measures in (default: the map's origin, else the first flight's
+    launch point). `map_path` (a map.json): its polyhedra are solid in the embedded
+    simulator and watched by the harness, as `fly --map` does; it is attached to every
+    recording with `attachments` (e.g. targets.json). `name` (default: the folder's)
+    is recorded in every flight's metadata as `operation`.
     `progress(flight, event)` gets each flight's progress; `say(line)` the operation's
     own news (a flight starting or ending, a battery swap, a loss of separation);
     `on_sitl(vehicle, url)` each SITL as it comes up (e.g. to connect a ground station,
@@ -225,12 +232,15 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
         check_mission_flyable(f.mission, limits)
     if any(b in CONTAINERS for b in backends.values()):
         await require_container_engine()
+    trees, attachments = _with_map(map_path, attachments)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     first = min(flights, key=lambda f: f.start_s).mission
-    origin = origin or GeoOrigin(first.launch_lat_deg, first.launch_lon_deg, first.launch_amsl_m)
-    operation = _Operation(mode, out_dir, backends, speedup, vehicle_profile, autopilot, limits, deadlines,
-                           progress, say or (lambda line: None), on_sitl, origin, thresholds)
+    origin = origin or (trees.origin if trees is not None else
+                        GeoOrigin(first.launch_lat_deg, first.launch_lon_deg, first.launch_amsl_m))
+    operation = _Operation(mode, name or out_dir.resolve().name, out_dir, backends, speedup, vehicle_profile,
+                           autopilot, limits, deadlines, progress, say or (lambda line: None), on_sitl, origin,
+                           thresholds, map_path, trees, attachments)
     tasks = [asyncio.ensure_future(operation.fly_lane(i, v, lane)) for i, (v, lane) in enumerate(lanes.items())]
     interrupted = None
     try:
@@ -256,6 +266,7 @@ class _Operation:
     and the outcomes so far (per vehicle, as they end)."""
 
     mode: str
+    name: str
     out_dir: Path
     backends: dict[int, str]
     speedup: float
@@ -268,6 +279,9 @@ class _Operation:
     on_sitl: Callable[[int, str], None] | None
     origin: GeoOrigin
     thresholds: Thresholds
+    map_path: Path | None
+    trees: ProxyMap | None
+    attachments: dict[str, bytes]
     clock: OperationClock = field(init=False)
     monitor: SeparationMonitor = field(init=False)
     flown: dict[int, list[FlownFlight]] = field(init=False)
@@ -300,7 +314,7 @@ class _Operation:
                       f"{home[0]:.6f}, {home[1]:.6f}, {home[2]:.1f} m for {flight.name}")
         elif swap:
             self.tell(f"vehicle {vehicle}: {flight.name} on the same autopilot ({where}), no battery swap")
-        metadata = {"backend": backend_name(where), "operation_mode": self.mode,
+        metadata = {"backend": backend_name(where), "operation": self.name, "operation_mode": self.mode,
                     "operation_flight": flight.name, "operation_vehicle": str(vehicle),
                     "operation_start_s": f"{flight.start_s:g}",
                     "vehicle_profile": self.vehicle_profile if where == "embedded" else ""}
@@ -318,7 +332,7 @@ class _Operation:
             try:
                 url = await stack.enter_async_context(sitl(
                     where, home=home, speedup=self.speedup, instance=instance, vehicle=self.vehicle_profile,
-                    autopilot=self.autopilot, log_path=simulator_log(out)))
+                    autopilot=self.autopilot, log_path=simulator_log(out), map_path=self.map_path))
             except RuntimeError as exc:   # SitlError, BackendUnavailable: nothing flew
                 self.tell(f"vehicle {vehicle}: {flight.name} not flown: {exc}")
                 return FlownFlight(flight, vehicle, "error", f"SITL did not start: {exc}")
@@ -328,10 +342,10 @@ class _Operation:
             progress = self.progress
             try:
                 result = await fly_mission(
-                    m, url=url, out=out, metadata=metadata, speedup=self.speedup,
+                    m, url=url, out=out, attachments=self.attachments, metadata=metadata, speedup=self.speedup,
                     progress=(lambda event: progress(flight, event)) if progress else None,
                     deadlines=self.deadlines, process_exit=url.process_exit, limits=self.limits,
-                    body_radius_m=body_radius_m(where, self.vehicle_profile), telemetry_hook=watch,
+                    trees=self.trees, body_radius_m=body_radius_m(where, self.vehicle_profile), telemetry_hook=watch,
                     before_arming=release)
             finally:
                 self.monitor.leave(vehicle)
@@ -368,6 +382,23 @@ def _finish(mode: str, lanes: dict[int, list[OperationFlight]], flown: dict[int,
                "vehicles": list(lanes), "flights": [f.as_dict() for f in outcomes], "separation": result.separation}
     path.write_text(json.dumps(summary, indent=1))
     return result
+
+def _with_map(map_path: Path | None, attachments: dict[str, bytes] | None) -> tuple[ProxyMap | None, dict]:
+    """The map of `map_path` (OperationError naming it when unusable) and the
+    attachments every recording gets."""
+    attachments = dict(attachments or {})
+    if map_path is None:
+        return None, attachments
+    try:
+        text = Path(map_path).read_text()
+        trees = loads_map(text, source=str(map_path))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise OperationError(f"map {map_path}: cannot read: {exc}") from None
+    except (ProxyError, ValueError) as exc:
+        raise OperationError(f"map {exc}") from None
+    attachments["map.json"] = text.encode()
+    return trees, attachments
+
 
 def _round(value: float | None) -> float | None:
     return None if value is None else round(value, 2)

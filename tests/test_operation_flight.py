@@ -21,8 +21,9 @@ from flighttest.recorder import read_recording
 from flighttest.separation import SeparationMonitor, Thresholds
 from flighttest.telemetry import VehicleState
 from planner.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.mapfile import dumps_map
 from planner.missionfile import write_plan
-from planner.proxy import GeoOrigin
+from planner.proxy import GeoOrigin, Polyhedron, ProxyMap
 
 SPEEDUP = 40.0
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
@@ -61,17 +62,23 @@ def track_xy(path) -> np.ndarray:
 
 @pytest.mark.slow
 def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tmp_path, capsys):
+    tree = Polyhedron(np.array([[-3, 37, 0], [3, 37, 0], [3, 43, 0], [-3, 43, 0]], dtype=float),
+                      np.array([[-1, 39, 12], [1, 39, 12], [1, 41, 12], [-1, 41, 12]], dtype=float), "tree-1")
+    area = np.array([[-50, -50], [50, -50], [50, 50], [-50, 50]], dtype=float)
+    (tmp_path / "map.json").write_text(dumps_map(ProxyMap(area, (tree,), ORIGIN, epsilon=0.5, name="halves")))
     plans = []
     for m in (WEST, EAST):
         write_plan(m, tmp_path / f"{m.name}.plan")
         plans.append(str(tmp_path / f"{m.name}.plan"))
     out = tmp_path / "op"
     code = cli.main(["fly-operation", *plans, "--mode", "concurrent", "--speedup", f"{SPEEDUP:g}",
-                     "--start-s", "0,40", "--out", str(out)])
+                     "--start-s", "0,40", "--map", str(tmp_path / "map.json"), "--out", str(out)])
     printed = capsys.readouterr().out
     summary = json.loads((out / "operation-summary.json").read_text())
     assert code == 0, summary["failures"]
     assert summary["passed"] and summary["mode"] == "concurrent" and summary["vehicles"] == [1, 2]
+    assert summary["origin"] == {"lat_deg": ORIGIN.lat_deg, "lon_deg": ORIGIN.lon_deg,
+                                 "ground_amsl_m": ORIGIN.ground_amsl_m}   # the map's frame
     flights = {f["name"]: f for f in summary["flights"]}
     assert set(flights) == {"west", "east"}
     for name, side in (("west", -1), ("east", 1)):
@@ -81,6 +88,7 @@ def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tm
         recording = read_recording(f["mcap"])
         assert recording.metadata["outcome"]["status"] == "completed"
         assert recording.metadata["flight"]["operation_vehicle"] == str(f["vehicle"])
+        assert recording.metadata["flight"]["operation"] == "op" and "map.json" in recording.attachments
         xy = track_xy(f["mcap"])
         assert np.all(side * xy[:, 0] > 10.0), f"{name} left its half"   # each stayed in its half
         assert not events(f["mcap"], "separation")
@@ -224,7 +232,8 @@ def test_fly_operation_bad_input_exits_2_naming_the_option(tmp_path, capsys):
     cases = [(["--start-s", "0"], "--start-s '0': 1 value(s) for 2 mission(s)"),
              (["--separation-horizontal", "-1"], "--separation-horizontal must be a positive number of metres, got -1"),
              (["--mode", "concurrent", "--sitl", "udpin://0.0.0.0:14540"], "one URL per vehicle"),
-             (["--mode", "concurrent", "--vehicles", "1,x"], "--vehicles '1,x'")]
+             (["--mode", "concurrent", "--vehicles", "1,x"], "--vehicles '1,x'"),
+             (["--map", str(tmp_path / "missing.json")], f"--map {tmp_path / 'missing.json'}: cannot read")]
     for extra, message in cases:
         assert cli.main(["fly-operation", *plans, "--out", str(tmp_path / "op"), *extra]) == 2, extra
         assert message in capsys.readouterr().err
