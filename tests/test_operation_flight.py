@@ -106,41 +106,42 @@ def test_two_vehicles_on_disjoint_halves_fly_at_once_with_no_separation_event(tm
 
 
 @pytest.mark.slow
-async def test_crossing_routes_at_one_altitude_are_one_loss_of_separation_in_both_recordings(tmp_path):
+def test_crossing_routes_at_one_altitude_are_one_loss_of_separation_in_both_recordings(tmp_path, capsys):
     """Two vehicles from homes 30 m south and 30 m west of a crossing point fly to it at
     one altitude, from the same start time, and hold there: the monitor sees them meet.
     They fly above PX4's return altitude (RTL_RETURN_ALT 30 m), so that each returns
     home straight away from the other instead of climbing through the other's height
     (a second, real, encounter when one climbs while the other still holds)."""
-    speedup = 20.0   # the holds outlast the two SITLs' start-up skew (wall seconds x speed-up)
-    north = mission("north", (0.0, -30.0), [(0.0, -1.0)], hold_last_s=40.0, alt_m=32.0)
-    east = mission("east", (-30.0, 0.0), [(-1.0, 0.0)], hold_last_s=40.0, alt_m=32.0)
-    flights = [OperationFlight("north", 1, north), OperationFlight("east", 2, east)]
-    news = []
-    result = await fly_operation(flights, mode="concurrent", out_dir=tmp_path, speedup=speedup, origin=ORIGIN,
-                                 say=news.append)
-    assert [f.status for f in result.flights] == ["completed", "completed"], result.failures
-    sep = result.separation
+    plans = []
+    for m in (mission("north", (0.0, -30.0), [(0.0, -1.0)], hold_last_s=40.0, alt_m=32.0),
+              mission("east", (-30.0, 0.0), [(-1.0, 0.0)], hold_last_s=40.0, alt_m=32.0)):
+        write_plan(m, tmp_path / f"{m.name}.plan")
+        plans.append(str(tmp_path / f"{m.name}.plan"))
+    out = tmp_path / "op"
+    # 20x: the holds outlast the two SITLs' start-up skew (wall seconds x speed-up)
+    code = cli.main(["fly-operation", *plans, "--mode", "concurrent", "--speedup", "20", "--out", str(out)])
+    err = capsys.readouterr().err
+    summary = json.loads((out / "operation-summary.json").read_text())
+    assert code == 1 and not summary["passed"]
+    assert [f["status"] for f in summary["flights"]] == ["completed", "completed"], summary["failures"]
+    sep = summary["separation"]
     assert sep["losses"] == 1, sep["events"]
     encounter = sep["events"][0]
     assert encounter["vehicles"] == [1, 2] and encounter["ended_op_s"] is not None
     assert encounter["closest"]["horizontal_m"] < 10.0 and encounter["closest"]["vertical_m"] < 5.0
     assert sep["least"]["horizontal_m"] < 10.0 and sep["least"]["vertical_m"] < 5.0
     assert sep["least"]["distance_m"] <= encounter["first"]["distance_m"]
-    for flown, other in zip(result.flights, (2, 1)):
-        [event] = events(flown.mcap_path, "separation")   # once, not once per sample
+    for flown, other in zip(summary["flights"], (2, 1)):
+        [event] = events(flown["mcap"], "separation")   # once, not once per sample
         assert event["other_vehicle"] == other
         assert event["horizontal_m"] < 10.0 and event["vertical_m"] < 5.0
         own = geodetic_to_enu(ORIGIN, [[event["lat_deg"], event["lon_deg"], event["alt_amsl_m"]]])[0]
         theirs = geodetic_to_enu(ORIGIN, [[event["other_lat_deg"], event["other_lon_deg"],
                                            event["other_alt_amsl_m"]]])[0]
         assert math.isclose(math.hypot(*(own - theirs)[:2]), event["horizontal_m"], abs_tol=0.01)
-        assert len(events(flown.mcap_path, "separation_regained")) == 1
-    assert not result.passed
-    assert any("vehicles 1 and 2: loss of separation" in line for line in result.failures)
-    assert any(line.startswith("loss of separation: vehicles 1 (north) and 2 (east)") for line in news)
-    saved = json.loads(result.summary_path.read_text())
-    assert saved["separation"]["losses"] == 1 and not saved["passed"]
+        assert len(events(flown["mcap"], "separation_regained")) == 1
+    assert "loss of separation: vehicles 1 (north) and 2 (east)" in err   # live, as it began
+    assert "flighttest fly-operation: vehicles 1 and 2: loss of separation" in err   # and at the end
 
 
 @pytest.mark.slow
@@ -178,6 +179,7 @@ async def test_a_sitl_killed_mid_operation_fails_its_vehicle_and_the_other_finis
     assert killed
     by_name = {f.flight.name: f for f in result.flights}
     assert by_name["west"].status == "completed"
+    assert read_recording(by_name["west"].mcap_path).metadata["outcome"]["status"] == "completed"
     dead = by_name["east"]
     assert dead.status == "failed" and "SITL process killed by signal 9" in dead.reason
     recording = read_recording(dead.mcap_path)   # readable, up to the kill
