@@ -1,9 +1,11 @@
 """Operations: several missions flown as one — two vehicles at once on their own
-embedded SITLs, one vehicle with a battery swap between two missions, a SITL killed
-part way — with the separation monitor watching every pair of vehicles.
+embedded SITLs or autopilot URLs, one vehicle with a battery swap between two
+missions, a SITL killed part way — with the separation monitor watching every pair
+of vehicles.
 
 The missions are short and built by hand in one local frame around ORIGIN; the
 vehicles launch from their own homes in it."""
+import asyncio
 import dataclasses
 import json
 import math
@@ -19,6 +21,7 @@ from flighttest.backends import simulator_log
 from flighttest.operation_flight import OperationError, OperationFlight, fly_operation, vehicle_lanes
 from flighttest.recorder import read_recording
 from flighttest.separation import SeparationMonitor, Thresholds
+from flighttest.sim import SimConfig, start_sitl
 from flighttest.telemetry import VehicleState
 from planner.geodesy import enu_to_geodetic, geodetic_to_enu
 from planner.mapfile import dumps_map
@@ -189,6 +192,31 @@ async def test_a_sitl_killed_mid_operation_fails_its_vehicle_and_the_other_finis
     assert not result.passed
     assert any(line.startswith("vehicle 2 flight east: failed") for line in result.failures)
     assert not any(line.startswith("vehicle 1") for line in result.failures)
+
+
+@pytest.mark.slow
+async def test_autopilots_given_by_url_fly_a_vehicle_each_and_keep_their_battery_between_flights(tmp_path):
+    """URLs cannot be restarted: vehicle 1's second flight connects to the same autopilot
+    once the first has landed, on the battery it has left."""
+    sitls = [await asyncio.to_thread(start_sitl, SimConfig(m.launch_lat_deg, m.launch_lon_deg, m.launch_amsl_m,
+                                                            port=0, speedup=SPEEDUP, system_id=sysid))
+             for m, sysid in ((WEST, 61), (EAST, 62))]
+    try:
+        flights = [OperationFlight("west", 1, WEST), OperationFlight("east", 2, EAST),
+                   OperationFlight("west-again", 1, WEST, start_s=1.0)]
+        news = []
+        result = await fly_operation(flights, mode="concurrent", out_dir=tmp_path, speedup=SPEEDUP,
+                                     backend=[p.url for p in sitls], say=news.append)
+    finally:
+        for p in sitls:
+            p.stop()
+    assert result.passed, result.failures
+    by_name = {f.flight.name: f for f in result.flights}
+    first, again = by_name["west"], by_name["west-again"]
+    assert first.sitl == again.sitl == sitls[0].url and by_name["east"].sitl == sitls[1].url
+    assert again.started_op_s >= first.ended_op_s
+    assert again.battery_start_pct <= first.battery_landing_pct < 100.0   # no swap
+    assert "vehicle 1: west-again on the same autopilot" in " ".join(news)
 
 
 def _state(x: float, y: float, z: float, *, t_s: float, in_air: bool = True) -> VehicleState:
