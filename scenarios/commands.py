@@ -122,7 +122,7 @@ def _execute(args: argparse.Namespace):
 
 def _print_result(result) -> None:
     files = result.files
-    for name in ("table.txt", "targets.txt", "seed_comparison.txt", "table41.txt"):
+    for name in ("operation.txt", "table.txt", "targets.txt", "seed_comparison.txt", "table41.txt"):
         if name in files:
             print(Path(files[name]).read_text())
     print(Path(files["verdicts"]).read_text())

@@ -237,6 +237,55 @@ class SitlSpec:
             check_range("sitl.params", name, value, -1e9, 1e9)
 
 
+OPERATION_MODES = ("sequential", "concurrent")
+
+
+@dataclass(frozen=True)
+class OperationSpec:
+    """An operation bigger than one battery (issue 14): the scenario's one flight is
+    planned, split into sorties from `homes` (local x, y of the map) that each land with
+    `reserve` of the battery (planner/sorties.py; `sorties` "auto" for the fewest, or a
+    number), and flown as one operation (flighttest/operation_flight.py): "sequential"
+    on one vehicle with a battery swap between sorties, or "concurrent" on `vehicles`
+    vehicles at once, each on its own SITL, watched for separation (closer than
+    `separation_horizontal_m` and `separation_vertical_m` at once is a loss).
+    `coverage_min`: the union Eq. 4.1 coverage of every flight's camera poses (%) the
+    operation must reach; None: not judged."""
+
+    homes: tuple[tuple[float, float], ...]
+    sorties: int | str = "auto"
+    vehicles: int = 1
+    mode: str = "sequential"
+    reserve: float = 0.25
+    separation_horizontal_m: float = 10.0
+    separation_vertical_m: float = 5.0
+    coverage_min: float | None = None
+
+    def __post_init__(self) -> None:
+        if not self.homes:
+            raise ScenarioError("operation.homes: at least one home (launch point) is needed", "homes")
+        for i, home in enumerate(self.homes):
+            if len(home) != 2:
+                raise ScenarioError(f"operation.homes[{i}]: expected [x, y], got {home!r}", "homes")
+            for key, value in zip(("x", "y"), home):
+                check_range(f"operation.homes[{i}]", key, value, -MAX_EXTENT_M, MAX_EXTENT_M)
+        if self.sorties != "auto" and (isinstance(self.sorties, bool) or not isinstance(self.sorties, int)
+                                       or not 1 <= self.sorties <= 100):
+            raise ScenarioError(f"operation.sorties: 'auto' or an integer in 1..100, got {self.sorties!r}", "sorties")
+        if isinstance(self.vehicles, bool) or not isinstance(self.vehicles, int) or not 1 <= self.vehicles <= 16:
+            raise ScenarioError(f"operation.vehicles: an integer in 1..16, got {self.vehicles!r}", "vehicles")
+        if self.mode not in OPERATION_MODES:
+            raise ScenarioError(f"operation.mode: {self.mode!r} is not one of {', '.join(OPERATION_MODES)}", "mode")
+        if self.mode == "sequential" and self.vehicles != 1:
+            raise ScenarioError(f"operation.vehicles: a sequential operation flies one vehicle, got {self.vehicles}",
+                                "vehicles")
+        check_range("operation", "reserve", self.reserve, 0.0, 0.9)
+        check_range("operation", "separation_horizontal_m", self.separation_horizontal_m, 0.0, 1000.0,
+                    open_low=True)
+        check_range("operation", "separation_vertical_m", self.separation_vertical_m, 0.0, 1000.0, open_low=True)
+        check_range("operation", "coverage_min", self.coverage_min, 0.0, 100.0)
+
+
 @dataclass(frozen=True)
 class Scenario:
     """A rehearsal: every flight in `flights` is planned on the map of each trial,
@@ -244,7 +293,8 @@ class Scenario:
     to every flight) plus the flight's own criteria.
 
     `reference` is the seed's table for the report (see logs.write_report);
-    `launch_xy` the local launch point of every flight."""
+    `launch_xy` the local launch point of every flight. `operation` makes the one
+    flight an operation of several sorties or vehicles (OperationSpec)."""
 
     name: str
     description: str
@@ -257,10 +307,14 @@ class Scenario:
     reference: dict | None = None
     launch_xy: tuple[float, float] = (0.0, 0.0)
     source: str = "builtin"
+    operation: OperationSpec | None = None
 
     def __post_init__(self) -> None:
         if not self.flights:
             raise ScenarioError(f"scenario {self.name!r}: no flights")
+        if self.operation is not None and (len(self.flights) != 1 or self.trials != 1):
+            raise ScenarioError(f"scenario {self.name!r}: an operation plans one flight ([[flights]]) on one "
+                                f"trial, got {len(self.flights)} flight(s) x {self.trials} trial(s)", "operation")
         labels = [f.label for f in self.flights]
         dupes = sorted({x for x in labels if labels.count(x) > 1})
         if dupes:
@@ -300,7 +354,12 @@ class Scenario:
 
     async def run(self, *, out: Path | str = "runs", jobs: int = 2, executor=None,
                   progress: bool = True) -> RunResult:
-        """Plan, fly, record, report and judge every flight (see scenarios.runner)."""
+        """Plan, fly, record, report and judge every flight (see scenarios.runner; an
+        operation: scenarios.operation_run)."""
+        if self.operation is not None:
+            from .operation_run import run_operation_scenario
+
+            return await run_operation_scenario(self, out=Path(out), progress=progress)
         from .runner import run_scenario
 
         return await run_scenario(self, out=Path(out), jobs=jobs, executor=executor, progress=progress)

@@ -9,9 +9,12 @@
     [map]                                # required
     source = "montecarlo"                # file | montecarlo | voronoi | canopy | meadowbrook
     seed = 7                             # generators and meadowbrook
-    path = "area.json"                   # file (planner map) and canopy (CHM .tif / .laz); relative to this file
+    path = "area.json"                   # file (planner map) and canopy (CHM .tif / .laz); relative to this file,
+                                         # or "lidar:NAME" for a file of the public LiDAR samples
     epsilon = 0.5                        # overrides the map's flat-ground tolerance (m)
     ground_amsl = 1200                   # canopy: the ground's altitude (m AMSL) of a height-normalised cloud or a CHM
+    size = 200                           # montecarlo: the square's side (m; Sec. 4.2: 40)
+    polyhedra = [40, 60]                 # montecarlo: how many polyhedra, fewest and most (Sec. 4.2: 4-10)
 
     [sitl]
     backend = "embedded"                 # embedded | px4 | ardupilot | a MAVSDK URL
@@ -47,6 +50,16 @@
     criteria = { battery_used_max = 60 } # in addition to [criteria]
     column = "vwsga+"                    # report column name (default: label)
 
+    [operation]                          # the one flight as several sorties / vehicles (docs/operations.md)
+    homes = [[-100, 0], [100, 0]]        # launch points, local x, y (m)
+    sorties = "auto"                     # the fewest that each fit the battery, or a number
+    vehicles = 2                         # flying at once ("concurrent"); 1 for "sequential"
+    mode = "concurrent"                  # sequential (one vehicle, battery swaps) | concurrent
+    reserve = 0.25                       # battery left at landing
+    separation_horizontal_m = 10         # a loss: closer than both at once
+    separation_vertical_m = 5
+    coverage_min = 95                    # union Eq. 4.1 coverage of all flights' camera poses (%)
+
     [[targets]]
     name = "A"
     kind = "person"                      # person | object
@@ -72,6 +85,7 @@ from typing import Any
 
 from planner.algorithms import NAMES as ALGORITHM_NAMES
 from planner.jsontext import JsonTextError, read_text_bounded
+from planner.lidar.samples import ENV as LIDAR_ENV, sample_dir
 from planner.mapfile import load_map
 from planner.proxy import ProxyError
 
@@ -79,7 +93,7 @@ from .criteria import criterion_from
 from flighttest.sim import Fault, SimConfigError, Wind
 from flighttest.sim.config import FAULT_KINDS
 
-from .definition import FlightSpec, GroundTarget, MapSource, Scenario, ScenarioError, SitlSpec
+from .definition import FlightSpec, GroundTarget, MapSource, OperationSpec, Scenario, ScenarioError, SitlSpec
 
 
 class ScenarioFileError(ScenarioError):
@@ -94,8 +108,11 @@ class ScenarioFileError(ScenarioError):
 _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "alpha_deg", "z_sm", "ceiling",
                 "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column"}
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
-             "flights"}
-_MAP_KEYS = {"source", "seed", "path", "epsilon", "ground_amsl"}
+             "flights", "operation"}
+_OPERATION_KEYS = {"homes", "sorties", "vehicles", "mode", "reserve", "separation_horizontal_m",
+                   "separation_vertical_m", "coverage_min"}
+LIDAR_PREFIX = "lidar:"   # map.path "lidar:NAME": NAME in the public LiDAR sample folder
+_MAP_KEYS = {"source", "seed", "path", "epsilon", "ground_amsl", "size", "polyhedra"}
 _SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults", "autopilot", "params"}
 _WIND_KEYS = {"speed_ms", "direction_deg", "gust_ms"}
 _FAULT_KEYS = {"kind", "at_s", "duration_s", "value"}
@@ -265,6 +282,12 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
     m = r.table(doc["map"], ("map",), _MAP_KEYS)
     kind = r.string(m, "source", ("map",), ..., choices=("file", "montecarlo", "voronoi", "canopy", "meadowbrook"))
     map_path = r.string(m, "path", ("map",))
+    if map_path is not None and map_path.startswith(LIDAR_PREFIX):
+        folder = sample_dir()
+        if folder is None:
+            raise r.fail(("map", "path"), f"{map_path}: the LiDAR sample folder is not there (set {LIDAR_ENV} "
+                                          "or provide ../shared/data/lidar beside the repository)")
+        map_path = str(folder / map_path[len(LIDAR_PREFIX):])
     if map_path is not None and not Path(map_path).is_absolute():
         map_path = str((path.parent / map_path).resolve())
     if kind in ("file", "canopy") and map_path is None:
@@ -281,9 +304,10 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
         raise r.fail(("map", "ground_amsl"), "applies to a canopy source only (other maps carry their ground)")
     if ground is not None and not -500.0 <= ground <= 9000.0:
         raise r.fail(("map", "ground_amsl"), f"must be within -500..9000 m AMSL, got {ground:g}")
+    options = (("ground_amsl", ground),) if ground is not None else ()
+    options += _montecarlo_options(r, m, kind)
     source = r.build(("map",), MapSource, kind, map_path, r.integer(m, "seed", ("map",), 0),
-                     r.number(m, "epsilon", ("map",)),
-                     (("ground_amsl", ground),) if ground is not None else ())
+                     r.number(m, "epsilon", ("map",)), options)
 
     s = r.table(doc.get("sitl", {}), ("sitl",), _SITL_KEYS)
     backend = r.string(s, "backend", ("sitl",), "embedded")
@@ -313,9 +337,52 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
         raise r.fail(("launch",), f"must be [x, y] in metres, got {launch!r}")
     criteria = r.criteria(doc["criteria"], ("criteria",)) if "criteria" in doc else ()
     trials = r.integer(doc, "trials", (), 1)
+    operation = _operation(r, doc["operation"]) if "operation" in doc else None
     return r.build((), Scenario, name=name, description=r.string(doc, "description", (), ""), map=source,
                    flights=flights, sitl=sitl, targets=targets, criteria=criteria, trials=trials,
-                   launch_xy=(float(launch[0]), float(launch[1])), source=str(path))
+                   launch_xy=(float(launch[0]), float(launch[1])), source=str(path), operation=operation)
+
+
+def _montecarlo_options(r: _Reader, m: dict, kind: str) -> tuple:
+    """[map] size (m, the square's side) and polyhedra ([fewest, most]) of a Sec. 4.2
+    Monte Carlo map, scaled up from its 40 m, 4-10 polyhedra."""
+    if not {"size", "polyhedra"} & set(m):
+        return ()
+    if kind != "montecarlo":
+        raise r.fail(("map", "size" if "size" in m else "polyhedra"), "applies to a montecarlo source only")
+    out = ()
+    if "size" in m:
+        size = r.number(m, "size", ("map",), positive=True)
+        if not 10.0 <= size <= 2000.0:
+            raise r.fail(("map", "size"), f"must be within 10..2000 m, got {size:g}")
+        out += (("size", size),)
+    if "polyhedra" in m:
+        n = m["polyhedra"]
+        if (not isinstance(n, list) or len(n) != 2 or not all(isinstance(v, int) and not isinstance(v, bool)
+                                                              for v in n) or not 1 <= n[0] <= n[1] <= 5000):
+            raise r.fail(("map", "polyhedra"), f"must be [fewest, most] whole numbers in 1..5000, got {n!r}")
+        out += (("n_poly", (n[0], n[1])),)
+    return out
+
+
+def _operation(r: _Reader, value: Any) -> OperationSpec:
+    """[operation]: homes = [[x, y], ...], sorties = "auto" | K, vehicles, mode, reserve,
+    the separation thresholds and coverage_min (scenarios.definition.OperationSpec)."""
+    w = ("operation",)
+    t = r.table(value, w, _OPERATION_KEYS)
+    homes = t.get("homes")
+    if (not isinstance(homes, list) or not homes
+            or not all(isinstance(h, list) and len(h) == 2 and all(isinstance(v, (int, float)) and not
+                                                                   isinstance(v, bool) for v in h) for h in homes)):
+        raise r.fail((*w, "homes"), f"must be a list of [x, y] launch points (m), got {homes!r}")
+    sorties = t.get("sorties", "auto")
+    if sorties != "auto" and (isinstance(sorties, bool) or not isinstance(sorties, int)):
+        raise r.fail((*w, "sorties"), f'must be "auto" or a whole number, got {sorties!r}')
+    kwargs = {key: r.number(t, key, w) for key in ("reserve", "separation_horizontal_m", "separation_vertical_m",
+                                                   "coverage_min") if key in t}
+    return r.build(w, OperationSpec, tuple((float(x), float(y)) for x, y in homes), sorties,
+                   r.integer(t, "vehicles", w, 1), r.string(t, "mode", w, "sequential",
+                                                            choices=("sequential", "concurrent")), **kwargs)
 
 
 def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
