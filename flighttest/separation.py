@@ -160,11 +160,11 @@ class SeparationMonitor:
     clock: Callable[[], float] = time.monotonic   # the operation's clock, seconds
     speedup: float = 1.0
     on_encounter: Callable[[Encounter], None] | None = None   # told as each one begins
-    encounters: list[Encounter] = field(default_factory=list)
-    least: Sample | None = None
-    _fixes: dict[int, Fix] = field(default_factory=dict)
-    _sinks: dict[int, EventSink] = field(default_factory=dict)
-    _open: dict[tuple[int, int], Encounter] = field(default_factory=dict)
+    encounters: list[Encounter] = field(default_factory=list, init=False)
+    least: Sample | None = field(default=None, init=False)
+    _fixes: dict[int, Fix] = field(default_factory=dict, init=False, repr=False)   # each vehicle's latest
+    _sinks: dict[int, EventSink] = field(default_factory=dict, init=False, repr=False)
+    _open: dict[tuple[int, int], Encounter] = field(default_factory=dict, init=False, repr=False)
 
     @property
     def stale_wall_s(self) -> float:
