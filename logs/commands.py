@@ -59,7 +59,7 @@ def _operation(args: argparse.Namespace) -> OperationReview | None:
         return None
     review = review_operation(args.flights[0])
     for r in review.rows:
-        for w in (r.summary.warnings if r.summary is not None else (f"{r.flight.mcap}: no recording",)):
+        for w in (r.summary.warnings if r.summary is not None else (f"{r.flight.status}: no recording",)):
             print(f"flighttest {args.command}: warning: {r.flight.name}: {w}", file=sys.stderr)
     return review
 

@@ -30,7 +30,7 @@ from .report import FlightSummary, summarize
 
 SUMMARY_NAME = "operation-summary.json"
 PLANNED_NAME = "operation.json"
-MAX_VIEWS_PER_FLIGHT = 1500   # camera poses per flight the coverage counts (evenly thinned)
+MAX_VIEWS_PER_FLIGHT = 4000   # camera poses per flight the coverage counts (evenly thinned)
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ class OperationFlight:
     name: str
     vehicle: int
     status: str
-    mcap: Path
+    mcap: Path | None          # None: never flown (its SITL did not start, or skipped)
     started_op_s: float | None
     ended_op_s: float | None
     battery_start_pct: float | None
@@ -112,10 +112,10 @@ def read_operation_run(path: str | Path) -> OperationRun:
         if isinstance(vehicle, bool) or not isinstance(vehicle, int) or vehicle < 1:
             raise LogError(f"{where}.vehicle: expected a vehicle number >= 1, got {vehicle!r}")
         mcap = f.get("mcap")
-        if not isinstance(mcap, str) or not mcap:
-            raise LogError(f"{where}.mcap: expected the recording's path")
-        mcap_path = Path(mcap)
-        if not mcap_path.is_absolute() or not mcap_path.exists():
+        if mcap is not None and (not isinstance(mcap, str) or not mcap):
+            raise LogError(f"{where}.mcap: expected the recording's path or null, got {mcap!r}")
+        mcap_path = None if mcap is None else Path(mcap)
+        if mcap_path is not None and (not mcap_path.is_absolute() or not mcap_path.exists()):
             mcap_path = path.parent / mcap_path.name   # a run folder moved elsewhere (a CI artefact)
         flights.append(OperationFlight(
             name=str(f.get("name", f"flight {i + 1}")), vehicle=vehicle, status=str(f.get("status", "")),
@@ -181,7 +181,8 @@ def review_operation(path: str | Path) -> OperationReview:
     planned = planned_sorties(summary_path.parent)
     summaries = []
     for f in run.flights:
-        summaries.append(summarize(f.mcap, label=f"v{f.vehicle} {f.name}") if f.mcap.is_file() else None)
+        flew = f.mcap is not None and f.mcap.is_file()
+        summaries.append(summarize(f.mcap, label=f"v{f.vehicle} {f.name}") if flew else None)
     flown = [s for s in summaries if s is not None]
     proxy = next((s.proxy for s in flown if s.proxy is not None), None)
     union, each = flown_coverage(proxy, flown) if proxy is not None else (None, [None] * len(flown))
@@ -281,7 +282,7 @@ def format_operation(review: OperationReview) -> str:
 def review_json(review: OperationReview) -> dict:
     return {"summary": str(review.run.path), "mode": review.run.mode, "passed": review.run.passed,
             "sorties": [{"name": r.flight.name, "vehicle": r.flight.vehicle, "status": r.flight.status,
-                         "mcap": str(r.flight.mcap),
+                         "mcap": None if r.flight.mcap is None else str(r.flight.mcap),
                          "metrics": r.summary.metrics.as_dict() if r.summary is not None else None,
                          "planned_time_s": r.planned_time_s, "battery_landing_pct": r.flight.battery_landing_pct,
                          "planned_landing_pct": r.planned_landing_pct, "coverage_pct": r.coverage_pct}

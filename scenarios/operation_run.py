@@ -125,7 +125,8 @@ def _outcomes(scenario: Scenario, review, proxy, wall_s: float) -> list[FlightOu
         if row.coverage_pct is not None:
             facts["coverage_pct"] = row.coverage_pct
         outcomes.append(FlightOutcome(f"v{f.vehicle} {f.name}", 0, spec.planned_algorithm, f.status, "",
-                                      "flying", f.mcap if f.mcap.exists() else None, facts, row.summary,
+                                      "flying", f.mcap if f.mcap is not None and f.mcap.exists() else None,
+                                      facts, row.summary,
                                       wall_time_s=wall_s))
     return outcomes
 

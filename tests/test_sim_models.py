@@ -305,6 +305,9 @@ def test_config_parsing_and_round_trip():
     config = SimConfig(home_lat_deg=47.5172, home_lon_deg=-121.8062, home_amsl_m=126.9, port=14600,
                        speedup=20.0, wind=Wind(8, 270, 2), faults=(fault, Fault("gps_loss", 5.0, 10.0)), seed=3)
     assert parse_config(to_argv(config)) == config
+    # A southern, western home (New Zealand's pycrown stand is at -41 degrees) starts with "-".
+    south = replace(config, home_lat_deg=-41.2, home_lon_deg=-175.3)
+    assert parse_config(to_argv(south)) == south
 
 
 @pytest.mark.parametrize("text, word", [

@@ -224,7 +224,8 @@ def to_argv(config: SimConfig) -> list[str]:
     argv = [
         "--port", str(config.port),
         "--speedup", repr(config.speedup),
-        "--home", f"{config.home_lat_deg!r},{config.home_lon_deg!r},{config.home_amsl_m!r}",
+        # "=": a southern or western home starts with "-", which argparse takes for an option.
+        f"--home={config.home_lat_deg!r},{config.home_lon_deg!r},{config.home_amsl_m!r}",
         "--vehicle", config.vehicle,
         "--wind", f"{wind.speed_ms!r}@{wind.direction_deg!r}~{wind.gust_ms!r}",
         "--seed", str(config.seed),
