@@ -7,22 +7,27 @@ import dataclasses
 import json
 import math
 import sys
+from pathlib import Path
 
 from .algorithms import algorithm
 from .camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from .constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
 from .dense_coverage import DEFAULT_SPACING_M, DenseCoverage
 from .generators import monte_carlo_map, voronoi_map
+from .jsontext import JsonTextError, parse_json, read_text_bounded
 from .lawnmower import LAWN_OVERLAPS
 from .mapfile import load_map, save_map
 from .mission import with_capture
 from .missionfile import MissionError, write_plan, write_wpl
+from .operation import Operation, operation_document, write_operation
 from .optimal import DEFAULT_TIME_LIMIT_S
 from .plan_figure import plot_plan
 from .pipeline import ALGORITHMS, PlanResult, check_launch, plan_mission
 from .proxy import ProxyError, ProxyMap
 from .route import SOLVERS
+from .sorties import DEFAULT_RESERVE, SOLVERS as SORTIE_SOLVERS, plan_sorties
 from .validation import polyhedron_label
+from .vehicle import VEHICLES
 
 USER_ERRORS: tuple[type[BaseException], ...] = (ProxyError, MissionError)
 MAX_HOLD_S = 3600.0       # the pre-flight check's limit (flighttest.mission_check)
@@ -98,7 +103,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--end", choices=("rtl", "land"), default="rtl",
                    help="after the last waypoint: rtl (return to launch and land, default) or land there")
     p.add_argument("--name", help="mission name (default ALGORITHM-MAPNAME)")
-    p.add_argument("--out", required=True, metavar="PATH.plan", help="QGroundControl .plan file to write")
+    p.add_argument("--out", metavar="PATH.plan",
+                   help="QGroundControl .plan file to write (required); with --sorties, the folder for the "
+                   "operation: sortie-NN.plan and .waypoints per sortie and operation.json")
     p.add_argument("--wpl", metavar="PATH", help="also write MAVLink WPL 110 text (QGC .waypoints)")
     p.add_argument("--figure", metavar="PATH.png",
                    help="also draw the plan: top view (trees, area, geofence, route, launch, waypoints by "
@@ -116,11 +123,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hold", type=float, metavar="S",
                    help=f"with --capture photo: seconds to hold at each viewpoint before the still "
                    f"(default {DEFAULT_PHOTO_HOLD_S:g})")
+    sortie = p.add_argument_group("sorties (the seed's Appendix B: a plan bigger than one battery)")
+    sortie.add_argument("--sorties", type=_sorties, metavar="auto|K",
+                        help="split the plan's viewpoints into sorties from --homes that each land with --reserve "
+                        "of the battery under the vehicle's energy model: auto (the fewest that fit) or K "
+                        "(exactly K); prints the sortie table")
+    sortie.add_argument("--homes", metavar="X,Y;X,Y|FILE",
+                        help="home points (launch and recovery), m in the map's local frame: 'x,y;x,y', or a file "
+                        "of one x,y a line or a JSON list of [x, y] or {name, x, y} (default: --launch)")
+    sortie.add_argument("--vehicles", type=int, default=1, metavar="K",
+                        help="vehicles flying at once: sorties get start times that keep them 10 m apart "
+                        "horizontally or 5 m vertically (default 1: one after another)")
+    sortie.add_argument("--reserve", type=float, default=DEFAULT_RESERVE, metavar="FRACTION",
+                        help=f"battery left at every landing, 0..1 (default {DEFAULT_RESERVE:g})")
+    sortie.add_argument("--vehicle", choices=tuple(VEHICLES), default="mavic2-ea",
+                        help="vehicle profile whose battery and energy model budget the sorties (default mavic2-ea)")
+    sortie.add_argument("--sortie-solver", choices=SORTIE_SOLVERS, default="pyvrp",
+                        help="pyvrp (vehicle routing, default) or smt (the seed's Eq. B.1-B.5 by z3; small plans)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     capture_mode, hold = _capture_options(args)
+    _sortie_options(args)
     if args.generate:
         kind, seed = args.generate
         proxy = GENERATORS[kind](seed)
@@ -143,6 +168,8 @@ def run(args: argparse.Namespace) -> int:
                           cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage,
                           options=_algorithm_options(args), dense_spacing_m=args.dense_spacing)
     result = dataclasses.replace(result, mission=_with_camera(result, args, capture_mode, hold))
+    if args.sorties is not None:
+        return _run_sorties(result, proxy, constraints, args)
     write_plan(result.mission, args.out)
     if args.wpl:
         write_wpl(result.mission, args.wpl)
@@ -158,6 +185,119 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(summary)
     return 0
+
+
+def _sortie_options(args: argparse.Namespace) -> None:
+    """--out, --homes, --vehicles and --reserve checked before any planning (the
+    sortie options without --sorties are refused by name)."""
+    if args.sorties is None:
+        for flag, given in (("--homes", args.homes is not None), ("--vehicles", args.vehicles != 1),
+                            ("--reserve", args.reserve != DEFAULT_RESERVE), ("--sortie-solver", args.sortie_solver != "pyvrp")):
+            if given:
+                raise MissionError(f"{flag} applies with --sorties only")
+        if not args.out:
+            raise MissionError("--out PATH.plan is required")
+        return
+    if args.wpl:
+        raise MissionError("--wpl: with --sorties every sortie's .waypoints is written into the --out folder")
+    if not 1 <= args.vehicles <= 100:
+        raise MissionError(f"--vehicles must be within 1..100, got {args.vehicles}")
+    if not (math.isfinite(args.reserve) and 0.0 <= args.reserve < 1.0):
+        raise MissionError(f"--reserve must be a fraction of the battery in [0, 1), got {args.reserve:g}")
+    args.home_points = [args.launch] if args.homes is None else parse_homes(args.homes)
+
+
+def _run_sorties(result: PlanResult, proxy: ProxyMap, constraints: Constraints, args: argparse.Namespace) -> int:
+    """--sorties: split the plan, print the sortie table, write the operation into --out."""
+    try:
+        op = plan_sorties(result, proxy, constraints, args.home_points, vehicle=args.vehicle,
+                          cruise_speed_ms=args.speed, reserve=args.reserve, k=args.sorties, vehicles=args.vehicles,
+                          solver=args.sortie_solver, name=args.name)
+    except MissionError as exc:
+        raise MissionError(f"--sorties {args.sorties}: {exc}") from None
+    written = write_operation(op, args.out) if args.out else None
+    if args.json:
+        json.dump({"plan": _summary(result, args, proxy), "operation": operation_document(op),
+                   "operation_file": str(written) if written else None}, sys.stdout, indent=1)
+        print()
+    else:
+        print_sortie_table(op)
+        if written:
+            print(f"wrote {written} and {op.k} x sortie-NN.plan / .waypoints beside it")
+    return 0
+
+
+def print_sortie_table(op: Operation) -> None:
+    """The operation's sorties, one a line, and its totals."""
+    print(f"operation {op.name}: {op.k} sorties of {op.algorithm} by {op.solver} on {op.vehicles} vehicle"
+          f"{'s' if op.vehicles != 1 else ''} ({op.vehicle_profile}), budget {op.energy_budget_wh:.1f} Wh a sortie "
+          f"(landing with {op.reserve:.0%}; T_max {op.t_max_s / 60:.1f} min at {op.cruise_speed_ms:g} m/s)")
+    print(f"{'sortie':>6} {'vehicle':>7} {'home':>6} {'start':>8} {'waypoints':>9} {'distance m':>10} "
+          f"{'time':>7} {'energy Wh':>9} {'battery':>8}")
+    for s in op.sorties:
+        print(f"{s.index:>6} {s.vehicle:>7} {s.home:>6} {_mmss(s.start_s):>8} {len(s.viewpoints):>9} "
+              f"{s.distance_m:>10.0f} {_mmss(s.expected_time_s):>7} {s.expected_energy_wh:>9.1f} "
+              f"{s.battery_at_landing:>8.0%}")
+    least = "none flying at once" if op.least_separation_m is None else f"{op.least_separation_m:.1f} m"
+    print(f"total: {_mmss(op.total_time_s)} flying (Eq. B.5), longest {_mmss(op.longest_s)}, last landing at "
+          f"{_mmss(op.makespan_s)}; lower bound {op.lower_bound_k} sorties (total work / budget); solved in "
+          f"{op.solve_s:.1f} s; least planned separation {least}")
+    for h in op.homes:
+        print(f"home {h.name}: ({h.x:.1f}, {h.y:.1f}) m, {h.lat_deg:.7f}, {h.lon_deg:.7f}, {h.amsl_m:.1f} m AMSL")
+
+
+def _mmss(seconds: float) -> str:
+    return f"{int(seconds // 60)}:{int(round(seconds % 60)):02d}" if seconds % 60 < 59.5 else \
+        f"{int(seconds // 60) + 1}:00"
+
+
+def parse_homes(text: str) -> list[tuple]:
+    """--homes: 'x,y;x,y', or a file of one x,y a line or a JSON list of [x, y] or
+    {"name", "x", "y"}; MissionError naming --homes and what is wrong."""
+    path = Path(text)
+    where = "--homes"
+    if path.is_file():
+        where = f"--homes {text}"
+        try:
+            body = read_text_bounded(path, max_bytes=1 << 20, what="homes file")
+        except (OSError, JsonTextError) as exc:
+            raise MissionError(f"{where}: cannot read: {exc}") from None
+        if body.lstrip().startswith("["):
+            try:
+                items = parse_json(body)
+            except JsonTextError as exc:
+                raise MissionError(f"{where}: {exc}") from None
+            return [_home_item(item, f"{where}: item {i}") for i, item in enumerate(items)] or _no_homes(where)
+        lines = [(n, line.split("#")[0].strip()) for n, line in enumerate(body.splitlines(), 1)]
+        return [_home_xy(line, f"{where}: line {n}") for n, line in lines if line] or _no_homes(where)
+    parts = [p.strip() for p in text.split(";") if p.strip()]
+    return [_home_xy(p, where) for p in parts] or _no_homes(where)
+
+
+def _no_homes(where: str):
+    raise MissionError(f"{where}: no home point given")
+
+
+def _home_xy(text: str, where: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise MissionError(f"{where}: expected X,Y in metres, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise MissionError(f"{where}: a home point must be finite, got {text!r}")
+    return x, y
+
+
+def _home_item(item, where: str) -> tuple:
+    if isinstance(item, dict):
+        name = item.get("name")
+        if not (isinstance(name, str) and name):
+            raise MissionError(f"{where}: name must be a non-empty string, got {name!r}")
+        return (name, *_home_item([item.get("x"), item.get("y")], where))
+    if not (isinstance(item, list) and len(item) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in item)):
+        raise MissionError(f"{where}: expected [x, y] or {{name, x, y}} in metres, got {item!r}")
+    return _home_xy(f"{item[0]},{item[1]}", where)
 
 
 def _algorithm_options(args: argparse.Namespace) -> dict:
@@ -303,6 +443,14 @@ def _jsonable(value):
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     return value
+
+
+def _sorties(text: str) -> int | str:
+    if text == "auto":
+        return text
+    if not text.isdigit() or not 1 <= int(text) <= 1000:
+        raise argparse.ArgumentTypeError(f"expected auto or a number of sorties 1..1000, got {text!r}")
+    return int(text)
 
 
 def _generator(text: str) -> tuple[str, int]:

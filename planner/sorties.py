@@ -63,7 +63,7 @@ DEFAULT_ITERATIONS = 2000
 DEFAULT_TIME_LIMIT_S = 60.0
 SWAP_S = 180.0          # a battery swap and pre-flight check between two sorties of one vehicle
 STAGGER_STEP_S = 10.0   # how far a start is put back at a time to resolve a planned conflict
-MAX_REPLANS = 4
+MAX_REPLANS = 6
 CENTISECONDS = 100.0
 
 
@@ -250,7 +250,7 @@ def plan_sorties(result: PlanResult, proxy: ProxyMap, constraints: Constraints, 
     for _ in range(MAX_REPLANS):
         started = time.perf_counter()
         routes = _routes(arcs, budget, k, vehicles, bound, solver, stops, homes_xyz, model, iterations,
-                         time_limit_s, seed)
+                         time_limit_s, seed, constraints.z_min)
         solve_s += time.perf_counter() - started
         if routes is None:
             wanted = f"{k} sorties" if isinstance(k, int) else "the sorties"
@@ -277,8 +277,8 @@ def plan_sorties(result: PlanResult, proxy: ProxyMap, constraints: Constraints, 
         Sortie(index=n + 1, vehicle=vehicle_of[i] + 1, home=home_list[routes[i].home].name, start_s=starts[i],
                mission=dataclasses.replace(built[i], name=f"{built[i].name}-{n + 1:02d}"),
                viewpoints=tuple(int(stops.waypoint[s]) for s in routes[i].stops),
-               expected_time_s=costs[i].time_s, expected_energy_wh=costs[i].energy_j / 3600.0,
-               battery_at_landing=model.battery_after(costs[i]), distance_m=costs[i].distance_m)
+               expected_time_s=float(costs[i].time_s), expected_energy_wh=float(costs[i].energy_j) / 3600.0,
+               battery_at_landing=float(model.battery_after(costs[i])), distance_m=float(costs[i].distance_m))
         for n, i in enumerate(order))
     return Operation(
         name=name or f"{mission.name}-sorties", algorithm=mission.algorithm, homes=tuple(home_list),
@@ -315,20 +315,20 @@ def schedule(model: FlightModel, missions: list[Mission], times: list[float], ve
         position[v] += 1
     remaining, least = conflicts(fixed)
     assert not remaining, "staggered starts must leave no planned conflict"
-    return starts, vehicle_of, least
+    return [float(t) for t in starts], vehicle_of, least
 
 
 # ----------------------------------------------------------------------------- helpers
 
 def _routes(arcs: Arcs, budget: float, k, vehicles: int, bound: int, solver: str, stops: Stops,
             homes_xyz: np.ndarray, model: FlightModel, iterations: int, time_limit_s: float,
-            seed: int) -> list[Route] | None:
+            seed: int, takeoff_m: float) -> list[Route] | None:
     """The solver's routes: the fewest that fit (at least `vehicles`) or exactly k."""
     h = arcs.homes
     if solver == "smt":
         from .sortie_smt import solve_smt
         return solve_smt(arcs, stops, homes_xyz, model, budget, k=k if isinstance(k, int) else None,
-                         time_limit_s=time_limit_s, at_least=vehicles)
+                         time_limit_s=time_limit_s, takeoff_m=takeoff_m, at_least=vehicles)
     if k == "auto":
         routes = _fewest(arcs, budget, bound, iterations, time_limit_s, seed)
         if routes is None or len(routes) >= vehicles or vehicles > len(arcs.service_j):
