@@ -2,7 +2,10 @@
 
 This is the only module that imports all four packages; nothing imports it. Each
 package contributes its subcommands through `<package>.commands.register(subparsers)`;
-a command's handler takes the parsed arguments and returns an exit code.
+a command's handler takes the parsed arguments and returns an exit code, and
+`<package>.commands.user_errors()` names the exceptions whose message is for the user
+(exit 2). Both stay light to import — handlers import what they need when they run —
+so that `flighttest --help` answers at once.
 """
 from __future__ import annotations
 
@@ -37,11 +40,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    user_errors = tuple(err for package in PACKAGES for err in package.USER_ERRORS)
     try:
         with interrupts.raising_on_stop_signals():
             return int(args.func(args) or 0)
-    except user_errors as exc:
+    except user_errors() as exc:  # evaluated only once something was raised
         print(f"flighttest {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:  # SIGINT, SIGTERM, SIGHUP (flighttest.interrupts)
@@ -56,6 +58,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"flighttest {args.command}: internal error: {type(exc).__name__}: {what} "
               f"(traceback in {log})", file=sys.stderr)
         return 3
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    return tuple(err for package in PACKAGES for err in package.user_errors())
 
 
 def internal_error_log(command: str) -> Path:

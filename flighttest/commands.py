@@ -10,23 +10,7 @@ import os
 from datetime import datetime, timezone
 from pathlib import Path
 
-from rich.console import Console
-from rich.table import Table
-
 from planner.jsontext import JsonTextError, parse_json, read_text_bounded
-from planner.mapfile import MAX_MAP_BYTES, loads_map
-from planner.missionfile import MissionError, mission_from_file, read_mission_file
-from planner.proxy import ProxyError, ProxyMap
-
-from . import interrupts
-from .backends import BackendUnavailable, backend_name, simulator_log, sitl
-from .connection import BadUrl
-from .flight import fly_mission
-from .operation_flight import SUMMARY_NAME, OperationError, OperationFlight, fly_operation
-from .mission_check import MAX_DISTANCE_M, FlightLimits, check_flyable
-from .obstacles import body_radius_m
-from .progress import OperationDisplay, ProgressDisplay, flight_summary, mmss, summary_table
-from .separation import Thresholds
 
 
 MAX_INSTANCE = 100              # container instances: ports base + step * instance
@@ -36,10 +20,22 @@ class FlyInputError(ValueError):
     """An unusable `fly` argument (e.g. an unreadable map file)."""
 
 
-# Exceptions whose message is meant for the user: the console script prints them
-# without a traceback and exits 2.
-USER_ERRORS: tuple[type[BaseException], ...] = (MissionError, BadUrl, BackendUnavailable, FlyInputError,
-                                                 OperationError)
+# The parser's defaults, checked against the modules that own them by
+# tests/test_cli.py (importing those here would make `flighttest --help` slow).
+DEFAULT_MAX_DISTANCE_M = 10_000.0        # flighttest.mission_check.MAX_DISTANCE_M
+DEFAULT_SEPARATION_M = (10.0, 5.0)       # flighttest.separation.Thresholds()
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions whose message is meant for the user: the console script prints them
+    without a traceback and exits 2."""
+    from planner.missionfile import MissionError
+
+    from .backends import BackendUnavailable
+    from .connection import BadUrl
+    from .operation_flight import OperationError
+
+    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -79,9 +75,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                           "or ardupilot: the ArduCopter persona); otherwise: override the autopilot "
                           "type the heartbeat reports")
     fly.add_argument("--instance", type=int, default=0, help="container instance (port offset)")
-    fly.add_argument("--max-distance", type=float, default=MAX_DISTANCE_M, metavar="M",
+    fly.add_argument("--max-distance", type=float, default=DEFAULT_MAX_DISTANCE_M, metavar="M",
                      help="refuse a mission with a position farther than this from home, m "
-                          f"(default {MAX_DISTANCE_M:g})")
+                          f"(default {DEFAULT_MAX_DISTANCE_M:g})")
     fly.set_defaults(func=run_fly)
     register_fly_operation(sub)
 
@@ -116,12 +112,13 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
     op.add_argument("--vehicle", default="mavic2-ea", help="embedded vehicle profile")
     op.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None,
                     help="the autopilot the embedded simulator speaks as, or the type to assume")
-    op.add_argument("--separation-horizontal", type=float, default=Thresholds().horizontal_m, metavar="M",
+    op.add_argument("--separation-horizontal", type=float, default=DEFAULT_SEPARATION_M[0], metavar="M",
                     help="horizontal separation threshold, m (default %(default)g)")
-    op.add_argument("--separation-vertical", type=float, default=Thresholds().vertical_m, metavar="M",
+    op.add_argument("--separation-vertical", type=float, default=DEFAULT_SEPARATION_M[1], metavar="M",
                     help="vertical separation threshold, m (default %(default)g)")
-    op.add_argument("--max-distance", type=float, default=MAX_DISTANCE_M, metavar="M",
-                    help=f"refuse a mission with a position farther than this from home, m (default {MAX_DISTANCE_M:g})")
+    op.add_argument("--max-distance", type=float, default=DEFAULT_MAX_DISTANCE_M, metavar="M",
+                    help=f"refuse a mission with a position farther than this from home, m "
+                         f"(default {DEFAULT_MAX_DISTANCE_M:g})")
     op.add_argument("--map", type=Path, default=None,
                     help="the operation's map.json: attached to every recording, its polyhedra solid and watched "
                          "(as fly --map); its origin is the frame separation is measured in")
@@ -130,8 +127,11 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
     op.set_defaults(func=run_fly_operation, instance=0)
 
 
-def _read_map(path: Path | None) -> tuple[ProxyMap | None, dict[str, bytes]]:
-    """The --map file's map and the recording's attachment of it."""
+def _read_map(path: Path | None):
+    """The --map file's map (a ProxyMap) and the recording's attachment of it."""
+    from planner.mapfile import MAX_MAP_BYTES, loads_map
+    from planner.proxy import ProxyError
+
     if path is None:
         return None, {}
     try:
@@ -187,7 +187,10 @@ def _simulator_options(args: argparse.Namespace):
         raise FlyInputError(str(exc)) from None
 
 
-def _limits(args: argparse.Namespace) -> FlightLimits:
+def _limits(args: argparse.Namespace):
+    """The pre-flight check's FlightLimits from the options."""
+    from .mission_check import FlightLimits
+
     if not (math.isfinite(args.max_distance) and args.max_distance > 0):
         raise FlyInputError(f"--max-distance must be a positive number of metres, got {args.max_distance:g}")
     # Without --autopilot: the embedded simulator speaks as PX4, and elsewhere the autopilot is
@@ -230,12 +233,24 @@ def writable_output(path: Path) -> Path:
     return path
 
 
-def read_flyable_mission(path: Path, limits: FlightLimits):
+def read_flyable_mission(path: Path, limits):
     """The mission in `path` (.plan or WPL), refused (MissionError) unless flyable."""
+    from planner.missionfile import mission_from_file, read_mission_file
+
+    from .mission_check import check_flyable
+
     return mission_from_file(check_flyable(read_mission_file(path), limits))
 
 
 def run_fly(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from . import interrupts
+    from .backends import backend_name, simulator_log, sitl
+    from .flight import fly_mission
+    from .obstacles import body_radius_m
+    from .progress import ProgressDisplay, flight_summary, summary_table
+
     limits = _limits(args)
     mission = read_flyable_mission(args.mission, limits)
     wind, faults = _simulator_options(args)
@@ -290,8 +305,10 @@ def _numbers(text: str | None, option: str, count: int, kind=float) -> list | No
     return values
 
 
-def operation_flights(args: argparse.Namespace, limits: FlightLimits) -> list[OperationFlight]:
+def operation_flights(args: argparse.Namespace, limits) -> list:
     """One OperationFlight per mission file, named after the file (made unique)."""
+    from .operation_flight import OperationFlight
+
     n = len(args.missions)
     starts = _numbers(args.start_s, "--start-s", n) or [0.0] * n
     vehicles = _numbers(args.vehicles, "--vehicles", n, int) or list(range(1, n + 1))
@@ -309,6 +326,8 @@ def operation_flights(args: argparse.Namespace, limits: FlightLimits) -> list[Op
 
 
 def _operation_dir(path: Path | None) -> Path:
+    from .operation_flight import SUMMARY_NAME
+
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     path = path or Path("runs") / f"operation-{stamp}"
     if path.exists() and not path.is_dir():
@@ -322,6 +341,14 @@ def _operation_dir(path: Path | None) -> Path:
 
 
 def run_fly_operation(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from . import interrupts
+    from .backends import simulator_log
+    from .operation_flight import SUMMARY_NAME, fly_operation
+    from .progress import OperationDisplay
+    from .separation import Thresholds
+
     limits = _limits(args)
     flights = operation_flights(args, limits)
     backends = args.sitl or ["embedded"]
@@ -357,8 +384,12 @@ def run_fly_operation(args: argparse.Namespace) -> int:
     return 0 if result.passed else 1
 
 
-def operation_table(result) -> Table:
-    """Every flight of an operation and the separation seen."""
+def operation_table(result):
+    """Every flight of an operation and the separation seen (a rich Table)."""
+    from rich.table import Table
+
+    from .progress import mmss
+
     table = Table(title=f"operation ({result.mode}): {'PASS' if result.passed else 'FAIL'}", title_justify="left")
     for column in ("vehicle", "flight", "status", "waypoints", "vehicle time", "battery"):
         table.add_column(column, overflow="fold")

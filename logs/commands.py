@@ -1,7 +1,10 @@
 """Subcommands that the `logs` package adds to the `flighttest` console script:
 `review` (Rerun replay), `report` (Table 5.3-style tables and plots), `extract` (a
 recording's attachments and metadata back out as files) and `repair` (a truncated
-recording rewritten complete and indexed)."""
+recording rewritten complete and indexed).
+
+Each handler imports the modules it needs (Rerun, matplotlib, numba behind them) when
+it runs, so that building the parser — `flighttest --help` — stays light."""
 from __future__ import annotations
 
 import argparse
@@ -10,23 +13,15 @@ import sys
 from pathlib import Path
 
 from planner.camera import CAMERAS
-from planner.mapfile import load_map
-from planner.missionfile import read_mission
 
 from .errors import LogError
-from .flightlog import read_flight
-from .html_report import write_html
-from .operation_review import (OperationReview, format_operation, operation_summary_path, review_operation,
-                               write_operation_report)
-from .plots import vehicle_colour
-from .repair import repair
-from .report import TABLE_5_3, format_table, format_targets, summarize, write_report
-from .review import write_plan_rerun, write_rerun
-from .targets import load_targets
 
-# Exceptions whose message is meant for the user: the console script prints them
-# without a traceback and exits 2.
-USER_ERRORS: tuple[type[BaseException], ...] = (LogError,)
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions whose message is meant for the user: the console script prints them
+    without a traceback and exits 2."""
+    return (LogError,)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -40,6 +35,9 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _summaries(args: argparse.Namespace, command: str) -> list:
+    from .report import summarize
+    from .targets import load_targets
+
     targets = load_targets(args.targets) if args.targets else None
     camera = CAMERAS[args.camera] if args.camera else None
     out = []
@@ -52,9 +50,11 @@ def _summaries(args: argparse.Namespace, command: str) -> list:
     return out
 
 
-def _operation(args: argparse.Namespace) -> OperationReview | None:
+def _operation(args: argparse.Namespace):
     """The operation that `report` / `review` were given (its run folder or its
     operation-summary.json, alone), else None: plain recordings."""
+    from .operation_review import operation_summary_path, review_operation
+
     if len(args.flights) != 1 or operation_summary_path(args.flights[0]) is None:
         return None
     review = review_operation(args.flights[0])
@@ -65,6 +65,9 @@ def _operation(args: argparse.Namespace) -> OperationReview | None:
 
 
 def _review(args: argparse.Namespace) -> int:
+    from .plots import vehicle_colour
+    from .review import write_rerun
+
     operation = _operation(args)
     if operation is not None:
         flown = [r for r in operation.rows if r.summary is not None]
@@ -84,6 +87,12 @@ PLAN_SUFFIXES = (".plan", ".waypoints")
 
 
 def _show(args: argparse.Namespace) -> int:
+    from planner.mapfile import load_map
+    from planner.missionfile import read_mission
+
+    from .report import summarize
+    from .review import write_plan_rerun, write_rerun
+
     kinds = {"plan" if f.suffix.lower() in PLAN_SUFFIXES else "mcap" if f.suffix.lower() == ".mcap" else f.suffix
              for f in args.files}
     if kinds == {"mcap"}:
@@ -106,6 +115,10 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from .html_report import write_html
+    from .operation_review import format_operation, write_operation_report
+    from .report import TABLE_5_3, format_table, format_targets, write_report
+
     operation = _operation(args)
     summaries = ([r.summary for r in operation.rows if r.summary is not None] if operation is not None
                  else _summaries(args, "report"))
@@ -133,6 +146,8 @@ def extract(path: Path, out: Path) -> list[Path]:
     """Write `path`'s attachments (mission.plan, map.json, targets.json, scenario.json,
     ...) into `out` under their own names, and its metadata records as metadata.json;
     the files written. A name is reduced to its last part: nothing lands outside `out`."""
+    from .flightlog import read_flight
+
     log = read_flight(path)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -156,6 +171,8 @@ def _extract(args: argparse.Namespace) -> int:
 
 
 def _repair(args: argparse.Namespace) -> int:
+    from .repair import repair
+
     out = args.out or args.flight.with_name(args.flight.stem + "-repaired.mcap")
     done = repair(args.flight, out)
     state = "was complete; rewritten" if done.was_complete else \

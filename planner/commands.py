@@ -7,7 +7,14 @@ import argparse
 from . import plan_cli
 from .lidar import cli as proxy_cli
 
-USER_ERRORS: tuple[type[BaseException], ...] = plan_cli.USER_ERRORS + proxy_cli.USER_ERRORS
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions whose message is meant for the user: the console script prints them
+    without a traceback and exits 2 (every LidarError and PlanError is a ProxyError)."""
+    from .missionfile import MissionError
+    from .proxy import ProxyError
+
+    return ProxyError, MissionError
 
 
 def register(sub: argparse._SubParsersAction) -> None:

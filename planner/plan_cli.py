@@ -9,30 +9,32 @@ import math
 import sys
 from pathlib import Path
 
-from .algorithms import algorithm
+from typing import TYPE_CHECKING
+
 from .camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from .constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
-from .dense_coverage import DEFAULT_SPACING_M, DenseCoverage
-from .generators import monte_carlo_map, voronoi_map
 from .jsontext import JsonTextError, parse_json, read_text_bounded
-from .lawnmower import LAWN_OVERLAPS
-from .mapfile import load_map, save_map
-from .mission import with_capture
-from .missionfile import MissionError, write_plan, write_wpl
-from .operation import Operation, operation_document, write_operation
-from .optimal import DEFAULT_TIME_LIMIT_S
-from .plan_figure import plot_plan
-from .pipeline import ALGORITHMS, PlanResult, check_launch, plan_mission
-from .proxy import ProxyError, ProxyMap
-from .route import SOLVERS
-from .sorties import DEFAULT_RESERVE, SOLVERS as SORTIE_SOLVERS, plan_sorties
-from .validation import polyhedron_label
 from .vehicle import VEHICLES
 
-USER_ERRORS: tuple[type[BaseException], ...] = (ProxyError, MissionError)
+if TYPE_CHECKING:
+    from .dense_coverage import DenseCoverage
+    from .operation import Operation
+    from .pipeline import PlanResult
+    from .proxy import ProxyMap
+
+# The parser's choices and defaults as plain values, so that building it (`flighttest
+# --help`) imports none of the planners; tests/test_plan_cli.py checks each against the
+# module that owns it.
+ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "lawn30", "lawn70", "optimal")   # algorithms.NAMES
+LAWNMOWERS = ("lawn30", "lawn70")                                                # lawnmower.LAWN_OVERLAPS
+SOLVERS = ("fast-tsp", "2-opt")                                                  # route.SOLVERS
+SORTIE_SOLVERS = ("pyvrp", "smt")                                                # sorties.SOLVERS
+DEFAULT_SPACING_M = 0.5                                                          # dense_coverage
+DEFAULT_TIME_LIMIT_S = 60.0                                                      # optimal
+DEFAULT_RESERVE = 0.25                                                           # sorties
 MAX_HOLD_S = 3600.0       # the pre-flight check's limit (flighttest.mission_check)
 DEFAULT_PHOTO_HOLD_S = 2.0
-GENERATORS = {"montecarlo": monte_carlo_map, "voronoi": voronoi_map}
+GENERATORS = ("montecarlo", "voronoi")   # planner.generators: monte_carlo_map, voronoi_map
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -144,11 +146,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .generators import monte_carlo_map, voronoi_map
+    from .mapfile import load_map, save_map
+    from .missionfile import MissionError, write_plan, write_wpl
+    from .pipeline import check_launch, plan_mission
+    from .plan_figure import plot_plan
+    from .proxy import ProxyError
+
     capture_mode, hold = _capture_options(args)
     _sortie_options(args)
     if args.generate:
         kind, seed = args.generate
-        proxy = GENERATORS[kind](seed)
+        proxy = (monte_carlo_map if kind == "montecarlo" else voronoi_map)(seed)
     else:
         proxy = load_map(args.map)
     if args.epsilon is not None:
@@ -190,6 +199,8 @@ def run(args: argparse.Namespace) -> int:
 def _sortie_options(args: argparse.Namespace) -> None:
     """--out, --homes, --vehicles and --reserve checked before any planning (the
     sortie options without --sorties are refused by name)."""
+    from .missionfile import MissionError
+
     if args.sorties is None:
         for flag, given in (("--homes", args.homes is not None), ("--vehicles", args.vehicles != 1),
                             ("--reserve", args.reserve != DEFAULT_RESERVE), ("--sortie-solver", args.sortie_solver != "pyvrp")):
@@ -209,6 +220,10 @@ def _sortie_options(args: argparse.Namespace) -> None:
 
 def _run_sorties(result: PlanResult, proxy: ProxyMap, constraints: Constraints, args: argparse.Namespace) -> int:
     """--sorties: split the plan, print the sortie table, write the operation into --out."""
+    from .missionfile import MissionError
+    from .operation import operation_document, write_operation
+    from .sorties import plan_sorties
+
     try:
         op = plan_sorties(result, proxy, constraints, args.home_points, vehicle=args.vehicle,
                           cruise_speed_ms=args.speed, reserve=args.reserve, k=args.sorties, vehicles=args.vehicles,
@@ -254,6 +269,8 @@ def _mmss(seconds: float) -> str:
 def parse_homes(text: str) -> list[tuple]:
     """--homes: 'x,y;x,y', or a file of one x,y a line or a JSON list of [x, y] or
     {"name", "x", "y"}; MissionError naming --homes and what is wrong."""
+    from .missionfile import MissionError
+
     path = Path(text)
     where = "--homes"
     if path.is_file():
@@ -275,10 +292,14 @@ def parse_homes(text: str) -> list[tuple]:
 
 
 def _no_homes(where: str):
+    from .missionfile import MissionError
+
     raise MissionError(f"{where}: no home point given")
 
 
 def _home_xy(text: str, where: str) -> tuple[float, float]:
+    from .missionfile import MissionError
+
     try:
         x, y = (float(v) for v in text.split(","))
     except ValueError:
@@ -289,6 +310,8 @@ def _home_xy(text: str, where: str) -> tuple[float, float]:
 
 
 def _home_item(item, where: str) -> tuple:
+    from .missionfile import MissionError
+
     if isinstance(item, dict):
         name = item.get("name")
         if not (isinstance(name, str) and name):
@@ -303,6 +326,9 @@ def _home_item(item, where: str) -> tuple:
 def _algorithm_options(args: argparse.Namespace) -> dict:
     """The algorithm-specific options given on the command line (plan_mission refuses
     them, by name, for an algorithm that takes none such)."""
+    from .algorithms import algorithm
+    from .proxy import ProxyError
+
     given = {"time_limit": args.time_limit, "altitude_weight": args.altitude_weight}
     for key, value in given.items():
         if value is not None and key not in algorithm(args.algorithm).options:
@@ -316,7 +342,9 @@ def _algorithm_options(args: argparse.Namespace) -> dict:
 
 def _capture_options(args: argparse.Namespace) -> tuple[str, float]:
     """--capture (or the algorithm's default) and --hold, checked before any planning."""
-    lawnmower = args.algorithm in LAWN_OVERLAPS
+    from .missionfile import MissionError
+
+    lawnmower = args.algorithm in LAWNMOWERS
     mode = args.capture or ("distance" if lawnmower else "video")
     if args.hold is not None and mode != "photo":
         raise MissionError(f"--hold applies to --capture photo, not to --capture {mode}")
@@ -331,6 +359,8 @@ def _capture_options(args: argparse.Namespace) -> tuple[str, float]:
 
 def _with_camera(result: PlanResult, args: argparse.Namespace, mode: str, hold: float):
     """The planned mission with its camera (--camera) and capture items."""
+    from .mission import with_capture
+
     camera = camera_for_fov(args.alpha) if args.camera is None else CAMERAS.get(args.camera)
     stats = result.viewpoints.stats
     # Front overlap as the side overlap (QGroundControl's default): one still per transect spacing.
@@ -422,6 +452,8 @@ def _print_table(s: dict) -> None:
 
 def _dense_summary(dense: DenseCoverage | None, proxy: ProxyMap) -> dict:
     """Dense coverage as percentages, each polyhedron named as error messages name it."""
+    from .validation import polyhedron_label
+
     if dense is None:
         return {}
     return {"side_percent": 100.0 * dense.side_fraction, "ground_percent": 100.0 * dense.ground_fraction,

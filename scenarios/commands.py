@@ -9,12 +9,14 @@ from pathlib import Path
 
 from flighttest import interrupts
 
-from .definition import ScenarioError
-from .fidelity import FidelityError
 
-# Exceptions whose message is meant for the user: the console script prints them
-# without a traceback and exits 2.
-USER_ERRORS: tuple[type[BaseException], ...] = (ScenarioError, FidelityError)
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions whose message is meant for the user: the console script prints them
+    without a traceback and exits 2 (imported when one is raised: they are heavy)."""
+    from .definition import ScenarioError
+    from .fidelity import FidelityError
+
+    return ScenarioError, FidelityError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -99,6 +101,7 @@ def _execute(args: argparse.Namespace):
     from .registry import find_scenario
     from flighttest.backends import BACKENDS
 
+    from .definition import ScenarioError
     from .runner import concurrency, max_jobs
 
     if args.jobs < 1:

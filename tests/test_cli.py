@@ -14,12 +14,12 @@ def test_an_internal_error_is_one_line_exit_3_and_a_log_with_the_traceback(monke
     traceback: never a raw traceback on the terminal. The bug is planted in-process:
     the planner raises an unexpected ValueError."""
     from flighttest import cli
-    from planner import plan_cli
+    from planner import pipeline
 
     def broken(*args, **kwargs):
         raise ValueError("planted bug\nsecond line")
 
-    monkeypatch.setattr(plan_cli, "plan_mission", broken)
+    monkeypatch.setattr(pipeline, "plan_mission", broken)   # plan_cli imports it when it runs
     argv = ["plan", "--generate", "montecarlo:1", "--algorithm", "vwsga", "--alpha", "46", "--z-min", "25",
             "--z-max", "45", "--out", "/dev/null"]
     monkeypatch.setattr(sys, "argv", ["flighttest", *argv])
@@ -43,3 +43,22 @@ def test_a_launch_point_out_of_range_is_bad_input_exit_2(capsys):
         err = capsys.readouterr().err
         assert "Traceback" not in err
         assert err.startswith("flighttest plan: error: --launch=") and "within 10 km" in err, err
+
+
+def test_the_parsers_defaults_are_the_owning_modules_and_help_stays_light():
+    """flighttest/commands.py keeps its defaults as plain numbers so that `--help` does
+    not import the flight stack; they must be the modules' own, and --help must not
+    have imported MAVSDK, Rerun or matplotlib."""
+    from flighttest import commands
+    from flighttest.mission_check import MAX_DISTANCE_M
+    from flighttest.separation import Thresholds
+
+    assert commands.DEFAULT_MAX_DISTANCE_M == MAX_DISTANCE_M
+    assert commands.DEFAULT_SEPARATION_M == (Thresholds().horizontal_m, Thresholds().vertical_m)
+    probe = ("import sys, contextlib, io\nfrom flighttest.cli import main\n"
+             "with contextlib.redirect_stdout(io.StringIO()):\n"
+             "    try:\n        main(['--help'])\n    except SystemExit:\n        pass\n"
+             "print(sorted(m for m in ('mavsdk', 'rerun', 'matplotlib', 'logs.review', 'flighttest.flight') "
+             "if m in sys.modules))")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert run.stdout.strip() == "[]", run.stdout

@@ -128,3 +128,20 @@ def test_an_unwritable_figure_or_report_folder_is_bad_input_not_an_internal_erro
     flights = small_study(tmp_path)
     assert main(["report", str(flights[0]), "--out", "/proc/no-such-dir", "--html"]) == 2
     assert "report --out /proc/no-such-dir: cannot write" in capsys.readouterr().err
+
+
+def test_the_parsers_plain_choices_and_defaults_are_the_owning_modules():
+    """plan_cli spells its choices and defaults out so that `--help` imports no
+    planner; each must be what the module that owns it says."""
+    from planner import plan_cli
+    from planner.algorithms import NAMES
+    from planner.dense_coverage import DEFAULT_SPACING_M
+    from planner.lawnmower import LAWN_OVERLAPS
+    from planner.optimal import DEFAULT_TIME_LIMIT_S
+    from planner.route import SOLVERS
+    from planner.sorties import DEFAULT_RESERVE, SOLVERS as SORTIE_SOLVERS
+
+    assert plan_cli.ALGORITHMS == NAMES and plan_cli.LAWNMOWERS == tuple(LAWN_OVERLAPS)
+    assert plan_cli.SOLVERS == SOLVERS and plan_cli.SORTIE_SOLVERS == SORTIE_SOLVERS
+    assert (plan_cli.DEFAULT_SPACING_M, plan_cli.DEFAULT_TIME_LIMIT_S, plan_cli.DEFAULT_RESERVE) == (
+        DEFAULT_SPACING_M, DEFAULT_TIME_LIMIT_S, DEFAULT_RESERVE)

@@ -5,11 +5,7 @@ import argparse
 import sys
 import time
 
-from ..mapfile import save_map
-from ..proxy import ProxyError
-from .segmentation import SegmentParams
-
-USER_ERRORS: tuple[type[BaseException], ...] = (ProxyError,)  # every LidarError is one
+from .segment_params import SegmentParams
 
 _DEFAULTS = SegmentParams()
 
@@ -68,6 +64,7 @@ def _floats(text: str) -> tuple[float, ...]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..mapfile import save_map
     from .build import proxy_from_file  # heavy imports (cv2, laspy) only when used
     started = time.perf_counter()
     params = SegmentParams(blur=args.blur, close=args.close, block=args.block, c=args.c,
