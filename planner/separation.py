@@ -4,6 +4,15 @@ sampled in time (planner/budget.py's time model) and compared pairwise.
 Two vehicles are in conflict when, at one moment, both are airborne and they are
 closer than HORIZONTAL_M horizontally and VERTICAL_M vertically. Heights are AMSL
 (a map's terrain lifts both alike), positions the map's local x, y.
+
+A plan is checked with room for the flight to differ from it: a vehicle's planned time
+at a point is known only to within TIMING_SLACK of the operation's time so far (plus
+TIMING_FLOOR_S) — the embedded SITL flew sorties 7-10 % slower than this model, and a
+vehicle's next sortie starts when the last one has landed — and
+its position to within POSITION_MARGIN_M (acceptance radius, tracking). Two planned
+positions conflict when their times could be the same moment and they are closer than
+the thresholds plus twice that margin, so a plan the check passes keeps its vehicles
+apart as flown.
 """
 from __future__ import annotations
 
@@ -16,7 +25,10 @@ from .mission import Mission
 
 HORIZONTAL_M = 10.0
 VERTICAL_M = 5.0
-SAMPLE_S = 0.5
+SAMPLE_S = 1.0
+TIMING_SLACK = 0.15        # of the time since takeoff
+TIMING_FLOOR_S = 5.0
+POSITION_MARGIN_M = 1.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,28 +72,51 @@ def track(model: FlightModel, mission: Mission, start_s: float = 0.0) -> Track:
 
 
 def pair(a: Track, b: Track, *, horizontal_m: float = HORIZONTAL_M, vertical_m: float = VERTICAL_M,
-         sample_s: float = SAMPLE_S) -> tuple[float | None, float | None]:
-    """(time of the first conflict or None, least horizontal distance while within
-    `vertical_m` vertically or None) of two tracks over the time both are airborne."""
-    start, end = max(a.start_s, b.start_s), min(a.end_s, b.end_s)
-    if end < start:
+         sample_s: float = SAMPLE_S, slack: float = TIMING_SLACK,
+         margin_m: float = POSITION_MARGIN_M) -> tuple[float | None, float | None]:
+    """(the first moment of `a` that may conflict with `b`, or None; the least
+    horizontal distance between positions that may be simultaneous and within the
+    vertical limit, or None) — see the module docstring for what "may" means."""
+    if max(a.start_s, b.start_s) - window(max(a.end_s, b.end_s), slack) * 2 > min(a.end_s, b.end_s):
         return None, None
-    t = np.append(np.arange(start, end, sample_s), end)
-    pa, pb = a.at(t), b.at(t)
-    horizontal = np.hypot(pa[:, 0] - pb[:, 0], pa[:, 1] - pb[:, 1])
-    close = np.abs(pa[:, 2] - pb[:, 2]) < vertical_m
-    if not close.any():
-        return None, None
-    hit = np.flatnonzero(close & (horizontal < horizontal_m))
-    return (float(t[hit[0]]) if len(hit) else None), float(horizontal[close].min())
+    ta = np.append(np.arange(a.start_s, a.end_s, sample_s), a.end_s)
+    tb = np.append(np.arange(b.start_s, b.end_s, sample_s), b.end_s)
+    pa, pb = a.at(ta), b.at(tb)
+    wa, wb = window(ta, slack), window(tb, slack)
+    reach = float(wb.max())
+    lo = np.searchsorted(tb, ta - wa - reach, side="left")
+    hi = np.searchsorted(tb, ta + wa + reach, side="right")
+    h_limit, v_limit = horizontal_m + 2 * margin_m, vertical_m + 2 * margin_m
+    first, least = None, None
+    for i in np.flatnonzero(hi > lo):
+        j = np.arange(lo[i], hi[i])
+        j = j[np.abs(tb[j] - ta[i]) <= wa[i] + wb[j]]   # these could be the same moment
+        near = np.abs(pb[j, 2] - pa[i, 2]) < v_limit
+        if not near.any():
+            continue
+        horizontal = np.hypot(pb[j[near], 0] - pa[i, 0], pb[j[near], 1] - pa[i, 1])
+        low = float(horizontal.min())
+        least = low if least is None else min(least, low)
+        if first is None and low < h_limit:
+            first = float(ta[i])
+    return first, least
 
 
-def conflicts(tracks: list[Track], **limits) -> tuple[list[Conflict], float | None]:
+def window(t, slack: float = TIMING_SLACK):
+    """How far a planned moment `t` (s, operation clock) may be from the flown one."""
+    return slack * np.maximum(np.asarray(t, float), 0.0) + TIMING_FLOOR_S
+
+
+def conflicts(tracks: list[Track], vehicles: list[int] | None = None,
+              **limits) -> tuple[list[Conflict], float | None]:
     """Every pair's first conflict and the least horizontal separation over all pairs
-    within the vertical limit (None when no two are ever that close vertically)."""
+    within the vertical limit (None when no two are ever that close vertically);
+    `vehicles` (one per track): a vehicle's own sorties are never a pair."""
     found, least = [], None
     for i in range(len(tracks)):
         for j in range(i + 1, len(tracks)):
+            if vehicles is not None and vehicles[i] == vehicles[j]:
+                continue
             when, low = pair(tracks[i], tracks[j], **limits)
             if low is not None:
                 least = low if least is None else min(least, low)

@@ -53,7 +53,7 @@ from .operation import Home, Operation, OperationError, Sortie
 from .pipeline import PlanResult, check_launch
 from .proxy import ProxyError, ProxyMap
 from .saferoute import FlightPath, make_clear
-from .separation import conflicts, pair, track
+from .separation import conflicts, pair, track, window
 from .terrain import follow_terrain, ground_amsl
 from .vehicle import VEHICLES, VehicleProfile
 
@@ -301,19 +301,21 @@ def schedule(model: FlightModel, missions: list[Mission], times: list[float], ve
         vehicle_of[i] = v
         queue[v].append(i)
         free[v] += times[i] + swap_s
-    ready, position, starts, fixed = [0.0] * vehicles, [0] * vehicles, [0.0] * len(missions), []
+    ready, position, starts, fixed, owners = [0.0] * vehicles, [0] * vehicles, [0.0] * len(missions), [], []
     while any(position[v] < len(queue[v]) for v in range(vehicles)):
         v = min((v for v in range(vehicles) if position[v] < len(queue[v])), key=lambda v: (ready[v], v))
         i = queue[v][position[v]]
         base, start = track(model, missions[i]), ready[v]
-        latest = max((f.end_s for f in fixed), default=start)
-        while start <= latest and any(pair(base.shifted(start), f)[0] is not None for f in fixed):
+        others = [f for f, owner in zip(fixed, owners) if owner != v]   # a vehicle never meets itself
+        latest = max((f.end_s + 2 * float(window(f.end_s)) for f in others), default=start)
+        while start <= latest and any(pair(base.shifted(start), f)[0] is not None for f in others):
             start += STAGGER_STEP_S
         starts[i] = start
         fixed.append(base.shifted(start))
+        owners.append(v)
         ready[v] = start + times[i] + swap_s
         position[v] += 1
-    remaining, least = conflicts(fixed)
+    remaining, least = conflicts(fixed, owners)
     assert not remaining, "staggered starts must leave no planned conflict"
     return [float(t) for t in starts], vehicle_of, least
 

@@ -26,7 +26,7 @@ from planner.missionfile import read_plan
 from planner.operation import OperationError, read_operation, write_operation
 from planner.pipeline import plan_mission
 from planner.plan import ViewpointPlan
-from planner.separation import conflicts, track
+from planner.separation import HORIZONTAL_M, POSITION_MARGIN_M, conflicts, track
 from planner.sortie_smt import smt_sorties
 from planner.sorties import (Route, SortieError, Stops, arc_costs, plan_sorties, route_cost, schedule, solve_pyvrp,
                              viewpoint_stops)
@@ -149,13 +149,13 @@ def test_planned_separation_finds_two_crossing_routes_and_staggering_removes_it(
     east = _line(proxy, (-2.0, 20.0), [(10, 20, 30), (38, 20, 30)])
     north = _line(proxy, (20.0, -2.0), [(20, 10, 30), (20, 38, 30)])
     found, least = conflicts([track(model, east), track(model, north)])
-    assert len(found) == 1 and least < 10.0
-    assert found[0].horizontal_m < 10.0 and found[0].vertical_m < 5.0
+    assert len(found) == 1 and least < 10.0 and found[0].vertical_m < 5.0
     times = [model.mission(m).time_s for m in (east, north)]
     starts, vehicles, least = schedule(model, [east, north], times, 2)
     assert sorted(vehicles) == [0, 1] and starts[0] != starts[1]
     assert conflicts([track(model, east, starts[0]), track(model, north, starts[1])])[0] == []
-    assert least is None or least >= 10.0
+    # Apart by the thresholds plus the position margin, allowing for the timing slack.
+    assert least is None or least >= HORIZONTAL_M + 2 * POSITION_MARGIN_M
     # Apart by altitude layer instead: no conflict at the same start.
     high = _line(proxy, (20.0, -2.0), [(20, 10, 40), (20, 38, 40)])
     assert conflicts([track(model, east), track(model, high)])[0] == []
@@ -167,7 +167,7 @@ def test_two_vehicles_at_once_get_start_times_with_no_planned_conflict(planned):
     assert op.vehicles == 2 and {s.vehicle for s in op.sorties} == {1, 2}
     model = FlightModel(VEHICLES["mavic2-ea"], 5.0, 5.0, RESERVE)
     tracks = [track(model, s.mission, s.start_s) for s in op.sorties]
-    assert conflicts(tracks)[0] == []
+    assert conflicts(tracks, [s.vehicle for s in op.sorties])[0] == []
     assert op.least_separation_m is None or op.least_separation_m >= 10.0
 
 
