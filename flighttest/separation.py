@@ -26,11 +26,10 @@ from datetime import datetime, timezone
 
 from planner.geodesy import geodetic_to_enu
 from planner.proxy import GeoOrigin
+from planner.separation import HORIZONTAL_M as DEFAULT_HORIZONTAL_M, VERTICAL_M as DEFAULT_VERTICAL_M
 
 from .telemetry import VehicleState
 
-DEFAULT_HORIZONTAL_M = 10.0
-DEFAULT_VERTICAL_M = 5.0
 # An encounter ends once the pair is this much farther apart than a threshold (x 1.1:
 # 11 m or 5.5 m by default): position noise at the boundary does not split it in two.
 RESTORE_MARGIN = 1.1
