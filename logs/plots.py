@@ -37,12 +37,25 @@ def _minutes(summary) -> np.ndarray:
     return (s.t - t0) / 60.0
 
 
+MAX_LINE_POINTS = 3000   # an 8-inch plot at 110 dpi has ~900 columns: more points draw the same line
+
+
+def thinned(*columns: np.ndarray, most: int = MAX_LINE_POINTS) -> tuple[np.ndarray, ...]:
+    """Every k-th sample (and the last) of equally long columns, k so that at most
+    `most` remain: an hour at 10 Hz draws in a fraction of the time, looking the same."""
+    n = len(columns[0]) if columns else 0
+    if n <= most:
+        return columns
+    keep = np.unique(np.append(np.arange(0, n, int(np.ceil(n / most))), n - 1))
+    return tuple(np.asarray(c)[keep] for c in columns)
+
+
 def _time_plot(group: str, flights, y_of, ylabel: str, title: str, path: Path, t_of=None, decorate=None) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i, s in enumerate(flights):
         t, y = (t_of or _minutes)(s), y_of(s)
         if len(t) and len(y):
-            ax.plot(t, y, label=s.label, linewidth=1.4, color=f"C{i % 10}")
+            ax.plot(*thinned(t, y), label=s.label, linewidth=1.4, color=f"C{i % 10}")
     if decorate is not None:
         decorate(ax, flights)
     ax.set_xlabel("mission time since takeoff (min)")
@@ -119,7 +132,8 @@ def map_plot(group: str, flights, path: Path) -> Path:
     for i, s in enumerate(flights):
         colour = f"C{i % 10}"
         if len(s.series.xyz):
-            ax.plot(s.series.xyz[:, 0], s.series.xyz[:, 1], "-", color=colour, linewidth=1.2, alpha=0.75,
+            (xyz,) = thinned(s.series.xyz, most=4 * MAX_LINE_POINTS)   # a map keeps the turns
+            ax.plot(xyz[:, 0], xyz[:, 1], "-", color=colour, linewidth=1.2, alpha=0.75,
                     label=f"{s.label} flown", zorder=2)
         if len(s.planned):
             ax.plot(s.planned[:, 0], s.planned[:, 1], "--", color=colour, linewidth=1.0, zorder=3,
@@ -182,7 +196,7 @@ def operation_map(flights: Sequence[tuple[object, int]], path: Path, *, title: s
     for s, vehicle in flights:
         k = count[vehicle] = count.get(vehicle, -1) + 1
         colour = tuple(c / 255 for c in vehicle_colour(vehicle))
-        xyz = s.series.xyz
+        (xyz,) = thinned(s.series.xyz, most=4 * MAX_LINE_POINTS) if len(s.series.xyz) else (s.series.xyz,)
         if len(xyz):
             ax.plot(xyz[:, 0], xyz[:, 1], styles[k % len(styles)], color=colour, linewidth=1.3,
                     label=s.label, zorder=3)
