@@ -14,15 +14,17 @@ a solid; the first vertex of a path is tested for inside-ness by ray parity, and
 connected path that starts outside can only enter a solid by crossing its surface.
 
 Every (segment, polyhedron) pair is first bounded below by the distance between their
-axis-aligned boxes; exact distances are computed only where that bound is under the
-horizon (the clearance margin), and then, in order of the bound, until the least exact
-distance found is below every remaining bound — so the reported minimum is exact while
+axis-aligned boxes (the pairs near enough found with an STRtree of the polyhedra's
+boxes); exact distances are computed only where that bound is under the horizon (the
+clearance margin), and then, within a growing reach, until the least exact distance
+found is below every remaining bound — so the reported minimum is exact while
 the work stays proportional to the pairs that are near each other. All of it is numpy
 over pairs: hundreds of legs by hundreds of polyhedra cost milliseconds.
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -57,6 +59,11 @@ class Solids:
     @property
     def n(self) -> int:
         return len(self.box)
+
+    @functools.cached_property
+    def tree(self) -> shapely.STRtree:
+        """STRtree of the xy boxes (the spatial index every pair search starts from)."""
+        return shapely.STRtree(shapely.box(self.box[:, 0], self.box[:, 1], self.box[:, 3], self.box[:, 4]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,10 +220,23 @@ def segment_triangle_distance(p, q, tri):
     return np.where(_pierces(p, q, a, b, c), 0.0, best)
 
 
-def _box_gap(lo, hi, box):
-    """(L, P) lower bound of segment-to-polyhedron distances from bounding boxes."""
-    gap = np.maximum(0.0, np.maximum(box[None, :, :3] - hi[:, None, :], lo[:, None, :] - box[None, :, 3:]))
-    return np.sqrt((gap ** 2).sum(axis=2))
+def _box_pairs(lo, hi, solids: "Solids", horizon: float):
+    """(rows, polys, bound) of every (box, polyhedron) pair whose axis-aligned boxes are
+    nearer than `horizon` in 3D (rows: boxes lo[i]..hi[i]), bound the gap between them,
+    sorted by row then polyhedron. An STRtree of the polyhedra's xy boxes finds the
+    candidates, so the work follows the pairs that are near, not rows x polyhedra."""
+    box = solids.box
+    if math.isfinite(horizon):
+        rows, polys = solids.tree.query(shapely.box(lo[:, 0] - horizon, lo[:, 1] - horizon,
+                                                    hi[:, 0] + horizon, hi[:, 1] + horizon), predicate="intersects")
+    else:
+        rows, polys = (a.ravel() for a in np.meshgrid(np.arange(len(lo)), np.arange(len(box)), indexing="ij"))
+    gap = np.maximum(0.0, np.maximum(box[polys, :3] - hi[rows], lo[rows] - box[polys, 3:]))
+    bound = np.sqrt((gap ** 2).sum(axis=1))
+    keep = bound < horizon
+    rows, polys, bound = rows[keep], polys[keep], bound[keep]
+    order = np.lexsort((polys, rows))
+    return rows[order].astype(np.int64), polys[order].astype(np.int64), bound[order]
 
 
 def _pair_distances(p, q, solids: Solids, legs: np.ndarray, polys: np.ndarray) -> np.ndarray:
@@ -243,10 +263,10 @@ def inside(points: np.ndarray, proxy: ProxyMap) -> np.ndarray:
     if not solids.n or not len(points):
         return result
     length = float(np.abs(solids.box).max() + np.abs(points).max() + 10.0)
-    box = solids.box
-    within = ((box[None, :, :3] <= points[:, None, :]) & (points[:, None, :] <= box[None, :, 3:])).all(axis=2)
-    for poly in np.flatnonzero(within.any(axis=0)):
-        which = np.flatnonzero(within[:, poly] & (result < 0))
+    rows, polys, _ = _box_pairs(points, points, solids, 1e-12)   # points in (or on) a polyhedron's box
+    for poly in np.unique(polys):
+        which = rows[polys == poly]
+        which = which[result[which] < 0]
         if not len(which):
             continue
         tris = solids.tri[solids.start[poly]:solids.start[poly + 1]]
@@ -336,26 +356,13 @@ def path_clearance(path_xyz: np.ndarray, proxy: ProxyMap, *, horizon: float = DE
     empty = (np.zeros(0, int), np.zeros(0, int), np.zeros(0))
     if not solids.n:
         return ClearanceReport(math.inf, None, None, 0.0, per_leg, per_poly, horizon, empty)
-    bound = _box_gap(np.minimum(p, q), np.maximum(p, q), solids.box)   # (L, P)
-    legs, polys = np.nonzero(bound < horizon)
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    legs, polys, _ = _box_pairs(lo, hi, solids, horizon)
     dist = _pair_distances(p, q, solids, legs, polys)
     best = float(dist.min()) if len(dist) else math.inf
     best_pair = (int(legs[np.argmin(dist)]), int(polys[np.argmin(dist)])) if len(dist) else None
     if best >= horizon:
-        # The rest, nearest bound first, until no remaining bound can beat the best.
-        rest_l, rest_p = np.nonzero(bound >= horizon)
-        order = np.argsort(bound[rest_l, rest_p], kind="stable")
-        rest_l, rest_p = rest_l[order], rest_p[order]
-        rest_b = bound[rest_l, rest_p]
-        k, step = 0, 64
-        while k < len(rest_l) and rest_b[k] < best:
-            sl = slice(k, k + step)
-            d = _pair_distances(p, q, solids, rest_l[sl], rest_p[sl])
-            j = int(np.argmin(d))
-            if d[j] < best:
-                best, best_pair = float(d[j]), (int(rest_l[sl][j]), int(rest_p[sl][j]))
-            k += step
-            step *= 2
+        best, best_pair = _nearest_pair(p, q, lo, hi, solids, horizon)
     keep = dist < horizon
     legs, polys, dist = legs[keep], polys[keep], dist[keep]
     for leg, poly, d in zip(legs, polys, dist):
@@ -373,6 +380,28 @@ def path_clearance(path_xyz: np.ndarray, proxy: ProxyMap, *, horizon: float = DE
     return ClearanceReport(best, None if best_pair is None else best_pair[0],
                            None if best_pair is None else best_pair[1], depth, per_leg, per_poly, horizon,
                            (legs, polys, dist))
+
+
+def _nearest_pair(p, q, lo, hi, solids: Solids, horizon: float) -> tuple[float, tuple[int, int]]:
+    """The least exact distance over all (leg, polyhedron) pairs when none is under
+    `horizon`, and its pair (of those as near, the one with the least box gap, then the
+    lowest leg and polyhedron). Pairs are searched within a reach that grows fourfold
+    until it holds one, then every pair whose box gap is under the best distance found
+    is measured: a pair farther in box gap cannot be nearer."""
+    reach = max(2.0 * horizon, 1.0)
+    while True:
+        legs, polys, bound = _box_pairs(lo, hi, solids, reach)
+        if len(legs):
+            break
+        reach *= 4.0
+    dist = _pair_distances(p, q, solids, legs, polys)
+    if dist.min() >= reach:
+        legs, polys, bound = _box_pairs(lo, hi, solids, float(dist.min()) * (1 + 1e-12) + 1e-12)
+        dist = _pair_distances(p, q, solids, legs, polys)
+    best = float(dist.min())
+    tied = np.flatnonzero(dist == best)
+    k = tied[np.lexsort((polys[tied], legs[tied], bound[tied]))[0]]
+    return best, (int(legs[k]), int(polys[k]))
 
 
 def _per_planned_leg(path_xyz, proxy: ProxyMap, horizon: float, cruise_ms: float) -> ClearanceReport:
@@ -421,8 +450,7 @@ def point_clearance(points: np.ndarray, proxy: ProxyMap, *, horizon: float = DEF
     dist, poly = np.full(len(pts), np.inf), np.full(len(pts), -1)
     if not solids.n or not len(pts):
         return dist, poly
-    bound = _box_gap(pts, pts, solids.box)
-    legs, polys = np.nonzero(bound < horizon)
+    legs, polys, _ = _box_pairs(pts, pts, solids, horizon)
     d = _pair_distances(pts, pts, solids, legs, polys)
     for leg, p, v in zip(legs, polys, d):
         if v < dist[leg]:

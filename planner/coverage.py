@@ -14,7 +14,7 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from .occlusion import _scene, _visible  # line_of_sight's scene and kernel, to cast per tile
+from .occlusion import _scene, _visible, local_scene  # line_of_sight's scene and kernel, to cast per tile
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
 
@@ -72,8 +72,7 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
     for i, key in enumerate(zip(band.tolist(), (views[:, 0] // cell).tolist(), (views[:, 1] // cell).tolist())):
         cells.setdefault(key, []).append(i)
     # line_of_sight's own scene, built once; each tile casts against the part of it in reach.
-    tris, starts, boxes = _scene(proxy, _EPS)
-    xy_boxes = boxes[:, [0, 1, 3, 4]]
+    scene = _scene(proxy, _EPS)
     rows, cols = [], []
     for members in cells.values():
         vi = np.array(members)
@@ -83,14 +82,8 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
         reach = np.linalg.norm(views[vi, None, :2] - targets[None, ti, :2], axis=2)
         in_cone = reach <= (views[vi, None, 2] - targets[None, ti, 2]) * tan_half + CONE_TOLERANCE_M
         pts = np.concatenate([views[vi, :2], targets[ti, :2]])
-        lo, hi = pts.min(0) - _BOX_MARGIN_M, pts.max(0) + _BOX_MARGIN_M
-        inside = np.flatnonzero((xy_boxes[:, 0] <= hi[0]) & (xy_boxes[:, 2] >= lo[0]) &
-                                (xy_boxes[:, 1] <= hi[1]) & (xy_boxes[:, 3] >= lo[1]))
-        faces = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in inside] + [np.zeros(0, np.int64)])
-        local_starts = np.concatenate([[0], np.cumsum(starts[inside + 1] - starts[inside])]).astype(np.int64)
         r, c = np.nonzero(_visible(np.ascontiguousarray(views[vi]), np.ascontiguousarray(targets[ti]), in_cone,
-                                   np.ascontiguousarray(tris[faces]), local_starts,
-                                   np.ascontiguousarray(boxes[inside]), _EPS))
+                                   *local_scene(scene, pts.min(0), pts.max(0), _BOX_MARGIN_M), _EPS))
         rows.append(vi[r])
         cols.append(ti[c])
     rows, cols = np.concatenate(rows or [np.zeros(0, np.int64)]), np.concatenate(cols or [np.zeros(0, np.int64)])

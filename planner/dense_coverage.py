@@ -18,7 +18,7 @@ import numpy as np
 import shapely
 
 from .coverage import CONE_TOLERANCE_M
-from .occlusion import _scene, _visible  # the ray caster of Eq. 4.1, its scene built once
+from .occlusion import _scene, _visible, local_scene  # the ray caster of Eq. 4.1, its scene built once
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 
@@ -106,7 +106,8 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     """(n,) bool: some viewpoint has the sample in its FOV cone, in front of its face
     (when it has a normal) and in line of sight.
 
-    One scene of the ray caster serves every ray. Samples are taken tile by tile
+    One scene of the ray caster serves every ray, each tile casting against the
+    polyhedra within its rays' reach. Samples are taken tile by tile
     (squares `tile_m` wide in xy) with only the viewpoints whose cone can reach the
     tile, in two rounds: each sample's most nearly overhead candidate viewpoint, then
     the rest for those it did not see, so a sample seen by its first candidate costs
@@ -119,7 +120,10 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     scene = _scene(proxy, RAY_EPS_M)
 
     def cast(origins, targets, mask):
-        return _visible(origins, np.ascontiguousarray(targets), np.ascontiguousarray(mask), *scene, RAY_EPS_M)
+        # Only the polyhedra that the rays' bounding rectangle meets can block them.
+        ends = np.concatenate([origins[:, :2], targets[:, :2]])
+        local = local_scene(scene, ends.min(0), ends.max(0), 1e-3)
+        return _visible(origins, np.ascontiguousarray(targets), np.ascontiguousarray(mask), *local, RAY_EPS_M)
 
     cell = np.floor((samples.xyz[:, :2] - samples.xyz[:, :2].min(0)) / tile_m).astype(np.int64)
     tile = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]

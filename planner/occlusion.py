@@ -8,8 +8,9 @@ polyhedron is shrunk by `eps` (every vertex moved eps inwards along its corner's
 bisector, bottom up and top down) and its surface triangulated (two triangles per
 side quad, constrained triangulations of the bottom and top polygons, so non-convex
 frustums are exact); a segment is blocked when its open interior (end points excluded
-by eps) meets one of those triangles. The kernel is numba-compiled with an early exit
-per segment and a bounding-box test per polyhedron.
+by eps) meets one of those triangles. The kernel is numba-compiled, casts the pairs on every core, with an early exit
+per segment and a bounding-box test per polyhedron; callers that cast many rays in a
+small area pass it only the polyhedra there (local_scene).
 """
 from __future__ import annotations
 
@@ -63,13 +64,36 @@ def polyhedron_triangles(poly: Polyhedron, *, shrink: float = 0.0) -> np.ndarray
 
 
 def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All surface triangles, per-polyhedron start offsets and axis-aligned boxes."""
-    tris = [polyhedron_triangles(p, shrink=shrink) for p in proxy.polyhedra]
-    if not tris:
-        return np.zeros((0, 3, 3)), np.zeros(1, np.int64), np.zeros((0, 6))
-    starts = np.concatenate([[0], np.cumsum([len(t) for t in tris])]).astype(np.int64)
-    boxes = np.array([np.concatenate([t.reshape(-1, 3).min(0), t.reshape(-1, 3).max(0)]) for t in tris])
-    return np.concatenate(tris), starts, boxes
+    """All surface triangles, per-polyhedron start offsets and axis-aligned boxes; cached
+    on the proxy per `shrink` (maps are immutable, and every coverage figure of a plan
+    casts against the same scene)."""
+    cache = getattr(proxy, "_ray_scenes", None)
+    if cache is None:
+        cache = {}
+        try:
+            object.__setattr__(proxy, "_ray_scenes", cache)
+        except (AttributeError, TypeError):
+            pass
+    if shrink not in cache:
+        tris = [polyhedron_triangles(p, shrink=shrink) for p in proxy.polyhedra]
+        if not tris:
+            cache[shrink] = np.zeros((0, 3, 3)), np.zeros(1, np.int64), np.zeros((0, 6))
+        else:
+            starts = np.concatenate([[0], np.cumsum([len(t) for t in tris])]).astype(np.int64)
+            boxes = np.array([np.concatenate([t.reshape(-1, 3).min(0), t.reshape(-1, 3).max(0)]) for t in tris])
+            cache[shrink] = np.concatenate(tris), starts, boxes
+    return cache[shrink]
+
+
+def local_scene(scene, lo, hi, margin: float):
+    """The part of a scene (tris, starts, boxes) whose boxes meet the xy rectangle
+    [lo, hi] widened by `margin`: all a segment with both ends inside it can meet."""
+    tris, starts, boxes = scene
+    inside = np.flatnonzero((boxes[:, 0] <= hi[0] + margin) & (boxes[:, 3] >= lo[0] - margin) &
+                            (boxes[:, 1] <= hi[1] + margin) & (boxes[:, 4] >= lo[1] - margin))
+    faces = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in inside] + [np.zeros(0, np.int64)])
+    local_starts = np.concatenate([[0], np.cumsum(starts[inside + 1] - starts[inside])]).astype(np.int64)
+    return np.ascontiguousarray(tris[faces]), local_starts, np.ascontiguousarray(boxes[inside])
 
 
 @numba.njit(cache=True)
@@ -95,42 +119,45 @@ def _segment_hits_triangle(o, d, a, b, c, t_lo, t_hi) -> bool:
     return t_lo < t < t_hi
 
 
-@numba.njit(cache=True)
 def _visible(origins, targets, mask, tris, starts, boxes, eps):
-    k, m = len(origins), len(targets)
-    out = np.zeros((k, m), dtype=np.bool_)
-    d = np.empty(3)
-    for i in range(k):
-        o = origins[i]
-        for j in range(m):
-            if not mask[i, j]:
-                continue
-            q = targets[j]
+    """(k, m) bool line of sight for the pairs in `mask` (False elsewhere); the pairs
+    are cast on every core (each on its own, so the answer does not depend on how)."""
+    pi, pj = np.nonzero(mask)
+    out = np.zeros(mask.shape, dtype=np.bool_)
+    out[pi, pj] = _clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps)
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps):
+    out = np.zeros(len(pi), dtype=np.bool_)
+    for n in numba.prange(len(pi)):
+        o = origins[pi[n]]
+        q = targets[pj[n]]
+        d = q - o
+        length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        if length <= 2 * eps:
+            out[n] = True
+            continue
+        t_lo, t_hi = eps / length, 1.0 - eps / length
+        blocked = False
+        for p in range(len(boxes)):
+            box = boxes[p]
+            outside = False
             for a in range(3):
-                d[a] = q[a] - o[a]
-            length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-            if length <= 2 * eps:
-                out[i, j] = True
-                continue
-            t_lo, t_hi = eps / length, 1.0 - eps / length
-            blocked = False
-            for p in range(len(boxes)):
-                box = boxes[p]
-                outside = False
-                for a in range(3):
-                    lo, hi = min(o[a], q[a]), max(o[a], q[a])
-                    if hi < box[a] - eps or lo > box[a + 3] + eps:
-                        outside = True
-                        break
-                if outside:
-                    continue
-                for f in range(starts[p], starts[p + 1]):
-                    if _segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
-                        blocked = True
-                        break
-                if blocked:
+                lo, hi = min(o[a], q[a]), max(o[a], q[a])
+                if hi < box[a] - eps or lo > box[a + 3] + eps:
+                    outside = True
                     break
-            out[i, j] = not blocked
+            if outside:
+                continue
+            for f in range(starts[p], starts[p + 1]):
+                if _segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
+                    blocked = True
+                    break
+            if blocked:
+                break
+        out[n] = not blocked
     return out
 
 
