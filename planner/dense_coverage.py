@@ -14,11 +14,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import shapely
+from scipy.spatial import cKDTree
 
 from .coverage import CONE_TOLERANCE_M
-from .occlusion import _scene, _visible, local_scene  # the ray caster of Eq. 4.1, its scene built once
+from .occlusion import _clear_among, _scene, polyhedra_near  # the ray caster of Eq. 4.1, its scene built once
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 
@@ -109,9 +111,9 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     One scene of the ray caster serves every ray, each tile casting against the
     polyhedra within its rays' reach. Samples are taken tile by tile
     (squares `tile_m` wide in xy) with only the viewpoints whose cone can reach the
-    tile, in two rounds: each sample's most nearly overhead candidate viewpoint, then
-    the rest for those it did not see, so a sample seen by its first candidate costs
-    one ray, not one per viewpoint in reach."""
+    tile (a KD-tree), each sample trying first its most nearly overhead candidate
+    viewpoint, then the rest until one sees it, so a sample seen by its first candidate
+    costs one ray, not one per viewpoint in reach (compiled, _seen_in_tiles)."""
     views = np.ascontiguousarray(np.atleast_2d(np.asarray(viewpoints, float)).reshape(-1, 3))
     seen = np.zeros(len(samples.xyz), dtype=bool)
     if not len(views) or not len(seen):
@@ -119,37 +121,77 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     tan_half = np.tan(np.radians(alpha_deg) / 2)
     scene = _scene(proxy, RAY_EPS_M)
 
-    def cast(origins, targets, mask):
-        # Only the polyhedra that the rays' bounding rectangle meets can block them.
-        ends = np.concatenate([origins[:, :2], targets[:, :2]])
-        local = local_scene(scene, ends.min(0), ends.max(0), 1e-3)
-        return _visible(origins, np.ascontiguousarray(targets), np.ascontiguousarray(mask), *local, RAY_EPS_M)
-
+    tree = cKDTree(views[:, :2])
+    widest = max(0.0, float((views[:, 2].max() - samples.xyz[:, 2].min()) * tan_half)) + CONE_TOLERANCE_M + 1e-6
     cell = np.floor((samples.xyz[:, :2] - samples.xyz[:, :2].min(0)) / tile_m).astype(np.int64)
     tile = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
     order = np.argsort(tile, kind="stable")
-    for members in np.split(order, np.flatnonzero(np.diff(tile[order])) + 1):
-        xyz, normal = samples.xyz[members], samples.normal[members]
+    tiles = np.split(order, np.flatnonzero(np.diff(tile[order])) + 1)
+    near_of, polys_of = [], []
+    for members in tiles:
+        xyz = samples.xyz[members]
         lo, hi = xyz[:, :2].min(0), xyz[:, :2].max(0)
-        gap = np.linalg.norm(np.maximum(0, np.maximum(lo - views[:, :2], views[:, :2] - hi)), axis=1)
-        near = views[gap <= (views[:, 2] - xyz[:, 2].min()) * tan_half + CONE_TOLERANCE_M]
-        if not len(near):
-            continue
-        to_view = near[:, None, :] - xyz[None, :, :]
-        reach = np.hypot(to_view[..., 0], to_view[..., 1])
-        facing = np.einsum("kmc,mc->km", to_view, normal) >= 0
-        candidate = (reach <= to_view[..., 2] * tan_half + CONE_TOLERANCE_M) & facing
-        # First the candidate nearest in xy, the most nearly overhead: its ray is the likeliest clear one.
-        first = np.zeros_like(candidate)
-        column = np.arange(len(members))
-        steepest = np.where(candidate, reach, np.inf).argmin(axis=0)
-        first[steepest, column] = candidate[steepest, column]
-        hit = cast(near, xyz, first).any(axis=0)
-        rest = ~hit & (candidate.sum(axis=0) > 1)
-        if rest.any():
-            hit[rest] = cast(near, xyz[rest], candidate[:, rest] & ~first[:, rest]).any(axis=0)
-        seen[members] = hit
+        # The viewpoints within the widest cone of the tile's rectangle (a KD-tree), then those whose own cone reaches it.
+        ball = np.array(tree.query_ball_point((lo + hi) / 2, np.hypot(*(hi - lo)) / 2 + widest), dtype=np.int64)
+        box_gap = np.linalg.norm(np.maximum(0, np.maximum(lo - views[ball, :2], views[ball, :2] - hi)), axis=1)
+        near = np.sort(ball[box_gap <= (views[ball, 2] - xyz[:, 2].min()) * tan_half + CONE_TOLERANCE_M])
+        near_of.append(near)
+        # Only the polyhedra that the rays' bounding rectangle meets can block them.
+        ends = np.concatenate([views[near, :2], xyz[:, :2]])
+        polys_of.append(polyhedra_near(scene[2], ends.min(0), ends.max(0), 1e-3) if len(near) else near)
+    flat = _seen_in_tiles(views, np.ascontiguousarray(samples.xyz[order]), np.ascontiguousarray(samples.normal[order]),
+                          tan_half, *_csr([len(m) for m in tiles]), *_csr_of(near_of), *_csr_of(polys_of), *scene)
+    seen[order] = flat
     return seen
+
+
+def _csr(sizes) -> tuple[np.ndarray]:
+    return (np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),)
+
+
+def _csr_of(lists) -> tuple[np.ndarray, np.ndarray]:
+    return _csr([len(v) for v in lists])[0], np.concatenate(lists + [np.zeros(0, np.int64)]).astype(np.int64)
+
+
+@numba.njit(cache=True, parallel=True)
+def _seen_in_tiles(views, xyz, normal, tan_half, tile_start, near_start, near, poly_start, polys, tris, starts, boxes):
+    """Per sample (grouped by tile: tile t holds xyz[tile_start[t]:tile_start[t + 1]],
+    its candidate viewpoints near[near_start[t]:...], the polyhedra its rays can meet
+    polys[poly_start[t]:...]): does a viewpoint with it in its cone and in front of its
+    face see it? The nearest in xy (the most nearly overhead, likeliest clear) is cast
+    first. Tiles run on every core; each sample's answer is its own."""
+    out = np.zeros(len(xyz), dtype=np.bool_)
+    for t in numba.prange(len(tile_start) - 1):
+        mine = near[near_start[t]:near_start[t + 1]]
+        blockers = polys[poly_start[t]:poly_start[t + 1]]
+        for j in range(tile_start[t], tile_start[t + 1]):
+            first, first_reach = -1, np.inf
+            for i in mine:
+                reach = _candidate_reach(views[i], xyz[j], normal[j], tan_half)
+                if reach < first_reach:
+                    first, first_reach = i, reach
+            if first < 0:
+                continue
+            if _clear_among(views[first], xyz[j], tris, starts, boxes, blockers, RAY_EPS_M):
+                out[j] = True
+                continue
+            for i in mine:
+                if i != first and _candidate_reach(views[i], xyz[j], normal[j], tan_half) < np.inf \
+                        and _clear_among(views[i], xyz[j], tris, starts, boxes, blockers, RAY_EPS_M):
+                    out[j] = True
+                    break
+    return out
+
+
+@numba.njit(cache=True)
+def _candidate_reach(view, point, normal, tan_half):
+    """The xy distance from view to point if the point is inside the view's FOV cone
+    (Eq. 4.1's rule) and in front of its face, else inf."""
+    dx, dy, dz = view[0] - point[0], view[1] - point[1], view[2] - point[2]
+    reach = np.sqrt(dx * dx + dy * dy)
+    if reach <= dz * tan_half + CONE_TOLERANCE_M and dx * normal[0] + dy * normal[1] + dz * normal[2] >= 0:
+        return reach
+    return np.inf
 
 
 def _surface_area(proxy: ProxyMap) -> float:

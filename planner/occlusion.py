@@ -20,6 +20,8 @@ import triangle
 
 from .proxy import Polyhedron, ProxyError, ProxyMap
 
+PARALLEL_WORK = 20_000_000   # rays x polyhedra boxes above which the rays are cast on every core
+
 
 def polygon_triangles(xy: np.ndarray, *, what: str = "polygon") -> np.ndarray:
     """(t, 3) vertex indices of a triangulation of the simple polygon `xy` (n, 2), convex
@@ -85,12 +87,17 @@ def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.n
     return cache[shrink]
 
 
+def polyhedra_near(boxes: np.ndarray, lo, hi, margin: float) -> np.ndarray:
+    """Indices of the boxes that meet the xy rectangle [lo, hi] widened by `margin`: the
+    polyhedra a segment with both ends inside it can meet."""
+    return np.flatnonzero((boxes[:, 0] <= hi[0] + margin) & (boxes[:, 3] >= lo[0] - margin) &
+                          (boxes[:, 1] <= hi[1] + margin) & (boxes[:, 4] >= lo[1] - margin))
+
+
 def local_scene(scene, lo, hi, margin: float):
-    """The part of a scene (tris, starts, boxes) whose boxes meet the xy rectangle
-    [lo, hi] widened by `margin`: all a segment with both ends inside it can meet."""
+    """The part of a scene (tris, starts, boxes) of polyhedra_near(lo, hi, margin)."""
     tris, starts, boxes = scene
-    inside = np.flatnonzero((boxes[:, 0] <= hi[0] + margin) & (boxes[:, 3] >= lo[0] - margin) &
-                            (boxes[:, 1] <= hi[1] + margin) & (boxes[:, 4] >= lo[1] - margin))
+    inside = polyhedra_near(boxes, lo, hi, margin)
     faces = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in inside] + [np.zeros(0, np.int64)])
     local_starts = np.concatenate([[0], np.cumsum(starts[inside + 1] - starts[inside])]).astype(np.int64)
     return np.ascontiguousarray(tris[faces]), local_starts, np.ascontiguousarray(boxes[inside])
@@ -120,44 +127,62 @@ def _segment_hits_triangle(o, d, a, b, c, t_lo, t_hi) -> bool:
 
 
 def _visible(origins, targets, mask, tris, starts, boxes, eps):
-    """(k, m) bool line of sight for the pairs in `mask` (False elsewhere); the pairs
+    """(k, m) bool line of sight for the pairs in `mask` (False elsewhere); many pairs
     are cast on every core (each on its own, so the answer does not depend on how)."""
     pi, pj = np.nonzero(mask)
     out = np.zeros(mask.shape, dtype=np.bool_)
-    out[pi, pj] = _clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps)
+    # Threads pay for many rays only: a parallel call waits for every thread, and on a busy
+    # machine a small one waits a scheduler slice for nothing.
+    cast = _clear_pairs_parallel if len(pi) * len(boxes) >= PARALLEL_WORK else _clear_pairs
+    out[pi, pj] = cast(origins, targets, pi, pj, tris, starts, boxes, eps)
+    return out
+
+
+@numba.njit(cache=True)
+def _clear(o, q, tris, starts, boxes, eps) -> bool:
+    """Whether segment o -> q (ends excluded by eps) meets no triangle of the scene."""
+    return _clear_among(o, q, tris, starts, boxes, np.arange(len(boxes)), eps)
+
+
+@numba.njit(cache=True)
+def _clear_among(o, q, tris, starts, boxes, polys, eps) -> bool:
+    """_clear against the polyhedra `polys` of the scene only."""
+    d = np.empty(3)
+    for a in range(3):
+        d[a] = q[a] - o[a]
+    length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if length <= 2 * eps:
+        return True
+    t_lo, t_hi = eps / length, 1.0 - eps / length
+    for p in polys:
+        box = boxes[p]
+        outside = False
+        for a in range(3):
+            lo, hi = min(o[a], q[a]), max(o[a], q[a])
+            if hi < box[a] - eps or lo > box[a + 3] + eps:
+                outside = True
+                break
+        if outside:
+            continue
+        for f in range(starts[p], starts[p + 1]):
+            if _segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
+                return False
+    return True
+
+
+@numba.njit(cache=True)
+def _clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps):
+    out = np.zeros(len(pi), dtype=np.bool_)
+    for n in range(len(pi)):
+        out[n] = _clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps)
     return out
 
 
 @numba.njit(cache=True, parallel=True)
-def _clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps):
+def _clear_pairs_parallel(origins, targets, pi, pj, tris, starts, boxes, eps):
     out = np.zeros(len(pi), dtype=np.bool_)
     for n in numba.prange(len(pi)):
-        o = origins[pi[n]]
-        q = targets[pj[n]]
-        d = q - o
-        length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        if length <= 2 * eps:
-            out[n] = True
-            continue
-        t_lo, t_hi = eps / length, 1.0 - eps / length
-        blocked = False
-        for p in range(len(boxes)):
-            box = boxes[p]
-            outside = False
-            for a in range(3):
-                lo, hi = min(o[a], q[a]), max(o[a], q[a])
-                if hi < box[a] - eps or lo > box[a + 3] + eps:
-                    outside = True
-                    break
-            if outside:
-                continue
-            for f in range(starts[p], starts[p + 1]):
-                if _segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
-                    blocked = True
-                    break
-            if blocked:
-                break
-        out[n] = not blocked
+        out[n] = _clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps)
     return out
 
 
