@@ -8,6 +8,13 @@ Two solvers:
 - "2-opt": python-tsp's solve_tsp_local_search with the two_opt perturbation scheme,
   the seed's baseline, started from the given point order for reproducibility.
 
+A route of more than DENSE_MAX_POINTS points (a forest's VWSGA+ plan: tens of thousands)
+is solved by blocks instead of on one dense matrix (8 bytes x k^2: gigabytes): the
+area is cut into square cells of about BLOCK_POINTS points, visited in serpentine
+order; each block's open path by fast-tsp starts from where the last one ended; then
+a 2-opt over the whole route on k-nearest-neighbour candidate moves (costs from the
+coordinates, never a matrix) mends the seams.
+
 Both solve a closed tour on an augmented problem whose optimum is the open path:
 fast-tsp with a dummy node joined to the start at cost 0 and to every other node at a
 cost M larger than any distance (so the dummy sits next to the start, and the tour's
@@ -21,11 +28,15 @@ import fast_tsp
 import numba
 import numpy as np
 from python_tsp.heuristics import solve_tsp_local_search
+from scipy.spatial import cKDTree
 
 SOLVERS = ("fast-tsp", "2-opt")
 _UINT16_MAX = 65535
 _MM_PER_M = 1000
 _TWO_OPT_LIMIT_S = 60.0
+DENSE_MAX_POINTS = 6_000   # above this a full distance matrix (8 bytes x k^2) would not fit: blocks instead
+BLOCK_POINTS = 1_000       # points per block of a large route
+NEIGHBOURS = 10            # candidate neighbours per point in the large route's 2-opt
 
 
 def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
@@ -44,6 +55,8 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
         raise ValueError(f"unknown route solver {solver!r} (choose from {', '.join(SOLVERS)})")
     if k <= 1:
         return np.arange(k)
+    if solver == "fast-tsp" and k > DENSE_MAX_POINTS:
+        return _sequence_by_blocks(points, start, time_limit_s)
     nodes = np.vstack([start, points])
     dist = distance_matrix(nodes)
     if solver == "fast-tsp":
@@ -57,6 +70,68 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
                                          else time_limit_s)
         path = np.asarray(path)
     return path[1:] - 1
+
+
+def _sequence_by_blocks(points: np.ndarray, start: np.ndarray, time_limit_s: float | None) -> np.ndarray:
+    """The large route (see the module docstring): blocks, then neighbour-list 2-opt."""
+    k = len(points)
+    lo, hi = points[:, :2].min(0), points[:, :2].max(0)
+    side = max(float(np.sqrt(np.prod(np.maximum(hi - lo, 1e-6)) * BLOCK_POINTS / k)), 1e-3)
+    cell = np.floor((points[:, :2] - lo) / side).astype(np.int64)
+    # Serpentine: rows south to north, every other row walked west instead of east.
+    col = np.where(cell[:, 1] % 2 == 0, cell[:, 0], cell[:, 0].max() - cell[:, 0])
+    block = cell[:, 1] * (cell[:, 0].max() + 1) + col
+    budget = time_limit_s if time_limit_s is not None else min(4.0, max(0.05, 0.0002 * k))
+    order, here = [], np.asarray(start, float)
+    for b in np.unique(block):
+        members = np.flatnonzero(block == b)
+        part = members[sequence(points[members], here, time_limit_s=budget * len(members) / k)]
+        order.append(part)
+        here = points[part[-1]]
+    path = np.concatenate([[0], np.concatenate(order) + 1])
+    nodes = np.vstack([start, points])
+    _, near = cKDTree(nodes).query(nodes, k=min(NEIGHBOURS + 1, len(nodes)))
+    return _two_opt_neighbours(nodes, path, np.ascontiguousarray(near[:, 1:], dtype=np.int64))[1:] - 1
+
+
+@numba.njit(cache=True)
+def _gap(nodes, a, b):
+    dx, dy, dz = nodes[a, 0] - nodes[b, 0], nodes[a, 1] - nodes[b, 1], nodes[a, 2] - nodes[b, 2]
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@numba.njit(cache=True)
+def _two_opt_neighbours(nodes, path, near):
+    # First-improvement 2-opt on an open path with fixed first node, trying only the moves
+    # that join a node to one of its nearest neighbours: for the edge a -> b at position
+    # i and a neighbour c of a further on (followed by d, or the path's end), reversing
+    # b..c swaps edges ab + cd for ac + bd. Passes repeat until none gains.
+    n = len(path)
+    pos = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        pos[path[i]] = i
+    improved = True
+    while improved:
+        improved = False
+        for i in range(n - 2):
+            a, b = path[i], path[i + 1]
+            for c in near[a]:
+                j = pos[c]
+                if j <= i + 1:
+                    continue
+                before = _gap(nodes, a, b)
+                after = _gap(nodes, a, c)
+                if j + 1 < n:
+                    d = path[j + 1]
+                    before += _gap(nodes, c, d)
+                    after += _gap(nodes, b, d)
+                if before - after > 1e-9 * max(1.0, before):
+                    path[i + 1:j + 1] = path[i + 1:j + 1][::-1].copy()
+                    for m in range(i + 1, j + 1):
+                        pos[path[m]] = m
+                    improved = True
+                    b = path[i + 1]
+    return path
 
 
 def distance_matrix(nodes: np.ndarray, *, chunk: int = 512) -> np.ndarray:

@@ -111,3 +111,16 @@ def test_cut_and_merge_names_a_hole_it_cannot_link():
     rings = [square(0, 10), square(2, 8), square(4, 6)]   # the last polygon lies inside the second
     with pytest.raises(ProxyError, match="cannot link inner to the boundary"):
         graph.cut_and_merge(rings, names=["outer", "inner"])
+
+
+def test_a_route_too_large_for_one_matrix_is_solved_by_blocks_and_mended(monkeypatch):
+    # forced through the block route on a small set: every point once, still a short tour round the circle
+    from planner import route
+    monkeypatch.setattr(route, "DENSE_MAX_POINTS", 200)
+    monkeypatch.setattr(route, "BLOCK_POINTS", 60)
+    angles = np.random.default_rng(5).permutation(np.linspace(0, 2 * np.pi, 600, endpoint=False))
+    points = np.column_stack([100 * np.cos(angles), 100 * np.sin(angles), np.full(600, 30.0)])
+    start = np.array([100.0, 0.0, 30.0])
+    order = sequence(points, start)
+    assert sorted(order.tolist()) == list(range(600))
+    assert route_length(points, order, start) < 1.05 * 2 * np.pi * 100
