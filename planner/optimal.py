@@ -31,8 +31,7 @@ from shapely.geometry import Polygon
 
 from .clearance import point_clearance
 from .constraints import Constraints
-from .coverage import CONE_TOLERANCE_M, plan_coverage
-from .occlusion import line_of_sight
+from .coverage import _seen_pairs, plan_coverage
 from .plan import ViewpointPlan
 from .proxy import PlanError, ProxyMap
 from .vwsga import plan_vwsga
@@ -141,25 +140,24 @@ def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constrain
     1 + altitude_weight x (z - z_min) / (z_max - z_min). Candidates that see nothing
     are dropped."""
     pts, n_flat, faces, names = _targets(sub, extra, top_faces)
-    width = max((len(f) for f in faces), default=4)  # pad with repeats: "all corners seen" is unchanged
-    faces = np.array([list(f) + [f[0]] * (width - len(f)) for f in faces], dtype=np.int64).reshape(-1, width)
-    tan_half = constraints.tan_half
-    rows, cols, kept = [], [], []
-    for s in range(0, len(cands), CHUNK):
-        views = cands[s:s + CHUNK]
-        reach = np.linalg.norm(views[:, None, :2] - pts[None, :, :2], axis=2)
-        in_cone = reach <= (views[:, None, 2] - pts[None, :, 2]) * tan_half + CONE_TOLERANCE_M
-        seen = line_of_sight(sub, views, pts, mask=in_cone)
-        elements = np.concatenate([seen[:, :n_flat], seen[:, faces].all(axis=2)], axis=1)
-        c, e = np.nonzero(elements)
-        rows.append(e)
-        cols.append(c + s)
-        kept.append(np.unique(c + s))
-    rows, cols, kept = np.concatenate(rows), np.concatenate(cols), np.concatenate(kept)
+    # Which candidate sees which point (KD-tree for the cone, tiles of rays against the
+    # polyhedra in their reach: planner.coverage), then a face where one sees all its corners.
+    seen = _seen_pairs(sub, np.asarray(cands, float), pts, constraints.tan_half)
+    sizes = np.array([len(f) for f in faces], dtype=np.int64)
+    corners = np.concatenate([np.asarray(f, np.int64) for f in faces] + [np.zeros(0, np.int64)])
+    incidence = sp.csr_matrix((np.ones(len(corners)), (corners, np.repeat(np.arange(len(faces)), sizes))),
+                              shape=(len(pts), len(faces)))
+    counts = (seen.tocsr() @ incidence).tocoo()   # (candidates x faces): corners seen per face
+    whole = counts.data >= sizes[counts.col]
+    flat = seen[:, :n_flat].tocoo()
+    rows = np.concatenate([flat.col, n_flat + counts.col[whole]])
+    cols = np.concatenate([flat.row, counts.row[whole]])
+    kept = np.unique(cols)
     remap = np.full(len(cands), -1)
     remap[kept] = np.arange(len(kept))
     matrix = sp.csc_matrix((np.ones(len(rows), dtype=np.float64), (rows, remap[cols])),
                            shape=(n_flat + len(faces), len(kept)))
+    matrix.sum_duplicates()
     z = cands[kept, 2]
     cost = 1.0 + altitude_weight * (z - constraints.z_min) / (constraints.z_max - constraints.z_min)
     return CoverProblem(cands[kept], cost, matrix, names)
