@@ -61,29 +61,31 @@ class SurfaceSamples:
 def side_samples(proxy: ProxyMap, spacing_m: float = DEFAULT_SPACING_M, offset_m: float = OFFSET_M) -> SurfaceSamples:
     """Cell centres of a (u along the edge, v up the face) grid on every side quad
     (b_i, b_j, t_j, t_i), bilinear in u and v, about `spacing_m` apart along both."""
-    xyz, normal, area, owner = [], [], [], []
-    for p, ph in enumerate(proxy.polyhedra):
-        b, t = np.asarray(ph.bottom, float), np.asarray(ph.top, float)
-        for i in range(ph.n):
-            j = (i + 1) % ph.n
-            nu = max(1, int(np.ceil(max(np.linalg.norm(b[j] - b[i]), np.linalg.norm(t[j] - t[i])) / spacing_m)))
-            nv = max(1, int(np.ceil(max(np.linalg.norm(t[i] - b[i]), np.linalg.norm(t[j] - b[j])) / spacing_m)))
-            u, v = np.meshgrid((np.arange(nu) + 0.5) / nu, (np.arange(nv) + 0.5) / nv)
-            u, v = u.reshape(-1, 1), v.reshape(-1, 1)
-            point = (1 - v) * ((1 - u) * b[i] + u * b[j]) + v * ((1 - u) * t[i] + u * t[j])
-            du = (1 - v) * (b[j] - b[i]) + v * (t[j] - t[i])
-            dv = (1 - u) * (t[i] - b[i]) + u * (t[j] - b[j])
-            cross = np.cross(du, dv)  # outward for a counter-clockwise ring; |cross| du dv is the cell's area
-            size = np.linalg.norm(cross, axis=1)
-            unit = cross / np.maximum(size, 1e-300)[:, None]
-            xyz.append(point + offset_m * unit)
-            normal.append(unit)
-            area.append(size / (nu * nv))
-            owner.append(np.full(len(point), p))
-    if not xyz:
+    if not proxy.polyhedra:
         return SurfaceSamples(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64))
-    return SurfaceSamples(np.concatenate(xyz), np.concatenate(normal), np.concatenate(area),
-                          np.concatenate(owner).astype(np.int64))
+    # Every side quad at once: its corners, then its cells (face f has nu[f] x nv[f], v-major).
+    bi = np.concatenate([np.asarray(ph.bottom, float) for ph in proxy.polyhedra])
+    ti = np.concatenate([np.asarray(ph.top, float) for ph in proxy.polyhedra])
+    nxt = np.concatenate([np.roll(np.arange(ph.n), -1) for ph in proxy.polyhedra])
+    first = np.repeat(np.cumsum([0] + [ph.n for ph in proxy.polyhedra])[:-1], [ph.n for ph in proxy.polyhedra])
+    bj, tj = bi[first + nxt], ti[first + nxt]
+    owner = np.repeat(np.arange(len(proxy.polyhedra)), [ph.n for ph in proxy.polyhedra])
+    nu = np.maximum(1, np.ceil(np.maximum(np.linalg.norm(bj - bi, axis=1), np.linalg.norm(tj - ti, axis=1))
+                               / spacing_m)).astype(np.int64)
+    nv = np.maximum(1, np.ceil(np.maximum(np.linalg.norm(ti - bi, axis=1), np.linalg.norm(tj - bj, axis=1))
+                               / spacing_m)).astype(np.int64)
+    face = np.repeat(np.arange(len(nu)), nu * nv)
+    local = np.arange(len(face)) - np.repeat(np.cumsum(nu * nv) - nu * nv, nu * nv)
+    u = ((local % nu[face] + 0.5) / nu[face])[:, None]
+    v = ((local // nu[face] + 0.5) / nv[face])[:, None]
+    b0, b1, t0, t1 = bi[face], bj[face], ti[face], tj[face]
+    point = (1 - v) * ((1 - u) * b0 + u * b1) + v * ((1 - u) * t0 + u * t1)
+    du = (1 - v) * (b1 - b0) + v * (t1 - t0)
+    dv = (1 - u) * (t0 - b0) + u * (t1 - b1)
+    cross = np.cross(du, dv)  # outward for a counter-clockwise ring; |cross| du dv is the cell's area
+    size = np.linalg.norm(cross, axis=1)
+    unit = cross / np.maximum(size, 1e-300)[:, None]
+    return SurfaceSamples(point + offset_m * unit, unit, size / (nu * nv)[face], owner[face].astype(np.int64))
 
 
 def ground_samples(proxy: ProxyMap, spacing_m: float = DEFAULT_SPACING_M, offset_m: float = OFFSET_M) -> SurfaceSamples:
