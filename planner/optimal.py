@@ -41,7 +41,9 @@ DEFAULT_LEVELS = 3              # lattice altitudes between z_min and the top of
 DEFAULT_GRID_M = 1.0            # lattice spacing, widened so the lattice stays under MAX_LATTICE
 MAX_LATTICE = 20_000
 MILP_MAX_NONZEROS = 5_000_000   # above this the greedy + local answer stands alone
-CHUNK = 512                     # candidates ray-cast at once (bounds the dense mask)
+DEFAULT_TILE_M = 100.0          # side of the square tiles a large map's cover is solved in
+TILE_TIME_LIMIT_S = 0.5         # each tile's MILP time limit (and at most time_limit / tiles)
+TILED_ABOVE = 1.5               # tiles when the elements span more than this many tile sides
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,6 +55,7 @@ class CoverProblem:
     cost: np.ndarray
     matrix: sp.csc_matrix
     names: list[str]
+    element_xy: np.ndarray | None = None   # (elements, 2) where each is (a face: its corners' mean), for tiles
 
 
 @dataclass(frozen=True)
@@ -62,7 +65,8 @@ class CoverSolution:
     the LP relaxation's when the MILP is skipped; at least a disjoint-element packing
     bound); gap = (objective - bound) / objective; method names the solver that found
     `chosen` ("milp-highs" proven optimal, "milp-highs-timelimit" stopped by the time
-    limit, "greedy-local" the heuristic)."""
+    limit, "greedy-local" the heuristic, "tiled-milp-highs" per-tile MILPs stitched by
+    solve_tiled, whose bound is its stitched LP duals')."""
 
     chosen: np.ndarray
     objective: float
@@ -70,6 +74,8 @@ class CoverSolution:
     method: str
     lp_bound: float | None
     solve_s: float
+    tiles: int = 0          # solve_tiled: how many tiles, and in how many the MILP was proven optimal
+    tiles_proven: int = 0
 
     @property
     def gap(self) -> float:
@@ -160,7 +166,8 @@ def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constrain
     matrix.sum_duplicates()
     z = cands[kept, 2]
     cost = 1.0 + altitude_weight * (z - constraints.z_min) / (constraints.z_max - constraints.z_min)
-    return CoverProblem(cands[kept], cost, matrix, names)
+    centre = np.array([pts[f, :2].mean(axis=0) for f in faces]).reshape(-1, 2)
+    return CoverProblem(cands[kept], cost, matrix, names, np.concatenate([pts[:n_flat, :2], centre]))
 
 
 def _greedy(a_csr: sp.csr_matrix, a_csc: sp.csc_matrix, cost: np.ndarray) -> list[int]:
@@ -305,6 +312,70 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
                          time.monotonic() - t0)
 
 
+def solve_tiled(problem: CoverProblem, *, tile_m: float = DEFAULT_TILE_M, time_limit: float = DEFAULT_TIME_LIMIT_S,
+                tile_time_limit: float = TILE_TIME_LIMIT_S) -> CoverSolution:
+    """A large map's cover by tiles with stitched borders: the elements are cut into
+    squares `tile_m` wide; each tile's cover is solved on its own (greedy + redundancy
+    elimination, then the MILP under min(tile_time_limit, time_limit / tiles)) over every
+    candidate that sees one of its elements, wherever that candidate stands (so a tile's
+    border is seen from both sides); the union covers everything, and a global
+    redundancy elimination drops the viewpoints a neighbouring tile's made superfluous.
+
+    The bound is a valid lower bound on the whole map's optimum, by LP duality: each
+    tile's LP relaxation gives duals y_t >= 0 with sum over its elements of y <= c_j for
+    every candidate j; put together, a candidate near a border may see elements of
+    several tiles, so each element's y is divided by the largest ratio
+    (sum of y over the elements of j) / c_j among the candidates that see it (at least
+    1). Then every candidate's constraint holds, the y are a feasible dual of the global
+    LP, and their sum bounds the LP's optimum, hence the cover's (the packing bound is
+    kept where it is higher)."""
+    import highspy
+
+    t0 = time.monotonic()
+    a_csc = problem.matrix.tocsc()
+    a_csr = a_csc.tocsr()
+    cost = problem.cost
+    xy = problem.element_xy
+    cell = np.floor((xy - xy.min(axis=0)) / tile_m).astype(np.int64)
+    key = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
+    order = np.argsort(key, kind="stable")
+    tiles = np.split(order, np.flatnonzero(np.diff(key[order])) + 1)
+    limit = min(tile_time_limit, time_limit / len(tiles))
+    dual = np.zeros(a_csr.shape[0])
+    chosen, proven = [], 0
+    for rows in tiles:
+        cols = np.unique(a_csr[rows].indices)
+        sub = a_csr[rows][:, cols].tocsc()
+        sub_csr, c = sub.tocsr(), cost[cols]
+        start = _greedy(sub_csr, sub, c)
+        start = _drop_redundant(sub, c, start, np.asarray(sub[:, start].sum(axis=1)).ravel())
+        h, _ = _highs(sub, c, integer=False, time_limit=limit)
+        if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+            dual[rows] = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
+        best = np.array(sorted(start))
+        h, x = _highs(sub, c, integer=True, time_limit=limit, start=list(best))
+        if len(x) == len(c) and h.getInfo().primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
+            pick = np.flatnonzero(x > 0.5)
+            if (np.asarray(sub[:, pick].sum(axis=1)).ravel() >= 1).all() and c[pick].sum() <= c[best].sum():
+                best = pick
+            proven += h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+        chosen += cols[best].tolist()
+    chosen = sorted(set(chosen))
+    count = np.asarray(a_csc[:, chosen].sum(axis=1)).ravel()
+    best = np.array(sorted(_drop_redundant(a_csc, cost, chosen, count)))
+    # The stitched duals, made feasible for the global LP (see the docstring).
+    ratio = np.maximum(a_csc.T @ dual / cost, 1.0)
+    worst = np.zeros(len(dual))
+    np.maximum.at(worst, a_csc.indices, np.repeat(ratio, np.diff(a_csc.indptr)))
+    lp_bound = float((dual / np.maximum(worst, 1.0)).sum())
+    bound = max(_packing_bound(a_csr, cost), lp_bound)
+    objective = float(cost[best].sum())
+    if bool(np.all(cost == cost[0])):   # a count is an integer: so is its bound
+        bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
+    return CoverSolution(best, objective, float(min(bound, objective)), "tiled-milp-highs", lp_bound,
+                         time.monotonic() - t0, tiles=len(tiles), tiles_proven=int(proven))
+
+
 def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
     """A lower bound that needs no solver: elements no two of which any one candidate
     sees each need their own viewpoint (picked greedily, the hardest to see first)."""
@@ -322,7 +393,7 @@ def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
 def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool = False,
                  time_limit: float = DEFAULT_TIME_LIMIT_S, altitude_weight: float = 0.0,
                  levels: int = DEFAULT_LEVELS, grid_m: float = DEFAULT_GRID_M,
-                 exact: bool | None = None) -> ViewpointPlan:
+                 exact: bool | None = None, tile_m: float = DEFAULT_TILE_M) -> ViewpointPlan:
     """Fewest (cheapest) viewpoints that see VWSGA+'s faces by the Eq. 4.1 rule.
     Raises PlanError naming an element no candidate sees, or if the plan falls short of
     100 % Eq. 4.1 coverage or leaves [z_min, min(z_max, ceiling)]."""
@@ -334,6 +405,8 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         raise PlanError(f"levels must be a positive integer, got {levels!r}")
     if not grid_m > 0:
         raise PlanError(f"grid_m must be positive metres, got {grid_m!r}")
+    if not tile_m >= 0:
+        raise PlanError(f"tile_m must be positive metres (0: never tile), got {tile_m!r}")
     ref = plan_vwsga(proxy, constraints, variant="vwsga+", top_faces=top_faces, vantage="fewest")
     sub = ref.coverage_proxy
     extra = np.asarray(ref.extra_vertices, float).reshape(-1, 3)
@@ -350,7 +423,11 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
                         + "; widen the altitude window or the field of view")
     visibility_s = time.monotonic() - t0
     reach = 2 * min(constraints.z_max, constraints.ceiling_agl) * constraints.tan_half
-    sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
+    span = float(np.ptp(problem.element_xy, axis=0).max()) if len(problem.element_xy) else 0.0
+    if tile_m > 0 and span > TILED_ABOVE * tile_m and exact is not False:
+        sol = solve_tiled(problem, tile_m=tile_m, time_limit=time_limit)
+    else:
+        sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
     points = problem.candidates[sol.chosen]
     stats = {
         "candidates": int(len(raw)),
@@ -362,6 +439,8 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "lp_bound": sol.lp_bound,
         "gap": sol.gap,
         "time_limit_s": float(time_limit),
+        "tiles": sol.tiles,
+        "tiles_proven": sol.tiles_proven,
         "solve_s": sol.solve_s,
         "visibility_s": visibility_s,
         "altitude_weight": float(altitude_weight),
