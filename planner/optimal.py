@@ -34,6 +34,7 @@ from .constraints import Constraints
 from .coverage import _seen_pairs, plan_coverage
 from .plan import ViewpointPlan
 from .proxy import PlanError, ProxyMap
+from .route import sequence
 from .vwsga import plan_vwsga
 
 DEFAULT_TIME_LIMIT_S = 60.0
@@ -43,6 +44,7 @@ MAX_LATTICE = 20_000
 MILP_MAX_NONZEROS = 5_000_000   # above this the greedy + local answer stands alone
 DEFAULT_TILE_M = 100.0          # side of the square tiles a large map's cover is solved in
 TILE_TIME_LIMIT_S = 0.5         # each tile's MILP time limit (and at most time_limit / tiles)
+ROUTE_ROUNDS = 3                # route_weight: rounds of shorter_route_swaps at most
 TILED_ABOVE = 1.5               # tiles when the elements span more than this many tile sides
 
 
@@ -115,12 +117,16 @@ def _lattice(sub: ProxyMap, vwsga_points: np.ndarray, extra: np.ndarray, constra
     step = max(grid_m, math.sqrt(np.prod(hi - lo) * (len(zs) + 3) / MAX_LATTICE))
     mesh = np.concatenate([ring, extra[:, :2]] + [np.asarray(ph.bottom, float)[:, :2] for ph in sub.polyhedra]
                           + [np.asarray(ph.top, float)[:, :2] for ph in sub.polyhedra])
+    # A forest's mesh (every polyhedron vertex) at every level would outnumber the lattice
+    # many times over: past MAX_LATTICE in all, it stands at the top level only.
+    mesh_everywhere = len(mesh) * len(zs) <= MAX_LATTICE
     cands = []
     for z in zs:
         d = step / 2 if z == zs[-1] else step
         gx, gy = np.arange(lo[0], hi[0] + 1e-9, d), np.arange(lo[1], hi[1] + 1e-9, d)
         grid = np.array(np.meshgrid(gx, gy)).reshape(2, -1).T
-        xy = np.unique(np.round(np.concatenate([grid, mesh]), 6), axis=0)
+        here = mesh if mesh_everywhere or z == zs[-1] else np.zeros((0, 2))
+        xy = np.unique(np.round(np.concatenate([grid, here]), 6), axis=0)
         cands.append(np.column_stack([xy, np.full(len(xy), z)]))
     cands = np.concatenate(cands)
     own = vwsga_points[vwsga_points[:, 2] <= top + 1e-9]
@@ -349,7 +355,7 @@ def solve_tiled(problem: CoverProblem, *, tile_m: float = DEFAULT_TILE_M, time_l
         sub_csr, c = sub.tocsr(), cost[cols]
         start = _greedy(sub_csr, sub, c)
         start = _drop_redundant(sub, c, start, np.asarray(sub[:, start].sum(axis=1)).ravel())
-        h, _ = _highs(sub, c, integer=False, time_limit=limit)
+        h, _ = _highs(sub, c, integer=False, time_limit=max(1.0, limit))   # a tile's LP takes a fraction of that
         if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
             dual[rows] = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
         best = np.array(sorted(start))
@@ -376,6 +382,43 @@ def solve_tiled(problem: CoverProblem, *, tile_m: float = DEFAULT_TILE_M, time_l
                          time.monotonic() - t0, tiles=len(tiles), tiles_proven=int(proven))
 
 
+def shorter_route_swaps(problem: CoverProblem, chosen: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, int]:
+    """Count-keeping moves for a shorter route (route_weight): the chosen viewpoints are
+    sequenced from `start` (planner.route, as plan_mission does), then each in tour order
+    is replaced by the candidate, no dearer, that sees every element only it saw and
+    sits where its two tour neighbours' detour through it is shortest, if that is shorter
+    than through the old one. The count and the cost never rise, so the bound still
+    holds; (chosen, swaps made)."""
+    a_csc = problem.matrix.tocsc()
+    a_csr = a_csc.tocsr()
+    pts, cost = problem.candidates, problem.cost
+    tour = np.asarray(chosen)[sequence(pts[chosen], start)].tolist()
+    count = np.asarray(a_csc[:, tour].sum(axis=1)).ravel()
+    swaps = 0
+    for pos, j in enumerate(tour):
+        col = a_csc.indices[a_csc.indptr[j]:a_csc.indptr[j + 1]]
+        need = col[count[col] == 1]
+        fits = np.flatnonzero(np.bincount(a_csr[need].indices, minlength=len(cost)) == len(need)) if len(need) \
+            else np.arange(len(cost))
+        fits = fits[(cost[fits] <= cost[j]) & (fits != j)]
+        if not len(fits):
+            continue
+        prev = start if pos == 0 else pts[tour[pos - 1]]
+        via = np.linalg.norm(pts[fits] - prev, axis=1)
+        here = np.linalg.norm(pts[j] - prev)
+        if pos + 1 < len(tour):
+            via = via + np.linalg.norm(pts[fits] - pts[tour[pos + 1]], axis=1)
+            here += np.linalg.norm(pts[j] - pts[tour[pos + 1]])
+        k = int(np.argmin(via))
+        if via[k] < here - 1e-6:
+            c = int(fits[k])
+            count[col] -= 1
+            count[a_csc.indices[a_csc.indptr[c]:a_csc.indptr[c + 1]]] += 1
+            tour[pos] = c
+            swaps += 1
+    return np.array(sorted(tour)), swaps
+
+
 def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
     """A lower bound that needs no solver: elements no two of which any one candidate
     sees each need their own viewpoint (picked greedily, the hardest to see first)."""
@@ -393,14 +436,22 @@ def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
 def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool = False,
                  time_limit: float = DEFAULT_TIME_LIMIT_S, altitude_weight: float = 0.0,
                  levels: int = DEFAULT_LEVELS, grid_m: float = DEFAULT_GRID_M,
-                 exact: bool | None = None, tile_m: float = DEFAULT_TILE_M) -> ViewpointPlan:
+                 exact: bool | None = None, tile_m: float = DEFAULT_TILE_M,
+                 route_weight: float = 0.0) -> ViewpointPlan:
     """Fewest (cheapest) viewpoints that see VWSGA+'s faces by the Eq. 4.1 rule.
+    route_weight > 0 then shortens the route without adding a viewpoint
+    (shorter_route_swaps, from the boundary's first vertex at z_min: where a launch
+    usually is; plan_mission sequences the result from its own launch point). It
+    weighs route against count only in that a move never trades one for the other:
+    every value > 0 gives the same plan, and 0 (the default) leaves the cover as solved.
     Raises PlanError naming an element no candidate sees, or if the plan falls short of
     100 % Eq. 4.1 coverage or leaves [z_min, min(z_max, ceiling)]."""
     if not time_limit > 0:
         raise PlanError(f"time_limit must be positive seconds, got {time_limit!r}")
     if not altitude_weight >= 0:
         raise PlanError(f"altitude_weight must not be negative, got {altitude_weight!r}")
+    if not route_weight >= 0:
+        raise PlanError(f"route_weight must not be negative, got {route_weight!r}")
     if not (isinstance(levels, int) and levels >= 1):
         raise PlanError(f"levels must be a positive integer, got {levels!r}")
     if not grid_m > 0:
@@ -428,7 +479,15 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         sol = solve_tiled(problem, tile_m=tile_m, time_limit=time_limit)
     else:
         sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
-    points = problem.candidates[sol.chosen]
+    chosen, swaps = sol.chosen, 0
+    if route_weight > 0 and len(chosen) > 1:
+        start = np.append(np.asarray(proxy.boundary, float)[0, :2], constraints.z_min)
+        for _ in range(ROUTE_ROUNDS):   # a swap moves the tour: sequence again and retry
+            chosen, made = shorter_route_swaps(problem, chosen, start)
+            swaps += made
+            if not made:
+                break
+    points = problem.candidates[chosen]
     stats = {
         "candidates": int(len(raw)),
         "candidates_kept": int(problem.matrix.shape[1]),
@@ -444,6 +503,8 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "solve_s": sol.solve_s,
         "visibility_s": visibility_s,
         "altitude_weight": float(altitude_weight),
+        "route_weight": float(route_weight),
+        "route_swaps": int(swaps),
         "vwsga_plus_viewpoints": int(len(ref.points)),
         "d_hat": ref.stats.get("d_hat"),
         "top_faces": top_faces,
