@@ -158,6 +158,7 @@ class FlightSpec:
     faults: tuple[Fault, ...] | None = None
     criteria: tuple[Criterion, ...] = ()
     column: str | None = None
+    options: tuple[tuple[str, float], ...] = ()   # the algorithm's own options (optimal's time_limit, ...)
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:

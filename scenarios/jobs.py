@@ -160,7 +160,8 @@ def plan_job(job: FlightJob):
     spec = job.spec
     planned = plan_mission(proxy, spec.constraints(proxy), spec.planned_algorithm, solver=spec.solver,
                            launch_xy=job.launch_xy, transect_angle_deg=spec.transect_angle_deg,
-                           cruise_speed_ms=spec.cruise_speed_ms, name=f"{job.scenario}-{job.file_stem}")
+                           cruise_speed_ms=spec.cruise_speed_ms, name=f"{job.scenario}-{job.file_stem}",
+                           options=dict(spec.options))
     if spec.camera_model is not None:
         # The gimbal down and video over the whole survey, as `flighttest plan` writes a
         # viewpoint mission: DRI then judges the track while the camera recorded.

@@ -42,6 +42,7 @@
     transect_angle_deg = 48              # lawnmowers
     cruise_speed_ms = 5
     solver = "fast-tsp"                  # or "2-opt"
+    options = { time_limit = 10 }        # optimal only: time_limit (s), altitude_weight, route_weight, tile_m (m)
     wind = { ... }                       # override [sitl]
     faults = [ ... ]
     criteria = { battery_used_max = 60 } # in addition to [criteria]
@@ -92,7 +93,10 @@ class ScenarioFileError(ScenarioError):
 
 
 _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "alpha_deg", "z_sm", "ceiling",
-                "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column"}
+                "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column",
+                "options"}
+# An algorithm's own options a scenario may set (planner/optimal.py plan_optimal), all numbers.
+_ALGORITHM_OPTIONS = {"optimal": {"time_limit", "altitude_weight", "route_weight", "tile_m"}}
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
              "flights"}
 _MAP_KEYS = {"source", "seed", "path", "epsilon", "ground_amsl"}
@@ -343,12 +347,29 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
         kwargs["faults"] = r.faults(t["faults"], (*at["faults"], "faults"))
     if "criteria" in t:
         kwargs["criteria"] = r.criteria(t["criteria"], (*at["criteria"], "criteria"))
+    if "options" in t:
+        kwargs["options"] = _options(r, t["options"], (*at["options"], "options"), kwargs["algorithm"])
     if kwargs.get("camera") == "none":
         kwargs["camera"] = None
     try:
         return FlightSpec(**kwargs)
     except ScenarioError as exc:  # at the key's line, in [defaults] when inherited from there
         raise r.fail((*at.get(exc.key, where), exc.key) if exc.key else where, str(exc)) from None
+
+
+def _options(r: _Reader, value: Any, where: tuple, algorithm: str) -> tuple[tuple[str, float], ...]:
+    """A flight's algorithm options: a table of the algorithm's own numeric options,
+    an unknown key refused by name with the ones it takes."""
+    allowed = _ALGORITHM_OPTIONS.get(algorithm)
+    if not allowed:
+        raise r.fail(where, f"{algorithm} takes no options in a scenario file (only "
+                            f"{', '.join(sorted(_ALGORITHM_OPTIONS))} does)")
+    table = r.table(value, where, allowed)
+    out = tuple((key, r.number(table, key, where, positive=key == "time_limit")) for key in sorted(table))
+    for key, number in out:
+        if number < 0:
+            raise r.fail((*where, key), f"must not be negative, got {number:g}")
+    return out
 
 
 def _targets(r: _Reader, value: Any) -> tuple[GroundTarget, ...]:

@@ -185,3 +185,52 @@ def test_an_optimal_mission_flies_on_the_embedded_sitl(tmp_path):
     assert recording.metadata["outcome"]["status"] == "completed"
     assert recording.metadata["flight"]["algorithm"] == "optimal"
     assert f"{mission.n} of {mission.n}" in flown.stdout
+
+
+def test_scenario_file_sets_optimal_options_and_refuses_unknown_ones_by_name():
+    text = SCENARIO.format(algorithm="optimal") + "options = { time_limit = 5, route_weight = 1, altitude_weight = 0.5 }\n"
+    spec = loads_scenario(text).flights[0]
+    assert dict(spec.options) == {"time_limit": 5.0, "route_weight": 1.0, "altitude_weight": 0.5}
+    proxy = monte_carlo_map(3)
+    result = plan_mission(proxy, spec.constraints(proxy), spec.planned_algorithm, launch_xy=(-2.0, -2.0),
+                          options=dict(spec.options))
+    stats = result.viewpoints.stats
+    assert (stats["time_limit_s"], stats["route_weight"], stats["altitude_weight"]) == (5.0, 1.0, 0.5)
+    with pytest.raises(ScenarioFileError, match="time_limt.*allowed: altitude_weight, route_weight"):
+        loads_scenario(SCENARIO.format(algorithm="optimal") + "options = { time_limt = 5 }\n")
+    with pytest.raises(ScenarioFileError, match="vwsga\\+ takes no options"):
+        loads_scenario(SCENARIO.format(algorithm="vwsga+") + "options = { time_limit = 5 }\n")
+    with pytest.raises(ScenarioFileError, match="route_weight.*negative"):
+        loads_scenario(SCENARIO.format(algorithm="optimal") + "options = { route_weight = -1 }\n")
+
+
+@pytest.mark.parametrize("seed", [1, 4])
+def test_tiled_cover_sees_everything_and_its_bound_is_below_the_untiled_optimum(seed):
+    # a 40 x 40 m map forced through 10 m tiles (its cones are wider than a tile: many stitched borders)
+    proxy, c = monte_carlo_map(seed), Constraints(alpha_deg=60, z_min=25, z_max=35)
+    whole = plan_optimal(proxy, c, tile_m=0, time_limit=60)
+    assert whole.method == "milp-highs"
+    tiled = plan_optimal(proxy, c, tile_m=10.0, time_limit=60)
+    assert tiled.method == "tiled-milp-highs" and tiled.stats["tiles"] > 4
+    assert plan_coverage(proxy, tiled, c.alpha_deg).percent == 100.0
+    assert 0 < tiled.stats["lp_bound"] <= tiled.stats["bound"] <= len(whole.points) <= len(tiled.points)
+    assert tiled.stats["gap"] >= 0.0
+
+
+def test_route_weight_keeps_the_count_and_shortens_the_tour():
+    from planner.route import route_length, sequence
+
+    start = np.array([-2.0, -2.0, 25.0])
+    plain_m = weighted_m = 0.0
+    for seed in (1, 2, 3):
+        proxy, c = small_map(seed), Constraints(alpha_deg=40, z_min=25, z_max=30)
+        plain = plan_optimal(proxy, c, time_limit=30)
+        weighted = plan_optimal(proxy, c, time_limit=30, route_weight=1.0)
+        assert len(weighted.points) == len(plain.points) or plain.method != "milp-highs"
+        assert plan_coverage(proxy, weighted, c.alpha_deg).percent == 100.0
+        assert weighted.stats["bound"] <= len(weighted.points)
+        plain_m += route_length(plain.points, sequence(plain.points, start), start)
+        weighted_m += route_length(weighted.points, sequence(weighted.points, start), start)
+    assert weighted_m < plain_m
+    with pytest.raises(PlanError, match="route_weight"):
+        plan_optimal(small_map(1), Constraints(alpha_deg=40, z_min=25, z_max=30), route_weight=-1.0)
