@@ -57,6 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--altitude-weight", type=float, metavar="W",
                    help="optimal: a viewpoint costs 1 + W x (z - z_min) / (z_max - z_min), so W > 0 prefers "
                    "lower viewpoints over fewer ones (default 0: fewest viewpoints)")
+    p.add_argument("--route-weight", type=float, metavar="W", help="optimal: W > 0 swaps viewpoints for ones that "
+                   "see the same and shorten the tour, never adding one (default 0: the cover as solved)")
     p.add_argument("--alpha", type=float, required=True, metavar="DEG",
                    help="conic field of view of the camera, full angle in degrees (e.g. 46 thermal, 85 visual)")
     p.add_argument("--z-min", type=float, required=True, metavar="M",
@@ -163,7 +165,7 @@ def run(args: argparse.Namespace) -> int:
 def _algorithm_options(args: argparse.Namespace) -> dict:
     """The algorithm-specific options given on the command line (plan_mission refuses
     them, by name, for an algorithm that takes none such)."""
-    given = {"time_limit": args.time_limit, "altitude_weight": args.altitude_weight}
+    given = {"time_limit": args.time_limit, "altitude_weight": args.altitude_weight, "route_weight": args.route_weight}
     for key, value in given.items():
         if value is not None and key not in algorithm(args.algorithm).options:
             raise ProxyError(f"--{key.replace('_', '-')} applies to optimal only, not to {args.algorithm}")
