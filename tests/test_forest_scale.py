@@ -124,3 +124,20 @@ def test_a_route_too_large_for_one_matrix_is_solved_by_blocks_and_mended(monkeyp
     order = sequence(points, start)
     assert sorted(order.tolist()) == list(range(600))
     assert route_length(points, order, start) < 1.05 * 2 * np.pi * 100
+
+
+def test_a_parallelogram_map_tiles_into_a_valid_larger_one_and_other_shapes_are_refused():
+    from planner.lidar.tiling import tiled
+    from planner.validation import validate_map
+
+    m = forest_map(60, 40, 106, 2)
+    big = validate_map(tiled(m, 3, 2))
+    assert len(big.polyhedra) == 6 * len(m.polyhedra)
+    assert Polygon(big.boundary).area == pytest.approx(6 * Polygon(m.boundary).area)
+    last = big.polyhedra[-1]
+    assert np.allclose(last.bottom[:, :2], m.polyhedra[-1].bottom[:, :2] + [120.0, 40.0])
+    assert last.name.endswith("@2,1")
+    kite = forest_map(60, 40, 106, 2)
+    kite = type(kite)(np.array([[0, 0], [60, 0], [70, 40], [0, 40]], float), kite.polyhedra, kite.origin)
+    with pytest.raises(ProxyError, match="parallelogram"):
+        tiled(kite, 2, 2)
