@@ -10,7 +10,11 @@ and solve time, and both coverages re-checked with planner.coverage.plan_coverag
 Targets (issue 13): optimal within 1.3x of the bound on every map; at dz = 5 m,
 alpha = 40 deg at least 90 % fewer waypoints than VWSGA+; 100.00 % coverage.
 
-Usage: .venv/bin/python bench/viewpoints.py [--quick] [--seeds 1-10] [--time-limit S]
+With --route-weight W, each map's optimal is planned again with route_weight W (the
+same count, count-keeping swaps for a shorter tour) and its waypoints, route and
+coverage are printed beside.
+
+Usage: .venv/bin/python bench/viewpoints.py [--quick] [--seeds 1-10] [--time-limit S] [--route-weight W]
 """
 from __future__ import annotations
 
@@ -46,7 +50,7 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
-def run(seed: int, alpha: float, dz: float, time_limit: float) -> dict:
+def run(seed: int, alpha: float, dz: float, time_limit: float, route_weight: float = 0.0) -> dict:
     proxy = monte_carlo_map(seed)
     c = Constraints(alpha_deg=alpha, z_min=Z_MIN_M, z_max=Z_MIN_M + dz)
     plus = plan_mission(proxy, c, "vwsga+", launch_xy=CLEAR_LAUNCH_XY)
@@ -54,10 +58,17 @@ def run(seed: int, alpha: float, dz: float, time_limit: float) -> dict:
     opt = plan_mission(proxy, c, "optimal", launch_xy=CLEAR_LAUNCH_XY, options={"time_limit": time_limit})
     wall = time.perf_counter() - t0
     s = opt.viewpoints.stats
+    weighted = None
+    if route_weight > 0:   # the same cover, then route_weight's count-keeping swaps
+        weighted = plan_mission(proxy, c, "optimal", launch_xy=CLEAR_LAUNCH_XY,
+                                options={"time_limit": time_limit, "route_weight": route_weight})
     return {"seed": seed, "alpha": alpha, "dz": dz, "plus": len(plus.viewpoints.points),
             "optimal": len(opt.viewpoints.points), "bound": s["bound"], "method": opt.viewpoints.method,
             "plus_route": plus.route_length_m, "optimal_route": opt.route_length_m, "solve_s": s["solve_s"],
             "wall_s": wall, "plus_cov": plus.coverage.percent, "optimal_cov": opt.coverage.percent,
+            "weighted": None if weighted is None else len(weighted.viewpoints.points),
+            "weighted_route": None if weighted is None else weighted.route_length_m,
+            "weighted_cov": None if weighted is None else weighted.coverage.percent,
             "z_ok": bool(opt.viewpoints.points[:, 2].max() <= c.z_max + 1e-9
                          and opt.viewpoints.points[:, 2].min() >= c.z_min - 1e-9)}
 
@@ -67,12 +78,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=_seeds, default=list(range(1, 11)), help="map seeds, N or N-M (default 1-10)")
     ap.add_argument("--quick", action="store_true", help="three maps (seeds 1-3)")
     ap.add_argument("--time-limit", type=float, default=60.0, help="optimal's MILP time limit per map, s (default 60)")
+    ap.add_argument("--route-weight", type=float, default=0.0, metavar="W",
+                    help="also plan optimal with route_weight W and print its waypoints and route beside")
     args = ap.parse_args(argv)
+    if not (math.isfinite(args.route_weight) and args.route_weight >= 0):
+        ap.error(f"--route-weight must be a non-negative number, got {args.route_weight:g}")
     if not (math.isfinite(args.time_limit) and args.time_limit > 0):
         ap.error(f"--time-limit must be a positive number of seconds, got {args.time_limit:g}")
     seeds = args.seeds[:3] if args.quick else args.seeds
     head = (f"{'dz':>3} {'alpha':>5} {'seed':>4} {'VWSGA+':>6} {'optimal':>7} {'bound':>5} {'opt/bnd':>7} "
-            f"{'V+/opt':>6} {'V+ route m':>10} {'opt route m':>11} {'cov V+/opt %':>13} {'solve s':>7}  method")
+            f"{'V+/opt':>6} {'V+ route m':>10} {'opt route m':>11} {'cov V+/opt %':>13} {'solve s':>7}  method"
+            + ("  | route_weight: wps, route m, cov %" if args.route_weight > 0 else ""))
     print(f"VWSGA+ vs optimal on monte_carlo_map(seed), seeds {seeds[0]}-{seeds[-1]}, z_min {Z_MIN_M:g} m, "
           f"MILP time limit {args.time_limit:g} s\n")
     print(head)
@@ -81,12 +97,14 @@ def main(argv: list[str] | None = None) -> int:
     for dz in WINDOWS:
         for alpha in ALPHAS:
             for seed in seeds:
-                r = run(seed, alpha, dz, args.time_limit)
+                r = run(seed, alpha, dz, args.time_limit, args.route_weight)
                 rows.append(r)
                 print(f"{dz:>3.0f} {alpha:>5.0f} {seed:>4} {r['plus']:>6} {r['optimal']:>7} {r['bound']:>5.0f} "
                       f"{r['optimal'] / r['bound']:>7.2f} {r['plus'] / r['optimal']:>6.1f} {r['plus_route']:>10.1f} "
                       f"{r['optimal_route']:>11.1f} {r['plus_cov']:>6.2f}/{r['optimal_cov']:<6.2f} "
-                      f"{r['solve_s']:>7.1f}  {r['method']}", flush=True)
+                      f"{r['solve_s']:>7.1f}  {r['method']}"
+                      + (f"  | {r['weighted']} {r['weighted_route']:.1f} {r['weighted_cov']:.2f}"
+                         if r["weighted"] is not None else ""), flush=True)
     print("\nPer cell (mean; min-max)")
     for dz in WINDOWS:
         for alpha in ALPHAS:
@@ -97,7 +115,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  dz {dz:>2.0f} m, alpha {alpha:>2.0f}: VWSGA+ {np.mean([r['plus'] for r in cell]):6.1f}, optimal "
                   f"{np.mean([r['optimal'] for r in cell]):5.1f} waypoints; {100 * fewer.mean():.1f} % fewer "
                   f"({100 * fewer.min():.1f}-{100 * fewer.max():.1f}); VWSGA+/optimal {ratio.min():.1f}-{ratio.max():.1f}x; "
-                  f"route optimal/VWSGA+ {route.mean():.2f}")
+                  f"route optimal/VWSGA+ {route.mean():.2f}"
+                  + (f"; route_weight route / optimal's {np.mean([r['weighted_route'] / r['optimal_route'] for r in cell]):.3f}"
+                     if cell[0]["weighted"] is not None else ""))
     tight = [r for r in rows if r["dz"] == 5.0 and r["alpha"] == 40.0]
     worst = max(r["optimal"] / r["bound"] for r in rows)
     least_fewer = min(1 - r["optimal"] / r["plus"] for r in tight)
