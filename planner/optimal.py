@@ -21,7 +21,9 @@ The plan is then re-checked with planner.coverage.plan_coverage (100.00 % or Pla
 from __future__ import annotations
 
 import math
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -318,6 +320,31 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
                          time.monotonic() - t0)
 
 
+def _solve_tile(a_csr: sp.csr_matrix, cost: np.ndarray, rows: np.ndarray, limit: float):
+    """One tile of solve_tiled: (the candidates it picks, its elements' LP duals (>= 0;
+    zeros if the LP did not finish), whether its MILP was proven optimal)."""
+    import highspy
+
+    cols = np.unique(a_csr[rows].indices)
+    sub = a_csr[rows][:, cols].tocsc()
+    c = cost[cols]
+    start = _greedy(sub.tocsr(), sub, c)
+    start = _drop_redundant(sub, c, start, np.asarray(sub[:, start].sum(axis=1)).ravel())
+    y = np.zeros(len(rows))
+    h, _ = _highs(sub, c, integer=False, time_limit=max(1.0, limit))   # a tile's LP takes a fraction of that
+    if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+        y = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
+    best = np.array(sorted(start))
+    h, x = _highs(sub, c, integer=True, time_limit=limit, start=list(best))
+    exact = False
+    if len(x) == len(c) and h.getInfo().primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
+        pick = np.flatnonzero(x > 0.5)
+        if (np.asarray(sub[:, pick].sum(axis=1)).ravel() >= 1).all() and c[pick].sum() <= c[best].sum():
+            best = pick
+        exact = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+    return cols[best], y, bool(exact)
+
+
 def solve_tiled(problem: CoverProblem, *, tile_m: float = DEFAULT_TILE_M, time_limit: float = DEFAULT_TIME_LIMIT_S,
                 tile_time_limit: float = TILE_TIME_LIMIT_S) -> CoverSolution:
     """A large map's cover by tiles with stitched borders: the elements are cut into
@@ -335,8 +362,6 @@ def solve_tiled(problem: CoverProblem, *, tile_m: float = DEFAULT_TILE_M, time_l
     1). Then every candidate's constraint holds, the y are a feasible dual of the global
     LP, and their sum bounds the LP's optimum, hence the cover's (the packing bound is
     kept where it is higher)."""
-    import highspy
-
     t0 = time.monotonic()
     a_csc = problem.matrix.tocsc()
     a_csr = a_csc.tocsr()
@@ -349,23 +374,13 @@ def solve_tiled(problem: CoverProblem, *, tile_m: float = DEFAULT_TILE_M, time_l
     limit = min(tile_time_limit, time_limit / len(tiles))
     dual = np.zeros(a_csr.shape[0])
     chosen, proven = [], 0
-    for rows in tiles:
-        cols = np.unique(a_csr[rows].indices)
-        sub = a_csr[rows][:, cols].tocsc()
-        sub_csr, c = sub.tocsr(), cost[cols]
-        start = _greedy(sub_csr, sub, c)
-        start = _drop_redundant(sub, c, start, np.asarray(sub[:, start].sum(axis=1)).ravel())
-        h, _ = _highs(sub, c, integer=False, time_limit=max(1.0, limit))   # a tile's LP takes a fraction of that
-        if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
-            dual[rows] = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
-        best = np.array(sorted(start))
-        h, x = _highs(sub, c, integer=True, time_limit=limit, start=list(best))
-        if len(x) == len(c) and h.getInfo().primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
-            pick = np.flatnonzero(x > 0.5)
-            if (np.asarray(sub[:, pick].sum(axis=1)).ravel() >= 1).all() and c[pick].sum() <= c[best].sum():
-                best = pick
-            proven += h.getModelStatus() == highspy.HighsModelStatus.kOptimal
-        chosen += cols[best].tolist()
+    # HiGHS lets go of the GIL while it solves: the tiles run on every core, and their
+    # answers are put together in tile order, whichever finishes first.
+    with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, len(tiles)))) as pool:
+        for rows, (picked, y, exact) in zip(tiles, pool.map(lambda r: _solve_tile(a_csr, cost, r, limit), tiles)):
+            chosen += picked.tolist()
+            dual[rows] = y
+            proven += exact
     chosen = sorted(set(chosen))
     count = np.asarray(a_csc[:, chosen].sum(axis=1)).ravel()
     best = np.array(sorted(_drop_redundant(a_csc, cost, chosen, count)))
