@@ -8,13 +8,15 @@ coverage = (faces seen + vertices seen) / (faces + vertices) x 100.
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from .occlusion import _scene, _visible, local_scene  # line_of_sight's scene and kernel, to cast per tile
+from .occlusion import _clear_pairs, _scene, local_scene  # line_of_sight's scene and kernel, to cast per tile
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
 
@@ -73,19 +75,22 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
         cells.setdefault(key, []).append(i)
     # line_of_sight's own scene, built once; each tile casts against the part of it in reach.
     scene = _scene(proxy, _EPS)
-    rows, cols = [], []
-    for members in cells.values():
+
+    def cast(members: list[int]) -> tuple[np.ndarray, np.ndarray]:
         vi = np.array(members)
         ti = np.unique(np.concatenate([np.asarray(near[i], dtype=np.int64) for i in members]))
         if len(ti) == 0:
-            continue
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
         reach = np.linalg.norm(views[vi, None, :2] - targets[None, ti, :2], axis=2)
-        in_cone = reach <= (views[vi, None, 2] - targets[None, ti, 2]) * tan_half + CONE_TOLERANCE_M
+        r, c = np.nonzero(reach <= (views[vi, None, 2] - targets[None, ti, 2]) * tan_half + CONE_TOLERANCE_M)
         pts = np.concatenate([views[vi, :2], targets[ti, :2]])
-        r, c = np.nonzero(_visible(np.ascontiguousarray(views[vi]), np.ascontiguousarray(targets[ti]), in_cone,
-                                   *local_scene(scene, pts.min(0), pts.max(0), _BOX_MARGIN_M), _EPS))
-        rows.append(vi[r])
-        cols.append(ti[c])
+        clear = _clear_pairs(np.ascontiguousarray(views[vi]), np.ascontiguousarray(targets[ti]), r, c,
+                             *local_scene(scene, pts.min(0), pts.max(0), _BOX_MARGIN_M), _EPS)
+        return vi[r[clear]], ti[c[clear]]
+
+    # The kernel lets go of the GIL: tiles are cast on every core, their pairs kept in tile order.
+    with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, len(cells)))) as pool:
+        rows, cols = (list(a) for a in zip(*pool.map(cast, cells.values()))) if cells else ([], [])
     rows, cols = np.concatenate(rows or [np.zeros(0, np.int64)]), np.concatenate(cols or [np.zeros(0, np.int64)])
     return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(k, m))
 

@@ -103,7 +103,7 @@ def local_scene(scene, lo, hi, margin: float):
     return np.ascontiguousarray(tris[faces]), local_starts, np.ascontiguousarray(boxes[inside])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _segment_hits_triangle(o, d, a, b, c, t_lo, t_hi) -> bool:
     """Moller-Trumbore: does o + t d, t in (t_lo, t_hi), touch triangle abc (edges included)?"""
     e1x, e1y, e1z = b[0] - a[0], b[1] - a[1], b[2] - a[2]
@@ -138,13 +138,13 @@ def _visible(origins, targets, mask, tris, starts, boxes, eps):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _clear(o, q, tris, starts, boxes, eps) -> bool:
     """Whether segment o -> q (ends excluded by eps) meets no triangle of the scene."""
     return _clear_among(o, q, tris, starts, boxes, np.arange(len(boxes)), eps)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _clear_among(o, q, tris, starts, boxes, polys, eps) -> bool:
     """_clear against the polyhedra `polys` of the scene only."""
     d = np.empty(3)
@@ -170,7 +170,7 @@ def _clear_among(o, q, tris, starts, boxes, polys, eps) -> bool:
     return True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)   # callers may cast tiles from several threads at once
 def _clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps):
     out = np.zeros(len(pi), dtype=np.bool_)
     for n in range(len(pi)):
