@@ -8,8 +8,9 @@ polyhedron is shrunk by `eps` (every vertex moved eps inwards along its corner's
 bisector, bottom up and top down) and its surface triangulated (two triangles per
 side quad, constrained triangulations of the bottom and top polygons, so non-convex
 frustums are exact); a segment is blocked when its open interior (end points excluded
-by eps) meets one of those triangles. The kernel is numba-compiled with an early exit
-per segment and a bounding-box test per polyhedron.
+by eps) meets one of those triangles. The kernel is numba-compiled, casts the pairs on every core, with an early exit
+per segment and a bounding-box test per polyhedron; callers that cast many rays in a
+small area pass it only the polyhedra there (local_scene).
 """
 from __future__ import annotations
 
@@ -18,6 +19,8 @@ import numpy as np
 import triangle
 
 from .proxy import Polyhedron, ProxyError, ProxyMap
+
+PARALLEL_WORK = 20_000_000   # rays x polyhedra boxes above which the rays are cast on every core
 
 
 def polygon_triangles(xy: np.ndarray, *, what: str = "polygon") -> np.ndarray:
@@ -63,16 +66,44 @@ def polyhedron_triangles(poly: Polyhedron, *, shrink: float = 0.0) -> np.ndarray
 
 
 def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All surface triangles, per-polyhedron start offsets and axis-aligned boxes."""
-    tris = [polyhedron_triangles(p, shrink=shrink) for p in proxy.polyhedra]
-    if not tris:
-        return np.zeros((0, 3, 3)), np.zeros(1, np.int64), np.zeros((0, 6))
-    starts = np.concatenate([[0], np.cumsum([len(t) for t in tris])]).astype(np.int64)
-    boxes = np.array([np.concatenate([t.reshape(-1, 3).min(0), t.reshape(-1, 3).max(0)]) for t in tris])
-    return np.concatenate(tris), starts, boxes
+    """All surface triangles, per-polyhedron start offsets and axis-aligned boxes; cached
+    on the proxy per `shrink` (maps are immutable, and every coverage figure of a plan
+    casts against the same scene)."""
+    cache = getattr(proxy, "_ray_scenes", None)
+    if cache is None:
+        cache = {}
+        try:
+            object.__setattr__(proxy, "_ray_scenes", cache)
+        except (AttributeError, TypeError):
+            pass
+    if shrink not in cache:
+        tris = [polyhedron_triangles(p, shrink=shrink) for p in proxy.polyhedra]
+        if not tris:
+            cache[shrink] = np.zeros((0, 3, 3)), np.zeros(1, np.int64), np.zeros((0, 6))
+        else:
+            starts = np.concatenate([[0], np.cumsum([len(t) for t in tris])]).astype(np.int64)
+            boxes = np.array([np.concatenate([t.reshape(-1, 3).min(0), t.reshape(-1, 3).max(0)]) for t in tris])
+            cache[shrink] = np.concatenate(tris), starts, boxes
+    return cache[shrink]
 
 
-@numba.njit(cache=True)
+def polyhedra_near(boxes: np.ndarray, lo, hi, margin: float) -> np.ndarray:
+    """Indices of the boxes that meet the xy rectangle [lo, hi] widened by `margin`: the
+    polyhedra a segment with both ends inside it can meet."""
+    return np.flatnonzero((boxes[:, 0] <= hi[0] + margin) & (boxes[:, 3] >= lo[0] - margin) &
+                          (boxes[:, 1] <= hi[1] + margin) & (boxes[:, 4] >= lo[1] - margin))
+
+
+def local_scene(scene, lo, hi, margin: float):
+    """The part of a scene (tris, starts, boxes) of polyhedra_near(lo, hi, margin)."""
+    tris, starts, boxes = scene
+    inside = polyhedra_near(boxes, lo, hi, margin)
+    faces = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in inside] + [np.zeros(0, np.int64)])
+    local_starts = np.concatenate([[0], np.cumsum(starts[inside + 1] - starts[inside])]).astype(np.int64)
+    return np.ascontiguousarray(tris[faces]), local_starts, np.ascontiguousarray(boxes[inside])
+
+
+@numba.njit(cache=True, nogil=True)
 def _segment_hits_triangle(o, d, a, b, c, t_lo, t_hi) -> bool:
     """Moller-Trumbore: does o + t d, t in (t_lo, t_hi), touch triangle abc (edges included)?"""
     e1x, e1y, e1z = b[0] - a[0], b[1] - a[1], b[2] - a[2]
@@ -95,42 +126,63 @@ def _segment_hits_triangle(o, d, a, b, c, t_lo, t_hi) -> bool:
     return t_lo < t < t_hi
 
 
-@numba.njit(cache=True)
 def _visible(origins, targets, mask, tris, starts, boxes, eps):
-    k, m = len(origins), len(targets)
-    out = np.zeros((k, m), dtype=np.bool_)
+    """(k, m) bool line of sight for the pairs in `mask` (False elsewhere); many pairs
+    are cast on every core (each on its own, so the answer does not depend on how)."""
+    pi, pj = np.nonzero(mask)
+    out = np.zeros(mask.shape, dtype=np.bool_)
+    # Threads pay for many rays only: a parallel call waits for every thread, and on a busy
+    # machine a small one waits a scheduler slice for nothing.
+    cast = _clear_pairs_parallel if len(pi) * len(boxes) >= PARALLEL_WORK else _clear_pairs
+    out[pi, pj] = cast(origins, targets, pi, pj, tris, starts, boxes, eps)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _clear(o, q, tris, starts, boxes, eps) -> bool:
+    """Whether segment o -> q (ends excluded by eps) meets no triangle of the scene."""
+    return _clear_among(o, q, tris, starts, boxes, np.arange(len(boxes)), eps)
+
+
+@numba.njit(cache=True, nogil=True)
+def _clear_among(o, q, tris, starts, boxes, polys, eps) -> bool:
+    """_clear against the polyhedra `polys` of the scene only."""
     d = np.empty(3)
-    for i in range(k):
-        o = origins[i]
-        for j in range(m):
-            if not mask[i, j]:
-                continue
-            q = targets[j]
-            for a in range(3):
-                d[a] = q[a] - o[a]
-            length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-            if length <= 2 * eps:
-                out[i, j] = True
-                continue
-            t_lo, t_hi = eps / length, 1.0 - eps / length
-            blocked = False
-            for p in range(len(boxes)):
-                box = boxes[p]
-                outside = False
-                for a in range(3):
-                    lo, hi = min(o[a], q[a]), max(o[a], q[a])
-                    if hi < box[a] - eps or lo > box[a + 3] + eps:
-                        outside = True
-                        break
-                if outside:
-                    continue
-                for f in range(starts[p], starts[p + 1]):
-                    if _segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
-                        blocked = True
-                        break
-                if blocked:
-                    break
-            out[i, j] = not blocked
+    for a in range(3):
+        d[a] = q[a] - o[a]
+    length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if length <= 2 * eps:
+        return True
+    t_lo, t_hi = eps / length, 1.0 - eps / length
+    for p in polys:
+        box = boxes[p]
+        outside = False
+        for a in range(3):
+            lo, hi = min(o[a], q[a]), max(o[a], q[a])
+            if hi < box[a] - eps or lo > box[a + 3] + eps:
+                outside = True
+                break
+        if outside:
+            continue
+        for f in range(starts[p], starts[p + 1]):
+            if _segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
+                return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)   # callers may cast tiles from several threads at once
+def _clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps):
+    out = np.zeros(len(pi), dtype=np.bool_)
+    for n in range(len(pi)):
+        out[n] = _clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps)
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _clear_pairs_parallel(origins, targets, pi, pj, tris, starts, boxes, eps):
+    out = np.zeros(len(pi), dtype=np.bool_)
+    for n in numba.prange(len(pi)):
+        out[n] = _clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps)
     return out
 
 

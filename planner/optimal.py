@@ -21,7 +21,9 @@ The plan is then re-checked with planner.coverage.plan_coverage (100.00 % or Pla
 from __future__ import annotations
 
 import math
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,10 +33,10 @@ from shapely.geometry import Polygon
 
 from .clearance import point_clearance
 from .constraints import Constraints
-from .coverage import CONE_TOLERANCE_M, plan_coverage
-from .occlusion import line_of_sight
+from .coverage import _seen_pairs, plan_coverage
 from .plan import ViewpointPlan
 from .proxy import PlanError, ProxyMap
+from .route import sequence
 from .vwsga import plan_vwsga
 
 DEFAULT_TIME_LIMIT_S = 60.0
@@ -42,7 +44,10 @@ DEFAULT_LEVELS = 3              # lattice altitudes between z_min and the top of
 DEFAULT_GRID_M = 1.0            # lattice spacing, widened so the lattice stays under MAX_LATTICE
 MAX_LATTICE = 20_000
 MILP_MAX_NONZEROS = 5_000_000   # above this the greedy + local answer stands alone
-CHUNK = 512                     # candidates ray-cast at once (bounds the dense mask)
+DEFAULT_TILE_M = 100.0          # side of the square tiles a large map's cover is solved in
+TILE_TIME_LIMIT_S = 0.5         # each tile's MILP time limit (and at most time_limit / tiles)
+ROUTE_ROUNDS = 3                # route_weight: rounds of shorter_route_swaps at most
+TILED_ABOVE = 1.5               # tiles when the elements span more than this many tile sides
 
 
 @dataclass(frozen=True, eq=False)
@@ -54,6 +59,7 @@ class CoverProblem:
     cost: np.ndarray
     matrix: sp.csc_matrix
     names: list[str]
+    element_xy: np.ndarray | None = None   # (elements, 2) where each is (a face: its corners' mean), for tiles
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,8 @@ class CoverSolution:
     the LP relaxation's when the MILP is skipped; at least a disjoint-element packing
     bound); gap = (objective - bound) / objective; method names the solver that found
     `chosen` ("milp-highs" proven optimal, "milp-highs-timelimit" stopped by the time
-    limit, "greedy-local" the heuristic)."""
+    limit, "greedy-local" the heuristic, "tiled-milp-highs" per-tile MILPs stitched by
+    solve_tiled, whose bound is its stitched LP duals')."""
 
     chosen: np.ndarray
     objective: float
@@ -71,6 +78,8 @@ class CoverSolution:
     method: str
     lp_bound: float | None
     solve_s: float
+    tiles: int = 0          # solve_tiled: how many tiles, and in how many the MILP was proven optimal
+    tiles_proven: int = 0
 
     @property
     def gap(self) -> float:
@@ -110,12 +119,16 @@ def _lattice(sub: ProxyMap, vwsga_points: np.ndarray, extra: np.ndarray, constra
     step = max(grid_m, math.sqrt(np.prod(hi - lo) * (len(zs) + 3) / MAX_LATTICE))
     mesh = np.concatenate([ring, extra[:, :2]] + [np.asarray(ph.bottom, float)[:, :2] for ph in sub.polyhedra]
                           + [np.asarray(ph.top, float)[:, :2] for ph in sub.polyhedra])
+    # A forest's mesh (every polyhedron vertex) at every level would outnumber the lattice
+    # many times over: past MAX_LATTICE in all, it stands at the top level only.
+    mesh_everywhere = len(mesh) * len(zs) <= MAX_LATTICE
     cands = []
     for z in zs:
         d = step / 2 if z == zs[-1] else step
         gx, gy = np.arange(lo[0], hi[0] + 1e-9, d), np.arange(lo[1], hi[1] + 1e-9, d)
         grid = np.array(np.meshgrid(gx, gy)).reshape(2, -1).T
-        xy = np.unique(np.round(np.concatenate([grid, mesh]), 6), axis=0)
+        here = mesh if mesh_everywhere or z == zs[-1] else np.zeros((0, 2))
+        xy = np.unique(np.round(np.concatenate([grid, here]), 6), axis=0)
         cands.append(np.column_stack([xy, np.full(len(xy), z)]))
     cands = np.concatenate(cands)
     own = vwsga_points[vwsga_points[:, 2] <= top + 1e-9]
@@ -141,28 +154,28 @@ def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constrain
     1 + altitude_weight x (z - z_min) / (z_max - z_min). Candidates that see nothing
     are dropped."""
     pts, n_flat, faces, names = _targets(sub, extra, top_faces)
-    width = max((len(f) for f in faces), default=4)  # pad with repeats: "all corners seen" is unchanged
-    faces = np.array([list(f) + [f[0]] * (width - len(f)) for f in faces], dtype=np.int64).reshape(-1, width)
-    tan_half = constraints.tan_half
-    rows, cols, kept = [], [], []
-    for s in range(0, len(cands), CHUNK):
-        views = cands[s:s + CHUNK]
-        reach = np.linalg.norm(views[:, None, :2] - pts[None, :, :2], axis=2)
-        in_cone = reach <= (views[:, None, 2] - pts[None, :, 2]) * tan_half + CONE_TOLERANCE_M
-        seen = line_of_sight(sub, views, pts, mask=in_cone)
-        elements = np.concatenate([seen[:, :n_flat], seen[:, faces].all(axis=2)], axis=1)
-        c, e = np.nonzero(elements)
-        rows.append(e)
-        cols.append(c + s)
-        kept.append(np.unique(c + s))
-    rows, cols, kept = np.concatenate(rows), np.concatenate(cols), np.concatenate(kept)
+    # Which candidate sees which point (KD-tree for the cone, tiles of rays against the
+    # polyhedra in their reach: planner.coverage), then a face where one sees all its corners.
+    seen = _seen_pairs(sub, np.asarray(cands, float), pts, constraints.tan_half)
+    sizes = np.array([len(f) for f in faces], dtype=np.int64)
+    corners = np.concatenate([np.asarray(f, np.int64) for f in faces] + [np.zeros(0, np.int64)])
+    incidence = sp.csr_matrix((np.ones(len(corners)), (corners, np.repeat(np.arange(len(faces)), sizes))),
+                              shape=(len(pts), len(faces)))
+    counts = (seen.tocsr() @ incidence).tocoo()   # (candidates x faces): corners seen per face
+    whole = counts.data >= sizes[counts.col]
+    flat = seen[:, :n_flat].tocoo()
+    rows = np.concatenate([flat.col, n_flat + counts.col[whole]])
+    cols = np.concatenate([flat.row, counts.row[whole]])
+    kept = np.unique(cols)
     remap = np.full(len(cands), -1)
     remap[kept] = np.arange(len(kept))
     matrix = sp.csc_matrix((np.ones(len(rows), dtype=np.float64), (rows, remap[cols])),
                            shape=(n_flat + len(faces), len(kept)))
+    matrix.sum_duplicates()
     z = cands[kept, 2]
     cost = 1.0 + altitude_weight * (z - constraints.z_min) / (constraints.z_max - constraints.z_min)
-    return CoverProblem(cands[kept], cost, matrix, names)
+    centre = np.array([pts[f, :2].mean(axis=0) for f in faces]).reshape(-1, 2)
+    return CoverProblem(cands[kept], cost, matrix, names, np.concatenate([pts[:n_flat, :2], centre]))
 
 
 def _greedy(a_csr: sp.csr_matrix, a_csc: sp.csc_matrix, cost: np.ndarray) -> list[int]:
@@ -307,6 +320,120 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
                          time.monotonic() - t0)
 
 
+def _solve_tile(a_csr: sp.csr_matrix, cost: np.ndarray, rows: np.ndarray, limit: float):
+    """One tile of solve_tiled: (the candidates it picks, its elements' LP duals (>= 0;
+    zeros if the LP did not finish), whether its MILP was proven optimal)."""
+    import highspy
+
+    cols = np.unique(a_csr[rows].indices)
+    sub = a_csr[rows][:, cols].tocsc()
+    c = cost[cols]
+    start = _greedy(sub.tocsr(), sub, c)
+    start = _drop_redundant(sub, c, start, np.asarray(sub[:, start].sum(axis=1)).ravel())
+    y = np.zeros(len(rows))
+    h, _ = _highs(sub, c, integer=False, time_limit=max(1.0, limit))   # a tile's LP takes a fraction of that
+    if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
+        y = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
+    best = np.array(sorted(start))
+    h, x = _highs(sub, c, integer=True, time_limit=limit, start=list(best))
+    exact = False
+    if len(x) == len(c) and h.getInfo().primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
+        pick = np.flatnonzero(x > 0.5)
+        if (np.asarray(sub[:, pick].sum(axis=1)).ravel() >= 1).all() and c[pick].sum() <= c[best].sum():
+            best = pick
+        exact = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+    return cols[best], y, bool(exact)
+
+
+def solve_tiled(problem: CoverProblem, *, tile_m: float = DEFAULT_TILE_M, time_limit: float = DEFAULT_TIME_LIMIT_S,
+                tile_time_limit: float = TILE_TIME_LIMIT_S) -> CoverSolution:
+    """A large map's cover by tiles with stitched borders: the elements are cut into
+    squares `tile_m` wide; each tile's cover is solved on its own (greedy + redundancy
+    elimination, then the MILP under min(tile_time_limit, time_limit / tiles)) over every
+    candidate that sees one of its elements, wherever that candidate stands (so a tile's
+    border is seen from both sides); the union covers everything, and a global
+    redundancy elimination drops the viewpoints a neighbouring tile's made superfluous.
+
+    The bound is a valid lower bound on the whole map's optimum, by LP duality: each
+    tile's LP relaxation gives duals y_t >= 0 with sum over its elements of y <= c_j for
+    every candidate j; put together, a candidate near a border may see elements of
+    several tiles, so each element's y is divided by the largest ratio
+    (sum of y over the elements of j) / c_j among the candidates that see it (at least
+    1). Then every candidate's constraint holds, the y are a feasible dual of the global
+    LP, and their sum bounds the LP's optimum, hence the cover's (the packing bound is
+    kept where it is higher)."""
+    t0 = time.monotonic()
+    a_csc = problem.matrix.tocsc()
+    a_csr = a_csc.tocsr()
+    cost = problem.cost
+    xy = problem.element_xy
+    cell = np.floor((xy - xy.min(axis=0)) / tile_m).astype(np.int64)
+    key = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
+    order = np.argsort(key, kind="stable")
+    tiles = np.split(order, np.flatnonzero(np.diff(key[order])) + 1)
+    limit = min(tile_time_limit, time_limit / len(tiles))
+    dual = np.zeros(a_csr.shape[0])
+    chosen, proven = [], 0
+    # HiGHS lets go of the GIL while it solves: the tiles run on every core, and their
+    # answers are put together in tile order, whichever finishes first.
+    with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, len(tiles)))) as pool:
+        for rows, (picked, y, exact) in zip(tiles, pool.map(lambda r: _solve_tile(a_csr, cost, r, limit), tiles)):
+            chosen += picked.tolist()
+            dual[rows] = y
+            proven += exact
+    chosen = sorted(set(chosen))
+    count = np.asarray(a_csc[:, chosen].sum(axis=1)).ravel()
+    best = np.array(sorted(_drop_redundant(a_csc, cost, chosen, count)))
+    # The stitched duals, made feasible for the global LP (see the docstring).
+    ratio = np.maximum(a_csc.T @ dual / cost, 1.0)
+    worst = np.zeros(len(dual))
+    np.maximum.at(worst, a_csc.indices, np.repeat(ratio, np.diff(a_csc.indptr)))
+    lp_bound = float((dual / np.maximum(worst, 1.0)).sum())
+    bound = max(_packing_bound(a_csr, cost), lp_bound)
+    objective = float(cost[best].sum())
+    if bool(np.all(cost == cost[0])):   # a count is an integer: so is its bound
+        bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
+    return CoverSolution(best, objective, float(min(bound, objective)), "tiled-milp-highs", lp_bound,
+                         time.monotonic() - t0, tiles=len(tiles), tiles_proven=int(proven))
+
+
+def shorter_route_swaps(problem: CoverProblem, chosen: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, int]:
+    """Count-keeping moves for a shorter route (route_weight): the chosen viewpoints are
+    sequenced from `start` (planner.route, as plan_mission does), then each in tour order
+    is replaced by the candidate, no dearer, that sees every element only it saw and
+    sits where its two tour neighbours' detour through it is shortest, if that is shorter
+    than through the old one. The count and the cost never rise, so the bound still
+    holds; (chosen, swaps made)."""
+    a_csc = problem.matrix.tocsc()
+    a_csr = a_csc.tocsr()
+    pts, cost = problem.candidates, problem.cost
+    tour = np.asarray(chosen)[sequence(pts[chosen], start)].tolist()
+    count = np.asarray(a_csc[:, tour].sum(axis=1)).ravel()
+    swaps = 0
+    for pos, j in enumerate(tour):
+        col = a_csc.indices[a_csc.indptr[j]:a_csc.indptr[j + 1]]
+        need = col[count[col] == 1]
+        fits = np.flatnonzero(np.bincount(a_csr[need].indices, minlength=len(cost)) == len(need)) if len(need) \
+            else np.arange(len(cost))
+        fits = fits[(cost[fits] <= cost[j]) & (fits != j)]
+        if not len(fits):
+            continue
+        prev = start if pos == 0 else pts[tour[pos - 1]]
+        via = np.linalg.norm(pts[fits] - prev, axis=1)
+        here = np.linalg.norm(pts[j] - prev)
+        if pos + 1 < len(tour):
+            via = via + np.linalg.norm(pts[fits] - pts[tour[pos + 1]], axis=1)
+            here += np.linalg.norm(pts[j] - pts[tour[pos + 1]])
+        k = int(np.argmin(via))
+        if via[k] < here - 1e-6:
+            c = int(fits[k])
+            count[col] -= 1
+            count[a_csc.indices[a_csc.indptr[c]:a_csc.indptr[c + 1]]] += 1
+            tour[pos] = c
+            swaps += 1
+    return np.array(sorted(tour)), swaps
+
+
 def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
     """A lower bound that needs no solver: elements no two of which any one candidate
     sees each need their own viewpoint (picked greedily, the hardest to see first)."""
@@ -324,18 +451,28 @@ def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
 def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool = False,
                  time_limit: float = DEFAULT_TIME_LIMIT_S, altitude_weight: float = 0.0,
                  levels: int = DEFAULT_LEVELS, grid_m: float = DEFAULT_GRID_M,
-                 exact: bool | None = None) -> ViewpointPlan:
+                 exact: bool | None = None, tile_m: float = DEFAULT_TILE_M,
+                 route_weight: float = 0.0) -> ViewpointPlan:
     """Fewest (cheapest) viewpoints that see VWSGA+'s faces by the Eq. 4.1 rule.
+    route_weight > 0 then shortens the route without adding a viewpoint
+    (shorter_route_swaps, from the boundary's first vertex at z_min: where a launch
+    usually is; plan_mission sequences the result from its own launch point). It
+    weighs route against count only in that a move never trades one for the other:
+    every value > 0 gives the same plan, and 0 (the default) leaves the cover as solved.
     Raises PlanError naming an element no candidate sees, or if the plan falls short of
     100 % Eq. 4.1 coverage or leaves [z_min, min(z_max, ceiling)]."""
     if not time_limit > 0:
         raise PlanError(f"time_limit must be positive seconds, got {time_limit!r}")
     if not altitude_weight >= 0:
         raise PlanError(f"altitude_weight must not be negative, got {altitude_weight!r}")
+    if not route_weight >= 0:
+        raise PlanError(f"route_weight must not be negative, got {route_weight!r}")
     if not (isinstance(levels, int) and levels >= 1):
         raise PlanError(f"levels must be a positive integer, got {levels!r}")
     if not grid_m > 0:
         raise PlanError(f"grid_m must be positive metres, got {grid_m!r}")
+    if not tile_m >= 0:
+        raise PlanError(f"tile_m must be positive metres (0: never tile), got {tile_m!r}")
     ref = plan_vwsga(proxy, constraints, variant="vwsga+", top_faces=top_faces, vantage="fewest")
     sub = ref.coverage_proxy
     extra = np.asarray(ref.extra_vertices, float).reshape(-1, 3)
@@ -352,8 +489,20 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
                         + "; widen the altitude window or the field of view")
     visibility_s = time.monotonic() - t0
     reach = 2 * min(constraints.z_max, constraints.ceiling_agl) * constraints.tan_half
-    sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
-    points = problem.candidates[sol.chosen]
+    span = float(np.ptp(problem.element_xy, axis=0).max()) if len(problem.element_xy) else 0.0
+    if tile_m > 0 and span > TILED_ABOVE * tile_m and exact is not False:
+        sol = solve_tiled(problem, tile_m=tile_m, time_limit=time_limit)
+    else:
+        sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
+    chosen, swaps = sol.chosen, 0
+    if route_weight > 0 and len(chosen) > 1:
+        start = np.append(np.asarray(proxy.boundary, float)[0, :2], constraints.z_min)
+        for _ in range(ROUTE_ROUNDS):   # a swap moves the tour: sequence again and retry
+            chosen, made = shorter_route_swaps(problem, chosen, start)
+            swaps += made
+            if not made:
+                break
+    points = problem.candidates[chosen]
     stats = {
         "candidates": int(len(raw)),
         "candidates_kept": int(problem.matrix.shape[1]),
@@ -364,9 +513,13 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "lp_bound": sol.lp_bound,
         "gap": sol.gap,
         "time_limit_s": float(time_limit),
+        "tiles": sol.tiles,
+        "tiles_proven": sol.tiles_proven,
         "solve_s": sol.solve_s,
         "visibility_s": visibility_s,
         "altitude_weight": float(altitude_weight),
+        "route_weight": float(route_weight),
+        "route_swaps": int(swaps),
         "vwsga_plus_viewpoints": int(len(ref.points)),
         "d_hat": ref.stats.get("d_hat"),
         "top_faces": top_faces,
