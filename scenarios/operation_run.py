@@ -50,7 +50,7 @@ def plan_operation(scenario: Scenario):
     constraints = spec.constraints(proxy)
     planned = plan_mission(proxy, constraints, spec.planned_algorithm, solver=spec.solver,
                            launch_xy=op.homes[0], cruise_speed_ms=spec.cruise_speed_ms,
-                           name=f"{scenario.name}-{spec.label}")
+                           name=f"{scenario.name}-{spec.label}", options=dict(spec.options))
     if spec.camera_model is not None:   # gimbal down and video over the survey, as a scenario flight
         planned = dataclasses.replace(planned, mission=with_capture(planned.mission, spec.camera_model,
                                                                     Capture("video")))
