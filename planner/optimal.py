@@ -37,6 +37,7 @@ from .coverage import _seen_pairs, plan_coverage
 from .plan import ViewpointPlan
 from .proxy import PlanError, ProxyMap
 from .route import sequence
+from .set_cover import highs_cover
 from .vwsga import plan_vwsga
 
 DEFAULT_TIME_LIMIT_S = 60.0
@@ -242,37 +243,6 @@ def _swaps(a_csr, a_csc, cost, chosen: list[int], reach: float, cands: np.ndarra
     return chosen
 
 
-def _highs(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_limit: float,
-           start: list[int] | None = None):
-    """Solve min cost.x s.t. matrix x >= 1, 0 <= x <= 1 (integer or relaxed) with HiGHS;
-    (highs, x) after the run."""
-    import highspy
-
-    m, n = matrix.shape
-    lp = highspy.HighsLp()
-    lp.num_col_, lp.num_row_ = n, m
-    lp.col_cost_ = cost
-    lp.col_lower_, lp.col_upper_ = np.zeros(n), np.ones(n)
-    lp.row_lower_, lp.row_upper_ = np.ones(m), np.full(m, highspy.kHighsInf)
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = matrix.indptr, matrix.indices, matrix.data
-    if integer:
-        lp.integrality_ = [highspy.HighsVarType.kInteger] * n
-    h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
-    h.setOptionValue("time_limit", float(max(time_limit, 0.01)))
-    h.setOptionValue("threads", 1)
-    h.passModel(lp)
-    if integer and start is not None:
-        x0 = np.zeros(n)
-        x0[start] = 1.0
-        sol = highspy.HighsSolution()
-        sol.col_value = list(x0)
-        h.setSolution(sol)
-    h.run()
-    return h, np.asarray(h.getSolution().col_value, float)
-
-
 def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT_S, exact: bool | None = None,
                 reach: float = math.inf) -> CoverSolution:
     """Greedy + local improvement, then (when `exact`, by default when the matrix is
@@ -297,7 +267,7 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
     remaining = time_limit - (time.monotonic() - t0)
     if exact and remaining > 0:
         # The MILP's dual bound starts at its root LP relaxation's, so no separate LP is solved.
-        h, x = _highs(a_csc, cost, integer=True, time_limit=remaining, start=list(best))
+        h, x = highs_cover(a_csc, cost, integer=True, time_limit=remaining, start=list(best))
         info = h.getInfo()
         proven = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
         if len(x) == len(cost) and info.primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
@@ -309,7 +279,7 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
         if math.isfinite(dual):
             bound = max(bound, dual)
     elif not exact:
-        h, _ = _highs(a_csc, cost, integer=False, time_limit=max(1.0, remaining))
+        h, _ = highs_cover(a_csc, cost, integer=False, time_limit=max(1.0, remaining))
         if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
             lp_bound = float(h.getInfo().objective_function_value)
             bound = max(bound, lp_bound)
@@ -331,11 +301,11 @@ def _solve_tile(a_csr: sp.csr_matrix, cost: np.ndarray, rows: np.ndarray, limit:
     start = _greedy(sub.tocsr(), sub, c)
     start = _drop_redundant(sub, c, start, np.asarray(sub[:, start].sum(axis=1)).ravel())
     y = np.zeros(len(rows))
-    h, _ = _highs(sub, c, integer=False, time_limit=max(1.0, limit))   # a tile's LP takes a fraction of that
+    h, _ = highs_cover(sub, c, integer=False, time_limit=max(1.0, limit))   # a tile's LP takes a fraction of that
     if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
         y = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
     best = np.array(sorted(start))
-    h, x = _highs(sub, c, integer=True, time_limit=limit, start=list(best))
+    h, x = highs_cover(sub, c, integer=True, time_limit=limit, start=list(best))
     exact = False
     if len(x) == len(c) and h.getInfo().primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
         pick = np.flatnonzero(x > 0.5)

@@ -4,20 +4,25 @@ hitting sets of the triangles where the colouring cannot be trusted.
 The invariant every plan must satisfy is that each triangle of the extended
 triangulation has a vantage vertex (Sec. 3.1.5). A proper three-colouring gives it for
 free; when Steiner vertices break the colouring, the vantage vertices are a hitting
-set of the triangles instead: greedy always, and an exact MILP (pulp / CBC) for small
-cases.
+set of the triangles instead: greedy always, and an exact MILP (HiGHS,
+planner/set_cover.py) for small cases.
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
+import highspy
 import numpy as np
-import pulp
+import scipy.sparse as sp
 
 from .colouring import Colouring
+from .set_cover import highs_cover
 
-MILP_MAX_TRIANGLES = 250  # "small": CBC usually proves these optimal in about 0.1 s (budget 0.5 s)
+MILP_MAX_TRIANGLES = 250  # "small": HiGHS proves these optimal in milliseconds
+# A node budget, not a clock, bounds the search: the same map gives the same plan on a
+# loaded machine (a wall-clock limit that ran out there gave a different vantage set).
+MILP_MAX_NODES = 20_000
+MILP_TIME_LIMIT_S = 30.0   # a backstop only
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,20 +85,19 @@ def hitting_set_greedy(triangles: np.ndarray) -> np.ndarray:
     return np.flatnonzero(picked)
 
 
-def hitting_set_milp(triangles: np.ndarray, *, time_limit_s: float = 0.5) -> np.ndarray | None:
-    """Minimum hitting set as a 0-1 program; None when CBC does not prove a solution."""
-    verts = np.unique(triangles)
-    with warnings.catch_warnings():  # PuLP 3.x announces its 4.0 API on every variable
-        warnings.simplefilter("ignore", DeprecationWarning)
-        prob = pulp.LpProblem("vantage_hitting_set", pulp.LpMinimize)
-        x = {int(v): pulp.LpVariable(f"x{v}", cat="Binary") for v in verts}
-        prob += pulp.lpSum(x.values())
-        for a, b, c in triangles.tolist():
-            prob += x[a] + x[b] + x[c] >= 1
-        prob.solve(pulp.PULP_CBC_CMD(msg=False, timeLimit=time_limit_s))
-    if prob.sol_status != pulp.LpSolutionOptimal:
+def hitting_set_milp(triangles: np.ndarray) -> np.ndarray | None:
+    """Minimum hitting set as a 0-1 program (every triangle a chosen vertex); None when
+    HiGHS does not prove one optimal within its node budget."""
+    triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    verts, local = np.unique(triangles, return_inverse=True)
+    rows = np.repeat(np.arange(len(triangles)), 3)
+    cover = sp.csc_matrix((np.ones(len(rows)), (rows, local.ravel())), shape=(len(triangles), len(verts)))
+    cover.data[:] = 1.0   # a vertex listed twice in a triangle still counts once
+    h, x = highs_cover(cover, np.ones(len(verts)), integer=True, time_limit=MILP_TIME_LIMIT_S,
+                       max_nodes=MILP_MAX_NODES)
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
         return None
-    return np.array(sorted(v for v, var in x.items() if var.value() > 0.5), dtype=np.int64)
+    return np.sort(verts[x > 0.5]).astype(np.int64)
 
 
 VANTAGE_RULES = ("colouring", "fewest")

@@ -143,7 +143,7 @@ def test_hitting_sets_hit_every_triangle_and_milp_is_no_worse():
     st = vwsga_stages(monte_carlo_map(4), Constraints(60.0, 30.0, 45.0), variant="vwsga+")
     tris = st.triangulation.triangles
     greedy = hitting_set_greedy(tris)
-    exact = hitting_set_milp(tris, time_limit_s=20.0)  # generous: the machine may be busy
+    exact = hitting_set_milp(tris)   # a node budget, not a clock: the same answer on a busy machine
     assert has_vantage_vertex(tris, greedy) and has_vantage_vertex(tris, exact)
     assert len(exact) <= len(greedy)
     assert not has_vantage_vertex(tris, exact[1:])  # a minimum set has nothing to spare
