@@ -254,10 +254,12 @@ def plan_sorties(result: PlanResult, proxy: ProxyMap, constraints: Constraints, 
         solve_s += time.perf_counter() - started
         if routes is None:
             wanted = f"{k} sorties" if isinstance(k, int) else "the sorties"
+            tightened = (f" (its earlier routes overdrew the energy model, so the budget was tightened to "
+                         f"{budget / 3600:.1f} Wh)" if budget < usable else "")
             raise SortieError(f"{wanted} cannot cover the {stops.n} viewpoints within the budget of "
                               f"{usable / 3600:.1f} Wh a sortie ({1 - reserve:.0%} of the {profile.name}'s "
-                              f"{profile.battery_capacity_wh:g} Wh): {solver} found no feasible split; the lower "
-                              f"bound is {bound} sorties (total work / budget)")
+                              f"{profile.battery_capacity_wh:g} Wh): {solver} found no feasible split{tightened}; "
+                              f"the lower bound is {bound} sorties (total work / budget)")
         built = [_sortie_mission(result, proxy, constraints, stops, r, home_list[r.home], i + 1, cap, cap_name,
                                  v_s) for i, r in enumerate(routes)]
         costs = [model.mission(m) for m in built]
