@@ -238,7 +238,8 @@ def print_sortie_table(op: Operation) -> None:
         print(f"{s.index:>6} {s.vehicle:>7} {s.home:>6} {_mmss(s.start_s):>8} {len(s.viewpoints):>9} "
               f"{s.distance_m:>10.0f} {_mmss(s.expected_time_s):>7} {s.expected_energy_wh:>9.1f} "
               f"{s.battery_at_landing:>8.0%}")
-    least = "none flying at once" if op.least_separation_m is None else f"{op.least_separation_m:.1f} m"
+    least = (f"{op.least_separation_m:.1f} m horizontally within 5 m vertically" if op.least_separation_m is not None
+             else "no two vehicles within 5 m vertically at once" if op.vehicles > 1 else "one vehicle")
     print(f"total: {_mmss(op.total_time_s)} flying (Eq. B.5), longest {_mmss(op.longest_s)}, last landing at "
           f"{_mmss(op.makespan_s)}; lower bound {op.lower_bound_k} sorties (total work / budget); solved in "
           f"{op.solve_s:.1f} s; least planned separation {least}")
