@@ -44,7 +44,10 @@ SMT_MAX_VIEWPOINTS = 30
 def cases(quick: bool):
     """(label, proxy maker, constraints, algorithm, homes, reserve, fly on the simulator?)."""
     mc = Constraints(alpha_deg=46, z_min=25, z_max=30)
+    small = Constraints(alpha_deg=50, z_min=25, z_max=35)
     forest = Constraints(alpha_deg=60, z_min=30, z_max=40)
+    yield "Sec. 4.2 montecarlo:2, optimal 50 deg", lambda: monte_carlo_map(2), small, "optimal", \
+        [CLEAR_LAUNCH_XY, (42.0, 42.0)], 0.95, True
     yield "Sec. 4.2 montecarlo:2, optimal", lambda: monte_carlo_map(2), mc, "optimal", \
         [CLEAR_LAUNCH_XY, (42.0, 42.0)], 0.93, True
     yield "Sec. 4.2 montecarlo:3, vwsga+", lambda: monte_carlo_map(3), mc, "vwsga+", \
@@ -64,9 +67,10 @@ def _pycrown():
     return proxy_from_file(LIDAR / "pycrown_CHM.tif", dtm=LIDAR / "pycrown_DTM.tif").proxy
 
 
-def smt_baseline(result, proxy, constraints, homes, reserve: float, limit_s: float):
+def smt_baseline(result, proxy, constraints, homes, reserve: float, limit_s: float, k_max: int):
     """The seed's formulation alone (Eq. B.1-B.5, T_max net of the takeoff and landing):
-    the fewest K z3 satisfies, its routes measured under the energy model. (status,
+    the fewest K <= k_max for which z3 finds sorties (a K it proves unsatisfiable or
+    gives up on is passed over), its routes measured under the energy model. (status,
     K, total s, longest s, least battery at landing, solve s)."""
     model = FlightModel(VEHICLES["mavic2-ea"], result.mission.cruise_speed_ms, result.mission.cruise_speed_ms,
                         reserve)
@@ -78,9 +82,9 @@ def smt_baseline(result, proxy, constraints, homes, reserve: float, limit_s: flo
                                                                               RTL_RETURN_ALT_M)).energy_j
     t_max = (model.usable_j - vertical) / model.flying_j_per_s(model.cruise_ms)
     started = time.perf_counter()
-    for k in range(lower_bound_k(arcs, model.usable_j), stops.n + 1):
+    for k in range(lower_bound_k(arcs, model.usable_j), min(k_max, stops.n) + 1):
         answer = smt_sorties(stops.xyz, homes_xyz, k, t_max, model.cruise_ms, model.transit_ms, limit_s)
-        if answer.status != "unsat":
+        if answer.routes:
             break
     seconds = time.perf_counter() - started
     if not answer.routes:
@@ -116,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iterations", type=int, default=2000, help="PyVRP's iterations (default 2000)")
     ap.add_argument("--smt-limit", type=float, default=60.0, help="z3's time limit per K, s (default 60)")
     args = ap.parse_args(argv)
-    print(f"{'map':34} {'viewpoints':>10} {'homes':>5} {'reserve':>7} {'solver':>6} {'K':>3} {'bound':>5} "
+    print(f"{'map':38} {'viewpoints':>10} {'homes':>5} {'reserve':>7} {'solver':>6} {'K':>3} {'bound':>5} "
           f"{'total':>7} {'longest':>7} {'solve s':>8} {'battery':>7} {'sim bat':>7} {'sim/model':>9} {'plan s':>7}")
     for label, make, constraints, algorithm, homes, reserve, fly in cases(args.quick):
         started = time.perf_counter()
@@ -124,31 +128,34 @@ def main(argv: list[str] | None = None) -> int:
         if constraints is None:   # above the canopy, as bench/lidar_bench.py plans LiDAR maps
             z_min = math.ceil(proxy.z_top) + 5.0
             constraints = Constraints(alpha_deg=60, z_min=z_min, z_max=z_min + 10.0)
+            # The south corners: an RTL straight back at a viewpoint's altitude to the northern ones
+            # would cross the sample's ridge below its crest (and be refused).
             xs, ys = proxy.boundary[:, 0], proxy.boundary[:, 1]
-            homes = [(float(xs.min()) - 2, float(ys.min()) - 2), (float(xs.max()) + 2, float(ys.max()) + 2)]
+            homes = [(float(xs.min()) - 2, float(ys.min()) - 2), (float(xs.max()) + 2, float(ys.min()) - 2)]
         options = {"time_limit": 10.0} if algorithm == "optimal" else None
         result = plan_mission(proxy, constraints, algorithm, launch_xy=homes[0], options=options)
         plan_s = time.perf_counter() - started
         n = result.mission.n
+        op = None
         for solver in ["pyvrp"]:
             try:
                 op = plan_sorties(result, proxy, constraints, homes, reserve=reserve, solver=solver,
                                   iterations=args.iterations, time_limit_s=args.time_limit)
             except SortieError as exc:
-                print(f"{label:34} {n:>10} {len(homes):>5} {reserve:>7.2f} {solver:>6}   -     -  {exc}")
+                print(f"{label:38} {n:>10} {len(homes):>5} {reserve:>7.2f} {solver:>6}   -     -  {exc}")
                 continue
             model = FlightModel(VEHICLES[op.vehicle_profile], op.cruise_speed_ms, op.transit_speed_ms, reserve)
             battery = min(s.battery_at_landing for s in op.sorties)
             sim, ratio = simulated(op) if fly else (math.nan, math.nan)
             assert all(model.battery_after(model.mission(s.mission)) >= reserve for s in op.sorties)
-            print(f"{label:34} {n:>10} {len(homes):>5} {reserve:>7.2f} {solver:>6} {op.k:>3} {op.lower_bound_k:>5} "
+            print(f"{label:38} {n:>10} {len(homes):>5} {reserve:>7.2f} {solver:>6} {op.k:>3} {op.lower_bound_k:>5} "
                   f"{mmss(op.total_time_s):>7} {mmss(op.longest_s):>7} {op.solve_s:>8.1f} {battery:>7.1%} "
                   f"{sim:>7.1%} {ratio:>9.3f} {plan_s:>7.1f}", flush=True)
         if n <= SMT_MAX_VIEWPOINTS and proxy.terrain is None:
             status, k, total, longest, battery, seconds = smt_baseline(result, proxy, constraints, homes, reserve,
-                                                                       args.smt_limit)
+                                                                       args.smt_limit, op.k + 1 if op else 4)
             note = "" if not battery < reserve else "  (fits Eq. B.4; overdraws the energy model)"
-            print(f"{label:34} {n:>10} {len(homes):>5} {reserve:>7.2f} {'smt':>6} {k:>3} {'':>5} "
+            print(f"{label:38} {n:>10} {len(homes):>5} {reserve:>7.2f} {'smt':>6} {k:>3} {'':>5} "
                   f"{mmss(total) if total == total else '-':>7} {mmss(longest) if longest == longest else '-':>7} "
                   f"{seconds:>8.1f} {battery:>7.1%} {'':>7} {'':>9} {'':>7}  z3: {status}{note}", flush=True)
     return 0

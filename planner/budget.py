@@ -124,10 +124,8 @@ class FlightModel:
         speed under the vertical acceleration limit and the jerk."""
         p = self.profile
         dz = np.asarray(dz, float)
-        h = np.abs(dz)
         speed = np.where(dz > 0, p.max_climb_ms, p.max_descent_ms)
-        v = np.minimum(speed, np.sqrt(p.max_vert_accel_ms2 * h))
-        t = np.where(h > 1e-9, h / speed + v / p.max_vert_accel_ms2 + p.max_vert_accel_ms2 / p.jerk_ms3, 0.0)
+        t = rest_to_rest_s(np.abs(dz), speed, p.max_vert_accel_ms2, p.jerk_ms3)
         return float(t) if t.ndim == 0 else t
 
     def yaw_time_s(self, turn_deg: float) -> float:
@@ -144,9 +142,7 @@ class FlightModel:
         p = self.profile
         dxy, dz = np.asarray(dxy, float), np.asarray(dz, float)
         moves = dxy > 1e-9
-        # Rest to rest under an acceleration limit and its jerk: v/a + a/j more than at constant speed.
-        v = np.minimum(speed_ms, np.sqrt(p.max_accel_ms2 * dxy))
-        moving = np.where(moves, dxy / speed_ms + v / p.max_accel_ms2 + p.max_accel_ms2 / p.jerk_ms3, 0.0)
+        moving = rest_to_rest_s(dxy, speed_ms, p.max_accel_ms2, p.jerk_ms3)
         seconds = np.maximum(np.maximum(moving, self.vertical_time_s(dz)),
                              np.where(moves, self.yaw_time_s(turn_deg), 0.0))
         # Short legs are flown mostly below cruise speed, where a multirotor draws its hover power or more.
@@ -268,3 +264,25 @@ def turns_deg(points: np.ndarray) -> np.ndarray:
     if len(heading) > 1:
         turn[2:] = np.abs((np.diff(heading) + 180.0) % 360.0 - 180.0)
     return turn
+
+
+def rest_to_rest_s(distance, speed, accel: float, jerk: float) -> np.ndarray:
+    """Least time (s) to move `distance` (m, array) from rest to rest under a speed, an
+    acceleration and a jerk limit (a symmetric S-curve, as PX4's jerk-limited
+    trajectories fly): cruising where the move is long enough, else peaking below
+    the speed limit, with or without reaching the acceleration limit."""
+    d = np.asarray(distance, float)
+    v = np.broadcast_to(np.asarray(speed, float), d.shape)
+    ramp = accel / jerk                                     # time to build up the acceleration
+    reaches_accel = v >= accel * ramp
+    # Getting to speed v (and back to rest) takes t_v and covers v * t_v.
+    t_v = np.where(reaches_accel, v / accel + ramp, 2.0 * np.sqrt(v / jerk))
+    cruise = d >= v * t_v
+    # Too short to cruise: the peak speed below v, first with the acceleration limit reached ...
+    peak = (-accel * ramp + np.sqrt((accel * ramp) ** 2 + 4.0 * accel * d)) / 2.0
+    with_accel = 2.0 * (peak / accel + ramp)
+    # ... else a pure jerk profile: d = 2 j t^3 each half, four jerk phases in all.
+    jerk_only = 4.0 * np.cbrt(d / (2.0 * jerk))
+    short = np.where(peak >= accel * ramp, with_accel, jerk_only)
+    t = np.where(cruise, d / np.maximum(v, 1e-9) + t_v, short)
+    return np.where(d > 1e-9, t, 0.0)

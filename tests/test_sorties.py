@@ -96,7 +96,7 @@ def test_every_sortie_lands_with_the_reserve_on_the_simulator(operation):
         flown = fly_mission(config, items)
         landed_with = 1.0 - flown.battery_used_pct / 100.0
         assert landed_with >= RESERVE, (s.index, landed_with)
-        assert landed_with >= s.battery_at_landing - 0.02   # the model is not far on the safe side either
+        assert landed_with >= s.battery_at_landing - 0.02   # the model is not optimistic by more than 2 points
 
 
 def _tiny():
