@@ -94,9 +94,12 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
                     "separation, recorded as a `separation` event in both vehicles' MCAPs and the summary. "
                     "Writes one MCAP per mission and operation-summary.json into --out. Exit status: 0 every "
                     "flight completed and no loss of separation, 1 otherwise, 2 bad input.")
-    op.add_argument("missions", type=Path, nargs="+", metavar="MISSION", help="mission files (.plan or .waypoints)")
-    op.add_argument("--mode", choices=("sequential", "concurrent"), default="sequential",
-                    help="sequential (one vehicle, battery swaps; default) or concurrent (a vehicle each)")
+    op.add_argument("missions", type=Path, nargs="+", metavar="MISSION",
+                    help="mission files (.plan or .waypoints), or one planned operation: the operation.json "
+                         "`flighttest plan --sorties` wrote, or its folder (its sorties, vehicles and start times)")
+    op.add_argument("--mode", choices=("sequential", "concurrent"), default=None,
+                    help="sequential (one vehicle, battery swaps; the default for mission files) or concurrent "
+                         "(a vehicle each; the default for an operation planned for several vehicles)")
     op.add_argument("--out", type=Path, default=None,
                     help="folder for the recordings and operation-summary.json (default runs/operation-<UTC time>)")
     op.add_argument("--start-s", default=None, metavar="S,S,...",
@@ -305,10 +308,37 @@ def _numbers(text: str | None, option: str, count: int, kind=float) -> list | No
     return values
 
 
-def operation_flights(args: argparse.Namespace, limits) -> list:
-    """One OperationFlight per mission file, named after the file (made unique)."""
+def planned_operation(args: argparse.Namespace) -> list | None:
+    """The flights of a planned operation (`flighttest plan --sorties` wrote it) when
+    the one MISSION given is its operation.json or the folder holding it: each sortie
+    as planned (vehicle, start time), the mode from it unless --mode says; else None."""
+    from planner.operation import FILE_NAME, read_operation
+
     from .operation_flight import OperationFlight
 
+    if len(args.missions) != 1:
+        return None
+    path = args.missions[0]
+    if not (path.name == FILE_NAME or (path.is_dir() and (path / FILE_NAME).is_file())):
+        return None
+    if args.start_s is not None or args.vehicles is not None:
+        raise FlyInputError("--start-s and --vehicles come from the operation file (its sorties' start times "
+                            "and vehicles)")
+    op = read_operation(path)
+    args.mode = args.mode or ("concurrent" if op.vehicles > 1 else "sequential")
+    vehicles = [s.vehicle for s in op.sorties] if args.mode == "concurrent" else [1] * op.k
+    return [OperationFlight(s.file_stem, v, s.mission, s.start_s) for s, v in zip(op.sorties, vehicles)]
+
+
+def operation_flights(args: argparse.Namespace, limits) -> list:
+    """The flights of the operation: a planned operation's sorties, or one
+    OperationFlight per mission file, named after the file (made unique)."""
+    from .operation_flight import OperationFlight
+
+    planned = planned_operation(args)
+    if planned is not None:
+        return planned
+    args.mode = args.mode or "sequential"
     n = len(args.missions)
     starts = _numbers(args.start_s, "--start-s", n) or [0.0] * n
     vehicles = _numbers(args.vehicles, "--vehicles", n, int) or list(range(1, n + 1))

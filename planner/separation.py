@@ -5,10 +5,11 @@ Two vehicles are in conflict when, at one moment, both are airborne and they are
 closer than HORIZONTAL_M horizontally and VERTICAL_M vertically. Heights are AMSL
 (a map's terrain lifts both alike), positions the map's local x, y.
 
-A plan is checked with room for the flight to differ from it: a vehicle's planned time
-at a point is known only to within TIMING_SLACK of the operation's time so far (plus
-TIMING_FLOOR_S) — the embedded SITL flew sorties 7-10 % slower than this model, and a
-vehicle's next sortie starts when the last one has landed — and
+A plan is checked with room for the flight to differ from it: a vehicle may reach a
+planned point up to TIMING_SLACK of the operation's time so far (plus TIMING_FLOOR_S)
+later than planned, or TIMING_FLOOR_S earlier — the embedded SITL flew sorties 7-10 %
+slower than the planner's time model, and a vehicle's next sortie starts only once the
+last one has landed — and
 its position to within POSITION_MARGIN_M (acceptance radius, tracking). Two planned
 positions conflict when their times could be the same moment and they are closer than
 the thresholds plus twice that margin, so a plan the check passes keeps its vehicles
@@ -76,21 +77,24 @@ def pair(a: Track, b: Track, *, horizontal_m: float = HORIZONTAL_M, vertical_m: 
          margin_m: float = POSITION_MARGIN_M) -> tuple[float | None, float | None]:
     """(the first moment of `a` that may conflict with `b`, or None; the least
     horizontal distance between positions that may be simultaneous and within the
-    vertical limit, or None) — see the module docstring for what "may" means."""
-    if max(a.start_s, b.start_s) - window(max(a.end_s, b.end_s), slack) * 2 > min(a.end_s, b.end_s):
+    vertical limit, or None) — see the module docstring for what "may" means: a planned
+    moment t is flown within [t - TIMING_FLOOR_S, t + window(t)] (late, hardly early: a
+    vehicle is held on the ground until its start)."""
+    if a.start_s - TIMING_FLOOR_S > b.end_s + window(b.end_s, slack) or \
+            b.start_s - TIMING_FLOOR_S > a.end_s + window(a.end_s, slack):
         return None, None
     ta = np.append(np.arange(a.start_s, a.end_s, sample_s), a.end_s)
     tb = np.append(np.arange(b.start_s, b.end_s, sample_s), b.end_s)
     pa, pb = a.at(ta), b.at(tb)
     wa, wb = window(ta, slack), window(tb, slack)
-    reach = float(wb.max())
-    lo = np.searchsorted(tb, ta - wa - reach, side="left")
-    hi = np.searchsorted(tb, ta + wa + reach, side="right")
+    lo = np.searchsorted(tb, ta - TIMING_FLOOR_S - float(wb.max()), side="left")
+    hi = np.searchsorted(tb, ta + wa + TIMING_FLOOR_S, side="right")
     h_limit, v_limit = horizontal_m + 2 * margin_m, vertical_m + 2 * margin_m
     first, least = None, None
     for i in np.flatnonzero(hi > lo):
         j = np.arange(lo[i], hi[i])
-        j = j[np.abs(tb[j] - ta[i]) <= wa[i] + wb[j]]   # these could be the same moment
+        # these could be the same moment: their flown-time intervals overlap
+        j = j[(ta[i] - TIMING_FLOOR_S <= tb[j] + wb[j]) & (tb[j] - TIMING_FLOOR_S <= ta[i] + wa[i])]
         near = np.abs(pb[j, 2] - pa[i, 2]) < v_limit
         if not near.any():
             continue
@@ -103,7 +107,7 @@ def pair(a: Track, b: Track, *, horizontal_m: float = HORIZONTAL_M, vertical_m: 
 
 
 def window(t, slack: float = TIMING_SLACK):
-    """How far a planned moment `t` (s, operation clock) may be from the flown one."""
+    """How much later than planned a planned moment `t` (s, operation clock) may be flown."""
     return slack * np.maximum(np.asarray(t, float), 0.0) + TIMING_FLOOR_S
 
 

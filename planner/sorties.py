@@ -53,7 +53,7 @@ from .operation import Home, Operation, OperationError, Sortie
 from .pipeline import PlanResult, check_launch
 from .proxy import ProxyError, ProxyMap
 from .saferoute import FlightPath, make_clear
-from .separation import conflicts, pair, track, window
+from .separation import TIMING_FLOOR_S, conflicts, pair, track, window
 from .terrain import follow_terrain, ground_amsl
 from .vehicle import VEHICLES, VehicleProfile
 
@@ -309,7 +309,7 @@ def schedule(model: FlightModel, missions: list[Mission], times: list[float], ve
         i = queue[v][position[v]]
         base, start = track(model, missions[i]), ready[v]
         others = [f for f, owner in zip(fixed, owners) if owner != v]   # a vehicle never meets itself
-        latest = max((f.end_s + 2 * float(window(f.end_s)) for f in others), default=start)
+        latest = max((f.end_s + float(window(f.end_s)) + TIMING_FLOOR_S for f in others), default=start)
         while start <= latest and any(pair(base.shifted(start), f)[0] is not None for f in others):
             start += STAGGER_STEP_S
         starts[i] = start

@@ -281,3 +281,25 @@ def test_concurrent_vehicles_fly_their_own_flights_in_start_order_and_sequential
                              ([], "at least one flight")):
         with pytest.raises(OperationError, match=message):
             vehicle_lanes(flights, "concurrent")
+
+
+@pytest.mark.slow
+def test_a_planned_operation_flies_with_one_command_from_its_operation_file(tmp_path, capsys):
+    """`flighttest plan --sorties 2 --vehicles 2 --out DIR` then `flighttest fly-operation
+    DIR`: each sortie on its vehicle at its planned start, concurrent because planned so."""
+    out = tmp_path / "op"
+    assert cli.main(["plan", "--generate", "montecarlo:3", "--algorithm", "vwsga+", "--alpha", "85", "--z-min", "30",
+                     "--z-max", "40", "--sorties", "2", "--vehicles", "2", "--homes=-20,-20;20,20",
+                     "--out", str(out)]) == 0
+    planned = json.loads((out / "operation.json").read_text())
+    assert len(planned["sorties"]) == 2
+    capsys.readouterr()
+    code = cli.main(["fly-operation", str(out), "--speedup", "40", "--out", str(tmp_path / "flown")])
+    summary = json.loads((tmp_path / "flown" / "operation-summary.json").read_text())
+    assert code == 0, summary["failures"]
+    assert summary["mode"] == "concurrent"
+    assert sorted((f["name"], f["vehicle"], f["start_s"]) for f in summary["flights"]) == sorted(
+        (s["plan"].removesuffix(".plan"), s["vehicle"], s["start_s"]) for s in planned["sorties"])
+    assert all(f["status"] == "completed" for f in summary["flights"])
+    assert cli.main(["fly-operation", str(out), "--vehicles", "1,2"]) == 2
+    assert "come from the operation file" in capsys.readouterr().err
