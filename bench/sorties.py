@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,6 +31,7 @@ from flighttest.sim.vehicle import MissionItem  # noqa: E402
 from planner.budget import FlightModel  # noqa: E402
 from planner.constraints import Constraints  # noqa: E402
 from planner.generators import CLEAR_LAUNCH_XY, forest_map, monte_carlo_map  # noqa: E402
+from planner.mapfile import save_map  # noqa: E402
 from planner.pipeline import plan_mission  # noqa: E402
 from planner.budget import RTL_RETURN_ALT_M  # noqa: E402
 from planner.sortie_smt import smt_sorties  # noqa: E402
@@ -94,18 +96,26 @@ def smt_baseline(result, proxy, constraints, homes, reserve: float, limit_s: flo
             min(1.0 - e / model.capacity_j for _, e in costs), seconds)
 
 
-def simulated(op) -> tuple[float, float]:
-    """(least battery at landing, the simulator's energy / the model's) over the sorties flown offline."""
+def simulated(op, proxy) -> tuple[float, float]:
+    """(least battery at landing, the simulator's energy / the model's) over the sorties
+    flown offline, over the map's terrain (its trees solid)."""
     least, ratio = 1.0, 0.0
+    folder = tempfile.TemporaryDirectory()
+    map_path = Path(folder.name) / "map.json"
+    save_map(proxy, map_path)
     for s in op.sorties:
         raw = mission_items(s.mission, adapter_for("px4")).items
         items = tuple(MissionItem(r.seq, r.frame, r.command, r.current, r.autocontinue, r.param1, r.param2,
                                   r.param3, r.param4, r.x, r.y, r.z) for r in raw)
         config = SimConfig(home_lat_deg=s.mission.launch_lat_deg, home_lon_deg=s.mission.launch_lon_deg,
-                           home_amsl_m=s.mission.launch_amsl_m, vehicle=op.vehicle_profile)
+                           home_amsl_m=s.mission.launch_amsl_m, vehicle=op.vehicle_profile,
+                           map_path=str(map_path))
         flown = fly_mission(config, items, timeout_s=4 * 3600.0)
+        if "Mission finished" not in flown.texts:
+            print(f"  sortie {s.index} did not finish on the simulator: {' / '.join(flown.texts[-3:])}")
         least = min(least, 1.0 - flown.battery_used_pct / 100.0)
         ratio = max(ratio, flown.energy_j / (s.expected_energy_wh * 3600.0))
+    folder.cleanup()
     return least, ratio
 
 
@@ -146,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             model = FlightModel(VEHICLES[op.vehicle_profile], op.cruise_speed_ms, op.transit_speed_ms, reserve)
             battery = min(s.battery_at_landing for s in op.sorties)
-            sim, ratio = simulated(op) if fly else (math.nan, math.nan)
+            sim, ratio = simulated(op, proxy) if fly else (math.nan, math.nan)
             assert all(model.battery_after(model.mission(s.mission)) >= reserve for s in op.sorties)
             print(f"{label:38} {n:>10} {len(homes):>5} {reserve:>7.2f} {solver:>6} {op.k:>3} {op.lower_bound_k:>5} "
                   f"{mmss(op.total_time_s):>7} {mmss(op.longest_s):>7} {op.solve_s:>8.1f} {battery:>7.1%} "
