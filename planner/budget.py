@@ -68,8 +68,10 @@ class FlightModel:
     cruise_ms: float
     transit_ms: float
     reserve: float = 0.25
-    # Energy counted beyond the model's: flown offline on the embedded SITL, missions of
-    # 21-191 waypoints drew 0.93-1.04 of the energy this model gives them (bench/sorties.py).
+    # Energy counted beyond the model's own figure. Without it, missions of 21-367
+    # waypoints flown in-process on the embedded SITL drew up to 1.05 of the model's
+    # energy (px4-sih-quadx on a 21-waypoint Sec. 4.2 plan; tests/test_sorties.py
+    # flies its sorties and bench/sorties.py measures the ratio).
     margin: float = ENERGY_MARGIN
 
     def __post_init__(self) -> None:
