@@ -126,16 +126,44 @@ class OperationResult:
 
 
 class OperationClock:
-    """Vehicle seconds since the operation began: wall time times the speed-up."""
+    """Vehicle seconds since the operation began, as the vehicles live them: each step of
+    wall time advances it by the least vehicle time any vehicle heard in that step
+    advanced (the slowest simulator: a loaded host runs its simulators below the asked
+    speed-up, and wall time times the speed-up then ran ahead of them — a second vehicle
+    held for 770 s took off when the first had flown 350); while no vehicle is heard, by
+    wall time times the speed-up."""
+
+    QUIET_WALL_S = 1.0   # heard within this: the vehicles' clocks rule
 
     def __init__(self, speedup: float):
-        self.speedup, self._t0 = speedup, time.monotonic()
+        self.speedup = speedup
+        self._wall = time.monotonic()
+        self._heard_wall = self._wall - 2 * self.QUIET_WALL_S   # nobody heard yet
+        self._now = 0.0
+        self._last: dict[int, float] = {}      # each vehicle's latest vehicle time
+        self._advance: dict[int, float] = {}   # vehicle seconds each advanced since the last step
+
+    def heard(self, vehicle: int, t_s: float) -> None:
+        """A fix of `vehicle` at its own time `t_s` (a fresh simulator starts again at 0)."""
+        previous = self._last.get(vehicle)
+        self._last[vehicle] = t_s
+        self._heard_wall = time.monotonic()
+        if previous is not None and 0.0 < t_s - previous < 10.0:
+            self._advance[vehicle] = self._advance.get(vehicle, 0.0) + t_s - previous
 
     def now(self) -> float:
-        return (time.monotonic() - self._t0) * self.speedup
+        wall = time.monotonic()
+        if wall - self._heard_wall > self.QUIET_WALL_S:
+            self._now += (wall - self._wall) * self.speedup
+        elif self._advance:
+            self._now += min(self._advance.values())
+        self._advance.clear()
+        self._wall = wall
+        return self._now
 
     async def until(self, op_s: float) -> None:
-        await asyncio.sleep(max(0.0, (op_s - self.now()) / self.speedup))
+        while self.now() < op_s:
+            await asyncio.sleep(min(0.05, max(0.005, (op_s - self._now) / self.speedup)))
 
 
 def vehicle_lanes(flights: Sequence[OperationFlight], mode: str) -> dict[int, list[OperationFlight]]:
@@ -322,6 +350,7 @@ class _Operation:
 
         def watch(telemetry) -> None:
             telemetry.position_watchers.append(self.monitor.join(vehicle, flight.name, telemetry.event))
+            telemetry.position_watchers.append(lambda state, v=vehicle: self.clock.heard(v, state.t_s))
 
         async def release() -> None:
             await self.clock.until(flight.start_s)
