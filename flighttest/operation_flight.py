@@ -35,6 +35,7 @@ from pathlib import Path
 
 from planner.mission import Mission
 from planner.mapfile import loads_map
+from planner.separation import PAD_LEAD_S   # how long before its start a vehicle may stand on its pad
 from planner.proxy import GeoOrigin, ProxyError, ProxyMap
 
 from .backends import BACKENDS, CONTAINERS, backend_name, require_container_engine, simulator_log, sitl
@@ -131,12 +132,18 @@ class OperationClock:
     advanced (the slowest simulator: a loaded host runs its simulators below the asked
     speed-up, and wall time times the speed-up then ran ahead of them — a second vehicle
     held for 770 s took off when the first had flown 350); while no vehicle is heard, by
-    wall time times the speed-up."""
+    wall time times the speed-up.
+
+    It starts at 0 when the first vehicle is ready to take off: a planned start time
+    counts from the first takeoff, not from the simulators' start-up.
+    """
 
     QUIET_WALL_S = 1.0   # heard within this: the vehicles' clocks rule
 
     def __init__(self, speedup: float):
         self.speedup = speedup
+        self.running = False
+        self.started = asyncio.Event()
         self._wall = time.monotonic()
         self._heard_wall = self._wall - 2 * self.QUIET_WALL_S   # nobody heard yet
         self._now = 0.0
@@ -151,8 +158,17 @@ class OperationClock:
         if previous is not None and 0.0 < t_s - previous < 10.0:
             self._advance[vehicle] = self._advance.get(vehicle, 0.0) + t_s - previous
 
+    def start(self) -> None:
+        if not self.running:
+            self.running, self._wall, self._now = True, time.monotonic(), 0.0
+            self._advance.clear()
+            self.started.set()
+
     def now(self) -> float:
         wall = time.monotonic()
+        if not self.running:
+            self._advance.clear()
+            return 0.0
         if wall - self._heard_wall > self.QUIET_WALL_S:
             self._now += (wall - self._wall) * self.speedup
         elif self._advance:
@@ -162,7 +178,8 @@ class OperationClock:
         return self._now
 
     async def until(self, op_s: float) -> None:
-        while self.now() < op_s:
+        """Return at operation time `op_s` (at once before the clock runs: op_s <= 0)."""
+        while self.running and self.now() < op_s:
             await asyncio.sleep(min(0.05, max(0.005, (op_s - self._now) / self.speedup)))
 
 
@@ -268,7 +285,8 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
                         GeoOrigin(first.launch_lat_deg, first.launch_lon_deg, first.launch_amsl_m))
     operation = _Operation(mode, name or out_dir.resolve().name, out_dir, backends, speedup, vehicle_profile,
                            autopilot, limits, deadlines, progress, say or (lambda line: None), on_sitl, origin,
-                           thresholds, map_path, trees, attachments)
+                           thresholds, map_path, trees, attachments,
+                           clock_starter=min(f.start_s for f in flights) <= PAD_LEAD_S)
     tasks = [asyncio.ensure_future(operation.fly_lane(i, v, lane)) for i, (v, lane) in enumerate(lanes.items())]
     interrupted = None
     try:
@@ -310,6 +328,7 @@ class _Operation:
     map_path: Path | None
     trees: ProxyMap | None
     attachments: dict[str, bytes]
+    clock_starter: bool = True   # some flight takes off within PAD_LEAD_S: the clock starts with it
     clock: OperationClock = field(init=False)
     monitor: SeparationMonitor = field(init=False)
     flown: dict[int, list[FlownFlight]] = field(init=False)
@@ -353,10 +372,16 @@ class _Operation:
             telemetry.position_watchers.append(lambda state, v=vehicle: self.clock.heard(v, state.t_s))
 
         async def release() -> None:
+            self.clock.start()   # op time 0: the first vehicle ready to take off
             await self.clock.until(flight.start_s)
             started.append(self.clock.now())
             self.tell(f"vehicle {vehicle}: {flight.name} takes off at operation time {started[0]:.1f} s")
 
+        # On its pad only shortly before its start: a vehicle parked at a home from the
+        # operation's start sat under another taking off from the same home.
+        if flight.start_s > PAD_LEAD_S and self.clock_starter:
+            await self.clock.started.wait()
+            await self.clock.until(flight.start_s - PAD_LEAD_S)
         async with contextlib.AsyncExitStack() as stack:
             try:
                 url = await stack.enter_async_context(sitl(

@@ -30,6 +30,9 @@ SAMPLE_S = 1.0
 TIMING_SLACK = 0.15        # of the time since takeoff
 TIMING_FLOOR_S = 5.0
 POSITION_MARGIN_M = 1.0
+# A vehicle stands on its home pad this long before its start (its SITL up, connected,
+# checked): flighttest/operation_flight.py puts it there no earlier.
+PAD_LEAD_S = 90.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,8 +70,12 @@ class Conflict:
 
 
 def track(model: FlightModel, mission: Mission, start_s: float = 0.0) -> Track:
-    """The planned trajectory of `mission` taking off `start_s` into the operation."""
+    """The planned trajectory of `mission` taking off `start_s` into the operation, from
+    PAD_LEAD_S before it on the pad at home (later than the operation's start only)."""
     times, where = model.timeline(mission)
+    lead = min(PAD_LEAD_S, max(start_s, 0.0))
+    times = np.concatenate([[-lead], times]) if lead > 0 else times
+    where = np.vstack([where[:1], where]) if lead > 0 else where
     return Track(times + start_s, where + [0.0, 0.0, mission.launch_amsl_m])
 
 

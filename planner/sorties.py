@@ -53,7 +53,7 @@ from .operation import Home, Operation, OperationError, Sortie
 from .pipeline import PlanResult, check_launch
 from .proxy import ProxyError, ProxyMap
 from .saferoute import FlightPath, make_clear
-from .separation import TIMING_FLOOR_S, conflicts, pair, track, window
+from .separation import PAD_LEAD_S, TIMING_FLOOR_S, conflicts, pair, track, window
 from .terrain import follow_terrain, ground_amsl
 from .vehicle import VEHICLES, VehicleProfile
 
@@ -307,13 +307,15 @@ def schedule(model: FlightModel, missions: list[Mission], times: list[float], ve
     while any(position[v] < len(queue[v]) for v in range(vehicles)):
         v = min((v for v in range(vehicles) if position[v] < len(queue[v])), key=lambda v: (ready[v], v))
         i = queue[v][position[v]]
-        base, start = track(model, missions[i]), ready[v]
+        start = ready[v]
         others = [f for f, owner in zip(fixed, owners) if owner != v]   # a vehicle never meets itself
-        latest = max((f.end_s + float(window(f.end_s)) + TIMING_FLOOR_S for f in others), default=start)
-        while start <= latest and any(pair(base.shifted(start), f)[0] is not None for f in others):
+        latest = max((f.end_s + float(window(f.end_s)) + TIMING_FLOOR_S + PAD_LEAD_S for f in others),
+                     default=start)
+        # (a later start also stands longer on the pad before it: the track is made again)
+        while start <= latest and any(pair(track(model, missions[i], start), f)[0] is not None for f in others):
             start += STAGGER_STEP_S
         starts[i] = start
-        fixed.append(base.shifted(start))
+        fixed.append(track(model, missions[i], start))
         owners.append(v)
         ready[v] = start + times[i] + swap_s
         position[v] += 1
