@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import concurrent.futures
 import tempfile
 import time
 from pathlib import Path
 
-from scenarios.executors import FuturesExecutor, LocalExecutor
+from scenarios.executors import FuturesExecutor, LocalExecutor, process_pool
 from scenarios.registry import find_scenario
 
 
@@ -38,7 +37,7 @@ def main() -> None:
 
     configs = [("local, 1 at a time", lambda: LocalExecutor(1)),
                ("local, 2 at a time", lambda: LocalExecutor(2)),
-               ("process pool of 2", lambda: FuturesExecutor(concurrent.futures.ProcessPoolExecutor(2), 2))]
+               ("process pool of 2", lambda: FuturesExecutor(process_pool(2), 2))]
     print(f"smoke scenario, {trials} flights per configuration, speed-up {args.speedup:g}")
     baseline = None
     with tempfile.TemporaryDirectory() as tmp:

@@ -98,6 +98,13 @@ class FuturesExecutor:
             raise
 
 
+def process_pool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
+    """A local process pool whose workers start afresh ("spawn"): a forked worker inherits
+    the parent's numba thread pool mid-use (the planner's ray caster runs on every core)
+    and is killed by it, which the pool reports as BrokenProcessPool."""
+    return concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
 def make_executor(spec: str, jobs: int):
     """Executor named on the command line: "local" (default), "processes" (a local
     process pool of `jobs` workers) or "dask:ADDRESS" (an existing Dask scheduler,
@@ -105,7 +112,7 @@ def make_executor(spec: str, jobs: int):
     if spec == "local":
         return LocalExecutor(jobs)
     if spec == "processes":
-        return FuturesExecutor(concurrent.futures.ProcessPoolExecutor(max_workers=jobs), jobs)
+        return FuturesExecutor(process_pool(jobs), jobs)
     if spec.startswith("dask:"):
         try:
             from distributed import Client

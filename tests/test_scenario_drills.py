@@ -3,12 +3,11 @@ embedded SITL: low battery -> RTL and landing at home; link loss (both ways) -> 
 harness records link_lost / link_regained, failsafe RTL, recording continues to the
 landing; GPS loss -> failsafe landing; strong wind -> completes, takes longer and uses
 more battery than calm air."""
-import concurrent.futures
 
 import pytest
 
 from flighttest.recorder import read_recording
-from scenarios.executors import FuturesExecutor
+from scenarios.executors import FuturesExecutor, process_pool
 from scenarios.registry import find_scenario
 
 
@@ -25,7 +24,7 @@ async def test_fault_drill_passes_its_criteria(name, tmp_path):
 @pytest.mark.slow
 async def test_wind_drill_through_a_process_pool(tmp_path):
     # the FuturesExecutor path (what a Dask cluster runs): jobs and outcomes cross processes
-    with concurrent.futures.ProcessPoolExecutor(2) as pool:
+    with process_pool(2) as pool:
         result = await find_scenario("drill-wind").run(out=tmp_path, executor=FuturesExecutor(pool, 2),
                                                        progress=False)
     assert result.passed, result.failures
