@@ -227,6 +227,20 @@ def project(camera: Camera, pos: np.ndarray, axes, pts: np.ndarray):
     return u, v, in_frame
 
 
+def may_see(camera: Camera, pos: np.ndarray, down: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+    """(k,) whether any point within `radius` of `centre` can lie in the image from each
+    pose: within the frame's half-diagonal angle of the optical axis `down`, widened by
+    the angle the ball subtends. Conservative: every pose that sees a point passes."""
+    d = centre - pos
+    dist = np.linalg.norm(d, axis=1)
+    half_diagonal = math.atan(math.hypot(camera.width_px, camera.height_px) / 2 / camera.focal_px)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        widen = np.arcsin(np.clip(radius / dist, 0.0, 1.0))
+        cos_off = np.einsum("ki,ki->k", d, down) / dist
+    limit = np.minimum(half_diagonal + widen + 1e-9, math.pi)
+    return (dist <= radius) | (cos_off >= np.cos(limit))
+
+
 def _span(coord: np.ndarray, seen: np.ndarray) -> np.ndarray:
     hi = np.where(seen, coord, -np.inf).max(axis=1)
     lo = np.where(seen, coord, np.inf).min(axis=1)
@@ -260,29 +274,33 @@ def dri_table(log: FlightLog, targets: Sequence[Target], camera: Camera,
     for target in targets:
         xy = _target_xy(target, origin, proxy is not None)
         pts = target_points(target, xy, grid)
-        u, v, in_frame = project(camera, pos, axes, pts)
-        seen = in_frame.copy()
-        in_view = in_frame.any(axis=1)
-        rows = np.flatnonzero(in_view)
-        if occluders and len(rows):
-            seen[rows] = line_of_sight(proxy, pos[rows], pts, mask=in_frame[rows])
-        box_w, box_h = _span(u, seen), _span(v, seen)
-        pixels = np.maximum(box_w, box_h)
         centre = np.array([xy[0], xy[1], target.height_m])
         ranges = np.linalg.norm(pos - centre, axis=1)
-        # A level pinhole sees the same span from anywhere at one height: among equal
-        # spans, the best sample sees most of the target, then from nearest.
-        tied = np.flatnonzero(pixels >= pixels.max(initial=0.0) - 1e-6)
-        best = int(tied[np.lexsort((ranges[tied], -seen[tied].mean(axis=1)))[0]]) if len(tied) else 0
         where = tuple(float(c) for c in centre)
-        in_frame_s, seen_s = float(dt[in_view].sum()), float(dt[seen.any(axis=1)].sum())
-        stills = int(seen.any(axis=1).sum()) if views.stills else 0
-        if len(t) == 0 or pixels[best] <= 0:
+        # Only the poses whose view cone can hold a point of the target are projected:
+        # on a survey that is a small share of the flight.
+        k = np.flatnonzero(may_see(camera, pos, axes[2], centre, 0.5 * math.hypot(target.width_m, target.length_m)))
+        u, v, in_frame = project(camera, pos[k], tuple(a[k] for a in axes), pts)
+        seen = in_frame.copy()
+        rows = np.flatnonzero(in_frame.any(axis=1))
+        if occluders and len(rows):
+            seen[rows] = line_of_sight(proxy, pos[k[rows]], pts, mask=in_frame[rows])
+        box_w, box_h = _span(u, seen), _span(v, seen)
+        pixels = np.maximum(box_w, box_h)
+        seen_any = seen.any(axis=1)
+        in_frame_s, seen_s = float(dt[k[rows]].sum()), float(dt[k[seen_any]].sum())
+        stills = int(seen_any.sum()) if views.stills else 0
+        if not len(k) or pixels.max() <= 0:
             results.append(TargetResult(target, where, 0.0, "undetectable", None, None, None, 0.0,
                                         in_frame_s, seen_s))
             continue
+        # A level pinhole sees the same span from anywhere at one height: among equal
+        # spans, the best sample sees most of the target, then from nearest.
+        tied = np.flatnonzero(pixels >= pixels.max() - 1e-6)
+        j = int(tied[np.lexsort((ranges[k[tied]], -seen[tied].mean(axis=1)))[0]])
+        best = int(k[j])
         results.append(TargetResult(
-            target, where, float(pixels[best]), thresholds.classify(pixels[best]), float(t[best]),
-            tuple(float(c) for c in pos[best]), float(ranges[best]), float(seen[best].mean()),
-            in_frame_s, seen_s, (float(box_w[best]), float(box_h[best])), stills))
+            target, where, float(pixels[j]), thresholds.classify(pixels[j]), float(t[best]),
+            tuple(float(c) for c in pos[best]), float(ranges[best]), float(seen[j].mean()),
+            in_frame_s, seen_s, (float(box_w[j]), float(box_h[j])), stills))
     return results

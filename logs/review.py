@@ -124,7 +124,7 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
         if s.camera is not None:
             rpy = sr.rpy if sr.rpy is not None else np.zeros((len(t), 3))
             rec.send_columns(f"{world}/footprint", indexes=times,
-                             columns=rr.LineStrips3D.columns(strips=list(footprints(s.camera, pos, rpy))))
+                             columns=rr.LineStrips3D.columns(strips=footprints(s.camera, pos, rpy)))   # one array: rerun's fast path
         lla = enu_to_geodetic(sr.origin, pos)
         rec.log(f"geo/{name}/track", rr.GeoLineStrings(lat_lon=[lla[:, :2]], colors=[colour]), static=True)
         rec.send_columns(f"geo/{name}/vehicle", indexes=times,

@@ -220,17 +220,30 @@ def segment_triangle_distance(p, q, tri):
     return np.where(_pierces(p, q, a, b, c), 0.0, best)
 
 
+def _xy_boxes(lo, hi):
+    """Shapely xy boxes of rows lo[i]..hi[i], a micrometre wider each way: GEOS's
+    distance predicates miss a zero-area polygon (a point or a vertical leg)."""
+    pad = 1e-6
+    return shapely.box(lo[:, 0] - pad, lo[:, 1] - pad, hi[:, 0] + pad, hi[:, 1] + pad)
+
+
 def _box_pairs(lo, hi, solids: "Solids", horizon: float):
     """(rows, polys, bound) of every (box, polyhedron) pair whose axis-aligned boxes are
     nearer than `horizon` in 3D (rows: boxes lo[i]..hi[i]), bound the gap between them,
     sorted by row then polyhedron. An STRtree of the polyhedra's xy boxes finds the
     candidates, so the work follows the pairs that are near, not rows x polyhedra."""
-    box = solids.box
     if math.isfinite(horizon):
-        rows, polys = solids.tree.query(shapely.box(lo[:, 0] - horizon, lo[:, 1] - horizon,
-                                                    hi[:, 0] + horizon, hi[:, 1] + horizon), predicate="intersects")
+        # Euclidean xy gap within horizon: a superset of the pairs whose 3D gap is.
+        rows, polys = solids.tree.query(_xy_boxes(lo, hi), predicate="dwithin", distance=max(horizon, 0.0))
     else:
-        rows, polys = (a.ravel() for a in np.meshgrid(np.arange(len(lo)), np.arange(len(box)), indexing="ij"))
+        rows, polys = (a.ravel() for a in np.meshgrid(np.arange(len(lo)), np.arange(solids.n), indexing="ij"))
+    return _within(lo, hi, solids, rows, polys, horizon)
+
+
+def _within(lo, hi, solids: "Solids", rows, polys, horizon: float):
+    """The candidate pairs (rows, polys) whose 3D box gap is under `horizon`, with that
+    gap, sorted by row then polyhedron."""
+    box = solids.box
     gap = np.maximum(0.0, np.maximum(box[polys, :3] - hi[rows], lo[rows] - box[polys, 3:]))
     bound = np.sqrt((gap ** 2).sum(axis=1))
     keep = bound < horizon
@@ -357,7 +370,7 @@ def path_clearance(path_xyz: np.ndarray, proxy: ProxyMap, *, horizon: float = DE
     if not solids.n:
         return ClearanceReport(math.inf, None, None, 0.0, per_leg, per_poly, horizon, empty)
     lo, hi = np.minimum(p, q), np.maximum(p, q)
-    legs, polys, _ = _box_pairs(lo, hi, solids, horizon)
+    legs, polys, _ = _box_pairs(lo, hi, solids, horizon) if horizon > 0 else empty
     dist = _pair_distances(p, q, solids, legs, polys)
     best = float(dist.min()) if len(dist) else math.inf
     best_pair = (int(legs[np.argmin(dist)]), int(polys[np.argmin(dist)])) if len(dist) else None
@@ -388,15 +401,24 @@ def _nearest_pair(p, q, lo, hi, solids: Solids, horizon: float) -> tuple[float, 
     lowest leg and polyhedron). Pairs are searched within a reach that grows fourfold
     until it holds one, then every pair whose box gap is under the best distance found
     is measured: a pair farther in box gap cannot be nearer."""
+    # The legs in a tree and the polyhedra as the queries: a growing reach re-asks a
+    # few polyhedra, not every leg.
+    leg_tree = shapely.STRtree(_xy_boxes(lo, hi))
+    poly_boxes = solids.tree.geometries
+
+    def pairs(reach: float):
+        polys, legs = leg_tree.query(poly_boxes, predicate="dwithin", distance=reach)
+        return _within(lo, hi, solids, legs, polys, reach)
+
     reach = max(2.0 * horizon, 1.0)
     while True:
-        legs, polys, bound = _box_pairs(lo, hi, solids, reach)
+        legs, polys, bound = pairs(reach)
         if len(legs):
             break
         reach *= 4.0
     dist = _pair_distances(p, q, solids, legs, polys)
     if dist.min() >= reach:
-        legs, polys, bound = _box_pairs(lo, hi, solids, float(dist.min()) * (1 + 1e-12) + 1e-12)
+        legs, polys, bound = pairs(float(dist.min()) * (1 + 1e-12) + 1e-12)
         dist = _pair_distances(p, q, solids, legs, polys)
     best = float(dist.min())
     tied = np.flatnonzero(dist == best)
