@@ -11,9 +11,11 @@ import json
 import math
 import struct
 from dataclasses import dataclass, field
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, Mapping
 
+import msgspec
 import numpy as np
 import zstandard
 
@@ -166,26 +168,74 @@ def _conforming(payloads: list[dict], schema: dict | None) -> tuple[np.ndarray, 
     return ok, values
 
 
+def _parsed(raw: list[tuple[int, bytes]], blob: bytes) -> tuple[list, list[int], int]:
+    """A channel's messages parsed, their log times, and how many did not parse. One
+    parse of the whole channel (`blob`: the messages as one JSON array) by msgspec's C
+    decoder; the standard library's where it refuses (NaN, which Python's encoder
+    writes), then one message at a time."""
+    for parse in (msgspec.json.decode, json.loads):
+        try:
+            payloads = parse(blob)
+        except (msgspec.DecodeError, UnicodeDecodeError, ValueError, RecursionError):
+            continue
+        if len(payloads) == len(raw):   # a message like `1, 2` is two elements: not one object
+            return payloads, [ns for ns, _ in raw], 0
+    payloads, log_ns = [], []
+    for ns, data in raw:
+        try:
+            payloads.append(json.loads(data))
+            log_ns.append(ns)
+        except (UnicodeDecodeError, ValueError, RecursionError):
+            pass
+    return payloads, log_ns, len(raw) - len(payloads)
+
+
+def _uniform(payloads: list, schema: dict | None) -> dict[str, list] | None:
+    """Every field's values, when all messages are objects with the same keys in the same
+    order, a finite-or-not number `t` among them, and every value of the schema's type:
+    a column per field gathered in C instead of a look-up per message and field. None otherwise,
+    and the general path sorts the channel out message by message."""
+    if not payloads or set(map(type, payloads)) != {dict}:
+        return None
+    key_orders = set(map(tuple, payloads))
+    if len(key_orders) != 1:
+        return None
+    columns = {key: list(map(itemgetter(key), payloads)) for key in key_orders.pop()}
+    if "t" not in columns or not set(map(type, columns["t"])) <= {int, float}:
+        return None
+    if schema is not None:
+        if not set(schema.get("required", ())) <= columns.keys():
+            return None
+        for key, spec in schema["properties"].items():
+            col = columns.get(key)
+            if col is None:
+                continue
+            types, enum = _allowed(spec)
+            if not (set(col) <= set(enum) if enum is not None else set(map(type, col)) <= types):
+                return None
+    return columns
+
+
 def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[str],
                      zero_ns: int) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
     """A channel's messages as columns: `t` (vehicle time; a message without a usable
     one gets its log time less `zero_ns`, the clock record's UTC of vehicle time zero)
     and one array per scalar field. Messages that are not JSON objects, or lack the
     topic's fields, are skipped with a warning. None when no message is left."""
-    try:  # one parse of the whole channel: the C decoder instead of a call per message
-        payloads = json.loads(b"[" + b",".join(data for _, data in raw) + b"]")
-        log_ns = [ns for ns, _ in raw]
-        if len(payloads) != len(raw):   # a message like `1, 2` is two elements: not one object
-            raise ValueError("message count")
-    except (UnicodeDecodeError, ValueError, RecursionError):
-        payloads, log_ns = [], []
-        for ns, data in raw:
-            try:
-                payloads.append(json.loads(data))
-                log_ns.append(ns)
-            except (UnicodeDecodeError, ValueError, RecursionError):
-                pass
-    bad = len(raw) - len(payloads)
+    schema = TOPICS.get(topic)
+    blob = b"[" + b",".join([data for _, data in raw]) + b"]"
+    payloads, log_ns, bad = _parsed(raw, blob)
+    uniform = None if bad else _uniform(payloads, schema)
+    if uniform is not None:
+        t = np.array(uniform.pop("t"), dtype=float)
+        late = ~np.isfinite(t)
+        t[late] = (np.array(log_ns, dtype=np.int64)[late] - zero_ns) / 1e9
+        cols = {}
+        for key, col in uniform.items():
+            kinds = set(map(type, col))
+            if kinds <= set(_SCALARS) and kinds - {type(None)}:
+                cols[key] = _column(col)
+        return t, cols
     if any(type(p) is not dict for p in payloads):
         keep = [i for i, p in enumerate(payloads) if type(p) is dict]
         bad += len(payloads) - len(keep)
@@ -196,7 +246,7 @@ def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[st
     t = [v if type(v) in (int, float) and math.isfinite(v) else (ns - zero_ns) / 1e9 for v, ns in zip(given, log_ns)]
     for p, v in zip(payloads, t):
         p["t"] = v
-    ok, values = _conforming(payloads, TOPICS.get(topic))
+    ok, values = _conforming(payloads, schema)
     if not ok.all():
         warnings.append(f"{topic}: {int((~ok).sum())} message(s) lack this topic's fields (docs/mcap-format.md) "
                         "and were skipped")
@@ -261,8 +311,11 @@ class _Scan:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
     complete: bool = False
-    n_messages: int = 0
     damage: str = ""   # why reading stopped before the footer
+
+    @property
+    def n_messages(self) -> int:
+        return sum(map(len, self.raw.values()))
 
 
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
@@ -289,23 +342,27 @@ def _scan(data: bytes) -> _Scan:
     return scan
 
 
+_RECORD_HEAD = struct.Struct("<BQ")        # opcode, length
+_MESSAGE_HEAD = struct.Struct("<H4xQ")     # channel, (sequence), log time
+
+
 def _records(data: bytes, pos: int, end: int, scan: _Scan, *, top: bool) -> None:
     unpack = struct.unpack_from
+    record_head, message_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
     raw = scan.raw
     while pos < end:
         if pos + 9 > end:
             raise _Damage("a record cut short")
-        opcode, length = unpack("<BQ", data, pos)
+        opcode, length = record_head(data, pos)
         body, pos = pos + 9, pos + 9 + length
         if length > MAX_RECORD_BYTES or pos > end:
             raise _Damage("a record cut short" if length <= MAX_RECORD_BYTES else "a record longer than 1 GiB")
-        if opcode == _OP_MESSAGE:
-            channel, log_time = unpack("<H4xQ", data, body)
-            messages = raw.get(channel)
-            if messages is None:
-                messages = raw[channel] = []
-            messages.append((log_time, data[body + 22:pos]))
-            scan.n_messages += 1
+        if opcode == _OP_MESSAGE:   # the hot path: most records of a flight
+            channel, log_time = message_head(data, body)
+            try:
+                raw[channel].append((log_time, data[body + 22:pos]))
+            except KeyError:
+                raw[channel] = [(log_time, data[body + 22:pos])]
         elif opcode == _OP_CHUNK:
             size, _, compression_n = unpack("<QIi", data, body + 16)
             compression = data[body + 32:body + 32 + compression_n].decode()
