@@ -65,7 +65,7 @@ def _operation(args: argparse.Namespace):
 
 
 def _review(args: argparse.Namespace) -> int:
-    from .plots import vehicle_colour
+    from .colours import vehicle_colour
     from .review import write_rerun
 
     operation = _operation(args)

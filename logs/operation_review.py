@@ -25,7 +25,6 @@ from planner.proxy import ProxyMap
 from .dri import DRI_CLASSES, camera_views
 from .errors import LogError
 from .flightlog import read_flight
-from .plots import operation_map
 from .report import FlightSummary, summarize
 
 SUMMARY_NAME = "operation-summary.json"
@@ -292,6 +291,8 @@ def review_json(review: OperationReview) -> dict:
 
 def write_operation_report(review: OperationReview, out: Path) -> dict[str, Path]:
     """operation.txt, operation-review.json and sorties.png into `out`; file name -> path."""
+    from .plots import operation_map   # matplotlib: only once a report is written
+
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)

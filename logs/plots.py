@@ -3,28 +3,41 @@
 top-down map of planned vs flown paths with polyhedra and targets (Fig. 5.7 / 5.8).
 
 Works on anything shaped like report.FlightSummary (label, group, fov_key, series,
-planned, proxy, dri)."""
+planned, proxy, dri). Figures are matplotlib `Figure`s drawn straight to the Agg
+canvas (no pyplot, no global figure registry) with fixed margins, so that saving one
+is one draw."""
 from __future__ import annotations
 
 import re
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+import numpy as np
+from matplotlib.collections import PolyCollection
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from planner.constraints import FAA_CEILING_AGL_M
 
-from planner.constraints import FAA_CEILING_AGL_M  # noqa: E402
+from .colours import DRI_STYLE, vehicle_colour
 
-from .dri import DRI_CLASSES  # noqa: E402
+DRI_RANKS = tuple(DRI_STYLE)   # worst first, as logs.dri.DRI_CLASSES
+DPI = 110
+# Margins (fractions of the figure) that hold the axis labels, the altitude plot's
+# second axis and, for maps, the legend beside the axes: fixed, so that saving a figure
+# draws it once (tight_layout draws it an extra time to measure).
+TIME_MARGINS = {"left": 0.095, "right": 0.9, "bottom": 0.12, "top": 0.92}
+MAP_MARGINS = {"left": 0.08, "right": 0.7, "bottom": 0.08, "top": 0.94}
 
-# Target classes in colours no flight line uses (tab10 takes C0..C9 for the flights):
-# black ring white (undetectable), light blue, gold, deep green, and each with its own marker.
-DRI_STYLE = {"undetectable": ("#ffffff", "X"), "detectable": ("#9ecae1", "o"), "recognizable": ("#fdd835", "D"),
-             "identifiable": ("#1b5e20", "s")}
-DRI_COLOURS = {cls: colour for cls, (colour, _) in DRI_STYLE.items()}
+
+def _figure(size: tuple[float, float], margins: dict) -> tuple[Figure, object]:
+    fig = Figure(figsize=size)
+    fig.subplots_adjust(**margins)
+    return fig, fig.subplots()
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI)
+    return path
 
 
 def _slug(text: str) -> str:
@@ -51,7 +64,7 @@ def thinned(*columns: np.ndarray, most: int = MAX_LINE_POINTS) -> tuple[np.ndarr
 
 
 def _time_plot(group: str, flights, y_of, ylabel: str, title: str, path: Path, t_of=None, decorate=None) -> Path:
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = _figure((8, 4.5), TIME_MARGINS)
     for i, s in enumerate(flights):
         t, y = (t_of or _minutes)(s), y_of(s)
         if len(t) and len(y):
@@ -64,10 +77,7 @@ def _time_plot(group: str, flights, y_of, ylabel: str, title: str, path: Path, t
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def _ground_amsl(flights) -> float | None:
@@ -110,7 +120,7 @@ def _battery_t0(summary) -> float:
     return s.takeoff_s if s.takeoff_s is not None else (s.battery_t[0] if len(s.battery_t) else 0.0)
 
 
-def _battery_plot(group: str, flights, path: Path) -> Path:
+def battery_plot(group: str, flights, path: Path) -> Path:
     smooth = {id(s): smooth_levels(s.series.battery_t, s.series.battery_pct) for s in flights}
     return _time_plot(group, flights, lambda s: smooth[id(s)][1], "battery remaining (%)", "battery", path,
                       lambda s: (smooth[id(s)][0] - _battery_t0(s)) / 60.0)
@@ -121,14 +131,15 @@ def map_plot(group: str, flights, path: Path) -> Path:
     planned (dashed, drawn over it) paths with home and waypoint markers, targets
     coloured and shaped by the best DRI class any flight reached; the legend beside the
     map, not over it."""
-    fig, ax = plt.subplots(figsize=(9.5, 7))
+    fig, ax = _figure((9.5, 7), MAP_MARGINS)
     proxy = next((s.proxy for s in flights if s.proxy is not None), None)
     if proxy is not None:
         b = np.asarray(proxy.boundary)
         ax.fill(b[:, 0], b[:, 1], facecolor="none", edgecolor="red", linewidth=1.2, label="area of interest")
-        for poly in proxy.polyhedra:
-            ax.fill(poly.bottom[:, 0], poly.bottom[:, 1], color="#2e7d32", alpha=0.25, linewidth=0)
-            ax.fill(poly.top[:, 0], poly.top[:, 1], facecolor="none", edgecolor="#1b5e20", linewidth=0.8)
+        ax.add_collection(PolyCollection([p.bottom[:, :2] for p in proxy.polyhedra], facecolors="#2e7d32",
+                                         alpha=0.25, linewidths=0))
+        ax.add_collection(PolyCollection([p.top[:, :2] for p in proxy.polyhedra], facecolors="none",
+                                         edgecolors="#1b5e20", linewidths=0.8))
     for i, s in enumerate(flights):
         colour = f"C{i % 10}"
         if len(s.series.xyz):
@@ -146,17 +157,17 @@ def map_plot(group: str, flights, path: Path) -> Path:
     best: dict[str, tuple[int, object]] = {}
     for s in flights:
         for r in s.dri:
-            rank = DRI_CLASSES.index(r.dri_class)
+            rank = DRI_RANKS.index(r.dri_class)
             if r.target.name not in best or rank > best[r.target.name][0]:
                 best[r.target.name] = (rank, r)
     for rank, r in best.values():
-        colour, marker = DRI_STYLE[DRI_CLASSES[rank]]
+        colour, marker = DRI_STYLE[DRI_RANKS[rank]]
         ax.scatter([r.position[0]], [r.position[1]], s=70, marker=marker, edgecolor="black",
                    color=colour, zorder=5)
         ax.annotate(r.target.name, r.position[:2], xytext=(5, 5), textcoords="offset points", fontsize=9,
                     bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7}, zorder=7)
     for cls, (colour, marker) in DRI_STYLE.items():
-        if any(DRI_CLASSES[rank] == cls for rank, _ in best.values()):
+        if any(DRI_RANKS[rank] == cls for rank, _ in best.values()):
             ax.scatter([], [], s=70, marker=marker, color=colour, edgecolor="black", label=f"target: {cls}")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x east (m)")
@@ -165,32 +176,20 @@ def map_plot(group: str, flights, path: Path) -> Path:
     ax.grid(alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-# One colour per vehicle of an operation, in every plot and in Rerun: tab10's order.
-VEHICLE_RGB = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
-               (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
-
-
-def vehicle_colour(vehicle: int) -> tuple[int, int, int]:
-    return VEHICLE_RGB[(vehicle - 1) % len(VEHICLE_RGB)]
+    return _save(fig, path)
 
 
 def operation_map(flights: Sequence[tuple[object, int]], path: Path, *, title: str = "") -> Path:
     """Top view of an operation: the trees and area, every sortie's flown track in its
     vehicle's colour (a vehicle's later sorties dashed, then dotted), each home, and
     every sortie's name at its first waypoint. `flights`: (summary, vehicle) pairs."""
-    fig, ax = plt.subplots(figsize=(10, 7.5))
+    fig, ax = _figure((10, 7.5), MAP_MARGINS)
     proxy = next((s.proxy for s, _ in flights if s.proxy is not None), None)
     if proxy is not None:
         b = np.vstack([proxy.boundary, proxy.boundary[:1]])
         ax.plot(b[:, 0], b[:, 1], color="red", linewidth=1.2, label="area of interest")
-        for poly in proxy.polyhedra:
-            ax.fill(poly.bottom[:, 0], poly.bottom[:, 1], color="#2e7d32", alpha=0.3, linewidth=0)
+        ax.add_collection(PolyCollection([p.bottom[:, :2] for p in proxy.polyhedra], facecolors="#2e7d32",
+                                         alpha=0.3, linewidths=0))
     styles = ("-", "--", ":", "-.")
     count: dict[int, int] = {}
     for s, vehicle in flights:
@@ -211,10 +210,17 @@ def operation_map(flights: Sequence[tuple[object, int]], path: Path, *, title: s
     ax.set_title(title or f"operation: {len(flights)} sortie(s) on {len(count)} vehicle(s)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
+
+
+def altitude_plot(group: str, flights, path: Path) -> Path:
+    return _time_plot(group, flights, lambda s: s.series.alt_amsl_m, "altitude (m AMSL)", "altitude", path,
+                      decorate=_altitude_axes)
+
+
+def distance_plot(group: str, flights, path: Path) -> Path:
+    return _time_plot(group, flights, lambda s: s.series.distance_m, "cumulative distance (m)",
+                      "distance travelled", path)
 
 
 def write_plots(summaries: Sequence, out_dir: Path) -> dict[str, Path]:
@@ -228,16 +234,8 @@ def write_plots(summaries: Sequence, out_dir: Path) -> dict[str, Path]:
     for group, flights in groups.items():
         # altitude_46deg.png per camera group; flights without a camera: altitude.png.
         slug = "_" + _slug(flights[0].fov_key + "deg") if flights[0].camera is not None else ""
-        figures = {
-            f"altitude{slug}.png": lambda p: _time_plot(
-                group, flights, lambda s: s.series.alt_amsl_m, "altitude (m AMSL)",
-                "altitude", p, decorate=_altitude_axes),
-            f"distance{slug}.png": lambda p: _time_plot(
-                group, flights, lambda s: s.series.distance_m, "cumulative distance (m)",
-                "distance travelled", p),
-            f"battery{slug}.png": lambda p: _battery_plot(group, flights, p),
-            f"map{slug}.png": lambda p: map_plot(group, flights, p),
-        }
-        for name, draw in figures.items():
-            paths[name] = draw(out_dir / name)
+        for kind, draw in (("altitude", altitude_plot), ("distance", distance_plot),
+                           ("battery", battery_plot), ("map", map_plot)):
+            name = f"{kind}{slug}.png"
+            paths[name] = draw(group, flights, out_dir / name)
     return paths

@@ -30,7 +30,6 @@ from .flightlog import FlightLog, read_flight
 from .metrics import FlightMetrics, flight_metrics, mmss
 from .planned import planned_path
 from .targets import Target
-from .plots import write_plots
 from .track import FlightSeries, flight_series, home_origin
 
 # Table 5.3 of the seed, keyed like report columns: "<fov>/<algorithm>".
@@ -382,6 +381,7 @@ def write_report(summaries: Sequence[FlightSummary], out_dir: Path, *,
                  seed_reference: dict | None = None) -> dict[str, Path]:
     """table.txt / table.csv / table.json, targets.txt / targets.csv, and the plots
     (plots.write_plots) in `out_dir`; returns name -> path."""
+    from .plots import write_plots   # matplotlib: only once a report is written
     if not summaries:
         raise LogError("report: no flights to report")
     out_dir = Path(out_dir)

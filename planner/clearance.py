@@ -220,10 +220,8 @@ def segment_triangle_distance(p, q, tri):
     return np.where(_pierces(p, q, a, b, c), 0.0, best)
 
 
-def _xy_boxes(lo, hi):
-    """Shapely xy boxes of rows lo[i]..hi[i], a micrometre wider each way: GEOS's
-    distance predicates miss a zero-area polygon (a point or a vertical leg)."""
-    pad = 1e-6
+def _xy_boxes(lo, hi, pad: float = 0.0):
+    """Shapely xy boxes of rows lo[i]..hi[i], `pad` wider each way."""
     return shapely.box(lo[:, 0] - pad, lo[:, 1] - pad, hi[:, 0] + pad, hi[:, 1] + pad)
 
 
@@ -233,8 +231,9 @@ def _box_pairs(lo, hi, solids: "Solids", horizon: float):
     sorted by row then polyhedron. An STRtree of the polyhedra's xy boxes finds the
     candidates, so the work follows the pairs that are near, not rows x polyhedra."""
     if math.isfinite(horizon):
-        # Euclidean xy gap within horizon: a superset of the pairs whose 3D gap is.
-        rows, polys = solids.tree.query(_xy_boxes(lo, hi), predicate="dwithin", distance=max(horizon, 0.0))
+        # Envelopes alone (no GEOS predicate): the boxes widened by the horizon meet a
+        # superset of the pairs whose 3D gap is under it; _within keeps those.
+        rows, polys = solids.tree.query(_xy_boxes(lo, hi, max(horizon, 0.0)))
     else:
         rows, polys = (a.ravel() for a in np.meshgrid(np.arange(len(lo)), np.arange(solids.n), indexing="ij"))
     return _within(lo, hi, solids, rows, polys, horizon)
@@ -401,13 +400,12 @@ def _nearest_pair(p, q, lo, hi, solids: Solids, horizon: float) -> tuple[float, 
     lowest leg and polyhedron). Pairs are searched within a reach that grows fourfold
     until it holds one, then every pair whose box gap is under the best distance found
     is measured: a pair farther in box gap cannot be nearer."""
-    # The legs in a tree and the polyhedra as the queries: a growing reach re-asks a
-    # few polyhedra, not every leg.
+    # The legs in a tree and the polyhedra, widened by the reach, as the queries: a
+    # growing reach re-asks the polyhedra, not every leg.
     leg_tree = shapely.STRtree(_xy_boxes(lo, hi))
-    poly_boxes = solids.tree.geometries
 
     def pairs(reach: float):
-        polys, legs = leg_tree.query(poly_boxes, predicate="dwithin", distance=reach)
+        polys, legs = leg_tree.query(_xy_boxes(solids.box[:, :3], solids.box[:, 3:], reach))
         return _within(lo, hi, solids, legs, polys, reach)
 
     reach = max(2.0 * horizon, 1.0)

@@ -24,7 +24,7 @@ from flighttest.progress import OperationDisplay
 from flighttest.separation import Thresholds
 from logs.html_report import write_html
 from logs.operation_review import format_operation, review_operation, write_operation_report
-from logs.plots import vehicle_colour
+from logs.colours import vehicle_colour
 from logs.report import write_report
 from logs.review import write_rerun
 from planner.camera import Capture

@@ -12,7 +12,7 @@ from rerun.chunk import RrdReader
 from flight_fixtures import MEADOWBROOK, path_flight, plan_json, write_flight
 from flighttest.cli import main
 from logs.operation_review import format_operation, read_operation_run, review_operation
-from logs.plots import vehicle_colour
+from logs.colours import vehicle_colour
 from planner.camera import THERMAL_46
 
 PNG = b"\x89PNG\r\n\x1a\n"
