@@ -19,7 +19,6 @@ from typing import Sequence
 
 import numpy as np
 
-from planner.coverage import coverage
 from planner.proxy import ProxyMap
 
 from .dri import DRI_CLASSES, camera_views
@@ -148,6 +147,8 @@ def planned_sorties(folder: Path) -> dict[str, dict]:
 def flown_coverage(proxy: ProxyMap, summaries: Sequence[FlightSummary]) -> tuple[float | None, list[float | None]]:
     """Eq. 4.1 coverage (%) of the camera poses of all flights together, and of each
     flight alone (None where a flight has no camera or no poses)."""
+    from planner.coverage import coverage   # scipy's spatial and sparse: only for an operation
+
     views_by_flight: list[np.ndarray | None] = []
     alpha = None
     for s in summaries:

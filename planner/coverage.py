@@ -16,7 +16,8 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial import cKDTree
 
-from .occlusion import _clear_pairs, _scene, local_scene  # line_of_sight's scene and kernel, to cast per tile
+from .occlusion import _scene, local_scene  # line_of_sight's scene, to cast per tile
+from .ray_kernel import clear_pairs
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
 
@@ -84,7 +85,7 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
         reach = np.linalg.norm(views[vi, None, :2] - targets[None, ti, :2], axis=2)
         r, c = np.nonzero(reach <= (views[vi, None, 2] - targets[None, ti, 2]) * tan_half + CONE_TOLERANCE_M)
         pts = np.concatenate([views[vi, :2], targets[ti, :2]])
-        clear = _clear_pairs(np.ascontiguousarray(views[vi]), np.ascontiguousarray(targets[ti]), r, c,
+        clear = clear_pairs(np.ascontiguousarray(views[vi]), np.ascontiguousarray(targets[ti]), r, c,
                              *local_scene(scene, pts.min(0), pts.max(0), _BOX_MARGIN_M), _EPS)
         return vi[r[clear]], ti[c[clear]]
 

@@ -20,7 +20,8 @@ import shapely
 from scipy.spatial import cKDTree
 
 from .coverage import CONE_TOLERANCE_M
-from .occlusion import _clear_among, _scene, polyhedra_near  # the ray caster of Eq. 4.1, its scene built once
+from .occlusion import _scene, polyhedra_near  # the scene of Eq. 4.1's ray caster, built once
+from .ray_kernel import clear_among
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 
@@ -174,12 +175,12 @@ def _seen_in_tiles(views, xyz, normal, tan_half, tile_start, near_start, near, p
                     first, first_reach = i, reach
             if first < 0:
                 continue
-            if _clear_among(views[first], xyz[j], tris, starts, boxes, blockers, RAY_EPS_M):
+            if clear_among(views[first], xyz[j], tris, starts, boxes, blockers, RAY_EPS_M):
                 out[j] = True
                 continue
             for i in mine:
                 if i != first and _candidate_reach(views[i], xyz[j], normal[j], tan_half) < np.inf \
-                        and _clear_among(views[i], xyz[j], tris, starts, boxes, blockers, RAY_EPS_M):
+                        and clear_among(views[i], xyz[j], tris, starts, boxes, blockers, RAY_EPS_M):
                     out[j] = True
                     break
     return out

@@ -8,13 +8,15 @@ polyhedron is shrunk by `eps` (every vertex moved eps inwards along its corner's
 bisector, bottom up and top down) and its surface triangulated (two triangles per
 side quad, constrained triangulations of the bottom and top polygons, so non-convex
 frustums are exact); a segment is blocked when its open interior (end points excluded
-by eps) meets one of those triangles. The kernel is numba-compiled, casts the pairs on every core, with an early exit
-per segment and a bounding-box test per polyhedron; callers that cast many rays in a
-small area pass it only the polyhedra there (local_scene).
+by eps) meets one of those triangles. Many rays go to the numba-compiled kernel
+(planner.ray_kernel: every core, an early exit per segment, a bounding-box test per
+polyhedron), a few to the same tests in numpy; callers that cast many rays in a small
+area pass only the polyhedra there (local_scene).
 """
 from __future__ import annotations
 
-import numba
+import sys
+
 import numpy as np
 import triangle
 
@@ -103,87 +105,80 @@ def local_scene(scene, lo, hi, margin: float):
     return np.ascontiguousarray(tris[faces]), local_starts, np.ascontiguousarray(boxes[inside])
 
 
-@numba.njit(cache=True, nogil=True)
-def _segment_hits_triangle(o, d, a, b, c, t_lo, t_hi) -> bool:
-    """Moller-Trumbore: does o + t d, t in (t_lo, t_hi), touch triangle abc (edges included)?"""
-    e1x, e1y, e1z = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-    e2x, e2y, e2z = c[0] - a[0], c[1] - a[1], c[2] - a[2]
-    px, py, pz = d[1] * e2z - d[2] * e2y, d[2] * e2x - d[0] * e2z, d[0] * e2y - d[1] * e2x
-    det = e1x * px + e1y * py + e1z * pz
-    scale = np.sqrt((e1x * e1x + e1y * e1y + e1z * e1z) * (e2x * e2x + e2y * e2y + e2z * e2z))
-    if abs(det) <= 1e-12 * scale * np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]):
-        return False  # parallel or degenerate: a grazing segment does not hide the target
-    inv = 1.0 / det
-    sx, sy, sz = o[0] - a[0], o[1] - a[1], o[2] - a[2]
-    u = (sx * px + sy * py + sz * pz) * inv
-    if u < -1e-12 or u > 1.0 + 1e-12:
-        return False
-    qx, qy, qz = sy * e1z - sz * e1y, sz * e1x - sx * e1z, sx * e1y - sy * e1x
-    v = (d[0] * qx + d[1] * qy + d[2] * qz) * inv
-    if v < -1e-12 or u + v > 1.0 + 1e-12:
-        return False
-    t = (e2x * qx + e2y * qy + e2z * qz) * inv
-    return t_lo < t < t_hi
+# Ray x polyhedron-box tests below which numpy casts a batch: it is ~8x slower per ray
+# than the kernel, but the kernel's start (numba's import and code load) is ~1 s.
+SMALL_WORK = 500_000
 
 
 def _visible(origins, targets, mask, tris, starts, boxes, eps):
-    """(k, m) bool line of sight for the pairs in `mask` (False elsewhere); many pairs
-    are cast on every core (each on its own, so the answer does not depend on how)."""
+    """(k, m) bool line of sight for the pairs in `mask` (False elsewhere): a few rays
+    in numpy, many by the compiled kernel, on every core for very many (each pair on its
+    own, so the answer does not depend on how)."""
     pi, pj = np.nonzero(mask)
     out = np.zeros(mask.shape, dtype=np.bool_)
+    work = len(pi) * len(boxes)
+    if work < SMALL_WORK and "planner.ray_kernel" not in sys.modules:   # once started, the kernel is cheaper
+        out[pi, pj] = clear_segments(origins[pi], targets[pj], tris, starts, boxes, eps)
+        return out
+    from . import ray_kernel
+
     # Threads pay for many rays only: a parallel call waits for every thread, and on a busy
     # machine a small one waits a scheduler slice for nothing.
-    cast = _clear_pairs_parallel if len(pi) * len(boxes) >= PARALLEL_WORK else _clear_pairs
+    cast = ray_kernel.clear_pairs_parallel if work >= PARALLEL_WORK else ray_kernel.clear_pairs
     out[pi, pj] = cast(origins, targets, pi, pj, tris, starts, boxes, eps)
     return out
 
 
-@numba.njit(cache=True, nogil=True)
-def _clear(o, q, tris, starts, boxes, eps) -> bool:
-    """Whether segment o -> q (ends excluded by eps) meets no triangle of the scene."""
-    return _clear_among(o, q, tris, starts, boxes, np.arange(len(boxes)), eps)
+def _dot(x, y):
+    return x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1] + x[:, 2] * y[:, 2]
 
 
-@numba.njit(cache=True, nogil=True)
-def _clear_among(o, q, tris, starts, boxes, polys, eps) -> bool:
-    """_clear against the polyhedra `polys` of the scene only."""
-    d = np.empty(3)
-    for a in range(3):
-        d[a] = q[a] - o[a]
-    length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-    if length <= 2 * eps:
-        return True
+def _cross(x, y):
+    return np.column_stack([x[:, 1] * y[:, 2] - x[:, 2] * y[:, 1], x[:, 2] * y[:, 0] - x[:, 0] * y[:, 2],
+                            x[:, 0] * y[:, 1] - x[:, 1] * y[:, 0]])
+
+
+def _hits(o, d, tri, t_lo, t_hi) -> np.ndarray:
+    """Row-wise ray_kernel.segment_hits_triangle: the same Moller-Trumbore tests and
+    tolerances, in the same arithmetic order."""
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    p = _cross(d, e2)
+    det = _dot(e1, p)
+    scale = np.sqrt(_dot(e1, e1) * _dot(e2, e2))
+    solid = np.abs(det) > 1e-12 * scale * np.sqrt(_dot(d, d))   # else parallel or degenerate: no hit
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        s = o - tri[:, 0]
+        u = _dot(s, p) * inv
+        q = _cross(s, e1)
+        v = _dot(d, q) * inv
+        t = _dot(e2, q) * inv
+        return solid & (u >= -1e-12) & (u <= 1.0 + 1e-12) & (v >= -1e-12) & (u + v <= 1.0 + 1e-12) & \
+            (t > t_lo) & (t < t_hi)
+
+
+def clear_segments(o, q, tris, starts, boxes, eps, *, batch: int = 500_000) -> np.ndarray:
+    """(n,) whether each segment o[i] -> q[i] (ends excluded by eps) meets no triangle of
+    the scene: ray_kernel.clear_pairs in numpy, the same box and triangle tests, for
+    batches too small to be worth numba's start."""
+    o, q = np.asarray(o, float).reshape(-1, 3), np.asarray(q, float).reshape(-1, 3)
+    clear = np.ones(len(o), dtype=bool)
+    d = q - o
+    length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
+    live = np.flatnonzero(length > 2 * eps)
+    if not len(live) or not len(boxes):
+        return clear
+    lo, hi = np.minimum(o, q), np.maximum(o, q)
     t_lo, t_hi = eps / length, 1.0 - eps / length
-    for p in polys:
-        box = boxes[p]
-        outside = False
-        for a in range(3):
-            lo, hi = min(o[a], q[a]), max(o[a], q[a])
-            if hi < box[a] - eps or lo > box[a + 3] + eps:
-                outside = True
-                break
-        if outside:
-            continue
-        for f in range(starts[p], starts[p + 1]):
-            if _segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
-                return False
-    return True
-
-
-@numba.njit(cache=True, nogil=True)   # callers may cast tiles from several threads at once
-def _clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps):
-    out = np.zeros(len(pi), dtype=np.bool_)
-    for n in range(len(pi)):
-        out[n] = _clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps)
-    return out
-
-
-@numba.njit(cache=True, parallel=True)
-def _clear_pairs_parallel(origins, targets, pi, pj, tris, starts, boxes, eps):
-    out = np.zeros(len(pi), dtype=np.bool_)
-    for n in numba.prange(len(pi)):
-        out[n] = _clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps)
-    return out
+    for rows in np.array_split(live, len(live) * len(boxes) // batch + 1):
+        near = ((hi[rows, None, :] >= boxes[None, :, :3] - eps) & (lo[rows, None, :] <= boxes[None, :, 3:] + eps)).all(2)
+        ray, poly = np.nonzero(near)
+        counts = starts[poly + 1] - starts[poly]
+        ray = np.repeat(rows[ray], counts)
+        face = np.repeat(starts[poly], counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        hit = _hits(o[ray], d[ray], tris[face], t_lo[ray], t_hi[ray])
+        clear[ray[hit]] = False
+    return clear
 
 
 def line_of_sight(

@@ -8,9 +8,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from matplotlib import colormaps
-from matplotlib.colors import Normalize
-from matplotlib.figure import Figure  # no pyplot: leaves the caller's backend alone
 
 from .constraints import Constraints
 from .geodesy import geodetic_to_enu
@@ -35,6 +32,11 @@ def route_xyz(mission: Mission, origin: GeoOrigin) -> np.ndarray:
 def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path: str | Path, *,
               title: str = "") -> Path:
     """Write the two-panel PNG of `mission` over `proxy` to `path`."""
+    # matplotlib here, not at import: the Rerun plan view shares route_xyz without it.
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure  # no pyplot: leaves the caller's backend alone
+
     route = route_xyz(mission, proxy.origin)
     wps = np.array([[w.x, w.y, w.z] for w in mission.waypoints]).reshape(-1, 3)
     fig = Figure(figsize=(15, 6.2), layout="constrained")

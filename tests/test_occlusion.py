@@ -114,3 +114,24 @@ def test_random_segments_agree_with_shapely_reference():
     ref = np.array([[reference_prism_los(xy, 10.0, o, q) for q in targets] for o in origins])
     assert los.sum() > 100 and (~los).sum() > 100  # both outcomes are exercised
     assert (los == ref).mean() == 1.0
+
+
+def test_numpy_caster_agrees_with_the_compiled_kernel_ray_for_ray():
+    # Small batches are cast in numpy (occlusion.clear_segments), big ones by numba
+    # (ray_kernel): the two must give the same answer for every ray, grazing ones too.
+    from planner.occlusion import _scene, clear_segments
+    from planner.ray_kernel import clear_pairs
+
+    rng = np.random.default_rng(11)
+    proxy = ProxyMap(SQUARE, (BOX, U.__class__(U.bottom + [15, 15, 0], U.top + [15, 15, 0], "U2"),
+                              frustum([[2, 30], [8, 30], [8, 36], [2, 36]], 12.0, 0.4)), ORIGIN)
+    tris, starts, boxes = _scene(proxy, 1e-6)
+    o = np.vstack([rng.uniform([-5, -5, 0], [45, 45, 30], (3000, 3)),
+                   np.repeat([[15.0, 15.0, 10.0], [0.0, 15.0, 10.0]], 200, axis=0)])   # on the roof, level with it
+    q = np.vstack([rng.uniform([-5, -5, 0], [45, 45, 30], (3000, 3)),
+                   rng.uniform([-5, -5, 0], [45, 45, 12], (400, 3))])
+    q[-100:, 2] = 10.0                                                                 # along the roof's plane
+    idx = np.arange(len(o))
+    compiled = clear_pairs(o, q, idx, idx, tris, starts, boxes, 1e-6)
+    assert 0.2 < compiled.mean() < 0.95   # both kinds of answer occur
+    np.testing.assert_array_equal(clear_segments(o, q, tris, starts, boxes, 1e-6, batch=1000), compiled)
