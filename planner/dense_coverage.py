@@ -13,6 +13,7 @@ in line of sight past every polyhedron (planner.occlusion, the ray caster Eq. 4.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import chain
 
 import numba
 import numpy as np
@@ -20,7 +21,7 @@ import shapely
 from scipy.spatial import cKDTree
 
 from .coverage import CONE_TOLERANCE_M
-from .occlusion import _scene, polyhedra_near  # the scene of Eq. 4.1's ray caster, built once
+from .occlusion import _scene  # the scene of Eq. 4.1's ray caster, built once
 from .ray_kernel import clear_among
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
@@ -124,49 +125,76 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     tan_half = np.tan(np.radians(alpha_deg) / 2)
     scene = _scene(proxy, RAY_EPS_M)
 
-    tree = cKDTree(views[:, :2])
-    widest = max(0.0, float((views[:, 2].max() - samples.xyz[:, 2].min()) * tan_half)) + CONE_TOLERANCE_M + 1e-6
     cell = np.floor((samples.xyz[:, :2] - samples.xyz[:, :2].min(0)) / tile_m).astype(np.int64)
     tile = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
     order = np.argsort(tile, kind="stable")
-    tiles = np.split(order, np.flatnonzero(np.diff(tile[order])) + 1)
-    near_of, polys_of = [], []
-    for members in tiles:
-        xyz = samples.xyz[members]
-        lo, hi = xyz[:, :2].min(0), xyz[:, :2].max(0)
-        # The viewpoints within the widest cone of the tile's rectangle (a KD-tree), then those whose own cone reaches it.
-        ball = np.array(tree.query_ball_point((lo + hi) / 2, np.hypot(*(hi - lo)) / 2 + widest), dtype=np.int64)
-        box_gap = np.linalg.norm(np.maximum(0, np.maximum(lo - views[ball, :2], views[ball, :2] - hi)), axis=1)
-        near = np.sort(ball[box_gap <= (views[ball, 2] - xyz[:, 2].min()) * tan_half + CONE_TOLERANCE_M])
-        near_of.append(near)
-        # Only the polyhedra that the rays' bounding rectangle meets can block them.
-        ends = np.concatenate([views[near, :2], xyz[:, :2]])
-        polys_of.append(polyhedra_near(scene[2], ends.min(0), ends.max(0), 1e-3) if len(near) else near)
-    flat = _seen_in_tiles(views, np.ascontiguousarray(samples.xyz[order]), np.ascontiguousarray(samples.normal[order]),
-                          tan_half, *_csr([len(m) for m in tiles]), *_csr_of(near_of), *_csr_of(polys_of), *scene)
-    seen[order] = flat
+    xyz = np.ascontiguousarray(samples.xyz[order])
+    tile_start = np.concatenate([[0], np.flatnonzero(np.diff(tile[order])) + 1, [len(order)]]).astype(np.int64)
+    near_start, near, poly_start, polys = _tile_candidates(xyz, tile_start, views, tan_half, scene[2])
+    widest = float((scene[2][:, 3] - scene[2][:, 0]).max()) if len(scene[2]) else 0.0
+    seen[order] = _seen_in_tiles(views, xyz, np.ascontiguousarray(samples.normal[order]), tan_half, tile_start,
+                                 near_start, near, poly_start, polys, np.ascontiguousarray(scene[2][polys, 0]),
+                                 widest, *scene)
     return seen
 
 
-def _csr(sizes) -> tuple[np.ndarray]:
-    return (np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),)
-
-
-def _csr_of(lists) -> tuple[np.ndarray, np.ndarray]:
-    return _csr([len(v) for v in lists])[0], np.concatenate(lists + [np.zeros(0, np.int64)]).astype(np.int64)
+def _tile_candidates(xyz, tile_start, views, tan_half, boxes, *, bands: int = 16):
+    """Per tile of samples (xyz[tile_start[t]:tile_start[t + 1]]), in CSR form: the
+    viewpoints whose own cone can reach its rectangle, and the polyhedra whose boxes
+    meet the rectangle its rays span (from those viewpoints to its samples) — all tiles
+    at once. Viewpoints are searched in altitude bands (a KD-tree each, the ball as wide
+    as the band's highest cone): a few high viewpoints do not widen every tile's search."""
+    starts = tile_start[:-1]
+    lo, hi = np.minimum.reduceat(xyz[:, :2], starts), np.maximum.reduceat(xyz[:, :2], starts)
+    z_low = np.minimum.reduceat(xyz[:, 2], starts)
+    centre, half_diagonal = (lo + hi) / 2, np.hypot(*(hi - lo).T) / 2
+    of, ball = [], []
+    for band in np.array_split(np.argsort(views[:, 2], kind="stable"), min(bands, len(views))):
+        reach = np.maximum(0.0, views[band, 2].max() - z_low) * tan_half + CONE_TOLERANCE_M + 1e-6
+        found = cKDTree(views[band, :2]).query_ball_point(centre, half_diagonal + reach)
+        counts = np.fromiter(map(len, found), np.int64, len(found))
+        of.append(np.repeat(np.arange(len(found)), counts))
+        ball.append(band[np.fromiter(chain.from_iterable(found), np.int64, int(counts.sum()))])
+    of, ball = np.concatenate(of), np.concatenate(ball)
+    gap = np.linalg.norm(np.maximum(0, np.maximum(lo[of] - views[ball, :2], views[ball, :2] - hi[of])), axis=1)
+    keep = gap <= (views[ball, 2] - z_low[of]) * tan_half + CONE_TOLERANCE_M
+    of, ball = of[keep], ball[keep]
+    ranked = np.lexsort((ball, of))          # by tile, then viewpoint index
+    of, ball = of[ranked], ball[ranked]
+    near_start = np.searchsorted(of, np.arange(len(starts) + 1)).astype(np.int64)
+    # The rays' rectangle: the tile's and its viewpoints' (a tile without any casts nothing).
+    has = np.diff(near_start) > 0
+    r_lo, r_hi = lo.copy(), hi.copy()
+    if len(ball):
+        first = near_start[:-1][has]
+        r_lo[has] = np.minimum(lo[has], np.minimum.reduceat(views[ball, :2], first))
+        r_hi[has] = np.maximum(hi[has], np.maximum.reduceat(views[ball, :2], first))
+    margin = 1e-3
+    poly_tree = shapely.STRtree(shapely.box(boxes[:, 0], boxes[:, 1], boxes[:, 3], boxes[:, 4]))
+    which = np.flatnonzero(has)
+    rows, polys = poly_tree.query(shapely.box(r_lo[which, 0] - margin, r_lo[which, 1] - margin,
+                                              r_hi[which, 0] + margin, r_hi[which, 1] + margin))
+    rows = which[rows]
+    ranked = np.lexsort((boxes[polys, 0], rows))   # by tile, then west edge: a ray needs only a run of them
+    rows, polys = rows[ranked], polys[ranked]
+    poly_start = np.searchsorted(rows, np.arange(len(starts) + 1)).astype(np.int64)
+    return near_start, ball.astype(np.int64), poly_start, polys.astype(np.int64)
 
 
 @numba.njit(cache=True, parallel=True)
-def _seen_in_tiles(views, xyz, normal, tan_half, tile_start, near_start, near, poly_start, polys, tris, starts, boxes):
+def _seen_in_tiles(views, xyz, normal, tan_half, tile_start, near_start, near, poly_start, polys, west, widest,
+                   tris, starts, boxes):
     """Per sample (grouped by tile: tile t holds xyz[tile_start[t]:tile_start[t + 1]],
     its candidate viewpoints near[near_start[t]:...], the polyhedra its rays can meet
-    polys[poly_start[t]:...]): does a viewpoint with it in its cone and in front of its
-    face see it? The nearest in xy (the most nearly overhead, likeliest clear) is cast
-    first. Tiles run on every core; each sample's answer is its own."""
+    polys[poly_start[t]:...] in order of their boxes' west edges `west`, none wider than
+    `widest`): does a viewpoint with it in its cone and in front of its face see it? The
+    nearest in xy (the most nearly overhead, likeliest clear) is cast first. Tiles run
+    on every core; each sample's answer is its own."""
     out = np.zeros(len(xyz), dtype=np.bool_)
     for t in numba.prange(len(tile_start) - 1):
         mine = near[near_start[t]:near_start[t + 1]]
         blockers = polys[poly_start[t]:poly_start[t + 1]]
+        edges = west[poly_start[t]:poly_start[t + 1]]
         for j in range(tile_start[t], tile_start[t + 1]):
             first, first_reach = -1, np.inf
             for i in mine:
@@ -175,15 +203,27 @@ def _seen_in_tiles(views, xyz, normal, tan_half, tile_start, near_start, near, p
                     first, first_reach = i, reach
             if first < 0:
                 continue
-            if clear_among(views[first], xyz[j], tris, starts, boxes, blockers, RAY_EPS_M):
+            if clear_among(views[first], xyz[j], tris, starts, boxes,
+                           _spanned(blockers, edges, views[first], xyz[j], widest), RAY_EPS_M):
                 out[j] = True
                 continue
             for i in mine:
                 if i != first and _candidate_reach(views[i], xyz[j], normal[j], tan_half) < np.inf \
-                        and clear_among(views[i], xyz[j], tris, starts, boxes, blockers, RAY_EPS_M):
+                        and clear_among(views[i], xyz[j], tris, starts, boxes,
+                                        _spanned(blockers, edges, views[i], xyz[j], widest), RAY_EPS_M):
                     out[j] = True
                     break
     return out
+
+
+@numba.njit(cache=True)
+def _spanned(blockers, west, a, b, widest):
+    """The run of `blockers` (sorted by their boxes' west edges `west`) whose boxes can
+    meet segment a-b in x: a box no wider than `widest` starting west of the segment's
+    west end by more than that, or east of its east end, cannot."""
+    lo = np.searchsorted(west, min(a[0], b[0]) - widest - 2 * RAY_EPS_M)
+    hi = np.searchsorted(west, max(a[0], b[0]) + 2 * RAY_EPS_M, side="right")
+    return blockers[lo:hi]
 
 
 @numba.njit(cache=True)
