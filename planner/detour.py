@@ -158,10 +158,16 @@ def farthest_outside(polygon, path_xy: np.ndarray, step: float = 0.05) -> float:
     """How far (m) the polyline `path_xy` gets outside `polygon` (0 if never): its legs
     sampled every `step` metres, ends included."""
     pts = np.asarray(path_xy, float)[:, :2]
+    p, q = pts[:-1], pts[1:]
+    # A leg the polygon covers is 0 m outside all along: only the others are sampled.
+    covered = np.zeros(len(p), dtype=bool)
+    still = np.all(p == q, axis=1)
+    covered[still] = shapely.covers(polygon, shapely.points(q[still]))
+    covered[~still] = shapely.covers(polygon, shapely.linestrings(np.stack([p[~still], q[~still]], axis=1)))
     samples = [pts[:1]]
-    for p, q in zip(pts[:-1], pts[1:]):
-        k = max(1, int(math.ceil(np.hypot(*(q - p)) / step)))
-        samples.append(p + (q - p) * (np.arange(1, k + 1) / k)[:, None])
+    for a, b in zip(p[~covered], q[~covered]):
+        k = max(1, int(math.ceil(np.hypot(*(b - a)) / step)))
+        samples.append(a + (b - a) * (np.arange(1, k + 1) / k)[:, None])
     d = shapely.distance(polygon, shapely.points(np.vstack(samples)))
     return float(d.max()) if len(d) else 0.0
 
