@@ -68,7 +68,8 @@ def polyhedron_triangles(poly: Polyhedron, *, shrink: float = 0.0) -> np.ndarray
 
 
 def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """All surface triangles, per-polyhedron start offsets and axis-aligned boxes; cached
+    """All surface triangles, per-polyhedron start offsets and axis-aligned boxes, the
+    polyhedra in order of their boxes' west edges (not map order); cached
     on the proxy per `shrink` (maps are immutable, and every coverage figure of a plan
     casts against the same scene)."""
     cache = getattr(proxy, "_ray_scenes", None)
@@ -83,8 +84,12 @@ def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.n
         if not tris:
             cache[shrink] = np.zeros((0, 3, 3)), np.zeros(1, np.int64), np.zeros((0, 6))
         else:
-            starts = np.concatenate([[0], np.cumsum([len(t) for t in tris])]).astype(np.int64)
             boxes = np.array([np.concatenate([t.reshape(-1, 3).min(0), t.reshape(-1, 3).max(0)]) for t in tris])
+            # In order of the boxes' west edges: a segment needs only the run of them
+            # its x extent can meet (ray_kernel.clear finds it by bisection).
+            west = np.argsort(boxes[:, 0], kind="stable")
+            tris, boxes = [tris[i] for i in west], boxes[west]
+            starts = np.concatenate([[0], np.cumsum([len(t) for t in tris])]).astype(np.int64)
             cache[shrink] = np.concatenate(tris), starts, boxes
     return cache[shrink]
 

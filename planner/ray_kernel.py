@@ -33,9 +33,27 @@ def segment_hits_triangle(o, d, a, b, c, t_lo, t_hi) -> bool:
 
 
 @numba.njit(cache=True, nogil=True)
-def clear(o, q, tris, starts, boxes, eps) -> bool:
-    """Whether segment o -> q (ends excluded by eps) meets no triangle of the scene."""
-    return clear_among(o, q, tris, starts, boxes, np.arange(len(boxes)), eps)
+def west_run(boxes) -> float:
+    """The widest box (x extent) when the boxes are in order of their west edges, as
+    planner.occlusion builds its scenes; -1 when they are not (then every box is tested)."""
+    widest = 0.0
+    for p in range(len(boxes)):
+        if p and boxes[p, 0] < boxes[p - 1, 0]:
+            return -1.0
+        widest = max(widest, boxes[p, 3] - boxes[p, 0])
+    return widest
+
+
+@numba.njit(cache=True, nogil=True)
+def clear(o, q, tris, starts, boxes, eps, widest) -> bool:
+    """Whether segment o -> q (ends excluded by eps) meets no triangle of the scene. With
+    the boxes in order of their west edges and `widest` (west_run) >= 0, only the run of
+    them whose x extent can meet the segment's is tested."""
+    if widest < 0:
+        return clear_among(o, q, tris, starts, boxes, np.arange(len(boxes)), eps)
+    lo = np.searchsorted(boxes[:, 0], min(o[0], q[0]) - widest - 2 * eps)
+    hi = np.searchsorted(boxes[:, 0], max(o[0], q[0]) + 2 * eps, side="right")
+    return clear_among(o, q, tris, starts, boxes, np.arange(lo, hi), eps)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -56,7 +74,7 @@ def clear_among(o, q, tris, starts, boxes, polys, eps) -> bool:
             if hi < box[a] - eps or lo > box[a + 3] + eps:
                 outside = True
                 break
-        if outside:
+        if outside or not _passes_through(o, d, box, eps):
             continue
         for f in range(starts[p], starts[p + 1]):
             if segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
@@ -64,17 +82,39 @@ def clear_among(o, q, tris, starts, boxes, polys, eps) -> bool:
     return True
 
 
+@numba.njit(cache=True, nogil=True)
+def _passes_through(o, d, box, eps) -> bool:
+    """Whether segment o + t d, t in [0, 1], passes through the box widened by eps (the
+    slab test): a long oblique ray's bounding box meets many boxes its line misses, and
+    each would cost its triangles. Conservative: the box holds every triangle of its
+    polyhedron, so a segment that meets one of them passes."""
+    t0, t1 = 0.0, 1.0
+    for a in range(3):
+        if d[a] == 0.0:   # parallel to this slab: the overlap test already put it inside
+            continue
+        inv = 1.0 / d[a]
+        ta, tb = (box[a] - eps - o[a]) * inv, (box[a + 3] + eps - o[a]) * inv
+        if ta > tb:
+            ta, tb = tb, ta
+        t0, t1 = max(t0, ta), min(t1, tb)
+        if t0 > t1 + 1e-12:
+            return False
+    return True
+
+
 @numba.njit(cache=True, nogil=True)   # callers may cast tiles from several threads at once
 def clear_pairs(origins, targets, pi, pj, tris, starts, boxes, eps):
     out = np.zeros(len(pi), dtype=np.bool_)
+    widest = west_run(boxes)
     for n in range(len(pi)):
-        out[n] = clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps)
+        out[n] = clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps, widest)
     return out
 
 
 @numba.njit(cache=True, parallel=True)
 def clear_pairs_parallel(origins, targets, pi, pj, tris, starts, boxes, eps):
     out = np.zeros(len(pi), dtype=np.bool_)
+    widest = west_run(boxes)
     for n in numba.prange(len(pi)):
-        out[n] = clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps)
+        out[n] = clear(origins[pi[n]], targets[pj[n]], tris, starts, boxes, eps, widest)
     return out
