@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from .coverage import CONE_TOLERANCE_M
 from .occlusion import _scene  # the scene of Eq. 4.1's ray caster, built once
-from .ray_kernel import clear_among
+from .ray_kernel import clear, clear_among, west_run
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 
@@ -31,6 +31,7 @@ OFFSET_M = 0.05        # outward lift of a sample: far beyond the ray caster's 1
 MAX_SAMPLES = 4_000_000  # a km-wide area at 0.5 m would be hundreds of millions: the spacing widens instead
 TILE_SAMPLES = 16      # samples are ray cast in xy tiles this many spacings wide (see seen_by_any)
 RAY_EPS_M = 1e-6      # the ray caster's contact tolerance, as Eq. 4.1 uses it
+FAR_VIEW_M = 40.0     # a viewpoint farther from a tile (xy) has its rays cast against the whole scene
 
 
 @dataclass(frozen=True)
@@ -130,26 +131,30 @@ def seen_by_any(proxy: ProxyMap, viewpoints: np.ndarray, samples: SurfaceSamples
     order = np.argsort(tile, kind="stable")
     xyz = np.ascontiguousarray(samples.xyz[order])
     tile_start = np.concatenate([[0], np.flatnonzero(np.diff(tile[order])) + 1, [len(order)]]).astype(np.int64)
-    near_start, near, poly_start, polys = _tile_candidates(xyz, tile_start, views, tan_half, scene[2])
-    widest = float((scene[2][:, 3] - scene[2][:, 0]).max()) if len(scene[2]) else 0.0
+    near_start, near, far, poly_start, polys = _tile_candidates(xyz, tile_start, views, tan_half, scene[2])
+    widest = west_run(scene[2])
     seen[order] = _seen_in_tiles(views, xyz, np.ascontiguousarray(samples.normal[order]), tan_half, tile_start,
-                                 near_start, near, poly_start, polys, np.ascontiguousarray(scene[2][polys, 0]),
+                                 near_start, near, far, poly_start, polys, np.ascontiguousarray(scene[2][polys, 0]),
                                  widest, *scene)
     return seen
 
 
-def _tile_candidates(xyz, tile_start, views, tan_half, boxes, *, bands: int = 16):
+def _tile_candidates(xyz, tile_start, views, tan_half, boxes):
     """Per tile of samples (xyz[tile_start[t]:tile_start[t + 1]]), in CSR form: the
-    viewpoints whose own cone can reach its rectangle, and the polyhedra whose boxes
-    meet the rectangle its rays span (from those viewpoints to its samples) — all tiles
-    at once. Viewpoints are searched in altitude bands (a KD-tree each, the ball as wide
+    viewpoints whose own cone can reach its rectangle, whether each is far from it
+    (over FAR_VIEW_M), and the polyhedra whose boxes meet the rectangle its rays to the
+    near ones span — all tiles at once. Viewpoints are searched in altitude bands (a KD-tree each, the ball as wide
     as the band's highest cone): a few high viewpoints do not widen every tile's search."""
     starts = tile_start[:-1]
     lo, hi = np.minimum.reduceat(xyz[:, :2], starts), np.maximum.reduceat(xyz[:, :2], starts)
     z_low = np.minimum.reduceat(xyz[:, 2], starts)
     centre, half_diagonal = (lo + hi) / 2, np.hypot(*(hi - lo).T) / 2
     of, ball = [], []
-    for band in np.array_split(np.argsort(views[:, 2], kind="stable"), min(bands, len(views))):
+    # Bands of altitudes within a factor 2^(1/4) of each other: a band's ball fetches few
+    # viewpoints its members' own cones would not reach.
+    band_of = np.floor(4 * np.log2(np.maximum(views[:, 2] - z_low.min(), 1.0))).astype(np.int64)
+    by_band = np.argsort(band_of, kind="stable")
+    for band in np.split(by_band, np.flatnonzero(np.diff(band_of[by_band])) + 1):
         reach = np.maximum(0.0, views[band, 2].max() - z_low) * tan_half + CONE_TOLERANCE_M + 1e-6
         found = cKDTree(views[band, :2]).query_ball_point(centre, half_diagonal + reach)
         counts = np.fromiter(map(len, found), np.int64, len(found))
@@ -158,17 +163,18 @@ def _tile_candidates(xyz, tile_start, views, tan_half, boxes, *, bands: int = 16
     of, ball = np.concatenate(of), np.concatenate(ball)
     gap = np.linalg.norm(np.maximum(0, np.maximum(lo[of] - views[ball, :2], views[ball, :2] - hi[of])), axis=1)
     keep = gap <= (views[ball, 2] - z_low[of]) * tan_half + CONE_TOLERANCE_M
-    of, ball = of[keep], ball[keep]
+    of, ball, gap = of[keep], ball[keep], gap[keep]
     ranked = np.lexsort((ball, of))          # by tile, then viewpoint index
-    of, ball = of[ranked], ball[ranked]
+    of, ball, far = of[ranked], ball[ranked], gap[ranked] > FAR_VIEW_M
     near_start = np.searchsorted(of, np.arange(len(starts) + 1)).astype(np.int64)
-    # The rays' rectangle: the tile's and its viewpoints' (a tile without any casts nothing).
+    # The rays' rectangle: the tile's and its near viewpoints' (a tile without any casts
+    # nothing; rays to far viewpoints are cast against the whole scene instead).
     has = np.diff(near_start) > 0
     r_lo, r_hi = lo.copy(), hi.copy()
     if len(ball):
         first = near_start[:-1][has]
-        r_lo[has] = np.minimum(lo[has], np.minimum.reduceat(views[ball, :2], first))
-        r_hi[has] = np.maximum(hi[has], np.maximum.reduceat(views[ball, :2], first))
+        r_lo[has] = np.minimum(lo[has], np.minimum.reduceat(np.where(far[:, None], lo[of], views[ball, :2]), first))
+        r_hi[has] = np.maximum(hi[has], np.maximum.reduceat(np.where(far[:, None], hi[of], views[ball, :2]), first))
     margin = 1e-3
     poly_tree = shapely.STRtree(shapely.box(boxes[:, 0], boxes[:, 1], boxes[:, 3], boxes[:, 4]))
     which = np.flatnonzero(has)
@@ -178,42 +184,49 @@ def _tile_candidates(xyz, tile_start, views, tan_half, boxes, *, bands: int = 16
     ranked = np.lexsort((boxes[polys, 0], rows))   # by tile, then west edge: a ray needs only a run of them
     rows, polys = rows[ranked], polys[ranked]
     poly_start = np.searchsorted(rows, np.arange(len(starts) + 1)).astype(np.int64)
-    return near_start, ball.astype(np.int64), poly_start, polys.astype(np.int64)
+    return near_start, ball.astype(np.int64), far, poly_start, polys.astype(np.int64)
 
 
 @numba.njit(cache=True, parallel=True)
-def _seen_in_tiles(views, xyz, normal, tan_half, tile_start, near_start, near, poly_start, polys, west, widest,
+def _seen_in_tiles(views, xyz, normal, tan_half, tile_start, near_start, near, far, poly_start, polys, west, widest,
                    tris, starts, boxes):
     """Per sample (grouped by tile: tile t holds xyz[tile_start[t]:tile_start[t + 1]],
-    its candidate viewpoints near[near_start[t]:...], the polyhedra its rays can meet
-    polys[poly_start[t]:...] in order of their boxes' west edges `west`, none wider than
-    `widest`): does a viewpoint with it in its cone and in front of its face see it? The
-    nearest in xy (the most nearly overhead, likeliest clear) is cast first. Tiles run
-    on every core; each sample's answer is its own."""
+    its candidate viewpoints near[near_start[t]:...] (far[...]: far from the tile), the
+    polyhedra its rays to the near ones can meet polys[poly_start[t]:...] in order of
+    their boxes' west edges `west`, none wider than `widest`): does a viewpoint with it
+    in its cone and in front of its face see it? The nearest in xy (the most nearly
+    overhead, likeliest clear) is cast first; a ray to a far viewpoint against the whole
+    scene (in west-edge order too). Tiles run on every core; each sample's answer is its own."""
     out = np.zeros(len(xyz), dtype=np.bool_)
     for t in numba.prange(len(tile_start) - 1):
-        mine = near[near_start[t]:near_start[t + 1]]
         blockers = polys[poly_start[t]:poly_start[t + 1]]
         edges = west[poly_start[t]:poly_start[t + 1]]
         for j in range(tile_start[t], tile_start[t + 1]):
             first, first_reach = -1, np.inf
-            for i in mine:
-                reach = _candidate_reach(views[i], xyz[j], normal[j], tan_half)
+            for k in range(near_start[t], near_start[t + 1]):
+                reach = _candidate_reach(views[near[k]], xyz[j], normal[j], tan_half)
                 if reach < first_reach:
-                    first, first_reach = i, reach
+                    first, first_reach = k, reach
             if first < 0:
                 continue
-            if clear_among(views[first], xyz[j], tris, starts, boxes,
-                           _spanned(blockers, edges, views[first], xyz[j], widest), RAY_EPS_M):
+            if _sees(views[near[first]], xyz[j], far[first], blockers, edges, widest, tris, starts, boxes):
                 out[j] = True
                 continue
-            for i in mine:
-                if i != first and _candidate_reach(views[i], xyz[j], normal[j], tan_half) < np.inf \
-                        and clear_among(views[i], xyz[j], tris, starts, boxes,
-                                        _spanned(blockers, edges, views[i], xyz[j], widest), RAY_EPS_M):
+            for k in range(near_start[t], near_start[t + 1]):
+                if k != first and _candidate_reach(views[near[k]], xyz[j], normal[j], tan_half) < np.inf \
+                        and _sees(views[near[k]], xyz[j], far[k], blockers, edges, widest, tris, starts, boxes):
                     out[j] = True
                     break
     return out
+
+
+@numba.njit(cache=True)
+def _sees(view, point, far, blockers, edges, widest, tris, starts, boxes):
+    """Line of sight from view to point: against the tile's blockers the segment's x
+    extent can meet, or, for a far viewpoint, against the whole scene."""
+    if far:
+        return clear(view, point, tris, starts, boxes, RAY_EPS_M, widest)
+    return clear_among(view, point, tris, starts, boxes, _spanned(blockers, edges, view, point, widest), RAY_EPS_M)
 
 
 @numba.njit(cache=True)
