@@ -41,14 +41,16 @@ def polygon_triangles(xy: np.ndarray, *, what: str = "polygon") -> np.ndarray:
 def _inset_ring(xy: np.ndarray, d: float) -> np.ndarray:
     """Move every vertex of a simple ring d inwards along its corner's bisector (a miter
     offset: the same vertex count, each edge moved d inwards)."""
-    area2 = np.sum(xy[:, 0] * np.roll(xy[:, 1], -1) - np.roll(xy[:, 0], -1) * xy[:, 1])
-    e_next = np.roll(xy, -1, 0) - xy
-    e_next /= np.linalg.norm(e_next, axis=1, keepdims=True)
-    left = np.column_stack([-e_next[:, 1], e_next[:, 0]]) * np.sign(area2)  # inward edge normals
-    n_prev, n_next = np.roll(left, 1, 0), left
-    miter = n_prev + n_next
-    miter /= np.linalg.norm(miter, axis=1, keepdims=True)
-    return xy + miter * (d / np.sum(miter * n_next, axis=1))[:, None]
+    n = len(xy)
+    nxt, prv = np.arange(1, n + 1) % n, np.arange(-1, n - 1) % n   # np.roll's neighbours, as indices (cheaper)
+    area2 = np.sum(xy[:, 0] * xy[nxt, 1] - xy[nxt, 0] * xy[:, 1])
+    e_next = xy[nxt] - xy
+    e_next /= np.sqrt(e_next[:, 0] ** 2 + e_next[:, 1] ** 2)[:, None]
+    left = np.empty_like(e_next)   # inward edge normals
+    left[:, 0], left[:, 1] = -e_next[:, 1] * np.sign(area2), e_next[:, 0] * np.sign(area2)
+    miter = left[prv] + left
+    miter /= np.sqrt(miter[:, 0] ** 2 + miter[:, 1] ** 2)[:, None]
+    return xy + miter * (d / (miter[:, 0] * left[:, 0] + miter[:, 1] * left[:, 1]))[:, None]
 
 
 def polyhedron_triangles(poly: Polyhedron, *, shrink: float = 0.0) -> np.ndarray:
