@@ -164,10 +164,18 @@ def _hits(o, d, tri, t_lo, t_hi) -> np.ndarray:
             (t > t_lo) & (t < t_hi)
 
 
+def _runs(first: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(row, k) of every k in first[row] <= k < last[row]."""
+    counts = np.maximum(last - first, 0)
+    row = np.repeat(np.arange(len(first)), counts)
+    return row, np.repeat(first, counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+
+
 def clear_segments(o, q, tris, starts, boxes, eps, *, batch: int = 500_000) -> np.ndarray:
     """(n,) whether each segment o[i] -> q[i] (ends excluded by eps) meets no triangle of
     the scene: ray_kernel.clear_pairs in numpy, the same box and triangle tests, for
-    batches too small to be worth numba's start."""
+    batches too small to be worth numba's start. In a west-ordered scene (_scene) each
+    segment is paired only with the run of boxes its x extent can meet, as the kernel does."""
     o, q = np.asarray(o, float).reshape(-1, 3), np.asarray(q, float).reshape(-1, 3)
     clear = np.ones(len(o), dtype=bool)
     d = q - o
@@ -177,12 +185,20 @@ def clear_segments(o, q, tris, starts, boxes, eps, *, batch: int = 500_000) -> n
         return clear
     lo, hi = np.minimum(o, q), np.maximum(o, q)
     t_lo, t_hi = eps / length, 1.0 - eps / length
-    for rows in np.array_split(live, len(live) * len(boxes) // batch + 1):
-        near = ((hi[rows, None, :] >= boxes[None, :, :3] - eps) & (lo[rows, None, :] <= boxes[None, :, 3:] + eps)).all(2)
-        ray, poly = np.nonzero(near)
-        counts = starts[poly + 1] - starts[poly]
-        ray = np.repeat(rows[ray], counts)
-        face = np.repeat(starts[poly], counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    west = boxes[:, 0]
+    ordered = bool(np.all(west[1:] >= west[:-1]))
+    widest = float((boxes[:, 3] - boxes[:, 0]).max())
+    for rows in np.array_split(live, len(live) * (1 if ordered else len(boxes)) // batch + 1):
+        if ordered:
+            at, poly = _runs(np.searchsorted(west, lo[rows, 0] - widest - 2 * eps),
+                             np.searchsorted(west, hi[rows, 0] + 2 * eps, side="right"))
+        else:
+            at, poly = (a.ravel() for a in np.meshgrid(np.arange(len(rows)), np.arange(len(boxes)), indexing="ij"))
+        ray = rows[at]
+        near = ((hi[ray] >= boxes[poly, :3] - eps) & (lo[ray] <= boxes[poly, 3:] + eps)).all(1)
+        ray, poly = ray[near], poly[near]
+        pair, face = _runs(starts[poly], starts[poly + 1])
+        ray = ray[pair]
         hit = _hits(o[ray], d[ray], tris[face], t_lo[ray], t_hi[ray])
         clear[ray[hit]] = False
     return clear

@@ -135,3 +135,10 @@ def test_numpy_caster_agrees_with_the_compiled_kernel_ray_for_ray():
     compiled = clear_pairs(o, q, idx, idx, tris, starts, boxes, 1e-6)
     assert 0.2 < compiled.mean() < 0.95   # both kinds of answer occur
     np.testing.assert_array_equal(clear_segments(o, q, tris, starts, boxes, 1e-6, batch=1000), compiled)
+    # A scene out of west-edge order: both fall back to testing every box, same answers.
+    back = np.argsort(-boxes[:, 0], kind="stable")
+    counts = np.diff(starts)[back]
+    faces = np.concatenate([np.arange(starts[p], starts[p + 1]) for p in back])
+    shuffled = (tris[faces], np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), boxes[back])
+    np.testing.assert_array_equal(clear_pairs(o, q, idx, idx, *shuffled, 1e-6), compiled)
+    np.testing.assert_array_equal(clear_segments(o, q, *shuffled, 1e-6, batch=1000), compiled)
