@@ -39,6 +39,7 @@ from planner.proxy import ProxyMap
 
 from .adapter import Adapter, adapter_for, set_custom_mode
 from .connection import ConnectFailed, autopilot_name, connect, route_mavsdk_log
+from .executor import roomy_default_executor
 from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .foxglove import FoxgloveView
@@ -57,6 +58,10 @@ LINK_SILENCE_MIN_WALL_S = 1.0   # shorter gaps are a busy host, not a lost link
 AWAKE_WALL_S = 0.5              # the link is judged only by a story loop that ran this recently
 PROBE_AFTER_WALL_S = 0.2        # ask the liveness probe once telemetry pauses this long
 UPLOAD_WALL_S_PER_ITEM = 0.1
+# A step's deadline is vehicle time, but a command's round trip is wall time (MAVSDK
+# resends an unanswered command after half a second): at a high speed-up a lost ack
+# would eat the whole deadline. A step is failed on vehicle time only after this long.
+COMMAND_WALL_GRACE_S = 2.0
 # Wall seconds an abort gives the autopilot to take its command and show it: whoever sent
 # the stop signal may not wait long (`docker stop` sends SIGKILL 10 s after SIGTERM).
 ABANDON_WALL_S = 3.0
@@ -333,7 +338,9 @@ class _Story:
                     self.report("link_lost")
                     await self.tel.next_update(0.2)
                     continue
-                if (task is None or task.done()) and (until is None or until()):
+                reached = until is not None and until()
+                # The vehicle's own state is the truth: armed is armed, its ack late or not.
+                if (task is None or task.done() or reached) and (until is None or reached):
                     break
                 why = self.violation() or (abort_if() if abort_if else None)
                 if why:
@@ -343,7 +350,7 @@ class _Story:
                     start_t = s.t_s
                 waited = 0.0 if start_t is None else s.t_s - start_t
                 wall_waited = time.monotonic() - wall_start - (self.silent_wall_s - silent_before)
-                if waited > deadline_s or wall_waited > wall_limit:
+                if (waited > deadline_s and wall_waited > COMMAND_WALL_GRACE_S) or wall_waited > wall_limit:
                     raise FlightError(name, f"did not happen within {deadline_s:.0f} s of "
                                             f"vehicle time; {s.describe()}")
                 self.report(name)
@@ -536,6 +543,7 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     check_mission_flyable(mission, limits or FlightLimits(autopilot=autopilot or "px4"))
     wall_start = time.monotonic()
     out = Path(out)
+    roomy_default_executor()   # MAVSDK's calls queue for its threads otherwise
     route_mavsdk_log()
     recorder = Recorder(out, view=FoxgloveView(mission, trees))
     status, reason, detected = "failed", "", autopilot or "unknown"

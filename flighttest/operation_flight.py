@@ -40,6 +40,7 @@ from planner.proxy import GeoOrigin, ProxyError, ProxyMap
 
 from .backends import BACKENDS, CONTAINERS, backend_name, require_container_engine, simulator_log, sitl
 from .connection import check_url
+from .executor import roomy_default_executor
 from .flight import Deadlines, FlightResult, fly_mission
 from .interrupts import stop_signal_of
 from .mission_check import FlightLimits, check_mission_flyable
@@ -271,6 +272,7 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
     lanes = vehicle_lanes(flights, mode)
     if not (math.isfinite(speedup) and speedup > 0):
         raise OperationError(f"speedup must be a positive number, got {speedup!r}")
+    roomy_default_executor()   # several vehicles' MAVSDK calls and SITL starts at once
     backends = lane_backends(backend, list(lanes))
     limits = limits or FlightLimits(autopilot=autopilot)
     for f in flights:

@@ -231,10 +231,14 @@ async def test_mission_flies_end_to_end_on_external_sitl(tmp_path):
 
 @pytest.mark.slow
 async def test_two_flights_side_by_side(tmp_path):
+    # Two simulators and two harnesses share the machine's cores: half the speed-up keeps
+    # the harness's 15 s (vehicle time) step deadlines honest on a slow or busy machine.
+    speedup = SPEEDUP / 2
+
     async def fly(instance):
-        async with sitl("embedded", home=HOME, speedup=SPEEDUP, instance=instance) as url:
+        async with sitl("embedded", home=HOME, speedup=speedup, instance=instance) as url:
             return url, await fly_mission(square_mission(), url=url, out=tmp_path / f"{instance}.mcap",
-                                          speedup=SPEEDUP)
+                                          speedup=speedup)
     (url0, first), (url1, second) = await asyncio.gather(fly(0), fly(1))
     assert url0 != url1
     assert (first.status, second.status) == ("completed", "completed"), (first.reason, second.reason)

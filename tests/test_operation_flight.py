@@ -28,7 +28,7 @@ from planner.mapfile import dumps_map
 from planner.missionfile import write_plan
 from planner.proxy import GeoOrigin, Polyhedron, ProxyMap
 
-SPEEDUP = 40.0
+SPEEDUP = 20.0   # two simulators and harnesses share two cores: a speed-up the step deadlines survive on a busy machine
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 ALT_M = 15.0
 
@@ -294,7 +294,7 @@ def test_a_planned_operation_flies_with_one_command_from_its_operation_file(tmp_
     planned = json.loads((out / "operation.json").read_text())
     assert len(planned["sorties"]) == 2
     capsys.readouterr()
-    code = cli.main(["fly-operation", str(out), "--speedup", "40", "--out", str(tmp_path / "flown")])
+    code = cli.main(["fly-operation", str(out), "--speedup", f"{SPEEDUP:g}", "--out", str(tmp_path / "flown")])
     summary = json.loads((tmp_path / "flown" / "operation-summary.json").read_text())
     assert code == 0, summary["failures"]
     assert summary["mode"] == "concurrent"

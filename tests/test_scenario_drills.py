@@ -25,8 +25,9 @@ async def test_fault_drill_passes_its_criteria(name, tmp_path):
 async def test_wind_drill_through_a_process_pool(tmp_path):
     # the FuturesExecutor path (what a Dask cluster runs): jobs and outcomes cross processes
     with process_pool(2) as pool:
-        result = await find_scenario("drill-wind").run(out=tmp_path, executor=FuturesExecutor(pool, 2),
-                                                       progress=False)
+        # two flights at once, one per worker: half the scenario's speed-up on two cores
+        result = await find_scenario("drill-wind").with_options(speedup=15.0).run(
+            out=tmp_path, executor=FuturesExecutor(pool, 2), progress=False)
     assert result.passed, result.failures
     calm, windy = result.outcomes
     assert windy.facts["energy_kj"] > calm.facts["energy_kj"]

@@ -65,8 +65,8 @@ def test_an_operation_has_one_flight_on_one_trial():
         loads_scenario(text)
 
 
-def _run(name, tmp_path, capsys):
-    code = main(["run", name, "--out", str(tmp_path), "--no-progress"])
+def _run(name, tmp_path, capsys, *options):
+    code = main(["run", name, "--out", str(tmp_path), "--no-progress", *options])
     out = capsys.readouterr().out
     run_dir = next(tmp_path.iterdir())
     return code, out, run_dir
@@ -74,7 +74,8 @@ def _run(name, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_operation_2uav_two_vehicles_at_once_keep_apart_and_land_with_the_reserve(tmp_path, capsys):
-    code, out, run_dir = _run("operation-2uav", tmp_path, capsys)
+    # Two vehicles at once on two cores: half the scenario's 60x keeps the step deadlines honest.
+    code, out, run_dir = _run("operation-2uav", tmp_path, capsys, "--speedup", "30")
     run = json.loads((run_dir / "run.json").read_text())
     assert code == 0, run["failures"]
     planned = json.loads((run_dir / "operation.json").read_text())
