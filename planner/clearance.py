@@ -400,12 +400,16 @@ def _nearest_pair(p, q, lo, hi, solids: Solids, horizon: float) -> tuple[float, 
     lowest leg and polyhedron). Pairs are searched within a reach that grows fourfold
     until it holds one, then every pair whose box gap is under the best distance found
     is measured: a pair farther in box gap cannot be nearer."""
-    # The legs in a tree and the polyhedra, widened by the reach, as the queries: a
-    # growing reach re-asks the polyhedra, not every leg.
-    leg_tree = shapely.STRtree(_xy_boxes(lo, hi))
+    # The fewer side asks the other's tree, its boxes widened by the reach: a leg or two
+    # (the harness's collision check, every fix) the polyhedra's tree; a flown track of
+    # thousands of legs a tree of its legs, so a growing reach re-asks the polyhedra.
+    leg_tree = shapely.STRtree(_xy_boxes(lo, hi)) if len(lo) > solids.n else None
 
     def pairs(reach: float):
-        polys, legs = leg_tree.query(_xy_boxes(solids.box[:, :3], solids.box[:, 3:], reach))
+        if leg_tree is None:
+            legs, polys = solids.tree.query(_xy_boxes(lo, hi, reach))
+        else:
+            polys, legs = leg_tree.query(_xy_boxes(solids.box[:, :3], solids.box[:, 3:], reach))
         return _within(lo, hi, solids, legs, polys, reach)
 
     reach = max(2.0 * horizon, 1.0)
