@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 
 from .coverage import CONE_TOLERANCE_M
 from .occlusion import _scene  # the scene of Eq. 4.1's ray caster, built once
-from .ray_kernel import clear, clear_among, west_run
+from .ray_kernel import clear, clear_among, west_run, west_span
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 
@@ -232,10 +232,8 @@ def _sees(view, point, far, blockers, edges, widest, tris, starts, boxes):
 @numba.njit(cache=True)
 def _spanned(blockers, west, a, b, widest):
     """The run of `blockers` (sorted by their boxes' west edges `west`) whose boxes can
-    meet segment a-b in x: a box no wider than `widest` starting west of the segment's
-    west end by more than that, or east of its east end, cannot."""
-    lo = np.searchsorted(west, min(a[0], b[0]) - widest - 2 * RAY_EPS_M)
-    hi = np.searchsorted(west, max(a[0], b[0]) + 2 * RAY_EPS_M, side="right")
+    meet segment a-b in x (ray_kernel.west_span)."""
+    lo, hi = west_span(west, a, b, widest, RAY_EPS_M)
     return blockers[lo:hi]
 
 

@@ -51,9 +51,17 @@ def clear(o, q, tris, starts, boxes, eps, widest) -> bool:
     them whose x extent can meet the segment's is tested."""
     if widest < 0:
         return clear_among(o, q, tris, starts, boxes, np.arange(len(boxes)), eps)
-    lo = np.searchsorted(boxes[:, 0], min(o[0], q[0]) - widest - 2 * eps)
-    hi = np.searchsorted(boxes[:, 0], max(o[0], q[0]) + 2 * eps, side="right")
+    lo, hi = west_span(boxes[:, 0], o, q, widest, eps)
     return clear_among(o, q, tris, starts, boxes, np.arange(lo, hi), eps)
+
+
+@numba.njit(cache=True, nogil=True)
+def west_span(west, a, b, widest, eps):
+    """(lo, hi): the run west[lo:hi] of boxes (sorted by their west edges, none wider than
+    `widest`) whose x extent can meet segment a-b's, widened by eps each way."""
+    lo = np.searchsorted(west, min(a[0], b[0]) - widest - 2 * eps)
+    hi = np.searchsorted(west, max(a[0], b[0]) + 2 * eps, side="right")
+    return lo, hi
 
 
 @numba.njit(cache=True, nogil=True)
