@@ -107,7 +107,7 @@ def next_system_id() -> int:
 async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
                speedup: float = 1.0, instance: int = 0, vehicle: str = "mavic2-ea",
                wind=None, faults=(), autopilot: str = "px4", params=(),
-               log_path=None, map_path=None) -> AsyncIterator[SitlUrl]:
+               log_path=None, map_path=None, stream_share: float = 1.0) -> AsyncIterator[SitlUrl]:
     """Run a SITL for the duration of the block and yield the MAVSDK URL to fly
     (pass its `process_exit` to `fly_mission` so a dead simulator is told from a lost link).
 
@@ -117,9 +117,12 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
     container does) and `params` ((name, value) pairs it boots with, after the persona's
     own) and `log_path` (where its stderr is kept, e.g. beside the flight's MCAP, and
     quoted when it dies) and `map_path` (a map.json whose polyhedra the simulator makes
-    solid: flying into one is a crash) apply to the embedded simulator only."""
+    solid: flying into one is a crash) and `stream_share` (the fraction of one ground
+    station's telemetry intake this vehicle may take: 1/K for each of K vehicles flown
+    at once from one process) apply to the embedded simulator only."""
     if backend == "embedded":
-        async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path, map_path) as url:
+        async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path, map_path,
+                             stream_share) as url:
             yield url
     elif backend in CONTAINERS:
         async with _container(CONTAINERS[backend], home, speedup, instance) as url:
@@ -136,8 +139,9 @@ def simulator_log(mcap_path) -> Path:
 
 @asynccontextmanager
 async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path,
-                    map_path) -> AsyncIterator[SitlUrl]:
+                    map_path, stream_share) -> AsyncIterator[SitlUrl]:
     from .sim import SimConfig, Wind, start_sitl  # the simulator is only needed here
+    from .sim.config import STREAM_BUDGET_HZ
 
     # port 0: the simulator binds a port of its own, reports it, and answers whoever calls
     # it first: this harness, through udpout:// — no port is probed here and re-bound later.
@@ -146,7 +150,8 @@ async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log
                        port=0, speedup=speedup, vehicle=vehicle, system_id=system_id,
                        wind=wind or Wind(), faults=tuple(faults), autopilot=autopilot,
                        params=embedded_boot_params(autopilot) + tuple(params),
-                       map_path=str(map_path) if map_path else "")
+                       map_path=str(map_path) if map_path else "",
+                       stream_budget_hz=STREAM_BUDGET_HZ * min(1.0, max(stream_share, 0.01)))
     process = await asyncio.to_thread(start_sitl, config, log_path=log_path)  # waits for its READY line
     try:
         yield SitlUrl(process.url, process.exit_reason, system_id, process.pid)

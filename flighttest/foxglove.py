@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from planner.geodesy import geodetic_to_enu
+from planner.geodesy import geodetic_to_enu, point_to_enu
 from planner.mission import Mission
 from planner.proxy import GeoOrigin, ProxyMap
 from planner.terrain import ground_amsl
@@ -137,7 +137,7 @@ def scene_update(mission: Mission, proxy: ProxyMap | None) -> dict:
 def _map_point(lat: float, lon: float, amsl: float, mission: Mission, origin: GeoOrigin | None) -> np.ndarray:
     if origin is None:  # the map frame is the home frame
         origin = GeoOrigin(mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
-    return geodetic_to_enu(origin, np.array([[lat, lon, amsl]]))[0]
+    return np.array(point_to_enu(origin, lat, lon, amsl))
 
 
 def route_geojson(mission: Mission) -> dict:

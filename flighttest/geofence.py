@@ -12,7 +12,7 @@ from mavsdk.plugins.mission_raw import MissionItem
 from shapely import contains_xy
 from shapely.geometry import Point, Polygon
 
-from planner.geodesy import geodetic_to_enu
+from planner.geodesy import geodetic_to_enu, point_to_enu
 from planner.mission import Mission
 from planner.proxy import GeoOrigin
 
@@ -44,7 +44,7 @@ class FenceWatch:
 
     def advance(self, t_s: float, lat_deg: float, lon_deg: float, *, airborne: bool = True) -> "Breach | None":
         if self.breach is None and airborne and math.isfinite(lat_deg) and math.isfinite(lon_deg):
-            x, y = geodetic_to_enu(self.origin, [[lat_deg, lon_deg, 0.0]])[0, :2]
+            x, y, _ = point_to_enu(self.origin, lat_deg, lon_deg, 0.0)
             if not contains_xy(self.polygon, x, y):
                 self.breach = Breach(t_s, lat_deg, lon_deg, float(self.polygon.distance(Point(x, y))))
         return self.breach

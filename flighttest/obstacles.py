@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.clearance import path_clearance, solids_of
-from planner.geodesy import geodetic_to_enu
+from planner.geodesy import point_to_enu
 from planner.proxy import ProxyMap
 from planner.terrain import ground_amsl
 
@@ -103,7 +103,7 @@ class TrackWatch:
         happens (then kept). Fixes on the ground only move the starting point."""
         if self.collision is not None or not all(map(math.isfinite, (t_s, lat_deg, lon_deg, amsl_m))):
             return self.collision
-        x, y, _ = geodetic_to_enu(self.obstacles.proxy.origin, [[lat_deg, lon_deg, amsl_m]])[0]
+        x, y, _ = point_to_enu(self.obstacles.proxy.origin, lat_deg, lon_deg, amsl_m)
         here = self.obstacles.map_point(x, y, amsl_m)
         if airborne and self._last is not None and 0.0 <= t_s - self._last[0] <= self.MAX_FIX_GAP_S:
             self.collision = self.obstacles.hit(self._last[1], here, self.radius_m)

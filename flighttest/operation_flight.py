@@ -388,7 +388,8 @@ class _Operation:
             try:
                 url = await stack.enter_async_context(sitl(
                     where, home=home, speedup=self.speedup, instance=instance, vehicle=self.vehicle_profile,
-                    autopilot=self.autopilot, log_path=simulator_log(out), map_path=self.map_path))
+                    autopilot=self.autopilot, log_path=simulator_log(out), map_path=self.map_path,
+                    stream_share=1.0 / len(self.backends)))   # this process takes in every vehicle's telemetry
             except RuntimeError as exc:   # SitlError, BackendUnavailable: nothing flew
                 self.tell(f"vehicle {vehicle}: {flight.name} not flown: {exc}")
                 return FlownFlight(flight, vehicle, "error", f"SITL did not start: {exc}")

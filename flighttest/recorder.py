@@ -11,11 +11,11 @@ its last chunk.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import msgspec
 from mcap.exceptions import EndOfFile
 from mcap.records import Attachment, Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
@@ -27,11 +27,10 @@ from .schemas import FOXGLOVE_TIMESTAMPED, TOPICS
 CHUNK_BYTES = 64 * 1024
 
 
-def _finite(value):
-    """JSON has no NaN: MAVLink's "unknown" NaNs are written as null."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+# JSON has no NaN: msgspec writes MAVLink's "unknown" NaNs (and infinities) as null,
+# at any depth, and encodes several times faster than json.dumps (every sample of every
+# vehicle goes through here, on the thread that also takes MAVSDK's callbacks).
+_encode = msgspec.json.Encoder(enc_hook=lambda value: value.item()).encode   # numpy scalars
 
 
 class Recorder:
@@ -95,12 +94,12 @@ class Recorder:
             return False
         self._last_ns[topic] = vehicle_ns
         log_ns = self.utc_at_zero_ns + vehicle_ns
-        body = {key: _finite(value) for key, value in payload.items()}
+        body = dict(payload)
         body["t"] = vehicle_ns / 1e9
         if topic in FOXGLOVE_TIMESTAMPED:
             body["timestamp"] = {"sec": log_ns // 1_000_000_000, "nsec": log_ns % 1_000_000_000}
         self._writer.add_message(self._channels[topic], log_time=log_ns,
-                                 publish_time=time.time_ns(), data=json.dumps(body).encode())
+                                 publish_time=time.time_ns(), data=_encode(body))
         self.counts[topic] += 1
         return True
 

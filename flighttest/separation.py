@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
-from planner.geodesy import geodetic_to_enu
+from planner.geodesy import point_to_enu
 from planner.proxy import GeoOrigin
 from planner.separation import HORIZONTAL_M as DEFAULT_HORIZONTAL_M, VERTICAL_M as DEFAULT_VERTICAL_M
 
@@ -187,7 +187,7 @@ class SeparationMonitor:
         if not all(map(math.isfinite, here)):
             return
         wall = time.monotonic()
-        xyz = tuple(float(v) for v in geodetic_to_enu(self.origin, [here])[0])
+        xyz = point_to_enu(self.origin, *here)
         fix = Fix(vehicle, flight, state.t_s, self.clock(), wall, *here, xyz, state.in_air)
         self._fixes[vehicle] = fix
         for other in list(self._fixes.values()):

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 # The callback form of the plugin (the asyncio wrapper's generator wakes the event loop
 # once per message): its callback runs on MAVSDK's thread.
+import msgspec
 from mavsdk.plugins.mavlink_direct import MavlinkDirect
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from pymavlink.quaternion import QuaternionBase
@@ -132,6 +133,19 @@ class VehicleState:
                 f"{self.landed_state.lower()}, altitude {alt} above home, battery {battery}, "
                 f"mission item {self.mission_current}/{self.mission_total}, "
                 f"t={self.t_s:.1f} s; last status text: {text}")
+
+
+_decode = msgspec.json.Decoder().decode
+
+
+def _fields(text: str) -> dict:
+    """A raw message's fields from MAVSDK's JSON: msgspec (several times faster: every
+    message of every vehicle is decoded on the thread that also takes MAVSDK's
+    callbacks), the standard library where the text is not strict JSON (NaN)."""
+    try:
+        return _decode(text)
+    except msgspec.DecodeError:
+        return json.loads(text)
 
 
 class Telemetry:
@@ -299,7 +313,7 @@ class Telemetry:
             self._foreign_system(message.system_id)
             return False, False
         if name == "HEARTBEAT" and self._autopilot_component is None:
-            if json.loads(message.fields_json).get("autopilot") != MAV_AUTOPILOT_INVALID:
+            if _fields(message.fields_json).get("autopilot") != MAV_AUTOPILOT_INVALID:
                 self._autopilot_component = message.component_id
         if message.component_id != self._autopilot_component and name not in CAMERA_MESSAGES:
             return False, False  # cameras, gimbals, companions: not the autopilot
@@ -316,12 +330,12 @@ class Telemetry:
                     self._held_since = now
                 self._held.append((handler, text))
             else:
-                handler(json.loads(text))
+                handler(_fields(text))
             return True, False
         if text == self._last_json.get(name):
             return False, False  # the same stamped sample again (e.g. answering a rate request)
         self._last_json[name] = text
-        handler(json.loads(text))
+        handler(_fields(text))
         self._clock_wall = now
         self._release_held()
         return True, True
@@ -329,7 +343,7 @@ class Telemetry:
     def _release_held(self) -> None:
         held, self._held = self._held, []
         for handler, text in held:
-            handler(json.loads(text))
+            handler(_fields(text))
 
     async def _watch_other_systems(self) -> None:
         """MAVSDK keeps another vehicle's messages on a System of its own, so they never

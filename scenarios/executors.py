@@ -75,7 +75,8 @@ class LocalExecutor:
 
     async def run(self, jobs: Sequence[FlightJob], events: Events) -> list[FlightOutcome]:
         return await _run_in_slots(jobs, self.jobs, events,
-                                   lambda job, i: run_job(job, instance=i, progress=events.progress))
+                                   lambda job, i: run_job(job, instance=i, progress=events.progress,
+                                                          stream_share=1.0 / self.jobs))
 
 
 class FuturesExecutor:

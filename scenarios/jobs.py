@@ -96,9 +96,12 @@ class FlightOutcome:
 ProgressFn = Callable[[str, str, Any], None]  # (job key, stage, detail)
 
 
-async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | None = None) -> FlightOutcome:
+async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | None = None,
+                  stream_share: float = 1.0) -> FlightOutcome:
     """Plan, fly and summarise one flight; never raises for a failure of the flight
-    or its planning (the outcome says what happened) so that other flights go on."""
+    or its planning (the outcome says what happened) so that other flights go on.
+    `stream_share`: this flight's part of the process's telemetry intake (1/K for K
+    flights flown at once in one event loop; `flighttest.backends.sitl`)."""
     started = time.monotonic()
     say = progress or (lambda key, stage, detail: None)
     stage, result = PLANNING, None
@@ -108,7 +111,7 @@ async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | N
         proxy, planned = await asyncio.to_thread(plan_job, job)
         stage = FLYING
         say(job.key, FLYING, None)
-        result = await fly_job(job, proxy, planned, instance=instance,
+        result = await fly_job(job, proxy, planned, instance=instance, stream_share=stream_share,
                                progress=lambda ev: say(job.key, FLYING, ev))
         stage = SUMMARISING
         say(job.key, SUMMARISING, None)
@@ -178,7 +181,7 @@ def _plan_facts(planned) -> dict:
             "max_alt_amsl_m": max(alts) if alts else None, "min_alt_amsl_m": min(alts) if alts else None}
 
 
-async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=None):
+async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=None, stream_share: float = 1.0):
     """Fly the planned mission on the job's SITL and record it (flighttest)."""
     spec, s = job.spec, job.sitl
     mission = planned.mission
@@ -205,7 +208,7 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
     write_wpl(mission, out.with_name(out.stem + ".waypoints"))
     async with sitl(s.backend, home=home, speedup=s.speedup, instance=instance, vehicle=s.vehicle,
                     wind=wind, faults=faults, autopilot=s.autopilot, params=s.params,
-                    log_path=simulator_log(out), map_path=map_path) as url:
+                    log_path=simulator_log(out), map_path=map_path, stream_share=stream_share) as url:
         return await fly_mission(mission, url=url, out=out, attachments=attachments, metadata=metadata,
                                  speedup=s.speedup, progress=progress, process_exit=url.process_exit,
                                  trees=proxy, body_radius_m=body_radius_m(s.backend, s.vehicle))

@@ -232,11 +232,12 @@ async def test_mission_flies_end_to_end_on_external_sitl(tmp_path):
 @pytest.mark.slow
 async def test_two_flights_side_by_side(tmp_path):
     # Two simulators and two harnesses share the machine's cores: half the speed-up keeps
-    # the harness's 15 s (vehicle time) step deadlines honest on a slow or busy machine.
+    # the harness's 15 s (vehicle time) step deadlines honest on a slow or busy machine,
+    # and each vehicle sends half the telemetry one harness process takes in.
     speedup = SPEEDUP / 2
 
     async def fly(instance):
-        async with sitl("embedded", home=HOME, speedup=speedup, instance=instance) as url:
+        async with sitl("embedded", home=HOME, speedup=speedup, instance=instance, stream_share=0.5) as url:
             return url, await fly_mission(square_mission(), url=url, out=tmp_path / f"{instance}.mcap",
                                           speedup=speedup)
     (url0, first), (url1, second) = await asyncio.gather(fly(0), fly(1))

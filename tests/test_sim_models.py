@@ -22,7 +22,8 @@ from flighttest.sim import px4_auto
 from flighttest.sim.px4_control import ControllerState, ControlGains, control
 from flighttest.sim.autopilot import Autopilot, MissionItem
 from flighttest.sim.params import Param
-from flighttest.sim.mavlink_link import DEFAULT_RATES_HZ, MAX_WALL_MESSAGES_PER_S, stream_thinning
+from flighttest.sim.config import STREAM_BUDGET_HZ
+from flighttest.sim.mavlink_link import DEFAULT_RATES_HZ, stream_thinning
 from flighttest.sim.offline import fly_mission, local_waypoints
 from flighttest.sim.wind import WindState, step_wind
 
@@ -151,7 +152,9 @@ def test_stream_rates_are_thinned_only_above_the_wall_budget():
     thinning = stream_thinning(DEFAULT_RATES_HZ, 60.0)
     assert thinning > 1.0
     wall_rate = sum(DEFAULT_RATES_HZ.values()) * 60.0 / thinning
-    assert wall_rate <= MAX_WALL_MESSAGES_PER_S
+    assert wall_rate <= STREAM_BUDGET_HZ
+    halved = stream_thinning(DEFAULT_RATES_HZ, 60.0, STREAM_BUDGET_HZ / 2)
+    assert halved == pytest.approx(2.0 * thinning)   # a vehicle of two flown at once: half the messages
 
 
 def test_yaw_rate_is_limited():

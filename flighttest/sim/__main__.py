@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .config import AUTOPILOTS, VEHICLES, SimConfig, SimConfigError, parse_fault, parse_home, parse_param, parse_wind
+from .config import AUTOPILOTS, STREAM_BUDGET_HZ, VEHICLES, SimConfig, SimConfigError, parse_fault, parse_home, parse_param, parse_wind
 from .runner import main_ready_line, run
 
 
@@ -20,6 +20,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--bind-port", type=int, default=0, help="the simulator's own UDP port (0: any free one)")
     parser.add_argument("--sysid", type=int, default=1, help="MAVLink system id of the vehicle (1..254)")
     parser.add_argument("--speedup", type=float, default=1.0, help="vehicle seconds per wall second")
+    parser.add_argument("--stream-budget", type=float, default=STREAM_BUDGET_HZ, metavar="HZ",
+                        help="wall messages per second all periodic streams may total; above it every "
+                        "stream is thinned by one factor (default %(default)g)")
     parser.add_argument("--home", default="47.397742,8.545594,488.0", help="LAT,LON,AMSL of home")
     parser.add_argument("--vehicle", default="mavic2-ea", help=f"profile: {', '.join(VEHICLES)}")
     parser.add_argument("--wind", default="0@0", help="SPEED@FROM_DEG[~GUST], m/s and compass degrees")
@@ -44,7 +47,8 @@ def parse_config(argv: list[str] | None = None) -> SimConfig:
                      speedup=args.speedup, vehicle=args.vehicle, wind=parse_wind(args.wind),
                      faults=tuple(parse_fault(f) for f in args.fault), seed=args.seed,
                      autopilot=args.autopilot, params=tuple(parse_param(p) for p in args.param),
-                     system_id=args.sysid, bind_port=args.bind_port, map_path=args.map)
+                     system_id=args.sysid, bind_port=args.bind_port, map_path=args.map,
+                     stream_budget_hz=args.stream_budget)
 
 
 def main(argv: list[str] | None = None) -> int:

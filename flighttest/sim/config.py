@@ -20,6 +20,12 @@ class SimConfigError(ValueError):
 
 
 SPEEDUP_RANGE = (0.1, 1000.0)   # sim seconds per wall second the simulator can be asked for
+# Messages per wall second one simulator's periodic streams may total: what a Python
+# ground station takes in for one vehicle (MAVSDK hands every message to Python through
+# one callback thread per connection, which must win the GIL from the harness's own work;
+# a queue that backs up is dropped from, heartbeats and command results too). A harness
+# flying K vehicles at once gives each simulator a K-th of it.
+STREAM_BUDGET_HZ = 1500.0
 MAX_WIND_MS = 60.0   # beyond a hurricane's 1-minute mean; no multirotor flies in it
 
 
@@ -111,6 +117,7 @@ class SimConfig:
     system_id: int = 1              # MAVLink system id (1..254; 255 is a GCS's by convention)
     bind_port: int = 0              # the simulator's own UDP port; 0: any free one
     map_path: str = ""              # a map.json whose polyhedra are solid (flying into one is a crash)
+    stream_budget_hz: float = STREAM_BUDGET_HZ   # wall messages/s of all periodic streams together
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.home_lat_deg <= 90.0):
@@ -128,6 +135,8 @@ class SimConfig:
         if not (math.isfinite(self.speedup) and SPEEDUP_RANGE[0] <= self.speedup <= SPEEDUP_RANGE[1]):
             raise SimConfigError(f"speedup must be within {SPEEDUP_RANGE[0]:g}..{SPEEDUP_RANGE[1]:g}, "
                                  f"got {self.speedup!r}")
+        if not (math.isfinite(self.stream_budget_hz) and self.stream_budget_hz >= 10.0):
+            raise SimConfigError(f"stream budget must be at least 10 messages/s, got {self.stream_budget_hz!r}")
         if self.vehicle not in VEHICLES:
             raise SimConfigError(f"vehicle {self.vehicle!r} is unknown; known: {', '.join(VEHICLES)}")
         if self.autopilot not in AUTOPILOTS:
@@ -232,6 +241,7 @@ def to_argv(config: SimConfig) -> list[str]:
         "--autopilot", config.autopilot,
         "--sysid", str(config.system_id),
         "--bind-port", str(config.bind_port),
+        "--stream-budget", repr(config.stream_budget_hz),
     ]
     if config.map_path:
         argv += ["--map", config.map_path]

@@ -17,8 +17,8 @@ parameters ask, mission item 0 = home), streams telemetry at rates set in vehicl
 answers commands, parameters and the mission protocol.
 
 Stream rates are vehicle-time rates, so at a speed-up the wall-clock send rate grows;
-above `MAX_WALL_MESSAGES_PER_S` all periodic streams are thinned by one common factor
-so that MAVSDK and a Python ground station keep up.
+above the stream budget (`SimConfig.stream_budget_hz`) all periodic streams are thinned
+by one common factor so that MAVSDK and a Python ground station keep up.
 """
 from __future__ import annotations
 
@@ -38,10 +38,10 @@ from .autopilot import (
 )
 from .arducopter import STREAM_GROUPS
 from .camera import CAMERA_COMMANDS, Still
+from .config import STREAM_BUDGET_HZ
 from .energy import GRAVITY
 from .persona import PX4, Persona
 
-MAX_WALL_MESSAGES_PER_S = 1500.0
 MAX_DATAGRAM_BYTES = 1400           # under an Ethernet MTU, as PX4 packs its UDP links
 SOCKET_BUFFER_BYTES = 1 << 20       # asked for both ways (the kernel caps it at rmem_max/wmem_max)
 HEARTBEAT_MAX_WALL_HZ = 20.0
@@ -91,12 +91,12 @@ def rates_from_stream_params(param) -> dict[int, float]:
     return rates
 
 
-def stream_thinning(rates_hz: dict[int, float], speedup: float) -> float:
+def stream_thinning(rates_hz: dict[int, float], speedup: float, budget_hz: float = STREAM_BUDGET_HZ) -> float:
     """Common factor (>= 1) by which all stream intervals are stretched so that the wall
-    send rate stays under MAX_WALL_MESSAGES_PER_S (NAMED_VALUE_FLOAT counts once per name)."""
+    send rate stays under `budget_hz` (NAMED_VALUE_FLOAT counts once per name)."""
     per_sim_s = sum(rate * (TRUTH_NAMES if msg == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT else 1)
                     for msg, rate in rates_hz.items())
-    return max(1.0, per_sim_s * speedup / MAX_WALL_MESSAGES_PER_S)
+    return max(1.0, per_sim_s * speedup / budget_hz)
 
 
 # Commands whose altitude (z) must be a number; NAV_LAND's is ignored (it lands where it is).
@@ -138,7 +138,7 @@ class MavlinkLink:
     mission/parameter transfers."""
 
     def __init__(self, autopilot, *, gcs_port: int, speedup: float, persona: Persona = PX4,
-                 system_id: int = 1, bind_port: int = 0):
+                 system_id: int = 1, bind_port: int = 0, stream_budget_hz: float = STREAM_BUDGET_HZ):
         """`gcs_port`: where the ground station listens (0: whoever sends first);
         `bind_port`: this side's port (0: any free one). Binding fails (OSError) on a port
         already taken: no SO_REUSEADDR, so two simulators never share one."""
@@ -146,6 +146,7 @@ class MavlinkLink:
         self.persona = persona
         self._text_id = 0          # id of the last chunked status text
         self.speedup = speedup
+        self.stream_budget_hz = stream_budget_hz
         self.system_id = system_id
         self.peer: tuple[str, int] | None = ("127.0.0.1", gcs_port) if gcs_port else None
         self._answering_callers = not gcs_port
@@ -175,7 +176,7 @@ class MavlinkLink:
         self.sent = 0
         self._upload: dict | None = None
         self._last_mode = (autopilot.custom_mode, autopilot.armed)
-        self._thinning = stream_thinning(self.rates_hz, speedup)
+        self._thinning = stream_thinning(self.rates_hz, speedup, stream_budget_hz)
 
     @property
     def uid(self) -> int:
@@ -490,7 +491,7 @@ class MavlinkLink:
                     if of == group:
                         self.rates_hz[msg] = min(50.0, rate)
                         self.next_due[msg] = self.ap.time_s
-        self._thinning = stream_thinning(self.rates_hz, self.speedup)
+        self._thinning = stream_thinning(self.rates_hz, self.speedup, self.stream_budget_hz)
 
     def _ack(self, m, result: int) -> None:
         self.send(mavlink.MAVLink_command_ack_message(
@@ -593,7 +594,7 @@ class MavlinkLink:
         else:
             self.rates_hz[msg_id] = min(50.0, 1e6 / interval_us)
         self.next_due[msg_id] = self.ap.time_s
-        self._thinning = stream_thinning(self.rates_hz, self.speedup)
+        self._thinning = stream_thinning(self.rates_hz, self.speedup, self.stream_budget_hz)
         return MAV_RESULT_ACCEPTED
 
     # ------------------------------------------------------------ parameters

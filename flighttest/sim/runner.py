@@ -27,7 +27,8 @@ def run(config: SimConfig, *, announce=None) -> int:
     autopilot = persona.make_autopilot(config)
     try:
         link = MavlinkLink(autopilot, gcs_port=config.port, speedup=config.speedup, persona=persona,
-                           system_id=config.system_id, bind_port=config.bind_port)
+                           system_id=config.system_id, bind_port=config.bind_port,
+                           stream_budget_hz=config.stream_budget_hz)
     except OSError as exc:   # e.g. the port is taken: said plainly, not as a traceback
         raise SimConfigError(f"cannot bind UDP port 127.0.0.1:{config.bind_port}: {exc.strerror}") from None
     if announce is not None:
