@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import functools
+from collections.abc import Callable
 import logging
 import re
 
@@ -38,13 +39,26 @@ def check_url(url: str) -> str:
 
 # MAVSDK's latest error line (e.g. "Connect error: Connection refused"), for messages.
 _last_error: list[str] = [""]
+# Who is told of MAVSDK's "Dropping subscription callbacks" lines (on MAVSDK's thread):
+# its user-callback queue overflowed, and telemetry, modes or command results were lost.
+_overflow_watchers: set[Callable[[str], None]] = set()
 
 
 def _log_handler(level, message, file, line) -> bool:
     log.log(_LOG_LEVELS.get(level, logging.INFO), "%s", message)
     if level == LogLevel.ERROR:
         _last_error[0] = message
+        if message.startswith("Dropping subscription callbacks"):
+            for watcher in list(_overflow_watchers):
+                watcher(message.split("\n", 1)[0])
     return True
+
+
+def watch_callback_overflow(watcher: Callable[[str], None]) -> Callable[[], None]:
+    """Call `watcher(line)` (from MAVSDK's thread) whenever MAVSDK in this process says it
+    dropped callbacks; returns the function that stops it."""
+    _overflow_watchers.add(watcher)
+    return lambda: _overflow_watchers.discard(watcher)
 
 
 @functools.cache

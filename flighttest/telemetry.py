@@ -34,7 +34,7 @@ from mavsdk.plugins.mavlink_direct import MavlinkDirect
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from pymavlink.quaternion import QuaternionBase
 
-from .connection import other_systems
+from .connection import other_systems, watch_callback_overflow
 from .gaps import Gap, GapDetector
 from .recorder import Recorder
 
@@ -184,6 +184,7 @@ class Telemetry:
         self._recorded_state: tuple | None = None
         self._last_json: dict[str, str] = {}
         self._stragglers: set[asyncio.Future] = set()
+        self._unwatch_overflow = lambda: None
         self._held_text: tuple[int, str, int, float] | None = None  # (id, text, severity, t) of a full chunk
         self.position_watchers: list = []    # called with the state after each new position fix
         self._position_covariance: tuple[list[float], int] = ([0.0] * 9, 0)   # from GPS_RAW_INT
@@ -200,9 +201,13 @@ class Telemetry:
         self._tasks.append(asyncio.create_task(self._pump_health()))
         if self._mavsdk is not None:
             self._tasks.append(asyncio.create_task(self._watch_other_systems()))
+        loop = self._loop
+        self._unwatch_overflow = watch_callback_overflow(
+            lambda line: loop.call_soon_threadsafe(self._callbacks_dropped, line))
         return self
 
     async def __aexit__(self, *exc) -> None:
+        self._unwatch_overflow()
         for subscription in self._subscriptions:
             self._direct.unsubscribe_message(subscription)   # no callback runs after this
         self._subscriptions = []
@@ -356,6 +361,12 @@ class Telemetry:
                 await new_systems.__anext__()
         finally:
             await new_systems.aclose()   # unsubscribes now, not whenever it is collected
+
+    def _callbacks_dropped(self, line: str) -> None:
+        """MAVSDK's queue to Python overflowed: samples (maybe a mode change or a command's
+        answer) were lost on the way in. Recorded, so a review can tell a hole in the
+        recording from the vehicle's silence; any hole it left is judged as a gap."""
+        self.event("callbacks_dropped", f"MAVSDK (this ground-station process): {line}")
 
     def _foreign_system(self, system_id: int) -> None:
         if system_id not in self._foreign:   # once per intruder: its messages keep coming

@@ -516,3 +516,29 @@ def test_cli_flies_a_plan_file(tmp_path, capsys):
     summary = capsys.readouterr().out
     assert "completed" in summary and "4 of 4" in summary and "cli.mcap" in summary
     assert read_recording(out).metadata["flight"]["backend"] == "embedded"
+
+
+@pytest.mark.slow
+async def test_a_harness_that_cannot_keep_up_records_mavsdk_dropping_its_callbacks(tmp_path):
+    # Streams far over the budget, and a position watcher that holds the GIL for a while
+    # (one long C call: MAVSDK's thread cannot hand a single message to Python meanwhile).
+    speedup = 60.0
+    process = await asyncio.to_thread(start_sitl, SimConfig(*HOME, port=free_udp_port(), speedup=speedup,
+                                                            stream_budget_hz=50_000.0))
+    fixes = []
+
+    def stall_once(state) -> None:
+        fixes.append(state.t_s)
+        if len(fixes) == 30:
+            sum(range(60_000_000))
+
+    out = tmp_path / "stalled.mcap"
+    try:
+        await asyncio.wait_for(fly_mission(
+            square_mission(), url=process.url, out=out, speedup=speedup, process_exit=process.exit_reason,
+            telemetry_hook=lambda telemetry: telemetry.position_watchers.append(stall_once)), timeout=120)
+    finally:
+        process.stop()
+    dropped = [e for e in read_recording(out).topic("/flight/event") if e["event"] == "callbacks_dropped"]
+    assert dropped, "MAVSDK's overflow was not recorded"
+    assert dropped[0]["detail"].startswith("MAVSDK (this ground-station process): Dropping subscription callbacks (")
