@@ -28,7 +28,12 @@ from .proxy import ProxyError, ProxyMap
 
 DEFAULT_SPACING_M = 0.5
 OFFSET_M = 0.05        # outward lift of a sample: far beyond the ray caster's 1e-6 m contact tolerance
-MAX_SAMPLES = 4_000_000  # a km-wide area at 0.5 m would be hundreds of millions: the spacing widens instead
+# Above this many samples the spacing widens instead (a km-wide area at 0.5 m would be
+# hundreds of millions): a million samples put a share's sampling error far below the
+# 0.01 % it is printed to. Measured on the 16 ha stand of bench/planner_scaling.py
+# (1,700 polyhedra, 2.2 M samples at 0.5 m): 0.72 m, the same side and ground shares to
+# four digits, the least per-polyhedron share 0.960 against 0.962, in half the time.
+MAX_SAMPLES = 1_000_000
 TILE_SAMPLES = 16      # samples are ray cast in xy tiles this many spacings wide (see seen_by_any)
 RAY_EPS_M = 1e-6      # the ray caster's contact tolerance, as Eq. 4.1 uses it
 FAR_VIEW_M = 40.0     # a viewpoint farther from a tile (xy) has its rays cast against the whole scene
