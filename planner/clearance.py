@@ -111,8 +111,9 @@ def solids_of(proxy: ProxyMap) -> Solids:
             j = (i + 1) % n
             faces.append((b[i], b[j], t[j]))
             faces.append((b[i], t[j], t[i]))
-        faces += _cap_triangles(b)
-        faces += _cap_triangles(t)
+        convex = _is_convex(b) and _is_convex(t)
+        faces += _fan_triangles(b) if convex else _cap_triangles(b)
+        faces += _fan_triangles(t) if convex else _cap_triangles(t)
         arr = np.array(faces, dtype=float)
         tris.append(arr)
         owner.append(np.full(len(arr), p))
@@ -120,6 +121,9 @@ def solids_of(proxy: ProxyMap) -> Solids:
         allv = np.vstack([b, t])
         boxes.append(np.concatenate([allv.min(axis=0), allv.max(axis=0)]))
         tops.append(float(allv[:, 2].max()))
+        if convex:   # the top stands over the bottom (validated): the shadow is their hull
+            feet.append(shapely.convex_hull(shapely.multipoints(allv[:, :2])))
+            continue
         hulls = [shapely.convex_hull(shapely.multipoints(np.vstack([b[[i, (i + 1) % n], :2],
                                                                    t[[i, (i + 1) % n], :2]])))
                  for i in range(n)]
@@ -133,6 +137,20 @@ def solids_of(proxy: ProxyMap) -> Solids:
     except (AttributeError, TypeError):
         pass
     return solids
+
+
+def _is_convex(ring: np.ndarray) -> bool:
+    """Whether a counter-clockwise xy ring turns left (or runs straight) at every vertex."""
+    xy = ring[:, :2]
+    edge = np.roll(xy, -1, axis=0) - xy
+    turn = edge[:, 0] * np.roll(edge[:, 1], -1) - edge[:, 1] * np.roll(edge[:, 0], -1)
+    return bool((turn >= 0).all())
+
+
+def _fan_triangles(ring: np.ndarray) -> list:
+    """Triangles of a convex planar face: a fan from its first vertex (any triangulation
+    of a planar face is the same surface; a crown's faces mostly are convex)."""
+    return [(ring[0], ring[k], ring[k + 1]) for k in range(1, len(ring) - 1)]
 
 
 def _cap_triangles(ring: np.ndarray) -> list:

@@ -134,18 +134,24 @@ def _two_opt_neighbours(nodes, path, near):
     return path
 
 
-def distance_matrix(nodes: np.ndarray, *, chunk: int = 512) -> np.ndarray:
-    """(n, n) 3D distances, a block of rows at a time and one axis at a time: the (n, n, 3)
-    difference array of one broadcast would need three times the matrix's memory. The
-    sum runs x, y, z in order, as np.linalg.norm's does, so the values are the same."""
-    nodes = np.asarray(nodes, dtype=float)
-    dist = np.empty((len(nodes), len(nodes)))
-    for i in range(0, len(nodes), chunk):
-        block = dist[i:i + chunk]
-        block[:] = np.square(nodes[i:i + chunk, None, 0] - nodes[None, :, 0])
-        for axis in (1, 2):
-            block += np.square(nodes[i:i + chunk, None, axis] - nodes[None, :, axis])
-        np.sqrt(block, out=block)
+def distance_matrix(nodes: np.ndarray) -> np.ndarray:
+    """(n, n) 3D distances, in one compiled pass with no temporaries (numpy's broadcast
+    takes several passes over the n^2 matrix, and its (n, n, 3) difference array three
+    times the matrix's memory). The sum runs x, y, z in order, as np.linalg.norm's does,
+    so the values are the same to the bit."""
+    nodes = np.ascontiguousarray(nodes, dtype=float).reshape(-1, 3)
+    return _distances(nodes)
+
+
+@numba.njit(cache=True, parallel=True)
+def _distances(nodes):
+    n = len(nodes)
+    dist = np.empty((n, n))
+    for i in numba.prange(n):
+        x, y, z = nodes[i, 0], nodes[i, 1], nodes[i, 2]
+        for j in range(n):
+            dx, dy, dz = x - nodes[j, 0], y - nodes[j, 1], z - nodes[j, 2]
+            dist[i, j] = np.sqrt(dx * dx + dy * dy + dz * dz)
     return dist
 
 
