@@ -34,6 +34,7 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import nearest_points, unary_union
 
 from .constraints import DEFAULT_CLEARANCE_M
+from .occlusion import strictly_convex
 from .proxy import ProxyMap
 
 _EPS = 1e-12
@@ -111,7 +112,7 @@ def solids_of(proxy: ProxyMap) -> Solids:
             j = (i + 1) % n
             faces.append((b[i], b[j], t[j]))
             faces.append((b[i], t[j], t[i]))
-        convex = _is_convex(b) and _is_convex(t)
+        convex = strictly_convex(b[:, :2]) and strictly_convex(t[:, :2])
         faces += _fan_triangles(b) if convex else _cap_triangles(b)
         faces += _fan_triangles(t) if convex else _cap_triangles(t)
         arr = np.array(faces, dtype=float)
@@ -137,14 +138,6 @@ def solids_of(proxy: ProxyMap) -> Solids:
     except (AttributeError, TypeError):
         pass
     return solids
-
-
-def _is_convex(ring: np.ndarray) -> bool:
-    """Whether a counter-clockwise xy ring turns left (or runs straight) at every vertex."""
-    xy = ring[:, :2]
-    edge = np.roll(xy, -1, axis=0) - xy
-    turn = edge[:, 0] * np.roll(edge[:, 1], -1) - edge[:, 1] * np.roll(edge[:, 0], -1)
-    return bool((turn >= 0).all())
 
 
 def _fan_triangles(ring: np.ndarray) -> list:

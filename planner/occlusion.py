@@ -31,11 +31,22 @@ def polygon_triangles(xy: np.ndarray, *, what: str = "polygon") -> np.ndarray:
     n = len(xy)
     if n == 3:
         return np.array([[0, 1, 2]])
+    if strictly_convex(xy):   # a fan from vertex 0 (most crowns): no triangulator call
+        k = np.arange(1, n - 1)
+        return np.column_stack([np.zeros(n - 2, np.int64), k, k + 1])
     seg = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])
     out = triangle.triangulate({"vertices": np.asarray(xy, float), "segments": seg}, "pQ")
     if len(out["vertices"]) != n or "triangles" not in out:
         raise ProxyError(f"{what}: polygon is self-intersecting or degenerate")
     return out["triangles"]
+
+
+def strictly_convex(xy: np.ndarray) -> bool:
+    """Whether the ring turns the same way, and never straight on, at every vertex."""
+    edge = np.asarray(xy, float)[(np.arange(len(xy)) + 1) % len(xy)] - xy
+    nxt = edge[(np.arange(len(edge)) + 1) % len(edge)]
+    turn = edge[:, 0] * nxt[:, 1] - edge[:, 1] * nxt[:, 0]
+    return bool((turn > 0).all() or (turn < 0).all())
 
 
 def _inset_ring(xy: np.ndarray, d: float) -> np.ndarray:
