@@ -118,16 +118,17 @@ def _as_points(points, what: str, dims: int) -> np.ndarray:
 def _simple_ring(points, what: str, dims: int) -> np.ndarray:
     """A simple, non-degenerate polygon's vertices (no repeated closing vertex)."""
     arr = _as_points(points, what, dims)
-    if len(arr) > 3 and np.allclose(arr[0, :2], arr[-1, :2], atol=_TOL):
-        raise ProxyError(f"{what}: the last vertex repeats the first; list each vertex once")
+    if len(arr) > 3 and (np.abs(arr[0, :2] - arr[-1, :2]) <= _TOL + 1e-5 * np.abs(arr[-1, :2])).all():
+        raise ProxyError(f"{what}: the last vertex repeats the first; list each vertex once")   # np.allclose's rule
     if len(arr) < 3:
         raise ProxyError(f"{what}: a polygon needs at least 3 vertices, got {len(arr)}")
     xy = arr[:, :2]
-    gaps = np.linalg.norm(xy - np.roll(xy, -1, axis=0), axis=1)
+    step = xy[(np.arange(len(xy)) + 1) % len(xy)] - xy
+    gaps = np.sqrt(step[:, 0] ** 2 + step[:, 1] ** 2)
     if (gaps < _TOL).any():
         i = int(np.argmax(gaps < _TOL))
         raise ProxyError(f"{what}: vertices {i} and {(i + 1) % len(xy)} coincide (degenerate edge)")
-    if np.linalg.matrix_rank(xy - xy.mean(axis=0), tol=_TOL) < 2:
+    if _least_spread(xy) <= _TOL:
         raise ProxyError(f"{what}: the polygon has no area (its vertices are collinear)")
     ring = LinearRing(xy)
     if not ring.is_simple:
@@ -135,8 +136,18 @@ def _simple_ring(points, what: str, dims: int) -> np.ndarray:
     return arr
 
 
+def _least_spread(xy: np.ndarray) -> float:
+    """The smaller singular value of the centred (n, 2) points (matrix rank < 2 when it is
+    within the tolerance), from the 2 x 2 scatter matrix's smaller eigenvalue."""
+    c = xy - xy.mean(axis=0)
+    a, b, d = float(c[:, 0] @ c[:, 0]), float(c[:, 0] @ c[:, 1]), float(c[:, 1] @ c[:, 1])
+    return math.sqrt(max(0.0, (a + d) / 2 - math.hypot((a - d) / 2, b)))
+
+
 def _is_ccw(points: np.ndarray) -> bool:
-    return LinearRing(points[:, :2]).is_ccw
+    """Counter-clockwise: a positive signed area (shoelace), as a simple ring's is."""
+    x, y = points[:, 0], points[:, 1]
+    return float(x[:-1] @ y[1:] - y[:-1] @ x[1:]) + float(x[-1] * y[0] - y[-1] * x[0]) > 0
 
 
 def _ccw(points: np.ndarray) -> np.ndarray:
