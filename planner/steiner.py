@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 import shapely
-from shapely.geometry import MultiLineString, Polygon
+from shapely.geometry import Polygon
 
 from .constraints import Constraints
 from .graph import STEINER, ProxyGraph
@@ -48,11 +48,19 @@ def _pieces(b0, b1, t0, t1, d_hat: float, what: str) -> int:
                          f"d_hat = {d_hat:.2f} m, so no vantage point under z_max sees the side face; "
                          f"raise z_max (d_hat grows with z_max - z_sm - z_P, Eq. 3.3)")
     m = max(1, math.ceil(max(np.linalg.norm(b1 - b0), np.linalg.norm(t1 - t0)) / d_hat))
+    (bx, by), (dbx, dby), (tx, ty), (dtx, dty) = b0, b1 - b0, t0, t1 - t0
     while m <= MAX_PIECES:
-        s = np.arange(m + 1)[:, None] / m
-        b, t = b0 + s * (b1 - b0), t0 + s * (t1 - t0)
-        corners = [b[:-1], b[1:], t[1:], t[:-1]]
-        if max(np.linalg.norm(corners[i] - corners[j], axis=1).max() for i in range(4) for j in range(i + 1, 4)) <= d_hat:
+        # Every corner-to-corner vector of sub-quad k is linear in k, so the longest is
+        # in the first or the last sub-quad: only those two are measured.
+        widest = 0.0
+        for k in {0, m - 1}:
+            s0, s1 = k / m, (k + 1) / m
+            corners = ((bx + s0 * dbx, by + s0 * dby), (bx + s1 * dbx, by + s1 * dby),
+                       (tx + s1 * dtx, ty + s1 * dty), (tx + s0 * dtx, ty + s0 * dty))
+            for i in range(4):
+                for j in range(i + 1, 4):
+                    widest = max(widest, math.hypot(corners[i][0] - corners[j][0], corners[i][1] - corners[j][1]))
+        if widest <= d_hat:
             return m
         m += 1
     raise ProxyError(f"{what}: side face needs more than {MAX_PIECES} pieces to meet d_hat = {d_hat:.2f} m")
@@ -110,11 +118,17 @@ def add_steiner_points(graph: ProxyGraph, d_hat: float) -> ProxyGraph:
     gx = np.arange(lo[0], hi[0] + 1e-9, d_hat)
     gy = np.arange(lo[1], hi[1] + 1e-9, d_hat)
     grid = np.array(np.meshgrid(gx, gy)).reshape(2, -1).T
-    edges = MultiLineString([graph.xy[e] for e in np.concatenate([graph.segments, graph.bridges])])
-    holes = shapely.union_all([Polygon(graph.xy[graph.poly == p]) for p in range(graph.poly.max() + 1)])
-    keep = (shapely.contains_xy(Polygon(area), grid[:, 0], grid[:, 1])
-            & ~shapely.contains_xy(holes, grid[:, 0], grid[:, 1])
-            & ~shapely.dwithin(edges, shapely.points(grid), d_hat / 4))
+    keep = shapely.contains_xy(Polygon(area), grid[:, 0], grid[:, 1])
+    # Per polygon and per edge through STRtrees: one union of thousands of crowns, or one
+    # MultiLineString of every edge, is tested whole against each grid point.
+    points = shapely.points(grid[keep])
+    holes = shapely.STRtree([Polygon(graph.xy[graph.poly == p]) for p in range(graph.poly.max() + 1)])
+    ends = graph.xy[np.concatenate([graph.segments, graph.bridges])]
+    edges = shapely.STRtree(shapely.linestrings(ends))
+    inside = holes.query(points, predicate="within")[0]    # in a polygon's interior, as contains_xy
+    near = edges.query(points, predicate="dwithin", distance=d_hat / 4)[0]
+    kept = np.flatnonzero(keep)
+    keep[kept[np.concatenate([inside, near])]] = False
     return _with_points(graph, grid[keep])
 
 
