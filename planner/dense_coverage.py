@@ -82,18 +82,37 @@ def side_samples(proxy: ProxyMap, spacing_m: float = DEFAULT_SPACING_M, offset_m
                                / spacing_m)).astype(np.int64)
     nv = np.maximum(1, np.ceil(np.maximum(np.linalg.norm(ti - bi, axis=1), np.linalg.norm(tj - bj, axis=1))
                                / spacing_m)).astype(np.int64)
-    face = np.repeat(np.arange(len(nu)), nu * nv)
-    local = np.arange(len(face)) - np.repeat(np.cumsum(nu * nv) - nu * nv, nu * nv)
-    u = ((local % nu[face] + 0.5) / nu[face])[:, None]
-    v = ((local // nu[face] + 0.5) / nv[face])[:, None]
-    b0, b1, t0, t1 = bi[face], bj[face], ti[face], tj[face]
-    point = (1 - v) * ((1 - u) * b0 + u * b1) + v * ((1 - u) * t0 + u * t1)
-    du = (1 - v) * (b1 - b0) + v * (t1 - t0)
-    dv = (1 - u) * (t0 - b0) + u * (t1 - b1)
-    cross = np.cross(du, dv)  # outward for a counter-clockwise ring; |cross| du dv is the cell's area
-    size = np.linalg.norm(cross, axis=1)
-    unit = cross / np.maximum(size, 1e-300)[:, None]
-    return SurfaceSamples(point + offset_m * unit, unit, size / (nu * nv)[face], owner[face].astype(np.int64))
+    first_cell = np.concatenate([[0], np.cumsum(nu * nv)]).astype(np.int64)
+    xyz, unit, area = _side_cells(bi, bj, ti, tj, nu, nv, first_cell, offset_m)
+    return SurfaceSamples(xyz, unit, area, np.repeat(owner, nu * nv).astype(np.int64))
+
+
+@numba.njit(cache=True)
+def _side_cells(bi, bj, ti, tj, nu, nv, first_cell, offset_m):
+    """Each side quad's cell centres (bilinear in u along the edge, v up the face), lifted
+    offset_m along the outward unit normal du x dv (outward for a counter-clockwise
+    ring; |du x dv| / (nu nv) is the cell's area), in one pass with no temporaries."""
+    n = first_cell[-1]
+    xyz, unit, area = np.empty((n, 3)), np.empty((n, 3)), np.empty(n)
+    du, dv, cross = np.empty(3), np.empty(3), np.empty(3)
+    for f in range(len(nu)):
+        for c in range(nu[f] * nv[f]):
+            u = (c % nu[f] + 0.5) / nu[f]
+            v = (c // nu[f] + 0.5) / nv[f]
+            k = first_cell[f] + c
+            for a in range(3):
+                du[a] = (1 - v) * (bj[f, a] - bi[f, a]) + v * (tj[f, a] - ti[f, a])
+                dv[a] = (1 - u) * (ti[f, a] - bi[f, a]) + u * (tj[f, a] - bj[f, a])
+            cross[0] = du[1] * dv[2] - du[2] * dv[1]
+            cross[1] = du[2] * dv[0] - du[0] * dv[2]
+            cross[2] = du[0] * dv[1] - du[1] * dv[0]
+            size = np.sqrt(cross[0] * cross[0] + cross[1] * cross[1] + cross[2] * cross[2])
+            area[k] = size / (nu[f] * nv[f])
+            for a in range(3):
+                unit[k, a] = cross[a] / max(size, 1e-300)
+                point = (1 - v) * ((1 - u) * bi[f, a] + u * bj[f, a]) + v * ((1 - u) * ti[f, a] + u * tj[f, a])
+                xyz[k, a] = point + offset_m * unit[k, a]
+    return xyz, unit, area
 
 
 def ground_samples(proxy: ProxyMap, spacing_m: float = DEFAULT_SPACING_M, offset_m: float = OFFSET_M) -> SurfaceSamples:
