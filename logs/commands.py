@@ -115,6 +115,14 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from .figure_jobs import FigurePool
+
+    # Forked first, so that its workers import matplotlib while the flights are read.
+    with FigurePool() as figures:
+        return _report_with(args, figures)
+
+
+def _report_with(args: argparse.Namespace, figures) -> int:
     from .html_report import write_html
     from .operation_review import format_operation, write_operation_report
     from .report import TABLE_5_3, format_table, format_targets, write_report
@@ -130,7 +138,7 @@ def _report(args: argparse.Namespace) -> int:
     print(format_targets(summaries))
     try:
         paths = write_operation_report(operation, args.out) if operation is not None else {}
-        paths.update(write_report(summaries, args.out, seed_reference=seed))
+        paths.update(write_report(summaries, args.out, seed_reference=seed, figures=figures))
         if args.html or operation is not None:
             images = [p for p in paths.values() if p.suffix == ".png"]
             paths["report.html"] = write_html(summaries, Path(args.out) / "report.html", images=images,

@@ -8,7 +8,6 @@ canvas (no pyplot, no global figure registry) with fixed margins, so that saving
 is one draw."""
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Sequence
 
@@ -38,10 +37,6 @@ def _figure(size: tuple[float, float], margins: dict) -> tuple[Figure, object]:
 def _save(fig: Figure, path: Path) -> Path:
     fig.savefig(path, dpi=DPI)
     return path
-
-
-def _slug(text: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-") or "flights"
 
 
 def _minutes(summary) -> np.ndarray:
@@ -223,19 +218,9 @@ def distance_plot(group: str, flights, path: Path) -> Path:
                       "distance travelled", path)
 
 
-def write_plots(summaries: Sequence, out_dir: Path) -> dict[str, Path]:
-    """All figures for every FOV group; returns file name -> path."""
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    groups: dict[str, list] = {}
-    for s in summaries:
-        groups.setdefault(s.group, []).append(s)
-    paths: dict[str, Path] = {}
-    for group, flights in groups.items():
-        # altitude_46deg.png per camera group; flights without a camera: altitude.png.
-        slug = "_" + _slug(flights[0].fov_key + "deg") if flights[0].camera is not None else ""
-        for kind, draw in (("altitude", altitude_plot), ("distance", distance_plot),
-                           ("battery", battery_plot), ("map", map_plot)):
-            name = f"{kind}{slug}.png"
-            paths[name] = draw(group, flights, out_dir / name)
-    return paths
+DRAW = {"altitude": altitude_plot, "distance": distance_plot, "battery": battery_plot, "map": map_plot}
+
+
+def draw_figure(kind: str, group: str, flights, path: Path) -> Path:
+    """One figure of logs.figure_jobs.KINDS for a FOV group's flights, saved to `path`."""
+    return DRAW[kind](group, flights, path)

@@ -378,10 +378,11 @@ def format_targets(summaries: Sequence[FlightSummary]) -> str:
 
 
 def write_report(summaries: Sequence[FlightSummary], out_dir: Path, *,
-                 seed_reference: dict | None = None) -> dict[str, Path]:
+                 seed_reference: dict | None = None, figures=None) -> dict[str, Path]:
     """table.txt / table.csv / table.json, targets.txt / targets.csv, and the plots
-    (plots.write_plots) in `out_dir`; returns name -> path."""
-    from .plots import write_plots   # matplotlib: only once a report is written
+    (logs.figure_jobs; drawn by the FigurePool `figures`, else here) in `out_dir`;
+    returns name -> path."""
+    from .figure_jobs import draw_here, figure_jobs
     if not summaries:
         raise LogError("report: no flights to report")
     out_dir = Path(out_dir)
@@ -410,5 +411,6 @@ def write_report(summaries: Sequence[FlightSummary], out_dir: Path, *,
                             f"{r.pixels:.2f}", f"{r.box_px[0]:.2f}", f"{r.box_px[1]:.2f}",
                             r.dri_class, r.best_t_s, r.best_range_m, f"{r.visible_fraction:.3f}",
                             f"{r.seen_s:.2f}"])
-    paths.update(write_plots(_columns(summaries), out_dir))
+    jobs = figure_jobs(_columns(summaries), out_dir)
+    paths.update(figures.draw(jobs) if figures is not None else draw_here(jobs))
     return paths

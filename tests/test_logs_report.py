@@ -123,3 +123,23 @@ def test_flights_without_camera_or_targets_say_which_is_missing(tmp_path):
     assert "no camera recorded for lawn70" in text and "no ground targets for vwsga" in text
     paths = write_report([bare], tmp_path / "r")
     assert {"altitude.png", "distance.png", "battery.png", "map.png"} <= set(paths)
+
+
+def test_figures_drawn_by_the_forked_pool_are_the_ones_drawn_here(summaries, tmp_path):
+    from logs.figure_jobs import FigurePool, draw_here, figure_jobs
+    for folder in ("here", "pool"):
+        (tmp_path / folder).mkdir()
+    here = draw_here(figure_jobs(summaries, tmp_path / "here"))
+    with FigurePool() as pool:
+        forked = pool.draw(figure_jobs(summaries, tmp_path / "pool"))
+    assert list(forked) == list(here) and len(here) == 8
+    for name in here:
+        assert forked[name] == tmp_path / "pool" / name
+        assert forked[name].read_bytes() == here[name].read_bytes()
+
+
+def test_a_figure_the_pool_cannot_write_is_bad_input_not_a_traceback(study, tmp_path, capsys):
+    out = tmp_path / "r"
+    (out / "map_46deg.png").mkdir(parents=True)   # a folder where the figure goes
+    assert main(["report", *map(str, study), "--out", str(out)]) == 2
+    assert f"report --out {out}: cannot write" in capsys.readouterr().err
