@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import asyncio
 import functools
-from collections.abc import Callable
 import logging
 import re
+from collections.abc import Callable
 
 from mavsdk.asyncio import Mavsdk, MavsdkConnectionError
 from mavsdk.logging import LogLevel, log_subscribe

@@ -27,9 +27,9 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
+import msgspec
 # The callback form of the plugin (the asyncio wrapper's generator wakes the event loop
 # once per message): its callback runs on MAVSDK's thread.
-import msgspec
 from mavsdk.plugins.mavlink_direct import MavlinkDirect
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from pymavlink.quaternion import QuaternionBase

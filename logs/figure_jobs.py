@@ -19,7 +19,7 @@ WORKERS = 2
 
 
 def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9]+", "-", text).strip("-").lower() or "flight"
+    return re.sub(r"[^a-z0-9]+", "-", text.lower()).strip("-") or "flights"
 
 
 def figure_jobs(summaries: Sequence, out_dir: Path) -> list[tuple[str, str, list, Path]]:

@@ -34,8 +34,8 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import nearest_points, unary_union
 
 from .constraints import DEFAULT_CLEARANCE_M
-from .occlusion import strictly_convex
 from .proxy import ProxyMap
+from .rings import strictly_convex
 
 _EPS = 1e-12
 # Ray for the inside test: nearly vertical, skewed so that it misses shared edges.
@@ -112,7 +112,7 @@ def solids_of(proxy: ProxyMap) -> Solids:
             j = (i + 1) % n
             faces.append((b[i], b[j], t[j]))
             faces.append((b[i], t[j], t[i]))
-        convex = strictly_convex(b[:, :2]) and strictly_convex(t[:, :2])
+        convex = strictly_convex(b) and strictly_convex(t)
         faces += _fan_triangles(b) if convex else _cap_triangles(b)
         faces += _fan_triangles(t) if convex else _cap_triangles(t)
         arr = np.array(faces, dtype=float)

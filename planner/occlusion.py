@@ -21,6 +21,7 @@ import numpy as np
 import triangle
 
 from .proxy import Polyhedron, ProxyError, ProxyMap
+from .rings import signed_area2, strictly_convex
 
 PARALLEL_WORK = 20_000_000   # rays x polyhedra boxes above which the rays are cast on every core
 
@@ -41,20 +42,12 @@ def polygon_triangles(xy: np.ndarray, *, what: str = "polygon") -> np.ndarray:
     return out["triangles"]
 
 
-def strictly_convex(xy: np.ndarray) -> bool:
-    """Whether the ring turns the same way, and never straight on, at every vertex."""
-    edge = np.asarray(xy, float)[(np.arange(len(xy)) + 1) % len(xy)] - xy
-    nxt = edge[(np.arange(len(edge)) + 1) % len(edge)]
-    turn = edge[:, 0] * nxt[:, 1] - edge[:, 1] * nxt[:, 0]
-    return bool((turn > 0).all() or (turn < 0).all())
-
-
 def _inset_ring(xy: np.ndarray, d: float) -> np.ndarray:
     """Move every vertex of a simple ring d inwards along its corner's bisector (a miter
     offset: the same vertex count, each edge moved d inwards)."""
     n = len(xy)
     nxt, prv = np.arange(1, n + 1) % n, np.arange(-1, n - 1) % n   # np.roll's neighbours, as indices (cheaper)
-    area2 = np.sum(xy[:, 0] * xy[nxt, 1] - xy[nxt, 0] * xy[:, 1])
+    area2 = signed_area2(xy)
     e_next = xy[nxt] - xy
     e_next /= np.sqrt(e_next[:, 0] ** 2 + e_next[:, 1] ** 2)[:, None]
     left = np.empty_like(e_next)   # inward edge normals

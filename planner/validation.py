@@ -20,6 +20,7 @@ from shapely.geometry import LinearRing, Polygon
 
 from .constraints import Constraints
 from .proxy import Polyhedron, ProxyError, ProxyMap
+from .rings import counter_clockwise, signed_area2
 
 # A flat-ground tolerance (Eq. 3.1) beyond this is no flat ground at all.
 MAX_EPSILON_M = 1000.0
@@ -40,7 +41,7 @@ def validate_map(proxy: ProxyMap) -> ProxyMap:
     if not (isinstance(proxy.epsilon, (int, float)) and math.isfinite(proxy.epsilon)
             and 0 <= proxy.epsilon <= MAX_EPSILON_M):
         raise ProxyError(f"epsilon must be a number of metres within 0..{MAX_EPSILON_M:g}, got {proxy.epsilon!r}")
-    boundary = _ccw(_simple_ring(proxy.boundary, "boundary", dims=2))
+    boundary = counter_clockwise(_simple_ring(proxy.boundary, "boundary", dims=2))
     area = Polygon(boundary)
     polyhedra = tuple(_checked_polyhedron(i, p, proxy.epsilon) for i, p in enumerate(proxy.polyhedra))
     bottoms = [Polygon(p.bottom[:, :2]) for p in polyhedra]
@@ -144,16 +145,6 @@ def _least_spread(xy: np.ndarray) -> float:
     return math.sqrt(max(0.0, (a + d) / 2 - math.hypot((a - d) / 2, b)))
 
 
-def _is_ccw(points: np.ndarray) -> bool:
-    """Counter-clockwise: a positive signed area (shoelace), as a simple ring's is."""
-    x, y = points[:, 0], points[:, 1]
-    return float(x[:-1] @ y[1:] - y[:-1] @ x[1:]) + float(x[-1] * y[0] - y[-1] * x[0]) > 0
-
-
-def _ccw(points: np.ndarray) -> np.ndarray:
-    return points if _is_ccw(points) else points[::-1].copy()
-
-
 def _checked_polyhedron(index: int, poly: Polyhedron, epsilon: float) -> Polyhedron:
     label = polyhedron_label(index, poly)
     bottom = _simple_ring(poly.bottom, f"{label} bottom", dims=3)
@@ -161,7 +152,7 @@ def _checked_polyhedron(index: int, poly: Polyhedron, epsilon: float) -> Polyhed
     if len(bottom) != len(top):
         raise ProxyError(f"{label}: bottom has {len(bottom)} vertices but top has {len(top)}; "
                          "they must be equal (quadrilateral side faces)")
-    if _is_ccw(bottom) != _is_ccw(top):
+    if (signed_area2(bottom) > 0) != (signed_area2(top) > 0):
         raise ProxyError(f"{label}: top vertices run the other way round from the bottom's; "
                          "top vertex i must stand above bottom vertex i")
     off_ground = np.abs(bottom[:, 2]) > max(epsilon, _TOL)
@@ -176,7 +167,7 @@ def _checked_polyhedron(index: int, poly: Polyhedron, epsilon: float) -> Polyhed
     _check_planar(top, f"{label} top")
     if not Polygon(bottom[:, :2]).buffer(_TOL).contains(Polygon(top[:, :2])):
         raise ProxyError(f"{label}: the top face's xy projection leaves the bottom face")
-    if _is_ccw(bottom):
+    if signed_area2(bottom) > 0:
         return poly
     return dataclasses.replace(poly, bottom=bottom[::-1].copy(), top=top[::-1].copy())
 

@@ -28,6 +28,7 @@ from shapely.geometry import Polygon as ShapelyPolygon, box
 
 from ..geodesy import enu_to_geodetic, geodetic_to_enu
 from ..proxy import GeoOrigin, Polyhedron, ProxyMap
+from ..rings import counter_clockwise
 from ..terrain import AMSL_RANGE_M, Terrain, height_at
 from .chm import CanopyModel
 from .errors import LidarError, NoCrsError, UnknownGroundError
@@ -84,16 +85,16 @@ def proxy_from_segmentation(seg: Segmentation, canopy: CanopyModel, *,
     to_local, geo = frame.to_local, frame.origin
     polyhedra = []
     for k, (outline, height) in enumerate(zip(outlines, heights)):
-        bottom_xy = _drop_short_edges(_ccw(to_local(chm.to_crs(outline[:, 0], outline[:, 1]))))
+        bottom_xy = _drop_short_edges(counter_clockwise(to_local(chm.to_crs(outline[:, 0], outline[:, 1]))))
         top_xy = _inset(bottom_xy, min(inset, 0.25 * _min_width(bottom_xy)))
         polyhedra.append(Polyhedron(np.column_stack([bottom_xy, np.zeros(len(bottom_xy))]),
                                     np.column_stack([top_xy, np.full(len(top_xy), height)]),
                                     name=f"tree-{k + 1:03d}"))
     if canopy.area is None:
         corners = np.array([[0, rows], [cols, rows], [cols, 0], [0, 0]], float)
-        boundary = _ccw(to_local(chm.to_crs(corners[:, 0], corners[:, 1])))
+        boundary = counter_clockwise(to_local(chm.to_crs(corners[:, 0], corners[:, 1])))
     else:
-        boundary = _drop_short_edges(_ccw(to_local(np.asarray(canopy.area, float))))
+        boundary = _drop_short_edges(counter_clockwise(to_local(np.asarray(canopy.area, float))))
     dtm = canopy.dtm.values[canopy.inside]
     terrain, epsilon = _terrain(canopy, frame, boundary)
     info = {"ground": canopy.ground, "crs": chm.crs.to_string() if chm.crs else None,
@@ -232,12 +233,6 @@ def _local_frame(canopy: CanopyModel, origin: tuple[float, ...] | None,
         return np.column_stack(from_wgs.transform(lla[:, 1], lla[:, 0]))
 
     return _Frame(to_local, from_local, geo, origin_from, ground_from, ground - at_origin)
-
-
-def _ccw(xy: np.ndarray) -> np.ndarray:
-    x, y = xy[:, 0], xy[:, 1]
-    signed = np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))
-    return xy if signed > 0 else xy[::-1].copy()
 
 
 def _drop_short_edges(xy: np.ndarray, shortest: float = MIN_EDGE_M) -> np.ndarray:
