@@ -8,18 +8,15 @@ coverage = (faces seen + vertices seen) / (faces + vertices) x 100.
 """
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import sparse
-from scipy.spatial import cKDTree
 
-from .occlusion import _scene, local_scene  # line_of_sight's scene, to cast per tile
-from .ray_kernel import clear_pairs
+from .occlusion import _scene  # line_of_sight's scene, built once per proxy
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
+from .ray_grid import cone_pairs
 
 CONE_TOLERANCE_M = 1e-6  # Eq. 3.1 puts some vertices exactly on the cone's rim
 _EPS = 1e-6             # line_of_sight's default contact tolerance
@@ -58,41 +55,15 @@ def _flat(points: np.ndarray | None) -> np.ndarray:
 
 def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float) -> sparse.csr_matrix:
     """(k, m) sparse: viewpoint i sees target j (in its FOV cone and in line of sight).
-    Only targets within the widest cone radius of a viewpoint are tried (a KD-tree), and
-    the rays are cast per tile of viewpoints against the polyhedra inside that tile's
-    rays' bounding box: a polyhedron outside it cannot block them, so the answer is the
-    same as casting every pair against every polyhedron."""
+    One compiled pass over an xy grid of the targets and the polyhedra
+    (planner.ray_grid): a viewpoint tries the targets in the cells its cone reaches, a
+    ray the polyhedra in the cells it crosses, so the answer is the same as casting
+    every pair against every polyhedron."""
     k, m = len(views), len(targets)
     if k == 0 or m == 0:
         return sparse.csr_matrix((k, m), dtype=bool)
-    radius = np.maximum((views[:, 2] - targets[:, 2].min()) * tan_half + CONE_TOLERANCE_M, 0.0) * (1 + 1e-9) + 1e-9
-    near = cKDTree(targets[:, :2]).query_ball_point(views[:, :2], radius)
-    # Tiles of viewpoints with like radii (powers of two), each about as wide as their
-    # cones, so a high viewpoint's wide cone does not widen its low neighbours' tile.
-    band = np.ceil(np.log2(np.maximum(radius, 4.0))).astype(np.int64)
-    cell = 2.0 ** band
-    cells: dict[tuple[int, int, int], list[int]] = {}
-    for i, key in enumerate(zip(band.tolist(), (views[:, 0] // cell).tolist(), (views[:, 1] // cell).tolist())):
-        cells.setdefault(key, []).append(i)
-    # line_of_sight's own scene, built once; each tile casts against the part of it in reach.
-    scene = _scene(proxy, _EPS)
-
-    def cast(members: list[int]) -> tuple[np.ndarray, np.ndarray]:
-        vi = np.array(members)
-        ti = np.unique(np.concatenate([np.asarray(near[i], dtype=np.int64) for i in members]))
-        if len(ti) == 0:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        reach = np.linalg.norm(views[vi, None, :2] - targets[None, ti, :2], axis=2)
-        r, c = np.nonzero(reach <= (views[vi, None, 2] - targets[None, ti, 2]) * tan_half + CONE_TOLERANCE_M)
-        pts = np.concatenate([views[vi, :2], targets[ti, :2]])
-        clear = clear_pairs(np.ascontiguousarray(views[vi]), np.ascontiguousarray(targets[ti]), r, c,
-                             *local_scene(scene, pts.min(0), pts.max(0), _BOX_MARGIN_M), _EPS)
-        return vi[r[clear]], ti[c[clear]]
-
-    # The kernel lets go of the GIL: tiles are cast on every core, their pairs kept in tile order.
-    with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, len(cells)))) as pool:
-        rows, cols = (list(a) for a in zip(*pool.map(cast, cells.values()))) if cells else ([], [])
-    rows, cols = np.concatenate(rows or [np.zeros(0, np.int64)]), np.concatenate(cols or [np.zeros(0, np.int64)])
+    rows, cols = cone_pairs(views, targets, tan_half, _scene(proxy, _EPS),
+                            tolerance=CONE_TOLERANCE_M, eps=_EPS, margin=_BOX_MARGIN_M)
     return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(k, m))
 
 

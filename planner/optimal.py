@@ -34,6 +34,7 @@ from shapely.geometry import Polygon
 from .clearance import point_clearance
 from .constraints import Constraints
 from .coverage import _seen_pairs, plan_coverage
+from .cover_reduction import reduce_cover
 from .plan import ViewpointPlan
 from .proxy import PlanError, ProxyMap
 from .route import sequence
@@ -44,7 +45,9 @@ DEFAULT_TIME_LIMIT_S = 60.0
 DEFAULT_LEVELS = 3              # lattice altitudes between z_min and the top of the window
 DEFAULT_GRID_M = 1.0            # lattice spacing, widened so the lattice stays under MAX_LATTICE
 MAX_LATTICE = 20_000
-MILP_MAX_NONZEROS = 5_000_000   # above this the greedy + local answer stands alone
+MILP_MAX_NONZEROS = 5_000_000   # (of the reduced matrix) above this the greedy + local answer stands alone
+INTERIOR_POINT_NONZEROS = 20_000   # (of the reduced matrix) above this the LP is solved by interior point
+DEFAULT_STALL_S = 3.0           # the MILP stops when its best cover is this old
 DEFAULT_TILE_M = 100.0          # side of the square tiles a large map's cover is solved in
 TILE_TIME_LIMIT_S = 0.5         # each tile's MILP time limit (and at most time_limit / tiles)
 ROUTE_ROUNDS = 3                # route_weight: rounds of shorter_route_swaps at most
@@ -81,6 +84,7 @@ class CoverSolution:
     solve_s: float
     tiles: int = 0          # solve_tiled: how many tiles, and in how many the MILP was proven optimal
     tiles_proven: int = 0
+    reduced: tuple[int, int, int] | None = None   # the reduced cover's (elements, candidates, nonzeros)
 
     @property
     def gap(self) -> float:
@@ -244,30 +248,37 @@ def _swaps(a_csr, a_csc, cost, chosen: list[int], reach: float, cands: np.ndarra
 
 
 def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT_S, exact: bool | None = None,
-                reach: float = math.inf) -> CoverSolution:
-    """Greedy + local improvement, then (when `exact`, by default when the matrix is
-    small enough) the MILP under `time_limit`, keeping the better answer; else the LP
-    relaxation for the bound.
+                reach: float = math.inf, stall_s: float = DEFAULT_STALL_S) -> CoverSolution:
+    """The dominance reductions first (planner.cover_reduction: the same optimum over a
+    fraction of the matrix), then greedy + redundancy elimination, then (when `exact`,
+    by default when the reduced matrix is small enough) the MILP from that cover, until
+    proven optimal, `time_limit`, or `stall_s` seconds without a better cover, keeping
+    the better answer; else 2-for-1 swaps and the LP relaxation for the bound.
     reach: how far apart (xy) two candidates can both see one element (limits swaps)."""
     import highspy
 
     t0 = time.monotonic()
-    a_csc = problem.matrix.tocsc()
-    a_csr = a_csc.tocsr()
-    cost = problem.cost
+    rows, cols = reduce_cover(problem.matrix, problem.cost)
+    a_csr = problem.matrix.tocsr()[rows][:, cols]
+    a_csc = a_csr.tocsc()
+    cost = problem.cost[cols]
     uniform = bool(np.all(cost == cost[0]))
     chosen = _greedy(a_csr, a_csc, cost)
     count = np.asarray(a_csc[:, chosen].sum(axis=1)).ravel()
     chosen = _drop_redundant(a_csc, cost, chosen, count)
-    chosen = _swaps(a_csr, a_csc, cost, chosen, reach, problem.candidates, t0 + max(1.0, time_limit / 4))
-    best, method = np.array(sorted(chosen)), "greedy-local"
     bound, lp_bound = _packing_bound(a_csr, cost), None
     if exact is None:
         exact = a_csc.nnz <= MILP_MAX_NONZEROS
+    large = a_csc.nnz > INTERIOR_POINT_NONZEROS
+    if not exact:
+        chosen = _swaps(a_csr, a_csc, cost, chosen, reach, problem.candidates[cols],
+                        t0 + max(1.0, time_limit / 4))
+    best, method = np.array(sorted(chosen)), "greedy-local"
     remaining = time_limit - (time.monotonic() - t0)
     if exact and remaining > 0:
         # The MILP's dual bound starts at its root LP relaxation's, so no separate LP is solved.
-        h, x = highs_cover(a_csc, cost, integer=True, time_limit=remaining, start=list(best))
+        h, x = highs_cover(a_csc, cost, integer=True, time_limit=remaining, start=list(best),
+                           stall_s=stall_s, interior_point=large)
         info = h.getInfo()
         proven = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
         if len(x) == len(cost) and info.primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
@@ -279,15 +290,15 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
         if math.isfinite(dual):
             bound = max(bound, dual)
     elif not exact:
-        h, _ = highs_cover(a_csc, cost, integer=False, time_limit=max(1.0, remaining))
+        h, _ = highs_cover(a_csc, cost, integer=False, time_limit=max(1.0, remaining), interior_point=large)
         if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
             lp_bound = float(h.getInfo().objective_function_value)
             bound = max(bound, lp_bound)
     objective = float(cost[best].sum())
     if uniform:  # a count is an integer: so is its bound
         bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
-    return CoverSolution(best, objective, float(min(bound, objective)), method, lp_bound,
-                         time.monotonic() - t0)
+    return CoverSolution(cols[best], objective, float(min(bound, objective)), method, lp_bound,
+                         time.monotonic() - t0, reduced=(len(rows), len(cols), int(a_csc.nnz)))
 
 
 def _solve_tile(a_csr: sp.csr_matrix, cost: np.ndarray, rows: np.ndarray, limit: float):
@@ -485,6 +496,7 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "time_limit_s": float(time_limit),
         "tiles": sol.tiles,
         "tiles_proven": sol.tiles_proven,
+        "reduced": list(sol.reduced) if sol.reduced else None,
         "solve_s": sol.solve_s,
         "visibility_s": visibility_s,
         "altitude_weight": float(altitude_weight),

@@ -75,19 +75,25 @@ def clear_among(o, q, tris, starts, boxes, polys, eps) -> bool:
         return True
     t_lo, t_hi = eps / length, 1.0 - eps / length
     for p in polys:
-        box = boxes[p]
-        outside = False
-        for a in range(3):
-            lo, hi = min(o[a], q[a]), max(o[a], q[a])
-            if hi < box[a] - eps or lo > box[a + 3] + eps:
-                outside = True
-                break
-        if outside or not _passes_through(o, d, box, eps):
-            continue
-        for f in range(starts[p], starts[p + 1]):
-            if segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
-                return False
+        if blocks(o, q, d, tris, starts, boxes[p], p, t_lo, t_hi, eps):
+            return False
     return True
+
+
+@numba.njit(cache=True, nogil=True)
+def blocks(o, q, d, tris, starts, box, p, t_lo, t_hi, eps) -> bool:
+    """Whether segment o -> q (d = q - o; t_lo < t < t_hi) meets a triangle of
+    polyhedron p, whose box is `box`: the box overlap and slab tests first."""
+    for a in range(3):
+        lo, hi = min(o[a], q[a]), max(o[a], q[a])
+        if hi < box[a] - eps or lo > box[a + 3] + eps:
+            return False
+    if not _passes_through(o, d, box, eps):
+        return False
+    for f in range(starts[p], starts[p + 1]):
+        if segment_hits_triangle(o, d, tris[f, 0], tris[f, 1], tris[f, 2], t_lo, t_hi):
+            return True
+    return False
 
 
 @numba.njit(cache=True, nogil=True)

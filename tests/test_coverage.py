@@ -94,3 +94,28 @@ def test_plans_cover_the_proxy_they_claim():
     # VWSGA with top faces as well (Sec. 3.1, P* vertices)
     full = plan_vwsga(proxy, c, variant="vwsga", top_faces=True)
     assert plan_coverage(proxy, full, 40.0, include_top_faces=True).percent == 100.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_grid_pass_finds_exactly_the_pairs_every_ray_against_every_polyhedron_finds(seed):
+    """planner.ray_grid's cells must not lose a blocking polyhedron nor a target in the
+    cone: the same pairs as line_of_sight over the whole scene, on a dense forest with
+    viewpoints low and high (cones from a few metres to most of the map), some exactly
+    above polyhedron vertices (VWSGA's contacts) and targets on the polyhedra."""
+    from planner.coverage import CONE_TOLERANCE_M, _seen_pairs
+    from planner.generators import forest_map
+    from planner.occlusion import line_of_sight
+
+    proxy = forest_map(60.0, 60.0, 250.0, seed)
+    rng = np.random.default_rng(seed)
+    corners = np.concatenate([ph.top for ph in proxy.polyhedra] + [ph.bottom for ph in proxy.polyhedra])
+    views = np.concatenate([np.column_stack([rng.uniform(-5, 65, (150, 2)), rng.uniform(2, 60, 150)]),
+                            corners[rng.choice(len(corners), 50)] + [0, 0, 5.0]])
+    targets = np.concatenate([corners, np.column_stack([rng.uniform(0, 60, (200, 2)), np.zeros(200)])])
+    tan_half = math.tan(math.radians(70) / 2)
+    dist = np.linalg.norm(views[:, None, :2] - targets[None, :, :2], axis=2)
+    cone = dist <= (views[:, None, 2] - targets[None, :, 2]) * tan_half + CONE_TOLERANCE_M
+    expected = line_of_sight(proxy, views, targets, mask=cone)
+    got = _seen_pairs(proxy, views, targets, tan_half).toarray() > 0
+    assert cone.sum() > 10_000 and 0 < expected.sum() < cone.sum()   # many rays, some blocked
+    np.testing.assert_array_equal(got, expected)

@@ -1,0 +1,170 @@
+"""Which viewpoint sees which target, for many of both at once (Eq. 4.1's pairs).
+
+One compiled pass over a uniform xy grid: the targets are bucketed by cell, so each
+viewpoint visits only the cells its FOV cone can reach, and the polyhedra's boxes
+(widened by a margin beyond the ray caster's contact tolerance) are bucketed too, so a
+ray tests only the polyhedra registered in the cells its xy projection crosses. Any
+polyhedron a segment touches has its widened box over a cell the segment crosses, and
+each of those is judged by planner.ray_kernel's own box, slab and triangle tests: the
+answer is exactly what casting every pair against every polyhedron gives, in a
+fraction of the tests (a forest ray's x-run of boxes holds tens of them; its cells,
+a handful).
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .ray_kernel import blocks
+
+CELL_M = 4.0          # grid cells: about half a crown wide, so a ray crosses few of them
+CHUNK = 64            # viewpoints per parallel work item (each keeps one scratch array)
+
+
+@numba.njit(cache=True)
+def _bucket(lo, hi, x0, y0, cell, nx, ny):
+    """CSR lists (starts, items) of the rectangles [lo_i, hi_i] (xy) meeting each cell
+    of the nx x ny grid at (x0, y0), cells `cell` wide, row-major (ix * ny + iy)."""
+    counts = np.zeros(nx * ny + 1, np.int64)
+    for i in range(len(lo)):
+        ax, bx = _span(lo[i, 0], hi[i, 0], x0, cell, nx)
+        ay, by = _span(lo[i, 1], hi[i, 1], y0, cell, ny)
+        for ix in range(ax, bx + 1):
+            for iy in range(ay, by + 1):
+                counts[ix * ny + iy + 1] += 1
+    starts = np.cumsum(counts)
+    fill = starts[:-1].copy()
+    items = np.empty(starts[-1], np.int64)
+    for i in range(len(lo)):
+        ax, bx = _span(lo[i, 0], hi[i, 0], x0, cell, nx)
+        ay, by = _span(lo[i, 1], hi[i, 1], y0, cell, ny)
+        for ix in range(ax, bx + 1):
+            for iy in range(ay, by + 1):
+                items[fill[ix * ny + iy]] = i
+                fill[ix * ny + iy] += 1
+    return starts, items
+
+
+@numba.njit(cache=True)
+def _span(a, b, origin, cell, n):
+    """The cells (first, last) along one axis that [a, b] meets, clamped to the grid."""
+    first = int(math.floor((a - origin) / cell))
+    last = int(math.floor((b - origin) / cell))
+    return max(first, 0), min(last, n - 1)
+
+
+@numba.njit(cache=True)
+def _in_cone(v, t, tan_half, tol):
+    dx, dy = v[0] - t[0], v[1] - t[1]
+    return math.sqrt(dx * dx + dy * dy) <= (v[2] - t[2]) * tan_half + tol
+
+
+@numba.njit(cache=True)
+def _cone_cells(v, radius, x0, y0, cell, nx, ny):
+    ax, bx = _span(v[0] - radius, v[0] + radius, x0, cell, nx)
+    ay, by = _span(v[1] - radius, v[1] + radius, y0, cell, ny)
+    return ax, bx, ay, by
+
+
+@numba.njit(cache=True)
+def _clear(o, q, tris, starts, boxes, p_starts, p_items, x0, y0, cell, nx, ny, margin, eps, stamp, ray):
+    """Whether segment o -> q meets no triangle of the polyhedra in the cells its xy
+    projection crosses (a column at a time: the segment's y extent within each column,
+    widened by `margin`); each polyhedron tested once per ray (stamp)."""
+    d = q - o
+    length = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if length <= 2 * eps:
+        return True
+    t_lo, t_hi = eps / length, 1.0 - eps / length
+    xa, xb = min(o[0], q[0]) - margin, max(o[0], q[0]) + margin
+    ax, bx = _span(xa, xb, x0, cell, nx)
+    for ix in range(ax, bx + 1):
+        # The segment's y extent over this column's x interval (clamped to the segment's).
+        ca, cb = max(xa, x0 + ix * cell), min(xb, x0 + (ix + 1) * cell)
+        if d[0] != 0.0:
+            ya = o[1] + d[1] * (min(max((ca - o[0]) / d[0], 0.0), 1.0))
+            yb = o[1] + d[1] * (min(max((cb - o[0]) / d[0], 0.0), 1.0))
+        else:
+            ya, yb = o[1], q[1]
+        ay, by = _span(min(ya, yb) - margin, max(ya, yb) + margin, y0, cell, ny)
+        for iy in range(ay, by + 1):
+            c = ix * ny + iy
+            for k in range(p_starts[c], p_starts[c + 1]):
+                p = p_items[k]
+                if stamp[p] == ray:
+                    continue
+                stamp[p] = ray
+                if blocks(o, q, d, tris, starts, boxes[p], p, t_lo, t_hi, eps):
+                    return False
+    return True
+
+
+@numba.njit(cache=True, parallel=True)
+def _cone_counts(views, targets, radius, t_starts, t_items, x0, y0, cell, nx, ny, tan_half, tol):
+    counts = np.zeros(len(views), np.int64)
+    for i in numba.prange(len(views)):
+        v = views[i]
+        ax, bx, ay, by = _cone_cells(v, radius[i], x0, y0, cell, nx, ny)
+        n = 0
+        for ix in range(ax, bx + 1):
+            for iy in range(ay, by + 1):
+                c = ix * ny + iy
+                for k in range(t_starts[c], t_starts[c + 1]):
+                    n += _in_cone(v, targets[t_items[k]], tan_half, tol)
+        counts[i] = n
+    return counts
+
+
+@numba.njit(cache=True, parallel=True)
+def _cone_pairs(views, targets, radius, offsets, t_starts, t_items, tris, starts, boxes, p_starts, p_items,
+                x0, y0, cell, nx, ny, tan_half, tol, margin, eps):
+    cols = np.empty(offsets[-1], np.int64)
+    seen = np.zeros(offsets[-1], np.bool_)
+    n_chunks = (len(views) + CHUNK - 1) // CHUNK
+    for chunk in numba.prange(n_chunks):
+        stamp = np.full(len(boxes), -1, np.int64)
+        ray = 0
+        for i in range(chunk * CHUNK, min(len(views), (chunk + 1) * CHUNK)):
+            v = views[i]
+            at = offsets[i]
+            ax, bx, ay, by = _cone_cells(v, radius[i], x0, y0, cell, nx, ny)
+            for ix in range(ax, bx + 1):
+                for iy in range(ay, by + 1):
+                    c = ix * ny + iy
+                    for k in range(t_starts[c], t_starts[c + 1]):
+                        j = t_items[k]
+                        if not _in_cone(v, targets[j], tan_half, tol):
+                            continue
+                        cols[at] = j
+                        seen[at] = _clear(v, targets[j], tris, starts, boxes, p_starts, p_items,
+                                          x0, y0, cell, nx, ny, margin, eps, stamp, ray)
+                        ray += 1
+                        at += 1
+    return cols, seen
+
+
+def cone_pairs(views: np.ndarray, targets: np.ndarray, tan_half: float, scene, *, tolerance: float,
+               eps: float, margin: float, cell_m: float = CELL_M) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols): every viewpoint i and target j with j inside i's FOV cone (horizontal
+    distance <= (z_i - z_j) tan_half + tolerance) and the segment between them clear of
+    the scene (tris, starts, boxes) as planner.ray_kernel.clear judges it (ends excluded
+    by eps); rows ascending."""
+    views = np.ascontiguousarray(views, dtype=float)
+    targets = np.ascontiguousarray(targets, dtype=float)
+    tris, starts, boxes = scene
+    radius = np.maximum((views[:, 2] - targets[:, 2].min()) * tan_half + tolerance, 0.0) * (1 + 1e-9) + 1e-9
+    lo = np.minimum(np.min(views[:, :2] - radius[:, None], axis=0), targets[:, :2].min(axis=0)) - cell_m
+    hi = np.maximum(np.max(views[:, :2] + radius[:, None], axis=0), targets[:, :2].max(axis=0)) + cell_m
+    nx, ny = (int(v) for v in np.ceil((hi - lo) / cell_m).astype(np.int64) + 1)
+    x0, y0 = float(lo[0]), float(lo[1])
+    t_starts, t_items = _bucket(targets[:, :2], targets[:, :2], x0, y0, cell_m, nx, ny)
+    p_starts, p_items = _bucket(np.ascontiguousarray(boxes[:, :2]) - margin, np.ascontiguousarray(boxes[:, 3:5]) + margin,
+                                x0, y0, cell_m, nx, ny)
+    counts = _cone_counts(views, targets, radius, t_starts, t_items, x0, y0, cell_m, nx, ny, tan_half, tolerance)
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    cols, seen = _cone_pairs(views, targets, radius, offsets, t_starts, t_items, tris, starts, boxes,
+                             p_starts, p_items, x0, y0, cell_m, nx, ny, tan_half, tolerance, margin, eps)
+    rows = np.repeat(np.arange(len(views), dtype=np.int64), counts)
+    return rows[seen], cols[seen]
