@@ -48,7 +48,7 @@ REGISTRY: dict[str, Algorithm] = {a.name: a for a in (
     _lawn("lawn30"),
     _lawn("lawn70"),
     Algorithm("optimal", plan_optimal, frozenset({"top_faces", "time_limit", "altitude_weight", "levels", "grid_m",
-                                                  "exact", "tile_m", "route_weight"}),
+                                                  "exact", "route_weight"}),
               windowed=True, summary="fewest viewpoints by weighted set cover, within [z_min, z_max]"),
 )}
 NAMES = tuple(REGISTRY)

@@ -12,16 +12,17 @@ optimisation instead:
 3. a sparse visibility matrix (element x candidate) from the ray caster with exactly
    the Eq. 4.1 rule (planner.coverage): a flat vertex is an element seen when it is in
    the FOV cone and unoccluded, a side face when one candidate sees all its corners;
-4. a weighted set cover: exact MILP with HiGHS under a time limit, started from a
-   greedy answer improved by redundancy elimination and 2-for-1 swaps (the answer on
-   its own for large maps or when the MILP finds nothing better), and the LP lower
-   bound, so every plan reports its gap.
+4. a weighted set cover, first shrunk by exact dominance reductions
+   (planner.cover_reduction), then: a greedy answer with redundancy elimination; the
+   MILP with HiGHS from it, to the proof or a time limit, on small covers; HiGHS's
+   primal heuristics (feasibility jump) beside the LP relaxation by interior point on
+   large ones (a forest's); greedy with 2-for-1 swaps on request (exact=False). Every
+   plan reports its lower bound (the MILP's, the LP's) and its gap.
 The plan is then re-checked with planner.coverage.plan_coverage (100.00 % or PlanError).
 """
 from __future__ import annotations
 
 import math
-import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -45,13 +46,9 @@ DEFAULT_TIME_LIMIT_S = 60.0
 DEFAULT_LEVELS = 3              # lattice altitudes between z_min and the top of the window
 DEFAULT_GRID_M = 1.0            # lattice spacing, widened so the lattice stays under MAX_LATTICE
 MAX_LATTICE = 20_000
-MILP_MAX_NONZEROS = 5_000_000   # (of the reduced matrix) above this the greedy + local answer stands alone
-INTERIOR_POINT_NONZEROS = 20_000   # (of the reduced matrix) above this the LP is solved by interior point
-DEFAULT_STALL_S = 3.0           # the MILP stops when its best cover is this old
-DEFAULT_TILE_M = 100.0          # side of the square tiles a large map's cover is solved in
-TILE_TIME_LIMIT_S = 0.5         # each tile's MILP time limit (and at most time_limit / tiles)
+EXACT_MAX_NONZEROS = 20_000     # (of the reduced matrix) the MILP is run to the proof up to this size
+HEURISTIC_TIME_LIMIT_S = 1.0    # above it, HiGHS's heuristics run under this limit (see _heuristic_cover)
 ROUTE_ROUNDS = 3                # route_weight: rounds of shorter_route_swaps at most
-TILED_ABOVE = 1.5               # tiles when the elements span more than this many tile sides
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,18 +60,17 @@ class CoverProblem:
     cost: np.ndarray
     matrix: sp.csc_matrix
     names: list[str]
-    element_xy: np.ndarray | None = None   # (elements, 2) where each is (a face: its corners' mean), for tiles
 
 
 @dataclass(frozen=True)
 class CoverSolution:
     """chosen: candidate indices; objective: their total cost; bound: a proven lower
     bound on the optimum (the MILP's dual bound, which starts at the LP relaxation's;
-    the LP relaxation's when the MILP is skipped; at least a disjoint-element packing
-    bound); gap = (objective - bound) / objective; method names the solver that found
-    `chosen` ("milp-highs" proven optimal, "milp-highs-timelimit" stopped by the time
-    limit, "greedy-local" the heuristic, "tiled-milp-highs" per-tile MILPs stitched by
-    solve_tiled, whose bound is its stitched LP duals')."""
+    the LP relaxation's when the MILP is not run to the proof; at least a
+    disjoint-element packing bound); gap = (objective - bound) / objective; method names
+    what found `chosen` ("milp-highs" proven optimal, "milp-highs-timelimit" stopped by
+    the time limit, "milp-highs-heuristic" HiGHS's primal heuristics on a large cover,
+    "greedy-local" greedy with redundancy elimination and swaps)."""
 
     chosen: np.ndarray
     objective: float
@@ -82,8 +78,6 @@ class CoverSolution:
     method: str
     lp_bound: float | None
     solve_s: float
-    tiles: int = 0          # solve_tiled: how many tiles, and in how many the MILP was proven optimal
-    tiles_proven: int = 0
     reduced: tuple[int, int, int] | None = None   # the reduced cover's (elements, candidates, nonzeros)
 
     @property
@@ -159,8 +153,8 @@ def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constrain
     1 + altitude_weight x (z - z_min) / (z_max - z_min). Candidates that see nothing
     are dropped."""
     pts, n_flat, faces, names = _targets(sub, extra, top_faces)
-    # Which candidate sees which point (KD-tree for the cone, tiles of rays against the
-    # polyhedra in their reach: planner.coverage), then a face where one sees all its corners.
+    # Which candidate sees which point (one compiled pass over an xy grid of the targets and
+    # the polyhedra: planner.coverage), then a face where one sees all its corners.
     seen = _seen_pairs(sub, np.asarray(cands, float), pts, constraints.tan_half)
     sizes = np.array([len(f) for f in faces], dtype=np.int64)
     corners = np.concatenate([np.asarray(f, np.int64) for f in faces] + [np.zeros(0, np.int64)])
@@ -179,8 +173,7 @@ def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constrain
     matrix.sum_duplicates()
     z = cands[kept, 2]
     cost = 1.0 + altitude_weight * (z - constraints.z_min) / (constraints.z_max - constraints.z_min)
-    centre = np.array([pts[f, :2].mean(axis=0) for f in faces]).reshape(-1, 2)
-    return CoverProblem(cands[kept], cost, matrix, names, np.concatenate([pts[:n_flat, :2], centre]))
+    return CoverProblem(cands[kept], cost, matrix, names)
 
 
 def _greedy(a_csr: sp.csr_matrix, a_csc: sp.csc_matrix, cost: np.ndarray) -> list[int]:
@@ -248,12 +241,16 @@ def _swaps(a_csr, a_csc, cost, chosen: list[int], reach: float, cands: np.ndarra
 
 
 def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT_S, exact: bool | None = None,
-                reach: float = math.inf, stall_s: float = DEFAULT_STALL_S) -> CoverSolution:
+                reach: float = math.inf) -> CoverSolution:
     """The dominance reductions first (planner.cover_reduction: the same optimum over a
-    fraction of the matrix), then greedy + redundancy elimination, then (when `exact`,
-    by default when the reduced matrix is small enough) the MILP from that cover, until
-    proven optimal, `time_limit`, or `stall_s` seconds without a better cover, keeping
-    the better answer; else 2-for-1 swaps and the LP relaxation for the bound.
+    fraction of the matrix), then greedy + redundancy elimination, then by `exact`:
+    - True (by default when the reduced matrix has at most EXACT_MAX_NONZEROS): the
+      MILP from that cover until proven optimal or `time_limit`; its dual bound;
+    - None on a larger matrix: HiGHS's primal heuristics (_heuristic_cover) for the
+      cover, and at the same time, on the other core, the LP relaxation by interior
+      point for the bound (_lp_bound); a MILP there spends seconds on its root LP
+      alone, then crawls (the 16 ha stand: 785 viewpoints at 60 s, 777 this way in 1.5 s);
+    - False: 2-for-1 swaps from the greedy cover (until time_limit / 4) and the LP bound.
     reach: how far apart (xy) two candidates can both see one element (limits swaps)."""
     import highspy
 
@@ -262,23 +259,25 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
     a_csr = problem.matrix.tocsr()[rows][:, cols]
     a_csc = a_csr.tocsc()
     cost = problem.cost[cols]
-    uniform = bool(np.all(cost == cost[0]))
     chosen = _greedy(a_csr, a_csc, cost)
     count = np.asarray(a_csc[:, chosen].sum(axis=1)).ravel()
-    chosen = _drop_redundant(a_csc, cost, chosen, count)
+    best, method = np.array(sorted(_drop_redundant(a_csc, cost, chosen, count))), "greedy-local"
     bound, lp_bound = _packing_bound(a_csr, cost), None
-    if exact is None:
-        exact = a_csc.nnz <= MILP_MAX_NONZEROS
-    large = a_csc.nnz > INTERIOR_POINT_NONZEROS
-    if not exact:
-        chosen = _swaps(a_csr, a_csc, cost, chosen, reach, problem.candidates[cols],
-                        t0 + max(1.0, time_limit / 4))
-    best, method = np.array(sorted(chosen)), "greedy-local"
-    remaining = time_limit - (time.monotonic() - t0)
-    if exact and remaining > 0:
-        # The MILP's dual bound starts at its root LP relaxation's, so no separate LP is solved.
-        h, x = highs_cover(a_csc, cost, integer=True, time_limit=remaining, start=list(best),
-                           stall_s=stall_s, interior_point=large)
+    heuristic = exact is None and a_csc.nnz > EXACT_MAX_NONZEROS
+    if exact is False:
+        best = np.array(sorted(_swaps(a_csr, a_csc, cost, list(best), reach, problem.candidates[cols],
+                                      t0 + max(1.0, time_limit / 4))))
+        lp_bound = _lp_bound(a_csc, cost, max(1.0, time_limit - (time.monotonic() - t0)))
+    elif heuristic:
+        with ThreadPoolExecutor(max_workers=2) as pool:   # HiGHS lets go of the GIL while it solves
+            bounding = pool.submit(_lp_bound, a_csc, cost, time_limit)
+            found = _heuristic_cover(a_csc, cost, best, min(HEURISTIC_TIME_LIMIT_S, time_limit))
+            lp_bound = bounding.result()
+        if found is not None and cost[found].sum() < cost[best].sum() - 1e-9:
+            best, method = found, "milp-highs-heuristic"
+    elif time.monotonic() - t0 < time_limit:
+        h, x = highs_cover(a_csc, cost, integer=True, time_limit=time_limit - (time.monotonic() - t0),
+                           start=list(best))
         info = h.getInfo()
         proven = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
         if len(x) == len(cost) and info.primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
@@ -286,96 +285,47 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
             covers = bool((np.asarray(a_csc[:, pick].sum(axis=1)).ravel() >= 1).all())
             if covers and (proven or cost[pick].sum() < cost[best].sum() - 1e-9):
                 best, method = pick, "milp-highs" if proven else "milp-highs-timelimit"
+        # The MILP's dual bound starts at its root LP relaxation's, so no separate LP is solved.
         dual = info.objective_function_value if proven else info.mip_dual_bound
         if math.isfinite(dual):
             bound = max(bound, dual)
-    elif not exact:
-        h, _ = highs_cover(a_csc, cost, integer=False, time_limit=max(1.0, remaining), interior_point=large)
-        if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
-            lp_bound = float(h.getInfo().objective_function_value)
-            bound = max(bound, lp_bound)
+    if lp_bound is not None:
+        bound = max(bound, lp_bound)
     objective = float(cost[best].sum())
-    if uniform:  # a count is an integer: so is its bound
+    if bool(np.all(cost == cost[0])):  # a count is an integer: so is its bound
         bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
     return CoverSolution(cols[best], objective, float(min(bound, objective)), method, lp_bound,
                          time.monotonic() - t0, reduced=(len(rows), len(cols), int(a_csc.nnz)))
 
 
-def _solve_tile(a_csr: sp.csr_matrix, cost: np.ndarray, rows: np.ndarray, limit: float):
-    """One tile of solve_tiled: (the candidates it picks, its elements' LP duals (>= 0;
-    zeros if the LP did not finish), whether its MILP was proven optimal)."""
+def _heuristic_cover(a_csc: sp.csc_matrix, cost: np.ndarray, start: np.ndarray, limit: float) -> np.ndarray | None:
+    """HiGHS's MIP solver run for its primal heuristics: no presolve, so its feasibility
+    jump (a local search over the 0-1 cover) starts at once and runs to its own effort
+    limit before the first time check; a short `limit` then stops the run before the
+    root LP. The cover it returns, without its redundant candidates (None if none)."""
     import highspy
 
-    cols = np.unique(a_csr[rows].indices)
-    sub = a_csr[rows][:, cols].tocsc()
-    c = cost[cols]
-    start = _greedy(sub.tocsr(), sub, c)
-    start = _drop_redundant(sub, c, start, np.asarray(sub[:, start].sum(axis=1)).ravel())
-    y = np.zeros(len(rows))
-    h, _ = highs_cover(sub, c, integer=False, time_limit=max(1.0, limit))   # a tile's LP takes a fraction of that
-    if h.getModelStatus() == highspy.HighsModelStatus.kOptimal:
-        y = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
-    best = np.array(sorted(start))
-    h, x = highs_cover(sub, c, integer=True, time_limit=limit, start=list(best))
-    exact = False
-    if len(x) == len(c) and h.getInfo().primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
-        pick = np.flatnonzero(x > 0.5)
-        if (np.asarray(sub[:, pick].sum(axis=1)).ravel() >= 1).all() and c[pick].sum() <= c[best].sum():
-            best = pick
-        exact = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
-    return cols[best], y, bool(exact)
+    h, x = highs_cover(a_csc, cost, integer=True, time_limit=limit, start=list(start), presolve=False)
+    if len(x) != len(cost) or h.getInfo().primal_solution_status != int(highspy.SolutionStatus.kSolutionStatusFeasible):
+        return None
+    pick = np.flatnonzero(x > 0.5)
+    count = np.asarray(a_csc[:, pick].sum(axis=1)).ravel()
+    if (count < 1).any():
+        return None
+    return np.array(sorted(_drop_redundant(a_csc, cost, pick.tolist(), count)))
 
 
-def solve_tiled(problem: CoverProblem, *, tile_m: float = DEFAULT_TILE_M, time_limit: float = DEFAULT_TIME_LIMIT_S,
-                tile_time_limit: float = TILE_TIME_LIMIT_S) -> CoverSolution:
-    """A large map's cover by tiles with stitched borders: the elements are cut into
-    squares `tile_m` wide; each tile's cover is solved on its own (greedy + redundancy
-    elimination, then the MILP under min(tile_time_limit, time_limit / tiles)) over every
-    candidate that sees one of its elements, wherever that candidate stands (so a tile's
-    border is seen from both sides); the union covers everything, and a global
-    redundancy elimination drops the viewpoints a neighbouring tile's made superfluous.
-
-    The bound is a valid lower bound on the whole map's optimum, by LP duality: each
-    tile's LP relaxation gives duals y_t >= 0 with sum over its elements of y <= c_j for
-    every candidate j; put together, a candidate near a border may see elements of
-    several tiles, so each element's y is divided by the largest ratio
-    (sum of y over the elements of j) / c_j among the candidates that see it (at least
-    1). Then every candidate's constraint holds, the y are a feasible dual of the global
-    LP, and their sum bounds the LP's optimum, hence the cover's (the packing bound is
-    kept where it is higher)."""
-    t0 = time.monotonic()
-    a_csc = problem.matrix.tocsc()
-    a_csr = a_csc.tocsr()
-    cost = problem.cost
-    xy = problem.element_xy
-    cell = np.floor((xy - xy.min(axis=0)) / tile_m).astype(np.int64)
-    key = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
-    order = np.argsort(key, kind="stable")
-    tiles = np.split(order, np.flatnonzero(np.diff(key[order])) + 1)
-    limit = min(tile_time_limit, time_limit / len(tiles))
-    dual = np.zeros(a_csr.shape[0])
-    chosen, proven = [], 0
-    # HiGHS lets go of the GIL while it solves: the tiles run on every core, and their
-    # answers are put together in tile order, whichever finishes first.
-    with ThreadPoolExecutor(max_workers=max(1, min(os.cpu_count() or 1, len(tiles)))) as pool:
-        for rows, (picked, y, exact) in zip(tiles, pool.map(lambda r: _solve_tile(a_csr, cost, r, limit), tiles)):
-            chosen += picked.tolist()
-            dual[rows] = y
-            proven += exact
-    chosen = sorted(set(chosen))
-    count = np.asarray(a_csc[:, chosen].sum(axis=1)).ravel()
-    best = np.array(sorted(_drop_redundant(a_csc, cost, chosen, count)))
-    # The stitched duals, made feasible for the global LP (see the docstring).
-    ratio = np.maximum(a_csc.T @ dual / cost, 1.0)
-    worst = np.zeros(len(dual))
-    np.maximum.at(worst, a_csc.indices, np.repeat(ratio, np.diff(a_csc.indptr)))
-    lp_bound = float((dual / np.maximum(worst, 1.0)).sum())
-    bound = max(_packing_bound(a_csr, cost), lp_bound)
-    objective = float(cost[best].sum())
-    if bool(np.all(cost == cost[0])):   # a count is an integer: so is its bound
-        bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
-    return CoverSolution(best, objective, float(min(bound, objective)), "tiled-milp-highs", lp_bound,
-                         time.monotonic() - t0, tiles=len(tiles), tiles_proven=int(proven))
+def _lp_bound(a_csc: sp.csc_matrix, cost: np.ndarray, limit: float) -> float | None:
+    """A lower bound on the cover's optimum from the LP relaxation's duals (interior
+    point, no crossover, loose tolerance). By weak duality with the bounds 0 <= x <= 1
+    (which every cover keeps), any row duals y >= 0 give
+    sum(y) - sum_j max(0, (A^T y)_j - c_j) <= c.x for every cover x; None when the LP
+    gives no duals within `limit` seconds."""
+    h, _ = highs_cover(a_csc, cost, integer=False, time_limit=limit, interior_point=True)
+    y = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
+    if len(y) != a_csc.shape[0] or not np.isfinite(y).all() or not y.any():
+        return None
+    return float(y.sum() - np.maximum(a_csc.T @ y - cost, 0.0).sum())
 
 
 def shorter_route_swaps(problem: CoverProblem, chosen: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, int]:
@@ -432,8 +382,7 @@ def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
 def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool = False,
                  time_limit: float = DEFAULT_TIME_LIMIT_S, altitude_weight: float = 0.0,
                  levels: int = DEFAULT_LEVELS, grid_m: float = DEFAULT_GRID_M,
-                 exact: bool | None = None, tile_m: float = DEFAULT_TILE_M,
-                 route_weight: float = 0.0) -> ViewpointPlan:
+                 exact: bool | None = None, route_weight: float = 0.0) -> ViewpointPlan:
     """Fewest (cheapest) viewpoints that see VWSGA+'s faces by the Eq. 4.1 rule.
     route_weight > 0 then shortens the route without adding a viewpoint
     (shorter_route_swaps, from the boundary's first vertex at z_min: where a launch
@@ -452,8 +401,6 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         raise PlanError(f"levels must be a positive integer, got {levels!r}")
     if not grid_m > 0:
         raise PlanError(f"grid_m must be positive metres, got {grid_m!r}")
-    if not tile_m >= 0:
-        raise PlanError(f"tile_m must be positive metres (0: never tile), got {tile_m!r}")
     ref = plan_vwsga(proxy, constraints, variant="vwsga+", top_faces=top_faces, vantage="fewest")
     sub = ref.coverage_proxy
     extra = np.asarray(ref.extra_vertices, float).reshape(-1, 3)
@@ -470,11 +417,7 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
                         + "; widen the altitude window or the field of view")
     visibility_s = time.monotonic() - t0
     reach = 2 * min(constraints.z_max, constraints.ceiling_agl) * constraints.tan_half
-    span = float(np.ptp(problem.element_xy, axis=0).max()) if len(problem.element_xy) else 0.0
-    if tile_m > 0 and span > TILED_ABOVE * tile_m and exact is not False:
-        sol = solve_tiled(problem, tile_m=tile_m, time_limit=time_limit)
-    else:
-        sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
+    sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
     chosen, swaps = sol.chosen, 0
     if route_weight > 0 and len(chosen) > 1:
         start = np.append(np.asarray(proxy.boundary, float)[0, :2], constraints.z_min)
@@ -494,9 +437,7 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "lp_bound": sol.lp_bound,
         "gap": sol.gap,
         "time_limit_s": float(time_limit),
-        "tiles": sol.tiles,
-        "tiles_proven": sol.tiles_proven,
-        "reduced": list(sol.reduced) if sol.reduced else None,
+        "reduced": list(sol.reduced) if sol.reduced else None,   # elements, candidates, nonzeros
         "solve_s": sol.solve_s,
         "visibility_s": visibility_s,
         "altitude_weight": float(altitude_weight),

@@ -2,25 +2,26 @@
 selection (planner/optimal.py) and the vantage hitting set (planner/vantage.py) solve."""
 from __future__ import annotations
 
-import time
-
 import highspy
 import numpy as np
 import scipy.sparse as sp
 
 
 def highs_cover(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_limit: float,
-                start: list[int] | None = None, max_nodes: int | None = None, stall_s: float | None = None,
+                start: list[int] | None = None, max_nodes: int | None = None, presolve: bool = True,
                 interior_point: bool = False):
     """Solve min cost.x s.t. matrix x >= 1, 0 <= x <= 1 (integer or relaxed) with HiGHS
     under `time_limit` seconds, one thread (reproducible), from the cover `start` when
     given, and within `max_nodes` branch-and-bound nodes when given; (the Highs object
     after the run, x).
-    stall_s: the MILP also stops when its best cover has not improved for this long
-    (HiGHS checks between its stages: the root LP is not cut short).
-    interior_point: the LP (the MILP's root LP) by interior point, without crossover for
-    an LP: a large cover's LP is highly degenerate, which the simplex method crawls
-    through (the 16 ha stand's reduced cover: 1.7 s against 14.5 s)."""
+    presolve: False leaves HiGHS's presolve out (a heuristic run on a large cover: the
+    feasibility jump starts at once and finds a better cover from the raw matrix).
+    interior_point: an LP by interior point, without crossover and to a loose 1e-3
+    optimality tolerance: its duals are for a bound, and any duals give one
+    (planner.optimal._lp_bound), the closer the better (the 50 ha stand's reduced cover:
+    2265.3 at 1e-3 in 5.8 s, 2265.6 at 1e-8 in 9.3 s). A large cover's LP is highly
+    degenerate, which the simplex method crawls through (the 16 ha stand's: 1.7 s by
+    interior point against 14.5 s)."""
     m, n = matrix.shape
     lp = highspy.HighsLp()
     lp.num_col_, lp.num_row_ = n, m
@@ -37,10 +38,12 @@ def highs_cover(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_
     h.setOptionValue("threads", 1)
     if max_nodes is not None:
         h.setOptionValue("mip_max_nodes", int(max_nodes))
+    if not presolve:
+        h.setOptionValue("presolve", "off")
     if interior_point:
-        h.setOptionValue("mip_lp_solver" if integer else "solver", "ipm")
-        if not integer:
-            h.setOptionValue("run_crossover", "off")
+        h.setOptionValue("solver", "ipm")
+        h.setOptionValue("run_crossover", "off")
+        h.setOptionValue("ipm_optimality_tolerance", 1e-3)
     h.passModel(lp)
     if integer and start is not None:
         x0 = np.zeros(n)
@@ -48,22 +51,6 @@ def highs_cover(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_
         sol = highspy.HighsSolution()
         sol.col_value = list(x0)
         h.setSolution(sol)
-    if integer and stall_s is not None:
-        _stop_when_stalled(h, stall_s)
     h.run()
     return h, np.asarray(h.getSolution().col_value, float)
 
-
-def _stop_when_stalled(h: highspy.Highs, stall_s: float) -> None:
-    """Interrupt the MILP once its best cover is stall_s seconds old."""
-    last = [time.monotonic()]
-
-    def improved(_event):
-        last[0] = time.monotonic()
-
-    def check(event):
-        if time.monotonic() - last[0] > stall_s:
-            event.interrupt()
-
-    h.cbMipImprovingSolution.subscribe(improved)
-    h.cbMipInterrupt.subscribe(check)

@@ -45,7 +45,7 @@
     transect_angle_deg = 48              # lawnmowers
     cruise_speed_ms = 5
     solver = "fast-tsp"                  # or "2-opt"
-    options = { time_limit = 10 }        # optimal only: time_limit (s), altitude_weight, route_weight, tile_m (m)
+    options = { time_limit = 10 }        # optimal only: time_limit (s), altitude_weight, route_weight
     wind = { ... }                       # override [sitl]
     faults = [ ... ]
     criteria = { battery_used_max = 60 } # in addition to [criteria]
@@ -110,7 +110,7 @@ _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "a
                 "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column",
                 "options"}
 # An algorithm's own options a scenario may set (planner/optimal.py plan_optimal), all numbers.
-_ALGORITHM_OPTIONS = {"optimal": {"time_limit", "altitude_weight", "route_weight", "tile_m"}}
+_ALGORITHM_OPTIONS = {"optimal": {"time_limit", "altitude_weight", "route_weight"}}
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
              "flights", "operation"}
 _OPERATION_KEYS = {"homes", "sorties", "vehicles", "mode", "reserve", "separation_horizontal_m",

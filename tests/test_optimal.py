@@ -205,16 +205,20 @@ def test_scenario_file_sets_optimal_options_and_refuses_unknown_ones_by_name():
 
 
 @pytest.mark.parametrize("seed", [1, 4])
-def test_tiled_cover_sees_everything_and_its_bound_is_below_the_untiled_optimum(seed):
-    # a 40 x 40 m map forced through 10 m tiles (its cones are wider than a tile: many stitched borders)
+def test_large_cover_path_sees_everything_and_its_lp_bound_is_below_the_proven_optimum(seed, monkeypatch):
+    # The path a forest's cover takes (HiGHS's heuristics beside the interior-point LP),
+    # forced on a Sec. 4.2 map whose optimum the MILP proves.
+    from planner import optimal
+
     proxy, c = monte_carlo_map(seed), Constraints(alpha_deg=60, z_min=25, z_max=35)
-    whole = plan_optimal(proxy, c, tile_m=0, time_limit=60)
-    assert whole.method == "milp-highs"
-    tiled = plan_optimal(proxy, c, tile_m=10.0, time_limit=60)
-    assert tiled.method == "tiled-milp-highs" and tiled.stats["tiles"] > 4
-    assert plan_coverage(proxy, tiled, c.alpha_deg).percent == 100.0
-    assert 0 < tiled.stats["lp_bound"] <= tiled.stats["bound"] <= len(whole.points) <= len(tiled.points)
-    assert tiled.stats["gap"] >= 0.0
+    whole = plan_optimal(proxy, c, time_limit=60)
+    assert whole.method == "milp-highs" and whole.stats["gap"] == 0.0
+    monkeypatch.setattr(optimal, "EXACT_MAX_NONZEROS", 0)
+    large = plan_optimal(proxy, c, time_limit=60)
+    assert large.method in ("milp-highs-heuristic", "greedy-local")
+    assert plan_coverage(proxy, large, c.alpha_deg).percent == 100.0
+    assert 0 < large.stats["lp_bound"] <= large.stats["bound"] <= len(whole.points) <= len(large.points)
+    assert large.stats["gap"] >= 0.0
 
 
 def test_route_weight_keeps_the_count_and_shortens_the_tour():
