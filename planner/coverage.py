@@ -13,10 +13,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from .occlusion import _scene  # line_of_sight's scene, built once per proxy
+from .occlusion import _scene, scene_cache, scene_order  # line_of_sight's scene, built once per proxy
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
-from .ray_grid import cone_pairs
+from .ray_grid import cone_pairs, own_faces
 
 CONE_TOLERANCE_M = 1e-6  # Eq. 3.1 puts some vertices exactly on the cone's rim
 _EPS = 1e-6             # line_of_sight's default contact tolerance
@@ -53,18 +53,34 @@ def _flat(points: np.ndarray | None) -> np.ndarray:
     return points if points.shape[1] == 3 else np.column_stack([points, np.zeros(len(points))])
 
 
-def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float) -> sparse.csr_matrix:
+def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float, *,
+                n_flat: int | None = None) -> sparse.csr_matrix:
     """(k, m) sparse: viewpoint i sees target j (in its FOV cone and in line of sight).
     One compiled pass over an xy grid of the targets and the polyhedra
     (planner.ray_grid): a viewpoint tries the targets in the cells its cone reaches, a
     ray the polyhedra in the cells it crosses, so the answer is the same as casting
-    every pair against every polyhedron."""
+    every pair against every polyhedron. n_flat: the targets are laid out as Eq. 4.1's
+    (eq41_targets: n_flat flat ones, then each polyhedron's bottom and top vertices),
+    which lets a ray leaving its own polyhedron's vertex outward skip that polyhedron."""
     k, m = len(views), len(targets)
     if k == 0 or m == 0:
         return sparse.csr_matrix((k, m), dtype=bool)
+    own = None
+    if n_flat is not None:
+        owner, normals = _own_faces(proxy)
+        own = (np.concatenate([np.full(n_flat, -1, np.int64), owner]),
+               np.concatenate([np.zeros((n_flat, 3, 3)), normals]))
     rows, cols = cone_pairs(views, targets, tan_half, _scene(proxy, _EPS),
-                            tolerance=CONE_TOLERANCE_M, eps=_EPS, margin=_BOX_MARGIN_M)
+                            tolerance=CONE_TOLERANCE_M, eps=_EPS, margin=_BOX_MARGIN_M, own=own)
     return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(k, m))
+
+
+def _own_faces(proxy: ProxyMap) -> tuple[np.ndarray, np.ndarray]:
+    """ray_grid.own_faces of every polyhedron vertex, built once per proxy (as its scene)."""
+    cache = scene_cache(proxy)
+    if "own_faces" not in cache:
+        cache["own_faces"] = own_faces(proxy.polyhedra, _scene(proxy, _EPS), scene_order(proxy, _EPS), 0)
+    return cache["own_faces"]
 
 
 def eq41_targets(proxy: ProxyMap, *, extra_vertices: np.ndarray | None = None, include_top_faces: bool = False):
@@ -105,7 +121,7 @@ def coverage(
     counted, targets, faces, face_poly, face_side = eq41_targets(proxy, extra_vertices=extra_vertices,
                                                                  include_top_faces=include_top_faces)
     views = np.atleast_2d(np.asarray(viewpoints, float)).reshape(-1, 3)
-    seen = _seen_pairs(proxy, views, targets, np.tan(np.radians(alpha_deg) / 2))
+    seen = _seen_pairs(proxy, views, targets, np.tan(np.radians(alpha_deg) / 2), n_flat=len(counted))
     vertex_seen = np.asarray(seen[:, : len(counted)].sum(axis=0)).ravel() > 0
     # A face is seen when some viewpoint sees all its vertices: count them per viewpoint.
     sizes = np.array([len(f) for f in faces], dtype=np.int64)

@@ -78,17 +78,12 @@ def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.n
     polyhedra in order of their boxes' west edges (not map order); cached
     on the proxy per `shrink` (maps are immutable, and every coverage figure of a plan
     casts against the same scene)."""
-    cache = getattr(proxy, "_ray_scenes", None)
-    if cache is None:
-        cache = {}
-        try:
-            object.__setattr__(proxy, "_ray_scenes", cache)
-        except (AttributeError, TypeError):
-            pass
+    cache = scene_cache(proxy)
     if shrink not in cache:
         tris = [polyhedron_triangles(p, shrink=shrink) for p in proxy.polyhedra]
         if not tris:
             cache[shrink] = np.zeros((0, 3, 3)), np.zeros(1, np.int64), np.zeros((0, 6))
+            cache[shrink, "order"] = np.zeros(0, np.int64)
         else:
             boxes = np.array([np.concatenate([t.reshape(-1, 3).min(0), t.reshape(-1, 3).max(0)]) for t in tris])
             # In order of the boxes' west edges: a segment needs only the run of them
@@ -97,7 +92,30 @@ def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.n
             tris, boxes = [tris[i] for i in west], boxes[west]
             starts = np.concatenate([[0], np.cumsum([len(t) for t in tris])]).astype(np.int64)
             cache[shrink] = np.concatenate(tris), starts, boxes
+            cache[shrink, "order"] = west
     return cache[shrink]
+
+
+def scene_order(proxy: ProxyMap, shrink: float) -> np.ndarray:
+    """(P,) the map index of each of _scene's polyhedra, in the scene's order."""
+    _scene(proxy, shrink)
+    order = scene_cache(proxy).get((shrink, "order"))
+    if order is None:   # an uncacheable proxy: its scene's order, as _scene sorts it
+        order = np.argsort([polyhedron_triangles(p, shrink=shrink)[:, :, 0].min() for p in proxy.polyhedra],
+                           kind="stable").astype(np.int64)
+    return order
+
+
+def scene_cache(proxy: ProxyMap) -> dict:
+    """What is built once per proxy for its ray casting (maps are immutable), kept on it."""
+    cache = getattr(proxy, "_ray_scenes", None)
+    if cache is None:
+        cache = {}
+        try:
+            object.__setattr__(proxy, "_ray_scenes", cache)
+        except (AttributeError, TypeError):
+            pass   # not cached: each call builds its scene anew
+    return cache
 
 
 def polyhedra_near(boxes: np.ndarray, lo, hi, margin: float) -> np.ndarray:

@@ -34,7 +34,7 @@ from shapely.geometry import Polygon
 
 from .clearance import point_clearance
 from .constraints import Constraints
-from .coverage import _seen_pairs, plan_coverage
+from .coverage import _seen_pairs, eq41_targets, plan_coverage
 from .cover_reduction import reduce_cover
 from .plan import ViewpointPlan
 from .proxy import PlanError, ProxyMap
@@ -86,23 +86,15 @@ class CoverSolution:
 
 
 def _targets(sub: ProxyMap, extra: np.ndarray, top_faces: bool):
-    """Eq. 4.1's points and faces over the subdivided proxy, as planner.coverage counts them:
-    flat (boundary, then extra) vertices at ground level, then every polyhedron's bottom and top."""
-    flat = np.column_stack([np.concatenate([np.asarray(sub.boundary, float)[:, :2], extra[:, :2]]),
-                            np.zeros(len(sub.boundary) + len(extra))])
-    pts, faces, names, offset = [flat], [], [], len(flat)
-    for p, ph in enumerate(sub.polyhedra):
-        n, label = ph.n, ph.name or f"polyhedron {p}"
-        b, t = offset + np.arange(n), offset + n + np.arange(n)
-        pts += [np.asarray(ph.bottom, float), np.asarray(ph.top, float)]
-        faces += [[b[i], b[(i + 1) % n], t[(i + 1) % n], t[i]] for i in range(n)]
-        names += [f"{label} side piece {i} (of the Eq. 3.3 subdivision)" for i in range(n)]
-        if top_faces:
-            faces.append(list(t))
-            names.append(f"{label} top")
-        offset += 2 * n
-    names = [f"ground vertex ({x:.2f}, {y:.2f})" for x, y, _ in flat] + names
-    return np.concatenate(pts), len(flat), faces, names
+    """Eq. 4.1's points and faces over the subdivided proxy, as planner.coverage counts
+    them (eq41_targets), with a readable name for each element (flat vertices, then faces)."""
+    counted, pts, faces, face_poly, face_side = eq41_targets(sub, extra_vertices=extra[:, :2],
+                                                             include_top_faces=top_faces)
+    labels = [ph.name or f"polyhedron {p}" for p, ph in enumerate(sub.polyhedra)]
+    names = [f"ground vertex ({x:.2f}, {y:.2f})" for x, y, _ in counted] + \
+        [f"{labels[p]} top" if side < 0 else f"{labels[p]} side piece {side} (of the Eq. 3.3 subdivision)"
+         for p, side in zip(face_poly, face_side)]
+    return pts, len(counted), faces, names
 
 
 def _lattice(sub: ProxyMap, vwsga_points: np.ndarray, extra: np.ndarray, constraints: Constraints,
@@ -155,7 +147,7 @@ def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constrain
     pts, n_flat, faces, names = _targets(sub, extra, top_faces)
     # Which candidate sees which point (one compiled pass over an xy grid of the targets and
     # the polyhedra: planner.coverage), then a face where one sees all its corners.
-    seen = _seen_pairs(sub, np.asarray(cands, float), pts, constraints.tan_half)
+    seen = _seen_pairs(sub, np.asarray(cands, float), pts, constraints.tan_half, n_flat=n_flat)
     sizes = np.array([len(f) for f in faces], dtype=np.int64)
     corners = np.concatenate([np.asarray(f, np.int64) for f in faces] + [np.zeros(0, np.int64)])
     incidence = sp.csr_matrix((np.ones(len(corners)), (corners, np.repeat(np.arange(len(faces)), sizes))),

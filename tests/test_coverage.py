@@ -99,23 +99,36 @@ def test_plans_cover_the_proxy_they_claim():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_grid_pass_finds_exactly_the_pairs_every_ray_against_every_polyhedron_finds(seed):
     """planner.ray_grid's cells must not lose a blocking polyhedron nor a target in the
-    cone: the same pairs as line_of_sight over the whole scene, on a dense forest with
-    viewpoints low and high (cones from a few metres to most of the map), some exactly
-    above polyhedron vertices (VWSGA's contacts) and targets on the polyhedra."""
-    from planner.coverage import CONE_TOLERANCE_M, _seen_pairs
+    cone, and a ray leaving its own polyhedron's vertex outward may skip that polyhedron
+    only where that cannot change the answer: the same pairs as line_of_sight over the
+    whole scene, on a dense forest with a non-convex prism and a squat, steep-sided
+    frustum (whose shrunk copy is not inside it) among the trees, viewpoints low and
+    high, some exactly above polyhedron vertices, targets laid out as Eq. 4.1's."""
+    from planner.coverage import CONE_TOLERANCE_M, _own_faces, _seen_pairs, eq41_targets
     from planner.generators import forest_map
     from planner.occlusion import line_of_sight
 
-    proxy = forest_map(60.0, 60.0, 250.0, seed)
+    trees = forest_map(60.0, 60.0, 250.0, seed)
+    ell = Polyhedron(np.array([[70, 0, 0], [80, 0, 0], [80, 4, 0], [74, 4, 0], [74, 10, 0], [70, 10, 0]], float),
+                     np.array([[70, 0, 9], [80, 0, 9], [80, 4, 9], [74, 4, 9], [74, 10, 9], [70, 10, 9]], float), "ell")
+    squat = frustum([[70, 30], [80, 30], [80, 40], [70, 40]], 0.5, scale=0.1, name="squat")
+    ring = np.array([[0, 0], [90, 0], [90, 60], [0, 60]], float)
+    proxy = ProxyMap(ring, trees.polyhedra + (ell, squat), trees.origin)
+    counted, targets, *_ = eq41_targets(proxy)
+    owner = _own_faces(proxy)[0]
+    assert (owner >= 0).sum() == len(owner) - 12 - 8   # the prism and the squat frustum are not eligible
     rng = np.random.default_rng(seed)
-    corners = np.concatenate([ph.top for ph in proxy.polyhedra] + [ph.bottom for ph in proxy.polyhedra])
-    views = np.concatenate([np.column_stack([rng.uniform(-5, 65, (150, 2)), rng.uniform(2, 60, 150)]),
+    corners = targets[len(counted):]
+    views = np.concatenate([np.column_stack([rng.uniform(-5, 95, (150, 2)), rng.uniform(2, 60, 150)]),
                             corners[rng.choice(len(corners), 50)] + [0, 0, 5.0]])
-    targets = np.concatenate([corners, np.column_stack([rng.uniform(0, 60, (200, 2)), np.zeros(200)])])
+    targets = np.concatenate([targets, np.column_stack([rng.uniform(0, 90, (200, 2)), np.zeros(200)])])
     tan_half = math.tan(math.radians(70) / 2)
     dist = np.linalg.norm(views[:, None, :2] - targets[None, :, :2], axis=2)
     cone = dist <= (views[:, None, 2] - targets[None, :, 2]) * tan_half + CONE_TOLERANCE_M
     expected = line_of_sight(proxy, views, targets, mask=cone)
-    got = _seen_pairs(proxy, views, targets, tan_half).toarray() > 0
     assert cone.sum() > 10_000 and 0 < expected.sum() < cone.sum()   # many rays, some blocked
-    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(_seen_pairs(proxy, views, targets, tan_half).toarray() > 0, expected)
+    # The own-polyhedron shortcut (targets after the counted ones are the polyhedra's, as
+    # Eq. 4.1 lays them out; the 200 extra ground points come last, which it leaves alone).
+    own = _seen_pairs(proxy, views, targets[:len(targets) - 200], tan_half, n_flat=len(counted)).toarray() > 0
+    np.testing.assert_array_equal(own, expected[:, :len(targets) - 200])
