@@ -59,11 +59,14 @@ def altitudes(
 
 def side_quads(proxy: ProxyMap, tri: Triangulation) -> np.ndarray:
     """(q, 4) vertex indices into tri of every side quad (b_i, b_i+1, t_i+1, t_i)."""
+    # One sort by (polyhedron, kind, corner) instead of a scan of every vertex per polyhedron.
+    mine = np.flatnonzero((tri.kind == BOTTOM) | (tri.kind == TOP))
+    mine = mine[np.lexsort((tri.corner[mine], tri.kind[mine], tri.poly[mine]))]
+    key = tri.poly[mine] * 4 + tri.kind[mine]
     quads = []
     for p in range(len(proxy.polyhedra)):
-        b = np.flatnonzero((tri.poly == p) & (tri.kind == BOTTOM))
-        t = np.flatnonzero((tri.poly == p) & (tri.kind == TOP))
-        b, t = b[np.argsort(tri.corner[b])], t[np.argsort(tri.corner[t])]
+        lo, mid, hi = np.searchsorted(key, [4 * p + BOTTOM, 4 * p + TOP, 4 * p + TOP + 1])
+        b, t = mine[lo:mid], mine[mid:hi]
         quads.append(np.column_stack([b, np.roll(b, -1), np.roll(t, -1), t]))
     return np.concatenate(quads) if quads else np.zeros((0, 4), dtype=np.int64)
 
