@@ -22,6 +22,7 @@ The plan is then re-checked with planner.coverage.plan_coverage (100.00 % or Pla
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -54,12 +55,14 @@ ROUTE_ROUNDS = 3                # route_weight: rounds of shorter_route_swaps at
 @dataclass(frozen=True, eq=False)
 class CoverProblem:
     """matrix: (elements x candidates) sparse 0/1, CSC; cost (n,) of each candidate;
-    names: one readable name per element (for the refusal of an unseeable one)."""
+    names: one readable name per element (for the refusal of an unseeable one);
+    source (n,): each candidate's index in the candidates cover_problem was given."""
 
     candidates: np.ndarray
     cost: np.ndarray
     matrix: sp.csc_matrix
     names: list[str]
+    source: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,8 @@ class CoverSolution:
     disjoint-element packing bound); gap = (objective - bound) / objective; method names
     what found `chosen` ("milp-highs" proven optimal, "milp-highs-timelimit" stopped by
     the time limit, "milp-highs-heuristic" HiGHS's primal heuristics on a large cover,
-    "greedy-local" greedy with redundancy elimination and swaps)."""
+    "greedy-local" greedy with redundancy elimination and swaps; plan_optimal's
+    "vwsga+-vertices": VWSGA+'s own viewpoints, where they were fewer)."""
 
     chosen: np.ndarray
     objective: float
@@ -165,7 +169,7 @@ def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constrain
     matrix.sum_duplicates()
     z = cands[kept, 2]
     cost = 1.0 + altitude_weight * (z - constraints.z_min) / (constraints.z_max - constraints.z_min)
-    return CoverProblem(cands[kept], cost, matrix, names)
+    return CoverProblem(cands[kept], cost, matrix, names, kept)
 
 
 def _greedy(a_csr: sp.csr_matrix, a_csc: sp.csc_matrix, cost: np.ndarray) -> list[int]:
@@ -410,6 +414,11 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
     visibility_s = time.monotonic() - t0
     reach = 2 * min(constraints.z_max, constraints.ceiling_agl) * constraints.tan_half
     sol = solve_cover(problem, time_limit=time_limit, exact=exact, reach=reach)
+    # VWSGA+'s own viewpoints (the first candidates) are a cover too: a heuristic answer
+    # never flies more than they would.
+    own = np.flatnonzero(problem.source < n_own)
+    if problem.cost[own].sum() < sol.objective - 1e-9 and (problem.matrix[:, own].sum(axis=1) >= 1).all():
+        sol = dataclasses.replace(sol, chosen=own, objective=float(problem.cost[own].sum()), method="vwsga+-vertices")
     chosen, swaps = sol.chosen, 0
     if route_weight > 0 and len(chosen) > 1:
         start = np.append(np.asarray(proxy.boundary, float)[0, :2], constraints.z_min)

@@ -238,3 +238,19 @@ def test_route_weight_keeps_the_count_and_shortens_the_tour():
     assert weighted_m < plain_m
     with pytest.raises(PlanError, match="route_weight"):
         plan_optimal(small_map(1), Constraints(alpha_deg=40, z_min=25, z_max=30), route_weight=-1.0)
+
+
+def test_never_more_viewpoints_than_vwsga_plus_even_from_a_poor_solver_answer(monkeypatch):
+    # A solver answer that takes every candidate: VWSGA+'s own viewpoints (a cover too) stand instead.
+    from planner import optimal
+
+    def every_candidate(problem, **_):
+        picked = np.arange(problem.matrix.shape[1])
+        return optimal.CoverSolution(picked, float(problem.cost.sum()), 1.0, "greedy-local", None, 0.0)
+
+    monkeypatch.setattr(optimal, "solve_cover", every_candidate)
+    proxy, c = monte_carlo_map(2), Constraints(alpha_deg=60, z_min=25, z_max=35)
+    plan = plan_optimal(proxy, c)
+    assert plan.method == "vwsga+-vertices"
+    assert len(plan.points) <= plan.stats["vwsga_plus_viewpoints"] and plan.stats["bound"] <= len(plan.points)
+    assert plan_coverage(proxy, plan, c.alpha_deg).percent == 100.0
