@@ -175,8 +175,10 @@ def cone_pairs(views: np.ndarray, targets: np.ndarray, tan_half: float, scene, *
     targets = np.ascontiguousarray(targets, dtype=float)
     tris, starts, boxes = scene
     radius = np.maximum((views[:, 2] - targets[:, 2].min()) * tan_half + tolerance, 0.0) * (1 + 1e-9) + 1e-9
-    lo = np.minimum(np.min(views[:, :2] - radius[:, None], axis=0), targets[:, :2].min(axis=0)) - cell_m
-    hi = np.maximum(np.max(views[:, :2] + radius[:, None], axis=0), targets[:, :2].max(axis=0)) + cell_m
+    # The grid spans the targets and the polyhedra only: a cone or a ray beyond it meets
+    # neither (a VWSGA viewpoint kilometres up must not make it kilometres wide).
+    lo = np.min(np.concatenate([targets[:, :2], boxes[:, :2]]), axis=0) - margin - cell_m
+    hi = np.max(np.concatenate([targets[:, :2], boxes[:, 3:5]]), axis=0) + margin + cell_m
     nx, ny = (int(v) for v in np.ceil((hi - lo) / cell_m).astype(np.int64) + 1)
     x0, y0 = float(lo[0]), float(lo[1])
     t_starts, t_items = _bucket(targets[:, :2], targets[:, :2], x0, y0, cell_m, nx, ny)

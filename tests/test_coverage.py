@@ -132,3 +132,18 @@ def test_grid_pass_finds_exactly_the_pairs_every_ray_against_every_polyhedron_fi
     # Eq. 4.1 lays them out; the 200 extra ground points come last, which it leaves alone).
     own = _seen_pairs(proxy, views, targets[:len(targets) - 200], tan_half, n_flat=len(counted)).toarray() > 0
     np.testing.assert_array_equal(own, expected[:, :len(targets) - 200])
+
+
+def test_a_viewpoint_kilometres_up_does_not_widen_the_grid():
+    # VWSGA's altitudes are unbounded (Eq. 3.1): a cone 10,000 km wide must cost no more
+    # memory than the map, and see what line_of_sight says it sees.
+    from planner.coverage import _seen_pairs, eq41_targets
+    from planner.occlusion import line_of_sight
+
+    views = np.array([[20.0, 20.0, 1e7], [-5e6, 3e6, 2e7], [5.0, 20.0, 12.0]])
+    targets = eq41_targets(ONE)[1]
+    got = _seen_pairs(ONE, views, targets, math.tan(math.radians(40) / 2)).toarray() > 0
+    dist = np.linalg.norm(views[:, None, :2] - targets[None, :, :2], axis=2)
+    cone = dist <= (views[:, None, 2] - targets[None, :, 2]) * math.tan(math.radians(40) / 2) + 1e-6
+    np.testing.assert_array_equal(got, line_of_sight(ONE, views, targets, mask=cone))
+    assert got[0].all() and got[1].any()   # the tapering box hides nothing from straight above
