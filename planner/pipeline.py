@@ -61,7 +61,8 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     side-face area and open ground (planner/dense_coverage.py). Over a terrain,
     waypoints are added where a leg between two waypoints, flown straight in AMSL,
     would stray more than 0.5 m from its planned height above the terrain or rise
-    above the ceiling.
+    above the ceiling; where an RTL's return at the last altitude AMSL would, the
+    return is flown as waypoints to above the launch point at the last height.
 
     Lawnmowers ("lawn30", "lawn70") fly their transects in order, entered from the end
     nearer the launch point; `overlap` overrides their side overlap. A lawnmower whose
@@ -150,7 +151,8 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         plan = dataclasses.replace(plan, points=points)
     flown = path.waypoints
     if proxy.terrain is not None:  # legs flown straight in AMSL keep to the heights planned above the terrain
-        flown, _ = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl)
+        flown, _ = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl,
+                                  home_xy=launch_xy if end == "rtl" else None)
     mission = mission_from_waypoints(flown, plan, proxy, constraints, launch_xy=launch_xy,
                                      takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
                                      name=name)

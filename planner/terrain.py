@@ -145,7 +145,7 @@ def check_terrain_fits(terrain: Terrain, boundary, ground_at_origin_amsl: float,
 
 
 def follow_terrain(terrain: Terrain, points, tolerance_m: float = 0.5,
-                   ceiling_agl: float = math.inf) -> tuple[np.ndarray, np.ndarray]:
+                   ceiling_agl: float = math.inf, home_xy=None) -> tuple[np.ndarray, np.ndarray]:
     """Waypoints that keep a straight flight within `tolerance_m` of the heights the
     planner meant. `points` (k, 3) are local x, y and heights above the terrain, flown
     in order; an autopilot flies each leg straight in altitude AMSL, so over a ridge
@@ -153,13 +153,30 @@ def follow_terrain(terrain: Terrain, points, tolerance_m: float = 0.5,
     a leg's height above the terrain strays more than `tolerance_m` from the straight
     line between its ends' heights, or rises above `ceiling_agl` between them, a
     waypoint is put at the worst place, on that line, and both halves are looked at
-    again. Returns (the (m, 3) waypoints, (m,) True where a waypoint was added)."""
+    again. With `home_xy`, an RTL's return (straight from the last point to above
+    home_xy, at the last point's altitude AMSL) is checked too: where it would sink more
+    than `tolerance_m` below the last point's height above the terrain or rise above
+    `ceiling_agl`, it is flown as waypoints instead (split as above, ending above
+    home_xy at the last point's height), so that the autopilot's own return is a
+    descent there. Returns (the (m, 3) waypoints, (m,) True
+    where a waypoint was added)."""
     points = np.asarray(points, float).reshape(-1, 3)
     out, added = list(points[:1]), [False] * min(1, len(points))
     for a, b in zip(points[:-1], points[1:]):
         extra = _split(terrain, a, b, tolerance_m, ceiling_agl)
         out += [*extra, b]
         added += [True] * len(extra) + [False]
+    if home_xy is not None and len(points):
+        last = points[-1]
+        home = np.array([*np.asarray(home_xy, float)[:2], last[2]])
+        amsl = float(height_at(terrain, [last[:2]])[0]) + last[2]   # the autopilot's return holds it
+        _, _, agl = agl_along(terrain, [*last[:2], amsl], [*home[:2], amsl])
+        # Higher than planned is safe (a path raised vertically is never nearer a polyhedron,
+        # planner/saferoute.py); lower, or above the ceiling, is not.
+        if agl.min() < last[2] - tolerance_m or agl.max() > ceiling_agl + 1e-6:
+            extra = _split(terrain, last, home, tolerance_m, ceiling_agl)
+            out += [*extra, home]
+            added += [True] * (len(extra) + 1)
     return np.array(out, float).reshape(-1, 3), np.array(added, bool)
 
 

@@ -244,10 +244,11 @@ def test_ceiling_is_caught_along_a_leg_over_a_valley():
     assert check_mission(mission, ceiling_agl=122.0, origin=proxy.origin, terrain=proxy.terrain) is mission
 
 
-def test_plan_mission_follows_the_valley_and_refuses_an_rtl_high_over_it():
+def test_plan_mission_follows_the_valley_and_flies_an_rtl_return_over_it_as_waypoints():
     """A lawnmower transect across the valley at 100 m above the terrain: the planner adds
     waypoints at the valley's rims and floor, so no leg rises above the ceiling; an RTL
-    return straight back at 500 m AMSL would pass 200 m above the floor, and is refused."""
+    return straight back at 500 m AMSL would pass 200 m above the floor (refused by the
+    mission check), so the return is flown as waypoints to above the launch point."""
     proxy = valley_map()
     constraints = Constraints(alpha_deg=85, z_min=100, z_max=110)
     result = plan_mission(proxy, constraints, "lawn30", launch_xy=(-2.0, -2.0), end="land", transect_angle_deg=90)
@@ -257,9 +258,32 @@ def test_plan_mission_follows_the_valley_and_refuses_an_rtl_high_over_it():
     for a, b in zip(w[:-1], w[1:]):
         _, _, agl = agl_along(proxy.terrain, [a.x, a.y, a.alt_amsl_m], [b.x, b.y, b.alt_amsl_m])
         assert np.abs(agl - 100.0).max() < 0.5
+    straight = dataclasses.replace(result.mission, end="rtl")
     with pytest.raises(MissionError, match=r"the RTL return from waypoint 4 to above the launch point \(at 500\.00 m AMSL\): "
                        r"19\d\.\d\d m AGL .* exceeds the ceiling of 122 m AGL"):
-        plan_mission(proxy, constraints, "lawn30", launch_xy=(-2.0, -2.0), end="rtl", transect_angle_deg=90)
+        check_mission(straight, ceiling_agl=122.0, origin=proxy.origin, terrain=proxy.terrain)
+    rtl = plan_mission(proxy, constraints, "lawn30", launch_xy=(-2.0, -2.0), end="rtl", transect_angle_deg=90).mission
+    assert rtl.waypoints[:5] == w
+    home = rtl.waypoints[-1]
+    assert (home.x, home.y, home.z) == pytest.approx((-2.0, -2.0, 100.0))
+    assert len(rtl.waypoints) > 6     # down into the valley and up again on the way back
+    for a, b in zip(rtl.waypoints[4:-1], rtl.waypoints[5:]):
+        _, _, agl = agl_along(proxy.terrain, [a.x, a.y, a.alt_amsl_m], [b.x, b.y, b.alt_amsl_m])
+        assert np.abs(agl - 100.0).max() < 0.5
+    assert check_mission(rtl, ceiling_agl=122.0, origin=proxy.origin, terrain=proxy.terrain) is rtl
+
+
+def test_an_rtl_return_that_keeps_its_height_is_left_to_the_autopilot():
+    """Over the tilted plane, a return that only rises above its height (downhill to the
+    launch point) is safe as the autopilot flies it: no waypoints are added; uphill it
+    would sink into the slope, and is flown as waypoints."""
+    slope = plane(east=0.25)
+    points = np.array([[60.0, 10.0, 30.0]])
+    down, added = follow_terrain(slope, points, home_xy=(0.0, 10.0))
+    assert not added.any() and len(down) == 1
+    up, added = follow_terrain(slope, np.array([[0.0, 10.0, 30.0]]), home_xy=(60.0, 10.0))
+    assert added.tolist() == [False, True]           # the plane is straight: one leg to above home
+    assert up[-1] == pytest.approx([60.0, 10.0, 30.0])
 
 
 def test_legs_at_the_ceiling_over_a_bowl_are_kept_under_it():
