@@ -43,7 +43,7 @@ from .route import sequence
 from .set_cover import highs_cover
 from .vwsga import plan_vwsga
 
-DEFAULT_TIME_LIMIT_S = 60.0
+DEFAULT_TIME_LIMIT_S = 10.0    # a plan in seconds: the pycrown stand's MILP finds 162 at 2.9 s, proves it at 43 s
 DEFAULT_LEVELS = 3              # lattice altitudes between z_min and the top of the window
 DEFAULT_GRID_M = 1.0            # lattice spacing, widened so the lattice stays under MAX_LATTICE
 MAX_LATTICE = 20_000
