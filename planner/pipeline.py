@@ -160,7 +160,9 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=fence, origin=proxy.origin,
                       terrain=proxy.terrain)
     except MissionError as exc:
-        raise MissionError(f"{what} refused: {exc}") from None
+        hint = ("; VWSGA's altitudes are unbounded (Sec. 3.1): vwsga-capped or vwsga+ keep within --z-max"
+                if algorithm == "vwsga" and "exceeds the ceiling" in str(exc) else "")
+        raise MissionError(f"{what} refused: {exc}{hint}") from None
     report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
     # Eq. 4.1 checks face vertices only; the sampled surfaces show the gaps between them.
     dense = plan_dense_coverage(proxy, plan, constraints.alpha_deg, spacing_m=dense_spacing_m)
