@@ -69,7 +69,7 @@ def test_lawnmower_entered_from_the_end_nearer_launch():
 
 
 def test_ceiling_is_enforced():
-    with pytest.raises(MissionError, match=r"waypoint \d+: altitude .* exceeds the ceiling of 35 m AGL; VWSGA's "
+    with pytest.raises(MissionError, match=r"waypoint \d+: altitude .* exceeds the ceiling of 35 m AGL .*; VWSGA's "
                        r"altitudes are unbounded \(Sec\. 3\.1\): vwsga-capped or vwsga\+ keep within --z-max"):
         plan_mission(monte_carlo_map(3), Constraints(40.0, 30.0, 40.0, ceiling_agl=35.0), "vwsga")
 
