@@ -21,13 +21,14 @@ from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
 from .route import polyline_length, sequence
 from .saferoute import FlightPath, clearance_summary, make_clear
-from .terrain import follow_terrain
+from .terrain import carried, follow_terrain
 from .validation import polyhedron_label, validate_constraints, validate_map
 
 # Survey speeds a multirotor flies: slower never finishes, faster blurs every photo.
 CRUISE_SPEED_RANGE_MS = (0.5, 30.0)
 ALGORITHMS = NAMES  # planner/algorithms.py
 LAUNCH_RANGE_M = 10_000.0   # how far outside the boundary a launch point may be
+VIEWPOINT, TRANSIT, TERRAIN = 0, 1, 2   # what each mission waypoint is: a viewpoint, a clearance or fence transit, a terrain follower
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,10 +150,11 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         points = np.asarray(plan.points, float).copy()
         points[path.source[viewpoint]] = path.waypoints[viewpoint]
         plan = dataclasses.replace(plan, points=points)
-    flown = path.waypoints
+    flown, kind = path.waypoints, np.where(np.asarray(path.source) >= 0, VIEWPOINT, TRANSIT)
     if proxy.terrain is not None:  # legs flown straight in AMSL keep to the heights planned above the terrain
-        flown, _ = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl,
-                                  home_xy=launch_xy if end == "rtl" else None)
+        flown, added = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl,
+                                      home_xy=launch_xy if end == "rtl" else None)
+        kind = carried(kind, added, TERRAIN)
     mission = mission_from_waypoints(flown, plan, proxy, constraints, launch_xy=launch_xy,
                                      takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
                                      name=name)
@@ -166,7 +168,10 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
     # Eq. 4.1 checks face vertices only; the sampled surfaces show the gaps between them.
     dense = plan_dense_coverage(proxy, plan, constraints.alpha_deg, spacing_m=dense_spacing_m)
-    clearance = clearance_summary(path, report, proxy, margin, fence)
+    # Numbered as the mission's waypoints (terrain-following ones included).
+    clearance = {**clearance_summary(path, report, proxy, margin, fence),
+                 "transit_waypoints": np.flatnonzero(kind == TRANSIT).tolist(),
+                 "terrain_waypoints": np.flatnonzero(kind == TERRAIN).tolist()}
     z = plan.points[:, 2] if len(plan.points) else np.zeros(1)
     stats = {
         "algorithm": algorithm,

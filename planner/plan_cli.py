@@ -369,7 +369,8 @@ def _with_camera(result: PlanResult, args: argparse.Namespace, mode: str, hold: 
     # Front overlap as the side overlap (QGroundControl's default): one still per transect spacing.
     capture = Capture(mode, trigger_distance_m(stats["altitude_m"], args.alpha, stats["overlap"])
                       if mode == "distance" else 0.0)
-    transit = frozenset(result.stats.get("clearance", {}).get("transit_waypoints", ()))
+    c = result.stats.get("clearance", {})
+    transit = frozenset(c.get("transit_waypoints", ())) | frozenset(c.get("terrain_waypoints", ()))
     return with_capture(result.mission, camera, capture, hold_s=hold, skip=transit)
 
 
@@ -428,6 +429,8 @@ def _print_table(s: dict) -> None:
         if c["transit_waypoints"]:
             transit = ", ".join(map(str, c["transit_waypoints"]))
             print(f"  transit waypoints (added for clearance and the fence): {transit}")
+        if c.get("terrain_waypoints"):
+            print(f"  terrain waypoints (added to keep the heights above the terrain): {len(c['terrain_waypoints'])}")
     print(f"coverage (Eq. 4.1): {cov['percent']:.2f} % (faces {cov['faces_seen']}/{cov['faces_total']}, "
           f"ground vertices {cov['vertices_seen']}/{cov['vertices_total']})")
     d = s["dense_coverage"]

@@ -54,7 +54,7 @@ from .pipeline import PlanResult, check_launch
 from .proxy import ProxyError, ProxyMap
 from .saferoute import FlightPath, make_clear
 from .separation import PAD_LEAD_S, TIMING_FLOOR_S, conflicts, pair, track, window
-from .terrain import follow_terrain, ground_amsl
+from .terrain import carried, follow_terrain, ground_amsl
 from .vehicle import VEHICLES, VehicleProfile
 
 SOLVERS = ("pyvrp", "smt")
@@ -403,10 +403,8 @@ def _sortie_mission(result: PlanResult, proxy: ProxyMap, constraints: Constraint
     path, _ = make_clear(path, proxy, constraints.clearance, cap=cap, cap_name=cap_name, what=what, fence=fence)
     flown, source = path.waypoints, np.asarray(path.source)
     if proxy.terrain is not None:
-        flown, added = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl)
-        filled = np.full(len(flown), -1)
-        filled[~added] = source
-        source = filled
+        flown, added = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl, home_xy=launch)
+        source = carried(source, added, -1)
     mission = mission_from_waypoints(flown, result.viewpoints, proxy, constraints, launch_xy=launch,
                                      takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_ms, end="rtl",
                                      name=f"{parent.name}-{home.name}")

@@ -180,6 +180,15 @@ def follow_terrain(terrain: Terrain, points, tolerance_m: float = 0.5,
     return np.array(out, float).reshape(-1, 3), np.array(added, bool)
 
 
+def carried(values, added: np.ndarray, fill) -> np.ndarray:
+    """Per-point `values` of the points given to follow_terrain, spread over its output:
+    `fill` at the waypoints it added (e.g. each waypoint's viewpoint index, -1 at the
+    added ones)."""
+    out = np.full(len(added), fill, dtype=np.asarray(values).dtype)
+    out[~np.asarray(added, bool)] = values
+    return out
+
+
 def _split(terrain: Terrain, a: np.ndarray, b: np.ndarray, tolerance_m: float, ceiling_agl: float,
            depth: int = 0) -> list[np.ndarray]:
     """The points to add strictly between a and b (heights above the terrain), in order."""

@@ -394,6 +394,26 @@ def test_cli_refuses_then_accepts_a_normalised_cloud(normalised, tmp_path, capsy
     assert load_map(out).origin.ground_amsl_m == 1234.5
 
 
+def test_photos_are_taken_at_viewpoints_not_at_terrain_waypoints(tmp_path, capsys):
+    """Across the valley the lawnmower's two transect ends are its photo points; the
+    three waypoints added to follow the terrain (rims and floor) and the RTL return's
+    are flown without a still or a hold."""
+    from flighttest.cli import main
+
+    save_map(valley_map(), tmp_path / "valley.json")
+    out = tmp_path / "v.plan"
+    assert main(["plan", str(tmp_path / "valley.json"), "--algorithm", "lawn30", "--alpha", "85", "--z-min", "100",
+                 "--z-max", "110", "--transect-angle", "90", "--launch=-2,-2", "--capture", "photo", "--hold", "3",
+                 "--out", str(out)]) == 0
+    assert "terrain waypoints (added to keep the heights above the terrain)" in capsys.readouterr().out
+    from planner.missionfile import read_plan
+
+    w = read_plan(out).waypoints
+    assert [round(p.x) for p in w[:5]] == [0, 20, 50, 80, 100] and len(w) > 5
+    assert [(p.photo, p.hold_s) for p in w] == [(True, 3.0)] + [(False, 0.0)] * 3 + [(True, 3.0)] + \
+        [(False, 0.0)] * (len(w) - 5)
+
+
 def test_cli_prints_the_terrain_of_a_sloped_cloud(sloped, tmp_path, capsys):
     from flighttest.cli import main
 
