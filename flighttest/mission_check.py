@@ -21,9 +21,12 @@ The rules, with the limits below:
 - Positions: latitude -90..90, longitude -180..180, within `max_distance_m` of home
   (MAX_DISTANCE_M by default); a takeoff or a landing at 0, 0 means "where the vehicle
   is" (Mission Planner writes them so).
-- Altitudes (frame 0: AMSL; 3: above home) from home - FLOOR_BELOW_HOME_M up to the
-  ceiling: home + CEILING_ABOVE_HOME_M, or the mission's own ceiling where it recorded a
-  lower one (a planner .plan's meta.constraints.ceiling_agl above meta.origin's ground);
+- Altitudes (frame 0: AMSL; 3: above home) from the floor up to the ceiling. The
+  floor is home - FLOOR_BELOW_HOME_M, or for a planner .plan over a terrain grid
+  (meta.terrain.ground_amsl_range_m) that terrain's lowest ground. The ceiling is home
+  + CEILING_ABOVE_HOME_M, or the mission's own ceiling where it recorded a lower one (a
+  planner .plan's meta.constraints.ceiling_agl above meta.origin's ground, or above the
+  terrain's highest ground);
   a takeoff must climb above home.
 - Speeds (DO_CHANGE_SPEED, airspeed or ground speed: the harness takes it as the cruise
   speed): MIN_SPEED_MS..MAX_SPEED_MS.
@@ -207,22 +210,49 @@ def ground_distance_m(a: tuple[float, float], b: tuple[float, float]) -> float:
 
 
 @dataclass(frozen=True)
-class Ceiling:
+class AltitudeLimit:
     amsl_m: float
     why: str
 
 
-def ceiling_of(file: MissionFile) -> Ceiling:
-    """home + CEILING_ABOVE_HOME_M, or the mission's own recorded ceiling where lower."""
-    home = file.home[2]
-    default = Ceiling(home + CEILING_ABOVE_HOME_M, f"home + {CEILING_ABOVE_HOME_M:g} m")
+def _meta(file: MissionFile, key: str) -> dict:
     meta = file.custom.get("meta") if isinstance(file.custom.get("meta"), dict) else {}
-    constraints = meta.get("constraints") if isinstance(meta.get("constraints"), dict) else {}
-    ceiling_agl, origin = constraints.get("ceiling_agl"), meta.get("origin")
+    return meta if key == "" else (meta.get(key) if isinstance(meta.get(key), dict) else {})
+
+
+def _terrain_range(file: MissionFile) -> tuple[float, float] | None:
+    """The (lowest, highest) ground AMSL of the terrain grid a planner .plan flew over."""
+    terrain = _meta(file, "terrain")
+    span = terrain.get("ground_amsl_range_m")
+    if terrain.get("used") is True and isinstance(span, list) and len(span) == 2 and all(map(_real, span)) \
+            and span[0] <= span[1]:
+        return float(span[0]), float(span[1])
+    return None
+
+
+def floor_of(file: MissionFile) -> AltitudeLimit:
+    """home - FLOOR_BELOW_HOME_M, or the lowest ground of the mission's own terrain
+    (a .plan planned over 200 m of relief goes lower than 100 m below its launch point)."""
+    span = _terrain_range(file)
+    if span is None:
+        return AltitudeLimit(file.home[2] - FLOOR_BELOW_HOME_M, f"home - {FLOOR_BELOW_HOME_M:g} m")
+    return AltitudeLimit(span[0], "the lowest ground of the mission's terrain")
+
+
+def ceiling_of(file: MissionFile) -> AltitudeLimit:
+    """home + CEILING_ABOVE_HOME_M, or the mission's own recorded ceiling where lower:
+    above its flat ground, or above the highest ground of its terrain (the planner
+    checked every point against the terrain below it)."""
+    home = file.home[2]
+    default = AltitudeLimit(home + CEILING_ABOVE_HOME_M, f"home + {CEILING_ABOVE_HOME_M:g} m")
+    ceiling_agl, origin = _meta(file, "constraints").get("ceiling_agl"), _meta(file, "").get("origin")
     ground = origin[2] if isinstance(origin, list) and len(origin) == 3 and _real(origin[2]) else home
+    span = _terrain_range(file)
+    above = "ground" if span is None else "the highest ground of its terrain"
+    ground = ground if span is None else span[1]
     if not (_real(ceiling_agl) and _real(ground)) or ground + ceiling_agl >= default.amsl_m:
         return default
-    return Ceiling(ground + ceiling_agl, f"the mission's own ceiling, {ceiling_agl:g} m above ground")
+    return AltitudeLimit(ground + ceiling_agl, f"the mission's own ceiling, {ceiling_agl:g} m above {above}")
 
 
 def _real(value) -> bool:
@@ -240,7 +270,7 @@ def _home_problems(file: MissionFile) -> Iterator[str]:
 
 
 def _position_problems(item: FileItem, command: Command, file: MissionFile, limits: FlightLimits,
-                       ceiling: Ceiling) -> Iterator[str]:
+                       band: tuple[AltitudeLimit, AltitudeLimit]) -> Iterator[str]:
     lat, lon, alt = item.params[4:7]
     here = command.zero_is_here and lat == 0.0 and lon == 0.0
     problems = [_value_problem(Param("latitude", _within(*LATITUDE_RANGE_DEG)), lat),
@@ -261,16 +291,17 @@ def _position_problems(item: FileItem, command: Command, file: MissionFile, limi
     home = file.home[2]
     amsl = alt if item.frame == FRAME_GLOBAL else home + alt
     shown = f"{alt!r} m AMSL" if item.frame == FRAME_GLOBAL else f"{alt!r} m above home ({amsl:.1f} m AMSL)"
-    floor = home - FLOOR_BELOW_HOME_M
+    floor, ceiling = band
     if amsl > ceiling.amsl_m:
         yield f"altitude {shown} is above the ceiling of {ceiling.amsl_m:.1f} m AMSL ({ceiling.why})"
-    elif amsl < floor:
-        yield f"altitude {shown} is below the floor of {floor:.1f} m AMSL (home - {FLOOR_BELOW_HOME_M:g} m)"
+    elif amsl < floor.amsl_m:
+        yield f"altitude {shown} is below the floor of {floor.amsl_m:.1f} m AMSL ({floor.why})"
     elif item.command == NAV_TAKEOFF and amsl <= home:
         yield f"altitude {shown} is not above home ({home:.1f} m AMSL): the takeoff must climb"
 
 
-def _item_problems(item: FileItem, file: MissionFile, limits: FlightLimits, ceiling: Ceiling) -> Iterator[str]:
+def _item_problems(item: FileItem, file: MissionFile, limits: FlightLimits,
+                   band: tuple[AltitudeLimit, AltitudeLimit]) -> Iterator[str]:
     command = COMMANDS.get(item.command)
     if command is None:
         yield f"command not supported: the harness flies {SUPPORTED}"
@@ -281,7 +312,7 @@ def _item_problems(item: FileItem, file: MissionFile, limits: FlightLimits, ceil
         if problem:
             yield problem
     if command.positioned:
-        yield from _position_problems(item, command, file, limits, ceiling)
+        yield from _position_problems(item, command, file, limits, band)
 
 
 def _fence_problems(file: MissionFile) -> Iterator[str]:
@@ -318,9 +349,9 @@ def mission_problems(file: MissionFile, limits: FlightLimits = FlightLimits()) -
         yield f"{file.source}: {len(file.items):,} mission items: more than the autopilot can hold ({who})"
     for problem in _home_problems(file):
         yield f"{file.source}: {problem}"
-    ceiling = ceiling_of(file)
+    band = (floor_of(file), ceiling_of(file))
     for item in file.items:
-        for problem in _item_problems(item, file, limits, ceiling):
+        for problem in _item_problems(item, file, limits, band):
             yield f"{file.source}: item {item.number} ({command_label(item.command)}): {problem}"
     for problem in _fence_problems(file):
         yield f"{file.source}: {problem}"

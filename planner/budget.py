@@ -198,8 +198,9 @@ class FlightModel:
         return self.hover(hold_s)
 
     def mission(self, mission: Mission) -> Cost:
-        """The whole flight of an RTL mission: takeoff, every waypoint and its hold, the
-        return; each leg turning through the heading change from the leg before it."""
+        """The whole flight of a mission: takeoff, every waypoint and its hold, the
+        return (RTL) or the landing below the last waypoint ("land"); each leg turning
+        through the heading change from the leg before it."""
         home = self.mission_home(mission)
         points = self.mission_points(mission)
         if not len(points):
@@ -208,6 +209,8 @@ class FlightModel:
         turns = turns_deg(points)
         for i in range(1, len(points)):
             cost += self.leg(points[i - 1], points[i], self.cruise_ms, turns[i]) + self.stop(mission.waypoints[i].hold_s)
+        if mission.end == "land":
+            return cost + self.landing(mission.waypoints[-1].z)
         return cost + self.inbound(points[-1], home)
 
     def battery_after(self, cost: Cost) -> float:

@@ -139,9 +139,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="vehicles flying at once: sorties get start times that keep them 10 m apart "
                         "horizontally or 5 m vertically (default 1: one after another)")
     sortie.add_argument("--reserve", type=float, default=DEFAULT_RESERVE, metavar="FRACTION",
-                        help=f"battery left at every landing, 0..1 (default {DEFAULT_RESERVE:g})")
+                        help=f"battery left at every landing, 0..1 (default {DEFAULT_RESERVE:g}); without "
+                        "--sorties, the plan's predicted flight is judged against it")
     sortie.add_argument("--vehicle", choices=tuple(VEHICLES), default="mavic2-ea",
-                        help="vehicle profile whose battery and energy model budget the sorties (default mavic2-ea)")
+                        help="vehicle profile whose battery and energy model budget the sorties, or predict the "
+                        "single flight's time and battery without --sorties (default mavic2-ea)")
     sortie.add_argument("--sortie-solver", choices=SORTIE_SOLVERS, default="pyvrp",
                         help="pyvrp (vehicle routing, default) or smt (the seed's Eq. B.1-B.5 by z3; small plans)")
     p.set_defaults(func=run)
@@ -200,12 +202,15 @@ def run(args: argparse.Namespace) -> int:
 
 def _sortie_options(args: argparse.Namespace) -> None:
     """--out, --homes, --vehicles and --reserve checked before any planning (the
-    sortie options without --sorties are refused by name)."""
+    sortie options without --sorties are refused by name; --vehicle and --reserve also
+    judge a single flight's predicted battery)."""
     from .missionfile import MissionError
 
+    if not (math.isfinite(args.reserve) and 0.0 <= args.reserve < 1.0):
+        raise MissionError(f"--reserve must be a fraction of the battery in [0, 1), got {args.reserve:g}")
     if args.sorties is None:
         for flag, given in (("--homes", args.homes is not None), ("--vehicles", args.vehicles != 1),
-                            ("--reserve", args.reserve != DEFAULT_RESERVE), ("--sortie-solver", args.sortie_solver != "pyvrp")):
+                            ("--sortie-solver", args.sortie_solver != "pyvrp")):
             if given:
                 raise MissionError(f"{flag} applies with --sorties only")
         if not args.out:
@@ -215,8 +220,6 @@ def _sortie_options(args: argparse.Namespace) -> None:
         raise MissionError("--wpl: with --sorties every sortie's .waypoints is written into the --out folder")
     if not 1 <= args.vehicles <= 100:
         raise MissionError(f"--vehicles must be within 1..100, got {args.vehicles}")
-    if not (math.isfinite(args.reserve) and 0.0 <= args.reserve < 1.0):
-        raise MissionError(f"--reserve must be a fraction of the battery in [0, 1), got {args.reserve:g}")
     args.home_points = [args.launch] if args.homes is None else parse_homes(args.homes)
 
 
@@ -399,8 +402,23 @@ def _summary(result: PlanResult, args: argparse.Namespace, proxy: ProxyMap) -> d
                      "vertices_seen": cov.vertices_seen, "vertices_total": cov.vertices_total},
         "dense_coverage": _dense_summary(result.dense, proxy),
         "viewpoint_stats": _jsonable(result.viewpoints.stats),
+        "predicted": _prediction(m, args),
         "files": {"plan": args.out, "wpl": args.wpl, "map": args.save_map},
     }
+
+
+def _prediction(mission, args: argparse.Namespace) -> dict:
+    """The flight as the --vehicle's energy model and PX4's mission timing predict it
+    (planner/budget.py: what the sorties are budgeted by), and whether it lands with
+    --reserve of the battery."""
+    from .budget import FlightModel
+
+    model = FlightModel(VEHICLES[args.vehicle], mission.cruise_speed_ms, mission.cruise_speed_ms, args.reserve)
+    cost = model.mission(mission)
+    left = model.battery_after(cost)
+    return {"vehicle": args.vehicle, "time_s": cost.time_s, "distance_m": cost.distance_m,
+            "energy_wh": cost.energy_j / 3600.0, "battery_at_landing": left, "reserve": args.reserve,
+            "fits_one_battery": bool(left >= args.reserve)}
 
 
 def _print_table(s: dict) -> None:
@@ -415,6 +433,12 @@ def _print_table(s: dict) -> None:
     print(f"waypoints: {len(s['waypoints'])}, then {s['end']}")
     print(f"altitude: {agl['min']:.2f} .. {agl['max']:.2f} m AGL, {amsl['min']:.2f} .. {amsl['max']:.2f} m AMSL")
     print(f"route length: {s['route_length_m']:.1f} m (takeoff, waypoints, {s['end']})")
+    f = s["predicted"]
+    verdict = (f"lands with {f['battery_at_landing']:.0%}, above the {f['reserve']:.0%} reserve"
+               if f["fits_one_battery"] else
+               f"it uses {1 - f['battery_at_landing']:.0%} of the battery, more than the {1 - f['reserve']:.0%} "
+               f"above the {f['reserve']:.0%} reserve: fly it as sorties (--sorties auto)")
+    print(f"predicted flight ({f['vehicle']}'s energy model): {_mmss(f['time_s'])}, {f['energy_wh']:.1f} Wh; {verdict}")
     c = s["clearance"]
     if c:
         low = "no polyhedra" if c["min_m"] is None else f"{c['min_m']:.2f} m ({c['leg']}, {c['polyhedron']})"

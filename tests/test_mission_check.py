@@ -5,6 +5,7 @@ import dataclasses
 import json
 import math
 
+import numpy as np
 import pytest
 
 from flighttest.cli import main
@@ -222,3 +223,31 @@ def test_a_waypoints_file_flies_through_fly(tmp_path, capsys):
     recording = read_recording(out)
     assert recording.metadata["outcome"] == {"status": "completed", "reason": ""}
     assert [e["event"] for e in recording.topic("/flight/event")][-3:] == ["mission_finished", "landed", "disarmed"]
+
+
+def test_a_plan_over_its_terrain_is_judged_by_that_terrain():
+    """A planner .plan over a terrain grid records its ground's range: a waypoint down in a
+    valley 120 m below the launch point passes (the floor is the terrain's lowest ground,
+    not home - 100 m) and so do those over a plateau 120 m above it; below the
+    valley floor or above the highest ground's ceiling is refused, naming which limit."""
+    from planner.proxy import GeoOrigin, ProxyMap
+    from planner.terrain import Terrain
+
+    gx = -10.0 + 2.0 * np.arange(71)
+    heights = np.where(gx < 60, 400.0 - 150.0 * np.clip(1 - np.abs(gx - 30.0) / 25.0, 0, None), 520.0)
+    terrain = Terrain(-10.0, -10.0, 2.0, np.tile(heights, (21, 1)))
+    proxy = ProxyMap(np.array([[0.0, 0.0], [120.0, 0.0], [120.0, 20.0], [0.0, 20.0]]), (),
+                     GeoOrigin(46.0, 7.0, 400.0), terrain=terrain)
+    mission = plan_mission(proxy, Constraints(alpha_deg=85, z_min=30, z_max=40), "lawn30", launch_xy=(-2.0, -2.0),
+                           transect_angle_deg=90, end="land").mission
+    amsl = [w.alt_amsl_m for w in mission.waypoints]
+    assert min(amsl) < mission.launch_amsl_m - 100 and max(amsl) > 400.0 + 122.0   # the old limits refused both
+    file = mission_file_of(mission)
+    assert check_flyable(file) is file
+    first = mission.waypoints[0]
+    for alt, fragment in ((240.0, r"below the floor of 250\.0 m AMSL \(the lowest ground of the mission's terrain\)"),
+                          (650.0, r"above the ceiling of 642\.0 m AMSL \(the mission's own ceiling, 122 m above "
+                                  r"the highest ground of its terrain\)")):
+        bad = dataclasses.replace(mission, waypoints=(dataclasses.replace(first, alt_amsl_m=alt),))
+        with pytest.raises(MissionError, match=fragment):
+            check_flyable(mission_file_of(bad))

@@ -1,5 +1,6 @@
 """`flighttest plan` as users run it: a subprocess on a generated map, and bad input
 that exits 2 with a message (never a traceback)."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -145,3 +146,32 @@ def test_the_parsers_plain_choices_and_defaults_are_the_owning_modules():
     assert plan_cli.SOLVERS == SOLVERS and plan_cli.SORTIE_SOLVERS == SORTIE_SOLVERS
     assert (plan_cli.DEFAULT_SPACING_M, plan_cli.DEFAULT_TIME_LIMIT_S, plan_cli.DEFAULT_RESERVE) == (
         DEFAULT_SPACING_M, DEFAULT_TIME_LIMIT_S, DEFAULT_RESERVE)
+
+
+def test_plan_predicts_the_flight_and_says_when_it_needs_sorties(tmp_path, capsys):
+    """The prediction is the sorties' own model on the mission as written: a small plan
+    lands above the reserve; a plan whose battery would not last is told to fly as sorties."""
+    from planner.budget import FlightModel
+    from planner.vehicle import VEHICLES
+
+    out = tmp_path / "m.plan"
+    base = ["plan", "--generate", "montecarlo:1", "--alpha", "40", "--z-min", "25", "--z-max", "30",
+            "--launch=-2,-2", "--out", str(out)]
+    assert main([*base, "--algorithm", "optimal", "--json"]) == 0
+    predicted = json.loads(capsys.readouterr().out)["predicted"]
+    model = FlightModel(VEHICLES["mavic2-ea"], 5.0, 5.0, 0.25)
+    cost = model.mission(read_plan(out))
+    assert predicted["time_s"] == pytest.approx(cost.time_s) and predicted["vehicle"] == "mavic2-ea"
+    assert predicted["fits_one_battery"] and predicted["battery_at_landing"] == pytest.approx(model.battery_after(cost))
+    # VWSGA+'s 330 stops on the same map, landed below it, with a half-battery reserve
+    assert main([*base, "--algorithm", "vwsga+", "--end", "land", "--vehicle", "generic-quad", "--reserve", "0.5"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("predicted flight"))
+    assert line.startswith("predicted flight (generic-quad's energy model): ")
+    assert "of the battery, more than the 50% above the 50% reserve: fly it as sorties (--sorties auto)" in line
+    mission = read_plan(out)
+    model = FlightModel(VEHICLES["generic-quad"], 5.0, 5.0, 0.5)
+    # the landing below the last waypoint instead of an RTL
+    rtl = model.mission(dataclasses.replace(mission, end="rtl"))
+    back = model.inbound(model.mission_points(mission)[-1], model.mission_home(mission))
+    assert mission.end == "land" and model.mission(mission).time_s == pytest.approx(
+        rtl.time_s - back.time_s + model.landing(mission.waypoints[-1].z).time_s)
