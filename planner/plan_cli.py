@@ -413,12 +413,25 @@ def _prediction(mission, args: argparse.Namespace) -> dict:
     --reserve of the battery."""
     from .budget import FlightModel
 
-    model = FlightModel(VEHICLES[args.vehicle], mission.cruise_speed_ms, mission.cruise_speed_ms, args.reserve)
+    try:
+        model = FlightModel(VEHICLES[args.vehicle], mission.cruise_speed_ms, mission.cruise_speed_ms, args.reserve)
+    except ValueError as exc:   # --speed beyond what the vehicle flies: no prediction, and why
+        return {"vehicle": args.vehicle, "unavailable": str(exc)}
     cost = model.mission(mission)
     left = model.battery_after(cost)
     return {"vehicle": args.vehicle, "time_s": cost.time_s, "distance_m": cost.distance_m,
             "energy_wh": cost.energy_j / 3600.0, "battery_at_landing": left, "reserve": args.reserve,
             "fits_one_battery": bool(left >= args.reserve)}
+
+
+def _prediction_line(f: dict) -> str:
+    if "unavailable" in f:
+        return f"predicted flight: none for the {f['vehicle']} ({f['unavailable']}; see --vehicle)"
+    verdict = (f"lands with {f['battery_at_landing']:.0%}, above the {f['reserve']:.0%} reserve"
+               if f["fits_one_battery"] else
+               f"it uses {1 - f['battery_at_landing']:.0%} of the battery, more than the {1 - f['reserve']:.0%} "
+               f"above the {f['reserve']:.0%} reserve: fly it as sorties (--sorties auto)")
+    return f"predicted flight ({f['vehicle']}'s energy model): {_mmss(f['time_s'])}, {f['energy_wh']:.1f} Wh; {verdict}"
 
 
 def _print_table(s: dict) -> None:
@@ -433,12 +446,7 @@ def _print_table(s: dict) -> None:
     print(f"waypoints: {len(s['waypoints'])}, then {s['end']}")
     print(f"altitude: {agl['min']:.2f} .. {agl['max']:.2f} m AGL, {amsl['min']:.2f} .. {amsl['max']:.2f} m AMSL")
     print(f"route length: {s['route_length_m']:.1f} m (takeoff, waypoints, {s['end']})")
-    f = s["predicted"]
-    verdict = (f"lands with {f['battery_at_landing']:.0%}, above the {f['reserve']:.0%} reserve"
-               if f["fits_one_battery"] else
-               f"it uses {1 - f['battery_at_landing']:.0%} of the battery, more than the {1 - f['reserve']:.0%} "
-               f"above the {f['reserve']:.0%} reserve: fly it as sorties (--sorties auto)")
-    print(f"predicted flight ({f['vehicle']}'s energy model): {_mmss(f['time_s'])}, {f['energy_wh']:.1f} Wh; {verdict}")
+    print(_prediction_line(s["predicted"]))
     c = s["clearance"]
     if c:
         low = "no polyhedra" if c["min_m"] is None else f"{c['min_m']:.2f} m ({c['leg']}, {c['polyhedron']})"

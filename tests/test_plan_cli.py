@@ -175,3 +175,10 @@ def test_plan_predicts_the_flight_and_says_when_it_needs_sorties(tmp_path, capsy
     back = model.inbound(model.mission_points(mission)[-1], model.mission_home(mission))
     assert mission.end == "land" and model.mission(mission).time_s == pytest.approx(
         rtl.time_s - back.time_s + model.landing(mission.waypoints[-1].z).time_s)
+
+
+def test_a_speed_the_vehicle_cannot_fly_plans_without_a_prediction(tmp_path, capsys):
+    assert main(["plan", "--generate", "montecarlo:1", "--algorithm", "lawn30", "--alpha", "40", "--z-min", "25",
+                 "--z-max", "30", "--out", str(tmp_path / "m.plan"), "--speed", "29"]) == 0
+    assert ("predicted flight: none for the mavic2-ea (cruise_ms must be within 0.5..20 m/s (the mavic2-ea's limit), "
+            "got 29.0; see --vehicle)") in capsys.readouterr().out
