@@ -13,6 +13,7 @@ from .constraints import Constraints
 from .geodesy import geodetic_to_enu
 from .mission import Mission
 from .proxy import GeoOrigin, ProxyMap
+from .terrain import height_at
 
 MAX_LABELS = 60     # waypoint numbers beyond this many would hide the route: label every k-th
 
@@ -55,8 +56,11 @@ def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path:
         fence = np.vstack([fence[:, :2], fence[:1, :2]])
         top.plot(fence[:, 0], fence[:, 1], color="tab:red", lw=1.0, ls="--", label="geofence", zorder=2)
     top.plot(route[:, 0], route[:, 1], color="0.25", lw=1.0, label="route", zorder=3)
-    low, high = (float(wps[:, 2].min()), float(wps[:, 2].max())) if len(wps) else (0.0, 1.0)
-    altitude = Normalize(low, max(high, low + 1e-6))
+    # The scale spans the altitude window at least: a plan flown at one altitude gets no
+    # degenerate colour bar.
+    low = min([constraints.z_min, *wps[:, 2]])
+    high = max([min(constraints.z_max, constraints.ceiling_agl), *wps[:, 2]])
+    altitude = Normalize(low, max(high, low + 1.0))
     dots = top.scatter(wps[:, 0], wps[:, 1], c=wps[:, 2], cmap="viridis", norm=altitude, s=22, zorder=4,
                        edgecolors="k", linewidths=0.3)
     step = max(1, math.ceil(len(wps) / MAX_LABELS))
@@ -73,6 +77,10 @@ def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path:
     top.set_title(f"{len(wps)} waypoints, trees shaded by height (up to {max(heights, default=0.0):.1f} m)")
 
     along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route[:, :2], axis=0).T))])
+    if proxy.terrain is not None:
+        _terrain_profile(side, proxy, mission, constraints, route, along)
+        side.set_title(f"altitude profile over the terrain, {along[-1]:.0f} m of route")
+        return _save(fig, title or f"{mission.algorithm} plan: {mission.name}", path)
     side.plot(along, route[:, 2], color="0.25", lw=1.2, label="route")
     side.scatter(along[2:2 + len(wps)], wps[:, 2], c=wps[:, 2], cmap="viridis", norm=altitude, s=14, zorder=3)
     levels = [("z_min", constraints.z_min, "tab:blue"), ("z_max", constraints.z_max, "tab:purple"),
@@ -91,8 +99,38 @@ def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path:
     side.grid(alpha=0.3)
     side.legend(fontsize=8, loc="lower right")
     side.set_title(f"altitude profile, {along[-1]:.0f} m of route")
-    fig.suptitle(title or f"{mission.algorithm} plan: {mission.name}")
+    return _save(fig, title or f"{mission.algorithm} plan: {mission.name}", path)
+
+
+def _save(fig, title: str, path: str | Path) -> Path:
+    fig.suptitle(title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
     return path
+
+
+def _terrain_profile(side, proxy: ProxyMap, mission: Mission, constraints: Constraints, route: np.ndarray,
+                     along: np.ndarray) -> None:
+    """The profile in true altitudes: the terrain under the route, the route as flown
+    (straight in AMSL between its vertices; an RTL's return at the last altitude AMSL),
+    and z_min and the ceiling above the terrain."""
+    ground_at_launch = mission.launch_amsl_m
+    amsl = [ground_at_launch, ground_at_launch + mission.takeoff_alt_agl] + [w.alt_amsl_m for w in mission.waypoints]
+    amsl += [amsl[-1], ground_at_launch] if mission.end == "rtl" else \
+        [float(height_at(proxy.terrain, [route[-1, :2]])[0])]
+    d = np.linspace(0.0, along[-1], max(2, min(4000, int(along[-1] / proxy.terrain.cell_m) + 2)))
+    xy = np.column_stack([np.interp(d, along, route[:, 0]), np.interp(d, along, route[:, 1])])
+    ground = height_at(proxy.terrain, xy)
+    base = float(ground.min()) - 10.0
+    side.fill_between(d, base, ground, color="tan", alpha=0.8, label="terrain under the route", zorder=1)
+    side.plot(along, amsl, color="0.25", lw=1.2, label="route", zorder=3)
+    side.plot(d, ground + constraints.z_min, color="tab:blue", ls="--", lw=1.0, label=f"z_min {constraints.z_min:g} m")
+    if math.isfinite(constraints.ceiling_agl):
+        side.plot(d, ground + constraints.ceiling_agl, color="tab:red", ls="--", lw=1.0,
+                  label=f"ceiling {constraints.ceiling_agl:g} m")
+    side.set_xlabel("distance along the route (m, horizontal)")
+    side.set_ylabel("altitude (m AMSL)")
+    side.set_ylim(base, None)
+    side.grid(alpha=0.3)
+    side.legend(fontsize=8, loc="best")

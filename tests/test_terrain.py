@@ -451,3 +451,26 @@ def test_a_polyhedron_map_without_terrain_behaves_as_before():
     plan = ViewpointPlan(algorithm="hand", points=points, method="hand")
     mission = mission_from_waypoints(points, plan, proxy, Constraints(alpha_deg=46, z_min=30, z_max=80))
     assert [w.alt_amsl_m for w in mission.waypoints] == [540.0, 542.0] and mission.launch_amsl_m == 500.0
+
+
+def test_the_plan_figure_over_a_terrain_shows_true_altitudes():
+    """Over the valley the profile is in AMSL: the terrain under the route (down to the
+    300 m floor), the route as flown (100 m above it) and z_min above the terrain."""
+    from matplotlib.figure import Figure
+
+    from planner.plan_figure import _terrain_profile, route_xyz
+
+    proxy = valley_map()
+    constraints = Constraints(alpha_deg=85, z_min=100, z_max=110)
+    mission = plan_mission(proxy, constraints, "lawn30", launch_xy=(-2.0, -2.0), transect_angle_deg=90).mission
+    route = route_xyz(mission, proxy.origin)
+    along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route[:, :2], axis=0).T))])
+    side = Figure().subplots()
+    _terrain_profile(side, proxy, mission, constraints, route, along)
+    assert side.get_ylabel() == "altitude (m AMSL)"
+    lines = {line.get_label(): line for line in side.get_lines()}
+    flown = lines["route"].get_ydata()
+    assert flown[0] == mission.launch_amsl_m and min(flown[2:-2]) == pytest.approx(400.0)   # 100 m over the floor
+    assert flown[-2] == flown[-3]   # the RTL's return at the last altitude AMSL
+    floor = lines["z_min 100 m"].get_ydata() - 100.0
+    assert floor.min() == pytest.approx(300.0, abs=2.0) and floor.max() == pytest.approx(400.0, abs=2.0)
