@@ -32,6 +32,7 @@ from planner.geodesy import enu_to_geodetic
 from planner.mission import Mission
 from planner.occlusion import polyhedron_triangles
 from planner.proxy import ProxyMap
+from planner.terrain import height_at
 
 from .dri import body_axes_enu
 from .errors import LogError
@@ -43,6 +44,7 @@ QUANTITIES = ("altitude", "speed", "battery", "distance")
 DRI_RGB = {"undetectable": (214, 39, 40), "detectable": (255, 127, 14),
            "recognizable": (188, 189, 34), "identifiable": (44, 160, 44)}
 BOUNDARY_RGB, TREE_RGB = (220, 30, 30), (46, 125, 50)
+TERRAIN_RGBA, TERRAIN_MAX_NODES = (196, 164, 120, 255), 250
 APP_ID = "flighttest-review"
 TARGET_STACK_M = 2.5
 MAX_FLIGHT_TABS = 12   # one 3D tab per flight up to this many (a campaign has hundreds)
@@ -55,9 +57,10 @@ def _entity(label: str) -> str:
     return re.sub(r"[^A-Za-z0-9_-]+", "_", label.replace("+", "_plus")).strip("_") or "flight"
 
 
-def footprints(camera: Camera, pos: np.ndarray, rpy: np.ndarray) -> np.ndarray:
-    """(k, 5, 3) closed ground outline (z = 0) of the image for every pose; a corner
-    ray that never reaches the ground (tilted above the horizon) stays at the camera."""
+def footprints(camera: Camera, pos: np.ndarray, rpy: np.ndarray, ground_z=0.0) -> np.ndarray:
+    """(k, 5, 3) closed ground outline of the image for every pose, on the level ground
+    at `ground_z` (a number, or one per pose: the terrain under the vehicle); a corner
+    ray that never reaches it (tilted above the horizon) stays at the camera."""
     fwd, right, down = body_axes_enu(rpy)
     half_u = camera.width_px / 2 / camera.focal_px
     half_v = camera.height_px / 2 / camera.focal_px
@@ -65,7 +68,7 @@ def footprints(camera: Camera, pos: np.ndarray, rpy: np.ndarray) -> np.ndarray:
     for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1), (-1, -1)):
         ray = down + su * half_u * right + sv * half_v * fwd
         with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where(ray[:, 2] < 0, -pos[:, 2] / ray[:, 2], 0.0)
+            s = np.where(ray[:, 2] < 0, (ground_z - pos[:, 2]) / ray[:, 2], 0.0)
         corners.append(pos + np.clip(s, 0.0, None)[:, None] * ray)
     return np.stack(corners, axis=1)
 
@@ -78,20 +81,54 @@ def same_map(a: ProxyMap, b: ProxyMap) -> bool:
                     for p, q in zip(a.polyhedra, b.polyhedra)))
 
 
+def on_terrain(proxy: ProxyMap, xyz: np.ndarray) -> np.ndarray:
+    """Map-frame points (z above the ground under them) in the flights' frame (z above
+    the origin's ground): raised by the terrain's height there, where the map has one."""
+    xyz = np.array(xyz, dtype=float).reshape(-1, 3)
+    if proxy.terrain is not None and len(xyz):
+        xyz[:, 2] += height_at(proxy.terrain, xyz[:, :2]) - proxy.origin.ground_amsl_m
+    return xyz
+
+
+def terrain_mesh(proxy: ProxyMap, max_nodes: int = TERRAIN_MAX_NODES) -> tuple[np.ndarray, np.ndarray]:
+    """The map's terrain as (vertices (n, 3) in the flights' frame, triangles (m, 3)):
+    its grid, every k-th node so that neither side exceeds `max_nodes`."""
+    t = proxy.terrain
+    rows, cols = t.shape
+    k = max(1, -(-max(rows, cols) // max_nodes))
+    r, c = np.arange(0, rows, k), np.arange(0, cols, k)
+    gx, gy = np.meshgrid(t.x0 + c * t.cell_m, t.y0 + r * t.cell_m)
+    z = t.heights_amsl[np.ix_(r, c)] - proxy.origin.ground_amsl_m
+    vertices = np.column_stack([gx.ravel(), gy.ravel(), z.ravel()])
+    node = np.arange(len(r) * len(c)).reshape(len(r), len(c))
+    a, b, d, e = node[:-1, :-1].ravel(), node[:-1, 1:].ravel(), node[1:, :-1].ravel(), node[1:, 1:].ravel()
+    return vertices, np.concatenate([np.column_stack([a, b, e]), np.column_stack([a, e, d])])
+
+
 def _map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map", geo: str = "geo/map") -> None:
-    """The boundary and polyhedra in 3D, and their outlines on the map view too, so the
-    map view shows the area even offline (where no map tiles load)."""
+    """The boundary and polyhedra in 3D (standing on the map's terrain, which is drawn
+    too, where it has one: the flown paths are in true altitudes), and their outlines
+    on the map view too, so the map view shows the area even offline (where no map
+    tiles load)."""
     b = np.asarray(proxy.boundary, dtype=float)
     ring = np.column_stack([b[:, 0], b[:, 1], np.zeros(len(b))])
     closed = np.vstack([ring, ring[:1]])
-    rec.log(f"{entity}/boundary", rr.LineStrips3D([closed], colors=[BOUNDARY_RGB]), static=True)
+    if proxy.terrain is not None:
+        dense = np.concatenate([np.linspace(p, q, max(2, int(np.hypot(*(q - p)[:2]) / proxy.terrain.cell_m) + 1))
+                                for p, q in zip(closed[:-1], closed[1:])])
+        rec.log(f"{entity}/boundary", rr.LineStrips3D([on_terrain(proxy, dense)], colors=[BOUNDARY_RGB]), static=True)
+        vertices, triangles = terrain_mesh(proxy)
+        rec.log(f"{entity}/terrain", rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles,
+                                               albedo_factor=TERRAIN_RGBA), static=True)
+    else:
+        rec.log(f"{entity}/boundary", rr.LineStrips3D([closed], colors=[BOUNDARY_RGB]), static=True)
     rec.log(f"{geo}/boundary", rr.GeoLineStrings(lat_lon=[enu_to_geodetic(proxy.origin, closed)[:, :2]],
                                                  colors=[BOUNDARY_RGB], radii=rr.Radius.ui_points(2.0)),
             static=True)
     if proxy.polyhedra:
         tris = np.concatenate([polyhedron_triangles(p) for p in proxy.polyhedra])
         rec.log(f"{entity}/polyhedra", rr.Mesh3D(
-            vertex_positions=tris.reshape(-1, 3),
+            vertex_positions=on_terrain(proxy, tris.reshape(-1, 3)),
             triangle_indices=np.arange(len(tris) * 3).reshape(-1, 3),
             albedo_factor=(46, 125, 50, 170)), static=True)
         outlines = [enu_to_geodetic(proxy.origin, np.vstack([p.bottom, p.bottom[:1]]))[:, :2]
@@ -123,8 +160,10 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
                          columns=rr.Points3D.columns(positions=pos, radii=np.full(len(pos), 0.6)))
         if s.camera is not None:
             rpy = sr.rpy if sr.rpy is not None else np.zeros((len(t), 3))
+            ground = on_terrain(s.proxy, np.column_stack([pos[:, :2], np.zeros(len(pos))]))[:, 2] \
+                if s.proxy is not None else 0.0
             rec.send_columns(f"{world}/footprint", indexes=times,
-                             columns=rr.LineStrips3D.columns(strips=footprints(s.camera, pos, rpy)))   # one array: rerun's fast path
+                             columns=rr.LineStrips3D.columns(strips=footprints(s.camera, pos, rpy, ground)))   # one array: rerun's fast path
         lla = enu_to_geodetic(sr.origin, pos)
         rec.log(f"geo/{name}/track", rr.GeoLineStrings(lat_lon=[lla[:, :2]], colors=[colour]), static=True)
         rec.send_columns(f"geo/{name}/vehicle", indexes=times,

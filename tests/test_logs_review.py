@@ -74,6 +74,10 @@ def test_footprint_of_a_level_nadir_camera():
     assert fp[0] == pytest.approx(fp[4])  # closed
     assert np.abs(fp[:, 0]).max() == pytest.approx(half_w)
     assert np.abs(fp[:, 1]).max() == pytest.approx(half_h)
+    # over a valley floor 100 m down the same camera sees 140 m: a footprint 3.5 times as wide
+    low = footprints(THERMAL_46, np.array([[0.0, 0.0, 40.0]]), np.zeros((1, 3)), np.array([-100.0]))[0]
+    assert low[:, 2] == pytest.approx(np.full(5, -100.0))
+    assert np.abs(low[:, 0]).max() == pytest.approx(3.5 * half_w)
 
 
 def test_a_flight_over_another_map_brings_its_own(tmp_path):
@@ -181,3 +185,29 @@ def test_show_recordings_and_refuses_a_mix(tmp_path, capsys):
     assert "brings its own map" in capsys.readouterr().err
     assert main(["show", str(tmp_path / "m.plan"), "--save", str(out)]) == 2   # not a plan: named
     assert "m.plan" in capsys.readouterr().err
+
+
+def test_over_a_terrain_the_map_stands_on_it_in_the_flights_frame():
+    """The flights' positions are above the origin's ground; the map's points (heights
+    above the ground under them) are raised by the terrain there, and the terrain itself
+    is a mesh at its heights, so a path 30 m above a valley floor is drawn 30 m above it."""
+    from logs.review import on_terrain, terrain_mesh
+    from planner.proxy import GeoOrigin, Polyhedron, ProxyMap
+    from planner.terrain import Terrain
+
+    gx = -10.0 + 2.0 * np.arange(61)
+    terrain = Terrain(-10.0, -10.0, 2.0, np.tile(400.0 - 100.0 * np.clip(1 - np.abs(gx - 50.0) / 30.0, 0, None),
+                                                 (21, 1)))
+    square = np.array([[48.0, 8.0], [52.0, 8.0], [52.0, 12.0], [48.0, 12.0]])
+    tree = Polyhedron(np.column_stack([square, np.zeros(4)]), np.column_stack([square, np.full(4, 15.0)]))
+    proxy = ProxyMap(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 20.0], [0.0, 20.0]]), (tree,),
+                     GeoOrigin(46.0, 7.0, 400.0), terrain=terrain)
+    raised = on_terrain(proxy, [[50.0, 10.0, 15.0], [0.0, 10.0, 15.0]])
+    assert raised[:, 2] == pytest.approx([-100.0 + 15.0, 15.0])     # the tree's top on the valley floor
+    vertices, triangles = terrain_mesh(proxy)
+    assert len(vertices) == 61 * 21 and len(triangles) == 2 * 60 * 20
+    assert vertices[:, 2].min() == pytest.approx(-100.0) and vertices[:, 2].max() == pytest.approx(0.0)
+    coarse, _ = terrain_mesh(proxy, max_nodes=31)
+    assert len(coarse) == 31 * 11                                      # every 2nd node
+    flat = ProxyMap(proxy.boundary, (tree,), proxy.origin)
+    assert on_terrain(flat, [[50.0, 10.0, 15.0]])[0, 2] == 15.0
