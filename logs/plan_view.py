@@ -13,8 +13,10 @@ import rerun.blueprint as rrb
 from planner.geodesy import enu_to_geodetic, geodetic_to_enu
 from planner.mission import Mission
 from planner.missionfile import mission_origin
-from planner.plan_figure import MAX_LABELS, route_xyz
+from planner.plan_figure import MAX_LABELS, route_amsl, route_xyz
 from planner.proxy import GeoOrigin, ProxyMap
+
+from .terrain_frame import on_terrain
 
 ROUTE_RGB, LAUNCH_RGB, FENCE_RGB = (70, 70, 70), (255, 140, 0), (220, 30, 30)
 LIMITS = (("z_min", (31, 119, 180)), ("z_max", (148, 103, 189)), ("ceiling_agl", (214, 39, 40)))
@@ -44,19 +46,27 @@ def log_plan(rec: rr.RecordingStream, mission: Mission, proxy: ProxyMap | None) 
     origin: GeoOrigin = proxy.origin if proxy is not None else mission_origin(mission)
     route = route_xyz(mission, origin)
     wps = np.array([[w.x, w.y, w.z] for w in mission.waypoints], dtype=float).reshape(-1, 3)
-    segments = np.stack([route[:-1], route[1:]], axis=1)
-    rec.log("world/plan/route", rr.LineStrips3D(list(segments), colors=altitude_colours(segments[:, :, 2].mean(1)),
-                                                radii=[0.12]), static=True)
+    heights = wps[:, 2].copy()   # labels, colours and the profile: above the ground
+    seen = route
+    if proxy is not None and proxy.terrain is not None:   # 3D in true altitudes, over the terrain it is drawn on
+        seen = np.column_stack([route[:, :2], route_amsl(mission) - origin.ground_amsl_m])
+        wps[:, 2] = [w.alt_amsl_m - origin.ground_amsl_m for w in mission.waypoints]
+    segments = np.stack([seen[:-1], seen[1:]], axis=1)
+    above = (route[:-1, 2] + route[1:, 2]) / 2
+    rec.log("world/plan/route", rr.LineStrips3D(list(segments), colors=altitude_colours(above), radii=[0.12]),
+            static=True)
     step = max(1, math.ceil(len(wps) / MAX_LABELS))
     rec.log("world/plan/waypoints", rr.Points3D(
-        wps, colors=altitude_colours(wps[:, 2]), radii=[0.5] * len(wps),
-        labels=[f"{i + 1}: {w[2]:.1f} m" if i % step == 0 else "" for i, w in enumerate(wps)],
+        wps, colors=altitude_colours(heights), radii=[0.5] * len(wps),
+        labels=[f"{i + 1}: {z:.1f} m" if i % step == 0 else "" for i, z in enumerate(heights)],
         show_labels=len(wps) <= MAX_LABELS), static=True)
-    rec.log("world/plan/launch", rr.Points3D([route[0]], colors=[LAUNCH_RGB], radii=[1.2], labels=["launch"],
+    rec.log("world/plan/launch", rr.Points3D([seen[0]], colors=[LAUNCH_RGB], radii=[1.2], labels=["launch"],
                                              show_labels=True), static=True)
     if mission.fence:
         fence = geodetic_to_enu(origin, [[lat, lon, origin.ground_amsl_m] for lat, lon in mission.fence])
         fence[:, 2] = 0.0
+        if proxy is not None:
+            fence = on_terrain(proxy, fence)
         rec.log("world/plan/geofence", rr.LineStrips3D([np.vstack([fence, fence[:1]])], colors=[FENCE_RGB],
                                                        radii=[0.2]), static=True)
         rec.log("geo/plan/geofence", rr.GeoLineStrings(lat_lon=[[(lat, lon) for lat, lon in
@@ -67,7 +77,7 @@ def log_plan(rec: rr.RecordingStream, mission: Mission, proxy: ProxyMap | None) 
     rec.log("geo/plan/route", rr.GeoLineStrings(lat_lon=[lla[:, :2]], colors=[ROUTE_RGB],
                                                 radii=rr.Radius.ui_points(2.0)), static=True)
     rec.log("geo/plan/waypoints", rr.GeoPoints(lat_lon=[(w.lat_deg, w.lon_deg) for w in mission.waypoints],
-                                               colors=altitude_colours(wps[:, 2]),
+                                               colors=altitude_colours(heights),
                                                radii=rr.Radius.ui_points(5.0)), static=True)
     _profile(rec, mission, route)
 

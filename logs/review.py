@@ -32,19 +32,19 @@ from planner.geodesy import enu_to_geodetic
 from planner.mission import Mission
 from planner.occlusion import polyhedron_triangles
 from planner.proxy import ProxyMap
-from planner.terrain import height_at
 
 from .dri import body_axes_enu
 from .errors import LogError
 from .plan_view import log_plan, plan_blueprint
 from .report import FlightSummary, summarize
 from .targets import Target
+from .terrain_frame import on_terrain, terrain_mesh
 
 QUANTITIES = ("altitude", "speed", "battery", "distance")
 DRI_RGB = {"undetectable": (214, 39, 40), "detectable": (255, 127, 14),
            "recognizable": (188, 189, 34), "identifiable": (44, 160, 44)}
 BOUNDARY_RGB, TREE_RGB = (220, 30, 30), (46, 125, 50)
-TERRAIN_RGBA, TERRAIN_MAX_NODES = (196, 164, 120, 255), 250
+TERRAIN_RGBA = (196, 164, 120, 255)
 APP_ID = "flighttest-review"
 TARGET_STACK_M = 2.5
 MAX_FLIGHT_TABS = 12   # one 3D tab per flight up to this many (a campaign has hundreds)
@@ -79,30 +79,6 @@ def same_map(a: ProxyMap, b: ProxyMap) -> bool:
             and len(a.polyhedra) == len(b.polyhedra)
             and all(np.array_equal(p.bottom, q.bottom) and np.array_equal(p.top, q.top)
                     for p, q in zip(a.polyhedra, b.polyhedra)))
-
-
-def on_terrain(proxy: ProxyMap, xyz: np.ndarray) -> np.ndarray:
-    """Map-frame points (z above the ground under them) in the flights' frame (z above
-    the origin's ground): raised by the terrain's height there, where the map has one."""
-    xyz = np.array(xyz, dtype=float).reshape(-1, 3)
-    if proxy.terrain is not None and len(xyz):
-        xyz[:, 2] += height_at(proxy.terrain, xyz[:, :2]) - proxy.origin.ground_amsl_m
-    return xyz
-
-
-def terrain_mesh(proxy: ProxyMap, max_nodes: int = TERRAIN_MAX_NODES) -> tuple[np.ndarray, np.ndarray]:
-    """The map's terrain as (vertices (n, 3) in the flights' frame, triangles (m, 3)):
-    its grid, every k-th node so that neither side exceeds `max_nodes`."""
-    t = proxy.terrain
-    rows, cols = t.shape
-    k = max(1, -(-max(rows, cols) // max_nodes))
-    r, c = np.arange(0, rows, k), np.arange(0, cols, k)
-    gx, gy = np.meshgrid(t.x0 + c * t.cell_m, t.y0 + r * t.cell_m)
-    z = t.heights_amsl[np.ix_(r, c)] - proxy.origin.ground_amsl_m
-    vertices = np.column_stack([gx.ravel(), gy.ravel(), z.ravel()])
-    node = np.arange(len(r) * len(c)).reshape(len(r), len(c))
-    a, b, d, e = node[:-1, :-1].ravel(), node[:-1, 1:].ravel(), node[1:, :-1].ravel(), node[1:, 1:].ravel()
-    return vertices, np.concatenate([np.column_stack([a, b, e]), np.column_stack([a, e, d])])
 
 
 def _map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map", geo: str = "geo/map") -> None:

@@ -30,6 +30,18 @@ def route_xyz(mission: Mission, origin: GeoOrigin) -> np.ndarray:
     return np.array(points, dtype=float)
 
 
+def route_amsl(mission: Mission) -> np.ndarray:
+    """The altitude AMSL at each of route_xyz's vertices, as the autopilot flies them:
+    the launch's ground, the takeoff, every waypoint, then an RTL's return at the last
+    altitude and the launch's ground, or the ground under the last waypoint."""
+    launch = mission.launch_amsl_m
+    amsl = [launch, launch + mission.takeoff_alt_agl] + [w.alt_amsl_m for w in mission.waypoints]
+    last = mission.waypoints[-1] if mission.waypoints else None
+    if mission.end == "rtl":
+        return np.array(amsl + [amsl[-1], launch])
+    return np.array(amsl + [launch if last is None else last.alt_amsl_m - last.z])
+
+
 def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path: str | Path, *,
               title: str = "") -> Path:
     """Write the two-panel PNG of `mission` over `proxy` to `path`."""
@@ -115,10 +127,7 @@ def _terrain_profile(side, proxy: ProxyMap, mission: Mission, constraints: Const
     """The profile in true altitudes: the terrain under the route, the route as flown
     (straight in AMSL between its vertices; an RTL's return at the last altitude AMSL),
     and z_min and the ceiling above the terrain."""
-    ground_at_launch = mission.launch_amsl_m
-    amsl = [ground_at_launch, ground_at_launch + mission.takeoff_alt_agl] + [w.alt_amsl_m for w in mission.waypoints]
-    amsl += [amsl[-1], ground_at_launch] if mission.end == "rtl" else \
-        [float(height_at(proxy.terrain, [route[-1, :2]])[0])]
+    amsl = route_amsl(mission)
     d = np.linspace(0.0, along[-1], max(2, min(4000, int(along[-1] / proxy.terrain.cell_m) + 2)))
     xy = np.column_stack([np.interp(d, along, route[:, 0]), np.interp(d, along, route[:, 1])])
     ground = height_at(proxy.terrain, xy)

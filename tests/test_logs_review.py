@@ -191,7 +191,7 @@ def test_over_a_terrain_the_map_stands_on_it_in_the_flights_frame():
     """The flights' positions are above the origin's ground; the map's points (heights
     above the ground under them) are raised by the terrain there, and the terrain itself
     is a mesh at its heights, so a path 30 m above a valley floor is drawn 30 m above it."""
-    from logs.review import on_terrain, terrain_mesh
+    from logs.terrain_frame import on_terrain, terrain_mesh
     from planner.proxy import GeoOrigin, Polyhedron, ProxyMap
     from planner.terrain import Terrain
 
@@ -211,3 +211,35 @@ def test_over_a_terrain_the_map_stands_on_it_in_the_flights_frame():
     assert len(coarse) == 31 * 11                                      # every 2nd node
     flat = ProxyMap(proxy.boundary, (tree,), proxy.origin)
     assert on_terrain(flat, [[50.0, 10.0, 15.0]])[0, 2] == 15.0
+
+
+def test_show_a_plan_over_a_terrain_in_true_altitudes(tmp_path, capsys):
+    """Over the valley map: the terrain mesh is drawn, the waypoints stand at their
+    altitude above the origin's ground (down in the valley), labelled by their height
+    above the ground (100 m), and the route's altitudes AMSL are what the autopilot flies."""
+    from planner.constraints import Constraints
+    from planner.mapfile import save_map
+    from planner.missionfile import write_plan
+    from planner.pipeline import plan_mission
+    from planner.plan_figure import route_amsl
+
+    from test_terrain import valley_map
+
+    proxy = valley_map()
+    mission = plan_mission(proxy, Constraints(alpha_deg=85, z_min=100, z_max=110), "lawn30", launch_xy=(-2.0, -2.0),
+                           transect_angle_deg=90).mission
+    amsl = route_amsl(mission)
+    assert len(amsl) == mission.n + 4 and amsl[0] == mission.launch_amsl_m and amsl[-2] == amsl[-3]
+    write_plan(mission, tmp_path / "v.plan")
+    save_map(proxy, tmp_path / "valley.json")
+    out = tmp_path / "v.rrd"
+    assert main(["show", str(tmp_path / "v.plan"), "--map", str(tmp_path / "valley.json"), "--save", str(out)]) == 0
+    capsys.readouterr()
+    by_entity = {c.entity_path: c for c in RrdReader(out).stream()}
+    assert "/world/map/terrain" in by_entity
+    batch = by_entity["/world/plan/waypoints"].to_record_batch()
+    z = np.array(batch.column(next(n for n in batch.schema.names if n.endswith("Points3D:positions"))).to_pylist()[0])
+    assert z[:, 2] == pytest.approx([w.alt_amsl_m - 400.0 for w in mission.waypoints])
+    assert z[:, 2].min() == pytest.approx(0.0)                       # 100 m over the valley floor at 300 m
+    labels = batch.column(next(n for n in batch.schema.names if n.endswith("Points3D:labels"))).to_pylist()[0]
+    assert labels[0] == "1: 100.0 m"

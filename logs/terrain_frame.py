@@ -1,0 +1,35 @@
+"""The frame flights are recorded in (local ENU about the map's origin, z above the
+origin's ground: true altitudes) against the map's own (z above the ground under each
+point). Over a flat map they agree; over a terrain the map is raised onto it."""
+from __future__ import annotations
+
+import numpy as np
+
+from planner.proxy import ProxyMap
+from planner.terrain import height_at
+
+TERRAIN_MAX_NODES = 250   # a side of the terrain mesh drawn: every k-th grid node beyond it
+
+
+def on_terrain(proxy: ProxyMap, xyz: np.ndarray) -> np.ndarray:
+    """Map-frame points (z above the ground under them) in the flights' frame (z above
+    the origin's ground): raised by the terrain's height there, where the map has one."""
+    xyz = np.array(xyz, dtype=float).reshape(-1, 3)
+    if proxy.terrain is not None and len(xyz):
+        xyz[:, 2] += height_at(proxy.terrain, xyz[:, :2]) - proxy.origin.ground_amsl_m
+    return xyz
+
+
+def terrain_mesh(proxy: ProxyMap, max_nodes: int = TERRAIN_MAX_NODES) -> tuple[np.ndarray, np.ndarray]:
+    """The map's terrain as (vertices (n, 3) in the flights' frame, triangles (m, 3)):
+    its grid, every k-th node so that neither side exceeds `max_nodes`."""
+    t = proxy.terrain
+    rows, cols = t.shape
+    k = max(1, -(-max(rows, cols) // max_nodes))
+    r, c = np.arange(0, rows, k), np.arange(0, cols, k)
+    gx, gy = np.meshgrid(t.x0 + c * t.cell_m, t.y0 + r * t.cell_m)
+    z = t.heights_amsl[np.ix_(r, c)] - proxy.origin.ground_amsl_m
+    vertices = np.column_stack([gx.ravel(), gy.ravel(), z.ravel()])
+    node = np.arange(len(r) * len(c)).reshape(len(r), len(c))
+    a, b, d, e = node[:-1, :-1].ravel(), node[:-1, 1:].ravel(), node[1:, :-1].ravel(), node[1:, 1:].ravel()
+    return vertices, np.concatenate([np.column_stack([a, b, e]), np.column_stack([a, e, d])])
