@@ -16,7 +16,7 @@ from planner.missionfile import mission_origin
 from planner.plan_figure import MAX_LABELS, route_amsl, route_xyz
 from planner.proxy import GeoOrigin, ProxyMap
 
-from .terrain_frame import on_terrain
+from .terrain_frame import draped
 
 ROUTE_RGB, LAUNCH_RGB, FENCE_RGB = (70, 70, 70), (255, 140, 0), (220, 30, 30)
 LIMITS = (("z_min", (31, 119, 180)), ("z_max", (148, 103, 189)), ("ceiling_agl", (214, 39, 40)))
@@ -65,10 +65,9 @@ def log_plan(rec: rr.RecordingStream, mission: Mission, proxy: ProxyMap | None) 
     if mission.fence:
         fence = geodetic_to_enu(origin, [[lat, lon, origin.ground_amsl_m] for lat, lon in mission.fence])
         fence[:, 2] = 0.0
-        if proxy is not None:
-            fence = on_terrain(proxy, fence)
-        rec.log("world/plan/geofence", rr.LineStrips3D([np.vstack([fence, fence[:1]])], colors=[FENCE_RGB],
-                                                       radii=[0.2]), static=True)
+        ring = np.vstack([fence, fence[:1]])
+        rec.log("world/plan/geofence", rr.LineStrips3D([ring if proxy is None else draped(proxy, ring)],
+                                                       colors=[FENCE_RGB], radii=[0.2]), static=True)
         rec.log("geo/plan/geofence", rr.GeoLineStrings(lat_lon=[[(lat, lon) for lat, lon in
                                                                  (*mission.fence, mission.fence[0])]],
                                                        colors=[FENCE_RGB], radii=rr.Radius.ui_points(2.0)),

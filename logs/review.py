@@ -38,7 +38,7 @@ from .errors import LogError
 from .plan_view import log_plan, plan_blueprint
 from .report import FlightSummary, summarize
 from .targets import Target
-from .terrain_frame import on_terrain, terrain_mesh
+from .terrain_frame import draped, on_terrain, terrain_mesh
 
 QUANTITIES = ("altitude", "speed", "battery", "distance")
 DRI_RGB = {"undetectable": (214, 39, 40), "detectable": (255, 127, 14),
@@ -89,15 +89,11 @@ def _map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map", ge
     b = np.asarray(proxy.boundary, dtype=float)
     ring = np.column_stack([b[:, 0], b[:, 1], np.zeros(len(b))])
     closed = np.vstack([ring, ring[:1]])
+    rec.log(f"{entity}/boundary", rr.LineStrips3D([draped(proxy, closed)], colors=[BOUNDARY_RGB]), static=True)
     if proxy.terrain is not None:
-        dense = np.concatenate([np.linspace(p, q, max(2, int(np.hypot(*(q - p)[:2]) / proxy.terrain.cell_m) + 1))
-                                for p, q in zip(closed[:-1], closed[1:])])
-        rec.log(f"{entity}/boundary", rr.LineStrips3D([on_terrain(proxy, dense)], colors=[BOUNDARY_RGB]), static=True)
         vertices, triangles = terrain_mesh(proxy)
         rec.log(f"{entity}/terrain", rr.Mesh3D(vertex_positions=vertices, triangle_indices=triangles,
                                                albedo_factor=TERRAIN_RGBA), static=True)
-    else:
-        rec.log(f"{entity}/boundary", rr.LineStrips3D([closed], colors=[BOUNDARY_RGB]), static=True)
     rec.log(f"{geo}/boundary", rr.GeoLineStrings(lat_lon=[enu_to_geodetic(proxy.origin, closed)[:, :2]],
                                                  colors=[BOUNDARY_RGB], radii=rr.Radius.ui_points(2.0)),
             static=True)

@@ -20,6 +20,18 @@ def on_terrain(proxy: ProxyMap, xyz: np.ndarray) -> np.ndarray:
     return xyz
 
 
+def draped(proxy: ProxyMap, closed: np.ndarray) -> np.ndarray:
+    """A closed ground line (k, 3) at z = 0 in the flights' frame: over a terrain,
+    sampled every cell along each edge and laid on the ground there."""
+    closed = np.asarray(closed, dtype=float)
+    if proxy.terrain is None:
+        return closed
+    cell = proxy.terrain.cell_m
+    dense = np.concatenate([np.linspace(p, q, max(2, int(np.hypot(*(q - p)[:2]) / cell) + 1))
+                            for p, q in zip(closed[:-1], closed[1:])])
+    return on_terrain(proxy, dense)
+
+
 def terrain_mesh(proxy: ProxyMap, max_nodes: int = TERRAIN_MAX_NODES) -> tuple[np.ndarray, np.ndarray]:
     """The map's terrain as (vertices (n, 3) in the flights' frame, triangles (m, 3)):
     its grid, every k-th node so that neither side exceeds `max_nodes`."""
