@@ -38,7 +38,7 @@ from .constraints import Constraints
 from .coverage import _seen_pairs, eq41_targets, plan_coverage
 from .cover_reduction import reduce_cover
 from .plan import ViewpointPlan
-from .proxy import PlanError, ProxyMap
+from .proxy import PlanError, ProxyError, ProxyMap
 from .route import sequence
 from .set_cover import highs_cover
 from .vwsga import plan_vwsga
@@ -397,7 +397,10 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         raise PlanError(f"levels must be a positive integer, got {levels!r}")
     if not grid_m > 0:
         raise PlanError(f"grid_m must be positive metres, got {grid_m!r}")
-    ref = plan_vwsga(proxy, constraints, variant="vwsga+", top_faces=top_faces, vantage="fewest")
+    try:   # the faces to see are VWSGA+'s (its Eq. 3.3 subdivision): where it cannot plan, neither can this
+        ref = plan_vwsga(proxy, constraints, variant="vwsga+", top_faces=top_faces, vantage="fewest")
+    except ProxyError as exc:
+        raise type(exc)(f"{exc} (optimal sees the faces VWSGA+ plans for, so it needs what VWSGA+ needs)") from None
     sub = ref.coverage_proxy
     extra = np.asarray(ref.extra_vertices, float).reshape(-1, 3)
     t0 = time.monotonic()

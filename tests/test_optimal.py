@@ -254,3 +254,11 @@ def test_never_more_viewpoints_than_vwsga_plus_even_from_a_poor_solver_answer(mo
     assert plan.method == "vwsga+-vertices"
     assert len(plan.points) <= plan.stats["vwsga_plus_viewpoints"] and plan.stats["bound"] <= len(plan.points)
     assert plan_coverage(proxy, plan, c.alpha_deg).percent == 100.0
+
+
+def test_where_vwsga_plus_cannot_plan_optimal_says_it_builds_on_it():
+    from planner.proxy import ProxyError
+
+    with pytest.raises(ProxyError, match=r"^VWSGA\+: a viewpoint needs .* \(optimal sees the faces VWSGA\+ plans for, "
+                                         r"so it needs what VWSGA\+ needs\)$"):
+        plan_optimal(monte_carlo_map(2), Constraints(alpha_deg=40, z_min=25, z_max=30), top_faces=True)
