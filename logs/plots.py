@@ -16,6 +16,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
 from planner.constraints import FAA_CEILING_AGL_M
+from planner.terrain import height_at
 
 from .colours import DRI_STYLE, vehicle_colour
 
@@ -81,9 +82,16 @@ def _ground_amsl(flights) -> float | None:
 
 
 def _altitude_axes(ax, flights) -> None:
-    """A second axis in metres above the map's ground, and the FAA ceiling line on it."""
+    """A second axis in metres above the map's ground, and the FAA ceiling line on it;
+    over a map's terrain, the terrain under each track and the ceiling above it."""
     ground = _ground_amsl(flights)
     if ground is None:
+        return
+    proxy = next(s.proxy for s in flights if s.proxy is not None)
+    if proxy.terrain is not None:
+        _terrain_under_tracks(ax, flights, proxy.terrain)
+        agl = ax.secondary_yaxis("right", functions=(lambda a: a - ground, lambda h: h + ground))
+        agl.set_ylabel("altitude (m above the origin's ground)")
         return
     agl = ax.secondary_yaxis("right", functions=(lambda a: a - ground, lambda h: h + ground))
     agl.set_ylabel("altitude (m above the map's ground)")
@@ -91,6 +99,23 @@ def _altitude_axes(ax, flights) -> None:
     ceiling = ground + FAA_CEILING_AGL_M
     if ceiling <= top + 0.25 * (top - ground) + 10.0:   # drawn where it is in sight
         ax.axhline(ceiling, color="tab:red", ls="--", lw=1.0, label=f"ceiling {FAA_CEILING_AGL_M:g} m AGL")
+
+
+def _terrain_under_tracks(ax, flights, terrain) -> None:
+    """The ground under each flight's track (the lowest of them filled) and the FAA
+    ceiling above it, against mission time: how high above the terrain it really flew."""
+    under = [(i, *thinned(_minutes(s), height_at(terrain, s.series.xyz[:, :2])))
+             for i, s in enumerate(flights) if len(s.series.t)]   # i: the flight's colour, as _time_plot gives it
+    if not under:
+        return
+    floor = min(float(g.min()) for _, _, g in under) - 10.0
+    for n, (i, t, g) in enumerate(under):
+        first = n == 0
+        ax.fill_between(t, floor, g, color="tan", alpha=0.5, lw=0, label="terrain under the track" if first else None)
+        # one flight: the ceiling in red as over flat ground; several: each above its own track, in its colour
+        ax.plot(t, g + FAA_CEILING_AGL_M, color="tab:red" if len(under) == 1 else f"C{i % 10}", ls="--", lw=1.0,
+                label=f"ceiling {FAA_CEILING_AGL_M:g} m above the terrain" if first else None)
+    ax.set_ylim(bottom=floor)
 
 
 def smooth_levels(t: np.ndarray, pct: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,7 @@ small study of four real MCAP flights (two per FOV group)."""
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from flight_fixtures import small_study
@@ -143,3 +144,26 @@ def test_a_figure_the_pool_cannot_write_is_bad_input_not_a_traceback(study, tmp_
     (out / "map_46deg.png").mkdir(parents=True)   # a folder where the figure goes
     assert main(["report", *map(str, study), "--out", str(out)]) == 2
     assert f"report --out {out}: cannot write" in capsys.readouterr().err
+
+
+def test_the_altitude_plot_over_a_terrain_shows_the_ground_under_the_track():
+    """A track across the valley at 400 m AMSL: the plot fills the terrain under it (from
+    400 m at the rims down to 300 m at the floor) and draws the ceiling 122 m above it."""
+    from types import SimpleNamespace
+
+    from matplotlib.figure import Figure
+
+    from logs.plots import _terrain_under_tracks
+    from test_terrain import valley_map
+
+    terrain = valley_map().terrain
+    t = np.linspace(0.0, 100.0, 101)
+    xyz = np.column_stack([t, np.full(101, 10.0), np.zeros(101)])    # 1 m/s along the valley's cross-section
+    flight = SimpleNamespace(series=SimpleNamespace(t=t, xyz=xyz, takeoff_s=0.0))
+    ax = Figure().subplots()
+    _terrain_under_tracks(ax, [flight], terrain)
+    ceiling = next(line for line in ax.get_lines() if line.get_label().startswith("ceiling"))
+    assert ceiling.get_label() == "ceiling 122 m above the terrain"
+    assert ceiling.get_ydata().min() == pytest.approx(300.0 + 122.0) and ceiling.get_ydata()[0] == pytest.approx(522.0)
+    assert ax.get_ylim()[0] == pytest.approx(290.0)
+    assert [c.get_label() for c in ax.collections] == ["terrain under the track"]
