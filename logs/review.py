@@ -134,8 +134,8 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
             rpy = sr.rpy if sr.rpy is not None else np.zeros((len(t), 3))
             ground = on_terrain(s.proxy, np.column_stack([pos[:, :2], np.zeros(len(pos))]))[:, 2] \
                 if s.proxy is not None else 0.0
-            rec.send_columns(f"{world}/footprint", indexes=times,
-                             columns=rr.LineStrips3D.columns(strips=footprints(s.camera, pos, rpy, ground)))   # one array: rerun's fast path
+            strips = footprints(s.camera, pos, rpy, ground)   # one array: rerun's fast path
+            rec.send_columns(f"{world}/footprint", indexes=times, columns=rr.LineStrips3D.columns(strips=strips))
         lla = enu_to_geodetic(sr.origin, pos)
         rec.log(f"geo/{name}/track", rr.GeoLineStrings(lat_lon=[lla[:, :2]], colors=[colour]), static=True)
         rec.send_columns(f"geo/{name}/vehicle", indexes=times,

@@ -28,7 +28,8 @@ from .validation import polyhedron_label, validate_constraints, validate_map
 CRUISE_SPEED_RANGE_MS = (0.5, 30.0)
 ALGORITHMS = NAMES  # planner/algorithms.py
 LAUNCH_RANGE_M = 10_000.0   # how far outside the boundary a launch point may be
-VIEWPOINT, TRANSIT, TERRAIN = 0, 1, 2   # what each mission waypoint is: a viewpoint, a clearance or fence transit, a terrain follower
+# What each mission waypoint is: a viewpoint, a clearance or fence transit, or one that follows the terrain.
+VIEWPOINT, TRANSIT, TERRAIN = 0, 1, 2
 
 
 @dataclass(frozen=True, eq=False)
