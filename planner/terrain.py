@@ -158,8 +158,7 @@ def follow_terrain(terrain: Terrain, points, tolerance_m: float = 0.5,
     than `tolerance_m` below the last point's height above the terrain or rise above
     `ceiling_agl`, it is flown as waypoints instead (split as above, ending above
     home_xy at the last point's height), so that the autopilot's own return is a
-    descent there. Returns (the (m, 3) waypoints, (m,) True
-    where a waypoint was added)."""
+    descent there. Returns (the (m, 3) waypoints, (m,) True where a waypoint was added)."""
     points = np.asarray(points, float).reshape(-1, 3)
     out, added = list(points[:1]), [False] * min(1, len(points))
     for a, b in zip(points[:-1], points[1:]):
