@@ -215,9 +215,12 @@ class AltitudeLimit:
     why: str
 
 
-def _meta(file: MissionFile, key: str) -> dict:
+def _meta(file: MissionFile, key: str | None = None) -> dict:
+    """A planner .plan's meta, or its dict `key`; {} where the file has none."""
     meta = file.custom.get("meta") if isinstance(file.custom.get("meta"), dict) else {}
-    return meta if key == "" else (meta.get(key) if isinstance(meta.get(key), dict) else {})
+    if key is None:
+        return meta
+    return meta.get(key) if isinstance(meta.get(key), dict) else {}
 
 
 def _terrain_range(file: MissionFile) -> tuple[float, float] | None:
@@ -245,11 +248,14 @@ def ceiling_of(file: MissionFile) -> AltitudeLimit:
     checked every point against the terrain below it)."""
     home = file.home[2]
     default = AltitudeLimit(home + CEILING_ABOVE_HOME_M, f"home + {CEILING_ABOVE_HOME_M:g} m")
-    ceiling_agl, origin = _meta(file, "constraints").get("ceiling_agl"), _meta(file, "").get("origin")
-    ground = origin[2] if isinstance(origin, list) and len(origin) == 3 and _real(origin[2]) else home
+    ceiling_agl = _meta(file, "constraints").get("ceiling_agl")
     span = _terrain_range(file)
-    above = "ground" if span is None else "the highest ground of its terrain"
-    ground = ground if span is None else span[1]
+    if span is not None:
+        ground, above = span[1], "the highest ground of its terrain"
+    else:
+        origin = _meta(file).get("origin")
+        ground = origin[2] if isinstance(origin, list) and len(origin) == 3 and _real(origin[2]) else home
+        above = "ground"
     if not (_real(ceiling_agl) and _real(ground)) or ground + ceiling_agl >= default.amsl_m:
         return default
     return AltitudeLimit(ground + ceiling_agl, f"the mission's own ceiling, {ceiling_agl:g} m above {above}")

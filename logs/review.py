@@ -38,7 +38,7 @@ from .errors import LogError
 from .plan_view import log_plan, plan_blueprint
 from .report import FlightSummary, summarize
 from .targets import Target
-from .terrain_frame import draped, on_terrain, terrain_mesh
+from .terrain_frame import draped, ground_z, on_terrain, terrain_mesh
 
 QUANTITIES = ("altitude", "speed", "battery", "distance")
 DRI_RGB = {"undetectable": (214, 39, 40), "detectable": (255, 127, 14),
@@ -132,8 +132,7 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
                          columns=rr.Points3D.columns(positions=pos, radii=np.full(len(pos), 0.6)))
         if s.camera is not None:
             rpy = sr.rpy if sr.rpy is not None else np.zeros((len(t), 3))
-            ground = on_terrain(s.proxy, np.column_stack([pos[:, :2], np.zeros(len(pos))]))[:, 2] \
-                if s.proxy is not None else 0.0
+            ground = ground_z(s.proxy, pos[:, :2]) if s.proxy is not None else 0.0
             strips = footprints(s.camera, pos, rpy, ground)   # one array: rerun's fast path
             rec.send_columns(f"{world}/footprint", indexes=times, columns=rr.LineStrips3D.columns(strips=strips))
         lla = enu_to_geodetic(sr.origin, pos)

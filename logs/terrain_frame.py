@@ -15,9 +15,16 @@ def on_terrain(proxy: ProxyMap, xyz: np.ndarray) -> np.ndarray:
     """Map-frame points (z above the ground under them) in the flights' frame (z above
     the origin's ground): raised by the terrain's height there, where the map has one."""
     xyz = np.array(xyz, dtype=float).reshape(-1, 3)
-    if proxy.terrain is not None and len(xyz):
-        xyz[:, 2] += height_at(proxy.terrain, xyz[:, :2]) - proxy.origin.ground_amsl_m
+    xyz[:, 2] += ground_z(proxy, xyz[:, :2])
     return xyz
+
+
+def ground_z(proxy: ProxyMap, xy: np.ndarray) -> np.ndarray:
+    """(n,) the ground's height at local `xy` in the flights' frame: 0 over a flat map."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    if proxy.terrain is None or not len(xy):
+        return np.zeros(len(xy))
+    return height_at(proxy.terrain, xy) - proxy.origin.ground_amsl_m
 
 
 def draped(proxy: ProxyMap, closed: np.ndarray) -> np.ndarray:

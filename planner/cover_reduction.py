@@ -97,23 +97,25 @@ def reduce_cover(matrix: sp.spmatrix, cost: np.ndarray) -> tuple[np.ndarray, np.
     """(rows, cols): the elements and candidates that survive the dominance rules, as
     indices into `matrix` (elements x candidates, 0/1); matrix[rows][:, cols] has the
     same optimum (and LP value) as `matrix`, and any cover of it covers `matrix`."""
-    a = sp.csc_matrix(matrix, dtype=np.float64)
-    a.sort_indices()
+    a = _sorted(sp.csc_matrix(matrix, dtype=np.float64))
+    csr = _sorted(a.tocsr())
     cost = np.asarray(cost, float)
     rows, cols = np.arange(a.shape[0]), np.arange(a.shape[1])
     for _ in range(MAX_ROUNDS):
-        csr = a.tocsr()
-        csr.sort_indices()
         drop_c = dominated_columns(a.indptr, a.indices, csr.indptr, csr.indices, cost[cols])
         if drop_c.any():
-            a, cols = a[:, ~drop_c], cols[~drop_c]
-            csr = a.tocsr()
-            csr.sort_indices()
-            a.sort_indices()
+            a, cols = _sorted(a[:, ~drop_c]), cols[~drop_c]
+            csr = _sorted(a.tocsr())
         drop_r = implied_rows(csr.indptr, csr.indices, a.indptr, a.indices)
         if drop_r.any():
-            a, rows = csr[~drop_r].tocsc(), rows[~drop_r]
-            a.sort_indices()
+            csr, rows = _sorted(csr[~drop_r]), rows[~drop_r]
+            a = _sorted(csr.tocsc())
         if not drop_c.any() and not drop_r.any():
             break
     return rows, cols
+
+
+def _sorted(m: sp.spmatrix) -> sp.spmatrix:
+    """`m` with its runs' indices sorted, as the kernels' merges need."""
+    m.sort_indices()
+    return m

@@ -79,7 +79,7 @@ def _own_faces(proxy: ProxyMap) -> tuple[np.ndarray, np.ndarray]:
     """ray_grid.own_faces of every polyhedron vertex, built once per proxy (as its scene)."""
     cache = scene_cache(proxy)
     if "own_faces" not in cache:
-        cache["own_faces"] = own_faces(proxy.polyhedra, _scene(proxy, _EPS), scene_order(proxy, _EPS), 0)
+        cache["own_faces"] = own_faces(proxy.polyhedra, _scene(proxy, _EPS), scene_order(proxy, _EPS))
     return cache["own_faces"]
 
 

@@ -78,12 +78,21 @@ def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.n
     polyhedra in order of their boxes' west edges (not map order); cached
     on the proxy per `shrink` (maps are immutable, and every coverage figure of a plan
     casts against the same scene)."""
+    return _ordered_scene(proxy, shrink)[0]
+
+
+def scene_order(proxy: ProxyMap, shrink: float) -> np.ndarray:
+    """(P,) the map index of each of _scene's polyhedra, in the scene's order."""
+    return _ordered_scene(proxy, shrink)[1]
+
+
+def _ordered_scene(proxy: ProxyMap, shrink: float):
+    """(_scene's tuple, scene_order's array), built once per proxy and shrink."""
     cache = scene_cache(proxy)
     if shrink not in cache:
         tris = [polyhedron_triangles(p, shrink=shrink) for p in proxy.polyhedra]
         if not tris:
-            cache[shrink] = np.zeros((0, 3, 3)), np.zeros(1, np.int64), np.zeros((0, 6))
-            cache[shrink, "order"] = np.zeros(0, np.int64)
+            cache[shrink] = (np.zeros((0, 3, 3)), np.zeros(1, np.int64), np.zeros((0, 6))), np.zeros(0, np.int64)
         else:
             boxes = np.array([np.concatenate([t.reshape(-1, 3).min(0), t.reshape(-1, 3).max(0)]) for t in tris])
             # In order of the boxes' west edges: a segment needs only the run of them
@@ -91,19 +100,8 @@ def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.n
             west = np.argsort(boxes[:, 0], kind="stable")
             tris, boxes = [tris[i] for i in west], boxes[west]
             starts = np.concatenate([[0], np.cumsum([len(t) for t in tris])]).astype(np.int64)
-            cache[shrink] = np.concatenate(tris), starts, boxes
-            cache[shrink, "order"] = west
+            cache[shrink] = (np.concatenate(tris), starts, boxes), west
     return cache[shrink]
-
-
-def scene_order(proxy: ProxyMap, shrink: float) -> np.ndarray:
-    """(P,) the map index of each of _scene's polyhedra, in the scene's order."""
-    _scene(proxy, shrink)
-    order = scene_cache(proxy).get((shrink, "order"))
-    if order is None:   # an uncacheable proxy: its scene's order, as _scene sorts it
-        order = np.argsort([polyhedron_triangles(p, shrink=shrink)[:, :, 0].min() for p in proxy.polyhedra],
-                           kind="stable").astype(np.int64)
-    return order
 
 
 def scene_cache(proxy: ProxyMap) -> dict:

@@ -276,11 +276,9 @@ def solve_cover(problem: CoverProblem, *, time_limit: float = DEFAULT_TIME_LIMIT
                            start=list(best))
         info = h.getInfo()
         proven = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
-        if len(x) == len(cost) and info.primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible):
-            pick = np.flatnonzero(x > 0.5)
-            covers = bool((np.asarray(a_csc[:, pick].sum(axis=1)).ravel() >= 1).all())
-            if covers and (proven or cost[pick].sum() < cost[best].sum() - 1e-9):
-                best, method = pick, "milp-highs" if proven else "milp-highs-timelimit"
+        pick = _found_cover(h, x, a_csc)
+        if pick is not None and (proven or cost[pick].sum() < cost[best].sum() - 1e-9):
+            best, method = pick, "milp-highs" if proven else "milp-highs-timelimit"
         # The MILP's dual bound starts at its root LP relaxation's, so no separate LP is solved.
         dual = info.objective_function_value if proven else info.mip_dual_bound
         if math.isfinite(dual):
@@ -299,16 +297,24 @@ def _heuristic_cover(a_csc: sp.csc_matrix, cost: np.ndarray, start: np.ndarray, 
     jump (a local search over the 0-1 cover) starts at once and runs to its own effort
     limit before the first time check; a short `limit` then stops the run before the
     root LP. The cover it returns, without its redundant candidates (None if none)."""
+    h, x = highs_cover(a_csc, cost, integer=True, time_limit=limit, start=list(start), presolve=False)
+    pick = _found_cover(h, x, a_csc)
+    if pick is None:
+        return None
+    count = np.asarray(a_csc[:, pick].sum(axis=1)).ravel()
+    return np.array(sorted(_drop_redundant(a_csc, cost, pick.tolist(), count)))
+
+
+def _found_cover(h, x: np.ndarray, a_csc: sp.csc_matrix) -> np.ndarray | None:
+    """The candidates a HiGHS MIP run picked, if it found a solution and that solution
+    covers every element; None otherwise."""
     import highspy
 
-    h, x = highs_cover(a_csc, cost, integer=True, time_limit=limit, start=list(start), presolve=False)
-    if len(x) != len(cost) or h.getInfo().primal_solution_status != int(highspy.SolutionStatus.kSolutionStatusFeasible):
+    if len(x) != a_csc.shape[1] or \
+            h.getInfo().primal_solution_status != int(highspy.SolutionStatus.kSolutionStatusFeasible):
         return None
     pick = np.flatnonzero(x > 0.5)
-    count = np.asarray(a_csc[:, pick].sum(axis=1)).ravel()
-    if (count < 1).any():
-        return None
-    return np.array(sorted(_drop_redundant(a_csc, cost, pick.tolist(), count)))
+    return pick if (np.asarray(a_csc[:, pick].sum(axis=1)).ravel() >= 1).all() else None
 
 
 def _lp_bound(a_csc: sp.csc_matrix, cost: np.ndarray, limit: float) -> float | None:

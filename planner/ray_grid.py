@@ -194,10 +194,10 @@ def cone_pairs(views: np.ndarray, targets: np.ndarray, tan_half: float, scene, *
     return rows[seen], cols[seen]
 
 
-def own_faces(polyhedra, scene, order: np.ndarray, n_before: int) -> tuple[np.ndarray, np.ndarray]:
-    """For targets laid out as n_before others, then each polyhedron's bottom and top
-    vertices in map order (Eq. 4.1's): (m,) the scene index of the polyhedron each is a
-    vertex of, -1 for the others and where the shortcut does not hold (not convex with
+def own_faces(polyhedra, scene, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each polyhedron's bottom and top vertices in map order (as Eq. 4.1's targets
+    list them after the flat ones): (m,) the scene index of the polyhedron each is a
+    vertex of, -1 where the shortcut does not hold (not convex with
     planar faces, or its shrunk copy in `scene` not inside it), and (m, 3, 3) the outward
     unit normals of the three faces meeting at each (two sides, the bottom or top).
     `order`: the map index of each scene polyhedron (planner.occlusion.scene_order)."""
@@ -208,9 +208,7 @@ def own_faces(polyhedra, scene, order: np.ndarray, n_before: int) -> tuple[np.nd
     ring_start = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
     bottom = np.concatenate([np.asarray(ph.bottom, float) for ph in polyhedra] + [np.zeros((0, 3))])
     top = np.concatenate([np.asarray(ph.top, float) for ph in polyhedra] + [np.zeros((0, 3))])
-    owner, normals = _vertex_faces(bottom, top, ring_start, tris, starts, where, PLANAR_TOLERANCE_M)
-    return (np.concatenate([np.full(n_before, -1, np.int64), owner]),
-            np.concatenate([np.zeros((n_before, 3, 3)), normals]))
+    return _vertex_faces(bottom, top, ring_start, tris, starts, where, PLANAR_TOLERANCE_M)
 
 
 @numba.njit(cache=True)

@@ -53,4 +53,3 @@ def highs_cover(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_
         h.setSolution(sol)
     h.run()
     return h, np.asarray(h.getSolution().col_value, float)
-
