@@ -106,6 +106,11 @@ class ScenarioFileError(ScenarioError):
         super().__init__(f"{where}: field {field!r}: {message}")
 
 
+class SampleDataMissing(ScenarioFileError):
+    """A scenario file whose map is one of the public LiDAR samples, on a machine
+    without them: the file is sound, its data is not here."""
+
+
 _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "alpha_deg", "z_sm", "ceiling",
                 "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column",
                 "options"}
@@ -171,9 +176,9 @@ class _Reader:
     def __init__(self, path: Path, text: str):
         self.path, self.text = path, text
 
-    def fail(self, where: tuple, message: str) -> ScenarioFileError:
+    def fail(self, where: tuple, message: str, error: type[ScenarioFileError] = ScenarioFileError) -> ScenarioFileError:
         field = ".".join(f"[{p}]" if isinstance(p, int) else str(p) for p in where).replace(".[", "[")
-        return ScenarioFileError(self.path, key_line(self.text, where), field or "(top level)", message)
+        return error(self.path, key_line(self.text, where), field or "(top level)", message)
 
     def table(self, value: Any, where: tuple, allowed: set[str]) -> dict:
         if not isinstance(value, dict):
@@ -290,7 +295,8 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
         folder = sample_dir()
         if folder is None:
             raise r.fail(("map", "path"), f"{map_path}: the LiDAR sample folder is not there (set {LIDAR_ENV} "
-                                          "or provide ../shared/data/lidar beside the repository)")
+                                          "or provide ../shared/data/lidar beside the repository)",
+                         error=SampleDataMissing)
         map_path = str(folder / map_path[len(LIDAR_PREFIX):])
     if map_path is not None and not Path(map_path).is_absolute():
         map_path = str((path.parent / map_path).resolve())

@@ -183,9 +183,15 @@ def test_unreadable_file_is_a_scenario_error(tmp_path):
 
 
 def test_builtin_files_parse_and_registry_lists_them():
-    names = builtin_scenarios()
+    from scenarios.registry import unavailable_builtins
+    from scenarios.scenariofile import SampleDataMissing
+
+    names, missing = builtin_scenarios(), unavailable_builtins()
     for path in BUILTIN_DIR.glob("*.toml"):
-        assert load_scenario(path).name in names
+        try:
+            assert load_scenario(path).name in names
+        except SampleDataMissing:   # only on a machine without the LiDAR samples
+            assert path.stem in missing
     assert {"meadowbrook", "table41", "smoke", "drill-battery", "drill-link", "drill-gps", "drill-wind"} <= set(names)
     assert find_scenario("smoke").flights[0].algorithm == "vwsga+"
 
@@ -227,3 +233,18 @@ def test_a_flight_that_cannot_be_planned_fails_the_scenario(tmp_path, capsys):
     out = capsys.readouterr()
     assert code == 1
     assert "FAIL" in out.out + out.err and "height-normalised" in out.out + out.err
+
+
+def test_a_builtin_whose_lidar_sample_is_absent_hides_no_other(monkeypatch, tmp_path):
+    """Without the LiDAR samples, operation-pycrown is listed as not available and
+    refused by name when run; every other built-in scenario still loads."""
+    from scenarios.registry import listing, unavailable_builtins
+    from scenarios.scenariofile import SampleDataMissing
+
+    monkeypatch.setenv("FLIGHTTEST_LIDAR_DIR", str(tmp_path / "absent"))
+    assert "operation-pycrown" in unavailable_builtins() and "operation-pycrown" not in builtin_scenarios()
+    assert find_scenario("smoke").flights[0].algorithm == "vwsga+"
+    assert any(line.startswith("operation-pycrown") and "not available here" in line for line in listing())
+    with pytest.raises(SampleDataMissing, match=r"operation-pycrown\.toml:\d+: field 'map\.path': lidar:pycrown_CHM\.tif: "
+                                                r"the LiDAR sample folder is not there"):
+        find_scenario("operation-pycrown")
