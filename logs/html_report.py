@@ -12,7 +12,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Sequence
 
-from .report import FlightSummary, _columns, format_collisions, format_degraded, no_dri_reason, table_rows
+from .report import (FlightSummary, _columns, format_collisions, format_degraded, format_failed, no_dri_reason,
+                     table_rows)
 
 STYLE = """
 body{font-family:system-ui,sans-serif;margin:24px;color:#222;max-width:1500px}
@@ -21,7 +22,8 @@ table{border-collapse:collapse;font-size:0.9em;margin:0.5em 0}
 th,td{border:1px solid #ccc;padding:3px 8px;text-align:right}th{background:#f3f3f3}
 td:first-child,th:first-child{text-align:left}.best{font-weight:bold;background:#e8f5e9}
 .seed{color:#777;font-size:0.85em}.flag{color:#b00020;font-weight:bold}.ok{color:#1b5e20}
-.fail{color:#b00020;font-weight:bold}img{max-width:100%;border:1px solid #ddd;margin:6px 0}
+.fail{color:#b00020;font-weight:bold}
+.badge{background:#b00020;color:#fff;border-radius:3px;padding:0 4px;font-size:0.8em}td.failed{color:#999}img{max-width:100%;border:1px solid #ddd;margin:6px 0}
 pre{background:#f7f7f7;padding:8px;overflow-x:auto}
 figure{display:inline-block;width:48%;vertical-align:top;margin:0 1% 8px 0}figcaption{font-size:0.8em;color:#666}
 """
@@ -41,11 +43,12 @@ def _image(path: Path) -> str:
 
 def _table53(summaries: Sequence[FlightSummary], seed_reference: dict | None) -> str:
     cols = _columns(summaries)
-    head = "".join(f"<th>{_e(s.label)}<br><span class=seed>{_e(s.group)}</span></th>" for s in cols)
+    head = "".join(f"<th>{_e(s.label)}" + (f" <span class=badge>{_e(s.status.upper())}</span>" if s.failed else "")
+                   + f"<br><span class=seed>{_e(s.group)}</span></th>" for s in cols)
     rows = []
     for row in table_rows(summaries, seed_reference):
         cells = "".join(
-            f"<td class={'best' if c['best'] else ''}>{_e(c['text'])}"
+            f"<td class={'best' if c['best'] else 'failed' if c['failed'] else ''}>{_e(c['text'])}"
             + (f" <span class=seed>(seed {_e(c['seed_text'])})</span>" if c["seed_text"] else "") + "</td>"
             for c in row["cells"])
         rows.append(f"<tr><td>{_e(row['title'])}</td>{cells}</tr>")
@@ -89,7 +92,7 @@ def _metadata(summaries: Sequence[FlightSummary]) -> str:
         flight = s.flight
         outcome = s.outcome or {}
         rows.append("<tr><td>" + _e(s.path.name) + "</td>" + "".join(f"<td>{_e(flight.get(k, ''))}</td>" for k in keys)
-                    + f"<td>{_e(outcome.get('status', ''))}</td></tr>")
+                    + f"<td>{_e(s.status_text or s.status)}</td></tr>")
     head = "".join(f"<th>{_e(k)}</th>" for k in (*keys, "outcome"))
     return f"<table><tr><th>recording</th>{head}</tr>{''.join(rows)}</table>"
 
@@ -101,7 +104,8 @@ def write_html(summaries: Sequence[FlightSummary], path: str | Path, *, images: 
     """Write the page to `path`. `images`: PNGs to embed (the report's plots, a plan
     figure); `verdicts`: (flight, status, [(criterion, passed, detail)]) of a scenario run;
     `preface`: text shown first as it is (an operation's sortie table and totals)."""
-    flags = (format_degraded(list(summaries)) + format_collisions(list(summaries))).strip()
+    flags = (format_failed(list(summaries)) + format_degraded(list(summaries))
+             + format_collisions(list(summaries))).strip()
     warnings = [f"{s.label}: {w}" for s in summaries for w in s.warnings]
     body = [
         f"<h1>{_e(title)}</h1>",
@@ -110,7 +114,7 @@ def write_html(summaries: Sequence[FlightSummary], path: str | Path, *, images: 
         f"<h2>Operation</h2><pre>{_e(preface)}</pre>" if preface else "",
         _verdicts(verdicts),
         "<h2>Table 5.3 comparison</h2>", _table53(summaries, seed_reference),
-        "<p class=seed>Bold: best in its FOV group." + (" (seed …): the seed's Table 5.3 value." if seed_reference
+        "<p class=seed>Bold: best in its FOV group, of the flights that completed (grey: a flight that did not)." + (" (seed …): the seed's Table 5.3 value." if seed_reference
                                                        else "") + "</p>",
         "<h2>Ground targets (DRI)</h2>", _targets(summaries),
         "<h2>Plots</h2>", "".join(_image(p) for p in images if Path(p).suffix == ".png" and Path(p).is_file()),

@@ -59,12 +59,24 @@ def thinned(*columns: np.ndarray, most: int = MAX_LINE_POINTS) -> tuple[np.ndarr
     return tuple(np.asarray(c)[keep] for c in columns)
 
 
+def legend_label(summary) -> str:
+    """The flight's name, and FAILED (or ABORTED, NO OUTCOME) for one that did not complete."""
+    return summary.label + (f" ({summary.status.upper()})" if getattr(summary, "failed", False) else "")
+
+
+def _mark_end(ax, summary, x, y, colour) -> None:
+    """A cross where a flight that did not complete stopped."""
+    if getattr(summary, "failed", False) and len(x):
+        ax.plot([x[-1]], [y[-1]], marker="X", ms=11, color=colour, mec="black", ls="", zorder=8)
+
+
 def _time_plot(group: str, flights, y_of, ylabel: str, title: str, path: Path, t_of=None, decorate=None) -> Path:
     fig, ax = _figure((8, 4.5), TIME_MARGINS)
     for i, s in enumerate(flights):
         t, y = (t_of or _minutes)(s), y_of(s)
         if len(t) and len(y):
-            ax.plot(*thinned(t, y), label=s.label, linewidth=1.4, color=f"C{i % 10}")
+            ax.plot(*thinned(t, y), label=legend_label(s), linewidth=1.4, color=f"C{i % 10}")
+            _mark_end(ax, s, t, y, f"C{i % 10}")
     if decorate is not None:
         decorate(ax, flights)
     ax.set_xlabel("mission time since takeoff (min)")
@@ -165,7 +177,8 @@ def map_plot(group: str, flights, path: Path) -> Path:
         if len(s.series.xyz):
             (xyz,) = thinned(s.series.xyz, most=4 * MAX_LINE_POINTS)   # a map keeps the turns
             ax.plot(xyz[:, 0], xyz[:, 1], "-", color=colour, linewidth=1.2, alpha=0.75,
-                    label=f"{s.label} flown", zorder=2)
+                    label=f"{legend_label(s)} flown", zorder=2)
+            _mark_end(ax, s, xyz[:, 0], xyz[:, 1], colour)
         if len(s.planned):
             ax.plot(s.planned[:, 0], s.planned[:, 1], "--", color=colour, linewidth=1.0, zorder=3,
                     label=f"{s.label} planned")
@@ -174,6 +187,8 @@ def map_plot(group: str, flights, path: Path) -> Path:
     home = next((s.series.xyz[0] for s in flights if len(s.series.xyz)), None)
     if home is not None:
         ax.plot(home[0], home[1], marker="^", ms=10, color="tab:orange", mec="black", ls="", label="home", zorder=6)
+    if any(getattr(s, "failed", False) for s in flights):
+        ax.plot([], [], marker="X", ms=10, color="white", mec="black", ls="", label="where a failed flight stopped")
     best: dict[str, tuple[int, object]] = {}
     for s in flights:
         for r in s.dri:
@@ -218,12 +233,15 @@ def operation_map(flights: Sequence[tuple[object, int]], path: Path, *, title: s
         (xyz,) = thinned(s.series.xyz, most=4 * MAX_LINE_POINTS) if len(s.series.xyz) else (s.series.xyz,)
         if len(xyz):
             ax.plot(xyz[:, 0], xyz[:, 1], styles[k % len(styles)], color=colour, linewidth=1.3,
-                    label=s.label, zorder=3)
+                    label=legend_label(s), zorder=3)
+            _mark_end(ax, s, xyz[:, 0], xyz[:, 1], colour)
             ax.plot(xyz[0, 0], xyz[0, 1], marker="^", ms=11, color=colour, mec="black", ls="", zorder=5)
         if len(s.planned):
             ax.annotate(s.label, s.planned[min(1, len(s.planned) - 1), :2], fontsize=8, zorder=6,
                         bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": colour, "alpha": 0.8})
     ax.plot([], [], marker="^", ms=10, color="white", mec="black", ls="", label="home (launch)")
+    if any(getattr(s, "failed", False) for s, _ in flights):
+        ax.plot([], [], marker="X", ms=10, color="white", mec="black", ls="", label="where a failed flight stopped")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")

@@ -111,6 +111,27 @@ class FlightSummary:
     texts: tuple[tuple[float, str, str], ...] = ()
 
     @property
+    def status(self) -> str:
+        """The flight's outcome as recorded ("completed", "degraded", "failed", "aborted"),
+        or "no outcome" for a recording that ended without one (a killed recorder)."""
+        return str(self.outcome.get("status") or "no outcome")
+
+    @property
+    def failed(self) -> bool:
+        """The flight did not fly its mission to the end: its numbers are of a part of it,
+        so it is marked in every table and plot and never ranked best."""
+        return self.status not in ("completed", "degraded")
+
+    @property
+    def status_text(self) -> str:
+        """FAILED / ABORTED / NO OUTCOME with the recorded reason, "" for a flown mission."""
+        if not self.failed:
+            return ""
+        reason = self.outcome.get("reason") or ("the recording ended without an outcome (a killed recorder?)"
+                                                if not self.outcome else "")
+        return self.status.upper() + (f": {reason}" if reason else "")
+
+    @property
     def degraded(self) -> bool:
         """The recording has holes nobody noticed: its numbers cover less than they seem to."""
         return bool(self.gaps) or self.outcome.get("status") == "degraded"
@@ -160,6 +181,7 @@ class FlightSummary:
                 "metrics": self.metrics.as_dict(),
                 **{f"{c}_pct": self.dri_pct(c) for c in DRI_CLASSES[1:]},
                 "targets": [r.as_dict() for r in self.dri], "outcome": self.outcome,
+                "status": self.status, "completed": not self.failed,
                 "degraded": self.degraded, "telemetry_gaps": list(self.gaps), "dri_source": self.dri_source,
                 "clearance": None if self.clearance is None else self.clearance.as_dict(),
                 "warnings": list(self.warnings)}
@@ -267,15 +289,20 @@ def _columns(summaries: Sequence[FlightSummary]) -> list[FlightSummary]:
 
 def table_rows(summaries: Sequence[FlightSummary], seed_reference: dict | None = None) -> list[dict]:
     """One dict per row: title, and per column the value, its text and whether it is
-    best in its FOV group."""
+    best in its FOV group. The first row is each flight's status; a flight that did not
+    complete is never best (its numbers are of part of a mission)."""
     cols = _columns(summaries)
-    out = []
+    out = [{"key": "status", "title": "status", "cells": [
+        {"column": s.column_key, "group": s.group, "label": s.label, "value": s.status,
+         "text": s.status.upper() if s.failed else s.status, "best": False, "failed": s.failed,
+         "seed": None, "seed_text": None} for s in cols]}]
     for row in ROWS:
         values = [s.value(row.key) for s in cols]
         best = set()
         if row.best:
             for group in {s.group for s in cols}:
-                idx = [i for i, s in enumerate(cols) if s.group == group and values[i] is not None]
+                idx = [i for i, s in enumerate(cols)
+                       if s.group == group and values[i] is not None and not s.failed]
                 # A row where the whole group ties has no best.
                 if len(idx) > 1 and not np.allclose([values[i] for i in idx], values[idx[0]]):
                     pick = min if row.best == "min" else max
@@ -285,7 +312,7 @@ def table_rows(summaries: Sequence[FlightSummary], seed_reference: dict | None =
         for i, s in enumerate(cols):
             seed = (seed_reference or {}).get(s.column_key, {}).get(row.key)
             cells.append({"column": s.column_key, "group": s.group, "label": s.label,
-                          "value": values[i], "text": row.show(values[i]), "best": i in best,
+                          "value": values[i], "text": row.show(values[i]), "best": i in best, "failed": s.failed,
                           "seed": seed, "seed_text": None if seed is None else row.show(seed)})
         out.append({"key": row.key, "title": row.title, "cells": cells})
     return out
@@ -310,14 +337,21 @@ def format_table(summaries: Sequence[FlightSummary], seed_reference: dict | None
     lines = [header, "".ljust(first) + "".join(s.label.ljust(w) for s, w in zip(cols, widths))]
     lines += [r["title"].ljust(first) + "".join(t.ljust(w) for t, w in zip(row_texts, widths))
               for r, row_texts in zip(rows, texts)]
-    note = "* best in its FOV group"
+    note = "* best in its FOV group (of the flights that completed)"
     if seed_reference:
         note += "; (n) the seed's Table 5.3 value"
     if any(c["value"] is not None for r in rows if r["key"] == "thrust_kns" for c in r["cells"]):
         note += ("\nthrust impulse = Σ thrust·dt (simulator truth); Table 4.1's \"thrust (kN)\" "
                  "is the same sum over its time steps without the dt")
-    return ("\n".join(line.rstrip() for line in lines) + "\n" + note + "\n" + format_degraded(cols)
-            + format_collisions(cols))
+    return ("\n".join(line.rstrip() for line in lines) + "\n" + note + "\n" + format_failed(cols)
+            + format_degraded(cols) + format_collisions(cols))
+
+
+def format_failed(summaries: Sequence[FlightSummary]) -> str:
+    """The FAILED flag of every flight that did not fly its mission to the end ("" if none)."""
+    lines = [f"{s.status.upper()} {s.label} ({s.path.name}): {s.status_text.partition(': ')[2] or 'no reason recorded'}"
+             " — its numbers are of the part it flew; not ranked" for s in summaries if s.failed]
+    return "\n".join(lines) + "\n" if lines else ""
 
 
 def format_collisions(summaries: Sequence[FlightSummary]) -> str:
@@ -394,10 +428,11 @@ def write_report(summaries: Sequence[FlightSummary], out_dir: Path, *,
     paths["table.txt"].write_text(format_table(summaries, seed_reference))
     with paths["table.csv"].open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["measure", "group", "flight", "value", "text", "best", "seed"])
+        w.writerow(["measure", "group", "flight", "value", "text", "best", "seed", "completed"])
         for r in rows:
             for c in r["cells"]:
-                w.writerow([r["key"], c["group"], c["label"], c["value"], c["text"], c["best"], c["seed"]])
+                w.writerow([r["key"], c["group"], c["label"], c["value"], c["text"], c["best"], c["seed"],
+                            not c["failed"]])
     paths["table.json"].write_text(json.dumps(
         {"rows": rows, "flights": [s.as_dict() for s in _columns(summaries)]}, indent=1, default=str))
     paths["targets.txt"].write_text(format_targets(summaries))

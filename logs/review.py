@@ -127,6 +127,9 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
         rec.log(f"{world}/planned", rr.LineStrips3D([s.planned], colors=[colour], radii=[0.15]), static=True)
     if len(pos):
         rec.log(f"{world}/flown", rr.LineStrips3D([pos], colors=[colour], radii=[0.1]), static=True)
+        if s.failed:   # where it stopped, and why, on hover
+            rec.log(f"{world}/stopped", rr.Points3D([pos[-1]], radii=[1.5], colors=[(176, 0, 32)],
+                                                    labels=[f"{title} {s.status_text}"], show_labels=True), static=True)
         times = [rr.TimeColumn("vehicle_time", duration=t), rr.TimeColumn("mission_time", duration=t - t0)]
         rec.send_columns(f"{world}/vehicle", indexes=times,
                          columns=rr.Points3D.columns(positions=pos, radii=np.full(len(pos), 0.6)))

@@ -205,6 +205,8 @@ def _flights() -> tuple[FlightSpec, ...]:
 # Table 5.3 rows whose winner (lowest value) the seed's text discusses.
 RANKED = (("distance_m", "distance", "{:.0f} m"), ("time_s", "time", "{:.0f} s"),
           ("battery_used_pct", "battery used", "{:.0f} %"))
+SEED_KEY = {"time_s": "mission_time_s"}
+FLOWN = ("completed", "degraded")   # a flight that flew its mission to the end
 
 
 @dataclass(frozen=True)
@@ -214,31 +216,97 @@ class Rehearsal(Scenario):
 
     def write_extra_report(self, outcomes: list, run_dir: Path) -> dict[str, Path]:
         path = run_dir / "seed_comparison.txt"
-        path.write_text(seed_comparison(self, [o for o in outcomes if o.trial == 0]) + "\n" + DIFFERENCES)
+        first = [o for o in outcomes if o.trial == 0]
+        path.write_text(seed_comparison(self, first) + "\n" + differences(self, first))
         return {"seed_comparison.txt": path}
 
 
-def seed_comparison(scenario: Scenario, outcomes: list) -> str:
-    """The best flight of each FOV group per RANKED measure, ours beside the seed's."""
+def _groups(scenario: Scenario, outcomes: list) -> dict[str, list]:
+    """FOV -> [(report column, outcome)], in the scenario's order."""
     specs = {f.label: f for f in scenario.flights}
     groups: dict[str, list] = {}
     for o in outcomes:
         spec = specs[o.label]
-        groups.setdefault(f"{spec.camera_model.fov_deg:g}", []).append((spec.report_label, o.facts))
-    seed_key = {"time_s": "mission_time_s"}
-    lines = ["Best (lowest) per field of view, ours vs the seed's Table 5.3:"]
-    for fov, flights in groups.items():
+        groups.setdefault(f"{spec.camera_model.fov_deg:g}", []).append((spec.report_label, o))
+    return groups
+
+
+def seed_comparison(scenario: Scenario, outcomes: list) -> str:
+    """The best flight of each FOV group per RANKED measure, ours beside the seed's.
+    Only flights that flew their mission to the end are ranked; the others are named."""
+    lines = ["Best (lowest) per field of view, ours vs the seed's Table 5.3 (flights that completed):"]
+    for fov, flights in _groups(scenario, outcomes).items():
+        flown = [(name, o.facts) for name, o in flights if o.status in FLOWN]
         for key, title, fmt in RANKED:
-            ours = [(facts[key], name) for name, facts in flights if facts.get(key) is not None]
-            seed = [(TABLE_5_3[f"{fov}/{name}"][seed_key.get(key, key)], name) for name, _ in flights
+            ours = [(facts[key], name) for name, facts in flown if facts.get(key) is not None]
+            seed = [(TABLE_5_3[f"{fov}/{name}"][SEED_KEY.get(key, key)], name) for name, _ in flights
                     if f"{fov}/{name}" in (scenario.reference or {})]
             if not ours or not seed:
                 continue
             mine, theirs = min(ours)[1], min(seed)[1]
             verdict = "same" if mine == theirs else "differs"
             lines.append(f"  {fov}° {title:13s} ours: {mine} ({fmt.format(min(ours)[0])}), "
-                         f"seed: {theirs} ({fmt.format(min(seed)[0])})  -> {verdict}")
+                         f"seed: {theirs} ({fmt.format(min(seed)[0])})  -> {verdict}"
+                         + ("" if len(ours) == len(flights) else f" (of {len(ours)} of {len(flights)} flights)"))
+    failed = [f"  {o.label}: {o.status.upper()}: {o.reason or 'no reason recorded'} — not ranked"
+              for o in outcomes if o.status not in FLOWN]
+    if failed:
+        lines += ["Flights that did not complete:", *failed]
     return "\n".join(lines) + "\n"
+
+
+def _ours_vs_seed(scenario: Scenario, outcomes: list) -> list[str]:
+    """Per flight that completed: our distance and time beside the seed's, from the run."""
+    from logs.metrics import mmss
+
+    lines = []
+    for fov, flights in _groups(scenario, outcomes).items():
+        for name, o in flights:
+            seed = (scenario.reference or {}).get(f"{fov}/{name}")
+            d, t = o.facts.get("distance_m"), o.facts.get("time_s")
+            if seed is None or o.status not in FLOWN or d is None or t is None:
+                continue
+            lines.append(f"  {fov}° {name:7s} distance {d:.0f} m vs {seed['distance_m']:.0f} m "
+                         f"({100 * (d / seed['distance_m'] - 1):+.0f} %), time {mmss(t)} vs "
+                         f"{mmss(seed['mission_time_s'])} ({100 * (t / seed['mission_time_s'] - 1):+.0f} %)")
+    return lines
+
+
+def differences(scenario: Scenario, outcomes: list) -> str:
+    """Why our Table 5.3 differs from the seed's: this run's own figures beside the
+    seed's, then the reasons, which are general (they state no figure of the run)."""
+    ours = _ours_vs_seed(scenario, outcomes)
+    head = ["This run beside the seed's Table 5.3 (ours vs seed):", *(ours or ["  no flight completed"])]
+    return "\n".join(head) + "\n\n" + REASONS
+
+
+# Why ours differs from the seed's, in general terms: no figure of any run is stated
+# here (those come from the run, above); printed by `flighttest demo` under the table.
+REASONS = """\
+How ours differs from the seed's Table 5.3, and why (in general):
+- Forest: ours is a synthetic stand of crown boxes in the Table 5.1 bounds (the survey
+  LiDAR is not available offline). Route lengths follow the number and spread of the
+  boxes, which for the real site are unknown, so VWSGA/VWSGA+ distances match the
+  seed's only roughly.
+- Distance: ours is measured from the recorded track and includes the embedded
+  autopilot's return to launch (PX4's multicopter RTL). The seed's lawnmowers came
+  from QGroundControl's survey with turnarounds outside the area; ours turn at the
+  boundary, which makes ours shorter.
+- Time and average speed: our vehicle flies the missions as PX4 does (see
+  docs/flight-model.md, checked against real PX4 SIH flights): jerk-limited legs at
+  the cruise speed that stop at every waypoint, with a rate-limited heading turn at
+  each. Short VWSGA/VWSGA+ legs therefore average well below the cruise speed, while a
+  lawnmower's few long transects are flown near it, so a lawnmower gains most
+  against the seed's times.
+- Battery: the embedded simulator drains its pack by an energy model (Abeywickrama et
+  al. 2018) calibrated to the mean draw that Table 5.3 implies, so battery used
+  follows flight time, and is lower than the seed's wherever our flight is shorter.
+- DRI: the seed boxed targets by hand in the videos; ours projects each target
+  through the camera model from every recorded pose, counting only what is in line
+  of sight past the proxy. Thermal classes depend on our assumed target sizes and
+  placements; the seed's percentages are multiples of 10 % although Table 5.2 lists
+  8 targets, while ours are multiples of one target's share.
+"""
 
 
 MEADOWBROOK = Rehearsal(
@@ -252,39 +320,3 @@ MEADOWBROOK = Rehearsal(
     criteria=(Completed(), BatteryUsedAtMost(90.0)),
     reference=TABLE_5_3,  # the seed's, keyed by report column
 )
-
-
-# Why our Table 5.3 differs from the seed's; printed by `flighttest demo` under the table.
-DIFFERENCES = """\
-How ours differs from the seed's Table 5.3, and why:
-- Forest: ours is a synthetic stand of ~33 crown boxes in the Table 5.1 bounds (the
-  survey LiDAR is not available offline). Its VWSGA and VWSGA+ missions have about
-  100 viewpoints, near the DJI waypoint limit the seed planned around. Route
-  lengths follow the number and spread of the boxes, which for the real site are
-  unknown, so VWSGA/VWSGA+ distances match the seed's only roughly.
-- Distance: ours is measured from the recorded track and includes the embedded
-  autopilot's return to launch (PX4's multicopter RTL: at the current altitude when
-  above RTL_RETURN_ALT = 30 m, as all of these missions are).
-  The seed's lawnmowers came from QGroundControl's survey with turnarounds outside
-  the area; ours turn at the boundary, so our lawnmowers are shorter.
-- Time and average speed: our vehicle flies the missions as PX4 does (see
-  docs/flight-model.md, checked against real PX4 SIH flights): jerk-limited legs at
-  a 5 m/s cruise that stop at every waypoint (the harness's 0.1 s hold), creeping
-  the last metre, with a rate-limited heading turn at each. On the ~20 m legs of
-  VWSGA/VWSGA+ that averages 2.5-2.8 m/s, so at 46° our times land near the seed's
-  (VWSGA 11:42 vs 12:31, VWSGA+ 11:10 vs 10:59); at 85° our VWSGA/VWSGA+ routes are
-  longer than the seed's (1729/1422 m vs 1300/1261 m) and take longer. A lawnmower
-  has few waypoints and long transects flown near 5 m/s (3.8 m/s average), so it
-  gains most: ours ties VWSGA+ on time at 46° and is the quickest at 85°, which is
-  where a winner above differs from the seed's.
-- Battery: the embedded simulator drains the 59 Wh pack by an energy model
-  (Abeywickrama et al. 2018) calibrated to the ~135 W mean draw that Table 5.3
-  implies, so battery used follows flight time, and is lower than the seed's
-  wherever our flight is shorter.
-- DRI: the seed boxed targets by hand in the videos; ours projects each target
-  through the camera model from every recorded pose, counting only what is in line
-  of sight past the proxy. The 85° visual camera (8000 px across) identifies every
-  target, as in the seed. Thermal classes depend on our assumed target sizes and
-  placements; the seed's percentages are multiples of 10 % although Table 5.2 lists
-  8 targets, ours are multiples of 12.5 %.
-"""

@@ -156,8 +156,10 @@ def write_flight(path: Path, flight: SyntheticFlight, *, origin: GeoOrigin = MEA
                  algorithm: str = "vwsga+", camera: dict | None = None,
                  attachments: dict[str, bytes] | None = None, truth: bool = True,
                  battery_hz: float = 1.0, chunk_size: int = 16 * 1024,
-                 drop: tuple[str, ...] = (), finish: bool = True) -> Path:
-    """Write `flight` as a flighttest MCAP recording. `drop` leaves topics out;
+                 drop: tuple[str, ...] = (), finish: bool = True,
+                 outcome: dict | None = None) -> Path:
+    """Write `flight` as a flighttest MCAP recording (`outcome`: the recorded outcome,
+    completed by default). `drop` leaves topics out;
     finish=False leaves the file as a killed recorder would: chunks flushed, no summary
     or footer."""
     path = Path(path)
@@ -195,7 +197,7 @@ def write_flight(path: Path, flight: SyntheticFlight, *, origin: GeoOrigin = MEA
         w.add_message(ids[topic], log_time=ns, publish_time=wall0 + ns,
                       data=json.dumps({"t": float(t), **payload}).encode())
     if finish:
-        w.add_metadata("outcome", {"status": "completed", "reason": ""})
+        w.add_metadata("outcome", outcome or {"status": "completed", "reason": ""})
         w.finish()
     else:
         w.flush()
@@ -240,9 +242,10 @@ def plan_json(origin: GeoOrigin, points, *, firmware: int = 12) -> bytes:
     return json.dumps(plan).encode()
 
 
-def small_study(directory: Path) -> list[Path]:
+def small_study(directory: Path, *, failed: str | None = None) -> list[Path]:
     """Four flights over one map (a tree hiding target G, target A in the open), two per
-    FOV group: a 40 m "lawn" and a 30 m "vwsga+" pass over A with a 5 s hover."""
+    FOV group: a 40 m "lawn" and a 30 m "vwsga+" pass over A with a 5 s hover. `failed`
+    names a file (e.g. "vwsgaplus_46.mcap") recorded as a flight that failed mid-air."""
     from logs.targets import Target, dumps_targets
     from planner.camera import THERMAL_46, VISUAL_85
     from planner.mapfile import dumps_map
@@ -267,8 +270,10 @@ def small_study(directory: Path) -> list[Path]:
         flight = path_flight([(-50, 0, 0), *route, (-50, 0, alt), (-50, 0, 0)],
                              [3, 5, 5, 3], holds={2: 5.0})
         name = f"{algorithm}_{camera.fov_deg:g}.mcap".replace("+", "plus")
+        outcome = ({"status": "failed", "reason": "no telemetry for 0.2 s: the simulator stopped responding"}
+                   if name == failed else None)
         paths.append(write_flight(directory / name, flight, algorithm=algorithm,
-                                  camera=vars(camera), attachments=attachments))
+                                  camera=vars(camera), attachments=attachments, outcome=outcome))
     return paths
 
 

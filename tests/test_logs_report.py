@@ -61,7 +61,8 @@ def test_write_report_files(summaries, tmp_path):
     paths = write_report(summaries, tmp_path, seed_reference=TABLE_5_3)
     with paths["table.csv"].open() as f:
         records = list(csv.DictReader(f))
-    assert len(records) == len(ROWS) * 4
+    assert len(records) == (len(ROWS) + 1) * 4   # the status row first
+    assert {r["completed"] for r in records} == {"True"}
     best = [r for r in records if r["measure"] == "distance_m" and r["best"] == "True"]
     assert {r["flight"] for r in best} == {"vwsga+"} and len(best) == 2
     doc = json.loads(paths["table.json"].read_text())
@@ -167,3 +168,36 @@ def test_the_altitude_plot_over_a_terrain_shows_the_ground_under_the_track():
     assert ceiling.get_ydata().min() == pytest.approx(300.0 + 122.0) and ceiling.get_ydata()[0] == pytest.approx(522.0)
     assert ax.get_ylim()[0] == pytest.approx(290.0)
     assert [c.get_label() for c in ax.collections] == ["terrain under the track"]
+
+
+def test_a_failed_flight_is_marked_everywhere_and_never_ranked(tmp_path):
+    """Issue 24.1: the 46° VWSGA+ flight failed mid-air; its short distance must not be
+    'best', and every output says it failed."""
+    from logs.html_report import write_html
+
+    (tmp_path / "study").mkdir()
+    paths = small_study(tmp_path / "study", failed="vwsgaplus_46.mcap")
+    summaries = [summarize(p) for p in paths]
+    failed = next(s for s in summaries if s.failed)
+    assert failed.label == "vwsga+" and failed.camera.fov_deg == 46 and failed.status == "failed"
+    rows = table_rows(summaries)
+    dist = _row(rows, "distance_m")["cells"]
+    assert [c["best"] for c in dist] == [False, False, False, True]   # at 46° only the lawn completed: no best
+    assert [c["text"] for c in _row(rows, "status")["cells"]] == ["completed", "FAILED", "completed", "completed"]
+    text = format_table(summaries, TABLE_5_3)
+    assert "160* (1720)" not in text and "160 (1720)" in text and "FAILED vwsga+ (vwsgaplus_46.mcap): no telemetry for 0.2 s" in text
+    out = write_report(summaries, tmp_path / "report")
+    records = list(csv.DictReader(out["table.csv"].open()))
+    assert {r["completed"] for r in records if r["flight"] == "vwsga+" and r["group"].startswith("46")} == {"False"}
+    doc = json.loads(out["table.json"].read_text())
+    assert [f["completed"] for f in doc["flights"]] == [True, False, True, True]
+    page = write_html(summaries, tmp_path / "report.html").read_text()
+    assert "<span class=badge>FAILED</span>" in page and "no telemetry for 0.2 s" in page
+
+
+def test_report_of_a_failed_flight_says_so(tmp_path, capsys):
+    (tmp_path / "study").mkdir()
+    paths = small_study(tmp_path / "study", failed="vwsgaplus_46.mcap")
+    assert main(["report", str(paths[1]), "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    assert "FAILED" in out.splitlines()[2] and "FAILED vwsga+" in out

@@ -70,3 +70,25 @@ def test_seed_comparison_names_each_groups_winner():
     assert "46° distance      ours: vwsga (2000 m), seed: vwsga+ (1720 m)  -> differs" in text
     assert "85° distance      ours: lawn (1000 m), seed: vwsga+ (1261 m)  -> differs" in text
     assert "time" not in text  # no time facts, no time line
+
+
+def test_a_failed_flight_is_not_ranked_and_the_differences_come_from_the_run():
+    """Issue 24.1-2: a flight that failed mid-air (short distance) is named, not ranked;
+    the 'ours vs seed' figures are this run's, and the reasons state no figure."""
+    from scenarios.jobs import FlightOutcome
+
+    facts = {"46-lawn70": (3000, 900), "46-vwsga": (2000, 700), "46-vwsga+": (2500, 650),
+             "85-lawn70": (1000, 400), "85-vwsga": (1500, 500), "85-vwsga+": (260, 108)}
+    outcomes = [FlightOutcome(label, 0, "", "failed" if label == "85-vwsga+" else "completed",
+                              "no telemetry for 0.2 s" if label == "85-vwsga+" else "", "",
+                              facts={"distance_m": d, "time_s": t}) for label, (d, t) in facts.items()]
+    text = mb.seed_comparison(mb.MEADOWBROOK, outcomes)
+    assert "85° distance      ours: lawn (1000 m), seed: vwsga+ (1261 m)  -> differs (of 2 of 3 flights)" in text
+    assert "260" not in text and "85-vwsga+: FAILED: no telemetry for 0.2 s — not ranked" in text
+    why = mb.differences(mb.MEADOWBROOK, outcomes)
+    assert "46° vwsga   distance 2000 m vs 2141 m (-7 %), time 11:40 vs 12:31" in why
+    assert "85° vwsga+" not in why   # the failed flight has no 'ours vs seed' line
+    import re
+    # Numbers in the reasons are names (tables, PX4, a citation) or the seed's own facts, never the run's.
+    left = re.sub(r"Table 5\.\d|PX4|al\. 2018|multiples of 10 %|lists\s+8 targets", "", mb.REASONS)
+    assert not re.search(r"\d", left)
