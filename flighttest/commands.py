@@ -236,6 +236,16 @@ def writable_output(path: Path) -> Path:
     return path
 
 
+def _check_map_fits(path: Path | None, proxy, missions) -> None:
+    """Refuse a --map that does not hold every mission (a map of another site)."""
+    from planner.map_fit import map_mismatch
+
+    for mission in missions if proxy is not None else ():
+        why = map_mismatch(mission, proxy)
+        if why is not None:
+            raise FlyInputError(f"--map {path}: {why}")
+
+
 def read_flyable_mission(path: Path, limits):
     """The mission in `path` (.plan or WPL), refused (MissionError) unless flyable."""
     from planner.missionfile import mission_from_file, read_mission_file
@@ -260,6 +270,7 @@ def run_fly(args: argparse.Namespace) -> int:
     if args.sitl != "embedded" and (wind or faults):
         raise FlyInputError("--wind and --fault act on the embedded simulator only (--sitl embedded)")
     trees, attachments = _read_map(args.map)
+    _check_map_fits(args.map, trees, [mission])
     attachments.update(_read_targets(args.targets))
     _check_sitl_options(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
@@ -389,7 +400,8 @@ def run_fly_operation(args: argparse.Namespace) -> int:
         if not (math.isfinite(value) and value > 0):
             raise FlyInputError(f"{option} must be a positive number of metres, got {value:g}")
     thresholds = Thresholds(args.separation_horizontal, args.separation_vertical)
-    _read_map(args.map)   # refused here naming --map, before anything starts
+    trees, _ = _read_map(args.map)   # refused here naming --map, before anything starts
+    _check_map_fits(args.map, trees, [f.mission for f in flights])
     attachments = _read_targets(args.targets)
     out_dir = _operation_dir(args.out)
     console = Console(stderr=True)

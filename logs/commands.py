@@ -87,6 +87,7 @@ PLAN_SUFFIXES = (".plan", ".waypoints")
 
 
 def _show(args: argparse.Namespace) -> int:
+    from planner.map_fit import map_mismatch
     from planner.mapfile import load_map
     from planner.missionfile import read_mission
 
@@ -104,6 +105,9 @@ def _show(args: argparse.Namespace) -> int:
     elif kinds == {"plan"} and len(args.files) == 1:
         mission = read_mission(args.files[0])
         proxy = load_map(args.map) if args.map is not None else None
+        why = map_mismatch(mission, proxy) if proxy is not None else None
+        if why is not None:
+            raise LogError(f"show --map {args.map}: {why}")
         saved = write_plan_rerun(mission, proxy, save=args.save, spawn=args.save is None)
         what = f"plan {args.files[0].name} ({mission.n} waypoints)"
     else:

@@ -1,0 +1,49 @@
+"""Issue 24.3: a map from another site is refused (exit 2, naming both places and the
+distance) by fly --map, fly-operation --map and show --map; the map a plan was made on,
+with its launch point outside the area, is accepted."""
+import json
+
+import pytest
+
+from flighttest.cli import main
+from planner.map_fit import map_mismatch
+from planner.mapfile import load_map
+from planner.missionfile import read_mission
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fit")
+    for name, algorithm, launch in (("vwsga", "vwsga+", "-15,-15"), ("lawn", "lawn70", "0,0")):
+        assert main(["plan", "--generate", "montecarlo:3", "--algorithm", algorithm, "--alpha", "46",
+                     "--z-min", "25", "--z-max", "40", f"--launch={launch}", "--out", str(d / f"{name}.plan"),
+                     "--save-map", str(d / "map.json")]) == 0
+    doc = json.loads((d / "map.json").read_text())
+    doc["origin"]["lat_deg"] += 15.0   # the same forest, 1,670 km north
+    (d / "elsewhere.json").write_text(json.dumps(doc))
+    return d
+
+
+def test_the_plans_own_map_fits(planned):
+    proxy = load_map(planned / "map.json")
+    for name in ("vwsga", "lawn"):
+        assert map_mismatch(read_mission(planned / f"{name}.plan"), proxy) is None
+
+
+def test_a_map_of_another_site_is_refused_by_name_and_distance(planned):
+    why = map_mismatch(read_mission(planned / "vwsga.plan"), load_map(planned / "elsewhere.json"))
+    assert why is not None and "home" in why and "km from the map's area" in why
+
+
+@pytest.mark.parametrize("command", [
+    ["fly", "{plan}", "--sitl", "embedded", "--map", "{map}", "--out", "{out}"],
+    ["fly-operation", "{plan}", "--map", "{map}", "--out", "{outdir}"],
+    ["show", "{plan}", "--map", "{map}", "--save", "{rrd}"],
+])
+def test_commands_refuse_a_map_that_does_not_hold_the_mission(planned, tmp_path, capsys, command):
+    args = [a.format(plan=planned / "vwsga.plan", map=planned / "elsewhere.json", out=tmp_path / "f.mcap",
+                     outdir=tmp_path / "op", rrd=tmp_path / "p.rrd") for a in command]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "elsewhere.json" in err and "does not hold the mission" in err and "km" in err
+    assert not (tmp_path / "f.mcap").exists() and not (tmp_path / "p.rrd").exists()
