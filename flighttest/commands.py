@@ -59,6 +59,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     fly.add_argument("--out", type=Path, default=None,
                      help="MCAP file to write (default runs/<mission>-<UTC time>.mcap)")
     fly.add_argument("--vehicle", default="mavic2-ea", help="embedded vehicle profile")
+    fly.add_argument("--reserve", type=float, default=0.25, metavar="FRACTION",
+                     help="battery to land with (default 0.25): before arming, fly says so where the vehicle's "
+                          "energy model predicts the mission lands with less")
     fly.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG[~GUST]",
                      help="embedded: steady wind, e.g. 8@270")
     fly.add_argument("--fault", action="append", default=[], metavar="KIND@AT_S[:duration=S][:value=V]",
@@ -236,6 +239,24 @@ def writable_output(path: Path) -> Path:
     return path
 
 
+def battery_warning(mission, args: argparse.Namespace) -> str | None:
+    """What to say before arming when the embedded vehicle's energy model predicts the
+    mission lands below --reserve (`plan` says the same), else None."""
+    from planner.budget import predicted_flight
+    from planner.vehicle import VEHICLES
+
+    if not (math.isfinite(args.reserve) and 0.0 <= args.reserve < 1.0):
+        raise FlyInputError(f"--reserve must be a fraction of the battery in [0, 1), got {args.reserve:g}")
+    if args.sitl != "embedded" or args.vehicle not in VEHICLES:
+        return None
+    f = predicted_flight(mission, VEHICLES[args.vehicle], args.reserve)
+    if "unavailable" in f or f["fits_one_battery"]:
+        return None
+    return (f"the {f['vehicle']}'s energy model predicts this mission lands with {f['battery_at_landing']:.0%} of "
+            f"the battery, below the {f['reserve']:.0%} reserve ({f['time_s'] / 60:.1f} min, {f['energy_wh']:.1f} Wh): "
+            "split it with `flighttest plan ... --sorties auto` and fly the sorties with `fly-operation`")
+
+
 def _check_map_fits(path: Path | None, proxy, missions) -> None:
     """Refuse a --map that does not hold every mission (a map of another site)."""
     from planner.map_fit import map_mismatch
@@ -276,6 +297,9 @@ def run_fly(args: argparse.Namespace) -> int:
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     out = writable_output(args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap")
     console = Console(stderr=True)
+    warning = battery_warning(mission, args)
+    if warning:
+        console.print(f"[bold yellow]warning:[/] {warning}", highlight=False)
     home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
     metadata = {"backend": backend_name(args.sitl),
                 "vehicle_profile": args.vehicle if args.sitl == "embedded" else ""}

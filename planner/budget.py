@@ -291,3 +291,18 @@ def rest_to_rest_s(distance, speed, accel: float, jerk: float) -> np.ndarray:
     short = np.where(peak >= accel * ramp, with_accel, jerk_only)
     t = np.where(cruise, d / np.maximum(v, 1e-9) + t_v, short)
     return np.where(d > 1e-9, t, 0.0)
+
+
+def predicted_flight(mission: Mission, profile: VehicleProfile, reserve: float = 0.25) -> dict:
+    """The flight of `mission` as `profile`'s energy model and PX4's mission timing
+    predict it (what the sorties are budgeted by), and whether it lands with `reserve`
+    of the battery: `plan` prints it, `fly` warns before arming where it does not."""
+    try:
+        model = FlightModel(profile, mission.cruise_speed_ms, mission.cruise_speed_ms, reserve)
+    except ValueError as exc:   # a speed beyond what the vehicle flies: no prediction, and why
+        return {"vehicle": profile.name, "unavailable": str(exc)}
+    cost = model.mission(mission)
+    left = model.battery_after(cost)
+    return {"vehicle": profile.name, "time_s": cost.time_s, "distance_m": cost.distance_m,
+            "energy_wh": cost.energy_j / 3600.0, "battery_at_landing": left, "reserve": reserve,
+            "fits_one_battery": bool(left >= reserve)}

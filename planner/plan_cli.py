@@ -408,20 +408,10 @@ def _summary(result: PlanResult, args: argparse.Namespace, proxy: ProxyMap) -> d
 
 
 def _prediction(mission, args: argparse.Namespace) -> dict:
-    """The flight as the --vehicle's energy model and PX4's mission timing predict it
-    (planner/budget.py: what the sorties are budgeted by), and whether it lands with
-    --reserve of the battery."""
-    from .budget import FlightModel
+    """The flight as the --vehicle's energy model predicts it, against --reserve."""
+    from .budget import predicted_flight
 
-    try:
-        model = FlightModel(VEHICLES[args.vehicle], mission.cruise_speed_ms, mission.cruise_speed_ms, args.reserve)
-    except ValueError as exc:   # --speed beyond what the vehicle flies: no prediction, and why
-        return {"vehicle": args.vehicle, "unavailable": str(exc)}
-    cost = model.mission(mission)
-    left = model.battery_after(cost)
-    return {"vehicle": args.vehicle, "time_s": cost.time_s, "distance_m": cost.distance_m,
-            "energy_wh": cost.energy_j / 3600.0, "battery_at_landing": left, "reserve": args.reserve,
-            "fits_one_battery": bool(left >= args.reserve)}
+    return predicted_flight(mission, VEHICLES[args.vehicle], args.reserve)
 
 
 def _prediction_line(f: dict) -> str:

@@ -47,3 +47,21 @@ def test_commands_refuse_a_map_that_does_not_hold_the_mission(planned, tmp_path,
     err = capsys.readouterr().err
     assert "elsewhere.json" in err and "does not hold the mission" in err and "km" in err
     assert not (tmp_path / "f.mcap").exists() and not (tmp_path / "p.rrd").exists()
+
+
+def test_fly_says_before_arming_when_the_plan_lands_below_the_reserve(planned):
+    """Issue 24.6: plan's battery verdict is repeated by fly before anything starts."""
+    import argparse
+
+    from flighttest.commands import FlyInputError, battery_warning
+
+    mission = read_mission(planned / "vwsga.plan")
+    args = argparse.Namespace(sitl="embedded", vehicle="mavic2-ea", reserve=0.25)
+    assert battery_warning(mission, args) is None              # a small plan lands well above 25 %
+    args.reserve = 0.99
+    warning = battery_warning(mission, args)
+    assert "below the 99% reserve" in warning and "--sorties auto" in warning
+    args.sitl = "udpout://127.0.0.1:14580"                     # a real vehicle: its battery is not modelled
+    assert battery_warning(mission, args) is None
+    with pytest.raises(FlyInputError, match="--reserve"):
+        battery_warning(mission, argparse.Namespace(sitl="embedded", vehicle="mavic2-ea", reserve=1.5))
