@@ -26,12 +26,27 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("flights", nargs="+", type=Path, metavar="FLIGHT.mcap",
-                   help="recorded flight(s), or one operation: its run folder or operation-summary.json "
-                   "(docs/operations.md)")
+                   help="recorded flight(s), a run folder (every .mcap in it), or one operation: its run folder "
+                   "or operation-summary.json (docs/operations.md)")
     p.add_argument("--targets", type=Path, metavar="targets.json",
                    help="ground targets (default: the targets.json attached to each flight)")
     p.add_argument("--camera", choices=sorted(CAMERAS),
                    help="camera model (default: the flight's recorded camera)")
+
+
+def flight_files(paths: list[Path]) -> list[Path]:
+    """The recordings named: files as given, and for a folder (a run of `flighttest run`
+    or `demo`) every .mcap in it, in name order."""
+    out: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            found = sorted(path.glob("*.mcap"))
+            if not found:
+                raise LogError(f"{path}: a folder with no recordings (.mcap) in it")
+            out += found
+        else:
+            out.append(path)
+    return out
 
 
 def _summaries(args: argparse.Namespace, command: str) -> list:
@@ -41,6 +56,7 @@ def _summaries(args: argparse.Namespace, command: str) -> list:
     targets = load_targets(args.targets) if args.targets else None
     camera = CAMERAS[args.camera] if args.camera else None
     out = []
+    args.flights = flight_files(args.flights)
     for path in args.flights:
         s = summarize(path, targets=targets, camera=camera,
                       ceiling_amsl_m=getattr(args, "ceiling_amsl", None))
@@ -78,9 +94,19 @@ def _review(args: argparse.Namespace) -> int:
         summaries = _summaries(args, "review")
         saved = write_rerun(args.flights, save=args.save, spawn=args.save is None, summaries=summaries)
     if saved is not None:
-        print(f"saved Rerun recording of {len(summaries)} flight(s) to {saved} "
-              f"(open with: rerun {saved})")
+        print(f"saved Rerun recording of {len(summaries)} flight(s) to {saved} (open with: {rerun_command()} {saved})")
     return 0
+
+
+def rerun_command() -> str:
+    """How to start the Rerun viewer installed beside this Python (it is in the venv's
+    bin/, which a shell that did not activate the venv does not search)."""
+    import shutil
+
+    beside = Path(sys.executable).with_name("rerun")
+    if beside.is_file() and shutil.which("rerun") != str(beside):
+        return str(beside)
+    return "rerun"
 
 
 PLAN_SUFFIXES = (".plan", ".waypoints")
@@ -114,7 +140,7 @@ def _show(args: argparse.Namespace) -> int:
         raise LogError(f"show: give one plan (.plan or .waypoints) or recordings (.mcap), got "
                        f"{', '.join(str(f) for f in args.files)}")
     if saved is not None:
-        print(f"saved Rerun recording of {what} to {saved} (open with: rerun {saved})")
+        print(f"saved Rerun recording of {what} to {saved} (open with: {rerun_command()} {saved})")
     return 0
 
 
@@ -132,6 +158,9 @@ def _report_with(args: argparse.Namespace, figures) -> int:
     from .report import TABLE_5_3, format_table, format_targets, write_report
 
     operation = _operation(args)
+    if args.out is None:   # beside the (first) input: forest.mcap -> forest-report/, runs/x/ -> runs/x-report/
+        first = args.flights[0].resolve()
+        args.out = first.with_name((first.name if first.is_dir() else first.stem) + "-report")
     summaries = ([r.summary for r in operation.rows if r.summary is not None] if operation is not None
                  else _summaries(args, "report"))
     seed = TABLE_5_3 if args.seed_reference else None
@@ -220,7 +249,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "pixels-on-target per target, side by side per FOV group; text to stdout, "
                        "table.txt/.csv/.json, targets.txt/.csv and PNG plots in --out.")
     _common(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory for the report files")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="directory for the report files (default: beside the first input, NAME-report/)")
     p.add_argument("--ceiling-amsl", type=float, metavar="M", dest="ceiling_amsl",
                    help="report the share of airborne time above this altitude (e.g. 245)")
     p.add_argument("--html", action="store_true",

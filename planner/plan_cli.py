@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         help="plan on a generated map instead of a file: montecarlo:SEED (Sec. 4.2, 40x40 m) "
                         "or voronoi:SEED (Appendix A)")
     p.add_argument("--save-map", metavar="PATH", help="also write the (generated or loaded) map to PATH")
-    p.add_argument("--algorithm", required=True, choices=ALGORITHMS,
+    p.add_argument("--algorithm", required=True, choices=ALGORITHMS, type=str.lower,   # VWSGA+ as outputs spell it
                    help="viewpoint planner: vwsga (Sec. 3.1, altitudes unbounded), vwsga-capped (clipped to "
                    "z-max), vwsga+ (Sec. 3.2, within [z-min, z-max]), lawn30 / lawn70 (lawnmower, 30 %% / 70 %% "
                    "side overlap), optimal (fewest viewpoints seeing VWSGA+'s faces, by weighted set cover, "
@@ -107,8 +107,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--end", choices=("rtl", "land"), default="rtl",
                    help="after the last waypoint: rtl (return to launch and land, default) or land there")
     p.add_argument("--name", help="mission name (default ALGORITHM-MAPNAME)")
-    p.add_argument("--out", metavar="PATH.plan",
-                   help="QGroundControl .plan file to write (required); with --sorties, the folder for the "
+    p.add_argument("--out", metavar="PATH.plan", required=True,
+                   help="QGroundControl .plan file to write; with --sorties, the folder for the "
                    "operation: sortie-NN.plan and .waypoints per sortie and operation.json")
     p.add_argument("--wpl", metavar="PATH", help="also write MAVLink WPL 110 text (QGC .waypoints)")
     p.add_argument("--figure", metavar="PATH.png",

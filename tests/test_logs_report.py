@@ -201,3 +201,21 @@ def test_report_of_a_failed_flight_says_so(tmp_path, capsys):
     assert main(["report", str(paths[1]), "--out", str(tmp_path / "r")]) == 0
     out = capsys.readouterr().out
     assert "FAILED" in out.splitlines()[2] and "FAILED vwsga+" in out
+
+
+def test_report_takes_a_run_folder_and_writes_beside_it_by_default(study, capsys):
+    """Issue 24.8: `report RUN_DIR` reports every .mcap in it; without --out the files go
+    beside the input."""
+    folder = study[0].parent
+    assert main(["report", str(folder)]) == 0
+    out = capsys.readouterr().out
+    written = folder.with_name(folder.name + "-report")
+    assert f"to {written}" in out and (written / "table.json").is_file()
+    assert len(json.loads((written / "table.json").read_text())["flights"]) == 4
+    assert main(["report", str(study[0])]) == 0
+    assert (study[0].with_name(study[0].stem + "-report") / "table.txt").is_file()
+
+
+def test_report_of_an_empty_folder_is_bad_input(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "no recordings (.mcap)" in capsys.readouterr().err

@@ -182,3 +182,12 @@ def test_a_speed_the_vehicle_cannot_fly_plans_without_a_prediction(tmp_path, cap
                  "--z-max", "30", "--out", str(tmp_path / "m.plan"), "--speed", "29"]) == 0
     assert ("predicted flight: none for the mavic2-ea (cruise_ms must be within 0.5..20 m/s (the mavic2-ea's limit), "
             "got 29.0; see --vehicle)") in capsys.readouterr().out
+
+
+def test_algorithm_names_are_taken_as_the_outputs_spell_them(tmp_path):
+    """Issue 24.8: every output spells it VWSGA+; the option takes it so."""
+    from flighttest.cli import main
+
+    assert main(["plan", "--generate", "montecarlo:2", "--algorithm", "VWSGA+", "--alpha", "46", "--z-min", "25",
+                 "--z-max", "40", "--out", str(tmp_path / "m.plan")]) == 0
+    assert json.loads((tmp_path / "m.plan").read_text())["mission"]["items"]
