@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from flighttest.backends import simulator_log, sitl
+from flighttest.backends import backend_name, simulator_log, sitl
 from flighttest.flight import fly_mission
 from flighttest.obstacles import body_radius_m
 from flighttest import interrupts
@@ -192,7 +192,8 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
     attachments = {"map.json": dumps_map(proxy).encode(), "scenario.json": job.scenario_json.encode()}
     if targets:
         attachments["targets.json"] = json.dumps(targets, indent=1).encode()
-    metadata = {"scenario": job.scenario, "flight_label": spec.label, "trial": str(job.trial)}
+    metadata = {"scenario": job.scenario, "flight_label": spec.label, "trial": str(job.trial),
+                "backend": backend_name(s.backend), "vehicle_profile": s.vehicle if s.backend == "embedded" else ""}
     if camera is not None:
         metadata["camera"] = json.dumps({"name": camera.name, "fov_deg": camera.fov_deg,
                                          "width_px": camera.width_px, "height_px": camera.height_px})

@@ -195,8 +195,9 @@ def _flights() -> tuple[FlightSpec, ...]:
         common = dict(camera=camera, altitude="amsl", alpha_deg=window["alpha_deg"], z_min=window["z_min"],
                       z_max=window["z_max"], z_sm=Z_SM_M, ceiling=FAA_CAP_AMSL_M)
         flights += [
-            FlightSpec(f"{fov}-lawn70", "lawn70", transect_angle_deg=LAWN_TRANSECT_DEG, column="lawn", **common),
-            FlightSpec(f"{fov}-vwsga", "vwsga", cap=FAA_CAP_AMSL_M, column="vwsga", **common),
+            FlightSpec(f"{fov}-lawn70", "lawn70", transect_angle_deg=LAWN_TRANSECT_DEG, column="lawn70", **common),
+            # The seed's VWSGA column was capped at the FAA limit: named after what it runs.
+            FlightSpec(f"{fov}-vwsga", "vwsga", cap=FAA_CAP_AMSL_M, column="vwsga-capped", **common),
             FlightSpec(f"{fov}-vwsga+", "vwsga+", criteria=(CoverageAtLeast(100.0),), column="vwsga+", **common),
         ]
     return tuple(flights)
@@ -266,7 +267,7 @@ def _ours_vs_seed(scenario: Scenario, outcomes: list) -> list[str]:
             d, t = o.facts.get("distance_m"), o.facts.get("time_s")
             if seed is None or o.status not in FLOWN or d is None or t is None:
                 continue
-            lines.append(f"  {fov}° {name:7s} distance {d:.0f} m vs {seed['distance_m']:.0f} m "
+            lines.append(f"  {fov}° {name:12s} distance {d:.0f} m vs {seed['distance_m']:.0f} m "
                          f"({100 * (d / seed['distance_m'] - 1):+.0f} %), time {mmss(t)} vs "
                          f"{mmss(seed['mission_time_s'])} ({100 * (t / seed['mission_time_s'] - 1):+.0f} %)")
     return lines

@@ -67,8 +67,8 @@ def test_seed_comparison_names_each_groups_winner():
              "85-vwsga+": 1400}
     outcomes = [FlightOutcome(label, 0, "", "completed", "", "", facts={"distance_m": d}) for label, d in facts.items()]
     text = mb.seed_comparison(mb.MEADOWBROOK, outcomes)
-    assert "46° distance      ours: vwsga (2000 m), seed: vwsga+ (1720 m)  -> differs" in text
-    assert "85° distance      ours: lawn (1000 m), seed: vwsga+ (1261 m)  -> differs" in text
+    assert "46° distance      ours: vwsga-capped (2000 m), seed: vwsga+ (1720 m)  -> differs" in text
+    assert "85° distance      ours: lawn70 (1000 m), seed: vwsga+ (1261 m)  -> differs" in text
     assert "time" not in text  # no time facts, no time line
 
 
@@ -83,10 +83,10 @@ def test_a_failed_flight_is_not_ranked_and_the_differences_come_from_the_run():
                               "no telemetry for 0.2 s" if label == "85-vwsga+" else "", "",
                               facts={"distance_m": d, "time_s": t}) for label, (d, t) in facts.items()]
     text = mb.seed_comparison(mb.MEADOWBROOK, outcomes)
-    assert "85° distance      ours: lawn (1000 m), seed: vwsga+ (1261 m)  -> differs (of 2 of 3 flights)" in text
+    assert "85° distance      ours: lawn70 (1000 m), seed: vwsga+ (1261 m)  -> differs (of 2 of 3 flights)" in text
     assert "260" not in text and "85-vwsga+: FAILED: no telemetry for 0.2 s — not ranked" in text
     why = mb.differences(mb.MEADOWBROOK, outcomes)
-    assert "46° vwsga   distance 2000 m vs 2141 m (-7 %), time 11:40 vs 12:31" in why
+    assert "46° vwsga-capped distance 2000 m vs 2141 m (-7 %), time 11:40 vs 12:31" in why
     assert "85° vwsga+" not in why   # the failed flight has no 'ours vs seed' line
     import re
     # Numbers in the reasons are names (tables, PX4, a citation) or the seed's own facts, never the run's.

@@ -53,6 +53,8 @@ async def test_scenario_plans_flies_records_reports_and_judges(tmp_path):
     log = read_flight(ok.mcap_path)  # one real MCAP per flight, in the run folder
     assert ok.mcap_path.parent == result.run_dir and result.run_dir.name.startswith("ci-quick-")
     assert len(log.channel("/vehicle/global_position")) > 50 and log.attachments["map.json"]
+    # what ran, not the harness's defaults (issue 24.9: backend 'url', an empty vehicle profile)
+    assert log.flight["backend"] == "embedded" and log.flight["vehicle_profile"] == scenario.sitl.vehicle
     assert ok.facts["landed"] and ok.facts["home_distance_m"] < 3.0
     assert 0 < ok.facts["battery_used_pct"] < 50 and ok.facts["distance_m"] > 100
 
