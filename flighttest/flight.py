@@ -344,7 +344,7 @@ class _Story:
                     break
                 why = self.violation() or (abort_if() if abort_if else None)
                 if why:
-                    raise FlightError(name, f"{why} at waypoint {self.waypoints_passed()} of "
+                    raise FlightError(name, f"{why} after waypoint {self.waypoints_passed()} of "
                                             f"{self.mission.n}; {s.describe()}")
                 if start_t is None and s.t_s > 0:
                     start_t = s.t_s

@@ -53,15 +53,15 @@ def distance_text(metres: float) -> str:
 
 
 def left_text(event: ProgressEvent) -> str:
-    """'1.2 km, ~03:10 left' while in the air, '' otherwise."""
+    """'to go 1.2 km (~03:10)' while in the air, '' otherwise."""
     if math.isnan(event.remaining_m):
         return ""
-    return f"{distance_text(event.remaining_m)}, ~{mmss(event.remaining_s)} left"
+    return f"to go {distance_text(event.remaining_m)} (~{mmss(event.remaining_s)})"
 
 
 def progress_line(event: ProgressEvent) -> str:
     left = left_text(event)
-    return (f"{event.doing} ({event.mode}), {_num(event.alt_rel_m, '.1f')} m, "
+    return (f"{event.doing} ({event.mode}), {_num(event.alt_rel_m, '.1f')} m above home, "
             f"bat {_num(event.battery_pct, '.0f')} %, flown {distance_text(event.flown_m)}"
             + (f", {left}" if left else "") + f", t {mmss(event.t_s)}")
 

@@ -131,7 +131,8 @@ class VehicleState:
         text = f'"{self.status_text}"' if self.status_text else "none"
         return (f"last state: mode {self.mode}, {'armed' if self.armed else 'disarmed'}, "
                 f"{self.landed_state.lower()}, altitude {alt} above home, battery {battery}, "
-                f"mission item {self.mission_current}/{self.mission_total}, "
+                f"autopilot mission item {self.mission_current + 1} of {self.mission_total} (takeoff and commands "
+                f"counted), "
                 f"t={self.t_s:.1f} s; last status text: {text}")
 
 

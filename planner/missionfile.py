@@ -465,7 +465,7 @@ def check_mission(mission: Mission, *, ceiling_agl: float = 122.0, geofence: np.
     for i, wp in enumerate(mission.waypoints):
         agl = wp.alt_amsl_m - ground[i]
         if agl > ceiling_agl + tolerance:
-            raise MissionError(f"waypoint {i}: altitude {agl:.2f} m AGL ({wp.alt_amsl_m:.2f} m AMSL) exceeds "
+            raise MissionError(f"waypoint {i + 1}: altitude {agl:.2f} m AGL ({wp.alt_amsl_m:.2f} m AMSL) exceeds "
                                f"the ceiling of {ceiling_agl:g} m AGL ({ground[i] + ceiling_agl:.2f} m AMSL)")
     if terrain is not None:
         _check_legs(mission, xy, launch_xy, terrain, ceiling_agl, tolerance)
@@ -474,7 +474,7 @@ def check_mission(mission: Mission, *, ceiling_agl: float = 122.0, geofence: np.
         for i, (x, y) in enumerate(xy):
             if not fence.covers(Point(x, y)):
                 wp = mission.waypoints[i]
-                raise MissionError(f"waypoint {i} at ({x:.2f}, {y:.2f}) m, altitude {wp.alt_amsl_m - ground[i]:.2f} m "
+                raise MissionError(f"waypoint {i + 1} at ({x:.2f}, {y:.2f}) m, altitude {wp.alt_amsl_m - ground[i]:.2f} m "
                                    "AGL, is outside the geofence")
     return mission
 
@@ -485,11 +485,11 @@ def _check_legs(mission: Mission, xy: np.ndarray, launch_xy: np.ndarray, terrain
     that rises above `ceiling_agl` over the terrain below it or goes under the terrain."""
     top = np.array([*launch_xy, mission.launch_amsl_m + mission.takeoff_alt_agl])
     points = [np.array([x, y, w.alt_amsl_m]) for (x, y), w in zip(xy, mission.waypoints)]
-    legs = [("the leg from the takeoff point to waypoint 0", top, points[0])] if points else []
-    legs += [(f"the leg from waypoint {i - 1} to waypoint {i}", points[i - 1], points[i]) for i in range(1, len(points))]
+    legs = [("the leg from the takeoff point to waypoint 1", top, points[0])] if points else []
+    legs += [(f"the leg from waypoint {i} to waypoint {i + 1}", points[i - 1], points[i]) for i in range(1, len(points))]
     if mission.end == "rtl" and points:
         last = points[-1]
-        legs.append((f"the RTL return from waypoint {len(points) - 1} to above the launch point (at {last[2]:.2f} m "
+        legs.append((f"the RTL return from waypoint {len(points)} to above the launch point (at {last[2]:.2f} m "
                      "AMSL)", last, np.array([*launch_xy, last[2]])))
     for name, a, b in legs:
         t, where, agl = agl_along(terrain, a, b)

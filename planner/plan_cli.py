@@ -391,7 +391,7 @@ def _summary(result: PlanResult, args: argparse.Namespace, proxy: ProxyMap) -> d
         "launch": {"lat_deg": m.launch_lat_deg, "lon_deg": m.launch_lon_deg, "amsl_m": m.launch_amsl_m,
                    "takeoff_alt_agl": m.takeoff_alt_agl},
         "end": m.end,
-        "waypoints": [{"index": i, "x": w.x, "y": w.y, "alt_agl_m": w.z, "alt_amsl_m": w.alt_amsl_m,
+        "waypoints": [{"index": i + 1, "x": w.x, "y": w.y, "alt_agl_m": w.z, "alt_amsl_m": w.alt_amsl_m,
                        "lat_deg": w.lat_deg, "lon_deg": w.lon_deg, "yaw_deg": w.yaw_deg}
                       for i, w in enumerate(m.waypoints)],
         "altitude_agl_m": {"min": min(agl), "max": max(agl)},
@@ -427,7 +427,7 @@ def _prediction_line(f: dict) -> str:
 def _print_table(s: dict) -> None:
     print(f"mission {s['mission']}: {s['algorithm']} on map {s['map'] or '(unnamed)'}, "
           f"viewpoints by {s['method']}, route by {s['solver']}")
-    print(f"{'#':>4} {'x m':>9} {'y m':>9} {'AGL m':>8} {'AMSL m':>9} {'lat':>12} {'lon':>13} {'yaw':>6}")
+    print(f"{'wp':>4} {'x m':>9} {'y m':>9} {'AGL m':>8} {'AMSL m':>9} {'lat':>12} {'lon':>13} {'yaw':>6}")
     for w in s["waypoints"]:
         yaw = "-" if w["yaw_deg"] is None else f"{w['yaw_deg']:.0f}"
         print(f"{w['index']:>4} {w['x']:>9.2f} {w['y']:>9.2f} {w['alt_agl_m']:>8.2f} {w['alt_amsl_m']:>9.2f} "

@@ -89,9 +89,13 @@ def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path:
     top.set_title(f"{len(wps)} waypoints, trees shaded by height (up to {max(heights, default=0.0):.1f} m)")
 
     along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route[:, :2], axis=0).T))])
+    # The route's length as `plan` prints it (3-D, as flown in AMSL), and the horizontal
+    # distance the profile's axis runs along: both named, so they are not taken for one.
+    flown = np.column_stack([route[:, :2], route_amsl(mission)])
+    length = f"route {np.linalg.norm(np.diff(flown, axis=0), axis=1).sum():.1f} m (3-D), {along[-1]:.0f} m horizontal"
     if proxy.terrain is not None:
         _terrain_profile(side, proxy, mission, constraints, route, along)
-        side.set_title(f"altitude profile over the terrain, {along[-1]:.0f} m of route")
+        side.set_title(f"altitude profile over the terrain: {length}")
         return _save(fig, title or f"{mission.algorithm} plan: {mission.name}", path)
     side.plot(along, route[:, 2], color="0.25", lw=1.2, label="route")
     side.scatter(along[2:2 + len(wps)], wps[:, 2], c=wps[:, 2], cmap="viridis", norm=altitude, s=14, zorder=3)
@@ -110,7 +114,7 @@ def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path:
     side.set_ylim(0.0, None)
     side.grid(alpha=0.3)
     side.legend(fontsize=8, loc="lower right")
-    side.set_title(f"altitude profile, {along[-1]:.0f} m of route")
+    side.set_title(f"altitude profile: {length}")
     return _save(fig, title or f"{mission.algorithm} plan: {mission.name}", path)
 
 

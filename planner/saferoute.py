@@ -115,7 +115,7 @@ class FlightPath:
 
     def leg_name(self, leg: int) -> str:
         kind, (lx, ly) = self.leg_kind(leg), self.launch_xy
-        last = f"waypoint {self.k - 1}" if self.k else "the takeoff point"
+        last = f"waypoint {self.k}" if self.k else "the takeoff point"
         if kind == "climb":
             return f"the takeoff climb at the launch point ({lx:.2f}, {ly:.2f})"
         if kind == "waypoint":
@@ -129,7 +129,7 @@ class FlightPath:
 
     def _waypoint(self, i: int) -> str:
         x, y, z = self.waypoints[i]
-        return f"waypoint {i} ({x:.2f}, {y:.2f}, {z:.2f} m AGL)"
+        return f"waypoint {i + 1} ({x:.2f}, {y:.2f}, {z:.2f} m AGL)"
 
 
 def clearance_summary(path: FlightPath, report: ClearanceReport, proxy: ProxyMap, margin: float,
@@ -203,7 +203,7 @@ def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, 
         landing = np.array([[spot[0], spot[1], last[2]]])
         path = replace(path, waypoints=np.vstack([path.waypoints, landing]),
                        source=np.append(path.source, -1),
-                       repairs=path.repairs + (f"landing moved from above waypoint {path.k - 1} "
+                       repairs=path.repairs + (f"landing moved from above waypoint {path.k} "
                                                f"({last[0]:.2f}, {last[1]:.2f}) to the clear spot "
                                                f"({spot[0]:.2f}, {spot[1]:.2f})",))
         landing_moved = True
@@ -355,11 +355,11 @@ def _raise_waypoints(path: FlightPath, proxy: ProxyMap, margin: float, cap: floa
         label = polyhedron_label(int(poly[i]), proxy.polyhedra[int(poly[i])])
         if not np.isfinite(new):
             need = float(lowest_clear_altitude([(x, y)], [z], proxy, margin, math.inf)[0])
-            raise MissionError(f"{what} refused: waypoint {i} at ({x:.2f}, {y:.2f}, {z:.2f} m AGL) is "
+            raise MissionError(f"{what} refused: waypoint {i + 1} at ({x:.2f}, {y:.2f}, {z:.2f} m AGL) is "
                                f"{dist[i]:.2f} m from {label}, inside the {margin:g} m clearance; clearing it "
                                f"needs {need:.2f} m AGL, above {cap_name} ({cap:g} m AGL)")
         wps[i, 2] = new
-        notes.append(f"waypoint {i} at ({x:.2f}, {y:.2f}) raised from {z:.2f} to {new:.2f} m AGL "
+        notes.append(f"waypoint {i + 1} at ({x:.2f}, {y:.2f}) raised from {z:.2f} to {new:.2f} m AGL "
                      f"({dist[i]:.2f} m from {label})")
     return replace(path, waypoints=wps, repairs=path.repairs + tuple(notes))
 

@@ -123,7 +123,7 @@ def test_climb_over_above_the_cap_flies_round_the_tree_instead():
     fixed, report = make_clear(path, ONE_TREE, 3.0, cap=21.0, cap_name="z_max")   # over it needs 23 m
     assert report.min_m >= 3.0 - 1e-6 and fixed.waypoints[:, 2].max() <= 21.0
     assert list(fixed.source[[0, -1]]) == [0, 1] and np.all(fixed.source[1:-1] < 0) and fixed.k >= 3
-    assert fixed.repairs == (f"the leg from waypoint 0 (5.00, 12.00, 10.00 m AGL) to waypoint 1 (30.00, 12.00, "
+    assert fixed.repairs == (f"the leg from waypoint 1 (5.00, 12.00, 10.00 m AGL) to waypoint 2 (30.00, 12.00, "
                              f"10.00 m AGL) flies round polyhedron 0 ('oak'): {fixed.k - 2} transit waypoints, "
                              f"{fixed.detour_m[0]:.2f} m longer",)
 
@@ -131,14 +131,14 @@ def test_climb_over_above_the_cap_flies_round_the_tree_instead():
 def test_landing_refused_when_no_spot_is_clear():
     crowded = area(box(2, 2, 38, 38, 10, "canopy"))
     path = FlightPath(np.array([-3.0, -3.0]), 30.0, np.array([[20.0, 20.0, 30.0]]), np.array([0]), "land")
-    with pytest.raises(MissionError, match=r"landing descent at waypoint 0 .* enters polyhedron 0 \('canopy'\), "
+    with pytest.raises(MissionError, match=r"landing descent at waypoint 1 .* enters polyhedron 0 \('canopy'\), "
                                            r"and no spot inside the boundary is 3 m clear"):
         make_clear(path, crowded, 3.0, cap=122.0, cap_name="the ceiling")
 
 
 def test_waypoint_raise_refused_above_z_max():
     path = FlightPath(np.array([0.0, 0.0]), 10.0, np.array([[12.0, 12.0, 21.0]]), np.array([0]), "rtl")
-    with pytest.raises(MissionError, match=r"waypoint 0 at \(12.00, 12.00, 21.00 m AGL\) is 1.00 m from polyhedron "
+    with pytest.raises(MissionError, match=r"waypoint 1 at \(12.00, 12.00, 21.00 m AGL\) is 1.00 m from polyhedron "
                                            r"0 \('oak'\).*needs 23.00 m AGL, above z_max \(22 m AGL\)"):
         make_clear(path, ONE_TREE, 3.0, cap=22.0, cap_name="z_max")
 
@@ -198,7 +198,7 @@ def test_landing_on_a_tree_is_moved_to_the_nearest_clear_spot():
     x, y, z = fixed.waypoints[-1]
     assert z == 30.0 and math.hypot(x - 10.0, y - 10.0) == pytest.approx(3.0, abs=0.01)
     assert report.min_m >= 3.0 - 1e-6
-    assert fixed.repairs[0].startswith("landing moved from above waypoint 1 (10.00, 10.00)")
+    assert fixed.repairs[0].startswith("landing moved from above waypoint 2 (10.00, 10.00)")
 
 
 def test_vwsga_land_missions_keep_the_clearance_and_land_clear():

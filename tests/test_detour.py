@@ -208,7 +208,7 @@ def test_a_closed_way_is_refused_naming_the_leg_and_the_tree():
                                  (box(1, 18, 39, 22, 20, "wall"),), ORIGIN, name="walled"))
     path = FlightPath(np.array([-2.0, -2.0]), 10.0, np.array([[20.0, 10.0, 10.0], [20.0, 30.0, 10.0]]),
                       np.array([0, 1]), "land")
-    with pytest.raises(MissionError, match=r"the leg from waypoint 0 \(20.00, 10.00, 10.00 m AGL\) to waypoint 1 "
+    with pytest.raises(MissionError, match=r"the leg from waypoint 1 \(20.00, 10.00, 10.00 m AGL\) to waypoint 2 "
                                            r"\(20.00, 30.00, 10.00 m AGL\) enters polyhedron 0 \('wall'\); flying "
                                            r"over it needs 25.00 m AGL, above z_max \(21 m AGL\), and no detour "
                                            r"inside the geofence .* keeps 5 m from .* closed by polyhedron 0 "

@@ -96,16 +96,16 @@ def test_yaw_follows_travel_and_land_end(tmp_path):
 
 def test_ceiling_refusal_names_waypoint_and_altitude():
     mission = mission_of([[10, 10, 40], [20, 20, 130], [30, 30, 40]])
-    with pytest.raises(MissionError, match=r"waypoint 1: altitude 130.00 m AGL \(256.90 m AMSL\)"):
+    with pytest.raises(MissionError, match=r"waypoint 2: altitude 130.00 m AGL \(256.90 m AMSL\)"):
         check_mission(mission)
     assert check_mission(mission, ceiling_agl=130.0) is mission
 
 
 def test_geofence_refusal():
     mission = mission_of([[10, 10, 40], [45, 20, 40]])
-    with pytest.raises(MissionError, match=r"waypoint 1 at \(45.00, 20.00\) m.*outside the geofence"):
+    with pytest.raises(MissionError, match=r"waypoint 2 at \(45.00, 20.00\) m.*outside the geofence"):
         check_mission(mission, geofence=PROXY.boundary, origin=ORIGIN)
-    with pytest.raises(MissionError, match="waypoint 1"):
+    with pytest.raises(MissionError, match="waypoint 2"):
         check_mission(mission, geofence=PROXY.boundary)
     check_mission(mission_of([[0, 0, 40], [40, 40, 40]]), geofence=PROXY.boundary, origin=ORIGIN)
 

@@ -68,7 +68,7 @@ async def test_a_flight_reports_its_phases_in_order_with_distance_flown_and_left
     assert flown == sorted(flown) and flown[-1] > 60 + 40 + math.hypot(60, 40)
     left = [e for e in seen if math.isfinite(e.remaining_m)]
     assert left[0].remaining_m > left[-1].remaining_m and left[-1].remaining_m < 25.0
-    assert any("left" in progress_line(e) and "surveying" in progress_line(e) for e in seen)
+    assert any("to go" in progress_line(e) and "surveying" in progress_line(e) for e in seen)
     # Foxglove's LocationFix says how good the fix is: the receiver's 0.5 m / 0.8 m accuracy.
     from flighttest.recorder import read_recording
     fix = read_recording(tmp_path / "f.mcap").topic("/vehicle/location_fix")[-1]
@@ -90,4 +90,4 @@ def test_run_table_shows_what_the_vehicle_is_doing():
                                                         flown_m=420.0, remaining_m=1250.0, remaining_s=190.0))
     row = progress.running["lawn#0"]
     assert row["stage"] == "surveying waypoint 3/8" and row["flown"] == "420 m"
-    assert row["left"] == "1.2 km, ~03:10 left"
+    assert row["left"] == "to go 1.2 km (~03:10)"

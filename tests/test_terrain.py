@@ -231,7 +231,7 @@ def test_ceiling_is_caught_along_a_leg_over_a_valley():
     plan = ViewpointPlan(algorithm="hand", points=points, method="hand")
     mission = mission_from_waypoints(points, plan, proxy, Constraints(alpha_deg=46, z_min=30, z_max=110),
                                      launch_xy=(2.0, 2.0), end="land")
-    with pytest.raises(MissionError, match=r"the leg from waypoint 0 to waypoint 1: 200\.00 m AGL at \(50\.0, 10\.0\) m, "
+    with pytest.raises(MissionError, match=r"the leg from waypoint 1 to waypoint 2: 200\.00 m AGL at \(50\.0, 10\.0\) m, "
                        r"45\.0 m along it over ground at 300\.00 m AMSL, exceeds the ceiling of 122 m AGL"):
         check_mission(mission, ceiling_agl=122.0, origin=proxy.origin, terrain=proxy.terrain)
     # the same mission over flat ground has no such leg
@@ -259,7 +259,7 @@ def test_plan_mission_follows_the_valley_and_flies_an_rtl_return_over_it_as_wayp
         _, _, agl = agl_along(proxy.terrain, [a.x, a.y, a.alt_amsl_m], [b.x, b.y, b.alt_amsl_m])
         assert np.abs(agl - 100.0).max() < 0.5
     straight = dataclasses.replace(result.mission, end="rtl")
-    with pytest.raises(MissionError, match=r"the RTL return from waypoint 4 to above the launch point \(at 500\.00 m AMSL\): "
+    with pytest.raises(MissionError, match=r"the RTL return from waypoint 5 to above the launch point \(at 500\.00 m AMSL\): "
                        r"19\d\.\d\d m AGL .* exceeds the ceiling of 122 m AGL"):
         check_mission(straight, ceiling_agl=122.0, origin=proxy.origin, terrain=proxy.terrain)
     rtl = plan_mission(proxy, constraints, "lawn30", launch_xy=(-2.0, -2.0), end="rtl", transect_angle_deg=90).mission
@@ -317,7 +317,7 @@ def test_a_leg_into_a_hill_is_refused():
     plan = ViewpointPlan(algorithm="hand", points=points, method="hand")
     mission = mission_from_waypoints(points, plan, proxy, Constraints(alpha_deg=46, z_min=30, z_max=110),
                                      launch_xy=(2.0, 2.0), end="land")
-    with pytest.raises(MissionError, match=r"the leg from waypoint 0 to waypoint 1: 60\.00 m below the terrain"):
+    with pytest.raises(MissionError, match=r"the leg from waypoint 1 to waypoint 2: 60\.00 m below the terrain"):
         check_mission(mission, origin=proxy.origin, terrain=proxy.terrain)
 
 
@@ -330,7 +330,7 @@ def test_takeoff_and_waypoints_are_judged_against_the_ground_below_them():
     mission = Mission(name="m", algorithm="hand", launch_lat_deg=46.0, launch_lon_deg=7.0, launch_amsl_m=400.0,
                       takeoff_alt_agl=10.0, waypoints=(wp,))
     check_mission(mission, origin=proxy.origin)
-    with pytest.raises(MissionError, match=r"waypoint 0: altitude 130\.00 m AGL"):
+    with pytest.raises(MissionError, match=r"waypoint 1: altitude 130\.00 m AGL"):
         check_mission(mission, origin=proxy.origin, terrain=proxy.terrain)
 
 
