@@ -7,6 +7,7 @@ import argparse
 import json
 import math
 import os
+import sys
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -173,6 +174,10 @@ def _read_targets(path: Path | None) -> dict[str, bytes]:
     for i, item in enumerate(doc):
         if not isinstance(item, dict) or not isinstance(item.get("name"), str) or not item["name"]:
             raise FlyInputError(f"--targets {path}: [{i}] must be an object with a non-empty 'name'")
+        missing = [k for k in TARGET_NUMBERS if k not in item or item[k] is None]
+        if missing:
+            raise FlyInputError(f"--targets {path}: [{i}] ({item['name']!r}): {', '.join(missing)} missing "
+                                "(docs/mcap-format.md, targets.json)")
         bad = [k for k in TARGET_NUMBERS if isinstance(item.get(k), bool) or not isinstance(item.get(k), (int, float))]
         if bad:
             raise FlyInputError(f"--targets {path}: [{i}] ({item['name']!r}): {', '.join(bad)} must be numbers")
@@ -239,6 +244,15 @@ def writable_output(path: Path) -> Path:
     return path
 
 
+def _beside_plan(plan: Path, suffix: str, option: str) -> Path | None:
+    """m.targets.json beside m.plan (what `plan --generate` writes), said on stderr, else None."""
+    found = plan.with_name(f"{plan.stem}.{suffix}")
+    if not found.is_file():
+        return None
+    print(f"flighttest: {option} {found} (found beside the plan; give {option} to choose another)", file=sys.stderr)
+    return found
+
+
 def battery_warning(mission, args: argparse.Namespace) -> str | None:
     """What to say before arming when the embedded vehicle's energy model predicts the
     mission lands below --reserve (`plan` says the same), else None."""
@@ -292,6 +306,7 @@ def run_fly(args: argparse.Namespace) -> int:
         raise FlyInputError("--wind and --fault act on the embedded simulator only (--sitl embedded)")
     trees, attachments = _read_map(args.map)
     _check_map_fits(args.map, trees, [mission])
+    args.targets = args.targets or _beside_plan(args.mission, "targets.json", "--targets")
     attachments.update(_read_targets(args.targets))
     _check_sitl_options(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")

@@ -130,6 +130,12 @@ def _show(args: argparse.Namespace) -> int:
         what = f"{len(summaries)} flight(s)"
     elif kinds == {"plan"} and len(args.files) == 1:
         mission = read_mission(args.files[0])
+        if args.map is None:   # the map `plan --generate` wrote beside the plan, else say what is left out
+            beside = args.files[0].with_name(f"{args.files[0].stem}.map.json")
+            args.map = beside if beside.is_file() else None
+            print(f"flighttest show: --map {beside} (found beside the plan)" if args.map else
+                  "flighttest show: no --map: the trees are not drawn (give --map MAP.json, the map the plan was "
+                  "made on)", file=sys.stderr)
         proxy = load_map(args.map) if args.map is not None else None
         why = map_mismatch(mission, proxy) if proxy is not None else None
         if why is not None:

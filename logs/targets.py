@@ -37,6 +37,8 @@ class Target:
 
 def _number(item: dict, key: str, where: str, *, default: float | None = None) -> float:
     value = item.get(key, default)
+    if value is None:
+        raise LogError(f"{where}: field {key!r} is missing (targets.json: docs/mcap-format.md)")
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise LogError(f"{where}: field {key!r} must be a number, got {value!r}")
     return float(value)

@@ -166,6 +166,8 @@ def run(args: argparse.Namespace) -> int:
         proxy = load_map(args.map)
     if args.epsilon is not None:
         proxy = dataclasses.replace(proxy, epsilon=args.epsilon)
+    if args.generate and not args.save_map:   # fly --map and show need the map a generated plan was made on
+        args.save_map = str(_beside(args, "map.json"))
     if args.save_map:
         save_map(proxy, args.save_map)
     try:
@@ -181,6 +183,12 @@ def run(args: argparse.Namespace) -> int:
                           cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage,
                           options=_algorithm_options(args), dense_spacing_m=args.dense_spacing)
     result = dataclasses.replace(result, mission=_with_camera(result, args, capture_mode, hold))
+    if args.generate:   # people to find on a map nobody surveyed, for fly --targets and report's DRI
+        from .target_sites import target_sites
+
+        args.save_targets = _beside(args, "targets.json")
+        args.save_targets.parent.mkdir(parents=True, exist_ok=True)
+        args.save_targets.write_text(json.dumps(target_sites(proxy), indent=1))
     if args.sorties is not None:
         return _run_sorties(result, proxy, constraints, args)
     write_plan(result.mission, args.out)
@@ -403,8 +411,15 @@ def _summary(result: PlanResult, args: argparse.Namespace, proxy: ProxyMap) -> d
         "dense_coverage": _dense_summary(result.dense, proxy),
         "viewpoint_stats": _jsonable(result.viewpoints.stats),
         "predicted": _prediction(m, args),
-        "files": {"plan": args.out, "wpl": args.wpl, "map": args.save_map},
+        "files": {"plan": args.out, "wpl": args.wpl, "map": args.save_map,
+                  "targets": str(getattr(args, "save_targets", "") or "") or None},
     }
+
+
+def _beside(args: argparse.Namespace, suffix: str) -> Path:
+    """m.plan -> m.map.json beside it; with --sorties (--out a folder) inside it."""
+    out = Path(args.out)
+    return out / suffix if args.sorties is not None else out.with_name(f"{out.stem}.{suffix}")
 
 
 def _prediction(mission, args: argparse.Namespace) -> dict:

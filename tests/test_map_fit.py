@@ -65,3 +65,37 @@ def test_fly_says_before_arming_when_the_plan_lands_below_the_reserve(planned):
     assert battery_warning(mission, args) is None
     with pytest.raises(FlyInputError, match="--reserve"):
         battery_warning(mission, argparse.Namespace(sitl="embedded", vehicle="mavic2-ea", reserve=1.5))
+
+
+def test_a_generated_plan_brings_its_map_and_targets(tmp_path, capsys):
+    """Issue 24.4-5: plan --generate writes the map and targets beside the plan; show
+    takes that map by itself; fly takes those targets (said on stderr)."""
+    from flighttest.commands import _beside_plan
+    from logs.targets import load_targets
+
+    plan = tmp_path / "m.plan"
+    assert main(["plan", "--generate", "voronoi:4", "--algorithm", "vwsga+", "--alpha", "46", "--z-min", "25",
+                 "--z-max", "40", "--out", str(plan)]) == 0
+    out = capsys.readouterr().out
+    assert f"map {tmp_path / 'm.map.json'}" in out and f"targets {tmp_path / 'm.targets.json'}" in out
+    proxy = load_map(tmp_path / "m.map.json")
+    assert map_mismatch(read_mission(plan), proxy) is None
+    targets = load_targets(tmp_path / "m.targets.json")
+    assert [t.occlusion for t in targets] == ["none", "partial", "heavy"]
+    from shapely.geometry import Point, Polygon
+    area = Polygon(proxy.boundary)
+    assert all(area.contains(Point(t.x, t.y)) for t in targets)
+    assert _beside_plan(plan, "targets.json", "--targets") == tmp_path / "m.targets.json"
+    assert main(["show", str(plan), "--save", str(tmp_path / "p.rrd")]) == 0
+    assert "found beside the plan" in capsys.readouterr().err and (tmp_path / "p.rrd").stat().st_size > 1000
+
+
+def test_a_target_without_its_size_is_said_to_be_missing(planned, tmp_path, capsys):
+    (tmp_path / "t.json").write_text('[{"name": "A", "x": 1, "y": 2}]')
+    assert main(["fly", str(planned / "vwsga.plan"), "--targets", str(tmp_path / "t.json"),
+                 "--out", str(tmp_path / "f.mcap")]) == 2
+    assert "('A'): width_m, length_m missing" in capsys.readouterr().err and not (tmp_path / "f.mcap").exists()
+    from logs.targets import load_targets
+    from logs.errors import LogError
+    with pytest.raises(LogError, match="field 'width_m' is missing"):
+        load_targets(tmp_path / "t.json")
