@@ -100,7 +100,7 @@ def test_report_command_bad_input_is_a_message_not_a_traceback(study, tmp_path, 
     bad_targets = tmp_path / "t.json"
     bad_targets.write_text('[{"name": "A", "x": 0}]')
     assert main(["report", str(study[0]), "--targets", str(bad_targets), "--out", str(tmp_path / "z")]) == 2
-    assert "'y' must be a number" in capsys.readouterr().err
+    assert "field 'y' is missing" in capsys.readouterr().err
 
 
 def test_battery_in_whole_percent_is_drawn_through_the_middle_of_each_step():
