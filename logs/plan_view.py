@@ -19,6 +19,7 @@ from planner.proxy import GeoOrigin, ProxyMap
 from .terrain_frame import draped
 
 ROUTE_RGB, LAUNCH_RGB, FENCE_RGB = (70, 70, 70), (255, 140, 0), (220, 30, 30)
+SHOWN_LABELS = 20   # waypoint labels drawn in 3D; a bigger plan's show on hover, where they do not overlap
 LIMITS = (("z_min", (31, 119, 180)), ("z_max", (148, 103, 189)), ("ceiling_agl", (214, 39, 40)))
 
 
@@ -59,7 +60,7 @@ def log_plan(rec: rr.RecordingStream, mission: Mission, proxy: ProxyMap | None) 
     rec.log("world/plan/waypoints", rr.Points3D(
         wps, colors=altitude_colours(heights), radii=[0.5] * len(wps),
         labels=[f"{i + 1}: {z:.1f} m" if i % step == 0 else "" for i, z in enumerate(heights)],
-        show_labels=len(wps) <= MAX_LABELS), static=True)
+        show_labels=len(wps) <= SHOWN_LABELS), static=True)   # more would overlap: on hover then
     rec.log("world/plan/launch", rr.Points3D([seen[0]], colors=[LAUNCH_RGB], radii=[1.2], labels=["launch"],
                                              show_labels=True), static=True)
     if mission.fence:
@@ -82,30 +83,56 @@ def log_plan(rec: rr.RecordingStream, mission: Mission, proxy: ProxyMap | None) 
 
 
 def _profile(rec: rr.RecordingStream, mission: Mission, route: np.ndarray) -> None:
-    """Height above ground along the route (horizontal metres flown, the `route_m`
-    timeline) beside the recorded altitude limits."""
+    """Height above ground against metres along the route (horizontal), beside the
+    recorded altitude limits, as a 2D drawing with its own axes in metres: a time
+    series view would number its x axis as a timeline (#0, #100, ...), not in metres.
+    Rerun's 2D y axis points down, so heights are drawn negated, and exaggerated so that
+    the profile is about half as tall as it is long (the ticks give true metres)."""
     along = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route[:, :2], axis=0).T))])
-    # Vertical legs (takeoff, descent) have no horizontal length: nudge them apart so
-    # each vertex keeps its own place on the timeline.
-    metres = np.maximum.accumulate(np.round(along).astype(np.int64) + np.arange(len(along)))
-    index = [rr.TimeColumn("route_m", sequence=metres)]
-    rec.log("profile/height", rr.SeriesLines(colors=[ROUTE_RGB], names=["route (m AGL)"]), static=True)
-    rec.send_columns("profile/height", indexes=index, columns=rr.Scalars.columns(scalars=route[:, 2]))
+    height = route[:, 2]
+    bounds = limits(mission)
+    near = [z for name, z in bounds.items() if name != "ceiling_agl"]
+    top = max([float(height.max()) if len(height) else 1.0, *near]) * 1.15 + 1.0
+    if bounds.get("ceiling_agl", math.inf) <= 1.5 * top:   # in sight: drawn; far above: named at the top
+        top = max(top, bounds["ceiling_agl"] * 1.05)
+    right = max(float(along[-1]), 1.0)
+    k = max(1.0, 0.5 * right / top)   # vertical exaggeration
+    line = lambda pts: np.column_stack([pts[:, 0], -k * pts[:, 1]])  # noqa: E731  (x, height) -> 2D
+    rec.log("profile/height", rr.LineStrips2D([line(np.column_stack([along, height]))], colors=[ROUTE_RGB],
+                                              radii=[rr.Radius.ui_points(1.5)], labels=["route (m AGL)"]), static=True)
+    rec.log("profile/waypoints", rr.Points2D(line(np.column_stack([along, height]))[2:2 + mission.n],
+                                             colors=altitude_colours(height[2:2 + mission.n]),
+                                             radii=[rr.Radius.ui_points(3.0)]), static=True)
     for name, colour in LIMITS:
-        value = limits(mission).get(name)
-        if value is None:
-            continue
-        rec.log(f"profile/{name}", rr.SeriesLines(colors=[colour], names=[name.replace("_agl", "")]), static=True)
-        rec.send_columns(f"profile/{name}", indexes=index, columns=rr.Scalars.columns(scalars=np.full(len(route),
-                                                                                                        value)))
+        if name in bounds:
+            z = min(bounds[name], top)
+            rec.log(f"profile/{name}", rr.LineStrips2D([[(0.0, -k * z), (right, -k * z)]], colors=[colour],
+                                                       labels=[f"{name.replace('_agl', '')} {bounds[name]:g} m"
+                                                               + (" (above)" if bounds[name] > top else "")],
+                                                       radii=[rr.Radius.ui_points(1.0)]), static=True)
+    # The axes, in metres: along the route (x) and above the ground (y), with round ticks.
+    rec.log("profile/axes", rr.LineStrips2D([[(0.0, 0.0), (right, 0.0)], [(0.0, 0.0), (0.0, -k * top)]],
+                                            colors=[(150, 150, 150)], radii=[rr.Radius.ui_points(0.8)]), static=True)
+    xt, yt = _ticks(right), _ticks(top)
+    marks = [((x, 0.0), f"{x:g} m") for x in xt] + [((0.0, -k * y), f"{y:g} m AGL") for y in yt]
+    if k > 1.5:
+        marks.append(((right, -k * top), f"heights drawn x{k:.0f}"))
+    rec.log("profile/ticks", rr.Points2D([m[0] for m in marks], labels=[m[1] for m in marks],
+                                         radii=[rr.Radius.ui_points(2.0)], colors=[(150, 150, 150)],
+                                         show_labels=True), static=True)
+
+
+def _ticks(span: float, most: int = 6) -> list[float]:
+    """Round tick values from 0 to `span`: steps of 1, 2 or 5 times a power of ten."""
+    raw = span / most
+    power = 10 ** math.floor(math.log10(raw)) if raw > 0 else 1.0
+    step = next(k * power for k in (1, 2, 5, 10) if k * power >= raw)
+    return [round(k * step, 6) for k in range(int(span / step) + 1)]
 
 
 def plan_blueprint() -> rrb.Blueprint:
-    whole = [rrb.VisibleTimeRange("route_m", start=rrb.TimeRangeBoundary.infinite(),
-                                  end=rrb.TimeRangeBoundary.infinite())]
     return rrb.Blueprint(rrb.Horizontal(
         rrb.Vertical(rrb.Spatial3DView(origin="/world", name="plan: map, route, waypoints, geofence"),
                      rrb.MapView(origin="/geo", name="plan on the map"), row_shares=[3, 2]),
-        rrb.TimeSeriesView(origin="/profile", name="height along the route (m AGL)", time_ranges=whole,
-                           plot_legend=rrb.PlotLegend(visible=True)),
-        column_shares=[3, 2]), rrb.TimePanel(timeline="route_m", play_state="paused"))
+        rrb.Spatial2DView(origin="/profile", name="height above the ground (m) along the route (m, horizontal)"),
+        column_shares=[3, 2]), rrb.TimePanel(state="collapsed"))

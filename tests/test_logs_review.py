@@ -165,12 +165,16 @@ def test_show_a_plan_before_flying_it(tmp_path, capsys):
     batch = by_entity["/world/plan/waypoints"][0].to_record_batch()
     labels = batch.column(next(n for n in batch.schema.names if n.endswith("Points3D:labels"))).to_pylist()[0]
     assert labels[0].startswith("1: ") and len(labels) == mission.n
-    # The profile: every route vertex (launch, climb, waypoints, return, descent) and the limits.
-    rows = sum(c.num_rows for c in by_entity["/profile/height"] if "route_m" in c.timeline_names)
-    assert rows == mission.n + 4
-    limit = by_entity["/profile/z_max"][0].to_record_batch()
-    values = limit.column(next(n for n in limit.schema.names if n.endswith("Scalars:scalars"))).to_pylist()
-    assert values[0] == [40.0]
+    # The profile: every route vertex (launch, climb, waypoints, return, descent) against metres
+    # along the route, the limits, and axes ticked in metres (issue 24.10: not '#0 #100').
+    def column(entity, suffix):
+        batch = by_entity[entity][0].to_record_batch()
+        return batch.column(next(n for n in batch.schema.names if n.endswith(suffix))).to_pylist()[0]
+    strip = column("/profile/height", "LineStrips2D:strips")[0]
+    assert len(strip) == mission.n + 4 and strip[0][0] == 0.0
+    assert column("/profile/z_max", "LineStrips2D:labels") == ["z_max 40 m"]
+    ticks = column("/profile/ticks", "Points2D:labels")
+    assert "0 m" in ticks and any(t.endswith(" m AGL") for t in ticks) and not any("#" in t for t in ticks)
 
 
 def test_show_recordings_and_refuses_a_mix(tmp_path, capsys):
