@@ -175,6 +175,13 @@ def _whole_flight() -> list:
             for timeline in ("vehicle_time", "mission_time")]
 
 
+def _whole_axis():
+    """The x axis opens on the whole flight: visible ranges choose the data drawn, the axis
+    range what the plot shows (else a window round the cursor, -20 s .. +30 s)."""
+    return rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
+                                                 end=rrb.TimeRangeBoundary.infinite()))
+
+
 def _target_names(rec: rr.RecordingStream, summaries: Sequence[FlightSummary]) -> None:
     """Each target's name once, on the ground under its stack of per-flight balls."""
     first = next((s for s in summaries if s.dri), None)
@@ -197,7 +204,7 @@ def blueprint(names: Sequence[str] = ()) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Horizontal(
         rrb.Vertical(space, rrb.MapView(origin="/geo", name="geodetic track"), row_shares=[3, 2]),
         rrb.Vertical(*(rrb.TimeSeriesView(origin=f"/series/{q}", name=units[q], time_ranges=_whole_flight(),
-                                          plot_legend=rrb.PlotLegend(visible=True))
+                                          axis_x=_whole_axis(), plot_legend=rrb.PlotLegend(visible=True))
                        for q in QUANTITIES),
                      rrb.TextLogView(origin="/log", name="events and status texts"),
                      row_shares=[1, 1, 1, 1, 1.2]),

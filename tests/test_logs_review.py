@@ -247,3 +247,16 @@ def test_show_a_plan_over_a_terrain_in_true_altitudes(tmp_path, capsys):
     assert z[:, 2].min() == pytest.approx(0.0)                       # 100 m over the valley floor at 300 m
     labels = batch.column(next(n for n in batch.schema.names if n.endswith("Points3D:labels"))).to_pylist()[0]
     assert labels[0] == "1: 100.0 m"
+
+
+def test_time_series_open_on_the_whole_flight():
+    """Issue 24.10: the visible range chooses the data; the x axis's own range is what
+    the plot opens on (without it: -20 s .. +30 s round the cursor, seen under Xvfb)."""
+    from logs.review import blueprint
+
+    def views(c):
+        for x in getattr(c, "contents", []):
+            yield x
+            yield from views(x)
+    series = [v for v in views(blueprint(["a", "b"]).root_container) if type(v).__name__ == "TimeSeriesView"]
+    assert len(series) == 4 and all({"TimeAxis", "VisibleTimeRanges"} <= set(v.properties) for v in series)
