@@ -7,6 +7,7 @@ import argparse
 import json
 import math
 import os
+import stat
 import sys
 from datetime import datetime, timezone
 from pathlib import Path
@@ -224,10 +225,15 @@ def writable_output(path: Path) -> Path:
     """`path` once it is known that a file can be written there: its folder made,
     not a directory itself, and (for a new file or a device) a first byte accepted,
     so that a full disk or /dev/full says so now rather than mid-flight;
-    FlyInputError naming the option otherwise. Nothing is left behind."""
-    if path.is_dir():
-        raise FlyInputError(f"--out {path}: is a directory; give a file name such as {path / 'flight.mcap'}")
+    FlyInputError naming the option otherwise (a FIFO or socket, which would block or
+    swallow the recording, too). Nothing is left behind."""
     try:
+        if path.is_dir():
+            raise FlyInputError(f"--out {path}: is a directory; give a file name such as {path / 'flight.mcap'}")
+        kind = path.stat().st_mode if path.exists() else 0
+        if stat.S_ISFIFO(kind) or stat.S_ISSOCK(kind):
+            raise FlyInputError(f"--out {path}: is a {'FIFO' if stat.S_ISFIFO(kind) else 'socket'}, not a file a "
+                                "recording can be written to")
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.is_file():
             if not os.access(path, os.W_OK):

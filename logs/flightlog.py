@@ -25,6 +25,7 @@ from planner.mapfile import loads_map
 from planner.proxy import ProxyError, ProxyMap
 
 from .errors import LogError
+from .infile import open_log
 from .targets import Target, loads_targets
 
 # The topics the contract defines; a file with none of them is not a flight recording.
@@ -434,10 +435,7 @@ def read_flight(path: str | Path) -> FlightLog:
     """Read one MCAP recording. Raises LogError only when nothing can be read (missing
     file, not an MCAP file); everything else becomes a warning on the FlightLog."""
     path = Path(path)
-    try:
-        f = path.open("rb")
-    except OSError as exc:
-        raise LogError(f"{path}: cannot open ({exc.strerror})") from None
+    f = open_log(path)
     warnings: list[str] = []
     with f:
         data = f.read()

@@ -14,6 +14,7 @@ from mcap.writer import CompressionType, Writer
 
 from .errors import LogError
 from .flightlog import MCAP_MAGIC
+from .infile import open_log
 
 
 @dataclass(frozen=True)
@@ -31,16 +32,19 @@ def repair(source: str | Path, out: str | Path) -> Repaired:
     source, out = Path(source), Path(out)
     if out.resolve() == source.resolve():
         raise LogError(f"repair: --out {out} is the recording itself; write the repaired file elsewhere")
-    try:
-        f = source.open("rb")
-    except OSError as exc:
-        raise LogError(f"{source}: cannot open ({exc.strerror})") from None
+    if out.is_dir():
+        raise LogError(f"repair: --out {out} is a directory; give a file name such as {out / source.name}")
+    f = open_log(source)
     with f:
         if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise LogError(f"{source}: not an MCAP file (bad magic bytes)")
         f.seek(0)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with out.open("wb") as g:
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            g = out.open("wb")
+        except OSError as exc:
+            raise LogError(f"repair: --out {out}: cannot write ({exc.strerror or exc})") from None
+        with g:
             writer = Writer(g, compression=CompressionType.ZSTD, enable_data_crcs=True)
             writer.start(profile="", library="flighttest repair")
             counts = {"messages": 0, "attachments": 0, "metadata": 0}

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import stat
 from pathlib import Path
 
 MAX_DEPTH = 64          # the formats we read nest 5 deep; `meta` may nest further
@@ -57,8 +58,11 @@ def read_text_bounded(path: str | Path, *, max_bytes: int, what: str) -> str:
     """The UTF-8 text of `path`, refused (JsonTextError, or OSError from the file
     system) when larger than `max_bytes` or not UTF-8."""
     path = Path(path)
-    if path.is_dir():
+    mode = path.stat().st_mode
+    if stat.S_ISDIR(mode):
         raise JsonTextError(f"is a directory, not a {what}")
+    if not stat.S_ISREG(mode):   # a FIFO would block the read until a writer came; a device never ends
+        raise JsonTextError(f"is not a regular file ({_kind(mode)}), not a {what}")
     size = path.stat().st_size
     if size > max_bytes:
         raise JsonTextError(f"{size / 2**20:.1f} MiB is larger than any {what} this tool reads "
@@ -71,6 +75,11 @@ def read_text_bounded(path: str | Path, *, max_bytes: int, what: str) -> str:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise JsonTextError(f"not UTF-8 text (byte {exc.start})") from None
+
+
+def _kind(mode: int) -> str:
+    return ("a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else
+            "a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode) else "special")
 
 
 def _bounded_int(digits: str) -> int | _Refused:
