@@ -36,8 +36,9 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from .backends import BackendUnavailable
     from .connection import BadUrl
     from .operation_flight import OperationError
+    from .outputs import OutputTaken
 
-    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError
+    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError, OutputTaken
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -303,6 +304,7 @@ def run_fly(args: argparse.Namespace) -> int:
     from .backends import backend_name, simulator_log, sitl
     from .flight import fly_mission
     from .obstacles import body_radius_m
+    from .outputs import claimed
     from .progress import ProgressDisplay, flight_summary, summary_table
 
     limits = _limits(args)
@@ -338,7 +340,8 @@ def run_fly(args: argparse.Namespace) -> int:
                                          trees=trees, body_radius_m=body_radius_m(args.sitl, args.vehicle))
 
     try:
-        result = interrupts.run(fly())
+        with claimed(out):   # one writer per recording: a second `fly --out` of it is refused
+            result = interrupts.run(fly())
     except interrupts.Interrupted:
         if out.exists():
             console.print(f"recording: {out}", highlight=False)

@@ -83,14 +83,18 @@ class _KeepingOutcomes:
 
 
 def make_run_dir(out: Path, name: str) -> Path:
+    """A new folder for one run: mkdir without exist_ok is the claim, so two runs started
+    in the same second (even in two processes) get a folder each."""
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    run_dir = out / f"{name}-{stamp}"
-    k = 1
-    while run_dir.exists():
-        k += 1
-        run_dir = out / f"{name}-{stamp}-{k}"
-    run_dir.mkdir(parents=True)
-    return run_dir
+    out.mkdir(parents=True, exist_ok=True)
+    for k in range(1, 10_000):
+        run_dir = out / (f"{name}-{stamp}" if k == 1 else f"{name}-{stamp}-{k}")
+        try:
+            run_dir.mkdir()
+            return run_dir
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{out}: no free run folder name for {name}-{stamp}")
 
 
 def flight_jobs(scenario: Scenario, run_dir: Path) -> list[FlightJob]:
