@@ -9,19 +9,37 @@ so that `flighttest --help` answers at once.
 """
 from __future__ import annotations
 
-import argparse
-import os
+import signal
 import sys
-import tempfile
-import traceback
-from datetime import datetime, timezone
-from pathlib import Path
 
-from flighttest import commands as flight_commands
-from flighttest import interrupts
-from logs import commands as logs_commands
-from planner import commands as planner_commands
-from scenarios import commands as scenario_commands
+
+def _stopped_while_starting(signum, frame):
+    sys.stderr.write(f"flighttest: interrupted by {signal.Signals(signum).name} while starting\n")
+    raise SystemExit(128 + signum)
+
+
+# Stop signals are taken before the packages (numpy, MAVSDK behind them) load, so that
+# Ctrl-C in the first moments ends with one line and 128 + N, not a traceback.
+try:
+    _BEFORE = {s: signal.signal(s, _stopped_while_starting) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+except ValueError:   # imported outside the main thread: signals are not this thread's to take
+    _BEFORE = {}
+
+import argparse  # noqa: E402
+import os  # noqa: E402
+import tempfile  # noqa: E402
+import traceback  # noqa: E402
+from datetime import datetime, timezone  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from flighttest import commands as flight_commands  # noqa: E402
+from flighttest import interrupts  # noqa: E402
+from logs import commands as logs_commands  # noqa: E402
+from planner import commands as planner_commands  # noqa: E402
+from scenarios import commands as scenario_commands  # noqa: E402
+
+for _signal, _handler in _BEFORE.items():
+    signal.signal(_signal, _handler)
 
 PACKAGES = (planner_commands, flight_commands, logs_commands, scenario_commands)
 
@@ -43,21 +61,33 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with interrupts.raising_on_stop_signals():
             return int(args.func(args) or 0)
-    except user_errors() as exc:  # evaluated only once something was raised
-        print(f"flighttest {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt as exc:  # SIGINT, SIGTERM, SIGHUP (flighttest.interrupts)
-        print(f"flighttest {args.command}: {str(exc) or 'interrupted'}", file=sys.stderr)
+    except BaseException as exc:  # noqa: BLE001 — classified below, without importing first
+        # Further stop signals are ignored from here: a second Ctrl-C while this prints (or
+        # while user_errors imports the packages' error types) gave a raw traceback.
+        with interrupts.ignoring_stop_signals():
+            return _ended_by(exc, args.command)
+
+
+def _ended_by(exc: BaseException, command: str) -> int:
+    """The exit code of a command that raised `exc`, and its one line on stderr."""
+    if isinstance(exc, KeyboardInterrupt):  # SIGINT, SIGTERM, SIGHUP (flighttest.interrupts)
+        print(f"flighttest {command}: {str(exc) or 'interrupted'}", file=sys.stderr)
         return getattr(exc, "exit_code", 130)
-    except BrokenPipeError:  # output piped into e.g. `head`, which stopped reading
+    if isinstance(exc, SystemExit):
+        raise exc
+    if isinstance(exc, BrokenPipeError):  # output piped into e.g. `head`, which stopped reading
         sys.stderr.close()
         return 0
-    except Exception as exc:  # a bug of ours: one line here, the traceback in a log
-        log = internal_error_log(args.command)
-        what = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
-        print(f"flighttest {args.command}: internal error: {type(exc).__name__}: {what} "
-              f"(traceback in {log})", file=sys.stderr)
-        return 3
+    if isinstance(exc, user_errors()):
+        print(f"flighttest {command}: error: {exc}", file=sys.stderr)
+        return 2
+    if not isinstance(exc, Exception):
+        raise exc
+    log = internal_error_log(command)  # a bug of ours: one line here, the traceback in a log
+    what = "; ".join(line.strip() for line in str(exc).splitlines() if line.strip())
+    print(f"flighttest {command}: internal error: {type(exc).__name__}: {what} (traceback in {log})",
+          file=sys.stderr)
+    return 3
 
 
 def user_errors() -> tuple[type[BaseException], ...]:

@@ -99,3 +99,18 @@ def run(main: Coroutine[Any, Any, T]) -> T:
     if received:
         raise Interrupted(received[0])
     return result
+
+
+@contextlib.contextmanager
+def ignoring_stop_signals() -> Iterator[None]:
+    """Stop signals are ignored while inside (main thread only): for the last words of a
+    command that is already ending."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, signal.SIG_IGN) for s in STOP_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
