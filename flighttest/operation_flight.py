@@ -345,12 +345,20 @@ class _Operation:
         """One vehicle's flights, one after another; after one that did not come down as
         planned, the rest are skipped."""
         done = self.flown[vehicle]
-        for k, flight in enumerate(lane):
-            if done and done[-1].status not in FLOWN:
-                done.append(FlownFlight(flight, vehicle, "skipped", f"not flown: vehicle {vehicle}'s flight "
-                                        f"{done[-1].flight.name} ended {done[-1].status}"))
-            else:
-                done.append(await self.fly_one(vehicle, instance, flight, swap=k > 0))
+        try:
+            for k, flight in enumerate(lane):
+                if done and done[-1].status not in FLOWN:
+                    done.append(FlownFlight(flight, vehicle, "skipped", f"not flown: vehicle {vehicle}'s flight "
+                                            f"{done[-1].flight.name} ended {done[-1].status}"))
+                else:
+                    done.append(await self.fly_one(vehicle, instance, flight, swap=k > 0))
+        finally:
+            # The clock starts at the first takeoff; a vehicle that ended without one (its
+            # SITL died before the first heartbeat) would leave the others waiting for
+            # it for ever: their start times count from here instead.
+            if not self.clock.running:
+                self.tell(f"vehicle {vehicle}: ended before any vehicle took off; the operation's clock starts now")
+                self.clock.start()
 
     async def fly_one(self, vehicle: int, instance: int, flight: OperationFlight, swap: bool) -> FlownFlight:
         """A SITL at the flight's home (a fresh battery), the flight flown and recorded as

@@ -131,9 +131,9 @@ class VehicleState:
         text = f'"{self.status_text}"' if self.status_text else "none"
         return (f"last state: mode {self.mode}, {'armed' if self.armed else 'disarmed'}, "
                 f"{self.landed_state.lower()}, altitude {alt} above home, battery {battery}, "
-                f"autopilot mission item {self.mission_current + 1} of {self.mission_total} (takeoff and commands "
-                f"counted), "
-                f"t={self.t_s:.1f} s; last status text: {text}")
+                + (f"autopilot mission item {self.mission_current + 1} of {self.mission_total} (takeoff and commands "
+                   "counted), " if self.mission_total else "no mission on the autopilot, ")
+                + f"t={self.t_s:.1f} s; last status text: {text}")
 
 
 _decode = msgspec.json.Decoder().decode

@@ -303,3 +303,24 @@ def test_a_planned_operation_flies_with_one_command_from_its_operation_file(tmp_
     assert all(f["status"] == "completed" for f in summary["flights"])
     assert cli.main(["fly-operation", str(out), "--vehicles", "1,2"]) == 2
     assert "come from the operation file" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+async def test_a_vehicle_whose_sitl_dies_before_connecting_does_not_hold_the_others(tmp_path):
+    """Issue 23.8: vehicle 1's SITL is killed as it starts (no heartbeat ever); vehicle 2,
+    due 100 s after the first takeoff, waited for a takeoff that never came (20 minutes,
+    until killed). Now the failed vehicle ends its part and the other flies."""
+    flights = [OperationFlight("west", 1, WEST), OperationFlight("east", 2, EAST, start_s=100.0)]
+    said = []
+
+    def kill_at_once(vehicle, url):
+        if vehicle == 1:
+            os.kill(url.pid, signal.SIGKILL)
+
+    result = await asyncio.wait_for(fly_operation(flights, mode="concurrent", out_dir=tmp_path, speedup=SPEEDUP,
+                                                  on_sitl=kill_at_once, say=said.append), timeout=600)
+    by_name = {f.flight.name: f for f in result.flights}
+    assert by_name["west"].status in ("failed", "error")
+    assert by_name["east"].status == "completed", by_name["east"].reason
+    assert any("ended before any vehicle took off" in line for line in said)
+    assert not result.passed and (tmp_path / "operation-summary.json").is_file()
