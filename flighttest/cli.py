@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
 def _ended_by(exc: BaseException, command: str) -> int:
     """The exit code of a command that raised `exc`, and its one line on stderr."""
     if isinstance(exc, KeyboardInterrupt):  # SIGINT, SIGTERM, SIGHUP (flighttest.interrupts)
-        print(f"flighttest {command}: {str(exc) or 'interrupted'}", file=sys.stderr)
+        print(f"flighttest {command}: {str(exc) or 'interrupted by SIGINT'}", file=sys.stderr)
         return getattr(exc, "exit_code", 130)
     if isinstance(exc, SystemExit):
         raise exc
@@ -103,5 +103,16 @@ def internal_error_log(command: str) -> Path:
     return Path(name)
 
 
+def console() -> int:
+    """The `flighttest` executable: main, then the process ends with stop signals ignored
+    (a second Ctrl-C while MAVSDK's threads wind down made Python die of it, -2, after
+    the exit code was decided)."""
+    code = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    return code
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console())

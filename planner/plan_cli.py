@@ -166,8 +166,6 @@ def run(args: argparse.Namespace) -> int:
         proxy = load_map(args.map)
     if args.epsilon is not None:
         proxy = dataclasses.replace(proxy, epsilon=args.epsilon)
-    if args.generate and not args.save_map:   # fly --map and show need the map a generated plan was made on
-        args.save_map = str(_beside(args, "map.json"))
     if args.save_map:
         save_map(proxy, args.save_map)
     try:
@@ -183,12 +181,8 @@ def run(args: argparse.Namespace) -> int:
                           cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage,
                           options=_algorithm_options(args), dense_spacing_m=args.dense_spacing)
     result = dataclasses.replace(result, mission=_with_camera(result, args, capture_mode, hold))
-    if args.generate:   # people to find on a map nobody surveyed, for fly --targets and report's DRI
-        from .target_sites import target_sites
-
-        args.save_targets = _beside(args, "targets.json")
-        args.save_targets.parent.mkdir(parents=True, exist_ok=True)
-        args.save_targets.write_text(json.dumps(target_sites(proxy), indent=1))
+    if args.generate:   # once planned: the map (fly --map, show) and people to find on it (DRI)
+        _write_generated(proxy, args)
     if args.sorties is not None:
         return _run_sorties(result, proxy, constraints, args)
     write_plan(result.mission, args.out)
@@ -414,6 +408,25 @@ def _summary(result: PlanResult, args: argparse.Namespace, proxy: ProxyMap) -> d
         "files": {"plan": args.out, "wpl": args.wpl, "map": args.save_map,
                   "targets": str(getattr(args, "save_targets", "") or "") or None},
     }
+
+
+def _write_generated(proxy, args: argparse.Namespace) -> None:
+    """A generated map beside the plan (unless --save-map wrote it already) and three
+    targets on it (planner/target_sites.py)."""
+    from .mapfile import save_map
+    from .missionfile import MissionError
+    from .target_sites import target_sites
+
+    try:
+        _beside(args, "map.json").parent.mkdir(parents=True, exist_ok=True)
+        if not args.save_map:
+            args.save_map = str(_beside(args, "map.json"))
+            save_map(proxy, args.save_map)
+        args.save_targets = _beside(args, "targets.json")
+        args.save_targets.write_text(json.dumps(target_sites(proxy), indent=1))
+    except OSError as exc:
+        raise MissionError(f"--out {args.out}: cannot write the generated map or targets beside it: "
+                           f"{exc.strerror or exc}") from None
 
 
 def _beside(args: argparse.Namespace, suffix: str) -> Path:
