@@ -35,6 +35,7 @@ from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.exceptions import MavsdkError
 
 from planner.mission import Mission
+from planner.paramfile import ParamFileError, ParamValue
 from planner.proxy import ProxyMap
 
 from .adapter import Adapter, adapter_for, set_custom_mode
@@ -46,6 +47,7 @@ from .foxglove import FoxgloveView
 from .mission_items import MissionItems, mission_items, plan_attachment
 from .geofence import FenceWatch, fence_items
 from .obstacles import DEFAULT_BODY_RADIUS_M, TrackWatch
+from .param_sync import ParamRequest, firmware_version, read_all, record, set_all
 from .phase import TURN_S, flight_phase, ground_m, leg_m, remaining
 from .progress import ProgressEvent
 from .recorder import Recorder
@@ -85,6 +87,9 @@ class Deadlines:
     # clock at the speed-up (link_lost_s / speedup) and never under LINK_SILENCE_MIN_WALL_S.
     link_lost_s: float = 3.0
     link_loss_grace_s: float = 30.0  # wall: how long a lost link may last before the flight is given up
+
+
+PARAMS_WALL_S = 120.0   # wall seconds to read (or set) a vehicle's whole parameter list
 
 
 @dataclass(frozen=True)
@@ -181,6 +186,10 @@ class _Story:
         self._violation_told = False
         self.making_safe = False
         self.before_arming: Callable[[], Awaitable[None]] | None = None
+        self.param_request: ParamRequest | None = None   # what `fly --params` asks to set
+        self.recorder: Recorder | None = None            # where the parameter set is recorded
+        self.params_now: dict[str, ParamValue] = {}      # the vehicle's, as read and set
+        self.params_detail = ""
         telemetry.position_watchers.append(self._watch_track)
 
     # -- the story ------------------------------------------------------------------------
@@ -195,7 +204,13 @@ class _Story:
         # The mission protocol takes wall time per item (a round trip each), which a
         # sped-up vehicle clock turns into more vehicle seconds.
         upload_s = d.upload_s + UPLOAD_WALL_S_PER_ITEM * self.items.total * self.speedup
+        if self.recorder is not None:   # bad input (an unknown name...) stops the flight here
+            await self.parameters()
         await self.step("uploaded", upload_s, action=self.upload(), detail=lambda: self.upload_detail)
+        if self.recorder is not None:   # with what the upload set (an acceptance radius)
+            record(self.recorder, self.params_now, source="mavlink", autopilot=self.adapter.autopilot,
+                   version=await firmware_version(self.system))
+            self.tel.event("parameters", self.params_detail)
         if self.before_arming is not None:   # ready on the ground: an operation's start time
             await self.before_arming()
         await self.step("armed", d.arm_s, action=self.arm(), until=lambda: s.armed)
@@ -218,6 +233,22 @@ class _Story:
         await self.step("landed", landing_s, until=lambda: s.on_ground)
         await self.step("disarmed", d.disarm_s, until=lambda: not s.armed)
 
+    async def parameters(self) -> None:
+        """Read every parameter; set those `param_request` asks for (checked against the
+        vehicle's own list first: ParamFileError, nothing set, for a bad one)."""
+        self.step_under_way = "parameters"
+        wall_s = PARAMS_WALL_S
+        self.params_now = await asyncio.wait_for(read_all(self.param), wall_s)
+        self.params_detail = f"{len(self.params_now)} parameters read"
+        if self.param_request is not None:
+            wanted, skipped = self.param_request.check(self.params_now, self.adapter.autopilot)
+            before = self.params_now
+            self.params_now = await asyncio.wait_for(set_all(self.param, wanted, before), wall_s)
+            changed = [n for n in wanted if before.get(n) != self.params_now[n]]
+            self.params_detail += (f"; {self.param_request.where}: {len(wanted)} given, {len(changed)} changed"
+                                   + (f", {len(skipped)} unknown skipped ({', '.join(skipped[:5])}"
+                                      f"{', ...' if len(skipped) > 5 else ''})" if skipped else ""))
+
     async def upload(self) -> None:
         smallest = min((wp.acceptance_m for wp in self.mission.waypoints), default=1.0)
         notes = []
@@ -225,6 +256,8 @@ class _Story:
             try:
                 await self.param.set_param_float(name, value)
                 notes = [f"set {name} = {value:g}"]
+                if name in self.params_now:
+                    self.params_now[name] = ParamValue(float(value), False)
                 break
             except MavsdkError as exc:  # the flight still works, with the default radius
                 notes.append(f"could not set {name}: {_refusal(exc)}")
@@ -234,6 +267,8 @@ class _Story:
             await self.mission_raw.upload_geofence(fence_items(self.mission))
             for name, value in self.adapter.fence_enable:
                 await self.param.set_param_int(name, int(value))
+                if name in self.params_now:
+                    self.params_now[name] = ParamValue(float(int(value)), True)
             notes.append(f"geofence: {len(self.mission.fence)}-vertex inclusion polygon")
         self.upload_detail = "; ".join(notes)
 
@@ -523,7 +558,8 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                       limits: FlightLimits | None = None, trees: ProxyMap | None = None,
                       body_radius_m: float = DEFAULT_BODY_RADIUS_M,
                       telemetry_hook: Callable[[Telemetry], None] | None = None,
-                      before_arming: Callable[[], Awaitable[None]] | None = None) -> FlightResult:
+                      before_arming: Callable[[], Awaitable[None]] | None = None,
+                      params: ParamRequest | None = None, record_params: bool = True) -> FlightResult:
     """Fly `mission` on the autopilot at `url` and record it to `out` (MCAP).
 
     The mission is checked first (flighttest.mission_check, against `limits`, by default
@@ -539,7 +575,12 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     the autopilot — the embedded simulator given the same map also crashes the vehicle.
     `telemetry_hook` is called with the flight's Telemetry once it streams, before the
     story begins: an operation's separation monitor watches positions and records its
-    events through it (flighttest.operation_flight)."""
+    events through it (flighttest.operation_flight).
+    Before the upload the vehicle's parameters are read (all of them, MAVSDK's param
+    plugin) and `params` (a parameter file, `fly --params`) set; one the vehicle does not
+    have, of another type or out of range raises ParamFileError before anything flies.
+    The full set is recorded (attachment `autopilot.params`, metadata `params`) unless
+    `record_params` is False."""
     check_mission_flyable(mission, limits or FlightLimits(autopilot=autopilot or "px4"))
     wall_start = time.monotonic()
     out = Path(out)
@@ -568,6 +609,8 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                 story = _Story(system, telemetry, adapter, items, mission, deadlines, speedup, progress,
                                process_exit, watch)
                 story.before_arming = before_arming
+                story.param_request = params
+                story.recorder = recorder if (record_params or params is not None) else None
                 try:
                     try:
                         await story.run()
@@ -579,6 +622,10 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                         reason = str(error)
                         telemetry.event("error", reason)
                         await story.make_safe(error)
+                    except ParamFileError as error:   # bad input: nothing was flown
+                        reason = f"parameters: {error}"
+                        telemetry.event("error", reason)
+                        raise
                     except Exception as exc:  # a bug of the harness: the vehicle is made safe all the same
                         reason = f"internal error in step {story.step_under_way}: {type(exc).__name__}: {exc}"
                         telemetry.event("error", reason)

@@ -6,7 +6,7 @@ import math
 import pytest
 
 from flighttest.sim.autopilot import LANDED_ON_GROUND, Autopilot, Mode
-from flighttest.sim.config import SimConfig
+from flighttest.sim.config import SimConfig, SimConfigError
 from flighttest.sim.offline import local_waypoints
 from flighttest.sim.params import Param
 from flighttest.sim.smoothing import (Axis, AxisLimits, max_speed_from_distance, max_speed_in_turn,
@@ -126,6 +126,14 @@ def test_new_parameters_are_in_the_table():
     for name, value in {"MPC_JERK_AUTO": 4.0, "MPC_ACC_HOR": 3.0, "MPC_XY_TRAJ_P": 0.5, "MPC_XY_ERR_MAX": 2.0,
                         "MPC_Z_V_AUTO_UP": 3.0, "MPC_Z_V_AUTO_DN": 1.5, "MPC_TKO_RAMP_T": 3.0,
                         "MPC_YAWRAUTO_MAX": 60.0, "MPC_YAWRAUTO_ACC": 20.0, "MIS_YAW_ERR": 12.0,
-                        "NAV_ACC_RAD": 10.0, "RTL_DESCEND_ALT": 10.0, "RTL_LAND_DELAY": 0.0,
-                        "MPC_LAND_CRWL": 0.3, "COM_SPOOLUP_TIME": 1.0}.items():
+                        "NAV_ACC_RAD": 2.0, "RTL_DESCEND_ALT": 10.0, "RTL_RETURN_ALT": 30.0,
+                        "RTL_LAND_DELAY": 0.0, "MPC_LAND_CRWL": 0.3, "COM_SPOOLUP_TIME": 1.0,
+                        "SYS_AUTOSTART": 10040}.items():
         assert params[name].value == pytest.approx(value), name
+    assert len(params) >= 300
+    assert params["SYS_AUTOSTART"].is_int and not params["NAV_ACC_RAD"].is_int
+    # PX4 main dropped rc.mc_defaults' NAV_ACC_RAD 2 (June 2026): the definition's 10 m again.
+    main = Autopilot(SimConfig(vehicle="px4-sih-quadx", firmware="main")).params
+    assert main["NAV_ACC_RAD"].value == 10.0 and main["RTL_RETURN_ALT"].value == 30.0
+    with pytest.raises(SimConfigError, match="firmware"):
+        SimConfig(firmware="v9.9")

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .config import AUTOPILOTS, STREAM_BUDGET_HZ, VEHICLES, SimConfig, SimConfigError, parse_fault, parse_home, parse_param, parse_wind
+from .config import AUTOPILOTS, FIRMWARES, STREAM_BUDGET_HZ, VEHICLES, SimConfig, SimConfigError, parse_fault, parse_home, parse_param, parse_wind
 from .runner import main_ready_line, run
 
 
@@ -35,6 +35,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(ArduCopter modes, streams off until requested, mission item 0 = home)")
     parser.add_argument("--param", action="append", default=[],
                         help="NAME=VALUE: set an autopilot parameter at boot (as a defaults file does)")
+    parser.add_argument("--firmware", default="", choices=("", *sorted({f for fs in FIRMWARES.values() for f in fs})),
+                        help="the autopilot version whose parameter table it has (PX4: v1.16, the default, or main)")
     parser.add_argument("--map", default="", metavar="MAP.json",
                         help="a map whose polyhedra are solid: flying into one is a crash (a collision)")
     return parser
@@ -48,7 +50,7 @@ def parse_config(argv: list[str] | None = None) -> SimConfig:
                      faults=tuple(parse_fault(f) for f in args.fault), seed=args.seed,
                      autopilot=args.autopilot, params=tuple(parse_param(p) for p in args.param),
                      system_id=args.sysid, bind_port=args.bind_port, map_path=args.map,
-                     stream_budget_hz=args.stream_budget)
+                     stream_budget_hz=args.stream_budget, firmware=args.firmware)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,7 +18,7 @@ from .config import SimConfig
 from .dynamics import Setpoint, State
 from .energy import GRAVITY
 from .smoothing import Axis
-from .params import Param, default_params
+from .params import PX4_DEFAULT_VERSION, PX4_VERSIONS, Param, default_params
 from .px4_control import ControllerState, ControlGains, control
 from .vehicle import (  # noqa: F401  (re-exported: the link and tests import them from here)
     CRASH_SPEED_MS, DO_CHANGE_SPEED, LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF,
@@ -99,7 +99,12 @@ class Autopilot(SimVehicle):
 
     # ----------------------------------------------------------------- helpers
     def default_parameters(self) -> dict[str, Param]:
-        return default_params(self.profile)
+        return default_params(self.profile, self.config.firmware)
+
+    @property
+    def firmware_version(self) -> tuple[tuple[int, int, int], int]:
+        """AUTOPILOT_VERSION's (major, minor, patch) and FIRMWARE_VERSION_TYPE."""
+        return PX4_VERSIONS[self.config.firmware or PX4_DEFAULT_VERSION]
 
     def critical_state_of_charge(self) -> float:
         return self.param("BAT_CRIT_THR")

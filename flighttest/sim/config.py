@@ -12,6 +12,8 @@ from planner.vehicle import VEHICLES, VehicleProfile   # the planner budgets wit
 
 FAULT_KINDS = ("battery_low", "gps_loss", "link_loss", "motor_failure")
 AUTOPILOTS = ("px4", "ardupilot")   # the MAVLink personas (flighttest.sim.persona)
+# The versions whose parameter tables each persona holds (flighttest.sim.params).
+FIRMWARES = {"px4": ("v1.16", "main"), "ardupilot": ("4.7-dev",)}
 UPLINK_ONLY = 1.0   # link_loss `value` that cuts the uplink alone (the downlink keeps flowing)
 
 
@@ -118,6 +120,7 @@ class SimConfig:
     bind_port: int = 0              # the simulator's own UDP port; 0: any free one
     map_path: str = ""              # a map.json whose polyhedra are solid (flying into one is a crash)
     stream_budget_hz: float = STREAM_BUDGET_HZ   # wall messages/s of all periodic streams together
+    firmware: str = ""              # the autopilot version whose parameters it has ("": the latest release's)
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.home_lat_deg <= 90.0):
@@ -141,6 +144,9 @@ class SimConfig:
             raise SimConfigError(f"vehicle {self.vehicle!r} is unknown; known: {', '.join(VEHICLES)}")
         if self.autopilot not in AUTOPILOTS:
             raise SimConfigError(f"autopilot {self.autopilot!r} is not one of {', '.join(AUTOPILOTS)}")
+        if self.firmware and self.firmware not in FIRMWARES[self.autopilot]:
+            raise SimConfigError(f"firmware {self.firmware!r} is not one of {self.autopilot}'s "
+                                 f"{', '.join(FIRMWARES[self.autopilot])}")
         for name, value in self.params:
             if not (isinstance(name, str) and name and math.isfinite(value)):
                 raise SimConfigError(f"parameter {name!r} = {value!r} is not NAME = finite number")
@@ -245,6 +251,8 @@ def to_argv(config: SimConfig) -> list[str]:
     ]
     if config.map_path:
         argv += ["--map", config.map_path]
+    if config.firmware:
+        argv += ["--firmware", config.firmware]
     for name, value in config.params:
         argv += ["--param", f"{name}={value!r}"]
     for fault in config.faults:

@@ -429,8 +429,9 @@ class MavlinkLink:
             return mavlink.MAVLink_system_time_message(self.epoch_unix_us + self.time_usec, self.time_boot_ms)
         if msg_id == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             persona = self.persona
-            major, minor, patch = persona.version
-            sw = (major << 24) | (minor << 16) | (patch << 8) | persona.version_type
+            (major, minor, patch), version_type = getattr(self.ap, "firmware_version",
+                                                          (persona.version, persona.version_type))
+            sw = (major << 24) | (minor << 16) | (patch << 8) | version_type
             if persona is PX4:
                 return mavlink.MAVLink_autopilot_version_message(
                     persona.capabilities, sw, sw, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0x26ac, 0x0011,
@@ -600,7 +601,7 @@ class MavlinkLink:
     # ------------------------------------------------------------ parameters
     def _param_value(self, name: str, as_name: str | None = None) -> None:
         """PARAM_VALUE of `name` (called `as_name`: a later release's name for it)."""
-        names = list(self.ap.params)
+        index = self._param_index()
         param = self.ap.params[name]
         value = param.value
         if as_name is not None:
@@ -609,7 +610,13 @@ class MavlinkLink:
             value = _int_bits_as_float(param.value)
         kind = mavlink.MAV_PARAM_TYPE_INT32 if param.is_int and as_name is None else mavlink.MAV_PARAM_TYPE_REAL32
         self.send(mavlink.MAVLink_param_value_message(
-            (as_name or name).encode(), value, kind, len(names), names.index(name)))
+            (as_name or name).encode(), value, kind, len(index), index[name]))
+
+    def _param_index(self) -> dict[str, int]:
+        """Each parameter's index (the table's order, fixed from boot), as param_index says."""
+        if len(getattr(self, "_index", ())) != len(self.ap.params):
+            self._index = {name: i for i, name in enumerate(self.ap.params)}
+        return self._index
 
     def _param(self, m) -> None:
         kind = m.get_type()

@@ -1,83 +1,101 @@
-"""The PX4 persona's parameter table: PX4's own names and defaults for what MAVSDK's
-Action and Mission plugins read and write, and for everything the simulated PX4's
-automatic modes, controller, land detector and failsafes obey."""
+"""The PX4 persona's parameter table: every parameter a PX4 SITL vehicle has at run
+time, as PX4's own source makes it (flighttest/sim/data/px4-<version>-sihsim_quadx.params,
+made by `px4_param_table` from the parameter definitions, rc.mc_defaults, rcS's SITL
+settings and the SIH airframe file), the airframe limits of the profile over it, then
+this SITL's own settings. The simulated PX4's automatic modes, controller, land
+detector and failsafes read their values from it; the rest are carried so that a ground
+station sees (and can change) the full list a real vehicle has."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from functools import lru_cache
+from pathlib import Path
+
+from planner.paramfile import ParamValue, header_lines, read_params
 
 from .config import VehicleProfile
 
+Param = ParamValue   # the simulator's name for one table entry
 
-@dataclass(frozen=True)
-class Param:
-    value: float
-    is_int: bool = False   # INT32 on the wire (PX4 bytewise encoding), else REAL32
+DATA = Path(__file__).parent / "data"
+PX4_TABLES = {"v1.16": "px4-v1.16-sihsim_quadx.params", "main": "px4-main-sihsim_quadx.params"}
+PX4_DEFAULT_VERSION = "v1.16"   # the latest PX4 release the tables hold
+# AUTOPILOT_VERSION's flight_sw_version of each (main: the next release, in development).
+PX4_VERSIONS = {"v1.16": ((1, 16, 0), 255), "main": ((1, 17, 0), 0)}
+
+# What this SITL sets over the tables, as the references were flown (no RC: PX4 SITL's
+# rcS sets COM_RC_IN_MODE 1, the harness 4) and as its failsafe tests rely on (a data-link
+# loss returns: PX4's default NAV_DLL_ACT is 0, off).
+SITL_SETTINGS = {"COM_RC_IN_MODE": 4.0, "NAV_DLL_ACT": 2.0}
+# The model's own knobs that are not PX4 parameters in every version (main dropped
+# LNDMC_TRIG_TIME): the land detector's three 1/3 s stages.
+MODEL_ONLY = {"LNDMC_TRIG_TIME": ParamValue(1.0)}
 
 
-def default_params(profile: VehicleProfile) -> dict[str, Param]:
-    """PX4's multicopter defaults (its parameter definitions of main, Aug 2026, with
-    rc.mc_defaults applied: RTL_RETURN_ALT 30, RTL_DESCEND_ALT 10), with the limits that
-    are the airframe's from the profile. NAV_ACC_RAD is PX4's 10 m: a mission item's own
-    acceptance radius (param2) overrides it, but a return is accepted 10 m from home."""
-    floats = {
-        "MIS_TAKEOFF_ALT": 2.5,
-        "MIS_YAW_ERR": 12.0,             # deg: heading acceptance at a waypoint with a yaw
-        "MPC_TKO_SPEED": 1.5,
-        "MPC_TKO_RAMP_T": 3.0,
+class UnknownVersion(ValueError):
+    """No parameter table of that autopilot version; the message names the known ones."""
+
+
+@lru_cache(maxsize=None)
+def px4_table(version: str) -> tuple[tuple[str, ParamValue], ...]:
+    if version not in PX4_TABLES:
+        raise UnknownVersion(f"PX4 version {version!r} has no parameter table; known: {', '.join(PX4_TABLES)}")
+    return tuple(read_params(DATA / PX4_TABLES[version]).items())
+
+
+@lru_cache(maxsize=None)
+def px4_ranges(version: str) -> dict[str, tuple[float, float]]:
+    """NAME -> (min, max) of the definitions of that version (what PX4's docs state)."""
+    path = (DATA / PX4_TABLES[version]).with_suffix(".ranges")
+    ranges = {}
+    for line in path.read_text().splitlines():
+        if line and not line.startswith("#"):
+            name, lo, hi = line.split("\t")
+            ranges[name] = (float(lo), float(hi))
+    return ranges
+
+
+def px4_source(version: str) -> str:
+    """The table's origin, one line: version, commit and the files applied."""
+    lines = header_lines(DATA / PX4_TABLES[version])
+    return "; ".join(lines[:2])
+
+
+def airframe_limits(profile: VehicleProfile) -> dict[str, float]:
+    """The profile's limits in PX4's terms (px4-sih-quadx's equal the SIH table's)."""
+    return {
         "MPC_XY_CRUISE": profile.cruise_speed_ms,
         "MPC_XY_VEL_MAX": profile.max_speed_ms,
         "MPC_ACC_HOR": profile.max_accel_ms2,
         "MPC_ACC_UP_MAX": profile.max_vert_accel_ms2 + 1.0,
         "MPC_ACC_DOWN_MAX": profile.max_vert_accel_ms2,
         "MPC_JERK_AUTO": profile.jerk_ms3,
-        "MPC_XY_TRAJ_P": 0.5,
-        "MPC_XY_ERR_MAX": 2.0,
         "MPC_Z_VEL_MAX_UP": profile.max_climb_ms,
         "MPC_Z_VEL_MAX_DN": profile.max_descent_ms,
         "MPC_Z_V_AUTO_UP": profile.max_climb_ms,
         "MPC_Z_V_AUTO_DN": profile.max_descent_ms,
         "MPC_LAND_SPEED": profile.land_speed_ms,
-        "MPC_LAND_ALT1": 10.0,
-        "MPC_LAND_ALT2": 5.0,
-        "MPC_LAND_ALT3": 1.0,            # below it, with a distance sensor: MPC_LAND_CRWL
-        "MPC_LAND_CRWL": 0.3,
         "MPC_YAWRAUTO_MAX": profile.max_yaw_rate_dps,
         "MPC_YAWRAUTO_ACC": profile.max_yaw_accel_dps2,
         "MPC_TILTMAX_AIR": profile.max_tilt_deg,
-        "MPC_XY_P": 0.95,
-        "MPC_Z_P": 1.0,
-        "MPC_XY_VEL_P_ACC": 1.8,
-        "MPC_XY_VEL_I_ACC": 0.4,
-        "MPC_XY_VEL_D_ACC": 0.2,
-        "MPC_Z_VEL_P_ACC": 4.0,
-        "MPC_Z_VEL_I_ACC": 2.0,
-        "MPC_Z_VEL_D_ACC": 0.0,
-        "LNDMC_TRIG_TIME": 1.0,          # the land detector's three 1/3 s stages (not a PX4 parameter)
-        "LNDMC_Z_VEL_MAX": 0.25,
-        "NAV_ACC_RAD": 10.0,
-        "NAV_MC_ALT_RAD": 0.8,
-        "RTL_RETURN_ALT": 30.0,  # PX4's multicopter default (rc.mc_defaults), not the 60 of its table
-        "RTL_DESCEND_ALT": 10.0,
-        "RTL_MIN_DIST": 10.0,
-        "RTL_LAND_DELAY": 0.0,   # s at RTL_DESCEND_ALT before landing (0: land at once, < 0: never)
-        "COM_SPOOLUP_TIME": 1.0,
-        "COM_DISARM_LAND": 2.0,
-        "BAT_LOW_THR": 0.15,
-        "BAT_CRIT_THR": 0.07,
-        "BAT_EMERGEN_THR": 0.05,
+        "SYS_AUTOSTART": float(profile.px4_autostart),
     }
-    ints = {
-        "COM_RC_IN_MODE": 4,     # no RC: no RC-loss failsafe
-        "NAV_DLL_ACT": 2,        # data-link loss: return (PX4's default is 0, off; see docs)
-        "COM_DL_LOSS_T": 10,     # s of vehicle time without the ground station
-        "COM_LOW_BAT_ACT": 3,    # return at critical, land at emergency
-        "MPC_YAW_MODE": 0,       # heading toward the next waypoint
-        "RTL_CONE_ANG": 45,      # half-angle of the cone over home that lowers the return altitude
-        "NAV_RCL_ACT": 2,
-        "GF_ACTION": 2,          # geofence breach: 0 none, 1 warning, 2 hold, 3 return, 4 terminate, 5 land
-        "SYS_AUTOSTART": profile.px4_autostart,
-        "MAV_TYPE": 2,
-    }
-    params = {name: Param(value) for name, value in floats.items()}
-    params.update({name: Param(float(value), is_int=True) for name, value in ints.items()})
+
+
+def default_params(profile: VehicleProfile, version: str = "") -> dict[str, Param]:
+    """PX4 `version`'s run-time parameters (default: PX4_DEFAULT_VERSION) with the
+    profile's airframe limits and SITL_SETTINGS over them, sorted by name as PX4 lists
+    them. On v1.16: NAV_ACC_RAD 2 (rc.mc_defaults; main dropped that line in June 2026,
+    back to the definition's 10), RTL_RETURN_ALT 30, RTL_DESCEND_ALT 10."""
+    params = dict(px4_table(version or PX4_DEFAULT_VERSION))
+    for name, value in {**airframe_limits(profile), **SITL_SETTINGS}.items():
+        params[name] = ParamValue(value, params[name].is_int) if name in params else ParamValue(value)
+    for name, param in MODEL_ONLY.items():
+        params.setdefault(name, param)
     return dict(sorted(params.items()))
+
+
+def out_of_range(version: str, name: str, value: float) -> tuple[float, float] | None:
+    """The range `value` lies outside of for PX4 `version`'s `name`, or None."""
+    lo, hi = px4_ranges(version or PX4_DEFAULT_VERSION).get(name, (-math.inf, math.inf))
+    return None if lo <= value <= hi else (lo, hi)
