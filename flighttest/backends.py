@@ -107,7 +107,8 @@ def next_system_id() -> int:
 async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
                speedup: float = 1.0, instance: int = 0, vehicle: str = "mavic2-ea",
                wind=None, faults=(), autopilot: str = "px4", params=(),
-               log_path=None, map_path=None, stream_share: float = 1.0) -> AsyncIterator[SitlUrl]:
+               log_path=None, map_path=None, stream_share: float = 1.0,
+               firmware: str = "") -> AsyncIterator[SitlUrl]:
     """Run a SITL for the duration of the block and yield the MAVSDK URL to fly
     (pass its `process_exit` to `fly_mission` so a dead simulator is told from a lost link).
 
@@ -119,10 +120,11 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
     quoted when it dies) and `map_path` (a map.json whose polyhedra the simulator makes
     solid: flying into one is a crash) and `stream_share` (the fraction of one ground
     station's telemetry intake this vehicle may take: 1/K for each of K vehicles flown
-    at once from one process) apply to the embedded simulator only."""
+    at once from one process) and `firmware` (the autopilot version whose parameter
+    table it has) apply to the embedded simulator only."""
     if backend == "embedded":
         async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path, map_path,
-                             stream_share) as url:
+                             stream_share, firmware) as url:
             yield url
     elif backend in CONTAINERS:
         async with _container(CONTAINERS[backend], home, speedup, instance) as url:
@@ -139,7 +141,7 @@ def simulator_log(mcap_path) -> Path:
 
 @asynccontextmanager
 async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path,
-                    map_path, stream_share) -> AsyncIterator[SitlUrl]:
+                    map_path, stream_share, firmware="") -> AsyncIterator[SitlUrl]:
     from .sim import SimConfig, Wind, start_sitl  # the simulator is only needed here
     from .sim.config import STREAM_BUDGET_HZ
 
@@ -151,7 +153,8 @@ async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log
                        wind=wind or Wind(), faults=tuple(faults), autopilot=autopilot,
                        params=embedded_boot_params(autopilot) + tuple(params),
                        map_path=str(map_path) if map_path else "",
-                       stream_budget_hz=STREAM_BUDGET_HZ * min(1.0, max(stream_share, 0.01)))
+                       stream_budget_hz=STREAM_BUDGET_HZ * min(1.0, max(stream_share, 0.01)),
+                       firmware=firmware)
     process = await asyncio.to_thread(start_sitl, config, log_path=log_path)  # waits for its READY line
     try:
         yield SitlUrl(process.url, process.exit_reason, system_id, process.pid)

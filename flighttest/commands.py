@@ -33,9 +33,11 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
     from .backends import BackendUnavailable
     from .connection import BadUrl
+    from planner.paramfile import ParamFileError
+
     from .operation_flight import OperationError
 
-    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError
+    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError, ParamFileError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -78,8 +80,56 @@ def register(sub: argparse._SubParsersAction) -> None:
     fly.add_argument("--max-distance", type=float, default=DEFAULT_MAX_DISTANCE_M, metavar="M",
                      help="refuse a mission with a position farther than this from home, m "
                           f"(default {DEFAULT_MAX_DISTANCE_M:g})")
+    add_params_options(fly)
     fly.set_defaults(func=run_fly)
     register_fly_operation(sub)
+
+
+def add_params_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", type=Path, default=None, metavar="FILE",
+                        help="a parameter file (QGroundControl .params or ArduPilot .parm) set on the "
+                             "vehicle before the upload (embedded or by URL); the recording shows them. "
+                             "A name the vehicle lacks, a wrong type or a value out of range: exit 2, "
+                             "nothing flown")
+    parser.add_argument("--params-ignore-unknown", action="store_true",
+                        help="with --params: skip (and count) the names the vehicle does not have, "
+                             "as for a full dump from another version")
+    parser.add_argument("--firmware", default="", metavar="VERSION",
+                        help="embedded: the autopilot version whose parameter table it has "
+                             "(PX4: v1.16, the default, or main)")
+
+
+def param_request(args: argparse.Namespace):
+    """--params, checked now against the embedded vehicle's own table (so bad input
+    starts nothing); for an autopilot by URL against its list once connected."""
+    if args.params is None:
+        if args.params_ignore_unknown:
+            raise FlyInputError("--params-ignore-unknown goes with --params FILE")
+        return None
+    from .param_sync import ParamRequest
+    from .sim.params import PX4_DEFAULT_VERSION, px4_ranges
+
+    ranges = {"px4": px4_ranges(args.firmware if args.firmware in ("v1.16", "main") else PX4_DEFAULT_VERSION)}
+    request = ParamRequest.from_file(args.params, ignore_unknown=args.params_ignore_unknown, ranges=ranges)
+    if args.sitl == "embedded":
+        autopilot = args.autopilot or "px4"
+        request.check(embedded_table(args.vehicle, autopilot, args.firmware), autopilot)
+    return request
+
+
+def embedded_table(vehicle: str, autopilot: str, firmware: str = ""):
+    """The parameters an embedded vehicle boots with (its persona's table and boot file)."""
+    from .backends import embedded_boot_params
+    from .sim import SimConfig
+    from .sim.config import SimConfigError
+    from .sim.persona import persona_for
+
+    try:
+        config = SimConfig(vehicle=vehicle, autopilot=autopilot, firmware=firmware,
+                           params=embedded_boot_params(autopilot))
+    except SimConfigError as exc:
+        raise FlyInputError(str(exc)) from None
+    return persona_for(config).make_autopilot(config).params
 
 
 def register_fly_operation(sub: argparse._SubParsersAction) -> None:
@@ -262,6 +312,7 @@ def run_fly(args: argparse.Namespace) -> int:
     trees, attachments = _read_map(args.map)
     attachments.update(_read_targets(args.targets))
     _check_sitl_options(args)
+    params = param_request(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     out = writable_output(args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap")
     console = Console(stderr=True)
@@ -273,13 +324,14 @@ def run_fly(args: argparse.Namespace) -> int:
         async with sitl(args.sitl, home=home, speedup=args.speedup, instance=args.instance,
                         vehicle=args.vehicle, wind=wind, faults=faults,
                         autopilot=args.autopilot or "px4", log_path=simulator_log(out),
-                        map_path=args.map) as url:
+                        map_path=args.map, firmware=args.firmware) as url:
             with ProgressDisplay(console) as display:
                 return await fly_mission(mission, url=url, out=out, autopilot=args.autopilot,
                                          attachments=attachments, metadata=metadata,
                                          speedup=args.speedup, progress=display,
                                          process_exit=url.process_exit, limits=limits,
-                                         trees=trees, body_radius_m=body_radius_m(args.sitl, args.vehicle))
+                                         trees=trees, body_radius_m=body_radius_m(args.sitl, args.vehicle),
+                                         params=params)
 
     try:
         result = interrupts.run(fly())
