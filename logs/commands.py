@@ -125,7 +125,7 @@ def _report(args: argparse.Namespace) -> int:
 def _report_with(args: argparse.Namespace, figures) -> int:
     from .html_report import write_html
     from .operation_review import format_operation, write_operation_report
-    from .report import TABLE_5_3, format_table, format_targets, write_report
+    from .report import TABLE_5_3, format_table, format_targets, parameter_table, write_report
 
     operation = _operation(args)
     summaries = ([r.summary for r in operation.rows if r.summary is not None] if operation is not None
@@ -136,6 +136,7 @@ def _report_with(args: argparse.Namespace, figures) -> int:
         print(preface)
     print(format_table(summaries, seed))
     print(format_targets(summaries))
+    print(parameter_table(summaries))
     try:
         paths = write_operation_report(operation, args.out) if operation is not None else {}
         paths.update(write_report(summaries, args.out, seed_reference=seed, figures=figures))

@@ -22,10 +22,13 @@ import zstandard
 from flighttest.schemas import TOPICS, VIEWER_TOPICS
 from planner.camera import Camera, camera_from_record
 from planner.mapfile import loads_map
+from planner.paramfile import ParamFileError, read_params
 from planner.proxy import ProxyError, ProxyMap
 
 from .errors import LogError
 from .targets import Target, loads_targets
+
+PARAMS_ATTACHMENT = "autopilot.params"   # the shared contract's name (flighttest.param_sync)
 
 # The topics the contract defines; a file with none of them is not a flight recording.
 MCAP_MAGIC = b"\x89MCAP0\r\n"
@@ -101,6 +104,18 @@ class FlightLog:
         """A short name for tables: the algorithm, else the mission name, else the file."""
         flight = self.flight
         return flight.get("algorithm") or flight.get("mission_name") or self.path.stem
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        """The autopilot's parameters as recorded (the `autopilot.params` attachment, QGC
+        .params text: the shared contract), {} when absent or unreadable."""
+        raw = self.attachments.get(PARAMS_ATTACHMENT)
+        if not raw:
+            return {}
+        try:
+            return {name: p.value for name, p in read_params(raw.decode("utf-8", "replace")).items()}
+        except ParamFileError:
+            return {}
 
     def events(self, name: str) -> np.ndarray:
         """Vehicle times (s) of every /flight/event `name`."""

@@ -109,6 +109,7 @@ class FlightSummary:
     # What happened, in time order: (vehicle time, level, text) of the harness's events
     # ("event: detail", level "warn" for failures) and the autopilot's status texts.
     texts: tuple[tuple[float, str, str], ...] = ()
+    parameters: dict = dataclasses.field(default_factory=dict)   # the autopilot's, as recorded
 
     @property
     def degraded(self) -> bool:
@@ -209,7 +210,7 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
     clearance = track_clearance(log, proxy) if proxy is not None and proxy.polyhedra else None
     summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
                             tuple(warnings), series, planned, proxy, log.outcome, gaps, dri_source, clearance,
-                            dict(log.flight), flight_texts(log))
+                            dict(log.flight), flight_texts(log), dict(log.parameters))
     if summary.degraded:
         longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
         warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"
@@ -377,6 +378,16 @@ def format_targets(summaries: Sequence[FlightSummary]) -> str:
         "R recognizable, I identifiable\n")
 
 
+def parameter_table(summaries: Sequence[FlightSummary]) -> str:
+    """The parameters that differ between the flights (logs.param_diff)."""
+    from .param_diff import format_param_differences
+    cols = _columns(summaries)
+    labels = [s.label for s in cols]
+    if len(set(labels)) < len(labels):   # the same mission flown twice: tell them by file
+        labels = [s.path.stem for s in cols]
+    return format_param_differences(labels, [s.parameters for s in cols])
+
+
 def write_report(summaries: Sequence[FlightSummary], out_dir: Path, *,
                  seed_reference: dict | None = None, figures=None) -> dict[str, Path]:
     """table.txt / table.csv / table.json, targets.txt / targets.csv, and the plots
@@ -401,6 +412,8 @@ def write_report(summaries: Sequence[FlightSummary], out_dir: Path, *,
     paths["table.json"].write_text(json.dumps(
         {"rows": rows, "flights": [s.as_dict() for s in _columns(summaries)]}, indent=1, default=str))
     paths["targets.txt"].write_text(format_targets(summaries))
+    paths["parameters.txt"] = out_dir / "parameters.txt"
+    paths["parameters.txt"].write_text(parameter_table(summaries))
     with paths["targets.csv"].open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["flight", "group", "target", "kind", "occlusion", "pixels", "box_w_px",

@@ -168,6 +168,12 @@ def test_recording_holds_the_full_parameter_set_and_fly_params_changes_it(plan, 
     assert params["NAV_ACC_RAD"].value == 4.0 and params["RTL_RETURN_ALT"].value == 35.0
     events = [e["detail"] for e in recording.topic("/flight/event") if e["event"] == "parameters"]
     assert events and "2 given, 2 changed" in events[0]
+    # report lists what differs between the two flights, and only that.
+    assert main(["report", str(plain), str(changed), "--out", str(tmp_path / "report")]) == 0
+    table = (tmp_path / "report" / "parameters.txt").read_text()
+    assert "parameters that differ (2)" in table
+    rows = {line.split()[0]: line.split()[1:] for line in table.splitlines()[2:]}
+    assert rows == {"NAV_ACC_RAD": ["2", "4"], "RTL_RETURN_ALT": ["30", "35"]}
     # Extract writes the set out as it was recorded.
     out_dir = tmp_path / "extract"
     assert main(["extract", str(changed), "--out", str(out_dir)]) == 0
