@@ -19,7 +19,7 @@ progress step. Where the track never comes that close, the progress step itself 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -41,6 +41,40 @@ DESCENT_MARGIN_M = 1.0
 # The leg fit needs the shortest and longest leg this far apart (share of the longest).
 LEG_FIT_MIN_SPREAD = 0.2
 WHOLE, TAKEOFF, LEGS, RTL, LANDING = "whole mission", "takeoff", "waypoint legs", "rtl", "landing"
+# The parts of RTL (climb: to the return's height; return: along it to over home) and of
+# the landing (descent: down to DESCEND_ALT_M above the landing point, RTL_DESCEND_ALT /
+# LAND_ALT_LOW_M where recorded; touchdown: the slow rest), and the time spent within
+# DEFAULT_ACCEPTANCE_M of the waypoints (braking, holds, acceptance): shown, not judged.
+RTL_CLIMB, RTL_RETURN, RTL_DESCENT, TOUCHDOWN, ACCEPTANCE = (
+    "rtl climb", "rtl return", "rtl descent", "touchdown", "waypoint acceptance")
+DESCEND_ALT_M = 10.0
+# What each phase depends on, in each autopilot's parameters (the embedded model reads
+# these; flighttest.sim.autopilot and .arducopter).
+PHASE_PARAMETERS = {
+    TAKEOFF: {"px4": ("MIS_TAKEOFF_ALT", "MPC_TKO_SPEED", "MPC_TKO_RAMP_T", "COM_SPOOLUP_TIME", "NAV_MC_ALT_RAD"),
+              "ardupilot": ("PILOT_TKOFF_ALT", "WPNAV_SPEED_UP", "WPNAV_ACCEL_Z", "MOT_SPOOL_TIME",
+                            "TKOFF_SLEW_TIME", "PSC_JERK_D")},
+    LEGS: {"px4": ("MPC_XY_CRUISE", "MPC_ACC_HOR", "MPC_JERK_AUTO", "MPC_XY_TRAJ_P", "MPC_Z_V_AUTO_UP",
+                   "MPC_Z_V_AUTO_DN", "MPC_YAWRAUTO_MAX"),
+           "ardupilot": ("WPNAV_SPEED", "WPNAV_ACCEL", "WPNAV_JERK", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN",
+                         "WPNAV_ACCEL_Z")},
+    ACCEPTANCE: {"px4": ("NAV_ACC_RAD", "NAV_MC_ALT_RAD", "MIS_YAW_ERR"),
+                 "ardupilot": ("WPNAV_RADIUS", "WP_RADIUS_M")},
+    RTL_CLIMB: {"px4": ("RTL_RETURN_ALT", "RTL_CONE_ANG", "RTL_MIN_DIST", "MPC_Z_V_AUTO_UP"),
+                "ardupilot": ("RTL_ALT_M", "RTL_CLIMB_MIN_M", "RTL_CONE_SLOPE", "WPNAV_SPEED_UP")},
+    RTL_RETURN: {"px4": ("MPC_XY_CRUISE", "MPC_ACC_HOR", "NAV_ACC_RAD"),
+                 "ardupilot": ("RTL_SPEED_MS", "WPNAV_SPEED", "WPNAV_ACCEL")},
+    RTL_DESCENT: {"px4": ("RTL_DESCEND_ALT", "MPC_Z_V_AUTO_DN", "RTL_LAND_DELAY"),
+                  "ardupilot": ("RTL_LOIT_TIME", "WPNAV_SPEED_DN", "LAND_SPD_HIGH_MS", "LAND_ALT_LOW_M")},
+    TOUCHDOWN: {"px4": ("MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_LAND_ALT2", "MPC_LAND_ALT3", "MPC_LAND_CRWL",
+                        "COM_DISARM_LAND"),
+                "ardupilot": ("LAND_SPD_MS", "LAND_ALT_LOW_M", "DISARM_DELAY")},
+}
+PHASE_PARAMETERS[RTL] = {a: PHASE_PARAMETERS[RTL_CLIMB][a] + PHASE_PARAMETERS[RTL_RETURN][a]
+                         for a in ("px4", "ardupilot")}
+PHASE_PARAMETERS[LANDING] = {a: PHASE_PARAMETERS[RTL_DESCENT][a] + PHASE_PARAMETERS[TOUCHDOWN][a]
+                             for a in ("px4", "ardupilot")}
+BATTERY_TOL_POINTS = 1.0   # battery left at landing, percentage points
 # What within() judges at the phase tolerance; single legs (a few seconds each, timed
 # at the telemetry rate) only when asked for with leg_tol.
 JUDGED_PHASES = (TAKEOFF, LEGS, RTL, LANDING)
@@ -88,6 +122,7 @@ class FlightFidelity:
     cross_track_rms_m: float | None
     cross_track_max_m: float | None
     warnings: tuple[str, ...] = ()
+    battery_landed_pct: float | None = None   # battery left at landing (the last sample by then)
 
     def phase(self, name: str) -> Phase | None:
         return next((p for p in self.phases if p.name == name), None)
@@ -122,6 +157,20 @@ class FidelityReport:
     reference: FlightFidelity
     candidate: FlightFidelity
     warnings: tuple[str, ...] = ()
+    # The autopilots' parameters (recorded; the reference's may come from beside it).
+    reference_params: dict = field(default_factory=dict)
+    candidate_params: dict = field(default_factory=dict)
+    autopilot: str = "px4"
+
+    def phase_parameters(self) -> list[tuple[str, list[tuple[str, float | None, float | None]]]]:
+        """Each phase with the parameters it depends on: (name, reference, candidate)."""
+        rows = []
+        for row in self.phases:
+            names = PHASE_PARAMETERS.get(row.name, {}).get(self.autopilot, ())
+            if names:
+                rows.append((row.name, [(n, self.reference_params.get(n), self.candidate_params.get(n))
+                                        for n in names]))
+        return rows
 
     @property
     def phases(self) -> tuple[Comparison, ...]:
@@ -139,6 +188,7 @@ class FidelityReport:
                 Comparison("mean ground speed", "m/s", r.mean_ground_speed_ms, c.mean_ground_speed_ms),
                 Comparison("leg fit overhead", "s", *(f.overhead_s if f else None for f in (r.leg_fit, c.leg_fit))),
                 Comparison("leg fit speed", "m/s", *(f.speed_ms if f else None for f in (r.leg_fit, c.leg_fit))),
+                Comparison("battery at landing", "%", r.battery_landed_pct, c.battery_landed_pct),
                 Comparison("cross-track RMS", "m", r.cross_track_rms_m, c.cross_track_rms_m),
                 Comparison("cross-track max", "m", r.cross_track_max_m, c.cross_track_max_m)]
         n = max(len(r.closest_approach_m), len(c.closest_approach_m))
@@ -157,13 +207,22 @@ class FidelityReport:
         checks = [(row, tolerances.get(row.name, leg_tol)) for row in self.phases]
         checks = [(row, tol) for row, tol in checks if tol is not None]
         checks.append((by_name["distance"], distance_tol))
-        return [line for row, tol in checks if (line := _failure(row, tol))]
+        failures = [line for row, tol in checks if (line := _failure(row, tol))]
+        battery = by_name["battery at landing"]
+        if battery.reference is not None and battery.candidate is not None \
+                and abs(battery.candidate - battery.reference) > BATTERY_TOL_POINTS:
+            failures.append(f"battery at landing: candidate {battery.candidate:.1f} % vs reference "
+                            f"{battery.reference:.1f} % (tolerance ±{BATTERY_TOL_POINTS:g} point)")
+        return failures
 
     def as_dict(self) -> dict:
         return {"reference": self.reference.as_dict(), "candidate": self.candidate.as_dict(),
                 "phases": [row.as_dict() for row in self.phases],
                 "measures": [row.as_dict() for row in self.measures],
-                "failures": self.within(), "warnings": list(self.warnings)}
+                "failures": self.within(), "warnings": list(self.warnings),
+                "phase_parameters": [{"phase": name, "parameters": [
+                    {"name": n, "reference": a, "candidate": b} for n, a, b in params]}
+                    for name, params in self.phase_parameters()]}
 
     def table(self) -> str:
         """Side by side: phase | reference s | candidate s | ratio, then the other measures."""
@@ -179,11 +238,21 @@ class FidelityReport:
         for row in self.measures:
             lines.append(_row(f"{row.name} ({row.unit})", _num(row.reference, 2), _num(row.candidate, 2),
                               _num(row.ratio, 3)))
+        by_phase = self.phase_parameters()
+        if by_phase:
+            lines += ["", "what each phase depends on (reference / candidate parameter values):"]
+            for name, params in by_phase:
+                cells = [f"{n} {_value(a)}" + ("" if a == b else f"/{_value(b)}") for n, a, b in params]
+                lines.append(f"  {name}: " + ", ".join(cells))
         failures = self.within()
         lines += ["", "within default tolerances" if not failures else
                   f"outside default tolerances ({len(failures)}):", *(f"  {f}" for f in failures)]
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
+
+
+def _value(value: float | None) -> str:
+    return "?" if value is None else f"{value:g}"
 
 
 def _row(name: str, a: str, b: str, c: str) -> str:
@@ -314,11 +383,74 @@ def _phases(log: FlightLog, window: FlightWindow, items: tuple[PlannedItem, ...]
         warnings.append("no landing recorded: no RTL or landing phase")
     elif items[-1].command == NAV_RTL:
         descent_s, source = _descent_start(log, last, window.landing_s)
+        climbed_s = _climb_end(log, last, descent_s)
+        low_s = _below(log, descent_s, window.landing_s, descend_alt_m(log))
         phases += [Phase(RTL, last, descent_s, source),
-                   Phase(LANDING, descent_s, window.landing_s, window.source)]
+                   Phase(RTL_CLIMB, last, climbed_s, "to within 1 m of the return's highest point"),
+                   Phase(RTL_RETURN, climbed_s, descent_s, source),
+                   Phase(LANDING, descent_s, window.landing_s, window.source),
+                   Phase(RTL_DESCENT, descent_s, low_s, f"down to {descend_alt_m(log):g} m above the landing"),
+                   Phase(TOUCHDOWN, low_s, window.landing_s, window.source)]
     elif items[-1].command == NAV_LAND:
-        phases.append(Phase(LANDING, last, window.landing_s, window.source))
+        low_s = _below(log, last, window.landing_s, descend_alt_m(log))
+        phases += [Phase(LANDING, last, window.landing_s, window.source),
+                   Phase(RTL_DESCENT, last, low_s, f"down to {descend_alt_m(log):g} m above the landing"),
+                   Phase(TOUCHDOWN, low_s, window.landing_s, window.source)]
+    dwell = _acceptance_s(t, xyz, waypoints, legs)
+    if dwell is not None:
+        phases.append(Phase(ACCEPTANCE, 0.0, dwell, f"time within {DEFAULT_ACCEPTANCE_M:g} m of the waypoints"))
     return [*phases, whole], legs
+
+
+def descend_alt_m(log: FlightLog) -> float:
+    """Where the final descent slows: the recorded RTL_DESCEND_ALT (PX4) or
+    LAND_ALT_LOW_M (ArduCopter), else DESCEND_ALT_M."""
+    params = log.parameters
+    for name in ("RTL_DESCEND_ALT", "LAND_ALT_LOW_M"):
+        if params.get(name, 0.0) > 0:
+            return float(params[name])
+    return DESCEND_ALT_M
+
+
+def _climb_end(log: FlightLog, after_s: float, until_s: float) -> float:
+    """The first moment of the return within DESCENT_MARGIN_M of its highest point."""
+    t, xyz = local_track(log)
+    inside = np.flatnonzero((t > after_s) & (t <= until_s))
+    if not len(inside):
+        return until_s
+    z = xyz[inside, 2]
+    return float(t[inside[np.flatnonzero(z >= z.max() - DESCENT_MARGIN_M)[0]]])
+
+
+def _below(log: FlightLog, after_s: float, until_s: float, height_m: float) -> float:
+    """The first moment after `after_s` within `height_m` above where it landed."""
+    t, xyz = local_track(log)
+    inside = np.flatnonzero((t > after_s) & (t <= until_s))
+    if not len(inside):
+        return until_s
+    ground = xyz[inside[-1], 2]
+    low = inside[np.flatnonzero(xyz[inside, 2] - ground <= height_m)]
+    return float(t[low[0]]) if len(low) else until_s
+
+
+def _acceptance_s(t, xyz, waypoints, legs) -> float | None:
+    """Seconds spent within DEFAULT_ACCEPTANCE_M of each waypoint during its leg and the
+    next (the vehicle braking into it, holding and leaving it), summed."""
+    if not legs:
+        return None
+    total = 0.0
+    for k, (start, end) in enumerate(legs):
+        wp = waypoints[k]
+        if wp.xyz is None:
+            continue
+        stop = legs[k + 1][1] if k + 1 < len(legs) else end
+        window = (t > start) & (t <= stop)
+        near = window & (np.linalg.norm(xyz - np.asarray(wp.xyz), axis=1) <= DEFAULT_ACCEPTANCE_M)
+        idx = np.flatnonzero(near)
+        if len(idx) > 1:
+            dt = np.diff(t)
+            total += float(np.sum(dt[idx[:-1]][near[idx[:-1] + 1]]))
+    return total
 
 
 def ground_speed(log: FlightLog) -> tuple[np.ndarray, np.ndarray]:
@@ -392,15 +524,29 @@ def analyse(log: FlightLog) -> FlightFidelity:
     rms = float(np.sqrt(np.mean(off_track ** 2))) if len(off_track) else None
     worst = float(off_track.max()) if len(off_track) else None
     return FlightFidelity(str(log.path), describe(log), tuple(phases), metrics.distance_m, peak, mean,
-                          lengths, fit, closest, rms, worst, tuple(warnings))
+                          lengths, fit, closest, rms, worst, tuple(warnings), battery_at_landing(log, window))
 
 
-def compare(reference: FlightLog, candidate: FlightLog) -> FidelityReport:
+def battery_at_landing(log: FlightLog, window: FlightWindow) -> float | None:
+    """The battery's remaining percentage as last reported by the landing."""
+    ch = log.channel("/vehicle/battery")
+    if ch is None or "remaining_pct" not in ch:
+        return None
+    pct = np.asarray(ch["remaining_pct"], dtype=float)
+    ok = np.flatnonzero(np.isfinite(pct) & (ch.t <= window.landing_s))
+    return float(pct[ok[-1]]) if len(ok) else None
+
+
+def compare(reference: FlightLog, candidate: FlightLog, *,
+            reference_params: dict[str, float] | None = None) -> FidelityReport:
     """How `candidate` flew the mission compared with `reference` (ratios candidate /
-    reference)."""
+    reference). `reference_params`: the reference autopilot's parameters where the
+    recording has none of its own."""
     ref, cand = analyse(reference), analyse(candidate)
     warnings = [f"reference: {w}" for w in ref.warnings] + [f"candidate: {w}" for w in cand.warnings]
     if len(ref.leg_lengths_m) != len(cand.leg_lengths_m) or not np.allclose(
             ref.leg_lengths_m, cand.leg_lengths_m, atol=0.5):
         warnings.append("the two recordings carry different missions: legs compared by number only")
-    return FidelityReport(ref, cand, tuple(warnings))
+    autopilot = "ardupilot" if reference.flight.get("autopilot", "").lower() == "ardupilot" else "px4"
+    return FidelityReport(ref, cand, tuple(warnings), reference.parameters or dict(reference_params or {}),
+                          candidate.parameters, autopilot)

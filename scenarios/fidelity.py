@@ -22,6 +22,7 @@ from flighttest import interrupts
 from flighttest.backends import CONTAINERS, backend_name, simulator_log, sitl
 from flighttest.connection import check_url
 from flighttest.flight import FlightResult, fly_mission
+from flighttest.param_sync import ATTACHMENT, ParamRequest
 from flighttest.progress import ProgressDisplay, flight_summary, summary_table
 from logs.errors import LogError
 from logs.fidelity import FidelityReport, compare
@@ -30,6 +31,7 @@ from logs.flightlog import KNOWN_TOPICS, MCAP_MAGIC, FlightLog, read_flight
 from logs.track import home_origin
 from planner.mission import Mission
 from planner.missionfile import read_plan
+from planner.paramfile import ParamFileError, header_lines, read_param_lines
 
 # The candidate's profile when --embedded is not given: the one modelled on the reference
 # autopilot's SITL airframe (PX4 SIH's quadrotor, ArduPilot SITL's `--model +` quad), once
@@ -54,6 +56,8 @@ class Target:
     vehicle: str
     speedup: float
     autopilot: str = "px4"     # the embedded simulator's persona
+    params: ParamRequest | None = None   # set before the upload (the reference's own)
+    firmware: str = ""         # the embedded parameter table's version
 
     @property
     def description(self) -> str:
@@ -104,9 +108,48 @@ def recorded_autopilot(log: FlightLog) -> str:
     return "ardupilot" if log.flight.get("autopilot", "").lower() == "ardupilot" else "px4"
 
 
-def candidate_target(request: FidelityRequest, autopilot: str, speedup: float) -> Target:
+def candidate_target(request: FidelityRequest, autopilot: str, speedup: float,
+                     params: "ReferenceParams | None" = None) -> Target:
     profile = checked_profile(request.embedded, "--embedded") if request.embedded else default_profile(autopilot)
-    return Target("candidate", "embedded", profile, speedup, autopilot)
+    if params is None:
+        return Target("candidate", "embedded", profile, speedup, autopilot)
+    return Target("candidate", "embedded", profile, speedup, autopilot, params.request, params.firmware)
+
+
+@dataclass(frozen=True)
+class ReferenceParams:
+    """The reference autopilot's parameters, to apply to the candidate before it flies:
+    `request` sets them (names the embedded model lacks are skipped), `firmware` the
+    embedded table of that version, `source` says where they came from."""
+
+    request: ParamRequest
+    firmware: str
+    source: str
+    values: dict
+
+
+SIDECAR = "autopilot.params"   # beside a reference recorded before recordings carried their set
+
+
+def reference_parameters(log: FlightLog, path: Path) -> ReferenceParams | None:
+    """The reference's parameter set: its own attachment (what the harness read over
+    MAVLink before takeoff), else an `autopilot.params` file beside it (the README there
+    says how it was made), else None."""
+    if ATTACHMENT in log.attachments:
+        text, source = log.attachments[ATTACHMENT].decode("utf-8", "replace"), f"{path.name}:{ATTACHMENT}"
+        version = log.metadata.get("params", {}).get("version", "")
+    elif (path.parent / SIDECAR).is_file():
+        text, source = (path.parent / SIDECAR).read_text(), str(path.parent / SIDECAR)
+        version = " ".join(header_lines(text)[:1])
+    else:
+        return None
+    try:
+        lines = tuple(read_param_lines(text))
+    except ParamFileError as exc:
+        raise FidelityError(f"{source}: {exc}") from None
+    request = ParamRequest(source, lines, ignore_unknown=True)
+    firmware = "main" if ("main" in version or version.startswith("1.17")) else ""
+    return ReferenceParams(request, firmware, source, {p.name: p.value for p in lines})
 
 
 def checked_profile(name: str, option: str) -> str:
@@ -187,12 +230,13 @@ async def fly_target(target: Target, mission: Mission, home: tuple[float, float,
     metadata = {"backend": backend_name(target.backend), "vehicle_profile": target.vehicle,
                 "fidelity_role": target.role}
     # The embedded simulator's only:
-    profile = {"vehicle": target.vehicle, "autopilot": target.autopilot} if target.vehicle else {}
+    profile = {"vehicle": target.vehicle, "autopilot": target.autopilot,
+               "firmware": target.firmware} if target.vehicle else {}
     async with sitl(target.backend, home=home, speedup=target.speedup, log_path=simulator_log(out),
                     **profile) as url:
         with ProgressDisplay(console) as display:
             result = await fly_mission(mission, url=url, out=out, metadata=metadata, speedup=target.speedup,
-                                       progress=display, process_exit=url.process_exit)
+                                       progress=display, process_exit=url.process_exit, params=target.params)
     console.print(summary_table(flight_summary(result), title=f"{target.role}: {mission.name}"))
     return result
 
@@ -227,6 +271,7 @@ def run_fidelity(request: FidelityRequest) -> int:
         reference = None
         reference_path = request.source
         written = [out_dir / "mission.plan"]
+        ref_params = reference_parameters(reference_log, request.source)
     else:
         if request.against is None:
             raise FidelityError("a plan needs a reference to fly on: --against URL|embedded:PROFILE|px4|ardupilot")
@@ -237,20 +282,32 @@ def run_fidelity(request: FidelityRequest) -> int:
         home = (mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m)
         reference_path = out_dir / "reference.mcap"
         written = []
+        ref_params = None
 
     async def fly_all() -> list[FlightResult]:
         results = []
         if reference is not None:
             results.append(await fly_target(reference, mission, home, reference_path, console))
         # The candidate speaks as the reference autopilot did, unless told otherwise.
-        autopilot = explicit_autopilot or recorded_autopilot(read_flight(reference_path))
-        candidate = candidate_target(request, autopilot, speedup)
+        nonlocal ref_params
+        flown = read_flight(reference_path)
+        autopilot = explicit_autopilot or recorded_autopilot(flown)
+        if ref_params is None:   # a reference flown just now records its own set
+            ref_params = reference_parameters(flown, reference_path)
+        if ref_params is not None:
+            console.print(f"the candidate gets the reference's parameters: {ref_params.source} "
+                          f"({len(ref_params.values)})", highlight=False, soft_wrap=True)
+        else:
+            console.print("the reference carries no parameter set: the candidate flies on its profile's own",
+                          highlight=False)
+        candidate = candidate_target(request, autopilot, speedup, ref_params)
         results.append(await fly_target(candidate, mission, home, out_dir / "candidate.mcap", console))
         return results
 
     results = interrupts.run(fly_all())   # SIGTERM/SIGHUP stop it as Ctrl-C does
     reference_log, candidate_log = read_flight(reference_path), read_flight(out_dir / "candidate.mcap")
-    report = compare(reference_log, candidate_log)
+    report = compare(reference_log, candidate_log,
+                     reference_params=ref_params.values if ref_params is not None else None)
     print(report.table())
     paths = write_outputs(report, reference_log, candidate_log, out_dir)
     print(f"\nfolder: {out_dir}")

@@ -16,7 +16,7 @@ from . import dynamics, px4_auto
 from .camera import SimCamera
 from .config import SimConfig
 from .dynamics import Setpoint, State
-from .energy import GRAVITY
+from .energy import GRAVITY, discharge
 from .smoothing import Axis
 from .params import PX4_DEFAULT_VERSION, PX4_VERSIONS, Param, default_params
 from .px4_control import ControllerState, ControlGains, control
@@ -105,6 +105,21 @@ class Autopilot(SimVehicle):
     def firmware_version(self) -> tuple[tuple[int, int, int], int]:
         """AUTOPILOT_VERSION's (major, minor, patch) and FIRMWARE_VERSION_TYPE."""
         return PX4_VERSIONS[self.config.firmware or PX4_DEFAULT_VERSION]
+
+    def drain_battery(self, dt: float):
+        """With SIM_BAT_ENABLE (a PX4 SITL without a power-train model: SIH), the battery
+        PX4 SITL's battery_simulator reports: full while disarmed, then 100 % per
+        SIM_BAT_DRAIN seconds armed, never below SIM_BAT_MIN_PCT (BatterySimulator.cpp);
+        the load and voltage stay the energy model's. Else the energy model's pack."""
+        battery = discharge(self.profile, self.battery, self.power_w, dt)
+        if self.param("SIM_BAT_ENABLE") < 1:
+            return battery
+        if not self.armed:
+            return battery.with_state_of_charge(1.0)
+        floor = self.param("SIM_BAT_MIN_PCT") / 100.0
+        soc = self.battery.state_of_charge   # as it was: a battery_low fault lowers it for good
+        drained = max(floor, soc - dt / max(self.param("SIM_BAT_DRAIN"), 1.0)) if soc > floor else soc
+        return battery.with_state_of_charge(drained)
 
     def critical_state_of_charge(self) -> float:
         return self.param("BAT_CRIT_THR")

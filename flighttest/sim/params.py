@@ -23,13 +23,20 @@ PX4_DEFAULT_VERSION = "v1.16"   # the latest PX4 release the tables hold
 # AUTOPILOT_VERSION's flight_sw_version of each (main: the next release, in development).
 PX4_VERSIONS = {"v1.16": ((1, 16, 0), 255), "main": ((1, 17, 0), 0)}
 
-# What this SITL sets over the tables, as the references were flown (no RC: PX4 SITL's
-# rcS sets COM_RC_IN_MODE 1, the harness 4) and as its failsafe tests rely on (a data-link
-# loss returns: PX4's default NAV_DLL_ACT is 0, off).
+# What this SITL sets over the tables, as the project's PX4 SITL runs (docker-compose.yml,
+# and the references: no RC, COM_RC_IN_MODE 4 where rcS sets 1) and as its failsafe tests
+# rely on (a data-link loss returns: PX4's default NAV_DLL_ACT is 0, off).
 SITL_SETTINGS = {"COM_RC_IN_MODE": 4.0, "NAV_DLL_ACT": 2.0}
+# The battery: a profile with a power train of its own reports the energy model's pack
+# (SIM_BAT_ENABLE 0); PX4's SIH airframe has none, so px4-sih-quadx reports PX4 SITL's
+# battery_simulator, a timer, as docker-compose.yml's PX4 SITL sets it (1800 s, floor 30 %;
+# PX4's defaults are 60 s and 50 %).
+SIH_BATTERY = {"SIM_BAT_ENABLE": 1.0, "SIM_BAT_DRAIN": 1800.0, "SIM_BAT_MIN_PCT": 30.0}
+TIMER_BATTERY_PROFILES = ("px4-sih-quadx",)
 # The model's own knobs that are not PX4 parameters in every version (main dropped
-# LNDMC_TRIG_TIME): the land detector's three 1/3 s stages.
-MODEL_ONLY = {"LNDMC_TRIG_TIME": ParamValue(1.0)}
+# LNDMC_TRIG_TIME and SIM_BAT_ENABLE): the land detector's three 1/3 s stages, whether
+# the battery is PX4 SITL's timer.
+MODEL_ONLY = {"LNDMC_TRIG_TIME": ParamValue(1.0), "SIM_BAT_ENABLE": ParamValue(0.0, True)}
 
 
 class UnknownVersion(ValueError):
@@ -88,10 +95,11 @@ def default_params(profile: VehicleProfile, version: str = "") -> dict[str, Para
     them. On v1.16: NAV_ACC_RAD 2 (rc.mc_defaults; main dropped that line in June 2026,
     back to the definition's 10), RTL_RETURN_ALT 30, RTL_DESCEND_ALT 10."""
     params = dict(px4_table(version or PX4_DEFAULT_VERSION))
-    for name, value in {**airframe_limits(profile), **SITL_SETTINGS}.items():
-        params[name] = ParamValue(value, params[name].is_int) if name in params else ParamValue(value)
+    battery = SIH_BATTERY if profile.name in TIMER_BATTERY_PROFILES else {"SIM_BAT_ENABLE": 0.0}
     for name, param in MODEL_ONLY.items():
         params.setdefault(name, param)
+    for name, value in {**airframe_limits(profile), **SITL_SETTINGS, **battery}.items():
+        params[name] = ParamValue(value, params[name].is_int) if name in params else ParamValue(value)
     return dict(sorted(params.items()))
 
 

@@ -301,7 +301,11 @@ class SimVehicle:
         self._auto_disarm()
         self._dead_reckon(dt)
         self.power_w = self._power(air) if self.armed else 0.35 * self.profile.avionics_power_w
-        self.battery = discharge(self.profile, self.battery, self.power_w, dt)
+        self.battery = self.drain_battery(dt)
+
+    def drain_battery(self, dt: float) -> Battery:
+        """The pack after `dt` of the present load (a persona may report another battery)."""
+        return discharge(self.profile, self.battery, self.power_w, dt)
 
     def _power(self, air: tuple[float, float]) -> float:
         s = self.state
