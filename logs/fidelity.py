@@ -528,13 +528,15 @@ def analyse(log: FlightLog) -> FlightFidelity:
 
 
 def battery_at_landing(log: FlightLog, window: FlightWindow) -> float | None:
-    """The battery's remaining percentage as last reported by the landing."""
+    """The battery's remaining percentage at landing: the lowest reported in the air (it
+    only falls there; PX4 SITL's simulated battery jumps back to full at disarming, which
+    can be the landing's own sample)."""
     ch = log.channel("/vehicle/battery")
     if ch is None or "remaining_pct" not in ch:
         return None
     pct = np.asarray(ch["remaining_pct"], dtype=float)
-    ok = np.flatnonzero(np.isfinite(pct) & (ch.t <= window.landing_s))
-    return float(pct[ok[-1]]) if len(ok) else None
+    ok = np.isfinite(pct) & (ch.t >= window.takeoff_s) & (ch.t <= window.landing_s)
+    return float(pct[ok].min()) if ok.any() else None
 
 
 def compare(reference: FlightLog, candidate: FlightLog, *,

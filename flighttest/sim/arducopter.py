@@ -39,6 +39,7 @@ from enum import Enum
 from .camera import SimCamera
 from .config import SimConfig
 from .dynamics import Setpoint, State
+from .energy import GRAVITY, discharge, hover_power
 from .params import Param
 from .px4_control import ControllerState, ControlGains, control
 from .smoothing import Axis, AxisLimits, MoveProfile, plan_move, step_axis
@@ -123,7 +124,7 @@ def default_params(profile) -> dict[str, Param]:
         "LAND_SPD_MS": 0.5, "LAND_SPD_HIGH_MS": 0.0, "LAND_ALT_LOW_M": 10.0,
         "LOIT_SPEED_MS": 12.5, "MOT_SPOOL_TIME": 0.5, "MOT_THST_HOVER": 0.39, "TKOFF_SLEW_TIME": 2.0,
         "PILOT_TKOFF_ALT": 0.0, "BATT_LOW_VOLT": 10.5, "BATT_CRT_VOLT": 0.0, "BATT_CAPACITY": 3300.0,
-        "FS_EKF_THRESH": 0.8,
+        "FS_EKF_THRESH": 0.8, "SIM_BATT_VOLTAGE": 12.6, "SIM_BATT_CAP_AH": 0.0,
     }
     ints = {
         "RTL_LOIT_TIME": 5000, "DISARM_DELAY": 10, "AUTO_OPTIONS": 0, "WP_YAW_BEHAVIOR": 2,
@@ -332,6 +333,26 @@ class ArduCopter(SimVehicle):
     # ------------------------------------------------------------ persona hooks
     def default_parameters(self) -> dict[str, Param]:
         return default_params(self.profile)
+
+    def drain_battery(self, dt: float):
+        """The battery ArduPilot SITL reports: its motors draw power in proportion to
+        their thrust (SIM_Motor: power_factor x thrust, the factor set so that hover takes
+        the frame's reference power, here the profile's hover power), as current at the
+        pack's voltage; the remaining percentage counts charge, 1 - consumed mAh /
+        BATT_CAPACITY (AP_BattMonitor). The voltage is the energy model's pack's."""
+        battery = discharge(self.profile, self.battery, self.power_w, dt)
+        capacity_mah = self.param("BATT_CAPACITY")
+        if capacity_mah <= 0:
+            return battery
+        weight_n = self.profile.mass_kg * GRAVITY
+        power_w = hover_power(self.profile) * max(self.state.thrust_n, 0.0) / weight_n if self.armed else 0.0
+        # SITL's pack of unlimited capacity (SIM_BATT_CAP_AH 0) holds SIM_BATT_VOLTAGE (the
+        # references' voltage: 12.60 V all flight); else the energy model's pack voltage.
+        volts = self.param("SIM_BATT_VOLTAGE") if self.param("SIM_BATT_CAP_AH") <= 0 else battery.voltage_v
+        current_a = power_w / max(volts, 0.1)
+        used = (1.0 - self.battery.state_of_charge) * capacity_mah   # a battery_low fault moves it too
+        used += current_a * dt / 3.6
+        return battery.with_state_of_charge(max(0.0, 1.0 - used / capacity_mah))
 
     def critical_state_of_charge(self) -> float:
         return BATTERY_LEVELS[1]
