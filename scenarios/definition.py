@@ -159,6 +159,7 @@ class FlightSpec:
     criteria: tuple[Criterion, ...] = ()
     column: str | None = None
     options: tuple[tuple[str, float], ...] = ()   # the algorithm's own options (optimal's time_limit, ...)
+    params_file: str | None = None   # a .params / .parm file set on the vehicle before upload (fly --params)
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:

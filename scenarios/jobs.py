@@ -21,6 +21,7 @@ import numpy as np
 from flighttest.backends import simulator_log, sitl
 from flighttest.flight import fly_mission
 from flighttest.obstacles import body_radius_m
+from flighttest.param_sync import ParamRequest
 from flighttest import interrupts
 from flighttest.interrupts import stop_signal_of
 from logs.flightlog import read_flight
@@ -211,7 +212,8 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
                     log_path=simulator_log(out), map_path=map_path, stream_share=stream_share) as url:
         return await fly_mission(mission, url=url, out=out, attachments=attachments, metadata=metadata,
                                  speedup=s.speedup, progress=progress, process_exit=url.process_exit,
-                                 trees=proxy, body_radius_m=body_radius_m(s.backend, s.vehicle))
+                                 trees=proxy, body_radius_m=body_radius_m(s.backend, s.vehicle),
+                                 params=ParamRequest.from_file(Path(spec.params_file)) if spec.params_file else None)
 
 
 def summarise_job(job: FlightJob, proxy, mcap_path) -> tuple[Any, dict]:

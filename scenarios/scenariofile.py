@@ -47,6 +47,7 @@
     solver = "fast-tsp"                  # or "2-opt"
     options = { time_limit = 10 }        # optimal only: time_limit (s), altitude_weight, route_weight
     wind = { ... }                       # override [sitl]
+    params = "vehicle.params"            # a .params / .parm file set before upload (fly --params)
     faults = [ ... ]
     criteria = { battery_used_max = 60 } # in addition to [criteria]
     column = "vwsga+"                    # report column name (default: label)
@@ -113,7 +114,7 @@ class SampleDataMissing(ScenarioFileError):
 
 _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "alpha_deg", "z_sm", "ceiling",
                 "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column",
-                "options"}
+                "options", "params"}
 # An algorithm's own options a scenario may set (planner/optimal.py plan_optimal), all numbers.
 _ALGORITHM_OPTIONS = {"optimal": {"time_limit", "altitude_weight", "route_weight"}}
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
@@ -422,12 +423,32 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
         kwargs["criteria"] = r.criteria(t["criteria"], (*at["criteria"], "criteria"))
     if "options" in t:
         kwargs["options"] = _options(r, t["options"], (*at["options"], "options"), kwargs["algorithm"])
+    if "params" in t:
+        kwargs["params_file"] = _params_file(r, t["params"], (*at["params"], "params"))
     if kwargs.get("camera") == "none":
         kwargs["camera"] = None
     try:
         return FlightSpec(**kwargs)
     except ScenarioError as exc:  # at the key's line, in [defaults] when inherited from there
         raise r.fail((*at.get(exc.key, where), exc.key) if exc.key else where, str(exc)) from None
+
+
+def _params_file(r: _Reader, value: Any, where: tuple) -> str:
+    """A flight's `params = "FILE"`: a QGroundControl .params or ArduPilot .parm file
+    (relative to the scenario file) set on the vehicle before upload, read now so that a
+    malformed one is refused at its line before anything flies."""
+    from planner.paramfile import ParamFileError, read_param_lines
+
+    if not isinstance(value, str) or not value:
+        raise r.fail(where, 'must be the path of a .params or .parm file, e.g. params = "vehicle.params"')
+    path = Path(value) if Path(value).is_absolute() else (r.path.parent / value).resolve()
+    if not path.is_file():
+        raise r.fail(where, f"{path}: no such file")
+    try:
+        read_param_lines(path)
+    except ParamFileError as exc:
+        raise r.fail(where, str(exc)) from None
+    return str(path)
 
 
 def _options(r: _Reader, value: Any, where: tuple, algorithm: str) -> tuple[tuple[str, float], ...]:

@@ -214,3 +214,19 @@ def test_fly_params_by_url_checks_the_vehicles_own_list(plan, tmp_path, capsys):
         recording = read_recording(tmp_path / "bad.mcap")
         assert recording.metadata["outcome"]["status"] == "failed"
         assert not recording.topic("/flight/event") or all(e["event"] != "armed" for e in recording.topic("/flight/event"))
+
+
+def test_a_scenario_flight_names_a_parameter_file(tmp_path):
+    from scenarios.scenariofile import ScenarioFileError, loads_scenario
+
+    text = ('name = "p"\n[map]\nsource = "montecarlo"\nseed = 1\n[[flights]]\nlabel = "a"\n'
+            'algorithm = "vwsga+"\nparams = "vehicle.params"\n')
+    (tmp_path / "vehicle.params").write_text("1\t1\tNAV_ACC_RAD\t4.0\t9\n")
+    flight, = loads_scenario(text, tmp_path / "p.toml").flights
+    assert flight.params_file == str((tmp_path / "vehicle.params").resolve())
+    (tmp_path / "vehicle.params").write_text("NAV_ACC_RAD four\n")
+    with pytest.raises(ScenarioFileError, match="line 1: NAV_ACC_RAD = 'four'") as err:
+        loads_scenario(text, tmp_path / "p.toml")
+    assert err.value.field == "flights[0].params"
+    with pytest.raises(ScenarioFileError, match="no such file"):
+        loads_scenario(text.replace("vehicle.params", "missing.parm"), tmp_path / "p.toml")
