@@ -1,8 +1,11 @@
 """Does the embedded simulator still fly like the real autopilot? Each reference
 recording under tests/data/reference/<autopilot>/ is a flight our harness made on a real
 SITL (see the README there); its attached mission is flown again on the embedded
-simulator's matching profile and compared phase by phase (logs.fidelity): whole mission
-time within 5 %, distance within 2 %, takeoff / waypoint legs / RTL / landing within 10 %."""
+simulator's matching profile, with the reference's own parameters (its autopilot.params,
+else the one beside it), and compared phase by phase (logs.fidelity): whole mission time
+within 5 %, distance within 2 %, takeoff / waypoint legs / RTL / landing within 10 %,
+battery at landing within 1 point. Folders are <autopilot> or <autopilot>-<version>
+(px4-v1.16, ardupilot-4.6); held_out.txt names the missions kept out of tuning."""
 import json
 from pathlib import Path
 
@@ -16,7 +19,8 @@ REFERENCE = Path(__file__).parent / "data" / "reference"
 PROFILE = {"px4": "px4-sih-quadx", "ardupilot": "ardupilot-sitl-quad"}
 PERSONA = {"px4": "px4", "ardupilot": "ardupilot"}
 SPEEDUP = "40"
-RECORDINGS = sorted(p for d in PROFILE for p in (REFERENCE / d).glob("*.mcap"))
+RECORDINGS = sorted(p for p in REFERENCE.glob("*/*.mcap") if p.parent.name.split("-")[0] in PROFILE)
+HELD_OUT = {line.split("#")[0].strip() for line in (REFERENCE / "held_out.txt").read_text().splitlines()} - {""}
 
 
 def test_the_reference_set_is_there_and_documented():
@@ -25,14 +29,31 @@ def test_the_reference_set_is_there_and_documented():
     readme = (REFERENCE / "README.md").read_text()
     for path in RECORDINGS:
         assert path.name in readme, f"{path.name} is not described in {REFERENCE / 'README.md'}"
-    assert sum(p.stat().st_size for p in REFERENCE.rglob("*.mcap")) < 15 * 2**20
+    assert sum(p.stat().st_size for p in REFERENCE.rglob("*.mcap")) < 15 * 2**20 + 5 * 2**20 * len(
+        [d for d in REFERENCE.iterdir() if d.is_dir() and "-" in d.name])
+    for key in HELD_OUT:   # each held-out mission is there and reported apart in the README
+        assert (REFERENCE / f"{key}.mcap").is_file(), key
+        assert key in readme, f"held-out {key} is not reported in the README"
+
+
+def test_every_px4_reference_has_its_parameter_set():
+    """The PX4 references fly with the parameters they were flown with: without them the
+    embedded PX4 (v1.16's NAV_ACC_RAD 2) would not fly like main's (10)."""
+    from logs.flightlog import read_flight
+    from scenarios.fidelity import reference_parameters
+
+    for path in RECORDINGS:
+        if path.parent.name.startswith("px4"):
+            params = reference_parameters(read_flight(path), path)
+            assert params is not None and len(params.values) >= 300, path
+            assert {"NAV_ACC_RAD", "RTL_RETURN_ALT", "RTL_DESCEND_ALT"} <= set(params.values), path
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("recording", RECORDINGS, ids=lambda p: f"{p.parent.name}/{p.stem}")
 def test_embedded_flies_the_reference_mission_like_the_autopilot(recording, tmp_path, capsys):
     out = tmp_path / "fidelity"
-    autopilot = recording.parent.name
+    autopilot = recording.parent.name.split("-")[0]
     code = main(["fidelity", str(recording), "--embedded", PROFILE[autopilot],
                  "--embedded-autopilot", PERSONA[autopilot], "--speedup", SPEEDUP, "--out", str(out), "--check"])
     report = json.loads((out / "fidelity.json").read_text())
