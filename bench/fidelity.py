@@ -36,6 +36,8 @@ REFERENCE = Path(__file__).resolve().parent.parent / "tests" / "data" / "referen
 # Embedded profile and persona for each reference autopilot (as tests/test_fidelity_reference.py).
 PROFILE = {"px4": "px4-sih-quadx", "ardupilot": "ardupilot-sitl-quad"}
 PHASES = (*JUDGED_PHASES, RTL_CLIMB, RTL_RETURN, RTL_DESCENT, TOUCHDOWN, ACCEPTANCE)
+SHORT = {"waypoint legs": "legs", RTL_CLIMB: "climb", RTL_RETURN: "return", RTL_DESCENT: "descent",
+         TOUCHDOWN: "touchdn", ACCEPTANCE: "accept"}   # column heads
 
 
 def reference_files() -> list[Path]:
@@ -87,7 +89,7 @@ def main() -> None:
         recordings = [p for p in recordings if args.only in (p.stem, f"{p.parent.name}/{p.stem}")]
     kept_out = held_out()
     names = (WHOLE, "distance", *PHASES)
-    print(f"{'reference':<34} {'whole':>6} {'dist':>6} {'batt':>5} " + " ".join(f"{p[-8:]:>8}" for p in PHASES)
+    print(f"{'reference':<34} {'whole':>6} {'dist':>6} {'batt':>5} " + " ".join(f"{SHORT.get(p, p):>8}" for p in PHASES)
           + f" {'vehicle s':>9} {'wall s':>7} {'RTF':>6} {'offline':>8} {'/RTF':>6}")
     worst: dict[str, dict[str, float]] = {"tuned": {}, "held out": {}}
     with tempfile.TemporaryDirectory() as tmp:

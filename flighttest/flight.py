@@ -207,9 +207,10 @@ class _Story:
         if self.recorder is not None:   # bad input (an unknown name...) stops the flight here
             await self.parameters()
         await self.step("uploaded", upload_s, action=self.upload(), detail=lambda: self.upload_detail)
-        if self.recorder is not None:   # with what the upload set (an acceptance radius)
+        if self.recorder is not None and self.params_now:   # with what the upload set (an acceptance radius)
             record(self.recorder, self.params_now, source="mavlink", autopilot=self.adapter.autopilot,
                    version=await firmware_version(self.system))
+        if self.recorder is not None:
             self.tel.event("parameters", self.params_detail)
         if self.before_arming is not None:   # ready on the ground: an operation's start time
             await self.before_arming()
@@ -238,7 +239,14 @@ class _Story:
         vehicle's own list first: ParamFileError, nothing set, for a bad one)."""
         self.step_under_way = "parameters"
         wall_s = PARAMS_WALL_S
-        self.params_now = await asyncio.wait_for(read_all(self.param), wall_s)
+        try:
+            self.params_now = await asyncio.wait_for(read_all(self.param), wall_s)
+        except Exception as exc:   # MAVSDK's ParamError, a timeout: the flight goes on without them
+            if self.param_request is not None:   # cannot check or set what was asked: not flown
+                raise FlightError("parameters", f"the vehicle's parameters could not be read: {_refusal(exc)}")
+            self.params_detail = f"the vehicle's parameters could not be read: {_refusal(exc)}"
+            self.params_now = {}
+            return
         self.params_detail = f"{len(self.params_now)} parameters read"
         if self.param_request is not None:
             wanted, skipped = self.param_request.check(self.params_now, self.adapter.autopilot)
