@@ -211,17 +211,13 @@ def parse_param(text: str) -> tuple[str, float]:
 
 
 def parse_param_file(text: str) -> tuple[tuple[str, float], ...]:
-    """An ArduPilot defaults (.parm) file: 'NAME VALUE' (or NAME,VALUE) a line, '#' comments."""
-    params = []
-    for number, line in enumerate(text.splitlines(), 1):
-        words = line.split("#", 1)[0].replace(",", " ").split()
-        if not words:
-            continue
-        try:
-            params.append((words[0], float(words[1])))
-        except (IndexError, ValueError):
-            raise SimConfigError(f"parameter file line {number}: {line.strip()!r} is not NAME VALUE") from None
-    return tuple(params)
+    """An ArduPilot defaults (.parm) file or a QGroundControl .params dump (planner.paramfile)."""
+    from planner.paramfile import ParamFileError, read_param_lines
+
+    try:
+        return tuple((p.name, p.value) for p in read_param_lines(text if "\n" in text else text + "\n"))
+    except ParamFileError as exc:
+        raise SimConfigError(str(exc).replace("parameter text", "parameter file")) from None
 
 
 def format_fault(fault: Fault) -> str:
