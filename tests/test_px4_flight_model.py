@@ -137,3 +137,20 @@ def test_new_parameters_are_in_the_table():
     assert main["NAV_ACC_RAD"].value == 10.0 and main["RTL_RETURN_ALT"].value == 30.0
     with pytest.raises(SimConfigError, match="firmware"):
         SimConfig(firmware="v9.9")
+
+
+def test_sih_battery_is_px4_sitls_timer_and_other_profiles_keep_the_energy_model():
+    """PX4 SIH has no power train: its battery is battery_simulator's, 100 % per
+    SIM_BAT_DRAIN s armed, never below SIM_BAT_MIN_PCT, full again once disarmed."""
+    ap = _armed_on([(0.0, 0.0, 20.0), (2000.0, 0.0, 20.0)])
+    assert (ap.param("SIM_BAT_ENABLE"), ap.param("SIM_BAT_DRAIN"), ap.param("SIM_BAT_MIN_PCT")) == (1, 1800, 30)
+    ap.command_set_mode(Mode.MISSION)
+    start = ap.time_s
+    _fly(ap, lambda a: a.time_s - start >= 90.0)
+    assert ap.battery.state_of_charge == pytest.approx(1.0 - 90.0 / 1800.0, abs=2e-3)
+    ap.params["SIM_BAT_DRAIN"] = Param(60.0)
+    _fly(ap, lambda a: a.time_s - start >= 150.0)
+    assert ap.battery.state_of_charge == pytest.approx(0.30, abs=1e-6)   # the floor
+    assert ap.in_air
+    other = Autopilot(SimConfig(vehicle="generic-quad"))
+    assert other.param("SIM_BAT_ENABLE") == 0
