@@ -92,6 +92,17 @@ class Deadlines:
 PARAMS_WALL_S = 120.0   # wall seconds to read (or set) a vehicle's whole parameter list
 
 
+async def read_parameters(system) -> tuple[dict[str, ParamValue], str]:
+    """The vehicle's whole parameter list and a line saying so (or why there is none).
+    Read before any telemetry subscription starts: MAVSDK, busy with a list of ~1800,
+    drops the subscriptions' callbacks queued meanwhile."""
+    try:
+        params = await asyncio.wait_for(read_all(ParamAsync(system)), PARAMS_WALL_S)
+    except Exception as exc:   # MAVSDK's ParamError, a timeout: the flight goes on without them
+        return {}, f"the vehicle's parameters could not be read: {_refusal(exc)}"
+    return params, f"{len(params)} parameters read"
+
+
 @dataclass(frozen=True)
 class FlightResult:
     status: str             # "completed" | "degraded" (flown, but telemetry had gaps) | "failed" | "aborted"
@@ -235,19 +246,15 @@ class _Story:
         await self.step("disarmed", d.disarm_s, until=lambda: not s.armed)
 
     async def parameters(self) -> None:
-        """Read every parameter; set those `param_request` asks for (checked against the
-        vehicle's own list first: ParamFileError, nothing set, for a bad one)."""
+        """Set those `param_request` asks for, checked against the vehicle's own list
+        (`params_now`, read by read_parameters) first: ParamFileError, nothing set, for a
+        bad one."""
         self.step_under_way = "parameters"
         wall_s = PARAMS_WALL_S
-        try:
-            self.params_now = await asyncio.wait_for(read_all(self.param), wall_s)
-        except Exception as exc:   # MAVSDK's ParamError, a timeout: the flight goes on without them
+        if not self.params_now:   # read_parameters could not read them
             if self.param_request is not None:   # cannot check or set what was asked: not flown
-                raise FlightError("parameters", f"the vehicle's parameters could not be read: {_refusal(exc)}")
-            self.params_detail = f"the vehicle's parameters could not be read: {_refusal(exc)}"
-            self.params_now = {}
+                raise FlightError("parameters", self.params_detail)
             return
-        self.params_detail = f"{len(self.params_now)} parameters read"
         if self.param_request is not None:
             wanted, skipped = self.param_request.check(self.params_now, self.adapter.autopilot)
             before = self.params_now
@@ -610,6 +617,7 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
             recorder.attach("mission.plan", plan_attachment(mission, adapter))
             for name, data in (attachments or {}).items():
                 recorder.attach(name, data)
+            read = await read_parameters(system) if (record_params or params is not None) else ({}, "")
             async with Telemetry(system, recorder, mavsdk=sdk) as telemetry:
                 if telemetry_hook is not None:
                     telemetry_hook(telemetry)
@@ -618,6 +626,7 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                                process_exit, watch)
                 story.before_arming = before_arming
                 story.param_request = params
+                story.params_now, story.params_detail = read
                 story.recorder = recorder if (record_params or params is not None) else None
                 try:
                     try:

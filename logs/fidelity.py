@@ -197,11 +197,13 @@ class FidelityReport:
         return tuple(rows)
 
     def within(self, whole_time_tol: float = 0.05, distance_tol: float = 0.02,
-               phase_tol: float = 0.10, leg_tol: float | None = None) -> list[str]:
+               phase_tol: float = 0.10, leg_tol: float | None = None,
+               battery_points: float = BATTERY_TOL_POINTS) -> list[str]:
         """What is off by more than its tolerance (a relative one: 0.05 = ±5 %), one
         line each; empty when the candidate flew the mission like the reference. The
         whole mission, takeoff, waypoint legs (together), RTL and landing are judged;
-        each single leg too when `leg_tol` is given."""
+        each single leg too when `leg_tol` is given; the battery left at landing within
+        `battery_points` percentage points."""
         by_name = {row.name: row for row in self.measures}
         tolerances = {WHOLE: whole_time_tol, **{name: phase_tol for name in JUDGED_PHASES}}
         checks = [(row, tolerances.get(row.name, leg_tol)) for row in self.phases]
@@ -210,9 +212,9 @@ class FidelityReport:
         failures = [line for row, tol in checks if (line := _failure(row, tol))]
         battery = by_name["battery at landing"]
         if battery.reference is not None and battery.candidate is not None \
-                and abs(battery.candidate - battery.reference) > BATTERY_TOL_POINTS:
+                and abs(battery.candidate - battery.reference) > battery_points:
             failures.append(f"battery at landing: candidate {battery.candidate:.1f} % vs reference "
-                            f"{battery.reference:.1f} % (tolerance ±{BATTERY_TOL_POINTS:g} point)")
+                            f"{battery.reference:.1f} % (tolerance ±{battery_points:g} point)")
         return failures
 
     def as_dict(self) -> dict:

@@ -111,7 +111,7 @@ async def test_arming_refusal_carries_the_autopilots_reason(tmp_path):
     assert result.status == "failed"
     assert result.reason.startswith("armed: ") and "fence" in result.reason.lower(), result.reason
     recording = read_recording(tmp_path / "refused.mcap")
-    assert [e["event"] for e in recording.topic("/flight/event")][-2:] == ["uploaded", "error"]
+    assert [e["event"] for e in recording.topic("/flight/event")][-3:] == ["uploaded", "parameters", "error"]
     assert not any(s["armed"] for s in recording.topic("/vehicle/state"))
 
 
@@ -129,8 +129,9 @@ async def test_planner_mission_flies_on_external_sitl_and_reports(tmp_path):
     recording = read_recording(out)
     assert recording.metadata["outcome"]["status"] == "completed"
     events = {e["event"]: e for e in recording.topic("/flight/event")}
-    assert list(events) == ["connected", "healthy", "uploaded", "armed", *list(events)[4:6],
+    assert list(events) == ["connected", "healthy", "uploaded", "parameters", "armed", *list(events)[5:7],
                             "mission_finished", "landed", "disarmed"]
+    assert int(recording.metadata["params"]["count"]) >= 300   # the SITL's own full list
 
     # Vehicle time: increasing per channel, and the flight's span is the vehicle clock's,
     # not the (sped-up) wall clock's.

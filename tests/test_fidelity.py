@@ -61,13 +61,20 @@ def test_phases_tile_the_mission_time_of_each_recording(pair):
     for log in pair:
         flight = compare(log, log).reference
         names = [p.name for p in flight.phases]
-        assert names == ["takeoff", "leg 1", "leg 2", "leg 3", "leg 4", "waypoint legs", "rtl", "landing",
+        assert names == ["takeoff", "leg 1", "leg 2", "leg 3", "leg 4", "waypoint legs", "rtl", "rtl climb",
+                         "rtl return", "landing", "rtl descent", "touchdown", "waypoint acceptance",
                          "whole mission"]
         whole = flight.phase("whole mission")
         m = flight_metrics(log)
         assert (whole.start_s, whole.end_s) == (m.takeoff_s, m.landing_s)
         assert whole.duration_s == pytest.approx(m.mission_time_s)
-        parts = [p for p in flight.phases[:-1] if p.name != "waypoint legs"]
+        # RTL's and the landing's parts tile them; the time near the waypoints lies within the legs.
+        for whole_part, (a, b) in (("rtl", ("rtl climb", "rtl return")), ("landing", ("rtl descent", "touchdown"))):
+            assert flight.phase(a).start_s == flight.phase(whole_part).start_s
+            assert flight.phase(a).end_s == flight.phase(b).start_s
+            assert flight.phase(b).end_s == flight.phase(whole_part).end_s
+        assert 0 < flight.phase("waypoint acceptance").duration_s < flight.phase("waypoint legs").duration_s
+        parts = [p for p in flight.phases[:-1] if p.name in ("takeoff", "rtl", "landing") or p.name.startswith("leg ")]
         legs = flight.phase("waypoint legs")
         assert legs.duration_s == pytest.approx(sum(p.duration_s for p in parts if p.name.startswith("leg ")))
         assert sum(p.duration_s for p in parts) == pytest.approx(whole.duration_s)
@@ -103,14 +110,15 @@ def test_ratios_are_those_of_the_recorded_durations(pair):
     assert "mavic2-ea" in report.reference.label and "generic-quad" in report.candidate.label
     for row in report.phases:
         r, c = report.reference.phase(row.name), report.candidate.phase(row.name)
-        assert row.ratio == pytest.approx(c.duration_s / r.duration_s)
+        if r.duration_s > 0:
+            assert row.ratio == pytest.approx(c.duration_s / r.duration_s)
     whole = next(row for row in report.phases if row.name == "whole mission")
     assert whole.ratio == pytest.approx(flight_metrics(candidate).mission_time_s
                                         / flight_metrics(reference).mission_time_s)
     distance = next(row for row in report.measures if row.name == "distance")
     assert distance.ratio == pytest.approx(flight_metrics(candidate).distance_m
                                            / flight_metrics(reference).distance_m)
-    assert report.within(whole_time_tol=10, distance_tol=10, phase_tol=10) == []
+    assert report.within(whole_time_tol=10, distance_tol=10, phase_tol=10, battery_points=100) == []
     off = report.within(whole_time_tol=0, distance_tol=0, phase_tol=0)
     assert any(line.startswith("whole mission:") for line in off)
     assert any(line.startswith("distance:") for line in off)
@@ -121,10 +129,14 @@ def test_a_recording_compared_with_itself(pair):
     report = compare(pair[0], pair[0])
     assert report.within() == []
     for row in (*report.phases, *report.measures):
-        assert row.ratio == pytest.approx(1.0), row.name
+        assert row.ratio == pytest.approx(1.0) or (row.ratio is None and row.reference == 0), row.name
     d = report.as_dict()
     json.dumps(d, allow_nan=False)  # plain JSON: no NaN anywhere
-    assert d["failures"] == [] and len(d["phases"]) == 9
+    assert d["failures"] == [] and len(d["phases"]) == 14
+    # Each phase names what it depends on, with the flight's values where recorded.
+    by_phase = dict(report.phase_parameters())
+    assert [n for n, _, _ in by_phase["waypoint acceptance"]] == ["NAV_ACC_RAD", "NAV_MC_ALT_RAD", "MIS_YAW_ERR"]
+    assert dict((n, v) for n, v, _ in by_phase["rtl climb"])["RTL_RETURN_ALT"] == pair[0].parameters["RTL_RETURN_ALT"]
 
 
 # ----------------------------------------------------------------------------- the command

@@ -25,6 +25,7 @@ from flighttest.cli import main
 from flighttest.flight import Deadlines, fly_mission
 from flighttest.progress import battery_used_pct, distance_flown_m, flight_summary, link_outages
 from flighttest.recorder import read_recording
+from planner.paramfile import read_params
 from flighttest.sim import Fault, SimConfig, start_sitl
 from planner.constraints import Constraints
 from planner.generators import monte_carlo_map
@@ -98,9 +99,10 @@ def assert_flown_as_planned(mission: Mission, path: Path, *, autopilot: str) -> 
     final = recording.topic("/vehicle/state")[-1]
     assert (final["armed"], final["in_air"], final["landed_state"]) == (False, False, "ON_GROUND")
     events = [e["event"] for e in recording.topic("/flight/event")]
-    assert events == ["connected", "healthy", "uploaded", "armed"] + events[4:6] + [
+    assert events == ["connected", "healthy", "uploaded", "parameters", "armed"] + events[5:7] + [
         "mission_finished", "landed", "disarmed"]
-    assert set(events[4:6]) == {"takeoff", "mission_started"}
+    assert set(events[5:7]) == {"takeoff", "mission_started"}
+    assert int(recording.metadata["params"]["count"]) == len(read_params(recording.attachments["autopilot.params"].decode())) >= 100
     for topic, name in (("/vehicle/location_fix", "LocationFix"), ("/vehicle/status_text", "Log"),
                         ("/tf", "FrameTransform"), ("/vehicle/pose", "PoseInFrame"),
                         ("/map/scene", "SceneUpdate"), ("/mission/geojson", "GeoJSON")):

@@ -35,6 +35,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from enum import Enum
+from functools import lru_cache
+from pathlib import Path
+
+from planner.paramfile import read_params
 
 from .camera import SimCamera
 from .config import SimConfig
@@ -138,7 +142,19 @@ def default_params(profile) -> dict[str, Param]:
             ints[prefix + stream] = 0
     params = {name: Param(value) for name, value in floats.items()}
     params.update({name: Param(float(value), is_int=True) for name, value in ints.items()})
+    # copter.parm over the compiled defaults, as `arducopter --defaults copter.parm` boots
+    # (flighttest/sim/data/ardupilot_param_table.py made the file from that firmware's source).
+    for name, param in copter_parm().items():
+        params[name] = Param(param.value, params[name].is_int) if name in params else param
     return dict(sorted(params.items()))
+
+
+COPTER_PARM_FILE = Path(__file__).parent / "data" / "arducopter-4.7-dev-copter.params"
+
+
+@lru_cache(maxsize=None)
+def copter_parm() -> dict[str, Param]:
+    return read_params(COPTER_PARM_FILE)
 
 
 # A later name -> (the name this firmware has, its value per unit of the later one).

@@ -28,6 +28,7 @@ import socket
 import struct
 import sys
 import time
+from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.quaternion import QuaternionBase
@@ -48,6 +49,10 @@ HEARTBEAT_MAX_WALL_HZ = 20.0
 GCS_SILENCE_WALL_S = 2.5       # MAVSDK heartbeats at 1 Hz of wall time: this much silence is a loss
 LISTENER_TIMEOUT_WALL_S = 5.0  # nothing at all heard for this long: stream heartbeats only
 MISSION_RETRY_WALL_S = 0.5
+# PARAM_VALUEs per wall second of a whole-list transfer: an autopilot paces its list by the
+# link's bandwidth (PX4 a few per MAVLink loop), and MAVSDK, handed 1800 at once, drops
+# the telemetry callbacks queued behind them.
+PARAM_LIST_RATE_HZ = 2000.0
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
 
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -175,6 +180,8 @@ class MavlinkLink:
         self.epoch_unix_us = int(time.time() * 1e6)
         self.sent = 0
         self._upload: dict | None = None
+        self._param_queue: deque[str] = deque()   # names of a PARAM_REQUEST_LIST still to send
+        self._param_clock = 0.0
         self._last_mode = (autopilot.custom_mode, autopilot.armed)
         self._thinning = stream_thinning(self.rates_hz, speedup, stream_budget_hz)
 
@@ -310,6 +317,7 @@ class MavlinkLink:
                 else:
                     self.send(self.build(msg_id))
         self._retry_upload(now_wall)
+        self._pump_params(now_wall)
 
     def _camera_messages(self) -> None:
         """What a camera manager says after this step: per still CAMERA_TRIGGER (the
@@ -612,6 +620,18 @@ class MavlinkLink:
         self.send(mavlink.MAVLink_param_value_message(
             (as_name or name).encode(), value, kind, len(index), index[name]))
 
+    def _pump_params(self, now_wall: float) -> None:
+        """Send the list's next PARAM_VALUEs, PARAM_LIST_RATE_HZ of them per wall second."""
+        if not self._param_queue:
+            return
+        due = int((now_wall - self._param_clock) * PARAM_LIST_RATE_HZ)
+        if due <= 0:
+            return
+        for _ in range(min(due, len(self._param_queue))):
+            self._param_value(self._param_queue.popleft())
+        self._param_clock += due / PARAM_LIST_RATE_HZ
+        self.flush()
+
     def _param_index(self) -> dict[str, int]:
         """Each parameter's index (the table's order, fixed from boot), as param_index says."""
         if len(getattr(self, "_index", ())) != len(self.ap.params):
@@ -621,9 +641,10 @@ class MavlinkLink:
     def _param(self, m) -> None:
         kind = m.get_type()
         names = list(self.ap.params)
-        if kind == "PARAM_REQUEST_LIST":
-            for name in names:
-                self._param_value(name)
+        if kind == "PARAM_REQUEST_LIST":   # sent paced, from the next steps on (_pump_params)
+            self._param_queue = deque(names)
+            self._param_clock = time.monotonic() - 1.0 / PARAM_LIST_RATE_HZ
+            self._pump_params(time.monotonic())
         elif kind == "PARAM_REQUEST_READ":
             name = m.param_id if m.param_index < 0 else (names[m.param_index] if m.param_index < len(names) else "")
             if name in self.ap.params:
