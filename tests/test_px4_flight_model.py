@@ -125,7 +125,7 @@ def test_new_parameters_are_in_the_table():
     params = Autopilot(SimConfig(vehicle="px4-sih-quadx")).params
     for name, value in {"MPC_JERK_AUTO": 4.0, "MPC_ACC_HOR": 3.0, "MPC_XY_TRAJ_P": 0.5, "MPC_XY_ERR_MAX": 2.0,
                         "MPC_Z_V_AUTO_UP": 3.0, "MPC_Z_V_AUTO_DN": 1.5, "MPC_TKO_RAMP_T": 3.0,
-                        "MPC_YAWRAUTO_MAX": 60.0, "MPC_YAWRAUTO_ACC": 20.0, "MIS_YAW_ERR": 12.0,
+                        "MPC_YAWRAUTO_MAX": 45.0, "MPC_YAWRAUTO_ACC": 60.0, "MIS_YAW_ERR": 12.0,
                         "NAV_ACC_RAD": 2.0, "RTL_DESCEND_ALT": 10.0, "RTL_RETURN_ALT": 30.0,
                         "RTL_LAND_DELAY": 0.0, "MPC_LAND_CRWL": 0.3, "COM_SPOOLUP_TIME": 1.0,
                         "SYS_AUTOSTART": 10040}.items():
@@ -135,6 +135,8 @@ def test_new_parameters_are_in_the_table():
     # PX4 main dropped rc.mc_defaults' NAV_ACC_RAD 2 (June 2026): the definition's 10 m again.
     main = Autopilot(SimConfig(vehicle="px4-sih-quadx", firmware="main")).params
     assert main["NAV_ACC_RAD"].value == 10.0 and main["RTL_RETURN_ALT"].value == 30.0
+    # v1.16's yaw limits (a real v1.16 SITL reports them so) are not main's.
+    assert (main["MPC_YAWRAUTO_MAX"].value, main["MPC_YAWRAUTO_ACC"].value) == (60.0, 20.0)
     with pytest.raises(SimConfigError, match="firmware"):
         SimConfig(firmware="v9.9")
 

@@ -1,7 +1,8 @@
 """The PX4 persona's parameter table: every parameter a PX4 SITL vehicle has at run
 time, as PX4's own source makes it (flighttest/sim/data/px4-<version>-sihsim_quadx.params,
 made by `px4_param_table` from the parameter definitions, rc.mc_defaults, rcS's SITL
-settings and the SIH airframe file), the airframe limits of the profile over it, then
+settings, the SIH airframe file and px4-rc.simulator), the airframe limits of a profile
+standing for another airframe over it, then
 this SITL's own settings. The simulated PX4's automatic modes, controller, land
 detector and failsafes read their values from it; the rest are carried so that a ground
 station sees (and can change) the full list a real vehicle has."""
@@ -33,6 +34,9 @@ SITL_SETTINGS = {"COM_RC_IN_MODE": 4.0, "NAV_DLL_ACT": 2.0}
 # PX4's defaults are 60 s and 50 %).
 SIH_BATTERY = {"SIM_BAT_ENABLE": 1.0, "SIM_BAT_DRAIN": 1800.0, "SIM_BAT_MIN_PCT": 30.0}
 TIMER_BATTERY_PROFILES = ("px4-sih-quadx",)
+# Profiles that are the PX4 airframe the tables are made for: their limits are the table's
+# own (v1.16's MPC_YAWRAUTO_MAX 45 and _ACC 60 are not main's 60 and 20), not the profile's.
+TABLE_PROFILES = ("px4-sih-quadx",)
 # The model's own knobs that are not PX4 parameters in every version (main dropped
 # LNDMC_TRIG_TIME and SIM_BAT_ENABLE): the land detector's three 1/3 s stages, whether
 # the battery is PX4 SITL's timer.
@@ -69,7 +73,7 @@ def px4_source(version: str) -> str:
 
 
 def airframe_limits(profile: VehicleProfile) -> dict[str, float]:
-    """The profile's limits in PX4's terms (px4-sih-quadx's equal the SIH table's)."""
+    """The profile's limits in PX4's terms, for a profile standing for another airframe."""
     return {
         "MPC_XY_CRUISE": profile.cruise_speed_ms,
         "MPC_XY_VEL_MAX": profile.max_speed_ms,
@@ -98,7 +102,8 @@ def default_params(profile: VehicleProfile, version: str = "") -> dict[str, Para
     battery = SIH_BATTERY if profile.name in TIMER_BATTERY_PROFILES else {"SIM_BAT_ENABLE": 0.0}
     for name, param in MODEL_ONLY.items():
         params.setdefault(name, param)
-    for name, value in {**airframe_limits(profile), **SITL_SETTINGS, **battery}.items():
+    limits = {} if profile.name in TABLE_PROFILES else airframe_limits(profile)
+    for name, value in {**limits, **SITL_SETTINGS, **battery}.items():
         params[name] = ParamValue(value, params[name].is_int) if name in params else ParamValue(value)
     return dict(sorted(params.items()))
 

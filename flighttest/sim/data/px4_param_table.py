@@ -1,6 +1,7 @@
 """Make a PX4 profile's parameter table from PX4's own source (a git checkout), as the
 parameters stand on a SITL vehicle at run time: the parameter definitions' defaults, then
-`rc.mc_defaults`, then rcS's SITL settings, then the airframe file (PX4's airframe file
+`rc.mc_defaults`, then rcS's SITL settings, then the airframe file, then
+`px4-rc.simulator` (PX4's airframe file
 sources rc.mc_defaults first; rcS's `param set-default`s come before the airframe and the
 airframe's win where both set one).
 
@@ -37,6 +38,7 @@ SITL_BOARD = "boards/px4/sitl/default.px4board"
 MC_DEFAULTS = "ROMFS/px4fmu_common/init.d/rc.mc_defaults"
 SITL_RCS = "ROMFS/px4fmu_common/init.d-posix/rcS"
 AIRFRAMES = "ROMFS/px4fmu_common/init.d-posix/airframes/"
+SIMULATOR = "ROMFS/px4fmu_common/init.d-posix/px4-rc.simulator"   # rcS sources it after the airframe
 C_DEFINE = re.compile(r"^\s*PARAM_DEFINE_(FLOAT|INT32)\(\s*([A-Za-z0-9_]+)\s*,\s*([-+0-9.eEf]+)\s*\)", re.M)
 # A definition's doc block: "/** ... @min X ... @max Y ... */" right before it.
 C_BLOCK = re.compile(r"/\*\*((?:(?!\*/).)*)\*/\s*PARAM_DEFINE_(?:FLOAT|INT32)\(\s*([A-Za-z0-9_]+)", re.S)
@@ -166,7 +168,7 @@ def table(git_dir: str, commit: str, airframe: str,
           ranges: dict[str, Range]) -> tuple[dict[str, ParamValue], list[str]]:
     params = definitions(git_dir, commit, ranges)
     applied = []
-    for path in (MC_DEFAULTS, SITL_RCS, AIRFRAMES + airframe):
+    for path in (MC_DEFAULTS, SITL_RCS, AIRFRAMES + airframe, SIMULATOR):
         for name, value in script_sets(git(git_dir, "show", f"{commit}:{path}")):
             if name in params:   # a name the build does not define stays out, as PX4 refuses it
                 params[name] = ParamValue(value, params[name].is_int)
