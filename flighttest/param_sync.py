@@ -10,6 +10,7 @@ PARAM_VALUE echo."""
 from __future__ import annotations
 
 import asyncio
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -70,7 +71,7 @@ async def set_all(param: ParamAsync, wanted: dict[str, ParamValue],
     has); returns `have` with the new values (each one echoed by the vehicle)."""
     now = dict(have)
     for name, p in wanted.items():
-        if name in now and now[name].value == p.value:
+        if name in now and same_value(now[name].value, p.value):
             continue
         try:
             if p.is_int:
@@ -81,6 +82,11 @@ async def set_all(param: ParamAsync, wanted: dict[str, ParamValue],
             raise ParamSetFailed(f"setting {name} = {p.value:g} failed: {getattr(exc, 'result', exc)}") from None
         now[name] = p
     return now
+
+
+def same_value(a: float, b: float) -> bool:
+    """Equal as the wire carries them: a dump's 0.15000001 is the REAL32 of 0.15."""
+    return a == b or struct.pack("<f", a) == struct.pack("<f", b)
 
 
 async def firmware_version(system) -> str:
