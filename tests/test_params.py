@@ -230,3 +230,23 @@ def test_a_scenario_flight_names_a_parameter_file(tmp_path):
     assert err.value.field == "flights[0].params"
     with pytest.raises(ScenarioFileError, match="no such file"):
         loads_scenario(text.replace("vehicle.params", "missing.parm"), tmp_path / "p.toml")
+
+
+def test_the_v116_table_is_what_a_real_v116_sitl_reports():
+    """The embedded px4-sih-quadx's v1.16 table against the full dump of a real PX4 v1.16.0
+    SIH SITL (tests/data/reference/px4-v1.16/autopilot.params): every name the real one
+    lists is in it but the board-generated outputs, and the values differ only where
+    rcS sets them at first boot or from a variable, where EKF2 learns them, or where this
+    harness sets its own (NAV_DLL_ACT)."""
+    real = read_params(Path(__file__).parent / "data" / "reference" / "px4-v1.16" / "autopilot.params")
+    table = default_params(VEHICLES["px4-sih-quadx"], "v1.16")
+    assert len(real) >= 900
+    assert {n for n in real if n not in table} == {f"PWM_MAIN_FUNC{k}" for k in range(1, 17)} | {"PWM_MAIN_REV"}
+    differ = {n for n, p in real.items() if n in table and abs(p.value - table[n].value) > 1e-5 * max(1, abs(p.value))}
+    explained = ({n for n in differ if n.startswith(("CAL_", "SIH_LOC_"))}
+                 | {"COM_DL_LOSS_T", "COM_OBC_LOSS_T", "COM_OF_LOSS_T", "COM_RC_LOSS_T",   # x the speed factor
+                    "EKF2_MAG_DECL", "IMU_GYRO_RATEMAX", "SENS_DPRES_OFF", "NAV_DLL_ACT"})
+    assert differ <= explained, sorted(differ - explained)
+    for name in ("NAV_ACC_RAD", "RTL_RETURN_ALT", "RTL_DESCEND_ALT", "MPC_YAWRAUTO_MAX", "MPC_XY_CRUISE"):
+        assert table[name].value == pytest.approx(real[name].value), name
+        assert table[name].is_int == real[name].is_int, name
