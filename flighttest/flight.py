@@ -92,15 +92,15 @@ class Deadlines:
 PARAMS_WALL_S = 120.0   # wall seconds to read (or set) a vehicle's whole parameter list
 
 
-async def read_parameters(system) -> tuple[dict[str, ParamValue], str]:
+async def read_parameters(system) -> tuple[dict[str, ParamValue], str, str]:
     """The vehicle's whole parameter list and a line saying so (or why there is none).
     Read before any telemetry subscription starts: MAVSDK, busy with a list of ~1800,
     drops the subscriptions' callbacks queued meanwhile."""
     try:
         params = await asyncio.wait_for(read_all(ParamAsync(system)), PARAMS_WALL_S)
     except Exception as exc:   # MAVSDK's ParamError, a timeout: the flight goes on without them
-        return {}, f"the vehicle's parameters could not be read: {_refusal(exc)}"
-    return params, f"{len(params)} parameters read"
+        return {}, f"the vehicle's parameters could not be read: {_refusal(exc)}", ""
+    return params, f"{len(params)} parameters read", await firmware_version(system)
 
 
 @dataclass(frozen=True)
@@ -201,6 +201,7 @@ class _Story:
         self.recorder: Recorder | None = None            # where the parameter set is recorded
         self.params_now: dict[str, ParamValue] = {}      # the vehicle's, as read and set
         self.params_detail = ""
+        self.firmware = ""                               # AUTOPILOT_VERSION's, read with them
         telemetry.position_watchers.append(self._watch_track)
 
     # -- the story ------------------------------------------------------------------------
@@ -220,7 +221,7 @@ class _Story:
         await self.step("uploaded", upload_s, action=self.upload(), detail=lambda: self.upload_detail)
         if self.recorder is not None and self.params_now:   # with what the upload set (an acceptance radius)
             record(self.recorder, self.params_now, source="mavlink", autopilot=self.adapter.autopilot,
-                   version=await firmware_version(self.system))
+                   version=self.firmware)
         if self.recorder is not None:
             self.tel.event("parameters", self.params_detail)
         if self.before_arming is not None:   # ready on the ground: an operation's start time
@@ -617,7 +618,7 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
             recorder.attach("mission.plan", plan_attachment(mission, adapter))
             for name, data in (attachments or {}).items():
                 recorder.attach(name, data)
-            read = await read_parameters(system) if (record_params or params is not None) else ({}, "")
+            read = await read_parameters(system) if (record_params or params is not None) else ({}, "", "")
             async with Telemetry(system, recorder, mavsdk=sdk) as telemetry:
                 if telemetry_hook is not None:
                     telemetry_hook(telemetry)
@@ -626,7 +627,7 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                                process_exit, watch)
                 story.before_arming = before_arming
                 story.param_request = params
-                story.params_now, story.params_detail = read
+                story.params_now, story.params_detail, story.firmware = read
                 story.recorder = recorder if (record_params or params is not None) else None
                 try:
                     try:

@@ -292,14 +292,15 @@ def run_fidelity(request: FidelityRequest) -> int:
         nonlocal ref_params
         flown = read_flight(reference_path)
         autopilot = explicit_autopilot or recorded_autopilot(flown)
-        if ref_params is None:   # a reference flown just now records its own set
+        # A reference autopilot flown just now records its own set; an embedded:PROFILE
+        # reference does not pass it on (the two profiles are what is compared).
+        if ref_params is None and reference is not None and reference.backend != "embedded":
             ref_params = reference_parameters(flown, reference_path)
         if ref_params is not None:
             console.print(f"the candidate gets the reference's parameters: {ref_params.source} "
                           f"({len(ref_params.values)})", highlight=False, soft_wrap=True)
         else:
-            console.print("the reference carries no parameter set: the candidate flies on its profile's own",
-                          highlight=False)
+            console.print("the candidate flies on its profile's own parameters", highlight=False)
         candidate = candidate_target(request, autopilot, speedup, ref_params)
         results.append(await fly_target(candidate, mission, home, out_dir / "candidate.mcap", console))
         return results

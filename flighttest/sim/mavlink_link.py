@@ -52,7 +52,7 @@ MISSION_RETRY_WALL_S = 0.5
 # PARAM_VALUEs per wall second of a whole-list transfer: an autopilot paces its list by the
 # link's bandwidth (PX4 a few per MAVLink loop), and MAVSDK, handed 1800 at once, drops
 # the telemetry callbacks queued behind them.
-PARAM_LIST_RATE_HZ = 2000.0
+PARAM_LIST_RATE_HZ = 20000.0
 FENCE = mavlink.MAV_MISSION_TYPE_FENCE
 
 SENSORS = (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
