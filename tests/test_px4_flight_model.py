@@ -6,7 +6,7 @@ import math
 import pytest
 
 from flighttest.sim.autopilot import LANDED_ON_GROUND, Autopilot, Mode
-from flighttest.sim.config import SimConfig
+from flighttest.sim.config import SimConfig, SimConfigError
 from flighttest.sim.offline import local_waypoints
 from flighttest.sim.params import Param
 from flighttest.sim.smoothing import (Axis, AxisLimits, max_speed_from_distance, max_speed_in_turn,
@@ -125,7 +125,34 @@ def test_new_parameters_are_in_the_table():
     params = Autopilot(SimConfig(vehicle="px4-sih-quadx")).params
     for name, value in {"MPC_JERK_AUTO": 4.0, "MPC_ACC_HOR": 3.0, "MPC_XY_TRAJ_P": 0.5, "MPC_XY_ERR_MAX": 2.0,
                         "MPC_Z_V_AUTO_UP": 3.0, "MPC_Z_V_AUTO_DN": 1.5, "MPC_TKO_RAMP_T": 3.0,
-                        "MPC_YAWRAUTO_MAX": 60.0, "MPC_YAWRAUTO_ACC": 20.0, "MIS_YAW_ERR": 12.0,
-                        "NAV_ACC_RAD": 10.0, "RTL_DESCEND_ALT": 10.0, "RTL_LAND_DELAY": 0.0,
-                        "MPC_LAND_CRWL": 0.3, "COM_SPOOLUP_TIME": 1.0}.items():
+                        "MPC_YAWRAUTO_MAX": 45.0, "MPC_YAWRAUTO_ACC": 60.0, "MIS_YAW_ERR": 12.0,
+                        "NAV_ACC_RAD": 2.0, "RTL_DESCEND_ALT": 10.0, "RTL_RETURN_ALT": 30.0,
+                        "RTL_LAND_DELAY": 0.0, "MPC_LAND_CRWL": 0.3, "COM_SPOOLUP_TIME": 1.0,
+                        "SYS_AUTOSTART": 10040}.items():
         assert params[name].value == pytest.approx(value), name
+    assert len(params) >= 300
+    assert params["SYS_AUTOSTART"].is_int and not params["NAV_ACC_RAD"].is_int
+    # PX4 main dropped rc.mc_defaults' NAV_ACC_RAD 2 (June 2026): the definition's 10 m again.
+    main = Autopilot(SimConfig(vehicle="px4-sih-quadx", firmware="main")).params
+    assert main["NAV_ACC_RAD"].value == 10.0 and main["RTL_RETURN_ALT"].value == 30.0
+    # v1.16's yaw limits (a real v1.16 SITL reports them so) are not main's.
+    assert (main["MPC_YAWRAUTO_MAX"].value, main["MPC_YAWRAUTO_ACC"].value) == (60.0, 20.0)
+    with pytest.raises(SimConfigError, match="firmware"):
+        SimConfig(firmware="v9.9")
+
+
+def test_sih_battery_is_px4_sitls_timer_and_other_profiles_keep_the_energy_model():
+    """PX4 SIH has no power train: its battery is battery_simulator's, 100 % per
+    SIM_BAT_DRAIN s armed, never below SIM_BAT_MIN_PCT, full again once disarmed."""
+    ap = _armed_on([(0.0, 0.0, 20.0), (2000.0, 0.0, 20.0)])
+    assert (ap.param("SIM_BAT_ENABLE"), ap.param("SIM_BAT_DRAIN"), ap.param("SIM_BAT_MIN_PCT")) == (1, 1800, 30)
+    ap.command_set_mode(Mode.MISSION)
+    start = ap.time_s
+    _fly(ap, lambda a: a.time_s - start >= 90.0)
+    assert ap.battery.state_of_charge == pytest.approx(1.0 - 90.0 / 1800.0, abs=2e-3)
+    ap.params["SIM_BAT_DRAIN"] = Param(60.0)
+    _fly(ap, lambda a: a.time_s - start >= 150.0)
+    assert ap.battery.state_of_charge == pytest.approx(0.30, abs=1e-6)   # the floor
+    assert ap.in_air
+    other = Autopilot(SimConfig(vehicle="generic-quad"))
+    assert other.param("SIM_BAT_ENABLE") == 0

@@ -35,10 +35,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from enum import Enum
+from functools import lru_cache
+from pathlib import Path
+
+from planner.paramfile import read_params
 
 from .camera import SimCamera
 from .config import SimConfig
 from .dynamics import Setpoint, State
+from .energy import GRAVITY, discharge, hover_power
 from .params import Param
 from .px4_control import ControllerState, ControlGains, control
 from .smoothing import Axis, AxisLimits, MoveProfile, plan_move, step_axis
@@ -123,7 +128,7 @@ def default_params(profile) -> dict[str, Param]:
         "LAND_SPD_MS": 0.5, "LAND_SPD_HIGH_MS": 0.0, "LAND_ALT_LOW_M": 10.0,
         "LOIT_SPEED_MS": 12.5, "MOT_SPOOL_TIME": 0.5, "MOT_THST_HOVER": 0.39, "TKOFF_SLEW_TIME": 2.0,
         "PILOT_TKOFF_ALT": 0.0, "BATT_LOW_VOLT": 10.5, "BATT_CRT_VOLT": 0.0, "BATT_CAPACITY": 3300.0,
-        "FS_EKF_THRESH": 0.8,
+        "FS_EKF_THRESH": 0.8, "SIM_BATT_VOLTAGE": 12.6, "SIM_BATT_CAP_AH": 0.0,
     }
     ints = {
         "RTL_LOIT_TIME": 5000, "DISARM_DELAY": 10, "AUTO_OPTIONS": 0, "WP_YAW_BEHAVIOR": 2,
@@ -137,7 +142,19 @@ def default_params(profile) -> dict[str, Param]:
             ints[prefix + stream] = 0
     params = {name: Param(value) for name, value in floats.items()}
     params.update({name: Param(float(value), is_int=True) for name, value in ints.items()})
+    # copter.parm over the compiled defaults, as `arducopter --defaults copter.parm` boots
+    # (flighttest/sim/data/ardupilot_param_table.py made the file from that firmware's source).
+    for name, param in copter_parm().items():
+        params[name] = Param(param.value, params[name].is_int) if name in params else param
     return dict(sorted(params.items()))
+
+
+COPTER_PARM_FILE = Path(__file__).parent / "data" / "arducopter-4.7-dev-copter.params"
+
+
+@lru_cache(maxsize=None)
+def copter_parm() -> dict[str, Param]:
+    return read_params(COPTER_PARM_FILE)
 
 
 # A later name -> (the name this firmware has, its value per unit of the later one).
@@ -332,6 +349,26 @@ class ArduCopter(SimVehicle):
     # ------------------------------------------------------------ persona hooks
     def default_parameters(self) -> dict[str, Param]:
         return default_params(self.profile)
+
+    def drain_battery(self, dt: float):
+        """The battery ArduPilot SITL reports: its motors draw power in proportion to
+        their thrust (SIM_Motor: power_factor x thrust, the factor set so that hover takes
+        the frame's reference power, here the profile's hover power), as current at the
+        pack's voltage; the remaining percentage counts charge, 1 - consumed mAh /
+        BATT_CAPACITY (AP_BattMonitor). The voltage is the energy model's pack's."""
+        battery = discharge(self.profile, self.battery, self.power_w, dt)
+        capacity_mah = self.param("BATT_CAPACITY")
+        if capacity_mah <= 0:
+            return battery
+        weight_n = self.profile.mass_kg * GRAVITY
+        power_w = hover_power(self.profile) * max(self.state.thrust_n, 0.0) / weight_n if self.armed else 0.0
+        # SITL's pack of unlimited capacity (SIM_BATT_CAP_AH 0) holds SIM_BATT_VOLTAGE (the
+        # references' voltage: 12.60 V all flight); else the energy model's pack voltage.
+        volts = self.param("SIM_BATT_VOLTAGE") if self.param("SIM_BATT_CAP_AH") <= 0 else battery.voltage_v
+        current_a = power_w / max(volts, 0.1)
+        used = (1.0 - self.battery.state_of_charge) * capacity_mah   # a battery_low fault moves it too
+        used += current_a * dt / 3.6
+        return battery.with_state_of_charge(max(0.0, 1.0 - used / capacity_mah))
 
     def critical_state_of_charge(self) -> float:
         return BATTERY_LEVELS[1]
