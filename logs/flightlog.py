@@ -22,6 +22,7 @@ import zstandard
 from flighttest.schemas import TOPICS, VIEWER_TOPICS
 from planner.camera import Camera, camera_from_record
 from planner.mapfile import loads_map
+from planner.paramfile import ParamFileError, read_params
 from planner.proxy import ProxyError, ProxyMap
 
 from .errors import LogError
@@ -30,6 +31,7 @@ from .targets import Target, loads_targets
 # The topics the contract defines; a file with none of them is not a flight recording.
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 KNOWN_TOPICS = tuple(TOPICS)
+PARAMS_ATTACHMENT = "autopilot.params"   # the shared contract: QGC .params text
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,6 +93,18 @@ class FlightLog:
         """Vehicle time of the last message on any channel (where a cut file stops)."""
         ends = [float(ch.t[-1]) for ch in self.channels.values() if len(ch)]
         return max(ends) if ends else None
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        """The autopilot's parameters (attachment `autopilot.params`, QGC text), {} when
+        the file holds none or they cannot be read."""
+        raw = self.attachments.get(PARAMS_ATTACHMENT)
+        if raw is None:
+            return {}
+        try:
+            return {k: v.value for k, v in read_params(raw.decode("utf-8", errors="replace")).items()}
+        except ParamFileError:
+            return {}
 
     @property
     def outcome(self) -> dict[str, str]:
@@ -431,8 +445,9 @@ def _utc_at_zero_ns(clock: dict[str, str], warnings: list[str]) -> int:
 
 
 def read_flight(path: str | Path) -> FlightLog:
-    """Read one MCAP recording. Raises LogError only when nothing can be read (missing
-    file, not an MCAP file); everything else becomes a warning on the FlightLog."""
+    """Read one MCAP recording, or an autopilot's own log (PX4 ULog, ArduPilot DataFlash,
+    MAVLink tlog: logs.readers, told by content). Raises LogError only when nothing can be
+    read (missing file, no known format); everything else becomes a warning on the FlightLog."""
     path = Path(path)
     try:
         f = path.open("rb")
@@ -442,7 +457,8 @@ def read_flight(path: str | Path) -> FlightLog:
     with f:
         data = f.read()
     if data[:len(MCAP_MAGIC)] != MCAP_MAGIC:
-        raise LogError(f"{path}: not an MCAP file (bad magic bytes)")
+        from .readers import HEAD_BYTES, read_log   # an autopilot's own log, told by its content
+        return read_log(path, data[:HEAD_BYTES])
     scan = _scan(data)
 
     by_topic: dict[str, Channel] = {}

@@ -81,13 +81,22 @@ def _battery(log: FlightLog, w: FlightWindow, warnings: list[str]):
     return pct, wh, vi
 
 
+def never_flew_reason(log: FlightLog) -> str:
+    """Why a log has no flight window, from what it holds: never armed, or armed but no
+    in_air state, takeoff event or climb above home."""
+    st = log.channel("/vehicle/state")
+    if st is not None and "armed" in st and not st["armed"].astype(bool).any():
+        return "the vehicle was never armed"
+    return "no in_air state, takeoff event or climb above home"
+
+
 def flight_metrics(log: FlightLog, *, ceiling_amsl_m: float | None = None) -> FlightMetrics:
     """Table 5.3 / Table 4.1 measures of one flight; `ceiling_amsl_m` (e.g. 245 m,
     Table 5.1) adds the share of airborne time spent above it."""
     warnings: list[str] = []
     w = flight_window(log)
     if w is None:
-        warnings.append("no takeoff found (no in_air state, takeoff event or climb above home): "
+        warnings.append(f"no flight in this log: never took off (no takeoff found: {never_flew_reason(log)}): "
                         "flight-window metrics are left out")
         return FlightMetrics(*([None] * 14), ceiling_amsl_m, None, None, tuple(warnings))
     if not w.landed:
