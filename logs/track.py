@@ -109,11 +109,33 @@ def flight_window(log: FlightLog, *, min_height_m: float = 1.0) -> FlightWindow 
         if len(after):
             return FlightWindow(float(takeoffs[0]), float(after[-1]), "flight events")
     gp = log.channel("/vehicle/global_position")
+    ground = _ground_at_arming(log, gp)
+    if ground is not None:
+        # An autopilot's log without a land detector: its home altitude may be set before
+        # the estimate settled (ArduPlane SITL's reads 6.75 m on the ground), so the
+        # height is taken above where the vehicle stood when it was armed.
+        up, down, landed = _transitions(gp.t, gp["alt_amsl_m"] - ground > min_height_m, end)
+        if up is not None:
+            return FlightWindow(up, down, f"height above the point of arming > {min_height_m:g} m", landed)
     if gp is not None and gp.has_values("alt_rel_m"):
         up, down, landed = _transitions(gp.t, gp["alt_rel_m"] > min_height_m, end)
         if up is not None:
             return FlightWindow(up, down, f"height above home > {min_height_m:g} m", landed)
     return None
+
+
+def _ground_at_arming(log: FlightLog, gp) -> float | None:
+    """AMSL where the vehicle stood when first armed (an autopilot's log, logs.readers),
+    None for our own recordings or without arming and altitude."""
+    st = log.channel("/vehicle/state")
+    if log.flight.get("backend") != "log" or gp is None or st is None or "armed" not in st \
+            or not gp.has_values("alt_amsl_m"):
+        return None
+    armed = np.flatnonzero(st["armed"].astype(bool))
+    if not len(armed):
+        return None
+    ok = np.isfinite(gp["alt_amsl_m"]) & (gp.t <= st.t[armed[0]])
+    return float(gp["alt_amsl_m"][ok][-1]) if ok.any() else None
 
 
 def attitude_at(log: FlightLog, t: np.ndarray) -> np.ndarray | None:

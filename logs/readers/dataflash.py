@@ -48,6 +48,25 @@ def gps_to_unix_s(week: float, week_ms: float) -> float:
     return unix - leap
 
 
+def _cut_message(path: Path, size: int, formats: dict) -> str | None:
+    """Where the file ends inside a message (a log cut short), None when its last
+    message is whole. (A log cut between two messages cannot be told from a whole one:
+    DataFlash has no footer.)"""
+    with path.open("rb") as f:
+        f.seek(max(0, size - 1024))
+        tail = f.read()
+    base = size - len(tail)
+    at = tail.rfind(b"\xa3\x95")
+    while at >= 0:
+        fmt = formats.get(tail[at + 2]) if at + 2 < len(tail) else None
+        if fmt is not None:
+            end = base + at + fmt.len
+            return None if end <= size else f"the last message, {fmt.name} at byte {base + at}, is cut short " \
+                                               f"({size - base - at} of its {fmt.len} bytes)"
+        at = tail.rfind(b"\xa3\x95", 0, at)
+    return None
+
+
 class _Rows:
     """Messages of one type as columns, with their vehicle times."""
 
@@ -124,15 +143,18 @@ class DataFlashReader:
                     rows[kind].add(t, d)
             offset, size = reader.offset, reader.data_len
             formats = {f.name: f for f in reader.formats.values()}
+            reader_formats = dict(reader.formats)
         n = sum(map(len, rows.values())) + len(texts) + len(params)
         warnings: list[str] = []
         skipped = re.findall(r"Skipped (\d+) bad bytes", noise.getvalue())
         stopped = "stopped at byte" in noise.getvalue()
-        complete = not skipped and not stopped and size - offset < 512
+        cut = _cut_message(path, size, reader_formats)
+        complete = not skipped and not stopped and cut is None
         if not n:
             raise LogError(f"{path}: DataFlash log with no readable message (read {offset} of {size} bytes)")
         if not complete:
-            what = f"{sum(map(int, skipped))} bad bytes skipped" if skipped else f"stopped at byte {offset} of {size}"
+            what = (f"{sum(map(int, skipped))} bad bytes skipped" if skipped else cut if cut is not None
+                    else f"stopped at byte {offset} of {size}")
             warnings.append(f"DataFlash log is truncated or damaged ({what}); read {n} messages up to vehicle time "
                             f"{t_last:.1f} s — metrics cover only that part")
 
@@ -205,7 +227,7 @@ class DataFlashReader:
                 land_t, landed = [start] + land_t, [True] + landed   # on the ground until NOT_LANDED
             else:
                 warnings.append("no land detector events (EV LAND_COMPLETE / NOT_LANDED) in log: the flight "
-                                "window is taken from the height above home")
+                                "window is taken from the height above the point of arming")
             state, ev_ch = state_channel([start] + armed_t, [False] + armed, *((land_t, landed) if land_t else ()))
             chans["/vehicle/state"] = state
             events.append(ev_ch)

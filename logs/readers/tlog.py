@@ -165,7 +165,7 @@ class TlogReader:
             known = landed_state > 0
             if not known.any():
                 warnings.append("no land detector (EXTENDED_SYS_STATE) in the tlog: the flight window is taken "
-                                "from the height above home")
+                                "from the height above the point of arming")
             state, ev = state_channel(t, armed, *((et[known], landed_state[known] == 1) if known.any() else ()))
             if state is not None and known.any():
                 # The autopilot's own landed state, where it says more than on ground / in air.

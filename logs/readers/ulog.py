@@ -130,7 +130,7 @@ class ULogReader:
             armed = np.isin(status["arming_state"], ARMED)
             if land is None:
                 warnings.append("no land detector (vehicle_land_detected) in log: the flight window is taken "
-                                "from the height above home")
+                                "from the height above the point of arming")
             state, ev = state_channel(st, armed, *(() if land is None else
                                                    (land["timestamp"] / 1e6, land["landed"].astype(bool))))
             chans["/vehicle/state"], events = state, [ev]
