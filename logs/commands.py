@@ -190,6 +190,19 @@ def _repair(args: argparse.Namespace) -> int:
     return 0
 
 
+def _convert(args: argparse.Namespace) -> int:
+    from .convert import convert
+
+    out = args.out or args.log.with_suffix(".mcap")
+    if out.resolve() == args.log.resolve():
+        raise LogError(f"convert --out {out}: is the source itself; name another file")
+    counts = convert(args.log, out)
+    total = sum(counts.values())
+    print(f"{args.log} -> {out}: {total} messages on {len(counts)} topics "
+          f"({', '.join(f'{k} {v}' for k, v in counts.items())})")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands to the console script."""
     p = sub.add_parser("review", help="replay recorded flights in Rerun (viewer, or --save FILE.rrd)",
@@ -233,6 +246,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("flight", type=Path, metavar="FLIGHT.mcap", help="a recorded flight")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory to write the files into")
     p.set_defaults(func=_extract)
+
+    p = sub.add_parser("convert", help="write an autopilot's log (.ulg, .bin, .tlog) as our MCAP recording",
+                       description="Read a PX4 ULog, ArduPilot DataFlash log or MAVLink tlog (told by content) and "
+                       "write it in our recording's schema (docs/mcap-format.md): vehicle time from the log's own "
+                       "clock, log_time in the source's UTC, the mission as mission.plan and the parameters as "
+                       "autopilot.params. Every command (report, review, extract, fidelity, compare) and Foxglove "
+                       "read the result.",
+                       epilog="Example: flighttest convert 00000042.BIN --out flight42.mcap")
+    p.add_argument("log", type=Path, metavar="LOG", help="an autopilot's log (.ulg, .bin, .tlog) or a recording")
+    p.add_argument("--out", type=Path, metavar="F.mcap", help="where to write (default LOG with .mcap)")
+    p.set_defaults(func=_convert)
 
     p = sub.add_parser("repair", help="rewrite a truncated recording (a killed writer) as a complete, indexed MCAP",
                        description="Read every record of a recording up to its damage and write them again "

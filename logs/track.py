@@ -127,14 +127,16 @@ def flight_window(log: FlightLog, *, min_height_m: float = 1.0) -> FlightWindow 
 def _ground_at_arming(log: FlightLog, gp) -> float | None:
     """AMSL where the vehicle stood when first armed (an autopilot's log, logs.readers),
     None for our own recordings or without arming and altitude."""
+    if log.flight.get("backend") != "log" or gp is None or not gp.has_values("alt_amsl_m"):
+        return None
     st = log.channel("/vehicle/state")
-    if log.flight.get("backend") != "log" or gp is None or st is None or "armed" not in st \
-            or not gp.has_values("alt_amsl_m"):
+    if st is not None and "armed" in st and st["armed"].astype(bool).any():
+        armed_s = float(st.t[np.flatnonzero(st["armed"].astype(bool))[0]])
+    elif len(log.events("armed")):   # a converted log whose state had no in_air to record
+        armed_s = float(log.events("armed")[0])
+    else:
         return None
-    armed = np.flatnonzero(st["armed"].astype(bool))
-    if not len(armed):
-        return None
-    ok = np.isfinite(gp["alt_amsl_m"]) & (gp.t <= st.t[armed[0]])
+    ok = np.isfinite(gp["alt_amsl_m"]) & (gp.t <= armed_s)
     return float(gp["alt_amsl_m"][ok][-1]) if ok.any() else None
 
 
