@@ -203,6 +203,20 @@ def _convert(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from .compare import write_compare
+
+    out = args.out or Path("runs") / f"compare-{args.real.stem}"
+    try:
+        result, paths = write_compare(args.rehearsal, args.real, out, rrd=not args.no_rerun,
+                                      time_tol=args.time_tol / 100.0, battery_tol=args.battery_tol)
+    except OSError as exc:
+        raise LogError(f"compare --out {out}: cannot write: {exc.strerror or exc}") from None
+    print(result.text())
+    print(f"wrote {', '.join(p.name for p in paths.values())} to {out}")
+    return 0 if result.passed else 1
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands to the console script."""
     p = sub.add_parser("review", help="replay recorded flights in Rerun (viewer, or --save FILE.rrd)",
@@ -257,6 +271,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("log", type=Path, metavar="LOG", help="an autopilot's log (.ulg, .bin, .tlog) or a recording")
     p.add_argument("--out", type=Path, metavar="F.mcap", help="where to write (default LOG with .mcap)")
     p.set_defaults(func=_convert)
+
+    p = sub.add_parser("compare", help="the rehearsal beside the real flight: phases, overlay, Rerun, a verdict",
+                       description="Compare a rehearsal (our recording of the mission flown on a simulator) with "
+                       "the real flight (the autopilot's ULog, DataFlash .bin or tlog, or our recording), phase by "
+                       "phase as `fidelity` does, the real flight as the reference. Writes compare.txt/.json, "
+                       "overlay.png (both tracks from above, height and battery), phases.png and compare.rrd "
+                       "(both tracks in one Rerun recording). Exit 0 when the rehearsal predicted mission time and "
+                       "battery at landing (and coverage as flown, where the coverage module gives it) within "
+                       "tolerance, 1 when not.",
+                       epilog="Example: flighttest compare runs/rehearsal.mcap 00000042.BIN --out runs/compare42")
+    p.add_argument("rehearsal", type=Path, metavar="REHEARSAL.mcap", help="the rehearsal flight")
+    p.add_argument("real", type=Path, metavar="REAL", help="the real flight: .ulg, .bin, .tlog or .mcap")
+    p.add_argument("--out", type=Path, metavar="DIR", help="directory for the files (default runs/compare-REAL)")
+    p.add_argument("--time-tol", type=float, default=5.0, metavar="PCT",
+                   help="mission time: rehearsal within this %% of the real flight (default 5)")
+    p.add_argument("--battery-tol", type=float, default=5.0, metavar="POINTS",
+                   help="battery remaining at landing: within this many points (default 5)")
+    p.add_argument("--no-rerun", action="store_true", help="skip compare.rrd")
+    p.set_defaults(func=_compare)
 
     p = sub.add_parser("repair", help="rewrite a truncated recording (a killed writer) as a complete, indexed MCAP",
                        description="Read every record of a recording up to its damage and write them again "

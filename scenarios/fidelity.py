@@ -27,6 +27,7 @@ from logs.errors import LogError
 from logs.fidelity import FidelityReport, compare
 from logs.fidelity_plot import overlay_plot
 from logs.flightlog import KNOWN_TOPICS, MCAP_MAGIC, FlightLog, read_flight
+from logs.readers import HEAD_BYTES, reader_for
 from logs.track import home_origin
 from planner.mission import Mission
 from planner.missionfile import read_plan
@@ -134,15 +135,17 @@ def reference_target(against: str, speedup: float | None, embedded_speedup: floa
 
 
 def is_recording(path: Path) -> bool:
-    """A .mcap name or MCAP's magic bytes (a missing file goes on to be read as a plan,
-    which says it cannot be read)."""
+    """A .mcap name, MCAP's magic bytes or an autopilot's log told by its content (a
+    ULog, DataFlash .bin or tlog: logs.readers); a missing file goes on to be read as a
+    plan, which says it cannot be read."""
     if path.suffix.lower() == ".mcap":
         return True
     try:
         with path.open("rb") as f:
-            return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+            head = f.read(HEAD_BYTES)
     except OSError:
         return False
+    return head[:len(MCAP_MAGIC)] == MCAP_MAGIC or reader_for(head) is not None
 
 
 def read_reference(path: Path) -> FlightLog:
