@@ -1,7 +1,9 @@
 """Subcommands that the `logs` package adds to the `flighttest` console script:
 `review` (Rerun replay), `report` (Table 5.3-style tables and plots), `extract` (a
-recording's attachments and metadata back out as files) and `repair` (a truncated
-recording rewritten complete and indexed).
+recording's attachments and metadata back out as files), `repair` (a truncated
+recording rewritten complete and indexed), `convert` (an autopilot's log as our MCAP)
+and `compare` (a rehearsal beside the real flight). Every one that reads flights takes
+our MCAP and the autopilots' own logs (logs.readers), told by content.
 
 Each handler imports the modules it needs (Rerun, matplotlib, numba behind them) when
 it runs, so that building the parser — `flighttest --help` — stays light."""
@@ -25,9 +27,10 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("flights", nargs="+", type=Path, metavar="FLIGHT.mcap",
-                   help="recorded flight(s), or one operation: its run folder or operation-summary.json "
-                   "(docs/operations.md)")
+    p.add_argument("flights", nargs="+", type=Path, metavar="FLIGHT",
+                   help="recorded flight(s) — our .mcap, or an autopilot's own log: PX4 .ulg, ArduPilot .bin, "
+                   "MAVLink .tlog, told by content, mixed freely (docs/flight-logs.md) —, or one operation: its "
+                   "run folder or operation-summary.json (docs/operations.md)")
     p.add_argument("--targets", type=Path, metavar="targets.json",
                    help="ground targets (default: the targets.json attached to each flight)")
     p.add_argument("--camera", choices=sorted(CAMERAS),
@@ -86,6 +89,21 @@ def _review(args: argparse.Namespace) -> int:
 PLAN_SUFFIXES = (".plan", ".waypoints")
 
 
+def _is_flight(path: Path) -> bool:
+    """A recording (.mcap) or an autopilot's log told by its content (logs.readers)."""
+    from .flightlog import MCAP_MAGIC
+    from .readers import HEAD_BYTES, reader_for
+
+    if path.suffix.lower() == ".mcap":
+        return True
+    try:
+        with path.open("rb") as f:
+            head = f.read(HEAD_BYTES)
+    except OSError:
+        return False
+    return head.startswith(MCAP_MAGIC) or reader_for(head) is not None
+
+
 def _show(args: argparse.Namespace) -> int:
     from planner.mapfile import load_map
     from planner.missionfile import read_mission
@@ -93,7 +111,7 @@ def _show(args: argparse.Namespace) -> int:
     from .report import summarize
     from .review import write_plan_rerun, write_rerun
 
-    kinds = {"plan" if f.suffix.lower() in PLAN_SUFFIXES else "mcap" if f.suffix.lower() == ".mcap" else f.suffix
+    kinds = {"plan" if f.suffix.lower() in PLAN_SUFFIXES else "mcap" if _is_flight(f) else f.suffix
              for f in args.files}
     if kinds == {"mcap"}:
         if args.map is not None:
@@ -107,7 +125,7 @@ def _show(args: argparse.Namespace) -> int:
         saved = write_plan_rerun(mission, proxy, save=args.save, spawn=args.save is None)
         what = f"plan {args.files[0].name} ({mission.n} waypoints)"
     else:
-        raise LogError(f"show: give one plan (.plan or .waypoints) or recordings (.mcap), got "
+        raise LogError(f"show: give one plan (.plan or .waypoints) or flights (.mcap, .ulg, .bin, .tlog), got "
                        f"{', '.join(str(f) for f in args.files)}")
     if saved is not None:
         print(f"saved Rerun recording of {what} to {saved} (open with: rerun {saved})")
@@ -257,7 +275,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Write every attachment of a recorded flight (mission.plan — the mission "
                        "as flown, ready for QGroundControl —, map.json, targets.json, scenario.json) and its "
                        "metadata (metadata.json) into --out; prints the files written.")
-    p.add_argument("flight", type=Path, metavar="FLIGHT.mcap", help="a recorded flight")
+    p.add_argument("flight", type=Path, metavar="FLIGHT",
+                   help="a recorded flight (.mcap) or an autopilot's log (.ulg, .bin, .tlog: its mission, "
+                   "parameters as autopilot.params, metadata)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory to write the files into")
     p.set_defaults(func=_extract)
 

@@ -161,3 +161,12 @@ def test_report_and_extract_take_logs_mixed(tmp_path, capsys):
     params = (tmp_path / "x" / "autopilot.params").read_text()
     assert params.startswith("#") and "\t" in params.splitlines()[-1]
     assert (tmp_path / "x" / "mission.plan").is_file()
+
+
+def test_review_and_show_take_logs(tmp_path, capsys):
+    rrd = tmp_path / "logs.rrd"
+    assert main(["review", str(BIN), str(ULG), "--save", str(rrd)]) == 0
+    assert rrd.stat().st_size > 10_000 and "2 flight(s)" in capsys.readouterr().out
+    renamed = tmp_path / "flight.data"          # told by content in `show` too
+    renamed.write_bytes(TLOG.read_bytes())
+    assert main(["show", str(renamed), "--save", str(tmp_path / "s.rrd")]) == 0
