@@ -58,7 +58,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="simulation speed factor (default 10)")
     fly.add_argument("--out", type=Path, default=None,
                      help="MCAP file to write (default runs/<mission>-<UTC time>.mcap)")
-    fly.add_argument("--vehicle", default="mavic2-ea", help="embedded vehicle profile")
+    fly.add_argument("--vehicle", default="mavic2-ea",
+                     help="embedded vehicle profile, or a profile.toml fitted by `flighttest calibrate`")
     fly.add_argument("--wind", default=None, metavar="SPEED@FROM_DEG[~GUST]",
                      help="embedded: steady wind, e.g. 8@270")
     fly.add_argument("--fault", action="append", default=[], metavar="KIND@AT_S[:duration=S][:value=V]",
@@ -202,12 +203,20 @@ def _limits(args: argparse.Namespace):
 
 
 def _check_sitl_options(args: argparse.Namespace) -> None:
+    from planner.vehiclefile import VehicleFileError, is_vehicle_file, read_vehicle_file
+
     from .sim.config import SPEEDUP_RANGE, VEHICLES  # the simulator is only needed to fly on it
     low, high = SPEEDUP_RANGE
     if not low <= args.speedup <= high:
         raise FlyInputError(f"--speedup must be within {low:g}..{high:g}, got {args.speedup:g}")
-    if args.sitl == "embedded" and args.vehicle not in VEHICLES:
-        raise FlyInputError(f"--vehicle {args.vehicle!r} is not a vehicle profile (one of {', '.join(VEHICLES)})")
+    if args.sitl == "embedded" and is_vehicle_file(args.vehicle):   # fitted by `flighttest calibrate`
+        try:
+            read_vehicle_file(args.vehicle)
+        except VehicleFileError as exc:
+            raise FlyInputError(f"--vehicle {exc}") from None
+    elif args.sitl == "embedded" and args.vehicle not in VEHICLES:
+        raise FlyInputError(f"--vehicle {args.vehicle!r} is not a vehicle profile (one of {', '.join(VEHICLES)}, "
+                            "or a profile.toml from `flighttest calibrate`)")
     if not 0 <= args.instance <= MAX_INSTANCE:
         raise FlyInputError(f"--instance must be within 0..{MAX_INSTANCE}, got {args.instance}")
 

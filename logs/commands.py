@@ -235,6 +235,28 @@ def _compare(args: argparse.Namespace) -> int:
     return 0 if result.passed else 1
 
 
+def _calibrate(args: argparse.Namespace) -> int:
+    from planner.vehiclefile import format_vehicle_file
+
+    from .calibrate import calibrate
+    from .flightlog import read_flight
+
+    logs = [read_flight(p) for p in args.logs]
+    fitted = calibrate(logs, base=args.base, name=args.name or args.out.stem)
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(format_vehicle_file(fitted, header=f"flighttest calibrate: fitted from "
+                                                f"{', '.join(p.name for p in args.logs)}"))
+    except OSError as exc:
+        raise LogError(f"calibrate --out {args.out}: cannot write: {exc.strerror or exc}") from None
+    print(f"fitted {fitted.profile.name} on {fitted.base} from {len(logs)} log(s):")
+    for key, record in fitted.fit.items():
+        if key != "logs":
+            print(f"  {key} = {record['value']:g}  ({record['source']})")
+    print(f"wrote {args.out} (fly it: flighttest fly MISSION --vehicle {args.out})")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands to the console script."""
     p = sub.add_parser("review", help="replay recorded flights in Rerun (viewer, or --save FILE.rrd)",
@@ -310,6 +332,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="battery remaining at landing: within this many points (default 5)")
     p.add_argument("--no-rerun", action="store_true", help="skip compare.rrd")
     p.set_defaults(func=_compare)
+
+    p = sub.add_parser("calibrate", help="fit the embedded flight model to real logs: a profile.toml to fly",
+                       description="Fit the embedded simulator's vehicle profile (speeds, acceleration, "
+                       "vertical speeds, landing speed, waypoint acceptance, hover and cruise power, battery "
+                       "capacity) to real flights — the autopilot's own parameters where the logs hold them, "
+                       "else the logs' motion, battery voltage and current — and write it as a profile file "
+                       "that `fly --vehicle profile.toml` and `fidelity --embedded profile.toml` fly.",
+                       epilog="Example: flighttest calibrate 00000042.BIN 00000043.BIN --out myquad.toml")
+    p.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="flights: .ulg, .bin, .tlog or .mcap")
+    p.add_argument("--out", type=Path, required=True, metavar="profile.toml", help="the profile file to write")
+    p.add_argument("--base", metavar="PROFILE", help="the built-in profile whose airframe it keeps (default: "
+                   "px4-sih-quadx, or ardupilot-sitl-quad for ArduPilot logs)")
+    p.add_argument("--name", help="the profile's name (default: the file's stem)")
+    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser("repair", help="rewrite a truncated recording (a killed writer) as a complete, indexed MCAP",
                        description="Read every record of a recording up to its damage and write them again "

@@ -111,6 +111,13 @@ def candidate_target(request: FidelityRequest, autopilot: str, speedup: float) -
 
 
 def checked_profile(name: str, option: str) -> str:
+    if name.lower().endswith(".toml"):   # a profile fitted by `flighttest calibrate`
+        from planner.vehiclefile import VehicleFileError, read_vehicle_file
+        try:
+            read_vehicle_file(name)
+        except VehicleFileError as exc:
+            raise FidelityError(f"{option}: {exc}") from None
+        return name
     if name not in known_profiles():
         raise FidelityError(f"{option}: vehicle profile {name!r} is unknown; known: {', '.join(known_profiles())}")
     return name

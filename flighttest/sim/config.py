@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass, field
 
 from planner.vehicle import VEHICLES, VehicleProfile   # the planner budgets with the same profiles
+from planner.vehiclefile import VehicleFileError, is_vehicle_file, vehicle_profile
 
 FAULT_KINDS = ("battery_low", "gps_loss", "link_loss", "motor_failure")
 AUTOPILOTS = ("px4", "ardupilot")   # the MAVLink personas (flighttest.sim.persona)
@@ -137,7 +138,12 @@ class SimConfig:
                                  f"got {self.speedup!r}")
         if not (math.isfinite(self.stream_budget_hz) and self.stream_budget_hz >= 10.0):
             raise SimConfigError(f"stream budget must be at least 10 messages/s, got {self.stream_budget_hz!r}")
-        if self.vehicle not in VEHICLES:
+        if is_vehicle_file(self.vehicle):   # a fitted profile (flighttest calibrate)
+            try:
+                vehicle_profile(self.vehicle)
+            except VehicleFileError as exc:
+                raise SimConfigError(str(exc)) from None
+        elif self.vehicle not in VEHICLES:
             raise SimConfigError(f"vehicle {self.vehicle!r} is unknown; known: {', '.join(VEHICLES)}")
         if self.autopilot not in AUTOPILOTS:
             raise SimConfigError(f"autopilot {self.autopilot!r} is not one of {', '.join(AUTOPILOTS)}")
@@ -147,7 +153,7 @@ class SimConfig:
 
     @property
     def profile(self) -> VehicleProfile:
-        return VEHICLES[self.vehicle]
+        return vehicle_profile(self.vehicle)
 
 
 def parse_home(text: str) -> tuple[float, float, float]:

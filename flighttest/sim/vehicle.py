@@ -16,6 +16,8 @@ import math
 import random
 from dataclasses import dataclass
 
+from planner.vehiclefile import vehicle_params
+
 from . import dynamics
 from .config import UPLINK_ONLY, SimConfig, SimConfigError
 from .dynamics import Setpoint, State
@@ -90,7 +92,8 @@ class SimVehicle:
         self.config = config
         self.profile = config.profile
         self.params: dict[str, Param] = self.default_parameters()
-        for name, value in config.params:   # --param NAME=VALUE, as a defaults file would
+        # A fitted profile's boot parameters, then --param NAME=VALUE, as a defaults file would.
+        for name, value in vehicle_params(config.vehicle) + tuple(config.params):
             if name in self.params:
                 self.params[name] = Param(float(value), self.params[name].is_int)
         self.frame = LocalFrame(config.home_lat_deg, config.home_lon_deg, config.home_amsl_m)
