@@ -28,7 +28,7 @@ from .common import (ardupilot_mode, channel, event_channel, flight_log, gps_qua
                      params_record, plan_document, quaternion, state_channel)
 
 MAGIC = b"\xa3\x95\x80"    # head bytes, then the first message: FMT (128)
-WANTED = ["FMT", "PARM", "MSG", "MODE", "EV", "ARM", "ERR", "GPS", "POS", "ATT", "BAT", "CURR", "CMD", "MISE",
+WANTED = ["FMT", "PARM", "MSG", "MODE", "EV", "ARM", "ERR", "GPS", "POS", "ATT", "BAT", "CURR", "CMD", "MISE", "CAM",
           "XKF1", "NKF1", "EEKF1", "EKF1", "VER"]
 EV_ARMED, EV_DISARMED, EV_LAND_COMPLETE, EV_NOT_LANDED = 10, 11, 18, 28
 # ERR subsystems that are failsafes (AP_Logger's LogErrorSubsystem).
@@ -208,6 +208,17 @@ class DataFlashReader:
                                                  yaw_deg=yaw, qw=qw, qx=qx, qy=qy, qz=qz)
 
         chans["/vehicle/battery"] = self._battery(rows, formats, params, warnings)
+        cam = rows.get("CAM")
+        if cam is not None and cam.has("Lat"):
+            # CAM: the autopilot's trigger, logged with the vehicle's position (no camera attitude).
+            n = len(cam)
+            index = cam.col("Img", "I") if cam.has("Img") else np.arange(n, dtype=float)
+            rel = cam.col("RelAlt")
+            nan = np.full(n, np.nan)
+            chans["/camera/capture"] = channel(
+                "/camera/capture", cam.times, source=np.full(n, "CAMERA_TRIGGER", dtype=object), image_index=index,
+                lat_deg=cam.col("Lat"), lon_deg=cam.col("Lng"), alt_amsl_m=cam.col("Alt"),
+                alt_rel_m=rel if rel is not None else nan, qw=nan, qx=nan, qy=nan, qz=nan)
 
         events = []
         armed_t, armed, land_t, landed = [], [], [], []

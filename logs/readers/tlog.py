@@ -34,7 +34,8 @@ LANDED_STATES = {1: "ON_GROUND", 2: "IN_AIR", 3: "TAKING_OFF", 4: "LANDING"}
 _LEVELS = {0: 5, 1: 5, 2: 5, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}   # MAV_SEVERITY -> foxglove.Log
 TELEMETRY = {"GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ATTITUDE", "ATTITUDE_QUATERNION", "SYS_STATUS",
              "BATTERY_STATUS", "HEARTBEAT", "EXTENDED_SYS_STATE", "MISSION_CURRENT", "STATUSTEXT", "GPS_RAW_INT",
-             "SYSTEM_TIME", "HOME_POSITION", "AUTOPILOT_VERSION", "PARAM_VALUE"}
+             "SYSTEM_TIME", "HOME_POSITION", "AUTOPILOT_VERSION", "PARAM_VALUE", "CAMERA_IMAGE_CAPTURED",
+             "CAMERA_FEEDBACK"}
 MISSION = {"MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_COUNT"}
 
 
@@ -106,7 +107,7 @@ class TlogReader:
                 params[m.param_id] = (m.param_value, m.param_type)
                 continue
             boot = getattr(m, "time_boot_ms", None)
-            if boot is not None and kind != "MISSION_CURRENT":
+            if boot is not None and kind not in ("MISSION_CURRENT", "CAMERA_IMAGE_CAPTURED"):   # the autopilot's clock
                 t_boot = boot / 1e3
             if t_boot is None:
                 pending.append((kind, m))   # stamped with the first vehicle time heard, as the recorder does
@@ -156,6 +157,7 @@ class TlogReader:
                 chans["/vehicle/attitude"] = channel("/vehicle/attitude", t, roll_deg=r, pitch_deg=p, yaw_deg=yw,
                                                      qw=qw, qx=qx, qy=qy, qz=qz)
         chans["/vehicle/battery"] = self._battery(cols, warnings)
+        chans["/camera/capture"] = self._captures(rows)
 
         t, (base, custom) = cols("HEARTBEAT", "base_mode", "custom_mode")
         events = []
@@ -227,6 +229,30 @@ class TlogReader:
                           metadata={"params": record, "clock": {"log_time": "utc",
                                                                 "utc_at_vehicle_zero_ns": str(zero_ns)}},
                           warnings=warnings, complete=complete)
+
+    @staticmethod
+    def _captures(rows):
+        """CAMERA_IMAGE_CAPTURED (a camera's stills, from any component of the vehicle,
+        the failed ones left out), else ArduPilot's CAMERA_FEEDBACK (its trigger)."""
+        shots = [r for r in rows.get("CAMERA_IMAGE_CAPTURED", []) if r[2].capture_result == 1]
+        if shots:
+            ms = [r[2] for r in shots]
+            return channel("/camera/capture", [r[0] for r in shots],   # a camera's own clock may differ
+                           source=np.full(len(ms), "CAMERA_IMAGE_CAPTURED", dtype=object),
+                           image_index=[m.image_index for m in ms], lat_deg=[m.lat / 1e7 for m in ms],
+                           lon_deg=[m.lon / 1e7 for m in ms], alt_amsl_m=[m.alt / 1e3 for m in ms],
+                           alt_rel_m=[m.relative_alt / 1e3 for m in ms], qw=[m.q[0] for m in ms],
+                           qx=[m.q[1] for m in ms], qy=[m.q[2] for m in ms], qz=[m.q[3] for m in ms])
+        feedback = rows.get("CAMERA_FEEDBACK", [])
+        if not feedback:
+            return None
+        ms = [r[2] for r in feedback]
+        nan = np.full(len(ms), np.nan)
+        return channel("/camera/capture", [r[0] for r in feedback],
+                       source=np.full(len(ms), "CAMERA_TRIGGER", dtype=object), image_index=[m.img_idx for m in ms],
+                       lat_deg=[m.lat / 1e7 for m in ms], lon_deg=[m.lng / 1e7 for m in ms],
+                       alt_amsl_m=[m.alt_msl for m in ms], alt_rel_m=[m.alt_rel for m in ms], qw=nan, qx=nan,
+                       qy=nan, qz=nan)
 
     @staticmethod
     def _battery(cols, warnings):

@@ -149,6 +149,8 @@ class ULogReader:
             chans["/mission/progress"] = channel("/mission/progress", mission["timestamp"] / 1e6,
                                                  current=mission["seq_current"], total=total)
 
+        chans["/camera/capture"] = self._captures(ulog, chans.get("/vehicle/global_position"))
+
         msgs = list(ulog.logged_messages) + [m for ms in getattr(ulog, "logged_messages_tagged", {}).values()
                                               for m in ms]
         if msgs:
@@ -188,6 +190,31 @@ class ULogReader:
                           metadata={"params": record, "clock": {"log_time": "utc",
                                                                 "utc_at_vehicle_zero_ns": str(zero_ns or 0)}},
                           warnings=warnings, complete=complete)
+
+
+    @staticmethod
+    def _captures(ulog, gp):
+        """camera_capture (a camera's geotagged stills, its attitude in NED), else
+        camera_trigger (the autopilot's trigger, at the vehicle's position then)."""
+        cap = _data(ulog, "camera_capture")
+        if cap is not None and "lat" in cap:
+            ok = cap["result"] == 1 if "result" in cap else np.ones(len(cap["timestamp"]), dtype=bool)
+            q = [cap[f"q[{i}]"][ok] if f"q[{i}]" in cap else np.full(ok.sum(), np.nan) for i in range(4)]
+            alt = cap["alt"][ok].astype(float)
+            rel = cap["ground_distance"][ok] if "ground_distance" in cap else np.full(ok.sum(), np.nan)
+            return channel("/camera/capture", cap["timestamp"][ok] / 1e6,
+                           source=np.full(ok.sum(), "CAMERA_IMAGE_CAPTURED", dtype=object),
+                           image_index=cap["seq"][ok], lat_deg=cap["lat"][ok], lon_deg=cap["lon"][ok],
+                           alt_amsl_m=alt, alt_rel_m=rel, qw=q[0], qx=q[1], qy=q[2], qz=q[3])
+        trig = _data(ulog, "camera_trigger")
+        if trig is None or gp is None:
+            return None
+        t = trig["timestamp"] / 1e6
+        at = lambda col: np.interp(t, gp.t, gp[col])   # noqa: E731 - the vehicle's position then
+        nan = np.full(len(t), np.nan)
+        return channel("/camera/capture", t, source=np.full(len(t), "CAMERA_TRIGGER", dtype=object),
+                       image_index=trig["seq"], lat_deg=at("lat_deg"), lon_deg=at("lon_deg"),
+                       alt_amsl_m=at("alt_amsl_m"), alt_rel_m=at("alt_rel_m"), qw=nan, qx=nan, qy=nan, qz=nan)
 
 
 READER = ULogReader()
