@@ -170,3 +170,29 @@ def test_review_and_show_take_logs(tmp_path, capsys):
     renamed = tmp_path / "flight.data"          # told by content in `show` too
     renamed.write_bytes(TLOG.read_bytes())
     assert main(["show", str(renamed), "--save", str(tmp_path / "s.rrd")]) == 0
+
+
+@pytest.mark.parametrize("path", [BIN, TLOG, ULG, HOP], ids=lambda p: p.suffix)
+def test_mangled_logs_are_read_or_refused_never_a_traceback(path, tmp_path, capsys):
+    """Cut and bit-flipped copies (seeded): read up to the damage, or refused (exit 2)."""
+    import random
+    rng = random.Random(29)
+    data = path.read_bytes()
+    for k in range(6):
+        d = bytearray(data[:rng.randrange(1, len(data))] if k % 2 else data)
+        for _ in range(rng.randrange(1, 40) if k % 3 else 0):
+            i = rng.randrange(len(d))
+            d[i] ^= 1 << rng.randrange(8)
+        mangled = tmp_path / f"m{k}{path.suffix}"
+        mangled.write_bytes(bytes(d))
+        try:
+            log = read_flight(mangled)
+            flight_metrics(log)
+        except LogError as exc:
+            assert mangled.name in str(exc)
+        if k != 1:
+            continue
+        code = main(["extract", str(mangled), "--out", str(tmp_path / f"r{k}")])
+        assert code in (0, 2)
+        err = capsys.readouterr().err
+        assert "Traceback" not in err and "internal error" not in err

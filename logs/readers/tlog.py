@@ -10,6 +10,8 @@ clock at the first sample.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import struct
 from collections import defaultdict
 from datetime import datetime, timezone
@@ -75,9 +77,11 @@ class TlogReader:
         pending: list = []
         bad = 0
         count = 0
+        noise = io.StringIO()   # pymavlink prints each bad header it skips
         while True:
             try:
-                m = conn.recv_match()
+                with contextlib.redirect_stdout(noise), contextlib.redirect_stderr(noise):
+                    m = conn.recv_match()
             except Exception:   # a packet mangled past what robust parsing skips
                 bad += 1
                 break

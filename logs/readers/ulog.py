@@ -7,6 +7,8 @@ the GPS receiver's time_utc_usec at its samples (none without a GPS fix).
 """
 from __future__ import annotations
 
+import contextlib
+import io
 from pathlib import Path
 
 import numpy as np
@@ -62,14 +64,16 @@ class ULogReader:
         from pyulog import ULog
 
         size = path.stat().st_size
+        noise = io.StringIO()   # pyulog prints what it skips; it becomes one warning
         try:
-            ulog = ULog(str(path))
+            with contextlib.redirect_stdout(noise), contextlib.redirect_stderr(noise):
+                ulog = ULog(str(path))
         except Exception as exc:   # pyulog raises what its parser met: struct, index, value errors
             raise LogError(f"{path}: PX4 ULog unreadable after its header ({type(exc).__name__}: {exc}); "
                            f"{size} bytes in the file") from None
         warnings: list[str] = []
         complete = True
-        if getattr(ulog, "file_corruption", False):
+        if getattr(ulog, "file_corruption", False) or "corrupt" in noise.getvalue().lower():
             complete = False
             warnings.append(f"ULog is damaged: pyulog skipped corrupt data; read up to vehicle time "
                             f"{ulog.last_timestamp / 1e6:.1f} s")
@@ -173,10 +177,12 @@ class ULogReader:
         else:
             fix = "not in log"
 
-        params = {k: ParamValue(float(v), INT32 if isinstance(v, int) else REAL32)
-                  for k, v in ulog.initial_parameters.items()}
+        numeric = (int, float, np.integer, np.floating)   # a damaged file can hold bytes there
+        params = {k: ParamValue(float(v), INT32 if isinstance(v, (int, np.integer)) else REAL32)
+                  for k, v in ulog.initial_parameters.items() if isinstance(v, numeric)}
         for _, name, value in getattr(ulog, "changed_parameters", ()):
-            params[name] = ParamValue(float(value), INT32 if isinstance(value, int) else REAL32)
+            if isinstance(value, numeric):
+                params[name] = ParamValue(float(value), INT32 if isinstance(value, (int, np.integer)) else REAL32)
         version = firmware(info)
         text, record = params_record(params, "ulog", "px4", version)
         flight = {"backend": "log", "source": "ulog", "autopilot": "px4", "vehicle": str(info.get("ver_hw", "")),
