@@ -90,18 +90,9 @@ PLAN_SUFFIXES = (".plan", ".waypoints")
 
 
 def _is_flight(path: Path) -> bool:
-    """A recording (.mcap) or an autopilot's log told by its content (logs.readers)."""
-    from .flightlog import MCAP_MAGIC
-    from .readers import HEAD_BYTES, reader_for
+    from .readers import is_flight_file   # a recording, or an autopilot's log told by content
 
-    if path.suffix.lower() == ".mcap":
-        return True
-    try:
-        with path.open("rb") as f:
-            head = f.read(HEAD_BYTES)
-    except OSError:
-        return False
-    return head.startswith(MCAP_MAGIC) or reader_for(head) is not None
+    return is_flight_file(path)
 
 
 def _show(args: argparse.Namespace) -> int:

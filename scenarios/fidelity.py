@@ -26,8 +26,8 @@ from flighttest.progress import ProgressDisplay, flight_summary, summary_table
 from logs.errors import LogError
 from logs.fidelity import FidelityReport, compare
 from logs.fidelity_plot import overlay_plot
-from logs.flightlog import KNOWN_TOPICS, MCAP_MAGIC, FlightLog, read_flight
-from logs.readers import HEAD_BYTES, reader_for
+from logs.flightlog import KNOWN_TOPICS, FlightLog, read_flight
+from logs.readers import is_flight_file
 from logs.track import home_origin
 from planner.mission import Mission
 from planner.missionfile import read_plan
@@ -145,14 +145,7 @@ def is_recording(path: Path) -> bool:
     """A .mcap name, MCAP's magic bytes or an autopilot's log told by its content (a
     ULog, DataFlash .bin or tlog: logs.readers); a missing file goes on to be read as a
     plan, which says it cannot be read."""
-    if path.suffix.lower() == ".mcap":
-        return True
-    try:
-        with path.open("rb") as f:
-            head = f.read(HEAD_BYTES)
-    except OSError:
-        return False
-    return head[:len(MCAP_MAGIC)] == MCAP_MAGIC or reader_for(head) is not None
+    return is_flight_file(path)
 
 
 def read_reference(path: Path) -> FlightLog:

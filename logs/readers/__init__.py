@@ -40,6 +40,21 @@ def reader_for(head: bytes) -> LogReader | None:
     return next((r for r in readers() if r.matches(head)), None)
 
 
+def is_flight_file(path: Path) -> bool:
+    """A recording (.mcap name or MCAP magic) or an autopilot's log told by its content;
+    False for anything else, a missing file included."""
+    from ..flightlog import MCAP_MAGIC
+
+    if path.suffix.lower() == ".mcap":
+        return True
+    try:
+        with path.open("rb") as f:
+            head = f.read(HEAD_BYTES)
+    except OSError:
+        return False
+    return head.startswith(MCAP_MAGIC) or reader_for(head) is not None
+
+
 def read_log(path: Path, head: bytes) -> FlightLog:
     """An autopilot's log (by content) as a FlightLog; LogError naming what was expected."""
     reader = reader_for(head)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
@@ -14,7 +15,7 @@ import numpy as np
 from planner.paramfile import ParamValue, format_qgc_params
 
 from ..errors import LogError
-from ..flightlog import KNOWN_TOPICS, PARAMS_ATTACHMENT, Channel, FlightLog, _plan_camera
+from ..flightlog import KNOWN_TOPICS, Channel, FlightLog, _plan_camera
 
 # PX4 vehicle_status.nav_state -> MAVSDK FlightMode names (what our recordings carry).
 PX4_NAV_STATES = {0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "MISSION", 4: "HOLD", 5: "RETURN_TO_LAUNCH",
@@ -198,9 +199,17 @@ def gps_quality(t, fix_type, satellites, hdop, in_air: Channel | None) -> str:
 
 def flight_log(path: Path, channels: Mapping[str, Channel | None], flight: dict[str, str], *,
                attachments: Mapping[str, bytes] | None = None, metadata: Mapping[str, dict] | None = None,
-               warnings: list[str] | None = None, complete: bool = True) -> FlightLog:
-    """The FlightLog of an autopilot's log; LogError when it holds none of our topics."""
+               warnings: list[str] | None = None, complete: bool = True,
+               utc_at_zero_ns: int | None = None) -> FlightLog:
+    """The FlightLog of an autopilot's log; LogError when it holds none of our topics.
+    `utc_at_zero_ns` (None: the log has no UTC) becomes the `clock` record and the
+    flight's `started_utc` (its first sample)."""
     chans = {k: v for k, v in channels.items() if v is not None and len(v)}
+    metadata = {**(metadata or {}), "clock": {"log_time": "utc", "utc_at_vehicle_zero_ns": str(utc_at_zero_ns or 0)}}
+    if utc_at_zero_ns is not None and chans:
+        first = min(float(ch.t[0]) for ch in chans.values())
+        flight = {**flight, "started_utc": datetime.fromtimestamp(utc_at_zero_ns / 1e9 + first,
+                                                                 tz=timezone.utc).isoformat()}
     warnings = list(warnings or [])
     if not any(topic in chans for topic in KNOWN_TOPICS):
         raise LogError(f"{path}: a {flight.get('source', '')} log without any position, attitude, battery or "
@@ -213,7 +222,3 @@ def flight_log(path: Path, channels: Mapping[str, Channel | None], flight: dict[
     camera = _plan_camera(attachments.get("mission.plan"), warnings)
     return FlightLog(path, chans, meta, attachments, warnings, complete, camera=camera)
 
-
-__all__ = ["PARAMS_ATTACHMENT", "ardupilot_mode", "channel", "event_channel", "euler_deg", "flight_log",
-           "gps_quality", "merge_events", "mode_channel", "params_record", "plan_document", "quaternion",
-           "state_channel", "PX4_NAV_STATES"]

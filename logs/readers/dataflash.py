@@ -15,7 +15,6 @@ import contextlib
 import io
 import re
 from collections import defaultdict
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ import numpy as np
 from planner.paramfile import REAL32, ParamValue
 
 from ..errors import LogError
-from ..flightlog import FlightLog
+from ..flightlog import PARAMS_ATTACHMENT, FlightLog
 from .common import (ardupilot_mode, channel, event_channel, flight_log, gps_quality, merge_events, mode_channel,
                      params_record, plan_document, quaternion, state_channel)
 
@@ -278,7 +277,7 @@ class DataFlashReader:
             if progress is not None:
                 chans["/mission/progress"] = progress
 
-        zero_ns = 0
+        zero_ns = None
         week = gps.col("GWk", "Week") if gps is not None else None
         if gps is not None and week is not None and fixed is not None and fixed.any():
             week_ms = gps.col("GMS") if gps.has("GMS") else gps.col("TimeMS")
@@ -290,16 +289,12 @@ class DataFlashReader:
                if gps is not None and gps.has("Status") else "not in log")
         firmware = version or "unknown"
         text, record = params_record(params, "dataflash", "ardupilot", firmware)
-        attachments["autopilot.params"] = text
+        attachments[PARAMS_ATTACHMENT] = text
         flight = {"backend": "log", "source": "dataflash", "autopilot": "ardupilot", "vehicle": vehicle,
                   "frame": frame, "hardware": hardware, "firmware": firmware, "mission_name": path.stem,
                   "log_file": path.name, "gps_fix": fix}
-        if zero_ns:
-            flight["started_utc"] = datetime.fromtimestamp(zero_ns / 1e9 + start, tz=timezone.utc).isoformat()
-        return flight_log(path, chans, flight, attachments=attachments,
-                          metadata={"params": record, "clock": {"log_time": "utc",
-                                                                "utc_at_vehicle_zero_ns": str(zero_ns)}},
-                          warnings=warnings, complete=complete)
+        return flight_log(path, chans, flight, attachments=attachments, metadata={"params": record},
+                          warnings=warnings, complete=complete, utc_at_zero_ns=zero_ns)
 
     @staticmethod
     def _battery(rows, formats, params, warnings):

@@ -14,7 +14,6 @@ import contextlib
 import io
 import struct
 from collections import defaultdict
-from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
@@ -22,8 +21,8 @@ import numpy as np
 from planner.paramfile import ParamValue
 
 from ..errors import LogError
-from ..flightlog import FlightLog
-from .common import (PX4_NAV_STATES, ardupilot_mode, channel, euler_deg, flight_log, gps_quality, merge_events,
+from ..flightlog import PARAMS_ATTACHMENT, FlightLog
+from .common import (ardupilot_mode, channel, euler_deg, flight_log, gps_quality, merge_events,
                      mode_channel, params_record, plan_document, quaternion, state_channel)
 
 AUTOPILOT_ARDUPILOT, AUTOPILOT_PX4, AUTOPILOT_INVALID, TYPE_GCS = 3, 12, 8, 6
@@ -200,7 +199,7 @@ class TlogReader:
             chans["/mission/progress"] = channel("/mission/progress", t, current=seq,
                                                  total=np.full(len(t), float(n_items)))
 
-        zero_ns, clock = 0, ""
+        zero_ns, clock = None, ""
         st, (unix_us, boot_ms) = cols("SYSTEM_TIME", "time_unix_usec", "time_boot_ms")
         ok = unix_us > 0
         if ok.any():
@@ -222,17 +221,12 @@ class TlogReader:
                 value = struct.unpack("<i", struct.pack("<f", value))[0]
             typed[name] = ParamValue(float(value), int(ptype))
         text, record = params_record(typed, "tlog", "px4" if px4 else "ardupilot", version, sysid, compid)
-        attachments["autopilot.params"] = text
+        attachments[PARAMS_ATTACHMENT] = text
         flight = {"backend": "log", "source": "tlog", "autopilot": "px4" if px4 else "ardupilot",
                   "vehicle": vehicle, "mav_type": str(mav_type), "system_id": str(sysid), "firmware": version,
                   "mission_name": path.stem, "log_file": path.name, "gps_fix": fix_text, "utc_from": clock}
-        start = min((rs[0][0] for rs in rows.values() if rs), default=0.0)
-        if zero_ns:
-            flight["started_utc"] = datetime.fromtimestamp(zero_ns / 1e9 + start, tz=timezone.utc).isoformat()
-        return flight_log(path, chans, flight, attachments=attachments,
-                          metadata={"params": record, "clock": {"log_time": "utc",
-                                                                "utc_at_vehicle_zero_ns": str(zero_ns)}},
-                          warnings=warnings, complete=complete)
+        return flight_log(path, chans, flight, attachments=attachments, metadata={"params": record},
+                          warnings=warnings, complete=complete, utc_at_zero_ns=zero_ns)
 
     @staticmethod
     def _captures(rows):

@@ -16,7 +16,7 @@ import numpy as np
 from planner.paramfile import INT32, REAL32, ParamValue
 
 from ..errors import LogError
-from ..flightlog import FlightLog
+from ..flightlog import PARAMS_ATTACHMENT, FlightLog
 from .common import (PX4_NAV_STATES, channel, euler_deg, event_channel, flight_log, gps_quality,
                      merge_events, mode_channel, params_record, state_channel)
 
@@ -188,14 +188,8 @@ class ULogReader:
         flight = {"backend": "log", "source": "ulog", "autopilot": "px4", "vehicle": str(info.get("ver_hw", "")),
                   "firmware": version, "sys_name": str(info.get("sys_name", "")), "mission_name": path.stem,
                   "log_file": path.name, "gps_fix": fix}
-        if zero_ns is not None:
-            from datetime import datetime, timezone
-            flight["started_utc"] = datetime.fromtimestamp((zero_ns / 1e9) + ulog.start_timestamp / 1e6,
-                                                           tz=timezone.utc).isoformat()
-        return flight_log(path, chans, flight, attachments={"autopilot.params": text},
-                          metadata={"params": record, "clock": {"log_time": "utc",
-                                                                "utc_at_vehicle_zero_ns": str(zero_ns or 0)}},
-                          warnings=warnings, complete=complete)
+        return flight_log(path, chans, flight, attachments={PARAMS_ATTACHMENT: text}, metadata={"params": record},
+                          warnings=warnings, complete=complete, utc_at_zero_ns=zero_ns)
 
 
     @staticmethod
