@@ -145,6 +145,9 @@ def _report_with(args: argparse.Namespace, figures) -> int:
         print(preface)
     print(format_table(summaries, seed))
     print(format_targets(summaries))
+    sources = format_log_sources(summaries)
+    if sources:
+        print(sources)
     try:
         paths = write_operation_report(operation, args.out) if operation is not None else {}
         paths.update(write_report(summaries, args.out, seed_reference=seed, figures=figures))
@@ -157,6 +160,23 @@ def _report_with(args: argparse.Namespace, figures) -> int:
         raise LogError(f"report --out {args.out}: cannot write: {exc.strerror or exc}") from None
     print(f"wrote {len(paths)} files to {args.out}")
     return 0
+
+
+def format_log_sources(summaries) -> str:
+    """One line per autopilot log among the flights (logs.readers): what it is, where its
+    flight window came from and its GPS fix quality ("" when all are our recordings)."""
+    lines = []
+    for s in summaries:
+        f = s.flight
+        if f.get("backend") != "log":
+            continue
+        window = s.metrics.window_source or "no flight: never took off"
+        window = "the log's land detector" if window == "vehicle state in_air" else window
+        kind = {"ulog": "ULog", "dataflash": "DataFlash log", "tlog": "tlog"}.get(f.get("source", ""), "log")
+        lines.append(f"{s.label}: {f.get('autopilot', '?')} {kind}, {f.get('vehicle', '')} "
+                     f"{f.get('firmware', '')}, started {f.get('started_utc', 'at an unknown UTC')}; flight window: "
+                     f"{window}; GPS: {f.get('gps_fix', 'not in log')}")
+    return ("autopilot logs:\n" + "\n".join(f"  {line}" for line in lines) + "\n") if lines else ""
 
 
 def extract(path: Path, out: Path) -> list[Path]:

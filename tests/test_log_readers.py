@@ -196,3 +196,11 @@ def test_mangled_logs_are_read_or_refused_never_a_traceback(path, tmp_path, caps
         assert code in (0, 2)
         err = capsys.readouterr().err
         assert "Traceback" not in err and "internal error" not in err
+
+
+def test_report_names_each_logs_source_window_and_gps(tmp_path, capsys):
+    assert main(["report", str(BIN), str(NEVER), "--out", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.strip().startswith("arducopter-3.3-log171:"))
+    assert "DataFlash log" in line and "2015-11-21" in line and "land detector" in line and "9 satellites" in line
+    assert "never took off" in next(x for x in out.splitlines() if "px4-fmuv4pro-never-armed:" in x)
