@@ -134,6 +134,8 @@ class DataFlashReader:
                 else:
                     t = t_last
                 t_last = max(t_last, t) if kind != "GPS" or "T" in d or "TimeUS" in d else t_last
+                if kind in ("GPS", "POS") and d.get("I", d.get("Instance", 0)) != 0:
+                    continue   # a second receiver: the first is the vehicle's (ArduPilot 4.x logs both)
                 if kind == "PARM":
                     params[str(d["Name"])] = ParamValue(float(d["Value"]), REAL32)
                 elif kind == "MSG":
