@@ -18,6 +18,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from .errors import LogError
 from .fidelity import WHOLE, FidelityReport, compare as fidelity_compare
 from .flightlog import FlightLog, read_flight
 from .metrics import flight_metrics
@@ -242,8 +243,21 @@ def write_compare(rehearsal_path: Path, real_path: Path, out: Path, *, rrd: bool
     if rrd:
         from .review import write_rerun
 
+        from dataclasses import replace as with_field
+
+        from .planned import planned_path
+        from .track import flight_series
+
         first = summarize(rehearsal_path, log=rehearsal, label="rehearsal")
         second = summarize(real_path, log=real, label="real", proxy=first.proxy)
+        origin = first.series.origin
+        if first.proxy is None and origin is not None:
+            # No map: both tracks about the rehearsal's home, so they overlay in 3D too.
+            try:
+                planned = planned_path(real, origin)
+            except LogError:
+                planned = second.planned
+            second = with_field(second, series=flight_series(real, origin), planned=planned)
         paths["compare.rrd"] = write_rerun([rehearsal_path, real_path], save=out / "compare.rrd",
                                            summaries=[first, second])
     return result, paths
