@@ -21,6 +21,9 @@ from .common import (PX4_NAV_STATES, channel, euler_deg, event_channel, flight_l
                      merge_events, mode_channel, params_record, state_channel)
 
 MAGIC = b"ULog\x01\x12\x35"
+TOPICS = ("vehicle_global_position", "vehicle_gps_position", "sensor_gps", "home_position", "vehicle_local_position",
+          "vehicle_attitude", "battery_status", "vehicle_status", "vehicle_land_detected", "mission_result",
+          "camera_capture", "camera_trigger")
 ARMED = (2, 3)   # arming_state ARMED (and PX4 <= 1.8's ARMED_ERROR)
 # ULog log levels are syslog's ('0' emergency .. '7' debug) -> foxglove.Log levels.
 _LEVELS = {0: 5, 1: 5, 2: 5, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}
@@ -67,7 +70,7 @@ class ULogReader:
         noise = io.StringIO()   # pyulog prints what it skips; it becomes one warning
         try:
             with contextlib.redirect_stdout(noise), contextlib.redirect_stderr(noise):
-                ulog = ULog(str(path))
+                ulog = ULog(str(path), list(TOPICS))   # only what we read: a full log is ~100 topics
         except Exception as exc:   # pyulog raises what its parser met: struct, index, value errors
             raise LogError(f"{path}: PX4 ULog unreadable after its header ({type(exc).__name__}: {exc}); "
                            f"{size} bytes in the file") from None
