@@ -169,7 +169,8 @@ def positions_enu_of_point(origin, point) -> np.ndarray:
 def describe(log: FlightLog) -> str:
     f = log.flight
     if f.get("backend") == "log":
-        return f"{log.path.name} ({f.get('autopilot')} {f.get('source')} log, {f.get('firmware', '')})"
+        kind = {"ulog": "ULog", "dataflash": "DataFlash log", "tlog": "tlog"}.get(f.get("source", ""), "log")
+        return f"{log.path.name} ({f.get('autopilot')} {kind}, {f.get('firmware', '')})"
     return f"{log.path.name} ({f.get('backend', '?')} {f.get('vehicle_profile', '')}, {f.get('autopilot', '')})"
 
 
