@@ -95,7 +95,7 @@ def state_channel(armed_t, armed, landed_t=None, landed=None) -> tuple[Channel |
             events_t.append(at[i]), events.append("landed" if ground[i] else "takeoff")
     else:
         cols["landed_state"] = np.full(len(at), "UNKNOWN", dtype=object)
-    keep = np.concatenate([[0], on_change(at, np.char.add(a.astype(str), cols["landed_state"].astype(str)))[1:]])
+    keep = on_change(at, np.char.add(a.astype(str), cols["landed_state"].astype(str)))   # a sample per change
     state = channel("/vehicle/state", at[keep], **{k: v[keep] for k, v in cols.items()})
     ev = event_channel(events_t, events, [""] * len(events)) if events else None
     return state, ev
