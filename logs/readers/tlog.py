@@ -195,9 +195,12 @@ class TlogReader:
         if plan is not None:
             attachments["mission.plan"] = plan
         t, (seq,) = cols("MISSION_CURRENT", "seq")
-        if len(t) and n_items:
-            chans["/mission/progress"] = channel("/mission/progress", t, current=seq,
-                                                 total=np.full(len(t), float(n_items)))
+        # The mission's size: MISSION_CURRENT.total (MAVLink 2's extension; 0 or 65535 unknown),
+        # else the mission transfer's count.
+        totals = np.array([float(getattr(r[2], "total", 0) or 0) for r in rows.get("MISSION_CURRENT", [])])
+        totals = np.where((totals > 0) & (totals < 65535), totals, float(n_items))
+        if len(t) and (totals > 0).any():
+            chans["/mission/progress"] = channel("/mission/progress", t, current=seq, total=totals)
 
         zero_ns, clock = None, ""
         st, (unix_us, boot_ms) = cols("SYSTEM_TIME", "time_unix_usec", "time_boot_ms")
@@ -205,8 +208,8 @@ class TlogReader:
         if ok.any():
             zero_ns, clock = int(np.median(unix_us[ok] * 1e3 - boot_ms[ok] * 1e6)), "the autopilot's SYSTEM_TIME"
         else:
-            first = next((r[0] for r in sorted((r for rs in rows.values() for r in rs[:1]), key=lambda r: r[0])), None)
-            if first is not None:
+            first = min((rs[0] for rs in rows.values() if rs), key=lambda r: r[0], default=None)
+            if first is not None:   # (vehicle time, recorder's wall clock, message) of the first sample
                 zero_ns = int((first[1] - first[0]) * 1e9)
                 clock = "the recorder's clock at the first sample"
                 warnings.append("no SYSTEM_TIME with UTC in the tlog: log_time anchored on the recorder's clock")
