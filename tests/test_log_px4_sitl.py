@@ -19,8 +19,13 @@ MCAP = LOGS / "px4-1.16-sitl-dense-vwsgaplus.mcap"
 
 
 @pytest.fixture(scope="module")
-def metrics():
-    return {p.suffix: flight_metrics(read_flight(p)) for p in (ULG, TLOG, MCAP)}
+def logs():
+    return {p.suffix: read_flight(p) for p in (ULG, TLOG, MCAP)}   # the tlog takes seconds: once
+
+
+@pytest.fixture(scope="module")
+def metrics(logs):
+    return {suffix: flight_metrics(log) for suffix, log in logs.items()}
 
 
 def _running_mean(y: np.ndarray, n: int) -> np.ndarray:
@@ -62,8 +67,8 @@ def test_ulog_against_its_gps_and_barometer(metrics):
     assert m.distance_m == pytest.approx(distance, rel=0.05)
 
 
-def test_ulog_and_tlog_carry_what_px4_logged():
-    ulog, tlog = read_flight(ULG), read_flight(TLOG)
+def test_ulog_and_tlog_carry_what_px4_logged(logs):
+    ulog, tlog = logs[".ulg"], logs[".tlog"]
     assert ulog.flight["firmware"].startswith("v1.16.0") and ulog.flight["vehicle"] == "PX4_SITL"
     assert ulog.parameters["SYS_AUTOSTART"] == 10040 and ulog.parameters["COM_RC_IN_MODE"] == 4
     assert {"HOLD", "MISSION", "RETURN_TO_LAUNCH"} <= set(ulog.channel("/vehicle/flight_mode")["mode"])
