@@ -90,3 +90,20 @@ def test_compare_the_recording_with_the_autopilots_own_log(tmp_path, capsys):
     for name in ("takeoff", "waypoint legs", "rtl", "landing", "whole mission"):
         assert ratios[name] == pytest.approx(1.0, abs=0.05), name
     assert result["passed"] and "predicted the real flight" in capsys.readouterr().out
+
+
+def test_camera_stills_in_px4s_log_are_those_our_recording_has():
+    """A photo mission on the real PX4 v1.16 SITL with its camera trigger on (TRIG_MODE 1,
+    as the log's parameters say): PX4's camera_capture stills in its ULog are the
+    CAMERA_IMAGE_CAPTURED stills our recording holds — same count, index, time, place
+    and camera attitude."""
+    ulog = read_flight(LOGS / "px4-1.16-sitl-photo-trig.ulg")
+    ours = read_flight(LOGS / "px4-1.16-sitl-photo-trig.mcap").channel("/camera/capture")
+    theirs = ulog.channel("/camera/capture")
+    assert ulog.parameters["TRIG_MODE"] == 1
+    stills = ours["source"] == "CAMERA_IMAGE_CAPTURED"
+    assert len(theirs) == stills.sum() >= 30 and set(theirs["source"]) == {"CAMERA_IMAGE_CAPTURED"}
+    assert list(theirs["image_index"]) == list(ours["image_index"][stills])
+    assert np.abs(theirs.t - ours.t[stills]).max() < 0.5
+    assert np.abs(theirs["lat_deg"] - ours["lat_deg"][stills]).max() * 111e3 < 1.0
+    assert np.abs(theirs["qw"] - ours["qw"][stills]).max() < 1e-3

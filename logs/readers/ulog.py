@@ -23,7 +23,9 @@ from .common import (PX4_NAV_STATES, channel, euler_deg, event_channel, flight_l
 MAGIC = b"ULog\x01\x12\x35"
 TOPICS = ("vehicle_global_position", "vehicle_gps_position", "sensor_gps", "home_position", "vehicle_local_position",
           "vehicle_attitude", "battery_status", "vehicle_status", "vehicle_land_detected", "mission_result",
-          "camera_capture", "camera_trigger")
+          "camera_capture", "camera_trigger", "geofence_result")
+# geofence_result.geofence_action (PX4's GF_ACTION): what the vehicle does on a breach.
+FENCE_ACTIONS = {0: "none", 1: "warning", 2: "hold", 3: "return", 4: "terminate", 5: "land"}
 ARMED = (2, 3)   # arming_state ARMED (and PX4 <= 1.8's ARMED_ERROR)
 # ULog log levels are syslog's ('0' emergency .. '7' debug) -> foxglove.Log levels.
 _LEVELS = {0: 5, 1: 5, 2: 5, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}
@@ -148,6 +150,7 @@ class ULogReader:
                 rise = np.flatnonzero(fs & ~np.concatenate([[False], fs[:-1]]))
                 events.append(event_channel(st[rise], ["failsafe"] * len(rise),
                                             [f"PX4 failsafe in {modes[i]}" for i in rise]))
+        events.append(self._fence_breaches(ulog))
         chans["/flight/event"] = merge_events(*events)
 
         mission = _data(ulog, "mission_result")
@@ -194,6 +197,29 @@ class ULogReader:
         return flight_log(path, chans, flight, attachments={PARAMS_ATTACHMENT: text}, metadata={"params": record},
                           warnings=warnings, complete=complete, utc_at_zero_ns=zero_ns)
 
+
+    @staticmethod
+    def _fence_breaches(ulog):
+        """/flight/event geofence_breach where geofence_result says a fence was crossed
+        (each rising edge of its *_triggered flags), naming the fence and PX4's action."""
+        fence = _data(ulog, "geofence_result")
+        if fence is None:
+            return None
+        flags = [k for k in fence if k.endswith("_triggered")]
+        if not flags:
+            return None
+        hit = np.any([fence[k] > 0 for k in flags], axis=0)
+        rise = np.flatnonzero(hit & ~np.concatenate([[False], hit[:-1]]))
+        t = fence["timestamp"] / 1e6
+        details = []
+        for i in rise:
+            names = {"custom_fence": "the uploaded fence", "max_dist": "the maximum distance",
+                     "max_alt": "the maximum altitude"}
+            which = ", ".join(names.get(k.removeprefix("geofence_").removesuffix("_triggered"), k)
+                              for k in flags if fence[k][i] > 0)
+            action = FENCE_ACTIONS.get(int(fence["geofence_action"][i]), "?") if "geofence_action" in fence else "?"
+            details.append(f"PX4 geofence: {which} crossed (action: {action})")
+        return event_channel(t[rise], ["geofence_breach"] * len(rise), details)
 
     @staticmethod
     def _captures(ulog, gp):
