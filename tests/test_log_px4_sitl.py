@@ -107,3 +107,16 @@ def test_camera_stills_in_px4s_log_are_those_our_recording_has():
     assert np.abs(theirs.t - ours.t[stills]).max() < 0.5
     assert np.abs(theirs["lat_deg"] - ours["lat_deg"][stills]).max() * 111e3 < 1.0
     assert np.abs(theirs["qw"] - ours["qw"][stills]).max() < 1e-3
+
+
+def test_ulog_parameters_are_the_autopilots_dump(logs):
+    """The SITL's parameter dump (QGC .params, fetched over MAVLink from the same build
+    and boot settings) read by planner/paramfile.py equals every parameter in the ULog,
+    and survives the shared contract's text both ways."""
+    from planner.paramfile import format_qgc_params, read_params
+
+    dump = read_params(LOGS / "px4-1.16-sitl.params")
+    ulog = logs[".ulg"].parameters
+    assert len(dump) == len(ulog) > 900
+    assert all(ulog[k] == pytest.approx(v.value, rel=1e-6, abs=1e-9) for k, v in dump.items())
+    assert {k: v.type for k, v in read_params(format_qgc_params(dump)).items()} == {k: v.type for k, v in dump.items()}
