@@ -235,12 +235,15 @@ class DataFlashReader:
             armed_t, armed = list(arm.times), list(arm.col("ArmState") > 0)
         start = min((float(r.times[0]) for r in rows.values() if len(r)), default=0.0)
         if armed_t:
+            # Before the first event the state was the other one: a log that starts at arming
+            # (ArduCopter 4.x without LOG_DISARMED) holds only the DISARMED at its end.
+            armed_t, armed = [start] + armed_t, [not armed[0]] + armed
             if land_t:
-                land_t, landed = [start] + land_t, [True] + landed   # on the ground until NOT_LANDED
+                land_t, landed = [start] + land_t, [not landed[0]] + landed
             else:
                 warnings.append("no land detector events (EV LAND_COMPLETE / NOT_LANDED) in log: the flight "
                                 "window is taken from the height above the point of arming")
-            state, ev_ch = state_channel([start] + armed_t, [False] + armed, *((land_t, landed) if land_t else ()))
+            state, ev_ch = state_channel(armed_t, armed, *((land_t, landed) if land_t else ()))
             chans["/vehicle/state"] = state
             events.append(ev_ch)
 
