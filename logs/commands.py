@@ -1,7 +1,9 @@
 """Subcommands that the `logs` package adds to the `flighttest` console script:
 `review` (Rerun replay), `report` (Table 5.3-style tables and plots), `extract` (a
-recording's attachments and metadata back out as files) and `repair` (a truncated
-recording rewritten complete and indexed).
+recording's attachments and metadata back out as files), `repair` (a truncated
+recording rewritten complete and indexed), `convert` (an autopilot's log as our MCAP)
+and `compare` (a rehearsal beside the real flight). Every one that reads flights takes
+our MCAP and the autopilots' own logs (logs.readers), told by content.
 
 Each handler imports the modules it needs (Rerun, matplotlib, numba behind them) when
 it runs, so that building the parser — `flighttest --help` — stays light."""
@@ -25,9 +27,10 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("flights", nargs="+", type=Path, metavar="FLIGHT.mcap",
-                   help="recorded flight(s), a run folder (every .mcap in it), or one operation: its run folder "
-                   "or operation-summary.json (docs/operations.md)")
+    p.add_argument("flights", nargs="+", type=Path, metavar="FLIGHT",
+                   help="recorded flight(s) — our .mcap, or an autopilot's own log: PX4 .ulg, ArduPilot .bin, "
+                   "MAVLink .tlog, told by content, mixed freely (docs/flight-logs.md) —, a run folder (every "
+                   ".mcap in it), or one operation: its run folder or operation-summary.json (docs/operations.md)")
     p.add_argument("--targets", type=Path, metavar="targets.json",
                    help="ground targets (default: the targets.json attached to each flight)")
     p.add_argument("--camera", choices=sorted(CAMERAS),
@@ -112,6 +115,12 @@ def rerun_command() -> str:
 PLAN_SUFFIXES = (".plan", ".waypoints")
 
 
+def _is_flight(path: Path) -> bool:
+    from .readers import is_flight_file   # a recording, or an autopilot's log told by content
+
+    return is_flight_file(path)
+
+
 def _show(args: argparse.Namespace) -> int:
     from planner.map_fit import map_mismatch
     from planner.mapfile import load_map
@@ -120,7 +129,7 @@ def _show(args: argparse.Namespace) -> int:
     from .report import summarize
     from .review import write_plan_rerun, write_rerun
 
-    kinds = {"plan" if f.suffix.lower() in PLAN_SUFFIXES else "mcap" if f.suffix.lower() == ".mcap" else f.suffix
+    kinds = {"plan" if f.suffix.lower() in PLAN_SUFFIXES else "mcap" if _is_flight(f) else f.suffix
              for f in args.files}
     if kinds == {"mcap"}:
         if args.map is not None:
@@ -143,7 +152,7 @@ def _show(args: argparse.Namespace) -> int:
         saved = write_plan_rerun(mission, proxy, save=args.save, spawn=args.save is None)
         what = f"plan {args.files[0].name} ({mission.n} waypoints)"
     else:
-        raise LogError(f"show: give one plan (.plan or .waypoints) or recordings (.mcap), got "
+        raise LogError(f"show: give one plan (.plan or .waypoints) or flights (.mcap, .ulg, .bin, .tlog), got "
                        f"{', '.join(str(f) for f in args.files)}")
     if saved is not None:
         print(f"saved Rerun recording of {what} to {saved} (open with: {rerun_command()} {saved})")
@@ -176,6 +185,9 @@ def _report_with(args: argparse.Namespace, figures) -> int:
     print(format_table(summaries, seed))
     print(format_targets(summaries))
     print(parameter_table(summaries))
+    sources = format_log_sources(summaries)
+    if sources:
+        print(sources)
     try:
         paths = write_operation_report(operation, args.out) if operation is not None else {}
         paths.update(write_report(summaries, args.out, seed_reference=seed, figures=figures))
@@ -188,6 +200,23 @@ def _report_with(args: argparse.Namespace, figures) -> int:
         raise LogError(f"report --out {args.out}: cannot write: {exc.strerror or exc}") from None
     print(f"wrote {len(paths)} files to {args.out}")
     return 0
+
+
+def format_log_sources(summaries) -> str:
+    """One line per autopilot log among the flights (logs.readers): what it is, where its
+    flight window came from and its GPS fix quality ("" when all are our recordings)."""
+    lines = []
+    for s in summaries:
+        f = s.flight
+        if f.get("backend") != "log":
+            continue
+        window = s.metrics.window_source or "no flight: never took off"
+        window = "the log's land detector" if window == "vehicle state in_air" else window
+        kind = {"ulog": "ULog", "dataflash": "DataFlash log", "tlog": "tlog"}.get(f.get("source", ""), "log")
+        lines.append(f"{s.label}: {f.get('autopilot', '?')} {kind}, {f.get('vehicle', '')} "
+                     f"{f.get('firmware', '')}, started {f.get('started_utc', 'at an unknown UTC')}; flight window: "
+                     f"{window}; GPS: {f.get('gps_fix', 'not in log')}")
+    return ("autopilot logs:\n" + "\n".join(f"  {line}" for line in lines) + "\n") if lines else ""
 
 
 def extract(path: Path, out: Path) -> list[Path]:
@@ -227,6 +256,55 @@ def _repair(args: argparse.Namespace) -> int:
         f"was truncated ({done.damage or 'no footer'}); everything before that kept"
     print(f"{args.flight}: {state}: {done.messages} messages, {done.attachments} attachments, "
           f"{done.metadata} metadata records -> {done.path}")
+    return 0
+
+
+def _convert(args: argparse.Namespace) -> int:
+    from .convert import convert
+
+    out = args.out or args.log.with_suffix(".mcap")
+    if out.resolve() == args.log.resolve():
+        raise LogError(f"convert --out {out}: is the source itself; name another file")
+    counts = convert(args.log, out)
+    total = sum(counts.values())
+    print(f"{args.log} -> {out}: {total} messages on {len(counts)} topics "
+          f"({', '.join(f'{k} {v}' for k, v in counts.items())})")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from .compare import write_compare
+
+    out = args.out or Path("runs") / f"compare-{args.real.stem}"
+    try:
+        result, paths = write_compare(args.rehearsal, args.real, out, rrd=not args.no_rerun,
+                                      time_tol=args.time_tol / 100.0, battery_tol=args.battery_tol)
+    except OSError as exc:
+        raise LogError(f"compare --out {out}: cannot write: {exc.strerror or exc}") from None
+    print(result.text())
+    print(f"wrote {', '.join(p.name for p in paths.values())} to {out}")
+    return 0 if result.passed else 1
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from planner.vehiclefile import format_vehicle_file
+
+    from .calibrate import calibrate
+    from .flightlog import read_flight
+
+    logs = [read_flight(p) for p in args.logs]
+    fitted = calibrate(logs, base=args.base, name=args.name or args.out.stem)
+    try:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(format_vehicle_file(fitted, header=f"flighttest calibrate: fitted from "
+                                                f"{', '.join(p.name for p in args.logs)}"))
+    except OSError as exc:
+        raise LogError(f"calibrate --out {args.out}: cannot write: {exc.strerror or exc}") from None
+    print(f"fitted {fitted.profile.name} on {fitted.base} from {len(logs)} log(s):")
+    for key, record in fitted.fit.items():
+        if key != "logs":
+            print(f"  {key} = {record['value']:g}  ({record['source']})")
+    print(f"wrote {args.out} (fly it: flighttest fly MISSION --vehicle {args.out})")
     return 0
 
 
@@ -271,9 +349,55 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Write every attachment of a recorded flight (mission.plan — the mission "
                        "as flown, ready for QGroundControl —, map.json, targets.json, scenario.json) and its "
                        "metadata (metadata.json) into --out; prints the files written.")
-    p.add_argument("flight", type=Path, metavar="FLIGHT.mcap", help="a recorded flight")
+    p.add_argument("flight", type=Path, metavar="FLIGHT",
+                   help="a recorded flight (.mcap) or an autopilot's log (.ulg, .bin, .tlog: its mission, "
+                   "parameters as autopilot.params, metadata)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="directory to write the files into")
     p.set_defaults(func=_extract)
+
+    p = sub.add_parser("convert", help="write an autopilot's log (.ulg, .bin, .tlog) as our MCAP recording",
+                       description="Read a PX4 ULog, ArduPilot DataFlash log or MAVLink tlog (told by content) and "
+                       "write it in our recording's schema (docs/mcap-format.md): vehicle time from the log's own "
+                       "clock, log_time in the source's UTC, the mission as mission.plan and the parameters as "
+                       "autopilot.params. Every command (report, review, extract, fidelity, compare) and Foxglove "
+                       "read the result.",
+                       epilog="Example: flighttest convert 00000042.BIN --out flight42.mcap")
+    p.add_argument("log", type=Path, metavar="LOG", help="an autopilot's log (.ulg, .bin, .tlog) or a recording")
+    p.add_argument("--out", type=Path, metavar="F.mcap", help="where to write (default LOG with .mcap)")
+    p.set_defaults(func=_convert)
+
+    p = sub.add_parser("compare", help="the rehearsal beside the real flight: phases, overlay, Rerun, a verdict",
+                       description="Compare a rehearsal (our recording of the mission flown on a simulator) with "
+                       "the real flight (the autopilot's ULog, DataFlash .bin or tlog, or our recording), phase by "
+                       "phase as `fidelity` does, the real flight as the reference. Writes compare.txt/.json, "
+                       "overlay.png (both tracks from above, height and battery), phases.png and compare.rrd "
+                       "(both tracks in one Rerun recording). Exit 0 when the rehearsal predicted mission time and "
+                       "battery at landing (and coverage as flown, where the coverage module gives it) within "
+                       "tolerance, 1 when not.",
+                       epilog="Example: flighttest compare runs/rehearsal.mcap 00000042.BIN --out runs/compare42")
+    p.add_argument("rehearsal", type=Path, metavar="REHEARSAL.mcap", help="the rehearsal flight")
+    p.add_argument("real", type=Path, metavar="REAL", help="the real flight: .ulg, .bin, .tlog or .mcap")
+    p.add_argument("--out", type=Path, metavar="DIR", help="directory for the files (default runs/compare-REAL)")
+    p.add_argument("--time-tol", type=float, default=5.0, metavar="PCT",
+                   help="mission time: rehearsal within this %% of the real flight (default 5)")
+    p.add_argument("--battery-tol", type=float, default=5.0, metavar="POINTS",
+                   help="battery remaining at landing: within this many points (default 5)")
+    p.add_argument("--no-rerun", action="store_true", help="skip compare.rrd")
+    p.set_defaults(func=_compare)
+
+    p = sub.add_parser("calibrate", help="fit the embedded flight model to real logs: a profile.toml to fly",
+                       description="Fit the embedded simulator's vehicle profile (speeds, acceleration, "
+                       "vertical speeds, landing speed, waypoint acceptance, hover and cruise power, battery "
+                       "capacity) to real flights — the autopilot's own parameters where the logs hold them, "
+                       "else the logs' motion, battery voltage and current — and write it as a profile file "
+                       "that `fly --vehicle profile.toml` and `fidelity --embedded profile.toml` fly.",
+                       epilog="Example: flighttest calibrate 00000042.BIN 00000043.BIN --out myquad.toml")
+    p.add_argument("logs", nargs="+", type=Path, metavar="LOG", help="flights: .ulg, .bin, .tlog or .mcap")
+    p.add_argument("--out", type=Path, required=True, metavar="profile.toml", help="the profile file to write")
+    p.add_argument("--base", metavar="PROFILE", help="the built-in profile whose airframe it keeps (default: "
+                   "px4-sih-quadx, or ardupilot-sitl-quad for ArduPilot logs)")
+    p.add_argument("--name", help="the profile's name (default: the file's stem)")
+    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser("repair", help="rewrite a truncated recording (a killed writer) as a complete, indexed MCAP",
                        description="Read every record of a recording up to its damage and write them again "

@@ -97,6 +97,18 @@ class FlightLog:
         return max(ends) if ends else None
 
     @property
+    def parameters(self) -> dict[str, float]:
+        """The autopilot's parameters (attachment `autopilot.params`, QGC text), {} when
+        the file holds none or they cannot be read."""
+        raw = self.attachments.get(PARAMS_ATTACHMENT)
+        if raw is None:
+            return {}
+        try:
+            return {k: v.value for k, v in read_params(raw.decode("utf-8", errors="replace")).items()}
+        except ParamFileError:
+            return {}
+
+    @property
     def outcome(self) -> dict[str, str]:
         return dict(self.metadata.get("outcome", {}))
 
@@ -105,18 +117,6 @@ class FlightLog:
         """A short name for tables: the algorithm, else the mission name, else the file."""
         flight = self.flight
         return flight.get("algorithm") or flight.get("mission_name") or self.path.stem
-
-    @property
-    def parameters(self) -> dict[str, float]:
-        """The autopilot's parameters as recorded (the `autopilot.params` attachment, QGC
-        .params text: the shared contract), {} when absent or unreadable."""
-        raw = self.attachments.get(PARAMS_ATTACHMENT)
-        if not raw:
-            return {}
-        try:
-            return {name: p.value for name, p in read_params(raw.decode("utf-8", "replace")).items()}
-        except ParamFileError:
-            return {}
 
     def events(self, name: str) -> np.ndarray:
         """Vehicle times (s) of every /flight/event `name`."""
@@ -447,15 +447,17 @@ def _utc_at_zero_ns(clock: dict[str, str], warnings: list[str]) -> int:
 
 
 def read_flight(path: str | Path) -> FlightLog:
-    """Read one MCAP recording. Raises LogError only when nothing can be read (missing
-    file, not an MCAP file); everything else becomes a warning on the FlightLog."""
+    """Read one MCAP recording, or an autopilot's own log (PX4 ULog, ArduPilot DataFlash,
+    MAVLink tlog: logs.readers, told by content). Raises LogError only when nothing can be
+    read (missing file, no known format); everything else becomes a warning on the FlightLog."""
     path = Path(path)
     f = open_log(path)
     warnings: list[str] = []
     with f:
         data = f.read()
     if data[:len(MCAP_MAGIC)] != MCAP_MAGIC:
-        raise LogError(f"{path}: not an MCAP file (bad magic bytes)")
+        from .readers import HEAD_BYTES, read_log   # an autopilot's own log, told by its content
+        return read_log(path, data[:HEAD_BYTES])
     scan = _scan(data)
 
     by_topic: dict[str, Channel] = {}

@@ -109,11 +109,35 @@ def flight_window(log: FlightLog, *, min_height_m: float = 1.0) -> FlightWindow 
         if len(after):
             return FlightWindow(float(takeoffs[0]), float(after[-1]), "flight events")
     gp = log.channel("/vehicle/global_position")
+    ground = _ground_at_arming(log, gp)
+    if ground is not None:
+        # An autopilot's log without a land detector: its home altitude may be set before
+        # the estimate settled (ArduPlane SITL's reads 6.75 m on the ground), so the
+        # height is taken above where the vehicle stood when it was armed.
+        up, down, landed = _transitions(gp.t, gp["alt_amsl_m"] - ground > min_height_m, end)
+        if up is not None:
+            return FlightWindow(up, down, f"height above the point of arming > {min_height_m:g} m", landed)
     if gp is not None and gp.has_values("alt_rel_m"):
         up, down, landed = _transitions(gp.t, gp["alt_rel_m"] > min_height_m, end)
         if up is not None:
             return FlightWindow(up, down, f"height above home > {min_height_m:g} m", landed)
     return None
+
+
+def _ground_at_arming(log: FlightLog, gp) -> float | None:
+    """AMSL where the vehicle stood when first armed (an autopilot's log, logs.readers),
+    None for our own recordings or without arming and altitude."""
+    if log.flight.get("backend") != "log" or gp is None or not gp.has_values("alt_amsl_m"):
+        return None
+    st = log.channel("/vehicle/state")
+    if st is not None and "armed" in st and st["armed"].astype(bool).any():
+        armed_s = float(st.t[np.flatnonzero(st["armed"].astype(bool))[0]])
+    elif len(log.events("armed")):   # a converted log whose state had no in_air to record
+        armed_s = float(log.events("armed")[0])
+    else:
+        return None
+    ok = np.isfinite(gp["alt_amsl_m"]) & (gp.t <= armed_s)
+    return float(gp["alt_amsl_m"][ok][-1]) if ok.any() else None
 
 
 def attitude_at(log: FlightLog, t: np.ndarray) -> np.ndarray | None:

@@ -27,7 +27,8 @@ from flighttest.progress import ProgressDisplay, flight_summary, summary_table
 from logs.errors import LogError
 from logs.fidelity import FidelityReport, compare
 from logs.fidelity_plot import overlay_plot
-from logs.flightlog import KNOWN_TOPICS, MCAP_MAGIC, FlightLog, read_flight
+from logs.flightlog import KNOWN_TOPICS, FlightLog, read_flight
+from logs.readers import is_flight_file
 from logs.track import home_origin
 from planner.mission import Mission
 from planner.missionfile import read_plan
@@ -153,6 +154,13 @@ def reference_parameters(log: FlightLog, path: Path) -> ReferenceParams | None:
 
 
 def checked_profile(name: str, option: str) -> str:
+    if name.lower().endswith(".toml"):   # a profile fitted by `flighttest calibrate`
+        from planner.vehiclefile import VehicleFileError, read_vehicle_file
+        try:
+            read_vehicle_file(name)
+        except VehicleFileError as exc:
+            raise FidelityError(f"{option}: {exc}") from None
+        return name
     if name not in known_profiles():
         raise FidelityError(f"{option}: vehicle profile {name!r} is unknown; known: {', '.join(known_profiles())}")
     return name
@@ -177,15 +185,10 @@ def reference_target(against: str, speedup: float | None, embedded_speedup: floa
 
 
 def is_recording(path: Path) -> bool:
-    """A .mcap name or MCAP's magic bytes (a missing file goes on to be read as a plan,
-    which says it cannot be read)."""
-    if path.suffix.lower() == ".mcap":
-        return True
-    try:
-        with path.open("rb") as f:
-            return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
-    except OSError:
-        return False
+    """A .mcap name, MCAP's magic bytes or an autopilot's log told by its content (a
+    ULog, DataFlash .bin or tlog: logs.readers); a missing file goes on to be read as a
+    plan, which says it cannot be read."""
+    return is_flight_file(path)
 
 
 def read_reference(path: Path) -> FlightLog:
