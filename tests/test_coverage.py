@@ -104,7 +104,8 @@ def test_grid_pass_finds_exactly_the_pairs_every_ray_against_every_polyhedron_fi
     whole scene, on a dense forest with a non-convex prism and a squat, steep-sided
     frustum (whose shrunk copy is not inside it) among the trees, viewpoints low and
     high, some exactly above polyhedron vertices, targets laid out as Eq. 4.1's."""
-    from planner.coverage import CONE_TOLERANCE_M, _own_faces, _seen_pairs, eq41_targets
+    from planner.coverage import CONE_TOLERANCE_M, _seen_pairs, eq41_targets
+    from planner.visibility import _own
     from planner.generators import forest_map
     from planner.occlusion import line_of_sight
 
@@ -115,7 +116,7 @@ def test_grid_pass_finds_exactly_the_pairs_every_ray_against_every_polyhedron_fi
     ring = np.array([[0, 0], [90, 0], [90, 60], [0, 60]], float)
     proxy = ProxyMap(ring, trees.polyhedra + (ell, squat), trees.origin)
     counted, targets, *_ = eq41_targets(proxy)
-    owner = _own_faces(proxy)[0]
+    owner = _own(proxy, 0)[0]
     assert (owner >= 0).sum() == len(owner) - 12 - 8   # the prism and the squat frustum are not eligible
     rng = np.random.default_rng(seed)
     corners = targets[len(counted):]
