@@ -13,6 +13,7 @@ from .lawnmower import LAWN_OVERLAPS, plan_lawnmower
 from .optimal import plan_optimal
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
+from .visibility import SEED, VisibilityRule
 from .vwsga import plan_vwsga
 
 
@@ -29,8 +30,21 @@ class Algorithm:
     summary: str = ""
 
 
+def _vwsga_to_rule(proxy: ProxyMap, constraints: Constraints, *, variant: str, rule: VisibilityRule = SEED,
+                   top_faces: bool = False, **options) -> ViewpointPlan:
+    """The seed's construction (planner.vwsga), then, for any rule but the seed's, the
+    repair that adds the fewest band viewpoints for what its vertices miss
+    (planner.cover_repair)."""
+    plan = plan_vwsga(proxy, constraints, variant=variant, top_faces=top_faces, **options)
+    if rule.name == "seed":
+        return plan
+    from .cover_repair import repair_plan
+
+    return repair_plan(proxy, plan, constraints, rule, top_faces=top_faces)
+
+
 def _vwsga(variant: str, summary: str, windowed: bool) -> Algorithm:
-    return Algorithm(variant, partial(plan_vwsga, variant=variant), frozenset({"top_faces", "vantage"}),
+    return Algorithm(variant, partial(_vwsga_to_rule, variant=variant), frozenset({"top_faces", "vantage", "rule"}),
                      windowed=windowed, summary=summary)
 
 
@@ -48,7 +62,7 @@ REGISTRY: dict[str, Algorithm] = {a.name: a for a in (
     _lawn("lawn30"),
     _lawn("lawn70"),
     Algorithm("optimal", plan_optimal, frozenset({"top_faces", "time_limit", "altitude_weight", "levels", "grid_m",
-                                                  "exact", "route_weight"}),
+                                                  "exact", "route_weight", "rule"}),
               windowed=True, summary="fewest viewpoints by weighted set cover, within [z_min, z_max]"),
 )}
 NAMES = tuple(REGISTRY)

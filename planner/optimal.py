@@ -35,7 +35,8 @@ from shapely.geometry import Polygon
 
 from .clearance import point_clearance
 from .constraints import Constraints
-from .coverage import _seen_pairs, eq41_targets, plan_coverage
+from .coverage import eq41_targets, plan_coverage
+from .visibility import SEED, VisibilityRule, element_pairs, rule_record
 from .cover_reduction import reduce_cover
 from .plan import ViewpointPlan
 from .proxy import PlanError, ProxyError, ProxyMap
@@ -144,32 +145,31 @@ def _prune(sub: ProxyMap, cands: np.ndarray, constraints: Constraints, n_keep: i
 
 
 def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constraints: Constraints, *,
-                  top_faces: bool = False, altitude_weight: float = 0.0) -> CoverProblem:
-    """The visibility matrix of Eq. 4.1 (element x candidate) and each candidate's cost
-    1 + altitude_weight x (z - z_min) / (z_max - z_min). Candidates that see nothing
-    are dropped."""
-    pts, n_flat, faces, names = _targets(sub, extra, top_faces)
-    # Which candidate sees which point (one compiled pass over an xy grid of the targets and
-    # the polyhedra: planner.coverage), then a face where one sees all its corners.
-    seen = _seen_pairs(sub, np.asarray(cands, float), pts, constraints.tan_half, n_flat=n_flat)
-    sizes = np.array([len(f) for f in faces], dtype=np.int64)
-    corners = np.concatenate([np.asarray(f, np.int64) for f in faces] + [np.zeros(0, np.int64)])
-    incidence = sp.csr_matrix((np.ones(len(corners)), (corners, np.repeat(np.arange(len(faces)), sizes))),
-                              shape=(len(pts), len(faces)))
-    counts = (seen.tocsr() @ incidence).tocoo()   # (candidates x faces): corners seen per face
-    whole = counts.data >= sizes[counts.col]
-    flat = seen[:, :n_flat].tocoo()
-    rows = np.concatenate([flat.col, n_flat + counts.col[whole]])
-    cols = np.concatenate([flat.row, counts.row[whole]])
-    kept = np.unique(cols)
-    remap = np.full(len(cands), -1)
-    remap[kept] = np.arange(len(kept))
-    matrix = sp.csc_matrix((np.ones(len(rows), dtype=np.float64), (rows, remap[cols])),
-                           shape=(n_flat + len(faces), len(kept)))
-    matrix.sum_duplicates()
+                  top_faces: bool = False, altitude_weight: float = 0.0, rule: VisibilityRule = SEED) -> CoverProblem:
+    """The visibility matrix of Eq. 4.1 (element x candidate) under `rule`
+    (planner.visibility: a flat vertex where the rule sees it, a face where one
+    candidate sees all its corners and passes the rule's incidence test) and each
+    candidate's cost 1 + altitude_weight x (z - z_min) / (z_max - z_min). Candidates
+    that see nothing are dropped."""
+    _, _, _, names = _targets(sub, extra, top_faces)
+    seen, _, _, _ = element_pairs(sub, np.asarray(cands, float), constraints.tan_half, rule,
+                                  extra_vertices=extra[:, :2], include_top_faces=top_faces)
+    kept = np.flatnonzero(np.diff(seen.tocsr().indptr) > 0)
+    matrix = sp.csc_matrix(seen.tocsr()[kept].T.astype(np.float64))
     z = cands[kept, 2]
     cost = 1.0 + altitude_weight * (z - constraints.z_min) / (constraints.z_max - constraints.z_min)
     return CoverProblem(cands[kept], cost, matrix, names, kept)
+
+
+def coverable_only(problem: CoverProblem) -> tuple[CoverProblem, list[str], np.ndarray]:
+    """The problem over the elements some candidate sees, the names of the others (not
+    coverable from the band under the rule) and the kept element rows."""
+    seen_by = np.diff(problem.matrix.tocsr().indptr)
+    rows = np.flatnonzero(seen_by > 0)
+    blind = [problem.names[i] for i in np.flatnonzero(seen_by == 0)]
+    sub = dataclasses.replace(problem, matrix=sp.csc_matrix(problem.matrix.tocsr()[rows]),
+                              names=[problem.names[i] for i in rows])
+    return sub, blind, rows
 
 
 def _greedy(a_csr: sp.csr_matrix, a_csc: sp.csc_matrix, cost: np.ndarray) -> list[int]:
@@ -384,8 +384,11 @@ def _packing_bound(a_csr: sp.csr_matrix, cost: np.ndarray) -> float:
 def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool = False,
                  time_limit: float = DEFAULT_TIME_LIMIT_S, altitude_weight: float = 0.0,
                  levels: int = DEFAULT_LEVELS, grid_m: float = DEFAULT_GRID_M,
-                 exact: bool | None = None, route_weight: float = 0.0) -> ViewpointPlan:
-    """Fewest (cheapest) viewpoints that see VWSGA+'s faces by the Eq. 4.1 rule.
+                 exact: bool | None = None, route_weight: float = 0.0, rule: VisibilityRule = SEED) -> ViewpointPlan:
+    """Fewest (cheapest) viewpoints that see VWSGA+'s faces by the Eq. 4.1 elements
+    under visibility `rule` (planner.visibility; the LP bound and gap are on that rule).
+    Under the seed's rule an element no candidate sees is refused; under another rule
+    (robust) it is listed by name in stats["not_coverable"] and the rest are covered.
     route_weight > 0 then shortens the route without adding a viewpoint
     (shorter_route_swaps, from the boundary's first vertex at z_min: where a launch
     usually is; plan_mission sequences the result from its own launch point). It
@@ -412,10 +415,10 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
     t0 = time.monotonic()
     raw, n_own = _lattice(sub, np.asarray(ref.points, float), extra, constraints, levels, grid_m)
     keep = _prune(sub, raw, constraints, n_own)
-    problem = cover_problem(sub, extra, raw[keep], constraints, top_faces=top_faces, altitude_weight=altitude_weight)
-    seen_by = np.diff(problem.matrix.tocsr().indptr)
-    if (seen_by == 0).any():
-        blind = [problem.names[i] for i in np.flatnonzero(seen_by == 0)]
+    problem = cover_problem(sub, extra, raw[keep], constraints, top_faces=top_faces, altitude_weight=altitude_weight,
+                            rule=rule)
+    problem, blind, _ = coverable_only(problem)
+    if blind and rule.name == "seed":
         raise PlanError(f"optimal: no candidate viewpoint in [{constraints.z_min:g}, "
                         f"{min(constraints.z_max, constraints.ceiling_agl):g}] m sees {blind[0]}"
                         + (f" (and {len(blind) - 1} more)" if len(blind) > 1 else "")
@@ -456,21 +459,26 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "vwsga_plus_viewpoints": int(len(ref.points)),
         "d_hat": ref.stats.get("d_hat"),
         "top_faces": top_faces,
+        "rule": rule_record(rule),
+        "not_coverable": blind,
     }
     plan = ViewpointPlan(algorithm="optimal", points=points, extra_vertices=ref.extra_vertices,
                          method=sol.method, stats=stats, coverage_proxy=sub)
-    check_optimal(proxy, plan, constraints, top_faces=top_faces)
+    check_optimal(proxy, plan, constraints, top_faces=top_faces, rule=rule)
     return plan
 
 
-def check_optimal(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, *, top_faces: bool = False) -> None:
-    """The invariant: 100.00 % Eq. 4.1 coverage, every altitude inside [z_min, min(z_max, ceiling)]."""
+def check_optimal(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, *, top_faces: bool = False,
+                  rule: VisibilityRule = SEED) -> None:
+    """The invariant: 100.00 % Eq. 4.1 coverage under `rule` of every element not
+    listed as not coverable, every altitude inside [z_min, min(z_max, ceiling)]."""
     top = min(constraints.z_max, constraints.ceiling_agl)
     z = plan.points[:, 2]
     if len(z) and (z.min() < constraints.z_min - 1e-9 or z.max() > top + 1e-9):
         raise PlanError(f"optimal: a viewpoint at {z.min():.2f}..{z.max():.2f} m leaves [{constraints.z_min:g}, {top:g}] m")
-    report = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
-    if report.faces_seen < report.faces_total or report.vertices_seen < report.vertices_total:
+    report = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule)
+    excused = len(plan.stats.get("not_coverable", ()))
+    if report.faces_seen + report.vertices_seen + excused < report.faces_total + report.vertices_total:
         missed = report.missed_faces(plan.coverage_proxy or proxy)
         raise PlanError(f"optimal: Eq. 4.1 coverage {report.percent:.2f} % < 100 %"
                         + (f"; first unseen face: {missed[0]}" if missed else ""))

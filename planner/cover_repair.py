@@ -1,0 +1,70 @@
+"""Repair of a plan for a visibility rule it was not built for (issue 22).
+
+VWSGA, VWSGA-capped and VWSGA+ keep the seed's construction (Sec. 3.1-3.2), which
+guarantees Eq. 4.1 at the exact vantage vertices. Under the robust rule
+(planner.visibility) some elements are then missed; the repair adds the fewest
+viewpoints it can for them: a small weighted set cover (HiGHS, planner.optimal's
+solve_cover) over candidate viewpoints in the altitude band [z_min, min(z_max,
+ceiling)] (optimal's lattice, pruned by the clearance), restricted to the missed
+elements that some candidate sees. The others are not coverable from the band under
+the rule, and are listed by name.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import scipy.sparse as sp
+
+from .constraints import Constraints
+from .optimal import DEFAULT_GRID_M, DEFAULT_LEVELS, CoverProblem, _lattice, _prune, _targets, cover_problem, solve_cover
+from .plan import ViewpointPlan
+from .proxy import ProxyMap
+from .visibility import VisibilityRule, element_pairs, rule_record
+
+REPAIR_TIME_LIMIT_S = 5.0
+
+
+def band_candidates(sub: ProxyMap, extra: np.ndarray, constraints: Constraints, *, levels: int = DEFAULT_LEVELS,
+                    grid_m: float = DEFAULT_GRID_M) -> np.ndarray:
+    """Candidate viewpoints in the altitude band: optimal's lattice, inside the boundary
+    and clear of every polyhedron by the clearance."""
+    raw, _ = _lattice(sub, np.zeros((0, 3)), extra, constraints, levels, grid_m)
+    return raw[_prune(sub, raw, constraints, 0)]
+
+
+def repair_plan(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, rule: VisibilityRule, *,
+                top_faces: bool = False, levels: int = DEFAULT_LEVELS, grid_m: float = DEFAULT_GRID_M,
+                time_limit: float = REPAIR_TIME_LIMIT_S) -> ViewpointPlan:
+    """`plan` with the fewest band viewpoints added (by set cover) that make it see,
+    under `rule`, every element of its own Eq. 4.1 layout that the band can see.
+    stats: repair_added, not_coverable (names), rule, repair_s, repair_method."""
+    t0 = time.monotonic()
+    sub = plan.coverage_proxy or proxy
+    extra = np.asarray(plan.extra_vertices, float).reshape(-1, plan.extra_vertices.shape[-1] if len(
+        plan.extra_vertices) else 3)
+    extra = extra if extra.shape[1] == 3 else np.column_stack([extra, np.zeros(len(extra))])
+    views = plan.points if plan.camera_points is None else plan.camera_points
+    have, _, _, _ = element_pairs(sub, views, constraints.tan_half, rule, extra_vertices=extra[:, :2],
+                                  include_top_faces=top_faces)
+    covered = np.asarray(have.sum(axis=0)).ravel() > 0
+    cands = band_candidates(sub, extra, constraints, levels=levels, grid_m=grid_m)
+    problem = cover_problem(sub, extra, cands, constraints, top_faces=top_faces, rule=rule)
+    seen_by = np.diff(problem.matrix.tocsr().indptr)
+    names = _targets(sub, extra, top_faces)[3]
+    blind = [names[i] for i in np.flatnonzero((seen_by == 0) & ~covered)]
+    need = np.flatnonzero((seen_by > 0) & ~covered)
+    added, method = np.zeros((0, 3)), "none needed"
+    if len(need):
+        a = problem.matrix.tocsr()[need]
+        used = np.flatnonzero(np.diff(a.tocsc().indptr) > 0)
+        small = CoverProblem(problem.candidates[used], problem.cost[used], sp.csc_matrix(a[:, used]),
+                             [names[i] for i in need])
+        sol = solve_cover(small, time_limit=time_limit)
+        added, method = small.candidates[sol.chosen], sol.method
+    stats = {**plan.stats, "rule": rule_record(rule), "repair_added": int(len(added)), "repair_method": method,
+             "not_coverable": blind, "repair_candidates": int(len(cands)), "repair_s": time.monotonic() - t0}
+    points = np.concatenate([np.asarray(plan.points, float), added]) if len(added) else plan.points
+    camera = None if plan.camera_points is None else np.concatenate([plan.camera_points, added])
+    return dataclasses.replace(plan, points=points, camera_points=camera, stats=stats)
