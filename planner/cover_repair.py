@@ -6,7 +6,8 @@ guarantees Eq. 4.1 at the exact vantage vertices. Under the robust rule
 viewpoints it can for them: a small weighted set cover (HiGHS, planner.optimal's
 solve_cover) over candidate viewpoints in the altitude band [z_min, min(z_max,
 ceiling)] (optimal's lattice, pruned by the clearance), restricted to the missed
-elements that some candidate sees. The others are not coverable from the band under
+elements that some candidate sees: Eq. 4.1's, and the side and ground samples the
+robust planners cover (planner.surface_cover). The others are not coverable from the band under
 the rule, and are listed by name.
 """
 from __future__ import annotations
@@ -18,9 +19,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from .constraints import Constraints
-from .optimal import DEFAULT_GRID_M, DEFAULT_LEVELS, CoverProblem, _lattice, _prune, _targets, cover_problem, solve_cover
+from .optimal import DEFAULT_GRID_M, DEFAULT_LEVELS, CoverProblem, _lattice, _prune, cover_problem, solve_cover
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
+from .surface_cover import MAX_PLAN_SAMPLES, PLAN_SPACING_M, sample_matrix, surface_samples
 from .visibility import VisibilityRule, element_pairs, rule_record
 
 REPAIR_TIME_LIMIT_S = 5.0
@@ -46,13 +48,16 @@ def repair_plan(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, 
         plan.extra_vertices) else 3)
     extra = extra if extra.shape[1] == 3 else np.column_stack([extra, np.zeros(len(extra))])
     views = plan.points if plan.camera_points is None else plan.camera_points
+    samples = surface_samples(proxy, PLAN_SPACING_M, max_samples=MAX_PLAN_SAMPLES)
     have, _, _, _ = element_pairs(sub, views, constraints.tan_half, rule, extra_vertices=extra[:, :2],
                                   include_top_faces=top_faces)
+    have = sp.hstack([have, sample_matrix(proxy, views, samples, constraints.tan_half, rule).T]).tocsr()
     covered = np.asarray(have.sum(axis=0)).ravel() > 0
     cands = band_candidates(sub, extra, constraints, levels=levels, grid_m=grid_m)
-    problem = cover_problem(sub, extra, cands, constraints, top_faces=top_faces, rule=rule)
+    problem = cover_problem(sub, extra, cands, constraints, top_faces=top_faces, rule=rule,
+                            surfaces=(proxy, samples))
     seen_by = np.diff(problem.matrix.tocsr().indptr)
-    names = _targets(sub, extra, top_faces)[3]
+    names = problem.names
     blind = [names[i] for i in np.flatnonzero((seen_by == 0) & ~covered)]
     need = np.flatnonzero((seen_by > 0) & ~covered)
     added, method = np.zeros((0, 3)), "none needed"
@@ -64,7 +69,9 @@ def repair_plan(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, 
         sol = solve_cover(small, time_limit=time_limit)
         added, method = small.candidates[sol.chosen], sol.method
     stats = {**plan.stats, "rule": rule_record(rule), "repair_added": int(len(added)), "repair_method": method,
-             "not_coverable": blind, "repair_candidates": int(len(cands)), "repair_s": time.monotonic() - t0}
+             "not_coverable": [b for b in blind if "sample" not in b],
+             "not_coverable_samples": sum("sample" in b for b in blind), "surface_samples": int(len(samples.xyz)),
+             "repair_candidates": int(len(cands)), "repair_s": time.monotonic() - t0}
     points = np.concatenate([np.asarray(plan.points, float), added]) if len(added) else plan.points
     camera = None if plan.camera_points is None else np.concatenate([plan.camera_points, added])
     return dataclasses.replace(plan, points=points, camera_points=camera, stats=stats)

@@ -17,7 +17,7 @@ from scipy import sparse
 
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
-from .visibility import CONE_TOLERANCE_M, SEED, VisibilityRule, element_pairs, seed_pairs  # noqa: F401
+from .visibility import CONE_TOLERANCE_M, SEED, VisibilityRule, element_pairs, layout_own, seed_pairs  # noqa: F401
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,7 +63,7 @@ def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_hal
                 n_flat: int | None = None) -> sparse.csr_matrix:
     """(k, m) sparse: viewpoint i sees target point j by Eq. 4.1 (planner.visibility.seed_pairs)."""
     views = np.atleast_2d(np.asarray(views, float)).reshape(-1, 3)
-    rows, cols = seed_pairs(proxy, views, targets, tan_half, n_flat)
+    rows, cols = seed_pairs(proxy, views, targets, tan_half, layout_own(proxy, n_flat))
     return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(views), len(targets)))
 
 

@@ -145,15 +145,23 @@ def _prune(sub: ProxyMap, cands: np.ndarray, constraints: Constraints, n_keep: i
 
 
 def cover_problem(sub: ProxyMap, extra: np.ndarray, cands: np.ndarray, constraints: Constraints, *,
-                  top_faces: bool = False, altitude_weight: float = 0.0, rule: VisibilityRule = SEED) -> CoverProblem:
+                  top_faces: bool = False, altitude_weight: float = 0.0, rule: VisibilityRule = SEED,
+                  surfaces: tuple | None = None) -> CoverProblem:
     """The visibility matrix of Eq. 4.1 (element x candidate) under `rule`
     (planner.visibility: a flat vertex where the rule sees it, a face where one
     candidate sees all its corners and passes the rule's incidence test) and each
     candidate's cost 1 + altitude_weight x (z - z_min) / (z_max - z_min). Candidates
-    that see nothing are dropped."""
+    that see nothing are dropped. surfaces: (proxy, SurfaceSamples) whose samples are
+    elements too, after Eq. 4.1's (planner.surface_cover: what the robust rule covers)."""
     _, _, _, names = _targets(sub, extra, top_faces)
     seen, _, _, _ = element_pairs(sub, np.asarray(cands, float), constraints.tan_half, rule,
                                   extra_vertices=extra[:, :2], include_top_faces=top_faces)
+    if surfaces is not None:
+        from .surface_cover import sample_matrix, sample_names
+
+        where, samples = surfaces
+        seen = sp.hstack([seen, sample_matrix(where, cands, samples, constraints.tan_half, rule).T]).tocsr()
+        names = names + sample_names(where, samples)
     kept = np.flatnonzero(np.diff(seen.tocsr().indptr) > 0)
     matrix = sp.csc_matrix(seen.tocsr()[kept].T.astype(np.float64))
     z = cands[kept, 2]
@@ -415,8 +423,13 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
     t0 = time.monotonic()
     raw, n_own = _lattice(sub, np.asarray(ref.points, float), extra, constraints, levels, grid_m)
     keep = _prune(sub, raw, constraints, n_own)
+    surfaces = None
+    if rule.name != "seed":   # the robust rule covers the surfaces' samples too (planner.surface_cover)
+        from .surface_cover import PLAN_SPACING_M, MAX_PLAN_SAMPLES, surface_samples
+
+        surfaces = (proxy, surface_samples(proxy, PLAN_SPACING_M, max_samples=MAX_PLAN_SAMPLES))
     problem = cover_problem(sub, extra, raw[keep], constraints, top_faces=top_faces, altitude_weight=altitude_weight,
-                            rule=rule)
+                            rule=rule, surfaces=surfaces)
     problem, blind, _ = coverable_only(problem)
     if blind and rule.name == "seed":
         raise PlanError(f"optimal: no candidate viewpoint in [{constraints.z_min:g}, "
@@ -460,7 +473,9 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "d_hat": ref.stats.get("d_hat"),
         "top_faces": top_faces,
         "rule": rule_record(rule),
-        "not_coverable": blind,
+        "not_coverable": [b for b in blind if "sample" not in b],
+        "not_coverable_samples": sum("sample" in b for b in blind),
+        "surface_samples": 0 if surfaces is None else int(len(surfaces[1].xyz)),
     }
     plan = ViewpointPlan(algorithm="optimal", points=points, extra_vertices=ref.extra_vertices,
                          method=sol.method, stats=stats, coverage_proxy=sub)

@@ -63,7 +63,7 @@ class VisibilityRule(Protocol):
     def describe(self) -> str: ...
 
     def point_pairs(self, proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float,
-                    n_flat: int) -> tuple[np.ndarray, np.ndarray]: ...
+                    own=None) -> tuple[np.ndarray, np.ndarray]: ...
 
     def incidence_ok(self, views: np.ndarray, rows: np.ndarray, corners: np.ndarray, normal: np.ndarray
                      ) -> np.ndarray: ...
@@ -79,14 +79,23 @@ def _own(proxy: ProxyMap, n_flat: int):
             np.concatenate([np.zeros((n_flat, 3, 3)), normals]))
 
 
+def layout_own(proxy: ProxyMap, n_flat: int | None):
+    """The `own` of targets laid out as Eq. 4.1's (n_flat flat ones, then each
+    polyhedron's bottom and top vertices), None without that layout or polyhedra."""
+    return _own(proxy, n_flat) if n_flat is not None and proxy.polyhedra else None
+
+
 def seed_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float,
-               n_flat: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+               own=None) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols): viewpoint i sees target point j by Eq. 4.1 (cone and line of sight),
-    one compiled pass over an xy grid (planner.ray_grid). n_flat: the targets are laid
-    out as Eq. 4.1's (n_flat flat ones, then each polyhedron's bottom and top vertices)."""
+    one compiled pass over an xy grid (planner.ray_grid). own: (owner (m,), normals
+    (m, 3, 3)): the seed-scene index of a convex polyhedron each target lies on (-1:
+    none) and the outward normals of the faces meeting there (ray_grid.own_faces;
+    layout_own for Eq. 4.1's layout); a ray leaving through one may skip that polyhedron."""
     if not len(views) or not len(targets):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    own = _own(proxy, n_flat) if n_flat is not None and proxy.polyhedra else None
+    if not proxy.polyhedra:
+        own = None
     return cone_pairs(views, targets, tan_half, _scene(proxy, EPS), tolerance=CONE_TOLERANCE_M, eps=EPS,
                       margin=BOX_MARGIN_M, own=own)
 
@@ -100,8 +109,8 @@ class SeedRule:
     def describe(self) -> str:
         return "seed (Eq. 4.1 at the exact viewpoints)"
 
-    def point_pairs(self, proxy, views, targets, tan_half, n_flat):
-        return seed_pairs(proxy, views, targets, tan_half, n_flat)
+    def point_pairs(self, proxy, views, targets, tan_half, own=None):
+        return seed_pairs(proxy, views, targets, tan_half, own)
 
     def incidence_ok(self, views, rows, corners, normal):
         return np.ones(len(rows), bool)
@@ -144,8 +153,8 @@ class RobustRule:
                 f"{self.altitude_tolerance_m:g} m vertically of the viewpoint; faces from the front at >= "
                 f"{self.min_incidence_deg:g} deg)")
 
-    def point_pairs(self, proxy, views, targets, tan_half, n_flat):
-        rows, cols = seed_pairs(proxy, views, targets, tan_half, n_flat)   # the centre must see it too
+    def point_pairs(self, proxy, views, targets, tan_half, own=None):
+        rows, cols = seed_pairs(proxy, views, targets, tan_half, own)   # the centre must see it too
         if not len(rows):
             return rows, cols
         r, h = self.position_tolerance_m, self.altitude_tolerance_m
@@ -155,9 +164,9 @@ class RobustRule:
         if proxy.polyhedra:
             keep &= _clear_of_polyhedra(proxy, views, self.reach_m)[rows]
         rows, cols = rows[keep], cols[keep]
-        if not len(rows) or not proxy.polyhedra:
+        if not len(rows) or not proxy.polyhedra or self.reach_m == 0:   # no volume: the seed's ray is the test
             return rows, cols
-        owner, normals = _own(proxy, n_flat) if n_flat is not None else (np.full(len(targets), -1), None)
+        owner, normals = own if own is not None else (np.full(len(targets), -1), None)
         skip = np.full(len(rows), -1, np.int64)
         mine = owner[cols] >= 0
         if mine.any():
@@ -332,7 +341,7 @@ def element_pairs(proxy: ProxyMap, views: np.ndarray, tan_half: float, rule: Vis
                                                                  include_top_faces=include_top_faces)
     views = np.ascontiguousarray(np.atleast_2d(np.asarray(views, float)).reshape(-1, 3))
     k, n_flat = len(views), len(counted)
-    rows, cols = rule.point_pairs(proxy, views, targets, tan_half, n_flat)
+    rows, cols = rule.point_pairs(proxy, views, targets, tan_half, layout_own(proxy, n_flat))
     seen = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(k, len(targets)))
     # Flat vertices: seen, and (robust) from above at >= the incidence.
     flat = seen[:, :n_flat].tocoo()

@@ -9,7 +9,7 @@ from planner.clearance import point_clearance
 from planner.coverage import coverage, eq41_targets
 from planner.occlusion import line_of_sight
 from planner.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
-from planner.visibility import SEED, RobustRule, growth_factor, rule_named
+from planner.visibility import SEED, RobustRule, growth_factor, layout_own, rule_named
 
 ORIGIN = GeoOrigin(47.0, 8.0, 400.0)
 TAN_HALF = math.tan(math.radians(60) / 2)
@@ -50,8 +50,8 @@ def test_robust_pairs_are_seen_from_every_point_of_the_tolerance_volume():
     400 points of the volume, inside the cone and in line of sight (the seed's ray caster)."""
     rng, n_flat, targets, views = _layout()
     rule = RobustRule()
-    rows, cols = rule.point_pairs(MAP, views, targets, TAN_HALF, n_flat)
-    seed_rows, _ = SEED.point_pairs(MAP, views, targets, TAN_HALF, n_flat)
+    rows, cols = rule.point_pairs(MAP, views, targets, TAN_HALF, layout_own(MAP, n_flat))
+    seed_rows, _ = SEED.point_pairs(MAP, views, targets, TAN_HALF, layout_own(MAP, n_flat))
     assert 50 < len(rows) < len(seed_rows)           # some credited, some taken away
     offsets = _volume_points(rule, 400, rng)
     for i, j in zip(rows, cols):
@@ -68,7 +68,7 @@ def test_robust_is_conservative_by_at_most_its_margin():
     polyhedra's reach per metre), R the tolerance volume's radius."""
     rng, n_flat, targets, views = _layout()
     rule = RobustRule()
-    rows, cols = rule.point_pairs(MAP, views, targets, TAN_HALF, n_flat)
+    rows, cols = rule.point_pairs(MAP, views, targets, TAN_HALF, layout_own(MAP, n_flat))
     credited = set(zip(rows.tolist(), cols.tolist()))
     r, h, big = rule.position_tolerance_m, rule.altitude_tolerance_m, rule.reach_m
     checked, g = 0, growth_factor(MAP)
