@@ -26,6 +26,7 @@ from .surface_cover import MAX_PLAN_SAMPLES, PLAN_SPACING_M, sample_matrix, surf
 from .visibility import VisibilityRule, element_pairs, rule_record
 
 REPAIR_TIME_LIMIT_S = 5.0
+REPAIR_GRID_M = 2.0   # the repair's lattice: a few viewpoints for what the seed's vertices miss need no finer
 
 
 def band_candidates(sub: ProxyMap, extra: np.ndarray, constraints: Constraints, *, levels: int = DEFAULT_LEVELS,
@@ -37,7 +38,7 @@ def band_candidates(sub: ProxyMap, extra: np.ndarray, constraints: Constraints, 
 
 
 def repair_plan(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, rule: VisibilityRule, *,
-                top_faces: bool = False, levels: int = DEFAULT_LEVELS, grid_m: float = DEFAULT_GRID_M,
+                top_faces: bool = False, levels: int = DEFAULT_LEVELS, grid_m: float = REPAIR_GRID_M,
                 time_limit: float = REPAIR_TIME_LIMIT_S) -> ViewpointPlan:
     """`plan` with the fewest band viewpoints added (by set cover) that make it see,
     under `rule`, every element of its own Eq. 4.1 layout that the band can see.

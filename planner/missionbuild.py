@@ -126,3 +126,25 @@ def fence_polygon(proxy: ProxyMap, launch_xy: tuple[float, float], *,
         area = unary_union([area, corridor, launch.buffer(buffer_m, join_style=2, cap_style=3)])
     area = orient((area if area.geom_type == "Polygon" else area.convex_hull).simplify(0.01), sign=1.0)
     return np.asarray(area.exterior.coords)[:-1]
+
+
+# MAVLink's MISSION_ITEM_INT carries latitude and longitude as int32 1e-7 degrees (about
+# 1.1 cm) and the altitude as a float32: what a vehicle flies is what survives that.
+LATLON_QUANTUM_DEG = 1e-7
+
+
+def written_points(mission: Mission, origin) -> np.ndarray:
+    """(k, 3) local x, y and height above the ground of each waypoint as written and
+    uploaded: lat/lon rounded to LATLON_QUANTUM_DEG, the altitude to float32, taken back
+    to the local frame (planner.geodesy), so a coverage figure is that of the file."""
+    from .geodesy import geodetic_to_enu
+
+    if not mission.waypoints:
+        return np.zeros((0, 3))
+    lla = np.array([[w.lat_deg, w.lon_deg, w.alt_amsl_m] for w in mission.waypoints], float)
+    q = np.column_stack([np.round(lla[:, :2] / LATLON_QUANTUM_DEG) * LATLON_QUANTUM_DEG,
+                         lla[:, 2].astype(np.float32).astype(float)])
+    enu = geodetic_to_enu(origin, q)
+    # z AGL: the ENU height less the ground's rise above the origin's at the waypoint
+    rise = np.array([w.alt_amsl_m - w.z - origin.ground_amsl_m for w in mission.waypoints])
+    return np.column_stack([enu[:, :2], enu[:, 2] - rise])

@@ -15,7 +15,7 @@ from .coverage import CoverageReport, plan_coverage
 from .algorithms import NAMES, algorithm as registered, plan_viewpoints
 from .dense_coverage import DEFAULT_SPACING_M, DenseCoverage, plan_dense_coverage
 from .mission import Mission
-from .missionbuild import ENDS, fence_polygon, mission_from_waypoints
+from .missionbuild import ENDS, fence_polygon, mission_from_waypoints, written_points
 from .missionfile import MissionError, check_mission
 from .plan import ViewpointPlan
 from .proxy import ProxyError, ProxyMap
@@ -23,6 +23,8 @@ from .route import polyline_length, sequence
 from .saferoute import FlightPath, clearance_summary, make_clear
 from .terrain import carried, follow_terrain
 from .validation import polyhedron_label, validate_constraints, validate_map
+from .surface_cover import rule_dense
+from .visibility import SEED, VisibilityRule, rule_record
 
 # Survey speeds a multirotor flies: slower never finishes, faster blurs every photo.
 CRUISE_SPEED_RANGE_MS = (0.5, 30.0)
@@ -54,7 +56,8 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
                  launch_xy: tuple[float, float] = (0.0, 0.0), top_faces: bool = False,
                  transect_angle_deg: float = 0.0, overlap: float | None = None, cruise_speed_ms: float = 5.0,
                  end: str = "rtl", name: str | None = None, vantage: str = "colouring",
-                 options: dict | None = None, dense_spacing_m: float = DEFAULT_SPACING_M) -> PlanResult:
+                 options: dict | None = None, dense_spacing_m: float = DEFAULT_SPACING_M,
+                 rule: VisibilityRule = SEED) -> PlanResult:
     """Validate, plan viewpoints, sequence them from the launch point, make the flown
     path keep `constraints.clearance` from every polyhedron (planner/saferoute.py),
     build the mission, check it against the ceiling (constraints.ceiling_agl; over a
@@ -130,7 +133,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     else:
         if overlap is not None:
             raise ProxyError(f"overlap applies to the lawnmowers only, not to {algorithm}")
-        defaults = {"top_faces": top_faces, "vantage": vantage}
+        defaults = {"top_faces": top_faces, "vantage": vantage, "rule": rule}
         plan = plan_viewpoints(algorithm, proxy, constraints,
                                **{k: v for k, v in defaults.items() if k in algo.options}, **options)
         order = sequence(plan.points, launch, solver=solver)
@@ -144,31 +147,65 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
             cap, cap_name = constraints.ceiling_agl, "the ceiling"
     # The fence the mission carries: every leg is kept inside it, and its waypoints are checked against it.
     fence = fence_polygon(proxy, launch_xy)
-    path, report = make_clear(path, proxy, margin, cap=cap, cap_name=cap_name, what=what, fence=fence)
-    viewpoint = path.source >= 0
-    moved = np.asarray(plan.points, float)[path.source[viewpoint]]
-    if not np.array_equal(moved, path.waypoints[viewpoint]):
-        points = np.asarray(plan.points, float).copy()
-        points[path.source[viewpoint]] = path.waypoints[viewpoint]
-        plan = dataclasses.replace(plan, points=points)
-    flown, kind = path.waypoints, np.where(np.asarray(path.source) >= 0, VIEWPOINT, TRANSIT)
-    if proxy.terrain is not None:  # legs flown straight in AMSL keep to the heights planned above the terrain
-        flown, added = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl,
-                                      home_xy=launch_xy if end == "rtl" else None)
-        kind = carried(kind, added, TERRAIN)
-    mission = mission_from_waypoints(flown, plan, proxy, constraints, launch_xy=launch_xy,
-                                     takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
-                                     name=name)
-    try:
-        check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=fence, origin=proxy.origin,
-                      terrain=proxy.terrain)
-    except MissionError as exc:
-        hint = ("; VWSGA's altitudes are unbounded (Sec. 3.1): vwsga-capped or vwsga+ keep within --z-max"
-                if algorithm == "vwsga" and "exceeds the ceiling" in str(exc) else "")
-        raise MissionError(f"{what} refused: {exc}{hint}") from None
-    report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces)
+
+    def build(plan: ViewpointPlan, path: FlightPath):
+        """make_clear, the terrain, the mission and its checks for a sequenced plan."""
+        path, report = make_clear(path, proxy, margin, cap=cap, cap_name=cap_name, what=what, fence=fence)
+        viewpoint = path.source >= 0
+        moved = np.asarray(plan.points, float)[path.source[viewpoint]]
+        if not np.array_equal(moved, path.waypoints[viewpoint]):
+            points = np.asarray(plan.points, float).copy()
+            points[path.source[viewpoint]] = path.waypoints[viewpoint]
+            plan = dataclasses.replace(plan, points=points)
+        flown, kind = path.waypoints, np.where(np.asarray(path.source) >= 0, VIEWPOINT, TRANSIT)
+        if proxy.terrain is not None:  # legs flown straight in AMSL keep to the heights planned above the terrain
+            flown, added = follow_terrain(proxy.terrain, flown, ceiling_agl=constraints.ceiling_agl,
+                                          home_xy=launch_xy if end == "rtl" else None)
+            kind = carried(kind, added, TERRAIN)
+        mission = mission_from_waypoints(flown, plan, proxy, constraints, launch_xy=launch_xy,
+                                         takeoff_alt_agl=path.takeoff_alt, cruise_speed_ms=cruise_speed_ms, end=end,
+                                         name=name)
+        try:
+            check_mission(mission, ceiling_agl=constraints.ceiling_agl, geofence=fence, origin=proxy.origin,
+                          terrain=proxy.terrain)
+        except MissionError as exc:
+            hint = ("; VWSGA's altitudes are unbounded (Sec. 3.1): vwsga-capped or vwsga+ keep within --z-max"
+                    if algorithm == "vwsga" and "exceeds the ceiling" in str(exc) else "")
+            raise MissionError(f"{what} refused: {exc}{hint}") from None
+        return plan, path, report, mission, kind
+
+    plan, path, report, mission, kind = build(plan, path)
+    export_added = 0
+    if not algo.ordered:
+        # Export-safe: the coverage is that of the coordinates as written (and uploaded);
+        # what the rounding loses is repaired (planner.cover_repair) before anything is written.
+        written = _written_viewpoints(mission, proxy, plan, path, kind)
+        nominal = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule)
+        as_written = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule,
+                                   points=written)
+        if _seen(as_written) < _seen(nominal):
+            from .cover_repair import repair_plan
+
+            fixed = repair_plan(proxy, dataclasses.replace(plan, points=written), constraints, rule,
+                                top_faces=top_faces)
+            export_added = fixed.stats["repair_added"]
+            points = np.concatenate([np.asarray(plan.points, float), fixed.points[len(plan.points):]])
+            plan = dataclasses.replace(plan, points=points)
+            order = sequence(plan.points, launch, solver=solver)
+            path = FlightPath(np.asarray(launch_xy, float), constraints.z_min, plan.points[order], np.asarray(order),
+                              end, cruise_ms=cruise_speed_ms)
+            plan, path, report, mission, kind = build(plan, path)
+        plan = dataclasses.replace(plan, stats={**plan.stats, "export_repair_added": int(export_added)})
+        cov_points = _written_viewpoints(mission, proxy, plan, path, kind)
+    else:
+        cov_points = None
+    report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule,
+                               points=cov_points)
     # Eq. 4.1 checks face vertices only; the sampled surfaces show the gaps between them.
     dense = plan_dense_coverage(proxy, plan, constraints.alpha_deg, spacing_m=dense_spacing_m)
+    views = cov_points if cov_points is not None else plan.points if plan.camera_points is None else plan.camera_points
+    rule_cov = rule_summary(report_cov, plan, rule_dense(proxy, views, constraints.alpha_deg, rule,
+                                                         spacing_m=dense_spacing_m), rule)
     # Numbered as the mission's waypoints (terrain-following ones included).
     clearance = {**clearance_summary(path, report, proxy, margin, fence),
                  "transit_waypoints": np.flatnonzero(kind == TRANSIT).tolist(),
@@ -184,10 +221,12 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         "viewpoint_plan": dict(plan.stats),
         "clearance": clearance,
         "dense_coverage": dataclasses.asdict(dense),
+        "visibility": rule_cov,
     }
     # The .plan carries the planner's scalar stats (optimal's bound and gap among them).
     scalars = {k: v for k, v in plan.stats.items() if v is None or isinstance(v, (bool, int, float, str))}
     mission = dataclasses.replace(mission, meta={**mission.meta, "coverage_percent": float(report_cov.percent),
+                                                 "visibility": {k: v for k, v in rule_cov.items() if k != "missed"},
                                                  "clearance": clearance, "viewpoint_stats": scalars,
                                                  "dense_coverage": {"side_percent": 100.0 * dense.side_fraction,
                                                                     "ground_percent": 100.0 * dense.ground_fraction,
@@ -232,3 +271,34 @@ def flight_length(mission: Mission) -> float:
 
 def _xy_distance(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.hypot(a[0] - b[0], a[1] - b[1]))
+
+
+def rule_summary(report: CoverageReport, plan: ViewpointPlan, dense, rule: VisibilityRule) -> dict:
+    """The coverage under the plan's rule, as JSON: Eq. 4.1 over all elements and over
+    the coverable ones (those not listed as not coverable from the band), the elements
+    missed by name, the rule's dense side and ground shares."""
+    blind = list(plan.stats.get("not_coverable", ()))
+    total = report.faces_total + report.vertices_total
+    seen = _seen(report)
+    coverable = total - len(blind)
+    return {"rule": rule_record(rule), "percent": report.percent,
+            "coverable_percent": 100.0 * seen / coverable if coverable > 0 else 100.0,
+            "elements": total, "seen": seen, "not_coverable": blind,
+            "missed": [m for m in report.missed if m not in set(blind)],
+            "side_percent": 100.0 * dense.side_fraction, "ground_percent": 100.0 * dense.ground_fraction,
+            "dense_spacing_m": dense.spacing_m, "repair_added": int(plan.stats.get("repair_added", 0)),
+            "export_repair_added": int(plan.stats.get("export_repair_added", 0))}
+
+
+def _seen(report: CoverageReport) -> int:
+    return report.faces_seen + report.vertices_seen
+
+
+def _written_viewpoints(mission: Mission, proxy: ProxyMap, plan: ViewpointPlan, path: FlightPath,
+                        kind: np.ndarray) -> np.ndarray:
+    """(k, 3) the plan's viewpoints, in plan order, as the mission file writes them
+    (planner.missionbuild.written_points of its viewpoint waypoints)."""
+    written = written_points(mission, proxy.origin)[np.asarray(kind) == VIEWPOINT]
+    out = np.asarray(plan.points, float).copy()
+    out[np.asarray(path.source)[np.asarray(path.source) >= 0]] = written
+    return out

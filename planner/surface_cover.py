@@ -77,12 +77,10 @@ def sample_pairs(proxy: ProxyMap, views: np.ndarray, samples: SurfaceSamples, ta
     if not len(views) or not len(samples.xyz):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     rows, cols = rule.point_pairs(proxy, views, np.ascontiguousarray(samples.xyz), tan_half,
-                                  _sample_own(proxy, samples))
-    ok = rule.incidence_ok(views, rows, samples.xyz[cols][:, None, :], samples.normal[cols])
+                                  _sample_own(proxy, samples), normals=samples.normal)
     # Every rule sees a face from its front only (dense_coverage's test), incidence or not.
     front = np.einsum("qa,qa->q", views[rows] - samples.xyz[cols], samples.normal[cols]) >= 0
-    keep = ok & front
-    return rows[keep], cols[keep]
+    return rows[front], cols[front]
 
 
 def sample_matrix(proxy: ProxyMap, views: np.ndarray, samples: SurfaceSamples, tan_half: float,

@@ -63,7 +63,7 @@ class VisibilityRule(Protocol):
     def describe(self) -> str: ...
 
     def point_pairs(self, proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float,
-                    own=None) -> tuple[np.ndarray, np.ndarray]: ...
+                    own=None, normals=None) -> tuple[np.ndarray, np.ndarray]: ...
 
     def incidence_ok(self, views: np.ndarray, rows: np.ndarray, corners: np.ndarray, normal: np.ndarray
                      ) -> np.ndarray: ...
@@ -86,17 +86,18 @@ def layout_own(proxy: ProxyMap, n_flat: int | None):
 
 
 def seed_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float,
-               own=None) -> tuple[np.ndarray, np.ndarray]:
+               own=None, *, narrower_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols): viewpoint i sees target point j by Eq. 4.1 (cone and line of sight),
     one compiled pass over an xy grid (planner.ray_grid). own: (owner (m,), normals
     (m, 3, 3)): the seed-scene index of a convex polyhedron each target lies on (-1:
     none) and the outward normals of the faces meeting there (ray_grid.own_faces;
-    layout_own for Eq. 4.1's layout); a ray leaving through one may skip that polyhedron."""
+    layout_own for Eq. 4.1's layout); a ray leaving through one may skip that polyhedron.
+    narrower_m: the cone's radius is that much smaller (the robust rule's cone)."""
     if not len(views) or not len(targets):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     if not proxy.polyhedra:
         own = None
-    return cone_pairs(views, targets, tan_half, _scene(proxy, EPS), tolerance=CONE_TOLERANCE_M, eps=EPS,
+    return cone_pairs(views, targets, tan_half, _scene(proxy, EPS), tolerance=CONE_TOLERANCE_M - narrower_m, eps=EPS,
                       margin=BOX_MARGIN_M, own=own)
 
 
@@ -109,7 +110,7 @@ class SeedRule:
     def describe(self) -> str:
         return "seed (Eq. 4.1 at the exact viewpoints)"
 
-    def point_pairs(self, proxy, views, targets, tan_half, own=None):
+    def point_pairs(self, proxy, views, targets, tan_half, own=None, normals=None):
         return seed_pairs(proxy, views, targets, tan_half, own)
 
     def incidence_ok(self, views, rows, corners, normal):
@@ -153,11 +154,18 @@ class RobustRule:
                 f"{self.altitude_tolerance_m:g} m vertically of the viewpoint; faces from the front at >= "
                 f"{self.min_incidence_deg:g} deg)")
 
-    def point_pairs(self, proxy, views, targets, tan_half, own=None):
-        rows, cols = seed_pairs(proxy, views, targets, tan_half, own)   # the centre must see it too
+    def point_pairs(self, proxy, views, targets, tan_half, own=None, normals=None):
+        """normals (m, 3): each target's own facing, tested (incidence_ok) before any
+        ray is cast; None: no facing test here (a face's corners are tested as a face)."""
+        r, h = self.position_tolerance_m, self.altitude_tolerance_m
+        # The centre must see it too, inside the robust cone: the worst point of the
+        # volume is its bottom rim's farthest, so the radius is r + h tan(alpha/2) less.
+        rows, cols = seed_pairs(proxy, views, targets, tan_half, own, narrower_m=r + h * tan_half)
+        if normals is not None and len(rows):
+            ok = self.incidence_ok(views, rows, targets[cols][:, None, :], normals[cols])
+            rows, cols = rows[ok], cols[ok]
         if not len(rows):
             return rows, cols
-        r, h = self.position_tolerance_m, self.altitude_tolerance_m
         v, t = views[rows], targets[cols]
         reach = np.hypot(v[:, 0] - t[:, 0], v[:, 1] - t[:, 1])
         keep = reach + r <= (v[:, 2] - h - t[:, 2]) * tan_half + CONE_TOLERANCE_M
@@ -193,10 +201,14 @@ class RobustRule:
                                 for dz in (-self.altitude_tolerance_m, self.altitude_tolerance_m)])
         sin_min = math.sin(math.radians(self.min_incidence_deg))
         ok = np.ones(len(rows), bool)
+        base = views[rows][:, None, :] - corners                              # (q, c, 3)
+        base_along = np.einsum("qca,qa->qc", base, normal)
         for p in prism:
-            u = (views[rows] + p)[:, None, :] - corners                      # (q, c, 3)
-            along = np.einsum("qca,qa->qc", u, normal)
-            ok &= (along >= sin_min * np.linalg.norm(u, axis=2) - 1e-12).all(axis=1)
+            u = base + p
+            along = base_along + (normal @ p)[:, None]
+            # along >= sin_min |u|, without the root: along >= 0 and along^2 >= sin_min^2 |u|^2
+            ok &= ((along >= 0) & (along * along >= sin_min * sin_min * np.einsum("qca,qca->qc", u, u)
+                                   - 1e-12)).all(axis=1)
         return ok
 
 
@@ -296,36 +308,46 @@ def inflated_scenes(proxy: ProxyMap, reach: float, pieces: int):
     return out
 
 
+PIECES_CHUNK = 256   # pairs per parallel work item (each keeps its own scratch arrays)
+
+
 @numba.njit(cache=True, parallel=True)
 def _pieces_clear(views, targets, rows, cols, skip, tris, starts, boxes, first, widest, position, pieces, eps):
     """(q,) for each pair: every piece of the centre segment target -> viewpoint clear
     of its piece's inflated scene (the target's own polyhedron skipped where skip >= 0:
     its seed-scene index)."""
     out = np.ones(len(rows), np.bool_)
-    for n in numba.prange(len(rows)):
-        c, t = views[rows[n]], targets[cols[n]]
+    n_chunks = (len(rows) + PIECES_CHUNK - 1) // PIECES_CHUNK
+    for chunk in numba.prange(n_chunks):
         a, b, d = np.empty(3), np.empty(3), np.empty(3)
-        for k in range(pieces):
-            for ax in range(3):
-                a[ax] = t[ax] + (c[ax] - t[ax]) * k / pieces
-                b[ax] = t[ax] + (c[ax] - t[ax]) * (k + 1) / pieces
-                d[ax] = b[ax] - a[ax]
-            length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-            if length <= 2 * eps:
-                continue
-            t_lo, t_hi = eps / length, 1.0 - eps / length
-            lo_b, hi_b = first[k], first[k + 1]
-            lo, hi = west_span(boxes[lo_b:hi_b, 0], a, b, widest[k], eps)
-            own = position[k, skip[n]] if skip[n] >= 0 else -1
-            for p in range(lo, hi):
-                if p == own:
-                    continue
-                if blocks(a, b, d, tris, starts, boxes[lo_b + p], lo_b + p, t_lo, t_hi, eps):
+        for n in range(chunk * PIECES_CHUNK, min(len(rows), (chunk + 1) * PIECES_CHUNK)):
+            c, t = views[rows[n]], targets[cols[n]]
+            for k in range(pieces):
+                if not _piece_clear(c, t, k, pieces, a, b, d, skip[n], tris, starts, boxes, first, widest,
+                                    position, eps):
                     out[n] = False
                     break
-            if not out[n]:
-                break
     return out
+
+
+@numba.njit(cache=True)
+def _piece_clear(c, t, k, pieces, a, b, d, skip, tris, starts, boxes, first, widest, position, eps) -> bool:
+    """Piece k of segment t -> c against piece k's scene (a, b, d: scratch)."""
+    for ax in range(3):
+        a[ax] = t[ax] + (c[ax] - t[ax]) * k / pieces
+        b[ax] = t[ax] + (c[ax] - t[ax]) * (k + 1) / pieces
+        d[ax] = b[ax] - a[ax]
+    length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    if length <= 2 * eps:
+        return True
+    t_lo, t_hi = eps / length, 1.0 - eps / length
+    lo_b = first[k]
+    lo, hi = west_span(boxes[lo_b:first[k + 1], 0], a, b, widest[k], eps)
+    own = position[k, skip] if skip >= 0 else -1
+    for p in range(lo, hi):
+        if p != own and blocks(a, b, d, tris, starts, boxes[lo_b + p], lo_b + p, t_lo, t_hi, eps):
+            return False
+    return True
 
 
 def element_pairs(proxy: ProxyMap, views: np.ndarray, tan_half: float, rule: VisibilityRule, *,
