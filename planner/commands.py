@@ -1,10 +1,11 @@
 """Subcommands that the `planner` package adds to the `flighttest` console script:
-`plan` (planner/plan_cli.py) and `proxy` (planner/lidar/cli.py)."""
+`plan` (planner/plan_cli.py), `coverage` (planner/coverage_cli.py) and `proxy`
+(planner/lidar/cli.py)."""
 from __future__ import annotations
 
 import argparse
 
-from . import plan_cli
+from . import coverage_cli, plan_cli
 from .lidar import cli as proxy_cli
 
 
@@ -19,4 +20,5 @@ def user_errors() -> tuple[type[BaseException], ...]:
 
 def register(sub: argparse._SubParsersAction) -> None:
     plan_cli.register(sub)
+    coverage_cli.register(sub)
     proxy_cli.register(sub)

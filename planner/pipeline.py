@@ -183,7 +183,12 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         nominal = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule)
         as_written = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule,
                                    points=written)
-        if _seen(as_written) < _seen(nominal):
+        # A plan that lists what it cannot cover (planned to a rule) must see the rest as
+        # written (make_clear may have moved a viewpoint too); any other, what it saw in memory.
+        blind = plan.stats.get("not_coverable")
+        lost = (bool(set(as_written.missed) - set(blind)) if blind is not None
+                else _seen(as_written) < _seen(nominal))
+        if lost:
             from .cover_repair import repair_plan
 
             fixed = repair_plan(proxy, dataclasses.replace(plan, points=written), constraints, rule,
@@ -199,12 +204,14 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         cov_points = _written_viewpoints(mission, proxy, plan, path, kind)
     else:
         cov_points = None
-    report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule,
-                               points=cov_points)
+    # Eq. 4.1 as the seed counts it (Table 4.1's figure), and under the plan's rule: both as written.
+    report_cov = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, points=cov_points)
+    ruled = report_cov if rule.name == "seed" else plan_coverage(
+        proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule, points=cov_points)
     # Eq. 4.1 checks face vertices only; the sampled surfaces show the gaps between them.
     dense = plan_dense_coverage(proxy, plan, constraints.alpha_deg, spacing_m=dense_spacing_m)
     views = cov_points if cov_points is not None else plan.points if plan.camera_points is None else plan.camera_points
-    rule_cov = rule_summary(report_cov, plan, rule_dense(proxy, views, constraints.alpha_deg, rule,
+    rule_cov = rule_summary(ruled, plan, rule_dense(proxy, views, constraints.alpha_deg, rule,
                                                          spacing_m=dense_spacing_m), rule)
     # Numbered as the mission's waypoints (terrain-following ones included).
     clearance = {**clearance_summary(path, report, proxy, margin, fence),

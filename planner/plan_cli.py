@@ -35,6 +35,10 @@ DEFAULT_RESERVE = 0.25                                                          
 MAX_HOLD_S = 3600.0       # the pre-flight check's limit (flighttest.mission_check)
 DEFAULT_PHOTO_HOLD_S = 2.0
 GENERATORS = ("montecarlo", "voronoi")   # planner.generators: monte_carlo_map, voronoi_map
+RULES = ("seed", "robust")                                                       # visibility.RULES
+DEFAULT_POSITION_TOLERANCE_M = 2.0                                               # visibility
+DEFAULT_ALTITUDE_TOLERANCE_M = 1.0
+DEFAULT_MIN_INCIDENCE_DEG = 5.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -100,6 +104,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="VWSGA variants: how vantage vertices are chosen: colouring (the seed's minimum colour "
                         "class, a hitting set of the triangles where the colouring fails; default) or fewest "
                         "(the smallest valid set of the colour class and the hitting sets: fewer waypoints)")
+    vis = p.add_argument_group("visibility (planner/visibility.py; docs/visibility.md)")
+    vis.add_argument("--rule", choices=RULES, default="robust",
+                     help="visibility rule every algorithm plans to and every coverage figure counts: robust "
+                     "(default: an element is seen only from every point of the viewpoint's tolerance volume, "
+                     "a side face only from its front at >= --min-incidence) or seed (Eq. 4.1 at the exact "
+                     "viewpoints, as Table 4.1)")
+    vis.add_argument("--position-tolerance", type=float, default=DEFAULT_POSITION_TOLERANCE_M, metavar="M",
+                     help="robust: horizontal radius of the tolerance volume, m (default "
+                     f"{DEFAULT_POSITION_TOLERANCE_M:g}: PX4's multicopter acceptance radius NAV_ACC_RAD; "
+                     "add the GNSS error where it is larger)")
+    vis.add_argument("--altitude-tolerance", type=float, default=DEFAULT_ALTITUDE_TOLERANCE_M, metavar="M",
+                     help=f"robust: half-height of the tolerance volume, m (default {DEFAULT_ALTITUDE_TOLERANCE_M:g})")
+    vis.add_argument("--min-incidence", type=float, default=DEFAULT_MIN_INCIDENCE_DEG, metavar="DEG",
+                     help="robust: least angle between a face's plane and the line of sight "
+                     f"(default {DEFAULT_MIN_INCIDENCE_DEG:g})")
     p.add_argument("--dense-spacing", type=float, default=DEFAULT_SPACING_M, metavar="M",
                    help="spacing of the samples on side faces and open ground for the dense coverage printed "
                    f"beside Eq. 4.1's (default {DEFAULT_SPACING_M:g}; smaller is finer and slower)")
@@ -179,7 +198,8 @@ def run(args: argparse.Namespace) -> int:
     result = plan_mission(proxy, constraints, args.algorithm, solver=args.solver, launch_xy=args.launch,
                           top_faces=args.top_faces, transect_angle_deg=args.transect_angle, overlap=args.overlap,
                           cruise_speed_ms=args.speed, end=args.end, name=args.name, vantage=args.vantage,
-                          options=_algorithm_options(args), dense_spacing_m=args.dense_spacing)
+                          options=_algorithm_options(args), dense_spacing_m=args.dense_spacing,
+                          rule=rule_of(args))
     result = dataclasses.replace(result, mission=_with_camera(result, args, capture_mode, hold))
     if args.sorties is not None:
         return _run_sorties(result, proxy, constraints, args)
@@ -198,6 +218,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(summary)
     return 0
+
+
+def rule_of(args: argparse.Namespace):
+    """The visibility rule of --rule and its tolerances (ProxyError naming a bad one)."""
+    from .visibility import rule_named
+
+    return rule_named(args.rule, position_tolerance_m=args.position_tolerance,
+                      altitude_tolerance_m=args.altitude_tolerance, min_incidence_deg=args.min_incidence)
 
 
 def _sortie_options(args: argparse.Namespace) -> None:
@@ -401,6 +429,7 @@ def _summary(result: PlanResult, args: argparse.Namespace, proxy: ProxyMap) -> d
         "coverage": {"percent": cov.percent, "faces_seen": cov.faces_seen, "faces_total": cov.faces_total,
                      "vertices_seen": cov.vertices_seen, "vertices_total": cov.vertices_total},
         "dense_coverage": _dense_summary(result.dense, proxy),
+        "visibility": _jsonable(result.stats.get("visibility", {})),
         "viewpoint_stats": _jsonable(result.viewpoints.stats),
         "predicted": _prediction(m, args),
         "files": {"plan": args.out, "wpl": args.wpl, "map": args.save_map},
@@ -463,7 +492,7 @@ def _print_table(s: dict) -> None:
             print(f"  transit waypoints (added for clearance and the fence): {transit}")
         if c.get("terrain_waypoints"):
             print(f"  terrain waypoints (added to keep the heights above the terrain): {len(c['terrain_waypoints'])}")
-    print(f"coverage (Eq. 4.1): {cov['percent']:.2f} % (faces {cov['faces_seen']}/{cov['faces_total']}, "
+    print(f"coverage (Eq. 4.1, seed rule): {cov['percent']:.2f} % (faces {cov['faces_seen']}/{cov['faces_total']}, "
           f"ground vertices {cov['vertices_seen']}/{cov['vertices_total']})")
     d = s["dense_coverage"]
     if d:
@@ -472,6 +501,7 @@ def _print_table(s: dict) -> None:
         print(f"coverage (sampled every {d['spacing_m']:g} m): side-face area {d['side_percent']:.2f} % "
               f"({d['side_points_seen']}/{d['side_points']} samples), open ground {d['ground_percent']:.2f} % "
               f"({d['ground_points_seen']}/{d['ground_points']}){worst}")
+    _print_visibility(s.get("visibility") or {})
     by_method = s["viewpoint_stats"].get("viewpoints_by_method")
     if by_method:
         counts = ", ".join(f"{k} {'n/a' if v is None else v}" for k, v in by_method.items())
@@ -486,6 +516,30 @@ def _print_table(s: dict) -> None:
         print(f"d_hat (Eq. 3.3): {s['viewpoint_stats']['d_hat']:.2f} m")
     written = ", ".join(f"{k} {v}" for k, v in s["files"].items() if v)
     print(f"wrote {written}")
+
+
+def _print_visibility(v: dict, *, names: int = 5) -> None:
+    """The coverage under the plan's visibility rule (pipeline.rule_summary)."""
+    if not v:
+        return
+    rule = v["rule"]
+    how = (f"within {rule['position_tolerance_m']:g} m / {rule['altitude_tolerance_m']:g} m, faces at >= "
+           f"{rule['min_incidence_deg']:g} deg" if rule["name"] == "robust" else "at the exact viewpoints")
+    blind = v["not_coverable"]
+    print(f"coverage ({rule['name']} rule, {how}; on the coordinates as written): Eq. 4.1 {v['percent']:.2f} % of "
+          f"{v['elements']} elements, {v['coverable_percent']:.2f} % of the {v['elements'] - len(blind)} coverable; "
+          f"side-face area {v['side_percent']:.2f} %, open ground {v['ground_percent']:.2f} % "
+          f"(sampled every {v['dense_spacing_m']:g} m)")
+    if v.get("repair_added") or v.get("export_repair_added"):
+        print(f"  repair: {v['repair_added']} viewpoints added for what the construction missed under the "
+              f"{rule['name']} rule, {v['export_repair_added']} for what the written coordinates missed")
+    if blind:
+        more = f" (and {len(blind) - names} more)" if len(blind) > names else ""
+        print(f"  not coverable from the altitude band under the {rule['name']} rule: {', '.join(blind[:names])}{more}")
+    missed = v.get("missed", [])
+    if missed:
+        more = f" (and {len(missed) - names} more)" if len(missed) > names else ""
+        print(f"  missed: {', '.join(missed[:names])}{more}")
 
 
 def _dense_summary(dense: DenseCoverage | None, proxy: ProxyMap) -> dict:

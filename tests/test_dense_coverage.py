@@ -106,7 +106,7 @@ def test_flighttest_plan_prints_dense_coverage_beside_eq41(tmp_path, capsys):
             "--z-max", "30", "--ceiling", "inf", "--launch=-2,-2", "--out", str(tmp_path / "m.plan")]
     assert cli_main(args + ["--dense-spacing", "1"]) == 0
     text = capsys.readouterr().out
-    assert "coverage (Eq. 4.1):" in text and "coverage (sampled every 1 m): side-face area" in text
+    assert "coverage (Eq. 4.1, seed rule):" in text and "coverage (sampled every 1 m): side-face area" in text
     assert cli_main(args + ["--json"]) == 0
     summary = json.loads(capsys.readouterr().out)["dense_coverage"]
     assert summary["spacing_m"] == 0.5 and 0 < summary["side_percent"] < 100

@@ -28,7 +28,7 @@ def test_plan_generated_map_writes_files_and_prints_summary(tmp_path):
     assert read_wpl(wpl).n == mission.n
     assert saved.exists()
     text = proc.stdout
-    assert "coverage (Eq. 4.1): 100.00 %" in text
+    assert "coverage (Eq. 4.1, seed rule): 100.00 %" in text
     assert f"waypoints: {mission.n}, then rtl" in text
     assert "m AGL" in text and "m AMSL" in text and "route length:" in text
     assert "viewpoint counts by method:" in text
