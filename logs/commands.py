@@ -190,8 +190,18 @@ def _repair(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mcap_coverage(path, proxy, args):
+    """`flighttest coverage FLIGHT.mcap`: the flight's camera positions (logs.flown_coverage)."""
+    from .flown_coverage import mcap_reader
+
+    return mcap_reader(path, proxy, args)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands to the console script."""
+    from planner.coverage_cli import FLIGHT_READERS
+
+    FLIGHT_READERS[".mcap"] = _mcap_coverage   # planner's `coverage` reads recordings through logs
     p = sub.add_parser("review", help="replay recorded flights in Rerun (viewer, or --save FILE.rrd)",
                        description="Log flights to Rerun: map and polyhedra in 3D, planned and flown "
                        "paths, camera footprint, targets coloured by DRI class, time series and a "

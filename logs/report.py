@@ -27,6 +27,7 @@ from .clearance import TrackClearance, track_clearance
 from .dri import DRI_CLASSES, TargetResult, camera_views, dri_table
 from .errors import LogError
 from .flightlog import FlightLog, read_flight
+from .flown_coverage import FlownCoverage, flown_coverage
 from .metrics import FlightMetrics, flight_metrics, mmss
 from .planned import planned_path
 from .targets import Target
@@ -83,6 +84,7 @@ ROWS = (
     Row("max_alt_amsl_m", "max altitude (m AMSL)", None, "{:.1f}"),
     Row("min_clearance_m", "min clearance to trees (m)", None, "{:.2f}"),
     Row("inside_trees_s", "time inside trees (s)", None, "{:.1f}"),
+    Row("coverage_as_flown_pct", "coverage as flown (%)", "max", "{:.1f}"),   # logs/flown_coverage.py
 )
 CLEARANCE_KEYS = ("min_clearance_m", "inside_trees_s")
 
@@ -109,6 +111,7 @@ class FlightSummary:
     # What happened, in time order: (vehicle time, level, text) of the harness's events
     # ("event: detail", level "warn" for failures) and the autopilot's status texts.
     texts: tuple[tuple[float, str, str], ...] = ()
+    flown: FlownCoverage | None = None   # coverage as flown (logs.flown_coverage), None without a map
 
     @property
     def degraded(self) -> bool:
@@ -148,6 +151,8 @@ class FlightSummary:
     def value(self, key: str) -> float | None:
         if key.endswith("_pct") and key[:-4] in DRI_CLASSES:
             return self.dri_pct(key[:-4])
+        if key == "coverage_as_flown_pct":
+            return None if self.flown is None else self.flown.percent
         if key in CLEARANCE_KEYS:
             value = None if self.clearance is None else self.clearance.as_dict()[key]
             return value
@@ -162,6 +167,7 @@ class FlightSummary:
                 "targets": [r.as_dict() for r in self.dri], "outcome": self.outcome,
                 "degraded": self.degraded, "telemetry_gaps": list(self.gaps), "dri_source": self.dri_source,
                 "clearance": None if self.clearance is None else self.clearance.as_dict(),
+                "coverage_as_flown": None if self.flown is None else self.flown.record(),
                 "warnings": list(self.warnings)}
 
 
@@ -207,9 +213,10 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
     algorithm = log.flight.get("algorithm", "")
     gaps = telemetry_gaps(log)
     clearance = track_clearance(log, proxy) if proxy is not None and proxy.polyhedra else None
+    flown = _flown(log, proxy, warnings)
     summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
                             tuple(warnings), series, planned, proxy, log.outcome, gaps, dri_source, clearance,
-                            dict(log.flight), flight_texts(log))
+                            dict(log.flight), flight_texts(log), flown)
     if summary.degraded:
         longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
         warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"
@@ -217,6 +224,21 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
                            f" ({log.outcome.get('reason', '')})"))
         summary = dataclasses.replace(summary, warnings=tuple(warnings))
     return summary
+
+
+def _flown(log: FlightLog, proxy: ProxyMap | None, warnings: list[str]) -> FlownCoverage | None:
+    """Coverage as flown (logs.flown_coverage), or None with a warning saying why not."""
+    if proxy is None:
+        warnings.append("no map (neither map.json attachment nor --map): coverage as flown skipped")
+        return None
+    try:
+        flown = flown_coverage(log, proxy)
+    except LogError as exc:
+        warnings.append(f"coverage as flown skipped: {exc}")
+        return None
+    if flown is None:
+        warnings.append("no camera FOV (neither the plan's alpha nor a camera): coverage as flown skipped")
+    return flown
 
 
 ALARMING_EVENTS = ("error", "failsafe", "collision", "geofence_breach", "link_lost", "telemetry_gap")
