@@ -91,6 +91,35 @@ class CoverageAtLeast(Criterion):
 
 
 @dataclass(frozen=True)
+class CoverageAsFlownAtLeast(Criterion):
+    """Coverage as flown (logs/flown_coverage.py: the side-face area and open ground the
+    recorded camera positions saw, faces from the front at >= 5 deg) of at least
+    `percent`; `true` in a scenario file is DEFAULT percent."""
+
+    percent: float = 99.0
+    key: ClassVar[str] = "coverage_as_flown_min"
+    DEFAULT: ClassVar[float] = 99.0
+
+    @classmethod
+    def from_value(cls, value: Any) -> CoverageAsFlownAtLeast:
+        if value is True:
+            return cls(cls.DEFAULT)
+        got = _number(cls.key, value)
+        if not 0.0 <= got <= 100.0:
+            raise ValueError(f"{cls.key} must be a percentage 0..100, got {value!r}")
+        return cls(got)
+
+    def describe(self) -> str:
+        return f"coverage as flown >= {self.percent:g} %"
+
+    def check(self, outcome, trial) -> Verdict:
+        got = outcome.facts.get("coverage_as_flown_pct")
+        if got is None:
+            return self.verdict(False, "no coverage as flown (no map, FOV or camera position recorded)")
+        return self.verdict(got >= self.percent - 1e-9, f"coverage as flown {got:.2f} %")
+
+
+@dataclass(frozen=True)
 class BatteryUsedAtMost(Criterion):
     """Battery used over the flight, from the recorded battery, at most `percent`."""
 
@@ -318,7 +347,7 @@ class Exceeds(Criterion):
 
 
 CRITERIA: dict[str, type[Criterion]] = {
-    c.key: c for c in (Completed, CoverageAtLeast, BatteryUsedAtMost, TargetsAtLeast, FailsafeSeen,
+    c.key: c for c in (Completed, CoverageAtLeast, CoverageAsFlownAtLeast, BatteryUsedAtMost, TargetsAtLeast, FailsafeSeen,
                        LandedNearHome, Landed, EventsSeen, StatusTextSeen, RecordingAfter,
                        Exceeds)
 }

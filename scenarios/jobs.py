@@ -235,6 +235,7 @@ def facts_of(log, summary) -> dict:
         "battery_used_pct": _num(m.battery_used_pct), "energy_kj": _num(m.energy_kj),
         "avg_speed_ms": _num(m.avg_speed_ms), "thrust_kns": _num(m.thrust_kns),
         "max_alt_amsl_m": _num(m.max_alt_amsl_m),
+        "coverage_as_flown_pct": None if getattr(summary, "flown", None) is None else _num(summary.flown.percent),
         "target_classes": {r.target.name: r.dri_class for r in summary.dri},
         "target_pixels": {r.target.name: round(float(r.pixels), 1) for r in summary.dri},
     }

@@ -23,7 +23,7 @@ from flighttest.sim.px4_control import ControllerState, ControlGains, control
 from flighttest.sim.autopilot import Autopilot, MissionItem
 from flighttest.sim.params import Param
 from flighttest.sim.config import STREAM_BUDGET_HZ
-from flighttest.sim.mavlink_link import DEFAULT_RATES_HZ, stream_thinning
+from flighttest.sim.mavlink_link import DEFAULT_RATES_HZ, Thinning, stream_thinning
 from flighttest.sim.offline import fly_mission, local_waypoints
 from flighttest.sim.wind import WindState, step_wind
 
@@ -148,13 +148,23 @@ def _seconds(summary, seq) -> float:
 
 
 def test_stream_rates_are_thinned_only_above_the_wall_budget():
-    assert stream_thinning(DEFAULT_RATES_HZ, 1.0) == 1.0
-    thinning = stream_thinning(DEFAULT_RATES_HZ, 60.0)
-    assert thinning > 1.0
-    wall_rate = sum(DEFAULT_RATES_HZ.values()) * 60.0 / thinning
-    assert wall_rate <= STREAM_BUDGET_HZ
-    halved = stream_thinning(DEFAULT_RATES_HZ, 60.0, STREAM_BUDGET_HZ / 2)
-    assert halved == pytest.approx(2.0 * thinning)   # a vehicle of two flown at once: half the messages
+    """Others are thinned first: global position and the truth's POWER_W keep their
+    10 Hz of vehicle time at 60x within the budget; only beyond are they thinned too."""
+    from flighttest.sim.mavlink_link import PROTECTED, TRUTH_NAMES
+
+    assert stream_thinning(DEFAULT_RATES_HZ, 1.0) == Thinning()
+    thin = stream_thinning(DEFAULT_RATES_HZ, 60.0)
+    assert thin.protected == 1.0 and thin.others > 1.0
+    assert all(DEFAULT_RATES_HZ[m] / thin.of(m) >= 10.0 for m in PROTECTED)
+
+    def wall(t: Thinning) -> float:   # messages a wall second, NAMED_VALUE_FLOAT once per name sent
+        nvf = DEFAULT_RATES_HZ[PROTECTED[1]]
+        rest = sum(r / t.of(m) for m, r in DEFAULT_RATES_HZ.items())
+        return 60.0 * (rest + nvf * (TRUTH_NAMES - 1) / t.others)
+
+    assert wall(thin) <= STREAM_BUDGET_HZ * (1 + 1e-9)
+    tight = stream_thinning(DEFAULT_RATES_HZ, 60.0, 600.0)   # the protected alone exceed 80 % of it
+    assert tight.protected > 1.0 and wall(tight) <= 600.0 * (1 + 1e-9)
 
 
 def test_yaw_rate_is_limited():

@@ -17,8 +17,12 @@ parameters ask, mission item 0 = home), streams telemetry at rates set in vehicl
 answers commands, parameters and the mission protocol.
 
 Stream rates are vehicle-time rates, so at a speed-up the wall-clock send rate grows;
-above the stream budget (`SimConfig.stream_budget_hz`) all periodic streams are thinned
-by one common factor so that MAVSDK and a Python ground station keep up.
+above the stream budget (`SimConfig.stream_budget_hz`) the periodic streams are thinned
+so that MAVSDK and a Python ground station keep up: the others first, by one common
+factor, so that global position and the simulator's truth (each POWER_W, one /sim/truth
+sample) keep their rates (>= 10 Hz of vehicle time: coverage as flown and the energy
+integral do not depend on the speed-up); only where those two alone would take more than
+(1 - OTHERS_SHARE) of the budget are they thinned too.
 """
 from __future__ import annotations
 
@@ -28,6 +32,7 @@ import socket
 import struct
 import sys
 import time
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.quaternion import QuaternionBase
@@ -75,8 +80,10 @@ DEFAULT_RATES_HZ = {
     mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
     mavlink.MAVLINK_MSG_ID_WIND_COV: 1.0,
-    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 5.0,   # POWER_W, THRUST_N, WIND_MS: simulator truth
+    mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: 10.0,  # POWER_W, THRUST_N, WIND_MS: simulator truth
 }
+PROTECTED = (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT)
+OTHERS_SHARE = 0.2   # of the budget the other streams keep when the protected ones alone would take it all
 TRUTH_NAMES = 3
 STREAMED_BY_NAME = {getattr(mavlink, f"MAVLINK_MSG_ID_{name}"): group
                     for group, (_, names) in STREAM_GROUPS.items() for name in names}
@@ -91,12 +98,31 @@ def rates_from_stream_params(param) -> dict[int, float]:
     return rates
 
 
-def stream_thinning(rates_hz: dict[int, float], speedup: float, budget_hz: float = STREAM_BUDGET_HZ) -> float:
-    """Common factor (>= 1) by which all stream intervals are stretched so that the wall
-    send rate stays under `budget_hz` (NAMED_VALUE_FLOAT counts once per name)."""
-    per_sim_s = sum(rate * (TRUTH_NAMES if msg == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT else 1)
-                    for msg, rate in rates_hz.items())
-    return max(1.0, per_sim_s * speedup / budget_hz)
+@dataclass(frozen=True)
+class Thinning:
+    """Factors (>= 1) by which stream intervals are stretched: `protected` for global
+    position and the truth's POWER_W, `others` for every other stream (and the truth's
+    THRUST_N and WIND_MS, which ride with POWER_W when their own schedule allows)."""
+
+    protected: float = 1.0
+    others: float = 1.0
+
+    def of(self, msg_id: int) -> float:
+        return self.protected if msg_id in PROTECTED else self.others
+
+
+def stream_thinning(rates_hz: dict[int, float], speedup: float, budget_hz: float = STREAM_BUDGET_HZ) -> Thinning:
+    """The Thinning that keeps the wall send rate under `budget_hz` (NAMED_VALUE_FLOAT
+    counts once per name), thinning the other streams first (module docstring)."""
+    nvf = mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT
+    wall_p = speedup * sum(rates_hz.get(m, 0.0) for m in PROTECTED)
+    wall_o = speedup * (sum(r for m, r in rates_hz.items() if m not in PROTECTED)
+                        + rates_hz.get(nvf, 0.0) * (TRUTH_NAMES - 1))
+    if wall_p + wall_o <= budget_hz:
+        return Thinning()
+    if wall_p <= budget_hz * (1 - OTHERS_SHARE):
+        return Thinning(1.0, max(1.0, wall_o / (budget_hz - wall_p)))
+    return Thinning(wall_p / (budget_hz * (1 - OTHERS_SHARE)), max(1.0, wall_o / (budget_hz * OTHERS_SHARE)))
 
 
 # Commands whose altitude (z) must be a number; NAV_LAND's is ignored (it lands where it is).
@@ -177,6 +203,7 @@ class MavlinkLink:
         self._upload: dict | None = None
         self._last_mode = (autopilot.custom_mode, autopilot.armed)
         self._thinning = stream_thinning(self.rates_hz, speedup, stream_budget_hz)
+        self._truth_rest_due = 0.0
 
     @property
     def uid(self) -> int:
@@ -299,14 +326,16 @@ class MavlinkLink:
                 rate = self.rates_hz[msg_id]
                 if rate <= 0.0:
                     continue
-                self.next_due[msg_id] = max(due + self._thinning / rate, t)
+                self.next_due[msg_id] = max(due + self._thinning.of(msg_id) / rate, t)
                 if msg_id == mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT:
                     self.send(mavlink.MAVLink_named_value_float_message(
                         self.time_boot_ms, b"POWER_W", self.ap.power_w))
-                    self.send(mavlink.MAVLink_named_value_float_message(
-                        self.time_boot_ms, b"THRUST_N", self.ap.state.thrust_n))
-                    self.send(mavlink.MAVLink_named_value_float_message(
-                        self.time_boot_ms, b"WIND_MS", math.hypot(*self.ap.air)))
+                    if t >= self._truth_rest_due:   # THRUST_N and WIND_MS at the others' thinning
+                        self._truth_rest_due = max(self._truth_rest_due + self._thinning.others / rate, t)
+                        self.send(mavlink.MAVLink_named_value_float_message(
+                            self.time_boot_ms, b"THRUST_N", self.ap.state.thrust_n))
+                        self.send(mavlink.MAVLink_named_value_float_message(
+                            self.time_boot_ms, b"WIND_MS", math.hypot(*self.ap.air)))
                 else:
                     self.send(self.build(msg_id))
         self._retry_upload(now_wall)
