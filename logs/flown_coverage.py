@@ -112,3 +112,23 @@ def mcap_reader(path: str, proxy: ProxyMap, args) -> tuple[np.ndarray, float | N
     log = read_flight(path)
     positions, source = flown_positions(log, proxy)
     return positions, flown_alpha(log), f"{len(positions)} camera positions as flown ({source})"
+
+
+SEEN_RGB, UNSEEN_RGB = (67, 160, 71), (229, 57, 53)
+
+
+def coloured_faces(proxy: ProxyMap, flown: FlownCoverage) -> tuple[np.ndarray, np.ndarray]:
+    """(t, 3, 3) the map's side faces as triangles (two a face, lifted 5 cm outward so
+    they show over the polyhedra) and (t, 3) their colours: seen as flown (a position
+    saw the whole face from its front) green, else red; for review."""
+    tris, colours = [], []
+    for p, ph in enumerate(proxy.polyhedra):
+        b, t = np.asarray(ph.bottom, float), np.asarray(ph.top, float)
+        for i in range(ph.n):
+            j = (i + 1) % ph.n
+            quad = np.array([b[i], b[j], t[j], t[i]])
+            n = np.cross(quad[1] - quad[0], quad[3] - quad[0])
+            quad = quad + 0.05 * n / max(np.linalg.norm(n), 1e-12)
+            tris += [quad[[0, 1, 2]], quad[[0, 2, 3]]]
+            colours += [SEEN_RGB if flown.face_seen.get((p, i)) else UNSEEN_RGB] * 2
+    return np.array(tris).reshape(-1, 3, 3), np.array(colours, np.uint8).reshape(-1, 3)

@@ -109,6 +109,16 @@ def _map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map", ge
                                                       radii=rr.Radius.ui_points(1.0)), static=True)
 
 
+def _coverage_faces(rec: rr.RecordingStream, world: str, s: FlightSummary) -> None:
+    """The map's side faces coloured seen / unseen as flown (logs.flown_coverage)."""
+    from .flown_coverage import coloured_faces
+
+    tris, colours = coloured_faces(s.proxy, s.flown)
+    rec.log(f"{world}/coverage_as_flown", rr.Mesh3D(
+        vertex_positions=on_terrain(s.proxy, tris.reshape(-1, 3)), triangle_indices=np.arange(len(tris) * 3).reshape(-1, 3),
+        vertex_colors=np.repeat(colours, 3, axis=0)), static=True)
+
+
 def _series(rec: rr.RecordingStream, entity: str, t: np.ndarray, t0: float, values: np.ndarray) -> None:
     ok = np.isfinite(values)
     if not ok.any():
@@ -139,6 +149,8 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
         rec.log(f"geo/{name}/track", rr.GeoLineStrings(lat_lon=[lla[:, :2]], colors=[colour]), static=True)
         rec.send_columns(f"geo/{name}/vehicle", indexes=times,
                          columns=rr.GeoPoints.columns(positions=lla[:, :2]))
+    if s.flown is not None and s.proxy is not None and s.proxy.polyhedra:
+        _coverage_faces(rec, world, s)
     if s.dri and sr.origin is not None:
         target_lla = enu_to_geodetic(sr.origin, np.array([r.position for r in s.dri]))
         rec.log(f"geo/{name}/targets", rr.GeoPoints(
