@@ -69,10 +69,55 @@ def repair_plan(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, 
                              [names[i] for i in need])
         sol = solve_cover(small, time_limit=time_limit)
         added, method = small.candidates[sol.chosen], sol.method
+    # What the band sees robustly is covered; what it sees only exactly, twice over.
+    n_eq41 = problem.matrix.shape[0] - len(samples.xyz)
+    fragile = fragile_cover(proxy, np.concatenate([views, added]), cands, samples, constraints.tan_half, rule,
+                            seen_by[n_eq41:])
+    added = np.concatenate([added, fragile])
     stats = {**plan.stats, "rule": rule_record(rule), "repair_added": int(len(added)), "repair_method": method,
+             "fragile_added": int(len(fragile)),
              "not_coverable": [b for b in blind if "sample" not in b],
              "not_coverable_samples": sum("sample" in b for b in blind), "surface_samples": int(len(samples.xyz)),
              "repair_candidates": int(len(cands)), "repair_s": time.monotonic() - t0}
     points = np.concatenate([np.asarray(plan.points, float), added]) if len(added) else plan.points
     camera = None if plan.camera_points is None else np.concatenate([plan.camera_points, added])
     return dataclasses.replace(plan, points=points, camera_points=camera, stats=stats)
+
+
+FRAGILE_TIMES = 3   # each fragile sample seen from this many viewpoints (a shift rarely breaks two)
+
+
+def fragile_cover(proxy: ProxyMap, points: np.ndarray, cands: np.ndarray, samples, tan_half: float,
+                  rule: VisibilityRule, robust_seen_by: np.ndarray, *, times: int = FRAGILE_TIMES,
+                  time_limit: float = REPAIR_TIME_LIMIT_S) -> np.ndarray:
+    """(a, 3) band viewpoints to add so that every fragile sample (no band viewpoint sees
+    it under `rule`, some sees it exactly: from the viewpoint itself, its face from the
+    front at >= the incidence) is seen exactly from `times` viewpoints of the plan:
+    what no tolerance can promise, a flight still sees unless every one of them misses."""
+    from .coverage_check import seen_rule
+
+    exact = seen_rule(rule)
+    e = sample_matrix(proxy, cands, samples, tan_half, exact).tocsr()         # samples x candidates
+    have = np.asarray(sample_matrix(proxy, points, samples, tan_half, exact).sum(axis=1)).ravel()
+    fragile = (robust_seen_by == 0) & (np.diff(e.indptr) > 0)
+    added: list[int] = []
+    for _ in range(times):
+        count = have + (np.asarray(e[:, added].sum(axis=1)).ravel() if added else 0)
+        need = np.flatnonzero(fragile & (count < times))
+        if not len(need):
+            break
+        a = e[need]
+        if added:
+            a = a.tolil()
+            a[:, added] = 0
+            a = a.tocsr()
+            a.eliminate_zeros()
+        seen = np.diff(a.indptr) > 0
+        need, a = need[seen], a[seen]
+        if not len(need):
+            break
+        used = np.flatnonzero(np.diff(a.tocsc().indptr) > 0)
+        small = CoverProblem(cands[used], np.ones(len(used)), sp.csc_matrix(a[:, used].astype(float)),
+                             [f"sample {i}" for i in need])
+        added += used[solve_cover(small, time_limit=time_limit).chosen].tolist()
+    return cands[np.array(sorted(set(added)), np.int64)] if added else np.zeros((0, 3))

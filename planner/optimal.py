@@ -430,6 +430,7 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         surfaces = (proxy, surface_samples(proxy, PLAN_SPACING_M, max_samples=MAX_PLAN_SAMPLES))
     problem = cover_problem(sub, extra, raw[keep], constraints, top_faces=top_faces, altitude_weight=altitude_weight,
                             rule=rule, surfaces=surfaces)
+    seen_by = np.diff(problem.matrix.tocsr().indptr)
     problem, blind, _ = coverable_only(problem)
     if blind and rule.name == "seed":
         raise PlanError(f"optimal: no candidate viewpoint in [{constraints.z_min:g}, "
@@ -453,6 +454,13 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
             if not made:
                 break
     points = problem.candidates[chosen]
+    fragile = np.zeros((0, 3))
+    if surfaces is not None:   # what the band sees only exactly: twice over (planner.cover_repair)
+        from .cover_repair import fragile_cover
+
+        n_eq41 = len(seen_by) - len(surfaces[1].xyz)
+        fragile = fragile_cover(proxy, points, raw[keep], surfaces[1], constraints.tan_half, rule, seen_by[n_eq41:])
+        points = np.concatenate([points, fragile])
     stats = {
         "candidates": int(len(raw)),
         "candidates_kept": int(problem.matrix.shape[1]),
@@ -476,6 +484,7 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "not_coverable": [b for b in blind if "sample" not in b],
         "not_coverable_samples": sum("sample" in b for b in blind),
         "surface_samples": 0 if surfaces is None else int(len(surfaces[1].xyz)),
+        "fragile_added": int(len(fragile)),
     }
     plan = ViewpointPlan(algorithm="optimal", points=points, extra_vertices=ref.extra_vertices,
                          method=sol.method, stats=stats, coverage_proxy=sub)
