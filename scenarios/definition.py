@@ -159,6 +159,7 @@ class FlightSpec:
     criteria: tuple[Criterion, ...] = ()
     column: str | None = None
     options: tuple[tuple[str, float], ...] = ()   # the algorithm's own options (optimal's time_limit, ...)
+    rule: str = "robust"   # the visibility rule it plans to (planner/visibility.py): "robust" or "seed"
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:

@@ -27,6 +27,7 @@ from logs.flightlog import read_flight
 from logs.report import summarize
 from logs.targets import target_from_dict
 from logs.track import flight_window, home_origin, positions_enu
+from planner.visibility import rule_named
 from planner.camera import Capture
 from planner.mapfile import dumps_map
 from planner.mission import with_capture
@@ -164,7 +165,7 @@ def plan_job(job: FlightJob):
     planned = plan_mission(proxy, spec.constraints(proxy), spec.planned_algorithm, solver=spec.solver,
                            launch_xy=job.launch_xy, transect_angle_deg=spec.transect_angle_deg,
                            cruise_speed_ms=spec.cruise_speed_ms, name=f"{job.scenario}-{job.file_stem}",
-                           options=dict(spec.options))
+                           options=dict(spec.options), rule=rule_named(spec.rule))
     if spec.camera_model is not None:
         # The gimbal down and video over the whole survey, as `flighttest plan` writes a
         # viewpoint mission: DRI then judges the track while the camera recorded.

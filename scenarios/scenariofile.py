@@ -113,7 +113,7 @@ class SampleDataMissing(ScenarioFileError):
 
 _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "alpha_deg", "z_sm", "ceiling",
                 "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column",
-                "options"}
+                "options", "rule"}
 # An algorithm's own options a scenario may set (planner/optimal.py plan_optimal), all numbers.
 _ALGORITHM_OPTIONS = {"optimal": {"time_limit", "altitude_weight", "route_weight"}}
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
@@ -406,7 +406,7 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
     for key, default, choices in (("algorithm", ..., _ALGORITHMS),
                                   ("camera", "thermal", ("thermal", "visual", "none")),
                                   ("altitude", "agl", ("agl", "amsl")), ("solver", "fast-tsp", ("fast-tsp", "2-opt")),
-                                  ("column", None, None)):
+                                  ("column", None, None), ("rule", "robust", ("seed", "robust"))):
         value = r.string(t, key, at.get(key, where), default, choices=choices)
         if value is not None:
             kwargs[key] = value

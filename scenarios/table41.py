@@ -278,7 +278,7 @@ TABLE41 = Campaign(
                 f"{len(ALGORITHMS)} algorithms each, flown on the embedded SITL",
     map=MapSource("montecarlo", seed=SEED),
     # VWSGA and VWSGA+ guarantee full coverage of the proxy (Sec. 3.1, 3.2); optimal checks it on every plan.
-    flights=tuple(FlightSpec(a, a, camera=None, alpha_deg=ALPHAS[0], z_min=Z_MIN_M, z_max=Z_MIN_M + 5.0,
+    flights=tuple(FlightSpec(a, a, camera=None, alpha_deg=ALPHAS[0], z_min=Z_MIN_M, z_max=Z_MIN_M + 5.0, rule="seed",
                              criteria=(CoverageAtLeast(100.0),) if a in ("vwsga", "vwsga+", "optimal") else ())
                   for a in ALGORITHMS),
     # The seed's simulation had no battery limit: with the low-battery failsafe off
