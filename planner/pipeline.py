@@ -294,6 +294,7 @@ def rule_summary(report: CoverageReport, plan: ViewpointPlan, dense, rule: Visib
             "missed": [m for m in report.missed if m not in set(blind)],
             "side_percent": 100.0 * dense.side_fraction, "ground_percent": 100.0 * dense.ground_fraction,
             "dense_spacing_m": dense.spacing_m, "repair_added": int(plan.stats.get("repair_added", 0)),
+            "fragile_added": int(plan.stats.get("fragile_added", 0)),
             "export_repair_added": int(plan.stats.get("export_repair_added", 0))}
 
 

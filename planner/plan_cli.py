@@ -530,9 +530,11 @@ def _print_visibility(v: dict, *, names: int = 5) -> None:
           f"{v['elements']} elements, {v['coverable_percent']:.2f} % of the {v['elements'] - len(blind)} coverable; "
           f"side-face area {v['side_percent']:.2f} %, open ground {v['ground_percent']:.2f} % "
           f"(sampled every {v['dense_spacing_m']:g} m)")
-    if v.get("repair_added") or v.get("export_repair_added"):
+    if v.get("repair_added") or v.get("export_repair_added") or v.get("fragile_added"):
         print(f"  repair: {v['repair_added']} viewpoints added for what the construction missed under the "
-              f"{rule['name']} rule, {v['export_repair_added']} for what the written coordinates missed")
+              f"{rule['name']} rule ({v.get('fragile_added', 0)} of them, or of optimal's, for the samples the band "
+              f"sees only exactly, each from 3 viewpoints), {v['export_repair_added']} for what the written "
+              f"coordinates missed")
     if blind:
         more = f" (and {len(blind) - names} more)" if len(blind) > names else ""
         print(f"  not coverable from the altitude band under the {rule['name']} rule: {', '.join(blind[:names])}{more}")
