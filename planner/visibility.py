@@ -40,8 +40,7 @@ from scipy import sparse
 
 from .occlusion import _inset_ring, _scene, polyhedron_triangles, scene_cache, scene_order
 from .proxy import Polyhedron, ProxyError, ProxyMap
-from .ray_grid import cone_pairs, own_faces
-from .ray_kernel import blocks, west_span
+from .ray_grid import CELL_M, _bucket, _clear, cone_pairs, own_faces
 
 CONE_TOLERANCE_M = 1e-6  # Eq. 3.1 puts some vertices exactly on the cone's rim
 EPS = 1e-6               # line_of_sight's default contact tolerance
@@ -183,9 +182,11 @@ class RobustRule:
             low = gap - r * np.hypot(n[..., 0], n[..., 1]) - h * np.abs(n[..., 2])   # min over C of n . (p - t)
             outside = (low > 1e-9).any(axis=1)
             skip[np.flatnonzero(mine)[outside]] = owner[cols[mine]][outside]   # own_faces gives scene indices
-        tris, starts, boxes, first, widest, position = inflated_scenes(proxy, self.reach_m, self.pieces)
+        tris, starts, boxes, first, _, position = inflated_scenes(proxy, self.reach_m, self.pieces)
+        p_starts, p_items, (x0, y0, nx, ny) = _piece_buckets(proxy, self.reach_m, self.pieces)
         clear = _pieces_clear(np.ascontiguousarray(views, float), np.ascontiguousarray(targets, float), rows, cols,
-                              skip, tris, starts, boxes, first, widest, position, self.pieces, EPS)
+                              skip, tris, starts, boxes, first, position, p_starts, p_items, x0, y0, CELL_M, nx, ny,
+                              BOX_MARGIN_M, self.pieces, EPS)
         return rows[clear], cols[clear]
 
     def incidence_ok(self, views, rows, corners, normal):
@@ -311,43 +312,57 @@ def inflated_scenes(proxy: ProxyMap, reach: float, pieces: int):
 PIECES_CHUNK = 256   # pairs per parallel work item (each keeps its own scratch arrays)
 
 
+def _piece_buckets(proxy: ProxyMap, reach: float, pieces: int):
+    """Each piece's inflated polyhedra bucketed on one xy grid (planner.ray_grid's
+    cells): (starts (K, cells + 1), items: indices into the concatenated scenes, the
+    grid (x0, y0, nx, ny)); cached with the scenes."""
+    cache = scene_cache(proxy)
+    key = ("inflated-buckets", round(reach, 9), pieces)
+    if key not in cache:
+        _, _, boxes, first, _, _ = inflated_scenes(proxy, reach, pieces)
+        lo = boxes[:, :2].min(0) - BOX_MARGIN_M - CELL_M
+        hi = boxes[:, 3:5].max(0) + BOX_MARGIN_M + CELL_M
+        nx, ny = (int(v) for v in np.ceil((hi - lo) / CELL_M).astype(np.int64) + 1)
+        rows, items, offset = [], [], 0
+        for k in range(pieces):
+            box = np.ascontiguousarray(boxes[first[k]:first[k + 1]])
+            st, it = _bucket(np.ascontiguousarray(box[:, :2]) - BOX_MARGIN_M,
+                             np.ascontiguousarray(box[:, 3:5]) + BOX_MARGIN_M, float(lo[0]), float(lo[1]), CELL_M, nx, ny)
+            rows.append(st + offset)
+            items.append(it + first[k])
+            offset += len(it)
+        cache[key] = (np.ascontiguousarray(np.stack(rows)), np.concatenate(items).astype(np.int64),
+                      (float(lo[0]), float(lo[1]), nx, ny))
+    return cache[key]
+
+
 @numba.njit(cache=True, parallel=True)
-def _pieces_clear(views, targets, rows, cols, skip, tris, starts, boxes, first, widest, position, pieces, eps):
+def _pieces_clear(views, targets, rows, cols, skip, tris, starts, boxes, first, position, p_starts, p_items,
+                  x0, y0, cell, nx, ny, margin, pieces, eps):
     """(q,) for each pair: every piece of the centre segment target -> viewpoint clear
-    of its piece's inflated scene (the target's own polyhedron skipped where skip >= 0:
-    its seed-scene index)."""
+    of its piece's inflated scene, each ray testing only the polyhedra bucketed in the
+    cells it crosses (ray_grid._clear), the target's own polyhedron skipped where
+    skip >= 0 (its seed-scene index)."""
     out = np.ones(len(rows), np.bool_)
     n_chunks = (len(rows) + PIECES_CHUNK - 1) // PIECES_CHUNK
     for chunk in numba.prange(n_chunks):
-        a, b, d = np.empty(3), np.empty(3), np.empty(3)
+        a, b = np.empty(3), np.empty(3)
+        stamp = np.full(len(boxes), -1, np.int64)
+        ray = 0
         for n in range(chunk * PIECES_CHUNK, min(len(rows), (chunk + 1) * PIECES_CHUNK)):
             c, t = views[rows[n]], targets[cols[n]]
             for k in range(pieces):
-                if not _piece_clear(c, t, k, pieces, a, b, d, skip[n], tris, starts, boxes, first, widest,
-                                    position, eps):
+                for ax in range(3):
+                    a[ax] = t[ax] + (c[ax] - t[ax]) * k / pieces
+                    b[ax] = t[ax] + (c[ax] - t[ax]) * (k + 1) / pieces
+                own = first[k] + position[k, skip[n]] if skip[n] >= 0 else -1
+                clear = _clear(a, b, tris, starts, boxes, p_starts[k], p_items, x0, y0, cell, nx, ny, margin, eps,
+                               stamp, ray, own)
+                ray += 1
+                if not clear:
                     out[n] = False
                     break
     return out
-
-
-@numba.njit(cache=True)
-def _piece_clear(c, t, k, pieces, a, b, d, skip, tris, starts, boxes, first, widest, position, eps) -> bool:
-    """Piece k of segment t -> c against piece k's scene (a, b, d: scratch)."""
-    for ax in range(3):
-        a[ax] = t[ax] + (c[ax] - t[ax]) * k / pieces
-        b[ax] = t[ax] + (c[ax] - t[ax]) * (k + 1) / pieces
-        d[ax] = b[ax] - a[ax]
-    length = np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-    if length <= 2 * eps:
-        return True
-    t_lo, t_hi = eps / length, 1.0 - eps / length
-    lo_b = first[k]
-    lo, hi = west_span(boxes[lo_b:first[k + 1], 0], a, b, widest[k], eps)
-    own = position[k, skip] if skip >= 0 else -1
-    for p in range(lo, hi):
-        if p != own and blocks(a, b, d, tris, starts, boxes[lo_b + p], lo_b + p, t_lo, t_hi, eps):
-            return False
-    return True
 
 
 def element_pairs(proxy: ProxyMap, views: np.ndarray, tan_half: float, rule: VisibilityRule, *,
