@@ -61,3 +61,20 @@ def test_coverage_is_that_of_the_coordinates_as_written(optimal):
     assert optimal.viewpoints.stats["export_repair_added"] >= 0
     again = plan_coverage(MAP, optimal.viewpoints, C.alpha_deg, points=written)
     assert again.percent == pytest.approx(optimal.coverage.percent)
+
+
+def test_coverage_command_refuses_bad_input_by_name(tmp_path, capsys):
+    from flighttest.cli import main
+
+    the_map = str(Path(__file__).parent / "data" / "two_blocks_map.json")
+    assert main(["coverage", the_map, "--map", the_map]) == 2
+    assert "not a plan or a recording" in capsys.readouterr().err
+    plan = tmp_path / "p.plan"
+    assert main(["plan", the_map, "--algorithm", "lawn30", "--alpha", "70", "--z-min", "14", "--z-max", "18",
+                 "--out", str(plan)]) == 0
+    assert "coverage (robust rule" in capsys.readouterr().out   # the rule is named in plan's output
+    assert main(["coverage", str(plan), "--map", the_map, "--jitter", "-1"]) == 2
+    assert "--jitter" in capsys.readouterr().err
+    assert main(["plan", the_map, "--algorithm", "lawn30", "--alpha", "70", "--z-min", "14", "--z-max", "18",
+                 "--out", str(plan), "--position-tolerance", "nan"]) == 2
+    assert "--position-tolerance" in capsys.readouterr().err
