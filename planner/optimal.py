@@ -461,6 +461,10 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         n_eq41 = len(seen_by) - len(surfaces[1].xyz)
         fragile = fragile_cover(proxy, points, raw[keep], surfaces[1], constraints.tan_half, rule, seen_by[n_eq41:])
         points = np.concatenate([points, fragile])
+        # and Eq. 4.1 as the seed counts it stays whole: what the rule cannot cover, the seed's rule does
+        seed_added = _seed_tier(sub, extra, points, raw[keep], constraints, top_faces, time_limit)
+        fragile = np.concatenate([fragile, seed_added])
+        points = np.concatenate([points, seed_added])
     stats = {
         "candidates": int(len(raw)),
         "candidates_kept": int(problem.matrix.shape[1]),
@@ -490,6 +494,26 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
                          method=sol.method, stats=stats, coverage_proxy=sub)
     check_optimal(proxy, plan, constraints, top_faces=top_faces, rule=rule)
     return plan
+
+
+def _seed_tier(sub: ProxyMap, extra: np.ndarray, points: np.ndarray, cands: np.ndarray, constraints: Constraints,
+               top_faces: bool, time_limit: float) -> np.ndarray:
+    """(a, 3) candidates to add so that `points` see every Eq. 4.1 element under the
+    seed's rule that some candidate sees (a set cover over the ones they miss)."""
+    have, _, _, _ = element_pairs(sub, points, constraints.tan_half, SEED, extra_vertices=extra[:, :2],
+                                  include_top_faces=top_faces)
+    missed = np.asarray(have.sum(axis=0)).ravel() == 0
+    if not missed.any():
+        return np.zeros((0, 3))
+    problem = cover_problem(sub, extra, cands, constraints, top_faces=top_faces, rule=SEED)
+    rows = np.flatnonzero(missed & (np.diff(problem.matrix.tocsr().indptr) > 0))
+    if not len(rows):
+        return np.zeros((0, 3))
+    a = problem.matrix.tocsr()[rows]
+    used = np.flatnonzero(np.diff(a.tocsc().indptr) > 0)
+    small = CoverProblem(problem.candidates[used], problem.cost[used], sp.csc_matrix(a[:, used]),
+                         [problem.names[i] for i in rows])
+    return small.candidates[solve_cover(small, time_limit=time_limit).chosen]
 
 
 def check_optimal(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, *, top_faces: bool = False,

@@ -116,7 +116,7 @@ def test_cli_plans_optimal_end_to_end(tmp_path):
     out = tmp_path / "opt.plan"
     args = [sys.executable, "-m", "flighttest.cli", "plan", "--generate", "montecarlo:3", "--algorithm", "optimal",
             "--alpha", "60", "--z-min", "25", "--z-max", "55", "--time-limit", "10", "--launch=-2,-2",
-            "--out", str(out), "--json"]
+            "--out", str(out), "--rule", "seed", "--json"]   # the seed's rule: robust is tests/test_robust_planning.py's
     done = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
@@ -124,7 +124,7 @@ def test_cli_plans_optimal_end_to_end(tmp_path):
     meta = json.loads(out.read_text())["flighttest"]["meta"]
     stats = meta["viewpoint_stats"]
     assert meta["algorithm"] == "optimal" and stats["bound"] <= len(summary["waypoints"]) and stats["gap"] >= 0
-    bad = subprocess.run(args[:-3] + ["--time-limit", "-1", "--out", str(out)], capture_output=True, text=True,
+    bad = subprocess.run(args[:-5] + ["--time-limit", "-1", "--out", str(out)], capture_output=True, text=True,
                          timeout=300)
     assert bad.returncode == 2 and "--time-limit must be a positive" in bad.stderr
     other = [a.replace("optimal", "vwsga+") for a in args]

@@ -29,6 +29,7 @@ def test_optimal_covers_the_coverable_robustly_within_its_bound(optimal):
     v = optimal.stats["visibility"]
     assert v["rule"]["name"] == "robust" and v["rule"]["position_tolerance_m"] == 2.0
     assert v["coverable_percent"] == pytest.approx(100.0)
+    assert optimal.coverage.percent == pytest.approx(100.0)   # and Eq. 4.1 as the seed counts it stays whole
     vs = optimal.viewpoints.stats
     assert vs["rule"]["name"] == "robust" and vs["surface_samples"] > 100
     assert vs["bound"] > 0 and vs["objective"] <= 1.3 * vs["bound"]
