@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from .dense_coverage import DEFAULT_SPACING_M, MAX_SAMPLES, SurfaceSamples, _surface_area, ground_samples, side_samples
+from .dense_coverage import DEFAULT_SPACING_M, MAX_SAMPLES, DenseCoverage, SurfaceSamples, _surface_area, ground_samples, side_samples
 from .occlusion import scene_order
 from .proxy import ProxyError, ProxyMap
 from .visibility import EPS, VisibilityRule, _own
@@ -25,19 +25,10 @@ MAX_PLAN_SAMPLES = 60_000    # above it the planning spacing widens
 
 
 @dataclass(frozen=True)
-class RuleDense:
-    """Seen shares of side-face area and open ground under a rule, sampled every
-    spacing_m; per_polyhedron: each polyhedron's seen share of its side area."""
+class RuleDense(DenseCoverage):
+    """DenseCoverage's shares, under the visibility rule named `rule`."""
 
-    rule: str
-    side_fraction: float
-    ground_fraction: float
-    side_points: int
-    side_points_seen: int
-    ground_points: int
-    ground_points_seen: int
-    spacing_m: float
-    per_polyhedron: tuple[float, ...]
+    rule: str = "seed"
 
 
 def surface_samples(proxy: ProxyMap, spacing_m: float, *, max_samples: int = MAX_SAMPLES) -> SurfaceSamples:
@@ -107,10 +98,10 @@ def dense_of(proxy: ProxyMap, samples: SurfaceSamples, seen: np.ndarray, rule_na
     total = np.bincount(samples.polyhedron[side], weights=samples.area[side], minlength=n_poly)
     got = np.bincount(samples.polyhedron[side], weights=samples.area[side] * seen[side], minlength=n_poly)
     spacing = float(np.sqrt(samples.area[~side][0])) if (~side).any() else float("nan")
-    return RuleDense(rule_name, float(got.sum() / total.sum()) if total.sum() > 0 else 1.0,
+    return RuleDense(float(got.sum() / total.sum()) if total.sum() > 0 else 1.0,
                      float(seen[~side].mean()) if (~side).any() else 1.0,
                      int(side.sum()), int(seen[side].sum()), int((~side).sum()), int(seen[~side].sum()), spacing,
-                     tuple(float(g / a) if a > 0 else 1.0 for g, a in zip(got, total)))
+                     tuple(float(g / a) if a > 0 else 1.0 for g, a in zip(got, total)), rule=rule_name)
 
 
 def sample_names(proxy: ProxyMap, samples: SurfaceSamples) -> list[str]:
