@@ -20,8 +20,9 @@ def run(*args):
 
 def test_plan_generated_map_writes_files_and_prints_summary(tmp_path):
     out, wpl, saved = tmp_path / "m.plan", tmp_path / "m.waypoints", tmp_path / "map.json"
+    # the seed's rule: this is about the files and the table (robust VWSGA+ is tests/test_robust_planning.py's)
     proc = run("--generate", "montecarlo:5", "--save-map", str(saved), "--algorithm", "vwsga+", *CONSTRAINTS,
-               "--launch=-5,3", "--out", str(out), "--wpl", str(wpl))
+               "--launch=-5,3", "--out", str(out), "--wpl", str(wpl), "--rule", "seed")
     assert proc.returncode == 0, proc.stderr
     mission = read_plan(out)
     assert mission.algorithm == "VWSGA+" and mission.meta["launch_xy"] == [-5.0, 3.0]
