@@ -134,7 +134,8 @@ async def test_a_lawnmower_triggers_by_distance_at_the_planned_spacing_on_arduco
 def test_hand_fly_and_report_give_dri_with_no_camera_options(tmp_path, capsys):
     plan, mcap = tmp_path / "v.plan", tmp_path / "v.mcap"
     assert main(["plan", "--generate", "montecarlo:3", "--algorithm", "vwsga+", "--alpha", "46", "--z-min", "30",
-                 "--z-max", "40", "--launch=-5,-5", "--out", str(plan), "--save-map", str(tmp_path / "m.json")]) == 0
+                 "--z-max", "40", "--launch=-5,-5", "--out", str(plan), "--save-map", str(tmp_path / "m.json"),
+                 "--rule", "seed"]) == 0   # a short flight: the seed's plan
     mission = read_plan(plan)
     assert mission.capture.mode == "video" and mission.camera == THERMAL_46
     first = mission.waypoints[0]

@@ -37,7 +37,7 @@ HOMES = [CLEAR_LAUNCH_XY, (42.0, 42.0)]
 RESERVE = 0.7   # a small map needs several sorties only when little of the battery may be spent
 CLI = [sys.executable, "-m", "flighttest.cli"]
 PLAN_ARGS = ["plan", "--generate", "montecarlo:3", "--algorithm", "vwsga+", "--alpha", "46", "--z-min", "25",
-             "--z-max", "30", "--launch=-2,-2"]
+             "--z-max", "30", "--launch=-2,-2", "--rule", "seed"]   # sorties of the seed's plan (robust: more viewpoints)
 
 
 @pytest.fixture(scope="module")
