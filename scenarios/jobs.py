@@ -28,6 +28,7 @@ from logs.flightlog import read_flight
 from logs.report import summarize
 from logs.targets import target_from_dict
 from logs.track import flight_window, home_origin, positions_enu
+from planner.visibility import rule_named
 from planner.camera import Capture
 from planner.mapfile import dumps_map
 from planner.mission import with_capture
@@ -165,7 +166,7 @@ def plan_job(job: FlightJob):
     planned = plan_mission(proxy, spec.constraints(proxy), spec.planned_algorithm, solver=spec.solver,
                            launch_xy=job.launch_xy, transect_angle_deg=spec.transect_angle_deg,
                            cruise_speed_ms=spec.cruise_speed_ms, name=f"{job.scenario}-{job.file_stem}",
-                           options=dict(spec.options))
+                           options=dict(spec.options), rule=rule_named(spec.rule))
     if spec.camera_model is not None:
         # The gimbal down and video over the whole survey, as `flighttest plan` writes a
         # viewpoint mission: DRI then judges the track while the camera recorded.
@@ -238,6 +239,7 @@ def facts_of(log, summary) -> dict:
         "battery_used_pct": _num(m.battery_used_pct), "energy_kj": _num(m.energy_kj),
         "avg_speed_ms": _num(m.avg_speed_ms), "thrust_kns": _num(m.thrust_kns),
         "max_alt_amsl_m": _num(m.max_alt_amsl_m),
+        "coverage_as_flown_pct": None if getattr(summary, "flown", None) is None else _num(summary.flown.percent),
         "target_classes": {r.target.name: r.dri_class for r in summary.dri},
         "target_pixels": {r.target.name: round(float(r.pixels), 1) for r in summary.dri},
     }
