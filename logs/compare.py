@@ -4,15 +4,13 @@ recording of it), phase by phase as `fidelity` does (logs.fidelity.compare, the 
 flight as the reference), with a verdict on mission time, battery at landing and
 coverage as flown.
 
-Coverage as flown comes from a hook (COVERAGE): a function of a FlightLog giving the
-share (%) of the mission's ground the camera saw as flown, or None. The `coverage`
-module (another branch) plugs in by defining `logs.coverage.coverage_as_flown`; until it
-does, the verdict says coverage is not judged, and why.
+Coverage as flown comes from a hook: a function of a FlightLog giving the share (%) of
+the map the camera saw as flown, or None (no map or field of view: the verdict then
+says coverage is not judged, and why); by default logs.flown_coverage.
 """
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
-from importlib import import_module
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -31,13 +29,14 @@ COVERAGE_TOL_PCT = 5.0   # coverage as flown, percentage points
 
 
 def default_coverage_hook() -> tuple[CoverageHook | None, str]:
-    """`logs.coverage.coverage_as_flown` when the coverage module provides it."""
-    try:
-        module = import_module("logs.coverage")
-    except ImportError:
-        return None, "no coverage module (logs.coverage) in this build"
-    hook = getattr(module, "coverage_as_flown", None)
-    return (hook, "") if callable(hook) else (None, "logs.coverage has no coverage_as_flown(log)")
+    """Coverage as flown (logs.flown_coverage) of a flight over the map it carries: None
+    for a log without a map or a field of view."""
+    from .flown_coverage import flown_coverage
+
+    def hook(log: FlightLog) -> float | None:
+        flown = flown_coverage(log)
+        return None if flown is None else flown.percent
+    return hook, ""
 
 
 @dataclass(frozen=True)
