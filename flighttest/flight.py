@@ -499,7 +499,19 @@ class _Story:
                     await (self.action.return_to_launch() if home_known else self.action.land())
                     self.tel.event("failsafe", "commanded " + ("RTL" if home_known else "LAND"))
                 landing_s = self.deadlines.landing_s or 2.0 * estimate_landing_s(self.mission) + 120.0
-                await self.step("landed", landing_s, until=lambda: s.on_ground)
+                returning = [False]
+
+                def taken_over() -> bool:
+                    """The return began, then the autopilot's own failsafe held the vehicle
+                    (PX4's geofence: Hold outside the fence, 4 s into the RTL)."""
+                    returning[0] = returning[0] or s.mode in RETURNING_MODES
+                    return returning[0] and s.in_air and s.mode == "HOLD"
+
+                await self.step("landed", landing_s, until=lambda: s.on_ground or taken_over())
+                if not s.on_ground:   # land where it is held: PX4 lands outside its fence
+                    await self.action.land()
+                    self.tel.event("failsafe", "commanded LAND: the return was taken over (mode HOLD)")
+                    await self.step("landed", landing_s, until=lambda: s.on_ground)
                 await self.step("disarmed", self.deadlines.disarm_s, until=lambda: not s.armed)
             elif s.armed:
                 await self.action.disarm()

@@ -160,7 +160,7 @@ class FlightSpec:
     column: str | None = None
     options: tuple[tuple[str, float], ...] = ()   # the algorithm's own options (optimal's time_limit, ...)
     params_file: str | None = None   # a .params / .parm file set on the vehicle before upload (fly --params)
-    rule: str = "robust"   # the visibility rule it plans to (planner/visibility.py): "robust" or "seed"
+    rule: str = "seed"   # the visibility rule it plans to (planner/visibility.py): "seed" or "robust" (small maps: docs/visibility.md)
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:

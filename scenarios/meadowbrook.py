@@ -192,8 +192,10 @@ def sky_view_fraction(proxy: ProxyMap, x: float, y: float, *, altitude_agl: floa
 def _flights() -> tuple[FlightSpec, ...]:
     flights = []
     for fov, camera, window in ((46, "thermal", THERMAL), (85, "visual", VISUAL)):
+        # The seed's rule: this rehearsal is the seed's Table 5.3 comparison (issue 22 keeps
+        # the seed comparisons on Eq. 4.1); robust planning of this forest also took > 20 GB.
         common = dict(camera=camera, altitude="amsl", alpha_deg=window["alpha_deg"], z_min=window["z_min"],
-                      z_max=window["z_max"], z_sm=Z_SM_M, ceiling=FAA_CAP_AMSL_M)
+                      z_max=window["z_max"], z_sm=Z_SM_M, ceiling=FAA_CAP_AMSL_M, rule="seed")
         flights += [
             FlightSpec(f"{fov}-lawn70", "lawn70", transect_angle_deg=LAWN_TRANSECT_DEG, column="lawn70", **common),
             # The seed's VWSGA column was capped at the FAA limit: named after what it runs.

@@ -407,7 +407,7 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
     for key, default, choices in (("algorithm", ..., _ALGORITHMS),
                                   ("camera", "thermal", ("thermal", "visual", "none")),
                                   ("altitude", "agl", ("agl", "amsl")), ("solver", "fast-tsp", ("fast-tsp", "2-opt")),
-                                  ("column", None, None), ("rule", "robust", ("seed", "robust"))):
+                                  ("column", None, None), ("rule", "seed", ("seed", "robust"))):
         value = r.string(t, key, at.get(key, where), default, choices=choices)
         if value is not None:
             kwargs[key] = value

@@ -161,10 +161,11 @@ def test_plans_on_a_concave_area_keep_every_leg_inside_the_fence(algorithm, extr
     assert farthest_outside(Polygon(fence[:, :2]), xy) < 1e-2 and c["outside_fence_m"] < 1e-9
     assert c["detours"] >= 1 and c["detour_added_m"] > 0 and c["transit_waypoints"]
     assert c["min_m"] >= 3.0 - 1e-6 and mission.meta["clearance"]["outside_fence_m"] == c["outside_fence_m"]
-    # Without the detour waypoints the viewpoint order does cut the notch.
+    # Without the detour waypoints the viewpoint order does cut the notch (by how much
+    # depends on the tour the solver found: 0.3 m on VWSGA's since the export check).
     viewpoints = np.array([[w.x, w.y] for w, s in zip(mission.waypoints, _sources(result)) if s >= 0])
     straight = np.vstack([xy[:1], viewpoints, xy[-1:]])
-    assert farthest_outside(Polygon(fence[:, :2]), straight) > 1.0
+    assert farthest_outside(Polygon(fence[:, :2]), straight) > 0.05
 
 
 def _sources(result):

@@ -24,7 +24,7 @@ def flown(tmp_path_factory):
     d = tmp_path_factory.mktemp("flown")
     plan, mcap = d / "opt.plan", d / "opt.mcap"
     assert main(["plan", str(MAP), "--algorithm", "optimal", "--alpha", "70", "--z-min", "14", "--z-max", "18",
-                 "--out", str(plan)]) == 0
+                 "--rule", "robust", "--out", str(plan)]) == 0
     fly = ["fly", str(plan), "--sitl", "embedded", "--speedup", str(SPEEDUP), "--map", str(MAP), "--out", str(mcap)]
     assert main(fly) == 0 or main(fly) == 0   # a loaded machine may degrade one flight: once more
     return d, plan, mcap

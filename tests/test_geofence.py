@@ -91,7 +91,11 @@ async def test_a_leg_across_the_notch_breaches_the_fence_px4_holds_and_the_fligh
     texts = [t["message"] for t in read_recording(out).topic("/vehicle/status_text")]
     assert "Geofence violation, holding" in texts
     assert "geofence: 8-vertex inclusion polygon" in events(out, "uploaded")[0]["detail"]
-    assert events(out, "landed") and events(out, "disarmed")      # brought home after the breach
+    # As real PX4 v1.16 did (tests/data/reference/README.md): the harness's RTL is taken back
+    # to Hold while still outside; the harness then lands it there instead of waiting it out.
+    commanded = [e["detail"] for e in events(out, "failsafe")]
+    assert commanded[0] == "commanded RTL" and "commanded LAND: the return was taken over (mode HOLD)" in commanded
+    assert events(out, "landed") and events(out, "disarmed")      # on the ground after the breach
 
 
 @pytest.mark.slow

@@ -72,10 +72,10 @@ def test_coverage_command_refuses_bad_input_by_name(tmp_path, capsys):
     assert "not a plan or a recording" in capsys.readouterr().err
     plan = tmp_path / "p.plan"
     assert main(["plan", the_map, "--algorithm", "lawn30", "--alpha", "70", "--z-min", "14", "--z-max", "18",
-                 "--out", str(plan)]) == 0
+                 "--rule", "robust", "--out", str(plan)]) == 0
     assert "coverage (robust rule" in capsys.readouterr().out   # the rule is named in plan's output
     assert main(["coverage", str(plan), "--map", the_map, "--jitter", "-1"]) == 2
     assert "--jitter" in capsys.readouterr().err
     assert main(["plan", the_map, "--algorithm", "lawn30", "--alpha", "70", "--z-min", "14", "--z-max", "18",
-                 "--out", str(plan), "--position-tolerance", "nan"]) == 2
+                 "--rule", "robust", "--out", str(plan), "--position-tolerance", "nan"]) == 2
     assert "--position-tolerance" in capsys.readouterr().err

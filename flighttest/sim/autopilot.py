@@ -66,12 +66,16 @@ class Leg:
     reached_at: float | None = None
 
 
+FENCE_RETAKE_S = 4.0   # s in another mode outside the fence before PX4's failsafe holds again
+
+
 class Autopilot(SimVehicle):
     """PX4's flight modes on the shared vehicle. Mutable: it is the simulation's state machine."""
 
     def __init__(self, config: SimConfig):
         super().__init__(config)
         self.mode = Mode.HOLD
+        self.mode_since_s = 0.0   # when the mode last changed (vehicle time)
         self.cruise_override: float | None = None
         self.battery_level_warned = 0   # 0 none, 1 low, 2 critical, 3 emergency
         self._target = (0.0, 0.0, 0.0)
@@ -149,6 +153,7 @@ class Autopilot(SimVehicle):
         if mode is self.mode and not reason:
             return
         self.mode = mode
+        self.mode_since_s = self.time_s
         self._hold_point = None
         self._rtl_phase = ""
         if mode is Mode.MISSION:
@@ -259,6 +264,17 @@ class Autopilot(SimVehicle):
         self.set_mode(Mode.HOLD)
         self._hold_point = (east, north, max(up, 1.0))
         return MAV_RESULT_ACCEPTED
+
+    def _check_fence(self) -> None:
+        """As SimVehicle's, and PX4's failsafe takes a breach back from a mode the ground
+        station switched to while the vehicle is still outside: PX4 v1.16 SITL held again
+        FENCE_RETAKE_S into a commanded RTL (tests/data/reference/README.md)."""
+        was_outside = self.outside_fence
+        super()._check_fence()
+        if (was_outside and self.outside_fence and int(self.param("GF_ACTION")) == 2
+                and self.mode not in (Mode.HOLD, Mode.LAND)
+                and self.time_s - self.mode_since_s >= FENCE_RETAKE_S):
+            self._fence_breached()
 
     def _fence_breached(self) -> None:
         """GF_ACTION: 0 none, 1 warning, 2 hold where it is, 3 return, 4 flight
