@@ -28,6 +28,11 @@ class Criterion:
     key: ClassVar[str]
 
     @property
+    def active(self) -> bool:
+        """False for a default criterion a scenario turned off (`key = false`)."""
+        return True
+
+    @property
     def kind_name(self) -> str:
         return self.key
 
@@ -117,6 +122,48 @@ class CoverageAsFlownAtLeast(Criterion):
         if got is None:
             return self.verdict(False, "no coverage as flown (no map, FOV or camera position recorded)")
         return self.verdict(got >= self.percent - 1e-9, f"coverage as flown {got:.2f} %")
+
+
+@dataclass(frozen=True)
+class PredictedReserve(Criterion):
+    """The plan's predicted flight (planner.budget.predicted_flight: the vehicle profile's
+    energy model at the flight's cruise speed, what `plan` prints and `fly` warns of)
+    lands with at least `reserve` of the battery. Judged on every flight of a scenario by
+    default (DEFAULT_CRITERIA); `predicted_reserve = false` opts out (a drill that means to
+    run the battery down), a fraction in [0, 1) sets the reserve (`true`: DEFAULT)."""
+
+    reserve: float | None = 0.25
+    key: ClassVar[str] = "predicted_reserve"
+    DEFAULT: ClassVar[float] = 0.25
+
+    @classmethod
+    def from_value(cls, value: Any) -> PredictedReserve:
+        if value is True:
+            return cls(cls.DEFAULT)
+        if value is False:
+            return cls(None)
+        got = _number(cls.key, value)
+        if not 0.0 <= got < 1.0:
+            raise ValueError(f"{cls.key} must be true, false or a fraction of the battery in [0, 1), got {value!r}")
+        return cls(got)
+
+    @property
+    def active(self) -> bool:
+        return self.reserve is not None
+
+    def describe(self) -> str:
+        return f"predicted landing with >= {self.reserve:.0%} battery"
+
+    def check(self, outcome, trial) -> Verdict:
+        left = outcome.facts.get("predicted_battery_at_landing")
+        if left is None:
+            why = outcome.facts.get("predicted_unavailable") or "planning failed"
+            return self.verdict(False, f"no prediction ({why})")
+        minutes = outcome.facts.get("predicted_time_s", 0.0) / 60.0
+        detail = f"predicted {left:.0%} left at landing after {minutes:.1f} min"
+        if left < self.reserve - 1e-9:
+            detail += f": below the {self.reserve:.0%} reserve, fly it as sorties or lower the altitudes"
+        return self.verdict(left >= self.reserve - 1e-9, detail)
 
 
 @dataclass(frozen=True)
@@ -347,7 +394,7 @@ class Exceeds(Criterion):
 
 
 CRITERIA: dict[str, type[Criterion]] = {
-    c.key: c for c in (Completed, CoverageAtLeast, CoverageAsFlownAtLeast, BatteryUsedAtMost, TargetsAtLeast, FailsafeSeen,
+    c.key: c for c in (Completed, CoverageAtLeast, CoverageAsFlownAtLeast, PredictedReserve, BatteryUsedAtMost, TargetsAtLeast, FailsafeSeen,
                        LandedNearHome, Landed, EventsSeen, StatusTextSeen, RecordingAfter,
                        Exceeds)
 }
@@ -359,6 +406,18 @@ def criterion_from(key: str, value: Any) -> Criterion:
     if key not in CRITERIA:
         raise ValueError(f"unknown criterion {key!r} (one of {', '.join(CRITERIA)})")
     return CRITERIA[key].from_value(value)
+
+
+# Judged on every flight a scenario runs unless its criteria name the key (`key = false`
+# turns one off): a plan predicted to land below the reserve fails its run.
+DEFAULT_CRITERIA: tuple[Criterion, ...] = (PredictedReserve(),)
+
+
+def with_defaults(criteria: Sequence[Criterion]) -> tuple[Criterion, ...]:
+    """`criteria` plus each of DEFAULT_CRITERIA whose key they do not name, without
+    the ones turned off."""
+    given = {c.key for c in criteria}
+    return tuple(c for c in (*criteria, *(d for d in DEFAULT_CRITERIA if d.key not in given)) if c.active)
 
 
 def judge(outcome, trial: Sequence, criteria: Sequence[Criterion]) -> list[Verdict]:

@@ -28,12 +28,14 @@ from logs.flightlog import read_flight
 from logs.report import summarize
 from logs.targets import target_from_dict
 from logs.track import flight_window, home_origin, positions_enu
+from planner.budget import predicted_flight
 from planner.visibility import rule_named
 from planner.camera import Capture
 from planner.mapfile import dumps_map
 from planner.mission import with_capture
 from planner.missionfile import FIRMWARE_ARDUPILOT, FIRMWARE_PX4, write_plan, write_wpl
 from planner.pipeline import plan_mission
+from planner.vehicle import VEHICLES
 
 from .definition import FlightSpec, GroundTarget, MapSource, SitlSpec
 from .mapsource import resolve_map
@@ -119,6 +121,7 @@ async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | N
         say(job.key, SUMMARISING, None)
         summary, facts = await asyncio.to_thread(summarise_job, job, proxy, result.mcap_path)
         facts["coverage_pct"] = float(planned.coverage.percent)
+        facts.update(_predicted_facts(job, planned))
         return FlightOutcome(spec.label, job.trial, spec.algorithm, result.status, result.reason, stage,
                              Path(result.mcap_path), facts, summary, _plan_facts(planned),
                              time.monotonic() - started)
@@ -173,6 +176,15 @@ def plan_job(job: FlightJob):
         planned = dataclasses.replace(planned, mission=with_capture(planned.mission, spec.camera_model,
                                                                     Capture("video")))
     return proxy, planned
+
+
+def _predicted_facts(job: FlightJob, planned) -> dict:
+    """The plan's flight as the SITL vehicle profile's energy model predicts it (what
+    `plan` prints and `fly` warns of): criteria.PredictedReserve judges it."""
+    f = predicted_flight(planned.mission, VEHICLES[job.sitl.vehicle])
+    if "unavailable" in f:
+        return {"predicted_unavailable": f["unavailable"]}
+    return {"predicted_battery_at_landing": float(f["battery_at_landing"]), "predicted_time_s": float(f["time_s"])}
 
 
 def _plan_facts(planned) -> dict:

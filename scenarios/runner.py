@@ -29,7 +29,7 @@ from logs.html_report import write_html
 from logs.report import write_report
 from logs.review import write_rerun
 
-from .criteria import Verdict, judge
+from .criteria import Verdict, judge, with_defaults
 from .definition import Scenario
 from .executors import LocalExecutor
 from .jobs import FlightJob, FlightOutcome, interrupted_reason, unstarted_outcome
@@ -190,7 +190,7 @@ def finish_run(scenario: Scenario, todo: list[FlightJob], outcomes: list[FlightO
     verdicts = []
     for outcome, spec in zip(outcomes, [j.spec for j in todo]):
         trial = [o for o in outcomes if o.trial == outcome.trial]
-        verdicts.append((outcome, tuple(judge(outcome, trial, (*scenario.criteria, *spec.criteria)))))
+        verdicts.append((outcome, tuple(judge(outcome, trial, with_defaults((*scenario.criteria, *spec.criteria))))))
 
     files = write_flight_reports(scenario, [o for o in outcomes if o.trial == 0], run_dir)
     try:

@@ -31,7 +31,7 @@ import numpy as np
 
 from planner.generators import CLEAR_LAUNCH_XY
 
-from .criteria import Completed, CoverageAtLeast
+from .criteria import Completed, CoverageAtLeast, PredictedReserve
 from .definition import FlightSpec, MapSource, Scenario, SitlSpec
 
 ALPHAS = (40.0, 60.0)
@@ -283,9 +283,10 @@ TABLE41 = Campaign(
                   for a in ALGORITHMS),
     # The seed's simulation had no battery limit: with the low-battery failsafe off
     # (COM_LOW_BAT_ACT 0, warnings only) the largest VWSGA+ missions are flown to the
-    # end and their energy measured; the table counts those that needed a second pack.
+    # end and their energy measured; the table counts those that needed a second pack, so
+    # the default check that a plan's predicted landing keeps the reserve is off.
     sitl=SitlSpec(backend="embedded", speedup=60.0, vehicle="generic-quad", params=(("COM_LOW_BAT_ACT", 0.0),)),
-    criteria=(Completed(),),
+    criteria=(Completed(), PredictedReserve(None)),
     trials=1,
     launch_xy=LAUNCH_XY,
 )

@@ -56,17 +56,8 @@ def test_every_px4_reference_has_its_parameter_set():
             assert {"NAV_ACC_RAD", "RTL_RETURN_ALT", "RTL_DESCEND_ALT"} <= set(params.values), path
 
 
-# Known regression, named rather than hidden: after issues 22 and 29 merged (2026-12-25),
-# px4/ climbs, dense and meadowbrook came out with the embedded takeoff 13-14 % shorter than
-# the reference (0.859-0.870; within 10 % on the params branch alone). Not yet traced; the
-# ArduCopter references still pass. The closing note of that stop says so.
-PX4_TAKEOFF_REGRESSION = pytest.mark.xfail(reason="px4 takeoff 0.86-0.87 of the reference since the 2026-12-25 "
-                                           "merges (not yet traced)", strict=False)
-JUDGED = [pytest.param(p, marks=PX4_TAKEOFF_REGRESSION) if p.parent.name == "px4" else p for p in JUDGED]
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("recording", JUDGED, ids=lambda p: f"{getattr(p, 'parent', p).name}/{getattr(p, 'stem', p)}")
+@pytest.mark.parametrize("recording", JUDGED, ids=lambda p: f"{p.parent.name}/{p.stem}")
 def test_embedded_flies_the_reference_mission_like_the_autopilot(recording, tmp_path, capsys):
     out = tmp_path / "fidelity"
     autopilot = recording.parent.name.split("-")[0]

@@ -2,7 +2,8 @@
 import pytest
 
 from scenarios.criteria import (BatteryUsedAtMost, Completed, CoverageAtLeast, EventsSeen, Exceeds, FailsafeSeen,
-                                Landed, LandedNearHome, RecordingAfter, TargetsAtLeast, criterion_from, judge)
+                                Landed, LandedNearHome, PredictedReserve, RecordingAfter, TargetsAtLeast, criterion_from,
+                                judge, with_defaults)
 from scenarios.jobs import FlightOutcome
 
 
@@ -47,3 +48,41 @@ def test_a_flight_that_never_flew_fails_measurement_criteria():
 def test_bad_criterion_values_are_rejected_with_the_reason(key, value):
     with pytest.raises(ValueError, match=key.split("_")[0] if key != "nope" else "unknown criterion"):
         criterion_from(key, value)
+
+
+def test_the_predicted_reserve_is_judged_by_default_unless_turned_off():
+    """Issue 24.6: a plan whose predicted flight lands below the reserve fails its run;
+    `predicted_reserve = false` opts a scenario out, a fraction sets the reserve."""
+    assert with_defaults((Completed(),)) == (Completed(), PredictedReserve(0.25))
+    assert with_defaults((Completed(), criterion_from("predicted_reserve", False))) == (Completed(),)
+    assert with_defaults((criterion_from("predicted_reserve", 0.4),)) == (PredictedReserve(0.4),)
+    assert criterion_from("predicted_reserve", True) == PredictedReserve(0.25)
+    short = outcome(predicted_battery_at_landing=0.18, predicted_time_s=900.0)
+    fits = outcome(predicted_battery_at_landing=0.31, predicted_time_s=600.0)
+    v = PredictedReserve().check(short, [short])
+    assert not v.passed and "predicted 18% left at landing after 15.0 min" in v.detail and "below the 25%" in v.detail
+    assert PredictedReserve().check(fits, [fits]).passed
+    assert not PredictedReserve(0.35).check(fits, [fits]).passed
+    unknown = outcome(predicted_unavailable="cruise 30 m/s is beyond the vehicle's 20 m/s")
+    assert "beyond the vehicle" in PredictedReserve().check(unknown, [unknown]).detail
+    for bad in ("yes", 1.0, -0.1):
+        with pytest.raises(ValueError, match="predicted_reserve"):
+            criterion_from("predicted_reserve", bad)
+
+
+def test_a_plan_predicted_below_the_reserve_fails_unless_the_scenario_opts_out():
+    """Real planning: table41's VWSGA+ at a 5 m altitude window (hundreds of waypoints)
+    is predicted to land below the reserve; the campaign opts out, as it flies past it."""
+    from pathlib import Path
+
+    from scenarios.jobs import _predicted_facts, plan_job
+    from scenarios.runner import flight_jobs
+    from scenarios.table41 import TABLE41
+
+    job = next(j for j in flight_jobs(TABLE41, Path("unused")) if j.spec.label == "vwsga+")
+    proxy, planned = plan_job(job)
+    facts = _predicted_facts(job, planned)
+    flight = outcome(**facts)
+    assert facts["predicted_battery_at_landing"] < 0.25
+    assert not PredictedReserve().check(flight, [flight]).passed
+    assert not any(c.key == "predicted_reserve" for c in with_defaults(TABLE41.criteria))

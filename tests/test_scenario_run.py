@@ -63,7 +63,11 @@ async def test_scenario_plans_flies_records_reports_and_judges(tmp_path):
     assert "d_hat" in bad.reason or "z_max" in bad.reason
 
     verdicts = dict((o.label, vs) for o, vs in result.verdicts)
-    assert all(v.passed for v in verdicts["ok"]) and len(verdicts["ok"]) == 4
+    # 2 scenario + 2 flight criteria, and the plan's predicted reserve judged by default (issue 24.6)
+    assert all(v.passed for v in verdicts["ok"]) and len(verdicts["ok"]) == 5
+    predicted = verdicts["ok"][-1]
+    assert predicted.criterion == "predicted landing with >= 25% battery" and "% left at landing after" in predicted.detail
+    assert ok.facts["predicted_battery_at_landing"] > 0.25 and ok.facts["predicted_time_s"] > 30
     assert not any(v.passed for v in verdicts["too-low"])
     assert not result.passed and all(f.startswith("too-low#0") for f in result.failures)
 
@@ -81,11 +85,14 @@ def _cli(*args, cwd):
 
 @pytest.mark.slow
 def test_failing_criterion_makes_run_exit_nonzero(tmp_path):
-    text = SCENARIO.split("[[flights]]")[0] + '[[flights]]\nlabel = "ok"\ncriteria = { battery_used_max = 0.5 }\n'
+    # a reserve no plan keeps: the predicted landing fails it, as a plan landing below 25 % does
+    text = (SCENARIO.split("[[flights]]")[0]
+            + '[[flights]]\nlabel = "ok"\ncriteria = { battery_used_max = 0.5, predicted_reserve = 0.99 }\n')
     (tmp_path / "strict.toml").write_text(text)
     done = _cli("run", "strict.toml", "--out", str(tmp_path / "runs"), "--no-progress", cwd=tmp_path)
     assert done.returncode == 1, done.stderr
     assert "FAIL" in done.stderr and "battery used <= 0.5 %" in done.stderr
+    assert "predicted landing with >= 99% battery" in done.stderr and "below the 99% reserve" in done.stderr
     assert "scenario ci-quick: FAIL" in done.stdout and "distance (m)" in done.stdout
     assert len(list((tmp_path / "runs").glob("ci-quick-*/*.mcap"))) == 1
 

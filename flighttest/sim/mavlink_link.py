@@ -209,6 +209,7 @@ class MavlinkLink:
         self._param_queue: deque[str] = deque()   # names of a PARAM_REQUEST_LIST still to send
         self._param_clock = 0.0
         self._last_mode = (autopilot.custom_mode, autopilot.armed)
+        self._last_landed = autopilot.landed_state
         self._thinning = stream_thinning(self.rates_hz, speedup, stream_budget_hz)
         self._truth_rest_due = 0.0
 
@@ -321,6 +322,13 @@ class MavlinkLink:
             self.next_heartbeat_s = t + max(1.0, self.speedup / HEARTBEAT_MAX_WALL_HZ)
             if changed:
                 self.send(self.build(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE))
+        if self.ap.landed_state != self._last_landed:
+            # A landed-state change goes out at once too: thinned at a speed-up, the 2 Hz
+            # stream put takeoff and touchdown up to 2 s of vehicle time late (at 40x the
+            # fidelity takeoff phase came out 13 % short), so the flight window would
+            # depend on the speed-up.
+            self._last_landed = self.ap.landed_state
+            self.send(self.build(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE))
         listening = (self.last_datagram_wall is not None
                      and now_wall - self.last_datagram_wall < LISTENER_TIMEOUT_WALL_S)
         if listening and not self._home_sent:
