@@ -171,7 +171,8 @@ def test_run_stopped_mid_flight_judges_and_reports_what_finished(tmp_path, execu
     assert run["interrupted"] == "interrupted by SIGTERM" and run["passed"] is False
     first, aborted, waiting = run["flights"]
     assert (first["label"], first["status"]) == ("first", "completed")
-    assert [(v["criterion"], v["passed"]) for v in first["verdicts"]] == [("mission completed", True)]
+    assert [(v["criterion"], v["passed"]) for v in first["verdicts"]] == [
+        ("mission completed", True), ("predicted landing with >= 25% battery", True)]
     assert (aborted["label"], aborted["status"], aborted["reason"]) == ("second", "aborted",
                                                                        "interrupted by SIGTERM")
     assert aborted["mcap"] == str(Path("runs") / run_dir.name / "t000-second.mcap")

@@ -41,7 +41,7 @@ async def test_link_drill_records_the_outage_the_return_and_the_landing(tmp_path
     result = await find_scenario("drill-link").run(out=tmp_path, progress=False)
     assert result.passed, result.failures
     (outcome, verdicts), = result.verdicts
-    assert outcome.status == "failed" and "failsafe" in outcome.reason and len(verdicts) == 6
+    assert outcome.status == "failed" and "failsafe" in outcome.reason and len(verdicts) == 7   # 6 of its own and the predicted reserve
     recording = read_recording(outcome.mcap_path)
     events = {e["event"]: e["t"] for e in recording.topic("/flight/event")}
     assert events["link_lost"] < events["link_regained"] < events["failsafe"] < events["landed"]
