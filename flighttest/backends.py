@@ -108,7 +108,7 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
                speedup: float = 1.0, instance: int = 0, vehicle: str = "mavic2-ea",
                wind=None, faults=(), autopilot: str = "px4", params=(),
                log_path=None, map_path=None, stream_share: float = 1.0,
-               firmware: str = "") -> AsyncIterator[SitlUrl]:
+               firmware: str = "", gcs: str | None = None) -> AsyncIterator[SitlUrl]:
     """Run a SITL for the duration of the block and yield the MAVSDK URL to fly
     (pass its `process_exit` to `fly_mission` so a dead simulator is told from a lost link).
 
@@ -121,10 +121,12 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
     solid: flying into one is a crash) and `stream_share` (the fraction of one ground
     station's telemetry intake this vehicle may take: 1/K for each of K vehicles flown
     at once from one process) and `firmware` (the autopilot version whose parameter
-    table it has) apply to the embedded simulator only."""
+    table it has) and `gcs` (where its ground-station link pushes: "udp://HOST:PORT",
+    "none", or None for PX4 SITL's UDP 14550; flighttest.sim.gcs_link) apply to the embedded
+    simulator only."""
     if backend == "embedded":
         async with _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path, map_path,
-                             stream_share, firmware) as url:
+                             stream_share, firmware, gcs) as url:
             yield url
     elif backend in CONTAINERS:
         async with _container(CONTAINERS[backend], home, speedup, instance) as url:
@@ -141,9 +143,10 @@ def simulator_log(mcap_path) -> Path:
 
 @asynccontextmanager
 async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log_path,
-                    map_path, stream_share, firmware="") -> AsyncIterator[SitlUrl]:
+                    map_path, stream_share, firmware="", gcs=None) -> AsyncIterator[SitlUrl]:
     from .sim import SimConfig, Wind, start_sitl  # the simulator is only needed here
-    from .sim.config import STREAM_BUDGET_HZ
+    from .sim.config import DEFAULT_GCS, STREAM_BUDGET_HZ
+    from .sim.gcs_link import parse_gcs
 
     # port 0: the simulator binds a port of its own, reports it, and answers whoever calls
     # it first: this harness, through udpout:// — no port is probed here and re-bound later.
@@ -154,7 +157,7 @@ async def _embedded(home, speedup, vehicle, wind, faults, autopilot, params, log
                        params=embedded_boot_params(autopilot) + tuple(params),
                        map_path=str(map_path) if map_path else "",
                        stream_budget_hz=STREAM_BUDGET_HZ * min(1.0, max(stream_share, 0.01)),
-                       firmware=firmware)
+                       firmware=firmware, gcs=DEFAULT_GCS if gcs is None else parse_gcs(gcs))
     process = await asyncio.to_thread(start_sitl, config, log_path=log_path)  # waits for its READY line
     try:
         yield SitlUrl(process.url, process.exit_reason, system_id, process.pid)

@@ -25,6 +25,7 @@ class FlyInputError(ValueError):
 # The parser's defaults, checked against the modules that own them by
 # tests/test_cli.py (importing those here would make `flighttest --help` slow).
 DEFAULT_MAX_DISTANCE_M = 10_000.0        # flighttest.mission_check.MAX_DISTANCE_M
+DEFAULT_GCS_URL = "udp://127.0.0.1:14550"   # flighttest.sim.config.DEFAULT_GCS: PX4 SITL's, QGroundControl's
 DEFAULT_SEPARATION_M = (10.0, 5.0)       # flighttest.separation.Thresholds()
 
 
@@ -83,12 +84,35 @@ def register(sub: argparse._SubParsersAction) -> None:
                           "or ardupilot: the ArduCopter persona); otherwise: override the autopilot "
                           "type the heartbeat reports")
     fly.add_argument("--instance", type=int, default=0, help="container instance (port offset)")
+    add_gcs_option(fly)
     fly.add_argument("--max-distance", type=float, default=DEFAULT_MAX_DISTANCE_M, metavar="M",
                      help="refuse a mission with a position farther than this from home, m "
                           f"(default {DEFAULT_MAX_DISTANCE_M:g})")
     add_params_options(fly)
     fly.set_defaults(func=run_fly)
     register_fly_operation(sub)
+
+
+def add_gcs_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--gcs", default=None, metavar="udp://HOST:PORT|none",
+                        help="embedded: where the simulator's ground-station link pushes, as PX4 SITL's "
+                             f"(default {DEFAULT_GCS_URL}, where QGroundControl listens: heartbeat, "
+                             "telemetry, the mission on request, parameters, commands); none: off")
+
+
+def gcs_link(args: argparse.Namespace) -> str | None:
+    """--gcs checked now (bad input starts nothing); the default where not given."""
+    from .sim.gcs_link import parse_gcs
+
+    if args.gcs is None:
+        return None
+    try:
+        parse_gcs(args.gcs)
+    except ValueError as exc:
+        raise FlyInputError(f"--gcs: {exc}") from None
+    if args.gcs.strip().lower() != "none" and args.sitl != "embedded":
+        raise FlyInputError("--gcs goes with the embedded simulator (a real SITL's ground-station link is its own)")
+    return args.gcs
 
 
 def add_params_options(parser: argparse.ArgumentParser) -> None:
@@ -168,6 +192,7 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
                     help="embedded (default), px4, ardupilot, or an autopilot URL; concurrent with URLs: "
                          "repeat it, one URL per vehicle")
     op.add_argument("--speedup", type=float, default=10.0, help="simulation speed factor (default 10)")
+    add_gcs_option(op)
     op.add_argument("--vehicle", default="mavic2-ea", help="embedded vehicle profile")
     op.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None,
                     help="the autopilot the embedded simulator speaks as, or the type to assume")
@@ -375,6 +400,7 @@ def run_fly(args: argparse.Namespace) -> int:
     args.targets = args.targets or _beside_plan(args.mission, "targets.json", "--targets")
     attachments.update(_read_targets(args.targets))
     _check_sitl_options(args)
+    gcs = gcs_link(args)
     params = param_request(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     out = writable_output(args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap")
@@ -390,7 +416,7 @@ def run_fly(args: argparse.Namespace) -> int:
         async with sitl(args.sitl, home=home, speedup=args.speedup, instance=args.instance,
                         vehicle=args.vehicle, wind=wind, faults=faults,
                         autopilot=args.autopilot or "px4", log_path=simulator_log(out),
-                        map_path=args.map, firmware=args.firmware) as url:
+                        map_path=args.map, firmware=args.firmware, gcs=gcs) as url:
             with ProgressDisplay(console) as display:
                 return await fly_mission(mission, url=url, out=out, autopilot=args.autopilot,
                                          attachments=attachments, metadata=metadata,
@@ -503,6 +529,7 @@ def run_fly_operation(args: argparse.Namespace) -> int:
     backends = args.sitl or ["embedded"]
     args.sitl = backends[0]
     _check_sitl_options(args)
+    gcs = gcs_link(args)
     for option, value in (("--separation-horizontal", args.separation_horizontal),
                           ("--separation-vertical", args.separation_vertical)):
         if not (math.isfinite(value) and value > 0):
@@ -520,7 +547,7 @@ def run_fly_operation(args: argparse.Namespace) -> int:
                 flights, mode=args.mode, out_dir=out_dir, backend=backend, speedup=args.speedup,
                 vehicle_profile=args.vehicle, autopilot=args.autopilot or "px4", thresholds=thresholds,
                 limits=limits, progress=display.progress, say=display.say, map_path=args.map,
-                attachments=attachments))
+                attachments=attachments, gcs=gcs))
     except interrupts.Interrupted:
         if (out_dir / SUMMARY_NAME).exists():
             console.print(f"summary: {out_dir / SUMMARY_NAME}", highlight=False)

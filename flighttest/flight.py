@@ -56,6 +56,7 @@ from .telemetry import STREAM_RATES_HZ, Telemetry, VehicleState
 FLIGHTTEST_VERSION = "0.1.0"
 RETURNING_MODES = ("RETURN_TO_LAUNCH", "LAND")
 RETURN_GRACE_S = 2.0
+TAKEOVER_LEAD_S = 2.0   # a ground-station command this long before a return started it
 LINK_SILENCE_MIN_WALL_S = 1.0   # shorter gaps are a busy host, not a lost link
 AWAKE_WALL_S = 0.5              # the link is judged only by a story loop that ran this recently
 PROBE_AFTER_WALL_S = 0.2        # ask the liveness probe once telemetry pauses this long
@@ -316,6 +317,9 @@ class _Story:
         elif self._returning_since is None:
             self._returning_since = s.t_s
         elif s.t_s - self._returning_since >= RETURN_GRACE_S:
+            if s.gcs_takeover_t_s >= self._returning_since - TAKEOVER_LEAD_S:   # announced by the
+                # embedded simulator's ground-station link as it took the command
+                return f"vehicle switched to {self.adapter.mode_label(s.mode)} ({s.gcs_takeover})"
             self.tel.event("failsafe", f"vehicle switched to {s.mode}")
             return f"vehicle switched to {self.adapter.mode_label(s.mode)} (failsafe)"
         if not s.armed:

@@ -256,14 +256,16 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
                         say: Callable[[str], None] | None = None,
                         on_sitl: Callable[[int, str], None] | None = None,
                         map_path: Path | None = None, attachments: dict[str, bytes] | None = None,
-                        name: str | None = None) -> OperationResult:
+                        name: str | None = None, gcs: str | None = None) -> OperationResult:
     """Fly `flights` as one operation into `out_dir` (one MCAP per flight and
     operation-summary.json); see the module. `origin`: the shared local frame the
     separation monitor measures in (default: the map's origin, else the first flight's
     launch point). `map_path` (a map.json): its polyhedra are solid in the embedded
     simulator and watched by the harness, as `fly --map` does; it is attached to every
     recording with `attachments` (e.g. targets.json). `name` (default: the folder's)
-    is recorded in every flight's metadata as `operation`.
+    is recorded in every flight's metadata as `operation`. `gcs`: where every embedded
+    vehicle's ground-station link pushes (flighttest.backends.sitl; one port, each
+    vehicle its own MAVLink system id, as PX4 SITL instances share 14550).
     `progress(flight, event)` gets each flight's progress; `say(line)` the operation's
     own news (a flight starting or ending, a battery swap, a loss of separation);
     `on_sitl(vehicle, url)` each SITL as it comes up (e.g. to connect a ground station,
@@ -287,7 +289,7 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
                         GeoOrigin(first.launch_lat_deg, first.launch_lon_deg, first.launch_amsl_m))
     operation = _Operation(mode, name or out_dir.resolve().name, out_dir, backends, speedup, vehicle_profile,
                            autopilot, limits, deadlines, progress, say or (lambda line: None), on_sitl, origin,
-                           thresholds, map_path, trees, attachments,
+                           thresholds, map_path, trees, attachments, gcs,
                            clock_starter=min(f.start_s for f in flights) <= PAD_LEAD_S)
     tasks = [asyncio.ensure_future(operation.fly_lane(i, v, lane)) for i, (v, lane) in enumerate(lanes.items())]
     interrupted = None
@@ -330,6 +332,7 @@ class _Operation:
     map_path: Path | None
     trees: ProxyMap | None
     attachments: dict[str, bytes]
+    gcs: str | None = None   # the embedded vehicles' ground-station link (flighttest.backends.sitl)
     clock_starter: bool = True   # some flight takes off within PAD_LEAD_S: the clock starts with it
     clock: OperationClock = field(init=False)
     monitor: SeparationMonitor = field(init=False)
@@ -396,7 +399,7 @@ class _Operation:
             try:
                 url = await stack.enter_async_context(sitl(
                     where, home=home, speedup=self.speedup, instance=instance, vehicle=self.vehicle_profile,
-                    autopilot=self.autopilot, log_path=simulator_log(out), map_path=self.map_path,
+                    autopilot=self.autopilot, log_path=simulator_log(out), map_path=self.map_path, gcs=self.gcs,
                     stream_share=1.0 / len(self.backends)))   # this process takes in every vehicle's telemetry
             except RuntimeError as exc:   # SitlError, BackendUnavailable: nothing flew
                 self.tell(f"vehicle {vehicle}: {flight.name} not flown: {exc}")

@@ -37,6 +37,7 @@ from pymavlink.quaternion import QuaternionBase
 from .connection import other_systems, watch_callback_overflow
 from .gaps import Gap, GapDetector
 from .recorder import Recorder
+from .sim.config import GCS_TEXT
 
 # Requested stream rates (Hz of vehicle time): ArduPilot streams nothing until asked;
 # PX4 and the embedded simulator simply honour SET_MESSAGE_INTERVAL.
@@ -104,6 +105,8 @@ class VehicleState:
     reached: set[int] = field(default_factory=set)
     status_text: str = ""
     status_count: int = 0               # status texts received so far
+    gcs_takeover: str = ""              # the last ground-station command the vehicle announced
+    gcs_takeover_t_s: float = -math.inf  # and when (vehicle time)
     global_position_ok: bool = False
     home_position_ok: bool = False
     home: tuple[float, float, float] | None = None
@@ -557,6 +560,9 @@ class Telemetry:
         self._write("/vehicle/status_text", t_s, {
             "level": LOG_LEVEL.get(severity, 0), "message": text,
             "name": "autopilot", "file": "", "line": 0})
+        if text.startswith(GCS_TEXT):   # the embedded simulator: a ground station took the flight over
+            self.state.gcs_takeover, self.state.gcs_takeover_t_s = text[len(GCS_TEXT):], t_s
+            self.event("gcs_command", self.state.gcs_takeover)
 
     def _on_named_value_float(self, f: dict) -> None:
         key = SIM_TRUTH_NAMES.get(f["name"])

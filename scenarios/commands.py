@@ -87,6 +87,10 @@ def _run_options(p: argparse.ArgumentParser) -> None:
                         "records telemetry gaps: flights then end degraded)")
     p.add_argument("--out", type=Path, default=Path("runs"), help="folder for run folders (default runs/)")
     p.add_argument("--no-progress", action="store_true", help="plain progress lines instead of a live table")
+    p.add_argument("--gcs", metavar="udp://HOST:PORT|none",
+                   help="where each embedded simulator's ground-station link pushes, as PX4 SITL's (default: "
+                        "the scenario's, else udp://127.0.0.1:14550, where QGroundControl listens; each vehicle "
+                        "its own MAVLink system id); none: off")
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -111,7 +115,7 @@ def _execute(args: argparse.Namespace):
     if args.speedup is not None and not args.speedup > 0:
         raise ScenarioError(f"--speedup must be > 0, got {args.speedup}")
     scenario = find_scenario(args.scenario).with_options(trials=args.trials, speedup=args.speedup,
-                                                        backend=args.sitl)
+                                                        backend=args.sitl, gcs=args.gcs)
     slots = concurrency(scenario, args.jobs, capped=not args.uncapped_jobs)
     if scenario.sitl.backend in BACKENDS and slots < args.jobs:
         print(f"flighttest {args.command}: --jobs {args.jobs} lowered to {slots} ({max_jobs()} = 4 per "

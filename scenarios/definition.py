@@ -216,7 +216,8 @@ class SitlSpec:
     """The autopilot the flights run on: "embedded", "px4", "ardupilot" or a MAVSDK
     URL; `speedup` sim seconds per wall second; `vehicle` the simulator's profile;
     `autopilot` the embedded simulator's persona ("px4", or "ardupilot": ArduCopter);
-    `params` parameters the embedded autopilot boots with."""
+    `params` parameters the embedded autopilot boots with; `gcs` where its
+    ground-station link pushes (default UDP 127.0.0.1:14550, as PX4 SITL's; "none")."""
 
     backend: str = "embedded"
     speedup: float = 30.0
@@ -226,6 +227,9 @@ class SitlSpec:
     autopilot: str = "px4"
     # Parameters the embedded autopilot boots with, e.g. (("COM_LOW_BAT_ACT", 0),).
     params: tuple[tuple[str, float], ...] = ()
+    # Where the embedded simulators' ground-station link pushes: "udp://HOST:PORT",
+    # "none", or None for PX4 SITL's UDP 14550 (flighttest.sim.gcs_link).
+    gcs: str | None = None
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS and "://" not in self.backend:
@@ -238,6 +242,12 @@ class SitlSpec:
                                 f"(one of {', '.join(VEHICLES)})", "vehicle")
         for name, value in self.params:
             check_range("sitl.params", name, value, -1e9, 1e9)
+        if self.gcs is not None:
+            from flighttest.sim.gcs_link import parse_gcs
+            try:
+                parse_gcs(self.gcs)
+            except ValueError as exc:
+                raise ScenarioError(f"sitl.gcs: {exc}", "gcs") from None
 
 
 OPERATION_MODES = ("sequential", "concurrent")
@@ -331,9 +341,11 @@ class Scenario:
             raise ScenarioError(str(exc), "launch") from None
 
     def with_options(self, *, trials: int | None = None, speedup: float | None = None,
-                     backend: str | None = None) -> Scenario:
+                     backend: str | None = None, gcs: str | None = None) -> Scenario:
         """The same scenario with the command line's overrides."""
         sitl = self.sitl
+        if gcs is not None:
+            sitl = dataclasses.replace(sitl, gcs=gcs)
         if speedup is not None:
             sitl = dataclasses.replace(sitl, speedup=speedup)
         if backend is not None:

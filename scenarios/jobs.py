@@ -223,7 +223,7 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
     write_wpl(mission, out.with_name(out.stem + ".waypoints"))
     async with sitl(s.backend, home=home, speedup=s.speedup, instance=instance, vehicle=s.vehicle,
                     wind=wind, faults=faults, autopilot=s.autopilot, params=s.params,
-                    log_path=simulator_log(out), map_path=map_path, stream_share=stream_share) as url:
+                    log_path=simulator_log(out), map_path=map_path, stream_share=stream_share, gcs=s.gcs) as url:
         return await fly_mission(mission, url=url, out=out, attachments=attachments, metadata=metadata,
                                  speedup=s.speedup, progress=progress, process_exit=url.process_exit,
                                  trees=proxy, body_radius_m=body_radius_m(s.backend, s.vehicle),

@@ -87,7 +87,7 @@ async def run_operation_scenario(scenario: Scenario, *, out: Path = Path("runs")
             thresholds=Thresholds(scenario.operation.separation_horizontal_m,
                                   scenario.operation.separation_vertical_m),
             progress=display.progress if display else None, say=display.say if display else None,
-            name=scenario.name)
+            name=scenario.name, gcs=s.gcs)
     review = await asyncio.to_thread(review_operation, run_dir)
     outcomes = _outcomes(scenario, review, proxy, time.monotonic() - started)
     verdicts = [(o, tuple(judge(o, outcomes, (*scenario.criteria, *scenario.flights[0].criteria))))

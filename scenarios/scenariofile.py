@@ -123,7 +123,7 @@ _OPERATION_KEYS = {"homes", "sorties", "vehicles", "mode", "reserve", "separatio
                    "separation_vertical_m", "coverage_min"}
 LIDAR_PREFIX = "lidar:"   # map.path "lidar:NAME": NAME in the public LiDAR sample folder
 _MAP_KEYS = {"source", "seed", "path", "epsilon", "ground_amsl", "size", "polyhedra"}
-_SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults", "autopilot", "params"}
+_SITL_KEYS = {"backend", "speedup", "vehicle", "wind", "faults", "autopilot", "params", "gcs"}
 _WIND_KEYS = {"speed_ms", "direction_deg", "gust_ms"}
 _FAULT_KEYS = {"kind", "at_s", "duration_s", "value"}
 _TARGET_KEYS = {"name", "kind", "x", "y", "width_m", "length_m", "height_m", "occlusion", "description"}
@@ -329,7 +329,8 @@ def loads_scenario(text: str, path: Path | str = "<scenario>") -> Scenario:
                     r.string(s, "vehicle", ("sitl",), "mavic2-ea"),
                     r.wind(s["wind"], ("sitl", "wind")) if "wind" in s else Wind(),
                     r.faults(s["faults"], ("sitl", "faults")) if "faults" in s else (),
-                    autopilot, r.params(s.get("params", {}), ("sitl", "params")))
+                    autopilot, r.params(s.get("params", {}), ("sitl", "params")),
+                    r.string(s, "gcs", ("sitl",), None))
 
     defaults = r.table(doc.get("defaults", {}), ("defaults",), _FLIGHT_KEYS - {"label"})
     flights_raw = doc.get("flights")

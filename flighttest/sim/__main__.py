@@ -5,6 +5,7 @@ import argparse
 import sys
 
 from .config import AUTOPILOTS, FIRMWARES, STREAM_BUDGET_HZ, VEHICLES, SimConfig, SimConfigError, parse_fault, parse_home, parse_param, parse_wind
+from .gcs_link import DEFAULT_GCS, format_gcs, parse_gcs
 from .runner import main_ready_line, run
 
 
@@ -37,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="NAME=VALUE: set an autopilot parameter at boot (as a defaults file does)")
     parser.add_argument("--firmware", default="", choices=("", *sorted({f for fs in FIRMWARES.values() for f in fs})),
                         help="the autopilot version whose parameter table it has (PX4: v1.16, the default, or main)")
+    parser.add_argument("--gcs", default=format_gcs(DEFAULT_GCS), metavar="udp://HOST:PORT|none",
+                        help="the ground-station link, as PX4 SITL's: heartbeat, telemetry at PX4's normal-mode "
+                        "rates, missions, parameters and commands (default %(default)s; none: off)")
     parser.add_argument("--map", default="", metavar="MAP.json",
                         help="a map whose polyhedra are solid: flying into one is a crash (a collision)")
     return parser
@@ -50,7 +54,14 @@ def parse_config(argv: list[str] | None = None) -> SimConfig:
                      faults=tuple(parse_fault(f) for f in args.fault), seed=args.seed,
                      autopilot=args.autopilot, params=tuple(parse_param(p) for p in args.param),
                      system_id=args.sysid, bind_port=args.bind_port, map_path=args.map,
-                     stream_budget_hz=args.stream_budget, firmware=args.firmware)
+                     stream_budget_hz=args.stream_budget, firmware=args.firmware, gcs=_gcs(args.gcs))
+
+
+def _gcs(text: str) -> tuple[str, int] | None:
+    try:
+        return parse_gcs(text)
+    except ValueError as exc:
+        raise SimConfigError(f"--gcs: {exc}") from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,6 +11,10 @@ from dataclasses import dataclass, field
 from planner.vehicle import VEHICLES, VehicleProfile   # the planner budgets with the same profiles
 from planner.vehiclefile import VehicleFileError, is_vehicle_file, vehicle_profile
 
+DEFAULT_GCS = ("127.0.0.1", 14550)   # PX4 SITL's ground-station port, where QGroundControl listens
+# How the simulator's STATUSTEXT begins when a ground station takes the flight over
+# (flighttest.sim.gcs_link); the harness records it as a gcs_command event.
+GCS_TEXT = "GCS: "
 FAULT_KINDS = ("battery_low", "gps_loss", "link_loss", "motor_failure")
 AUTOPILOTS = ("px4", "ardupilot")   # the MAVLink personas (flighttest.sim.persona)
 # The versions whose parameter tables each persona holds (flighttest.sim.params).
@@ -122,6 +126,9 @@ class SimConfig:
     map_path: str = ""              # a map.json whose polyhedra are solid (flying into one is a crash)
     stream_budget_hz: float = STREAM_BUDGET_HZ   # wall messages/s of all periodic streams together
     firmware: str = ""              # the autopilot version whose parameters it has ("": the latest release's)
+    # Where the ground-station link pushes (PX4 SITL's UDP 14550, flighttest.sim.gcs_link);
+    # None: no such link.
+    gcs: tuple[str, int] | None = DEFAULT_GCS
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.home_lat_deg <= 90.0):
@@ -251,6 +258,7 @@ def to_argv(config: SimConfig) -> list[str]:
         "--bind-port", str(config.bind_port),
         "--stream-budget", repr(config.stream_budget_hz),
     ]
+    argv += ["--gcs", "none" if config.gcs is None else f"udp://{config.gcs[0]}:{config.gcs[1]}"]
     if config.map_path:
         argv += ["--map", config.map_path]
     if config.firmware:

@@ -169,17 +169,19 @@ class MavlinkLink:
     mission/parameter transfers."""
 
     def __init__(self, autopilot, *, gcs_port: int, speedup: float, persona: Persona = PX4,
-                 system_id: int = 1, bind_port: int = 0, stream_budget_hz: float = STREAM_BUDGET_HZ):
-        """`gcs_port`: where the ground station listens (0: whoever sends first);
-        `bind_port`: this side's port (0: any free one). Binding fails (OSError) on a port
-        already taken: no SO_REUSEADDR, so two simulators never share one."""
+                 system_id: int = 1, bind_port: int = 0, stream_budget_hz: float = STREAM_BUDGET_HZ,
+                 gcs_host: str = "127.0.0.1", rates_hz: dict[int, float] | None = None):
+        """`gcs_port`: where the ground station listens (0: whoever sends first), on
+        `gcs_host`; `bind_port`: this side's port (0: any free one). Binding fails
+        (OSError) on a port already taken: no SO_REUSEADDR, so two simulators never share
+        one. `rates_hz`: the streams from boot (default: the persona's)."""
         self.ap = autopilot
         self.persona = persona
         self._text_id = 0          # id of the last chunked status text
         self.speedup = speedup
         self.stream_budget_hz = stream_budget_hz
         self.system_id = system_id
-        self.peer: tuple[str, int] | None = ("127.0.0.1", gcs_port) if gcs_port else None
+        self.peer: tuple[str, int] | None = (gcs_host, gcs_port) if gcs_port else None
         self._answering_callers = not gcs_port
         self.foreign_datagrams = 0      # from anyone but the peer: ignored
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -196,8 +198,8 @@ class MavlinkLink:
         self.mav.robust_parsing = True
         # The camera manager speaks as a component of its own, as a real one does.
         self.camera_mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=mavlink.MAV_COMP_ID_CAMERA)
-        self.rates_hz = dict(DEFAULT_RATES_HZ) if persona.streams_from_boot else \
-            rates_from_stream_params(autopilot.param)
+        self.rates_hz = dict(rates_hz if rates_hz is not None else DEFAULT_RATES_HZ) if persona.streams_from_boot \
+            else rates_from_stream_params(autopilot.param)
         self._home_sent = persona.streams_from_boot   # ArduPilot announces home once, unasked
         self.next_due: dict[int, float] = {msg: 0.0 for msg in self.rates_hz}
         self.next_heartbeat_s = 0.0
@@ -251,8 +253,11 @@ class MavlinkLink:
     def poll(self, timeout_s: float) -> None:
         """Wait up to `timeout_s` (wall) for datagrams and handle all that arrived."""
         ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
-        if not ready:
-            return
+        if ready:
+            self.receive()
+
+    def receive(self) -> None:
+        """Handle every datagram waiting on the socket."""
         while True:
             try:
                 data, sender = self.sock.recvfrom(65535)
@@ -297,13 +302,18 @@ class MavlinkLink:
     def time_usec(self) -> int:
         return int(self.ap.time_s * 1e6)
 
-    def after_step(self) -> None:
-        """Called after every physics step: events, heartbeats and due streams."""
+    def after_step(self, events=None) -> None:
+        """Called after every physics step: the step's events (default: the autopilot's,
+        then cleared; with several links the runner takes them once and hands each link
+        the same), heartbeats and due streams."""
         now_wall = time.monotonic()
         if self.last_inbound_wall is not None and now_wall - self.last_inbound_wall < GCS_SILENCE_WALL_S:
             self.ap.heard_gcs()
         t = self.ap.time_s
-        for event in self.ap.events:
+        if events is None:
+            events = list(self.ap.events)
+            self.ap.events.clear()
+        for event in events:
             if event.kind == "text":
                 self._send_text(event)
             elif event.kind == "reached":
@@ -311,7 +321,6 @@ class MavlinkLink:
                 self.send(self.build(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT))
             elif event.kind == "position":
                 self.send(self.build(mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT))
-        self.ap.events.clear()
         self._camera_messages()
         mode = (self.ap.custom_mode, self.ap.armed)
         changed = mode != self._last_mode
@@ -329,8 +338,7 @@ class MavlinkLink:
             # depend on the speed-up.
             self._last_landed = self.ap.landed_state
             self.send(self.build(mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE))
-        listening = (self.last_datagram_wall is not None
-                     and now_wall - self.last_datagram_wall < LISTENER_TIMEOUT_WALL_S)
+        listening = self.listening(now_wall)
         if listening and not self._home_sent:
             self._home_sent = True
             self.send(self.build(mavlink.MAVLINK_MSG_ID_HOME_POSITION))
@@ -355,6 +363,10 @@ class MavlinkLink:
                     self.send(self.build(msg_id))
         self._retry_upload(now_wall)
         self._pump_params(now_wall)
+
+    def listening(self, now_wall: float) -> bool:
+        """Whether anyone has been heard lately: streams go out only then."""
+        return self.last_datagram_wall is not None and now_wall - self.last_datagram_wall < LISTENER_TIMEOUT_WALL_S
 
     def _camera_messages(self) -> None:
         """What a camera manager says after this step: per still CAMERA_TRIGGER (the

@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 import os
+import select
 import signal
 import sys
 import time
 
 from .clock import SimClock
 from .config import SimConfig, SimConfigError
+from .gcs_link import GroundStationLink
 from .mavlink_link import MavlinkLink
 from .persona import persona_for
 
@@ -31,6 +33,15 @@ def run(config: SimConfig, *, announce=None) -> int:
                            stream_budget_hz=config.stream_budget_hz)
     except OSError as exc:   # e.g. the port is taken: said plainly, not as a traceback
         raise SimConfigError(f"cannot bind UDP port 127.0.0.1:{config.bind_port}: {exc.strerror}") from None
+    links = [link]
+    if config.gcs is not None:
+        try:
+            links.append(GroundStationLink(autopilot, peer=config.gcs, speedup=config.speedup, persona=persona,
+                                           system_id=config.system_id))
+        except OSError as exc:
+            link.close()
+            raise SimConfigError(f"cannot open the ground-station link to {config.gcs[0]}:{config.gcs[1]}: "
+                                 f"{exc.strerror}") from None
     if announce is not None:
         announce(link.local_port)
     dt = 1.0 / PHYSICS_HZ
@@ -47,13 +58,22 @@ def run(config: SimConfig, *, announce=None) -> int:
             steps = 0
             while autopilot.time_s + dt <= clock.target() and steps < MAX_STEPS_PER_TICK:
                 autopilot.step(dt)
-                link.after_step()
+                events = list(autopilot.events)   # each link tells its peer the same
+                autopilot.events.clear()
+                for each in links:
+                    each.after_step(events)
                 steps += 1
-            link.flush()   # the batch of steps' messages, packed into as few datagrams as fit
+            for each in links:
+                each.flush()   # the batch of steps' messages, packed into as few datagrams as fit
             clock.catch_up(autopilot.time_s)
-            link.poll(max(MIN_WAIT_WALL_S, clock.wall_until(autopilot.time_s + dt)))
+            ready, _, _ = select.select([each.sock for each in links], [], [],
+                                        max(MIN_WAIT_WALL_S, clock.wall_until(autopilot.time_s + dt)))
+            for each in links:
+                if each.sock in ready:
+                    each.receive()
     finally:
-        link.close()
+        for each in links:
+            each.close()
     return 0
 
 
