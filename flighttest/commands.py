@@ -85,12 +85,36 @@ def register(sub: argparse._SubParsersAction) -> None:
                           "type the heartbeat reports")
     fly.add_argument("--instance", type=int, default=0, help="container instance (port offset)")
     add_gcs_option(fly)
+    add_live_option(fly)
     fly.add_argument("--max-distance", type=float, default=DEFAULT_MAX_DISTANCE_M, metavar="M",
                      help="refuse a mission with a position farther than this from home, m "
                           f"(default {DEFAULT_MAX_DISTANCE_M:g})")
     add_params_options(fly)
     fly.set_defaults(func=run_fly)
     register_fly_operation(sub)
+
+
+def add_live_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--live", default=None, metavar="foxglove[=ws://HOST:PORT]|rerun[=URL]",
+                        help="watch while it flies: foxglove serves every recorded topic (same schemas as the "
+                             "MCAP, the 3D scene too) on a Foxglove WebSocket (default ws://127.0.0.1:8765); "
+                             "rerun streams to a Rerun viewer (spawned, or at a rerun+http:// URL) with "
+                             "review's entities. A slow or gone viewer never costs the recording: drops "
+                             "are counted in the summary")
+
+
+def open_live_feed(args: argparse.Namespace, console, name: str = "flight"):
+    """--live's feed (bad input: exit 2 before anything flies), said where to watch."""
+    if args.live is None:
+        return None
+    from .live import LiveError, open_live
+
+    try:
+        feed, where = open_live(args.live, name=name)
+    except LiveError as exc:
+        raise FlyInputError(str(exc)) from None
+    console.print(f"live: {feed.name} at {where}", highlight=False)
+    return feed
 
 
 def add_gcs_option(parser: argparse.ArgumentParser) -> None:
@@ -193,6 +217,7 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
                          "repeat it, one URL per vehicle")
     op.add_argument("--speedup", type=float, default=10.0, help="simulation speed factor (default 10)")
     add_gcs_option(op)
+    add_live_option(op)
     op.add_argument("--vehicle", default="mavic2-ea", help="embedded vehicle profile")
     op.add_argument("--autopilot", choices=("px4", "ardupilot"), default=None,
                     help="the autopilot the embedded simulator speaks as, or the type to assume")
@@ -412,6 +437,9 @@ def run_fly(args: argparse.Namespace) -> int:
     metadata = {"backend": backend_name(args.sitl),
                 "vehicle_profile": args.vehicle if args.sitl == "embedded" else ""}
 
+    feed = open_live_feed(args, console, mission.name)
+    tap = feed.tap() if feed else None
+
     async def fly():
         async with sitl(args.sitl, home=home, speedup=args.speedup, instance=args.instance,
                         vehicle=args.vehicle, wind=wind, faults=faults,
@@ -423,7 +451,7 @@ def run_fly(args: argparse.Namespace) -> int:
                                          speedup=args.speedup, progress=display,
                                          process_exit=url.process_exit, limits=limits,
                                          trees=trees, body_radius_m=body_radius_m(args.sitl, args.vehicle),
-                                         params=params)
+                                         params=params, live=tap)
 
     try:
         with claimed(out):   # one writer per recording: a second `fly --out` of it is refused
@@ -432,7 +460,12 @@ def run_fly(args: argparse.Namespace) -> int:
         if out.exists():
             console.print(f"recording: {out}", highlight=False)
         raise
+    finally:
+        if feed is not None:
+            feed.close()
     rows = flight_summary(result)
+    if tap is not None:
+        rows.append(("live", tap.snapshot().describe()))
     log = simulator_log(out)
     if args.sitl == "embedded" and log.exists():
         rows.append(("simulator log", str(log)))
@@ -541,17 +574,21 @@ def run_fly_operation(args: argparse.Namespace) -> int:
     out_dir = _operation_dir(args.out)
     console = Console(stderr=True)
     backend = backends[0] if len(backends) == 1 else backends
+    feed = open_live_feed(args, console, "operation")
     try:
         with OperationDisplay(console) as display:
             result = interrupts.run(fly_operation(
                 flights, mode=args.mode, out_dir=out_dir, backend=backend, speedup=args.speedup,
                 vehicle_profile=args.vehicle, autopilot=args.autopilot or "px4", thresholds=thresholds,
                 limits=limits, progress=display.progress, say=display.say, map_path=args.map,
-                attachments=attachments, gcs=gcs))
+                attachments=attachments, gcs=gcs, live=feed))
     except interrupts.Interrupted:
         if (out_dir / SUMMARY_NAME).exists():
             console.print(f"summary: {out_dir / SUMMARY_NAME}", highlight=False)
         raise
+    finally:
+        if feed is not None:
+            feed.close()
     Console().print(operation_table(result))
     written = [p for f in result.flights if f.mcap_path for p in (f.mcap_path, simulator_log(f.mcap_path))]
     Console().print("files written:\n" + "\n".join(f"  {p}" for p in [*written, result.summary_path] if p.exists()),

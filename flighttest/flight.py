@@ -591,7 +591,8 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
                       body_radius_m: float = DEFAULT_BODY_RADIUS_M,
                       telemetry_hook: Callable[[Telemetry], None] | None = None,
                       before_arming: Callable[[], Awaitable[None]] | None = None,
-                      params: ParamRequest | None = None, record_params: bool = True) -> FlightResult:
+                      params: ParamRequest | None = None, record_params: bool = True,
+                      live=None) -> FlightResult:
     """Fly `mission` on the autopilot at `url` and record it to `out` (MCAP).
 
     The mission is checked first (flighttest.mission_check, against `limits`, by default
@@ -612,13 +613,14 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     plugin) and `params` (a parameter file, `fly --params`) set; one the vehicle does not
     have, of another type or out of range raises ParamFileError before anything flies.
     The full set is recorded (attachment `autopilot.params`, metadata `params`) unless
-    `record_params` is False."""
+    `record_params` is False. `live` (a flighttest.live tap) is offered every recorded
+    message for a viewer watching now; its counts are recorded (metadata `live`)."""
     check_mission_flyable(mission, limits or FlightLimits(autopilot=autopilot or "px4"))
     wall_start = time.monotonic()
     out = Path(out)
     roomy_default_executor()   # MAVSDK's calls queue for its threads otherwise
     route_mavsdk_log()
-    recorder = Recorder(out, view=FoxgloveView(mission, trees))
+    recorder = Recorder(out, view=FoxgloveView(mission, trees), live=live)
     status, reason, detected = "failed", "", autopilot or "unknown"
     story: _Story | None = None
     try:

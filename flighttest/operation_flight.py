@@ -256,7 +256,7 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
                         say: Callable[[str], None] | None = None,
                         on_sitl: Callable[[int, str], None] | None = None,
                         map_path: Path | None = None, attachments: dict[str, bytes] | None = None,
-                        name: str | None = None, gcs: str | None = None) -> OperationResult:
+                        name: str | None = None, gcs: str | None = None, live=None) -> OperationResult:
     """Fly `flights` as one operation into `out_dir` (one MCAP per flight and
     operation-summary.json); see the module. `origin`: the shared local frame the
     separation monitor measures in (default: the map's origin, else the first flight's
@@ -265,7 +265,9 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
     recording with `attachments` (e.g. targets.json). `name` (default: the folder's)
     is recorded in every flight's metadata as `operation`. `gcs`: where every embedded
     vehicle's ground-station link pushes (flighttest.backends.sitl; one port, each
-    vehicle its own MAVLink system id, as PX4 SITL instances share 14550).
+    vehicle its own MAVLink system id, as PX4 SITL instances share 14550). `live` (a
+    flighttest.live LiveFeed): one stream of every vehicle, each flight's topics under
+    /vehicleN.
     `progress(flight, event)` gets each flight's progress; `say(line)` the operation's
     own news (a flight starting or ending, a battery swap, a loss of separation);
     `on_sitl(vehicle, url)` each SITL as it comes up (e.g. to connect a ground station,
@@ -289,7 +291,7 @@ async def fly_operation(flights: Sequence[OperationFlight], *, mode: str = "sequ
                         GeoOrigin(first.launch_lat_deg, first.launch_lon_deg, first.launch_amsl_m))
     operation = _Operation(mode, name or out_dir.resolve().name, out_dir, backends, speedup, vehicle_profile,
                            autopilot, limits, deadlines, progress, say or (lambda line: None), on_sitl, origin,
-                           thresholds, map_path, trees, attachments, gcs,
+                           thresholds, map_path, trees, attachments, gcs, live,
                            clock_starter=min(f.start_s for f in flights) <= PAD_LEAD_S)
     tasks = [asyncio.ensure_future(operation.fly_lane(i, v, lane)) for i, (v, lane) in enumerate(lanes.items())]
     interrupted = None
@@ -333,6 +335,7 @@ class _Operation:
     trees: ProxyMap | None
     attachments: dict[str, bytes]
     gcs: str | None = None   # the embedded vehicles' ground-station link (flighttest.backends.sitl)
+    live: object = None      # a flighttest.live LiveFeed every flight taps
     clock_starter: bool = True   # some flight takes off within PAD_LEAD_S: the clock starts with it
     clock: OperationClock = field(init=False)
     monitor: SeparationMonitor = field(init=False)
@@ -414,7 +417,7 @@ class _Operation:
                     progress=(lambda event: progress(flight, event)) if progress else None,
                     deadlines=self.deadlines, process_exit=url.process_exit, limits=self.limits,
                     trees=self.trees, body_radius_m=body_radius_m(where, self.vehicle_profile), telemetry_hook=watch,
-                    before_arming=release)
+                    before_arming=release, live=self.live.tap(f"/vehicle{vehicle}") if self.live else None)
             finally:
                 self.monitor.leave(vehicle)
         # Off the event loop: the other vehicles' telemetry keeps flowing meanwhile.

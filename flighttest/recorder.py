@@ -37,9 +37,11 @@ class Recorder:
     """Writes the channels of schemas.TOPICS, attachments and metadata records to `path`.
 
     Use as a context manager; `close(outcome=...)` writes the `outcome` record. `view`
-    derives the Foxglove viewer channels (schemas.VIEWER_TOPICS) from the samples."""
+    derives the Foxglove viewer channels (schemas.VIEWER_TOPICS) from the samples; `live`
+    (flighttest.live) is offered every message as written, never waited for."""
 
-    def __init__(self, path: Path, *, flush_interval_s: float = 1.0, view: FoxgloveView | None = None):
+    def __init__(self, path: Path, *, flush_interval_s: float = 1.0, view: FoxgloveView | None = None,
+                 live=None):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
@@ -60,6 +62,7 @@ class Recorder:
         self.counts: dict[str, int] = {topic: 0 for topic in TOPICS}
         self.utc_at_zero_ns: int | None = None   # UTC of vehicle time 0, from the first sample
         self._view = view
+        self._live = live
 
     def write(self, topic: str, t_s: float, payload: dict) -> bool:
         """Record `payload` on `topic` at vehicle time `t_s` (seconds since boot).
@@ -98,9 +101,11 @@ class Recorder:
         body["t"] = vehicle_ns / 1e9
         if topic in FOXGLOVE_TIMESTAMPED:
             body["timestamp"] = {"sec": log_ns // 1_000_000_000, "nsec": log_ns % 1_000_000_000}
-        self._writer.add_message(self._channels[topic], log_time=log_ns,
-                                 publish_time=time.time_ns(), data=_encode(body))
+        data = _encode(body)
+        self._writer.add_message(self._channels[topic], log_time=log_ns, publish_time=time.time_ns(), data=data)
         self.counts[topic] += 1
+        if self._live is not None:
+            self._live.offer(topic, TOPICS[topic], log_ns, data)
         return True
 
     def flush(self) -> None:
@@ -120,6 +125,8 @@ class Recorder:
     def close(self, outcome: dict[str, str] | None = None) -> None:
         if self.closed:
             return
+        if self._live is not None:   # what the viewer was offered and lost (flighttest.live)
+            self.metadata("live", self._live.snapshot().record())
         if outcome is not None:
             self.metadata("outcome", outcome)
         self._writer.finish()

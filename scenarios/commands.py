@@ -78,6 +78,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run_options(p: argparse.ArgumentParser) -> None:
+    from flighttest.commands import add_live_option
+
     p.add_argument("--speedup", type=float, help="SITL speed-up, sim seconds per wall second "
                                                  "(default: the scenario's)")
     p.add_argument("--jobs", type=int, default=2, help="flights at once, each on its own SITL (default 2; "
@@ -91,6 +93,7 @@ def _run_options(p: argparse.ArgumentParser) -> None:
                    help="where each embedded simulator's ground-station link pushes, as PX4 SITL's (default: "
                         "the scenario's, else udp://127.0.0.1:14550, where QGroundControl listens; each vehicle "
                         "its own MAVLink system id); none: off")
+    add_live_option(p)
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -120,11 +123,33 @@ def _execute(args: argparse.Namespace):
     if scenario.sitl.backend in BACKENDS and slots < args.jobs:
         print(f"flighttest {args.command}: --jobs {args.jobs} lowered to {slots} ({max_jobs()} = 4 per "
               "CPU core here; --uncapped-jobs to insist)", file=sys.stderr)
+    if args.live is not None and args.executor != "local":
+        raise ScenarioError("--live streams the flights flown in this process: use --executor local")
     executor = make_executor(args.executor, slots)
+    feed = _live_feed(args, scenario.name)
     # A stop signal (SIGINT, SIGTERM, SIGHUP) makes each flight under way safe and leaves
     # verdicts and a report of the finished ones in the run folder (scenarios.runner).
-    return interrupts.run(scenario.run(out=args.out, jobs=args.jobs, executor=executor,
-                                       progress=not args.no_progress))
+    try:
+        return interrupts.run(scenario.run(out=args.out, jobs=args.jobs, executor=executor,
+                                           progress=not args.no_progress, live=feed))
+    finally:
+        if feed is not None:
+            feed.close()
+
+
+def _live_feed(args: argparse.Namespace, name: str):
+    """--live's feed, said where to watch (ScenarioError for a bad value: exit 2)."""
+    if args.live is None:
+        return None
+    from flighttest.live import LiveError, open_live
+
+    from .definition import ScenarioError
+    try:
+        feed, where = open_live(args.live, name=name)
+    except LiveError as exc:
+        raise ScenarioError(str(exc)) from None
+    print(f"live: {feed.name} at {where}", file=sys.stderr)
+    return feed
 
 
 def _print_result(result) -> None:

@@ -368,16 +368,17 @@ class Scenario:
         return {}
 
     async def run(self, *, out: Path | str = "runs", jobs: int = 2, executor=None,
-                  progress: bool = True) -> RunResult:
+                  progress: bool = True, live=None) -> RunResult:
         """Plan, fly, record, report and judge every flight (see scenarios.runner; an
-        operation: scenarios.operation_run)."""
+        operation: scenarios.operation_run). `live`: a flighttest.live LiveFeed every
+        flight is also streamed to (flights flown in this process only)."""
         if self.operation is not None:
             from .operation_run import run_operation_scenario
 
-            return await run_operation_scenario(self, out=Path(out), progress=progress)
+            return await run_operation_scenario(self, out=Path(out), progress=progress, live=live)
         from .runner import run_scenario
 
-        return await run_scenario(self, out=Path(out), jobs=jobs, executor=executor, progress=progress)
+        return await run_scenario(self, out=Path(out), jobs=jobs, executor=executor, progress=progress, live=live)
 
     def as_dict(self) -> dict:
         """JSON-friendly form, attached to every flight as scenario.json."""

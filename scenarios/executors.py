@@ -70,13 +70,17 @@ class LocalExecutor:
     """`jobs` concurrent flights in this event loop (2 suits a 2-core machine: the
     embedded SITL of each flight runs in its own process)."""
 
-    def __init__(self, jobs: int = 2):
+    def __init__(self, jobs: int = 2, live=None):
         self.jobs = jobs
+        self.live = live   # a flighttest.live LiveFeed every flight taps under /<its file stem>
 
     async def run(self, jobs: Sequence[FlightJob], events: Events) -> list[FlightOutcome]:
+        def tap(job):
+            return self.live.tap(f"/{job.file_stem}") if self.live is not None else None
+
         return await _run_in_slots(jobs, self.jobs, events,
                                    lambda job, i: run_job(job, instance=i, progress=events.progress,
-                                                          stream_share=1.0 / self.jobs))
+                                                          stream_share=1.0 / self.jobs, live=tap(job)))
 
 
 class FuturesExecutor:

@@ -101,11 +101,12 @@ ProgressFn = Callable[[str, str, Any], None]  # (job key, stage, detail)
 
 
 async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | None = None,
-                  stream_share: float = 1.0) -> FlightOutcome:
+                  stream_share: float = 1.0, live=None) -> FlightOutcome:
     """Plan, fly and summarise one flight; never raises for a failure of the flight
     or its planning (the outcome says what happened) so that other flights go on.
     `stream_share`: this flight's part of the process's telemetry intake (1/K for K
-    flights flown at once in one event loop; `flighttest.backends.sitl`)."""
+    flights flown at once in one event loop; `flighttest.backends.sitl`); `live` a
+    flighttest.live tap the recording is also streamed to."""
     started = time.monotonic()
     say = progress or (lambda key, stage, detail: None)
     stage, result = PLANNING, None
@@ -115,7 +116,7 @@ async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | N
         proxy, planned = await asyncio.to_thread(plan_job, job)
         stage = FLYING
         say(job.key, FLYING, None)
-        result = await fly_job(job, proxy, planned, instance=instance, stream_share=stream_share,
+        result = await fly_job(job, proxy, planned, instance=instance, stream_share=stream_share, live=live,
                                progress=lambda ev: say(job.key, FLYING, ev))
         stage = SUMMARISING
         say(job.key, SUMMARISING, None)
@@ -195,7 +196,8 @@ def _plan_facts(planned) -> dict:
             "max_alt_amsl_m": max(alts) if alts else None, "min_alt_amsl_m": min(alts) if alts else None}
 
 
-async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=None, stream_share: float = 1.0):
+async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=None, stream_share: float = 1.0,
+                  live=None):
     """Fly the planned mission on the job's SITL and record it (flighttest)."""
     spec, s = job.spec, job.sitl
     mission = planned.mission
@@ -227,7 +229,8 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
         return await fly_mission(mission, url=url, out=out, attachments=attachments, metadata=metadata,
                                  speedup=s.speedup, progress=progress, process_exit=url.process_exit,
                                  trees=proxy, body_radius_m=body_radius_m(s.backend, s.vehicle),
-                                 params=ParamRequest.from_file(Path(spec.params_file)) if spec.params_file else None)
+                                 params=ParamRequest.from_file(Path(spec.params_file)) if spec.params_file else None,
+                                 live=live)
 
 
 def summarise_job(job: FlightJob, proxy, mcap_path) -> tuple[Any, dict]:

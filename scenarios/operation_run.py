@@ -60,7 +60,7 @@ def plan_operation(scenario: Scenario):
 
 
 async def run_operation_scenario(scenario: Scenario, *, out: Path = Path("runs"),
-                                 progress: bool = True) -> RunResult:
+                                 progress: bool = True, live=None) -> RunResult:
     """Plan, split, fly, review and judge the operation into a run folder."""
     await preflight(scenario)
     run_dir = make_run_dir(Path(out), scenario.name)
@@ -87,7 +87,7 @@ async def run_operation_scenario(scenario: Scenario, *, out: Path = Path("runs")
             thresholds=Thresholds(scenario.operation.separation_horizontal_m,
                                   scenario.operation.separation_vertical_m),
             progress=display.progress if display else None, say=display.say if display else None,
-            name=scenario.name, gcs=s.gcs)
+            name=scenario.name, gcs=s.gcs, live=live)
     review = await asyncio.to_thread(review_operation, run_dir)
     outcomes = _outcomes(scenario, review, proxy, time.monotonic() - started)
     verdicts = [(o, tuple(judge(o, outcomes, (*scenario.criteria, *scenario.flights[0].criteria))))

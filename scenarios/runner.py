@@ -159,14 +159,20 @@ async def preflight(scenario: Scenario) -> None:
 
 
 async def run_scenario(scenario: Scenario, *, out: Path = Path("runs"), jobs: int = 2, executor=None,
-                       progress: bool = True) -> RunResult:
+                       progress: bool = True, live=None) -> RunResult:
     """Fly the scenario and write its run folder; `RunResult.passed` says whether
-    every flight met every criterion (the CLI exits non-zero otherwise)."""
+    every flight met every criterion (the CLI exits non-zero otherwise). `live` (a
+    flighttest.live LiveFeed): each flight streamed under /<its file stem>, with the
+    local executor only (a worker process has no way to this process's viewer)."""
+    executor = executor or LocalExecutor(concurrency(scenario, jobs))
+    if live is not None:
+        if not isinstance(executor, LocalExecutor):
+            raise ScenarioError("--live streams the flights flown in this process: use --executor local")
+        executor.live = live
     await preflight(scenario)
     run_dir = make_run_dir(Path(out), scenario.name)
     (run_dir / "scenario.json").write_text(json.dumps(scenario.as_dict(), indent=1))
     todo = flight_jobs(scenario, run_dir)
-    executor = executor or LocalExecutor(concurrency(scenario, jobs))
     if isinstance(executor, LocalExecutor):   # its flights share this event loop's threads
         provide_threads(executor.jobs)
     with RunProgress(scenario.name, len(todo), live=None if progress else False) as shown:
