@@ -458,7 +458,7 @@ def run_fly(args: argparse.Namespace) -> int:
             result = interrupts.run(fly())
     except interrupts.Interrupted:
         if out.exists():
-            console.print(f"recording: {out}", highlight=False)
+            console.print(f"recording: {out}{_nothing_recorded(out)}", highlight=False)
         raise
     finally:
         if feed is not None:
@@ -471,6 +471,19 @@ def run_fly(args: argparse.Namespace) -> int:
         rows.append(("simulator log", str(log)))
     Console().print(summary_table(rows, title=f"flight {mission.name}"))
     return 0 if result.status == "completed" else 1
+
+
+def _nothing_recorded(out: Path) -> str:
+    """" — why nothing was recorded" for a recording stopped before the autopilot answered."""
+    from .recorder import read_recording
+
+    try:
+        recording = read_recording(out)
+    except Exception:   # a recording cut short is still the recording: its path is said as it is
+        return ""
+    if any(recording.messages.values()):
+        return ""
+    return f" — {recording.metadata.get('outcome', {}).get('reason', 'nothing was recorded: no autopilot answered')}"
 
 
 def _numbers(text: str | None, option: str, count: int, kind=float) -> list | None:

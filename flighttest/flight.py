@@ -45,7 +45,7 @@ from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .foxglove import FoxgloveView
 from .mission_items import MissionItems, mission_items, plan_attachment
-from .geofence import FenceWatch, fence_items
+from .geofence import FenceWatch, describe_fence, fence_items
 from .obstacles import DEFAULT_BODY_RADIUS_M, TrackWatch
 from .param_sync import ParamRequest, firmware_version, read_all, record, set_all
 from .phase import TURN_S, flight_phase, ground_m, leg_m, remaining
@@ -191,7 +191,7 @@ class _Story:
         self._watched_wall = 0.0                   # when watch_link last ran (wall)
         self.step_under_way = "connected"
         self.trees = trees                         # the map's polyhedra, watched along the track
-        self.fence = FenceWatch(mission) if mission.fence else None
+        self.fence = FenceWatch(mission) if mission.fence or mission.zones else None
         self.flown_m = 0.0                         # along the reported track, in the air
         self._last_fix: tuple[float, float, float] | None = None
         self._been_airborne = False
@@ -280,13 +280,13 @@ class _Story:
                 notes.append(f"could not set {name}: {_refusal(exc)}")
         await self.mission_raw.upload_mission([item.to_mavsdk() for item in self.items.items])
         self.state.mission_total = self.items.total
-        if self.mission.fence:  # after the mission: an autopilot may check the mission against it
+        if self.mission.fence or self.mission.zones:  # after the mission: an autopilot may check it against them
             await self.mission_raw.upload_geofence(fence_items(self.mission))
             for name, value in self.adapter.fence_enable:
                 await self.param.set_param_int(name, int(value))
                 if name in self.params_now:
                     self.params_now[name] = ParamValue(float(int(value)), True)
-            notes.append(f"geofence: {len(self.mission.fence)}-vertex inclusion polygon")
+            notes.append(describe_fence(self.mission))
         self.upload_detail = "; ".join(notes)
 
     async def arm(self) -> None:
@@ -684,6 +684,8 @@ async def fly_mission(mission: Mission, *, url: str, out: Path, autopilot: str |
     except asyncio.CancelledError as cancelled:
         if not recorder.closed:
             status, reason = "aborted", _aborted_reason(cancelled)
+            if story is None:   # no autopilot had answered: say so rather than leave an empty file unexplained
+                reason += f" while connecting to {url}: nothing was recorded"
         raise
     except Exception as exc:
         if not recorder.closed:

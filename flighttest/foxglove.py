@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from planner.geodesy import geodetic_to_enu, point_to_enu
+from planner.geozones import outline_lat_lon
 from planner.mission import Mission
 from planner.proxy import GeoOrigin, ProxyMap
 from planner.terrain import ground_amsl
@@ -162,6 +163,12 @@ def route_geojson(mission: Mission) -> dict:
         ring.append(ring[0])
         features.append({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [ring]},
                          "properties": {"name": "geofence", "style": {"color": "#e63333", "fill": False}}})
+    for zone in mission.zones:
+        ring = [[lon, lat] for lat, lon in outline_lat_lon(zone)]
+        style = {"color": "#e63333", "fill": False} if zone.inclusion else {"color": "#960040", "fill": True,
+                                                                              "fillOpacity": 0.25}
+        features.append({"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [ring]},
+                         "properties": {"name": zone.describe(), "style": style}})
     return {"geojson": json.dumps({"type": "FeatureCollection", "features": features})}
 
 

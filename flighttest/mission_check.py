@@ -41,7 +41,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
-from shapely.geometry import Point, Polygon
+from shapely.geometry import LineString, Point, Polygon
 from shapely.validation import explain_validity
 
 from planner.missionfile import (DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW,
@@ -50,6 +50,7 @@ from planner.missionfile import (DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_GIMBAL_
                                  NAV_TAKEOFF, NAV_WAYPOINT, VIDEO_START_CAPTURE, VIDEO_STOP_CAPTURE, FileItem,
                                  MissionError, MissionFile, mission_file_of)
 from planner.geodesy import geodetic_to_enu
+from planner.geozones import Zone, allowed
 from planner.mission import Mission
 from planner.proxy import GeoOrigin
 
@@ -348,6 +349,42 @@ def _fence_problems(file: MissionFile) -> Iterator[str]:
                    "the mission's geofence")
 
 
+def _zone_problems(file: MissionFile) -> Iterator[str]:
+    """No position and no leg between two (home first and last, as the return flies)
+    may enter a no-fly zone or leave the inclusion zones (planner.geozones' rule; the
+    mission's own fence polygon counts as one of them)."""
+    if not file.zones:
+        return
+    origin = GeoOrigin(file.home[0], file.home[1], 0.0)
+    zones = [*((Zone(True, polygon=file.fence, label="geoFence.polygons[0]"),) if file.fence else ()), *file.zones]
+    shapes = []
+    for zone in zones:
+        shape = zone.shape(origin)
+        if not shape.is_valid or shape.area <= 0.0:
+            yield f"{zone.describe()}: the polygon is not simple ({explain_validity(shape)})"
+            return
+        shapes.append((zone, shape))
+    places = [("home position", file.home[0], file.home[1])]
+    places += [(f"item {item.number} ({command_label(item.command)})", item.params[4], item.params[5])
+               for item in file.items if COMMANDS.get(item.command) is not None
+               and COMMANDS[item.command].positioned and _real(item.params[4]) and _real(item.params[5])
+               and not (item.params[4] == 0.0 and item.params[5] == 0.0)]
+    points = [(label, Point(geodetic_to_enu(origin, [[lat, lon, 0.0]])[0, :2]), lat, lon) for label, lat, lon in places]
+    for label, point, lat, lon in points:
+        zone = allowed(shapes, point)
+        if zone is not None:
+            where = "inside" if not zone.inclusion else "outside every inclusion zone, e.g."
+            yield f"{label}: position ({float(lat):.7f}, {float(lon):.7f}) is {where} {zone.describe()}"
+    route = points + points[:1]   # back home at the end
+    for (a, pa, *_), (b, pb, *_) in zip(route, route[1:]):
+        if pa.equals(pb):
+            continue
+        zone = allowed(shapes, LineString([pa, pb]))
+        if zone is not None:
+            how = "crosses" if not zone.inclusion else "leaves the inclusion zones, e.g."
+            yield f"the leg from {a} to {b} {how} {zone.describe()}"
+
+
 def mission_problems(file: MissionFile, limits: FlightLimits = FlightLimits()) -> Iterator[str]:
     """Every reason not to fly `file`, in file order, each naming the item and field."""
     most, who = limits.capacity
@@ -360,6 +397,8 @@ def mission_problems(file: MissionFile, limits: FlightLimits = FlightLimits()) -
         for problem in _item_problems(item, file, limits, band):
             yield f"{file.source}: item {item.number} ({command_label(item.command)}): {problem}"
     for problem in _fence_problems(file):
+        yield f"{file.source}: {problem}"
+    for problem in _zone_problems(file):
         yield f"{file.source}: {problem}"
 
 

@@ -482,6 +482,10 @@ def read_flight(path: str | Path) -> FlightLog:
                            f"messages up to vehicle time {end:.1f} s — metrics cover only that part "
                            f"(`flighttest repair {path.name}` writes it out complete and indexed)")
     if not any(len(by_topic.get(topic, ())) for topic in KNOWN_TOPICS) and "flight" not in scan.metadata:
+        outcome = scan.metadata.get("outcome")
+        if outcome:   # our recorder, stopped before the autopilot answered
+            raise LogError(f"{path}: no flight recorded: {outcome.get('status', '?')}: {outcome.get('reason', '')}"
+                           .rstrip(": "))
         found = sorted(by_topic) or "no channels"
         raise LogError(f"{path}: not a flighttest recording: no message on any flighttest topic and no "
                        f"'flight' metadata (found {found}; docs/mcap-format.md)")

@@ -11,6 +11,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from planner.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.geozones import outline, outline_lat_lon
 from planner.mission import Mission
 from planner.missionfile import mission_origin
 from planner.plan_figure import MAX_LABELS, route_amsl, route_xyz
@@ -18,7 +19,7 @@ from planner.proxy import GeoOrigin, ProxyMap
 
 from .terrain_frame import draped
 
-ROUTE_RGB, LAUNCH_RGB, FENCE_RGB = (70, 70, 70), (255, 140, 0), (220, 30, 30)
+ROUTE_RGB, LAUNCH_RGB, FENCE_RGB, NOFLY_RGB = (70, 70, 70), (255, 140, 0), (220, 30, 30), (150, 0, 60)
 SHOWN_LABELS = 20   # waypoint labels drawn in 3D; a bigger plan's show on hover, where they do not overlap
 LIMITS = (("z_min", (31, 119, 180)), ("z_max", (148, 103, 189)), ("ceiling_agl", (214, 39, 40)))
 
@@ -73,6 +74,16 @@ def log_plan(rec: rr.RecordingStream, mission: Mission, proxy: ProxyMap | None) 
                                                                  (*mission.fence, mission.fence[0])]],
                                                        colors=[FENCE_RGB], radii=rr.Radius.ui_points(2.0)),
                 static=True)
+    for i, zone in enumerate(mission.zones):   # no-fly zones (and further inclusion zones)
+        kind = "inclusion" if zone.inclusion else "nofly"
+        flat = outline(zone, origin)
+        ring = np.column_stack([flat, np.zeros(len(flat))])
+        colour = FENCE_RGB if zone.inclusion else NOFLY_RGB
+        rec.log(f"world/plan/{kind}/{i}", rr.LineStrips3D([ring if proxy is None else draped(proxy, ring)],
+                                                          colors=[colour], radii=[0.3], labels=[zone.describe()]),
+                static=True)
+        rec.log(f"geo/plan/{kind}/{i}", rr.GeoLineStrings(lat_lon=[outline_lat_lon(zone)], colors=[colour],
+                                                          radii=rr.Radius.ui_points(3.0)), static=True)
     lla = enu_to_geodetic(origin, route)
     rec.log("geo/plan/route", rr.GeoLineStrings(lat_lon=[lla[:, :2]], colors=[ROUTE_RGB],
                                                 radii=rr.Radius.ui_points(2.0)), static=True)

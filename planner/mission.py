@@ -9,6 +9,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 from .camera import Camera, Capture
+from .geozones import Zone
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,8 @@ class Mission:
     `takeoff_alt_agl`, visit `waypoints` in order at `cruise_speed_ms`, then `end`
     ("rtl" returns to launch and lands, "land" lands at the last waypoint). `fence` is
     the inclusion geofence polygon the mission stays inside, (lat, lon) vertices, ()
-    for none. `camera` is the camera flown (None: not recorded) and `capture` what it
+    for none; `zones` the geofence's other shapes (planner.geozones: no-fly zones,
+    circles, further inclusions), uploaded, checked and watched with it. `camera` is the camera flown (None: not recorded) and `capture` what it
     does (planner/camera.py Capture: video, photo, distance or none)."""
 
     name: str
@@ -49,6 +51,7 @@ class Mission:
     end: str = "rtl"
     meta: dict = field(default_factory=dict)
     fence: tuple[tuple[float, float], ...] = ()
+    zones: tuple[Zone, ...] = ()
     camera: Camera | None = None
     capture: Capture = Capture()
 

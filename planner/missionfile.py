@@ -43,6 +43,7 @@ from shapely.geometry import Point, Polygon
 
 from .camera import Capture, camera_from_record, camera_record
 from .geodesy import geodetic_to_enu
+from .geozones import Zone
 from .jsontext import JsonTextError, parse_json, read_text_bounded
 from .mission import Mission, Waypoint
 from .proxy import GeoOrigin
@@ -93,6 +94,7 @@ class MissionFile:
     items: tuple[FileItem, ...]
     custom: dict = field(default_factory=dict)
     fence: tuple[tuple[float, float], ...] = ()   # a .plan's inclusion geofence polygon (lat, lon)
+    zones: tuple[Zone, ...] = ()   # its other geofence shapes: no-fly zones, circles (planner.geozones)
 
 
 # ----------------------------------------------------------------------------- items
@@ -215,8 +217,19 @@ def mission_from_file(file: MissionFile) -> Mission:
     return Mission(name=custom.get("name", file.name), algorithm=custom.get("algorithm", ""),
                    launch_lat_deg=home[0], launch_lon_deg=home[1], launch_amsl_m=home[2],
                    takeoff_alt_agl=takeoff_agl, waypoints=tuple(waypoints), cruise_speed_ms=speed, end=end,
-                   meta=custom.get("meta", {}), fence=file.fence, camera=camera,
+                   meta=custom.get("meta", {}), fence=file.fence, zones=file.zones, camera=camera,
                    capture=Capture(mode, spacing if mode == "distance" else 0.0))
+
+
+def geofence_document(mission: Mission) -> dict:
+    """A .plan's `geoFence`: polygons and circles of [lat, lon], inclusion or not."""
+    polygons = [{"inclusion": True, "polygon": [[lat, lon] for lat, lon in mission.fence], "version": 1}] \
+        if mission.fence else []
+    polygons += [{"inclusion": z.inclusion, "polygon": [[lat, lon] for lat, lon in z.polygon], "version": 1}
+                 for z in mission.zones if z.circle is None]
+    circles = [{"inclusion": z.inclusion, "circle": {"center": [z.circle[0], z.circle[1]], "radius": z.circle[2]},
+                "version": 1} for z in mission.zones if z.circle is not None]
+    return {"circles": circles, "polygons": polygons, "version": 2}
 
 
 def mission_file_of(mission: Mission) -> MissionFile:
@@ -227,7 +240,7 @@ def mission_file_of(mission: Mission) -> MissionFile:
                   for i, item in enumerate(mission_items(mission)))
     return MissionFile(source=f"mission {mission.name!r}", name=mission.name,
                        home=(mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m),
-                       items=items, custom={"meta": mission.meta}, fence=mission.fence)
+                       items=items, custom={"meta": mission.meta}, fence=mission.fence, zones=mission.zones)
 
 
 def mission_origin(mission: Mission) -> GeoOrigin:
@@ -269,10 +282,8 @@ def plan_document(mission: Mission, *, firmware_type: int = FIRMWARE_PX4) -> dic
                     "cruiseSpeed": mission.cruise_speed_ms, "hoverSpeed": mission.cruise_speed_ms,
                     "plannedHomePosition": [mission.launch_lat_deg, mission.launch_lon_deg, mission.launch_amsl_m],
                     "items": simple},
-        # QGroundControl's geofence: an inclusion polygon of [lat, lon] vertices.
-        "geoFence": {"circles": [], "version": 2, "polygons": [
-            {"inclusion": True, "polygon": [[lat, lon] for lat, lon in mission.fence], "version": 1}]
-            if mission.fence else []},
+        # QGroundControl's geofence: the mission's inclusion polygon, then its other zones.
+        "geoFence": geofence_document(mission),
         "rallyPoints": {"points": [], "version": 2},
         CUSTOM_KEY: {"version": 1, "name": mission.name, "algorithm": mission.algorithm,
                      "takeoff_alt_agl": mission.takeoff_alt_agl,
@@ -322,28 +333,57 @@ def _plan_file(text: str, source: str) -> MissionFile:
     items = tuple(_plan_item(entry, i + 1, f"mission.items[{i}]", source) for i, entry in enumerate(raw))
     custom = doc.get(CUSTOM_KEY) if isinstance(doc.get(CUSTOM_KEY), dict) else {}
     return MissionFile(source=source, name=Path(source).stem, home=tuple(float(v) for v in home),
-                       items=items, custom=custom, fence=_inclusion_fence(doc.get("geoFence"), source))
+                       items=items, custom=custom, **dict(zip(("fence", "zones"), _geofence(doc.get("geoFence"), source))))
 
 
-def _inclusion_fence(doc, source: str) -> tuple[tuple[float, float], ...]:
-    """The first inclusion polygon of a .plan's geoFence, () when it has none."""
+def _geofence(doc, source: str) -> tuple[tuple[tuple[float, float], ...], tuple[Zone, ...]]:
+    """A .plan's geoFence: its first inclusion polygon (the mission's own fence, as the
+    planner writes it) and every other polygon and circle, inclusion or exclusion
+    (planner.geozones), each checked and labelled by its place in the file."""
     if doc is None:
-        return ()
-    polygons = doc.get("polygons", []) if isinstance(doc, dict) else None
-    if not isinstance(polygons, list):
-        raise MissionError(f"{source}: geoFence.polygons: expected a list")
+        return (), ()
+    if not isinstance(doc, dict):
+        raise MissionError(f"{source}: geoFence: expected an object with polygons and circles")
+    polygons, circles = doc.get("polygons", []), doc.get("circles", [])
+    for key, value in (("polygons", polygons), ("circles", circles)):
+        if not isinstance(value, list):
+            raise MissionError(f"{source}: geoFence.{key}: expected a list")
+    fence, zones = (), []
     for i, entry in enumerate(polygons):
-        where = f"{source}: geoFence.polygons[{i}]"
+        where = f"geoFence.polygons[{i}]"
         if not isinstance(entry, dict) or not isinstance(entry.get("polygon"), list):
-            raise MissionError(f"{where}: expected an object with a polygon of [lat, lon] vertices")
+            raise MissionError(f"{source}: {where}: expected an object with a polygon of [lat, lon] vertices")
         vertices = entry["polygon"]
         if not (len(vertices) >= 3 and all(isinstance(v, list) and len(v) == 2 and all(_is_number(x) for x in v)
                                            and abs(v[0]) <= 90 and abs(v[1]) <= 180 for v in vertices)):
-            raise MissionError(f"{where}.polygon: expected 3 or more [lat, lon] vertices within -90..90, "
+            raise MissionError(f"{source}: {where}.polygon: expected 3 or more [lat, lon] vertices within -90..90, "
                                "-180..180")
-        if entry.get("inclusion", True) is True:
-            return tuple((float(v[0]), float(v[1])) for v in vertices)
-    return ()
+        inclusion = _inclusion(entry, where, source)
+        ring = tuple((float(v[0]), float(v[1])) for v in vertices)
+        if inclusion and not fence:
+            fence = ring
+        else:
+            zones.append(Zone(inclusion, polygon=ring, label=where))
+    for i, entry in enumerate(circles):
+        where = f"geoFence.circles[{i}]"
+        circle = entry.get("circle") if isinstance(entry, dict) else None
+        center = circle.get("center") if isinstance(circle, dict) else None
+        radius = circle.get("radius") if isinstance(circle, dict) else None
+        if not (isinstance(center, list) and len(center) == 2 and all(_is_number(x) for x in center)
+                and abs(center[0]) <= 90 and abs(center[1]) <= 180):
+            raise MissionError(f"{source}: {where}.circle.center: expected [lat, lon] within -90..90, -180..180")
+        if not (_is_number(radius) and 0 < radius <= 1e6):
+            raise MissionError(f"{source}: {where}.circle.radius: expected metres in (0, 1e6], got {radius!r}")
+        zones.append(Zone(_inclusion(entry, where, source), circle=(float(center[0]), float(center[1]),
+                                                                    float(radius)), label=where))
+    return fence, tuple(zones)
+
+
+def _inclusion(entry: dict, where: str, source: str) -> bool:
+    value = entry.get("inclusion", True)
+    if not isinstance(value, bool):
+        raise MissionError(f"{source}: {where}.inclusion: expected true or false, got {value!r}")
+    return value
 
 
 def _plan_item(entry, number: int, where: str, source: str) -> FileItem:

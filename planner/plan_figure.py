@@ -11,6 +11,7 @@ import numpy as np
 
 from .constraints import Constraints
 from .geodesy import geodetic_to_enu
+from .geozones import outline
 from .mission import Mission
 from .proxy import GeoOrigin, ProxyMap
 from .terrain import height_at
@@ -67,6 +68,13 @@ def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path:
         fence = geodetic_to_enu(proxy.origin, [[lat, lon, proxy.origin.ground_amsl_m] for lat, lon in mission.fence])
         fence = np.vstack([fence[:, :2], fence[:1, :2]])
         top.plot(fence[:, 0], fence[:, 1], color="tab:red", lw=1.0, ls="--", label="geofence", zorder=2)
+    for i, zone in enumerate(mission.zones):   # no-fly zones hatched, further inclusions dashed
+        ring = outline(zone, proxy.origin)
+        if zone.inclusion:
+            top.plot(ring[:, 0], ring[:, 1], color="tab:red", lw=1.0, ls="--", zorder=2)
+        else:
+            top.fill(ring[:, 0], ring[:, 1], facecolor=(0.85, 0.1, 0.1, 0.18), edgecolor="tab:red", hatch="//",
+                     lw=1.2, zorder=2, label="no-fly zone" if not any(not z.inclusion for z in mission.zones[:i]) else None)
     top.plot(route[:, 0], route[:, 1], color="0.25", lw=1.0, label="route", zorder=3)
     # The scale spans the altitude window at least: a plan flown at one altitude gets no
     # degenerate colour bar.

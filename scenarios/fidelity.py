@@ -291,6 +291,8 @@ def run_fidelity(request: FidelityRequest) -> int:
         results = []
         if reference is not None:
             results.append(await fly_target(reference, mission, home, reference_path, console))
+            if results[0].vehicle_time_s <= 0.0:   # never connected or never flew: nothing to compare
+                return results
         # The candidate speaks as the reference autopilot did, unless told otherwise.
         nonlocal ref_params
         flown = read_flight(reference_path)
@@ -309,6 +311,11 @@ def run_fidelity(request: FidelityRequest) -> int:
         return results
 
     results = interrupts.run(fly_all())   # SIGTERM/SIGHUP stop it as Ctrl-C does
+    if reference is not None and results[0].vehicle_time_s <= 0.0:
+        print(f"flighttest fidelity: the reference autopilot ({reference.description}) did not fly the mission: "
+              f"{results[0].reason or results[0].status}; nothing was compared (its recording: {reference_path})",
+              file=sys.stderr)
+        return 1
     reference_log, candidate_log = read_flight(reference_path), read_flight(out_dir / "candidate.mcap")
     report = compare(reference_log, candidate_log,
                      reference_params=ref_params.values if ref_params is not None else None)

@@ -223,3 +223,19 @@ def test_options_that_do_not_fit(tmp_path, capsys):
                                              "--speedup", "0")
     path = write_flight(tmp_path / "f.mcap", leg_flight())
     assert "a recording is already the reference" in _fails(capsys, path, "--against", "embedded:generic-quad")
+
+
+def test_a_reference_autopilot_that_does_not_answer_is_named_as_the_cause(tmp_path, capsys):
+    """Issue 23.7: nothing at the --against URL is the flight's failure (exit 1, as `fly`),
+    said as such, not a complaint about the empty reference.mcap it left."""
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]   # closed again: nobody listens there
+    write_plan(square_mission(), tmp_path / "m.plan")
+    code = main(["fidelity", str(tmp_path / "m.plan"), "--against", f"tcpout://127.0.0.1:{port}",
+                 "--out", str(tmp_path / "f")])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert f"the reference autopilot (tcpout://127.0.0.1:{port}" in err and "did not fly the mission: connect:" in err
+    assert "not a flighttest recording" not in err and not (tmp_path / "f" / "candidate.mcap").exists()

@@ -13,7 +13,7 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from flight_fixtures import MEADOWBROOK, local_mission
 from flighttest.backends import sitl
 from flighttest.flight import fly_mission
-from flighttest.geofence import NAV_FENCE_POLYGON_VERTEX_INCLUSION, fence_items
+from flighttest.geofence import POLYGON_INCLUSION, fence_items
 from flighttest.recorder import read_recording
 from flighttest.sim.frame import LocalFrame
 from planner.geodesy import enu_to_geodetic
@@ -46,7 +46,7 @@ def test_fence_items_carry_the_polygon_as_mavlink_does():
     mission = fenced([[0, 0, 10]])
     items = fence_items(mission)
     assert len(items) == len(U_FENCE)
-    assert {i.command for i in items} == {NAV_FENCE_POLYGON_VERTEX_INCLUSION}
+    assert {i.command for i in items} == {POLYGON_INCLUSION}
     assert {i.mission_type for i in items} == {1} and {i.param1 for i in items} == {float(len(U_FENCE))}
     assert [(i.x, i.y) for i in items] == [(round(a * 1e7), round(b * 1e7)) for a, b in mission.fence]
     assert fence_items(dataclasses.replace(mission, fence=())) == []
@@ -90,7 +90,7 @@ async def test_a_leg_across_the_notch_breaches_the_fence_px4_holds_and_the_fligh
     assert 0.0 <= breach["outside_m"] < 1.0
     texts = [t["message"] for t in read_recording(out).topic("/vehicle/status_text")]
     assert "Geofence violation, holding" in texts
-    assert "geofence: 8-vertex inclusion polygon" in events(out, "uploaded")[0]["detail"]
+    assert "geofence: 1 inclusion polygon" in events(out, "uploaded")[0]["detail"]
     # As real PX4 v1.16 did (tests/data/reference/README.md): the harness's RTL is taken back
     # to Hold while still outside; the harness then lands it there instead of waiting it out.
     commanded = [e["detail"] for e in events(out, "failsafe")]

@@ -47,3 +47,29 @@ def test_a_second_ctrl_c_while_ending_is_still_one_line(tmp_path):
     out, err = proc.communicate(timeout=180)
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err
+
+
+def test_a_signal_while_connecting_says_nothing_was_recorded_and_why(tmp_path):
+    """Issue 23.9: stopped before any autopilot answered, fly says so; the recording it
+    leaves holds that outcome, which report gives as the reason there is no flight."""
+    import socket
+    subprocess.run([sys.executable, "-m", "flighttest.cli", "plan", "--generate", "montecarlo:1", "--algorithm",
+                    "lawn70", "--alpha", "46", "--z-min", "25", "--z-max", "40", "--out", str(tmp_path / "m.plan")],
+                   check=True, capture_output=True, cwd=tmp_path)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]   # nobody there: fly waits for a heartbeat
+    proc = _cli("fly", tmp_path / "m.plan", "--sitl", f"tcpout://127.0.0.1:{port}", "--out", tmp_path / "c.mcap",
+                cwd=tmp_path)
+    deadline = time.monotonic() + 60
+    while not (tmp_path / "c.mcap").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "Traceback" not in err, err
+    assert f"while connecting to tcpout://127.0.0.1:{port}: nothing was recorded" in " ".join(err.split())
+    report = subprocess.run([sys.executable, "-m", "flighttest.cli", "report", str(tmp_path / "c.mcap")],
+                            capture_output=True, text=True, cwd=tmp_path)
+    assert report.returncode == 2 and "no flight recorded: aborted: interrupted by SIGINT while connecting" in \
+        " ".join(report.stderr.split())
