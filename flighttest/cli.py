@@ -26,6 +26,7 @@ except ValueError:   # imported outside the main thread: signals are not this th
     _BEFORE = {}
 
 import argparse  # noqa: E402
+import errno  # noqa: E402
 import os  # noqa: E402
 import tempfile  # noqa: E402
 import traceback  # noqa: E402
@@ -81,6 +82,10 @@ def _ended_by(exc: BaseException, command: str) -> int:
     if isinstance(exc, user_errors()):
         print(f"flighttest {command}: error: {exc}", file=sys.stderr)
         return 2
+    if isinstance(exc, OSError) and exc.errno in UNWRITABLE:   # where the user asked us to write
+        where = exc.filename or "an output"
+        print(f"flighttest {command}: error: cannot write {where}: {exc.strerror}", file=sys.stderr)
+        return 2
     if not isinstance(exc, Exception):
         raise exc
     log = internal_error_log(command)  # a bug of ours: one line here, the traceback in a log
@@ -88,6 +93,12 @@ def _ended_by(exc: BaseException, command: str) -> int:
     print(f"flighttest {command}: internal error: {type(exc).__name__}: {what} (traceback in {log})",
           file=sys.stderr)
     return 3
+
+
+# A file system that refuses an output (full, read-only, a name too long, a folder in the
+# way) is bad input, exit 2, not a bug of ours.
+UNWRITABLE = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.ENAMETOOLONG, errno.EISDIR, errno.EACCES, errno.EPERM,
+              errno.ENOTDIR}
 
 
 def user_errors() -> tuple[type[BaseException], ...]:

@@ -349,11 +349,13 @@ def writable_output(path: Path) -> Path:
                 raise PermissionError(13, "Permission denied")
             return path
         existed = path.exists()
-        with open(path, "ab") as probe:
-            probe.write(b"\0")
-            probe.flush()
-        if not existed:
-            path.unlink()
+        try:
+            with open(path, "ab") as probe:
+                probe.write(b"\0")
+                probe.flush()
+        finally:   # the probe's file goes, written or not (a full disk left it at 0 bytes)
+            if not existed:
+                path.unlink(missing_ok=True)
     except OSError as exc:
         raise FlyInputError(f"--out {path}: cannot write: {exc.strerror or exc}") from None
     return path

@@ -352,12 +352,15 @@ class _Story:
                                lon_deg=breach.lon_deg, outside_m=breach.outside_m)
 
     def violation(self) -> str | None:
-        """Why the flight failed, once: the vehicle flew into a tree or out of its fence.
+        """Why the flight failed, once: the recording could not be written any more, or
+        the vehicle flew into a tree or out of its fence.
         Once the flight has failed for another reason (making safe), a violation is only
         recorded: the vehicle is followed down all the same."""
         if self._violation_told or self.making_safe:
             return None
-        if self.trees is not None and self.trees.collision is not None:
+        if self.tel.recording_failure:   # the flight goes unrecorded from here: bring it home
+            why = self.tel.recording_failure
+        elif self.trees is not None and self.trees.collision is not None:
             why = f"collision: the vehicle {self.trees.collision.describe()}"
         elif self.fence is not None and self.fence.breach is not None:
             why = f"geofence breach: the vehicle {self.fence.breach.describe()}"

@@ -7,10 +7,16 @@ timeline and vehicle time stays exact (every payload's `t`). `publish_time` is t
 station's wall clock. Chunks are small and flushed at least every `flush_interval_s` of
 wall time, so a recorder that is killed leaves a file readable message by message up to
 its last chunk.
+
+A write the file system refuses (a full disk, a lost mount) stops the recording there:
+`failure` says when and why, nothing more is written (what reached the disk stays
+readable up to its last chunk), and the flight makes that a fault of its own
+(flighttest.flight: "recording stopped at t = ... s").
 """
 from __future__ import annotations
 
 import json
+import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,6 +67,8 @@ class Recorder:
         self.closed = False
         self.counts: dict[str, int] = {topic: 0 for topic in TOPICS}
         self.utc_at_zero_ns: int | None = None   # UTC of vehicle time 0, from the first sample
+        self.failure: str | None = None   # why the recording stopped early ("recording stopped at t = ...")
+        self._last_t_s = 0.0
         self._view = view
         self._live = live
 
@@ -69,19 +77,28 @@ class Recorder:
 
         A message older than the channel's last one is dropped (channels stay ordered);
         returns whether it was written."""
-        if self.closed:
+        if self.closed or self.failure:
             return False
         vehicle_ns = int(round(t_s * 1e9))
-        if self.utc_at_zero_ns is None:
-            self._start_clock(vehicle_ns)
-        if not self._add(topic, vehicle_ns, payload):
+        try:
+            if self.utc_at_zero_ns is None:
+                self._start_clock(vehicle_ns)
+            if not self._add(topic, vehicle_ns, payload):
+                return False
+            if self._view is not None:
+                for derived, body in self._view.derive(topic, payload):
+                    self._add(derived, vehicle_ns, body)
+            if time.monotonic() - self._last_flush >= self._flush_interval_s:
+                self.flush()
+        except OSError as exc:
+            self._fail(exc)
             return False
-        if self._view is not None:
-            for derived, body in self._view.derive(topic, payload):
-                self._add(derived, vehicle_ns, body)
-        if time.monotonic() - self._last_flush >= self._flush_interval_s:
-            self.flush()
+        self._last_t_s = max(self._last_t_s, t_s)
         return True
+
+    def _fail(self, exc: OSError) -> None:
+        if self.failure is None:
+            self.failure = f"recording stopped at t = {self._last_t_s:.1f} s: {exc.strerror or exc} ({self.path})"
 
     def _start_clock(self, vehicle_ns: int) -> None:
         self.utc_at_zero_ns = time.time_ns() - vehicle_ns
@@ -113,14 +130,23 @@ class Recorder:
         self._last_flush = time.monotonic()
 
     def attach(self, name: str, data: bytes, media_type: str = "application/json") -> None:
+        if self.failure:
+            return
         now = time.time_ns()
-        self._writer.add_attachment(create_time=now, log_time=now, name=name,
-                                    media_type=media_type, data=data)
-        self.flush()
+        try:
+            self._writer.add_attachment(create_time=now, log_time=now, name=name, media_type=media_type, data=data)
+            self.flush()
+        except OSError as exc:
+            self._fail(exc)
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
-        self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
-        self.flush()
+        if self.failure:
+            return
+        try:
+            self._writer.add_metadata(name, {k: str(v) for k, v in data.items()})
+            self.flush()
+        except OSError as exc:
+            self._fail(exc)
 
     def close(self, outcome: dict[str, str] | None = None) -> None:
         if self.closed:
@@ -129,8 +155,15 @@ class Recorder:
             self.metadata("live", self._live.snapshot().record())
         if outcome is not None:
             self.metadata("outcome", outcome)
-        self._writer.finish()
-        self._file.close()
+        if not self.failure:
+            try:
+                self._writer.finish()
+            except OSError as exc:   # the summary section did not fit: the chunks before it stand
+                self._fail(exc)
+        try:
+            self._file.close()
+        except OSError as exc:
+            self._fail(exc)
         self.closed = True
 
     def __enter__(self) -> "Recorder":
@@ -185,8 +218,8 @@ def read_recording(path: Path) -> Recording:
                     attachments[record.name] = record.data
                 elif isinstance(record, Metadata):
                     metadata[record.name] = dict(record.metadata)
-        except EndOfFile:
-            pass  # truncated: the recorder was killed after its last flush
+        except (EndOfFile, struct.error, ValueError):
+            pass  # truncated: the recorder was killed (or the disk filled) part way through a record
     return Recording(
         messages={t: tuple(m) for t, m in messages.items()},
         log_times_ns={t: tuple(v) for t, v in times.items()},

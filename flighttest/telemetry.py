@@ -252,6 +252,11 @@ class Telemetry:
         """Wait until the state changes or `timeout_s` (wall) passes."""
         await _wait_event(self._changed, timeout_s)
 
+    @property
+    def recording_failure(self) -> str | None:
+        """Why the recording stopped early (a full disk), None while it is written."""
+        return self._recorder.failure
+
     def event(self, name: str, detail: str = "", **fields) -> None:
         """Record a step of the flight story on /flight/event at the current vehicle time
         (`fields`: an event's own extra fields, e.g. a telemetry_gap's channel)."""

@@ -188,6 +188,7 @@ def _report_with(args: argparse.Namespace, figures) -> int:
     sources = format_log_sources(summaries)
     if sources:
         print(sources)
+    before = _files_in(Path(args.out))
     try:
         paths = write_operation_report(operation, args.out) if operation is not None else {}
         paths.update(write_report(summaries, args.out, seed_reference=seed, figures=figures))
@@ -196,10 +197,25 @@ def _report_with(args: argparse.Namespace, figures) -> int:
             paths["report.html"] = write_html(summaries, Path(args.out) / "report.html", images=images,
                                               seed_reference=seed, preface=preface,
                                               title="Operation report" if operation is not None else "Flight report")
-    except OSError as exc:
-        raise LogError(f"report --out {args.out}: cannot write: {exc.strerror or exc}") from None
+    except OSError as exc:   # a full disk: what this report began is taken away again
+        _remove_new(Path(args.out), before)
+        raise LogError(f"report --out {args.out}: cannot write: {exc.strerror or exc}; nothing was left "
+                       "half-written") from None
     print(f"wrote {len(paths)} files to {args.out}")
     return 0
+
+
+def _files_in(folder: Path) -> set[Path] | None:
+    """The files under `folder` now (None: it does not exist yet)."""
+    return {p for p in folder.rglob("*")} if folder.is_dir() else None
+
+
+def _remove_new(folder: Path, before: set[Path] | None) -> None:
+    """Remove what appeared under `folder` since `before` (the folder too, if it is new)."""
+    for path in sorted(set(folder.rglob("*")) - (before or set()), reverse=True) if folder.is_dir() else ():
+        (path.rmdir if path.is_dir() else path.unlink)()
+    if before is None and folder.is_dir() and not any(folder.iterdir()):
+        folder.rmdir()
 
 
 def format_log_sources(summaries) -> str:

@@ -4,6 +4,9 @@ record up to the damage is read in file order and written again through a fresh
 writer, which adds chunk and message indexes, statistics, the summary and the footer."""
 from __future__ import annotations
 
+import contextlib
+import os
+
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,43 +42,60 @@ def repair(source: str | Path, out: str | Path) -> Repaired:
         if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise LogError(f"{source}: not an MCAP file (bad magic bytes)")
         f.seek(0)
+        # Through a temporary name beside it: the repaired file is there whole or not at all.
+        partial = out.with_name(f".{out.name}.partial")
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
-            g = out.open("wb")
+            g = partial.open("wb")
         except OSError as exc:
             raise LogError(f"repair: --out {out}: cannot write ({exc.strerror or exc})") from None
-        with g:
-            writer = Writer(g, compression=CompressionType.ZSTD, enable_data_crcs=True)
-            writer.start(profile="", library="flighttest repair")
-            counts = {"messages": 0, "attachments": 0, "metadata": 0}
-            schemas: dict[int, int] = {}
-            channels: dict[int, int] = {}
-            complete, damage = False, ""
-            try:
-                for record in StreamReader(f, record_size_limit=1 << 30).records:
-                    if isinstance(record, Schema) and record.id not in schemas:
-                        schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
-                    elif isinstance(record, Channel) and record.id not in channels:
-                        channels[record.id] = writer.register_channel(
-                            record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
-                            dict(record.metadata))
-                    elif isinstance(record, Message) and record.channel_id in channels:
-                        writer.add_message(channels[record.channel_id], log_time=record.log_time,
-                                           data=record.data, publish_time=record.publish_time,
-                                           sequence=record.sequence)
-                        counts["messages"] += 1
-                    elif isinstance(record, Attachment):
-                        writer.add_attachment(record.create_time, record.log_time, record.name,
-                                              record.media_type, record.data)
-                        counts["attachments"] += 1
-                    elif isinstance(record, Metadata):
-                        writer.add_metadata(record.name, dict(record.metadata))
-                        counts["metadata"] += 1
-                    elif isinstance(record, Footer):
-                        complete = True
-            except InvalidMagic:
-                complete = True   # only the trailing magic is damaged
-            except Exception as exc:   # the damage: everything before it is kept
-                damage = (type(exc).__name__ + (f": {exc}" if str(exc) else ""))[:200]
-            writer.finish()
+        try:
+            counts, complete, damage = _copy(f, g)
+            g.close()
+            os.replace(partial, out)
+        except OSError as exc:   # a full disk: nothing half-written is left
+            with contextlib.suppress(OSError):   # closing flushes what did not fit, failing again
+                g.close()
+            partial.unlink(missing_ok=True)
+            raise LogError(f"repair: --out {out}: cannot write ({exc.strerror or exc}); nothing was written") from None
     return Repaired(out, counts["messages"], counts["attachments"], counts["metadata"], complete, damage)
+
+
+def _copy(f, g) -> tuple[dict, bool, str]:
+    """Every record of the MCAP stream `f` that can be read, written anew to `g`."""
+    writer = Writer(g, compression=CompressionType.ZSTD, enable_data_crcs=True)
+    writer.start(profile="", library="flighttest repair")
+    counts = {"messages": 0, "attachments": 0, "metadata": 0}
+    schemas: dict[int, int] = {}
+    channels: dict[int, int] = {}
+    complete, damage = False, ""
+    try:
+        for record in StreamReader(f, record_size_limit=1 << 30).records:
+            if isinstance(record, Schema) and record.id not in schemas:
+                schemas[record.id] = writer.register_schema(record.name, record.encoding, record.data)
+            elif isinstance(record, Channel) and record.id not in channels:
+                channels[record.id] = writer.register_channel(
+                    record.topic, record.message_encoding, schemas.get(record.schema_id, 0),
+                    dict(record.metadata))
+            elif isinstance(record, Message) and record.channel_id in channels:
+                writer.add_message(channels[record.channel_id], log_time=record.log_time,
+                                   data=record.data, publish_time=record.publish_time,
+                                   sequence=record.sequence)
+                counts["messages"] += 1
+            elif isinstance(record, Attachment):
+                writer.add_attachment(record.create_time, record.log_time, record.name,
+                                      record.media_type, record.data)
+                counts["attachments"] += 1
+            elif isinstance(record, Metadata):
+                writer.add_metadata(record.name, dict(record.metadata))
+                counts["metadata"] += 1
+            elif isinstance(record, Footer):
+                complete = True
+    except InvalidMagic:
+        complete = True   # only the trailing magic is damaged
+    except OSError:   # writing failed (the disk): not damage of the source
+        raise
+    except Exception as exc:   # the damage: everything before it is kept
+        damage = (type(exc).__name__ + (f": {exc}" if str(exc) else ""))[:200]
+    writer.finish()
+    return counts, complete, damage

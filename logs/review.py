@@ -273,7 +273,7 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
         title = f"{s.label} {s.fov_key}°" if several_groups else s.label   # the legend's name
         colour = colours[i] if colours is not None else PALETTE[i % len(PALETTE)]
         _flight(rec, s, name, colour, i, title)
-    _finish(rec)
+    _finish(rec, save)
     return save
 
 
@@ -285,7 +285,7 @@ def write_plan_rerun(mission: Mission, proxy: ProxyMap | None, *, save: Path | N
     if proxy is not None:
         _map(rec, proxy)
     log_plan(rec, mission, proxy)
-    _finish(rec)
+    _finish(rec, save)
     return save
 
 
@@ -295,24 +295,47 @@ def _check_sinks(save: Path | None, spawn: bool) -> None:
 
 
 def _recording(save: Path | None, spawn: bool, layout: rrb.Blueprint) -> rr.RecordingStream:
+    """A recording stream to the spawned viewer (and the file), or, to save only, to
+    memory: _finish then writes the file whole or not at all (a full disk left Rerun's
+    file sink half-written, or hung)."""
     rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
-    sinks = []
     if spawn:
         _spawn_viewer(rec)
-        sinks.append(rr.GrpcSink())
-    if save is not None:
-        save = Path(save)
-        save.parent.mkdir(parents=True, exist_ok=True)
-        sinks.append(rr.FileSink(str(save)))
-    rec.set_sinks(*sinks, default_blueprint=layout)
+        sinks = [rr.GrpcSink()]
+        if save is not None:
+            Path(save).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(save)))
+        rec.set_sinks(*sinks, default_blueprint=layout)
+    else:
+        rec._in_memory = rec.memory_recording()
+        rec.send_blueprint(layout, make_active=True, make_default=True)
     return rec
 
 
-def _finish(rec: rr.RecordingStream) -> None:
+def _finish(rec: rr.RecordingStream, save: Path | None = None) -> None:
+    data = None
     try:
         rec.flush()
+        memory = getattr(rec, "_in_memory", None)
+        if memory is not None and save is not None:
+            data = memory.drain_as_bytes()
     except RuntimeError as exc:  # the spawned viewer went away (or never came up)
         raise LogError(f"review: the Rerun viewer did not take the data ({exc}); "
                        "use --save FILE.rrd") from None
     finally:
         rec.disconnect()
+    if data is not None:
+        write_whole(Path(save), data)
+
+
+def write_whole(path: Path, data: bytes) -> None:
+    """`data` to `path` through a temporary name beside it: the file is there complete or
+    not at all (OSError, the partial file removed, when the disk refuses it)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.partial")
+    try:
+        partial.write_bytes(data)
+        os.replace(partial, path)
+    except OSError as exc:
+        partial.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
