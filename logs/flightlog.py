@@ -13,118 +13,21 @@ import struct
 from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import msgspec
 import numpy as np
 import zstandard
 
 from flighttest.schemas import TOPICS, VIEWER_TOPICS
-from planner.camera import Camera, camera_from_record
+from planner.camera import Camera
 from planner.mapfile import loads_map
-from planner.paramfile import ParamFileError, read_params
 from planner.proxy import ProxyError, ProxyMap
 
 from .errors import LogError
+from .flight_record import KNOWN_TOPICS, MCAP_MAGIC, PARAMS_ATTACHMENT, Channel, FlightLog, plan_camera  # noqa: F401 (re-exported)
 from .infile import open_log
 from .targets import Target, loads_targets
-
-PARAMS_ATTACHMENT = "autopilot.params"   # the shared contract's name (flighttest.param_sync)
-
-# The topics the contract defines; a file with none of them is not a flight recording.
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-KNOWN_TOPICS = tuple(TOPICS)
-
-
-@dataclass(frozen=True, eq=False)
-class Channel:
-    """One topic's messages as columns: `t` vehicle time (s), one array per scalar JSON
-    field (float with NaN for null, bool, or object for strings)."""
-
-    topic: str
-    schema: str
-    t: np.ndarray
-    columns: Mapping[str, np.ndarray]
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-    def __contains__(self, name: str) -> bool:
-        return name in self.columns
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.columns[name]
-
-    def has_values(self, name: str) -> bool:
-        """True when the column exists and holds at least one non-null value."""
-        col = self.columns.get(name)
-        if col is None or not len(col):
-            return False
-        if col.dtype.kind == "f":
-            return bool(np.isfinite(col).any())
-        return True
-
-
-@dataclass(frozen=True, eq=False)
-class FlightLog:
-    """Everything read from one recording. `complete` is False when the file ended
-    before its footer (a killed recorder); `warnings` says what is missing or odd."""
-
-    path: Path
-    channels: Mapping[str, Channel]
-    metadata: Mapping[str, dict[str, str]]
-    attachments: Mapping[str, bytes]
-    warnings: list[str] = field(default_factory=list)
-    complete: bool = True
-    proxy: ProxyMap | None = None
-    targets: tuple[Target, ...] = ()
-    camera: Camera | None = None
-
-    def channel(self, topic: str) -> Channel | None:
-        """The channel, or None when it was not recorded or holds no message."""
-        ch = self.channels.get(topic)
-        return ch if ch is not None and len(ch) else None
-
-    @property
-    def flight(self) -> dict[str, str]:
-        """The `flight` metadata record (backend, algorithm, camera, ...), {} if absent."""
-        return dict(self.metadata.get("flight", {}))
-
-    @property
-    def end_s(self) -> float | None:
-        """Vehicle time of the last message on any channel (where a cut file stops)."""
-        ends = [float(ch.t[-1]) for ch in self.channels.values() if len(ch)]
-        return max(ends) if ends else None
-
-    @property
-    def parameters(self) -> dict[str, float]:
-        """The autopilot's parameters (attachment `autopilot.params`, QGC text), {} when
-        the file holds none or they cannot be read."""
-        raw = self.attachments.get(PARAMS_ATTACHMENT)
-        if raw is None:
-            return {}
-        try:
-            return {k: v.value for k, v in read_params(raw.decode("utf-8", errors="replace")).items()}
-        except ParamFileError:
-            return {}
-
-    @property
-    def outcome(self) -> dict[str, str]:
-        return dict(self.metadata.get("outcome", {}))
-
-    @property
-    def label(self) -> str:
-        """A short name for tables: the algorithm, else the mission name, else the file."""
-        flight = self.flight
-        return flight.get("algorithm") or flight.get("mission_name") or self.path.stem
-
-    def events(self, name: str) -> np.ndarray:
-        """Vehicle times (s) of every /flight/event `name`."""
-        ch = self.channel("/flight/event")
-        if ch is None or "event" not in ch:
-            return np.zeros(0)
-        return ch.t[ch["event"] == name]
-
 
 _MISSING = object()   # a field a message lacks
 _SCALARS = (bool, int, float, str, type(None))
@@ -293,19 +196,6 @@ def _camera(flight: dict[str, str], warnings: list[str]) -> Camera | None:
                       int(d["height_px"]))
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
         warnings.append(f"metadata flight.camera is unusable ({exc!r}); no camera from the file")
-        return None
-
-
-def _plan_camera(raw: bytes | None, warnings: list[str]) -> Camera | None:
-    """The camera a planner recorded in the uploaded mission (mission.plan's
-    "flighttest" block, planner/missionfile.py), None when it recorded none."""
-    if raw is None:
-        return None
-    try:
-        record = json.loads(raw).get("flighttest", {}).get("camera")
-        return None if record is None else camera_from_record(record)
-    except (UnicodeDecodeError, ValueError, AttributeError, RecursionError) as exc:
-        warnings.append(f"attachment mission.plan: flighttest.camera is unusable ({exc}); no camera from it")
         return None
 
 
@@ -494,7 +384,7 @@ def read_flight(path: str | Path) -> FlightLog:
             if needed not in by_topic or not len(by_topic[needed]):
                 warnings.append(f"channel {needed} is missing or empty")
     attachments = scan.attachments
-    camera = _camera(scan.metadata.get("flight", {}), warnings) or _plan_camera(attachments.get("mission.plan"),
+    camera = _camera(scan.metadata.get("flight", {}), warnings) or plan_camera(attachments.get("mission.plan"),
                                                                                 warnings)
     proxy = (_proxy(attachments["map.json"], f"{path.name}:map.json", warnings)
              if "map.json" in attachments else None)

@@ -8,12 +8,11 @@ also carry a terrain (planner/terrain.py): z is then a height above the terrain 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # terrain.py imports ProxyError from here
-    from .terrain import Terrain
+from .errors import PlanError, ProxyError  # noqa: F401 (re-exported: where they have always been imported from)
+from .terrain import Terrain
 
 
 @dataclass(frozen=True)
@@ -65,11 +64,3 @@ class ProxyMap:
         return max((p.z_max for p in self.polyhedra), default=0.0)
 
 
-class ProxyError(ValueError):
-    """A geometric proxy or planning constraint that cannot be used; the message names
-    the polyhedron or parameter at fault."""
-
-
-class PlanError(ProxyError):
-    """A planner could not meet its own guarantee on a valid map (e.g. a triangle left
-    without a covering vantage vertex); the message says which and how many."""

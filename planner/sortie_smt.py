@@ -41,22 +41,22 @@ class SmtAnswer:
     objective_s: float | None = None
 
 
-def solve_smt(arcs, stops, homes_xyz: np.ndarray, model: FlightModel, budget_j: float, *, k: int | None,
-              time_limit_s: float, takeoff_m: float, at_least: int = 1):
-    """Routes (planner.sorties.Route) for exactly `k` sorties, or for the fewest K >=
-    max(`at_least`, the lower bound) that z3 finds feasible, trying the next K only
-    when z3 proves K unsatisfiable; None when it proves none or runs out of
-    `time_limit_s` (per K) before it finds one."""
-    from .sorties import Route, lower_bound_k
+def solve_smt(stops, homes_xyz: np.ndarray, model: FlightModel, budget_j: float, *, k: int | None,
+              time_limit_s: float, takeoff_m: float, at_least: int = 1) -> list[tuple[int, tuple[int, ...]]] | None:
+    """Routes as (home, stops in flying order) for exactly `k` sorties, or for the fewest
+    K >= `at_least` (the caller's lower bound, planner.sorties.lower_bound_k) that z3
+    finds feasible, trying the next K only when z3 proves K unsatisfiable; None when it
+    proves none or runs out of `time_limit_s` (per K) before it finds one."""
     vertical = model.takeoff(takeoff_m).energy_j + model.landing(max(takeoff_m, RTL_RETURN_ALT_M)).energy_j
     t_max = max(budget_j - vertical, 0.0) / model.flying_j_per_s(model.cruise_ms)
-    first = k if k is not None else max(at_least, lower_bound_k(arcs, budget_j))
+    first = k if k is not None else max(at_least, 1)
     for kk in ([k] if k is not None else range(first, stops.n + 1)):
         answer = smt_sorties(stops.xyz, homes_xyz, kk, t_max, model.cruise_ms, model.transit_ms, time_limit_s)
         if answer.routes:
-            return [Route(home, order) for home, order in answer.routes]
+            return list(answer.routes)
         if answer.status == "timeout":
             return None
+    return None
     return None
 
 

@@ -333,8 +333,10 @@ def _routes(arcs: Arcs, budget: float, k, vehicles: int, bound: int, solver: str
     h = arcs.homes
     if solver == "smt":
         from .sortie_smt import solve_smt
-        return solve_smt(arcs, stops, homes_xyz, model, budget, k=k if isinstance(k, int) else None,
-                         time_limit_s=time_limit_s, takeoff_m=takeoff_m, at_least=vehicles)
+        found = solve_smt(stops, homes_xyz, model, budget, k=k if isinstance(k, int) else None,
+                          time_limit_s=time_limit_s, takeoff_m=takeoff_m,
+                          at_least=max(vehicles, lower_bound_k(arcs, budget)))
+        return None if found is None else [Route(home, order) for home, order in found]
     if k == "auto":
         routes = _fewest(arcs, budget, bound, iterations, time_limit_s, seed)
         if routes is None or len(routes) >= vehicles or vehicles > len(arcs.service_j):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .proxy import ProxyError
+from .errors import ProxyError
 
 # Ranges of the numbers a terrain holds (docs/map-format.md): the ground between the
 # Dead Sea shore and Everest's summit, as origin.ground_amsl_m; nodes a map file of

@@ -83,3 +83,26 @@ def test_the_unmutated_inputs_succeed(kind, base):
         argv, files = GOOD[kind](folder, base)
         result = run_in_process(Case(kind, 0, tuple(argv), files), Path(folder))
     assert result.code == 0, result.stderr[-2000:]
+
+
+# The adversarial kinds of issue 23 (tests/fuzz_adversarial.py), a bounded share: each
+# case is real processes (a flight, a plan) at a bad moment or place; bench/fuzz.py runs
+# hundreds.
+ADVERSARIAL_SEEDS = range(3)
+
+
+@pytest.fixture(scope="module")
+def adversarial_work(tmp_path_factory):
+    from fuzz_adversarial import prepare
+    return prepare(tmp_path_factory.mktemp("adversarial"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", ADVERSARIAL_SEEDS)
+@pytest.mark.parametrize("kind", ["signal", "full disk", "special file", "concurrent"])
+def test_fuzz_adversarial(kind, seed, adversarial_work):
+    from fuzz_adversarial import ADVERSARIAL
+    result = ADVERSARIAL[kind](seed, adversarial_work)
+    described = f"{kind} seed {seed} ({result.case.what}): exit {result.code}\n{result.stderr[-2000:]}"
+    assert result.code is not None, "hung: " + described
+    assert result.clean, described

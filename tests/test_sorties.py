@@ -122,11 +122,12 @@ def test_smt_and_pyvrp_agree_on_feasibility_and_pyvrp_is_no_worse():
     vertical = model.takeoff(25.0).energy_j + model.landing(30.0).energy_j
     budget = vertical + 0.7 * (route_cost(arcs, whole[0])[1] - vertical)
     assert solve_pyvrp(arcs, budget, [1, 1], exact=True, iterations=300, time_limit_s=30, seed=0) is None
-    assert solve_smt(arcs, stops, homes, model, budget, k=1, time_limit_s=60, takeoff_m=25.0) is None
+    assert solve_smt(stops, homes, model, budget, k=1, time_limit_s=60, takeoff_m=25.0) is None
     vrp = solve_pyvrp(arcs, budget, [7, 7], exact=False, iterations=500, time_limit_s=30, seed=0)
     assert vrp is not None and all(route_cost(arcs, r)[1] <= budget for r in vrp)
-    smt = solve_smt(arcs, stops, homes, model, budget, k=len(vrp), time_limit_s=60, takeoff_m=25.0)
+    smt = solve_smt(stops, homes, model, budget, k=len(vrp), time_limit_s=60, takeoff_m=25.0)
     assert smt is not None and len(smt) == len(vrp)
+    smt = [Route(home, order) for home, order in smt]
     for routes in (vrp, smt):
         assert sorted(s for r in routes for s in r.stops) == list(range(7))
     roomy = smt_sorties(stops.xyz, homes, 2, 1e9, 5.0, 5.0, 60)   # Eq. B.5's best two sorties

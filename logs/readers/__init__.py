@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Protocol
 
 from ..errors import LogError
-from ..flightlog import FlightLog
+from ..flight_record import FlightLog
 
 
 class LogReader(Protocol):
@@ -43,7 +43,7 @@ def reader_for(head: bytes) -> LogReader | None:
 def is_flight_file(path: Path) -> bool:
     """A recording (.mcap name or MCAP magic) or an autopilot's log told by its content;
     False for anything else, a missing file included."""
-    from ..flightlog import MCAP_MAGIC
+    from ..flight_record import MCAP_MAGIC
 
     if path.suffix.lower() == ".mcap":
         return True

@@ -15,7 +15,7 @@ import numpy as np
 from planner.paramfile import ParamValue, format_qgc_params
 
 from ..errors import LogError
-from ..flightlog import KNOWN_TOPICS, Channel, FlightLog, _plan_camera
+from ..flight_record import KNOWN_TOPICS, Channel, FlightLog, plan_camera
 
 # PX4 vehicle_status.nav_state -> MAVSDK FlightMode names (what our recordings carry).
 PX4_NAV_STATES = {0: "MANUAL", 1: "ALTCTL", 2: "POSCTL", 3: "MISSION", 4: "HOLD", 5: "RETURN_TO_LAUNCH",
@@ -219,7 +219,7 @@ def flight_log(path: Path, channels: Mapping[str, Channel | None], flight: dict[
             warnings.append(f"channel {needed}: not in log")
     attachments = dict(attachments or {})
     meta = {"flight": {k: str(v) for k, v in flight.items()}, **{k: dict(v) for k, v in (metadata or {}).items()}}
-    camera = _plan_camera(attachments.get("mission.plan"), warnings)
+    camera = plan_camera(attachments.get("mission.plan"), warnings)
     log = FlightLog(path, chans, meta, attachments, warnings, complete, camera=camera)
     meta.setdefault("outcome", log_outcome(log))
     return log

@@ -21,7 +21,7 @@ import numpy as np
 from planner.paramfile import ParamValue
 
 from ..errors import LogError
-from ..flightlog import PARAMS_ATTACHMENT, FlightLog
+from ..flight_record import PARAMS_ATTACHMENT, FlightLog
 from .common import (ardupilot_mode, channel, euler_deg, flight_log, gps_quality, merge_events,
                      mode_channel, params_record, plan_document, quaternion, state_channel)
 

@@ -16,7 +16,7 @@ import numpy as np
 from planner.paramfile import ParamValue
 
 from ..errors import LogError
-from ..flightlog import PARAMS_ATTACHMENT, FlightLog
+from ..flight_record import PARAMS_ATTACHMENT, FlightLog
 from .common import (PX4_NAV_STATES, channel, euler_deg, event_channel, flight_log, gps_quality,
                      merge_events, mode_channel, params_record, state_channel)
 

@@ -1,0 +1,189 @@
+"""Adversarial fuzz kinds of issue 23: not a bad input file but a bad moment or place — a
+stop signal at a random moment, a disk that fills, a special file where a file should
+be, two writers of one output. Each seeded case runs real `flighttest` processes and is
+judged by the same contract as the input kinds (fuzz_inputs.Result: exit 0, 1 or 2, or
+128 + N for a signal; never a traceback, never a hang) plus its own "nothing lost"
+check: a recording left behind reads back, no half-written output stays.
+
+`ADVERSARIAL[kind](seed, workdir)` -> fuzz_inputs.Result. `workdir` holds a flyable
+mission (`m.plan`) and its recording (`m.mcap`), made once by `prepare`.
+"""
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from fuzz_inputs import Case, Result
+
+FLY = ("fly", "{work}/m.plan", "--speedup", "30", "--gcs", "none")
+COMMANDS = {   # a command and where it writes ({out})
+    "plan": ("plan", "--generate", "montecarlo:3", "--algorithm", "vwsga+", "--alpha", "46", "--z-min", "25",
+             "--z-max", "40", "--out", "{out}/p.plan"),
+    "fly": (*FLY, "--out", "{out}/f.mcap"),
+    "report": ("report", "{work}/m.mcap", "--out", "{out}/rep"),
+    "review": ("review", "{work}/m.mcap", "--save", "{out}/r.rrd"),
+    "repair": ("repair", "{work}/m.mcap", "--out", "{out}/k.mcap"),
+}
+
+
+def prepare(workdir: Path) -> Path:
+    """A small mission and its recording in `workdir` (the cases read them)."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    if not (workdir / "m.mcap").exists():
+        _cli("plan", "--generate", "montecarlo:7", "--algorithm", "lawn70", "--alpha", "46", "--z-min", "25",
+             "--z-max", "40", "--out", workdir / "m.plan", check=True)
+        _cli(*_fill(FLY, workdir, workdir), "--out", workdir / "m.mcap", check=True)
+    return workdir
+
+
+def _cli(*args, check=False, timeout=600, cwd=None):
+    return subprocess.run([sys.executable, "-m", "flighttest.cli", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, check=check, cwd=cwd, errors="replace")
+
+
+def _fill(argv, work: Path, out: Path) -> list[str]:
+    return [a.replace("{work}", str(work)).replace("{out}", str(out)) for a in argv]
+
+
+def _start(argv, cwd):
+    return subprocess.Popen([sys.executable, "-m", "flighttest.cli", *argv], cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, errors="replace")
+
+
+def _partials(folder: Path) -> list[Path]:
+    return [p for p in folder.rglob("*") if p.name.endswith(".partial")]
+
+
+def _recordings_read_back(folder: Path) -> str:
+    """"" when every MCAP under `folder` reads back (a flight's, however it ended)."""
+    from logs.errors import LogError
+    from logs.flightlog import read_flight
+
+    for path in folder.rglob("*.mcap"):
+        try:
+            read_flight(path)
+        except LogError as exc:
+            if "no flight recorded" not in str(exc):   # stopped before any autopilot answered: said so
+                return f"{path.name} does not read back: {exc}"
+    return ""
+
+
+def _judge(case: Case, code: int | None, stderr: str, lost: str = "") -> Result:
+    return Result(case, code if not lost else 3, stderr + (f"\nLOST: {lost}" if lost else ""))
+
+
+def signal_case(seed: int, work: Path) -> Result:
+    """A command stopped by SIGINT, SIGTERM or SIGHUP after a random 0.05-4 s."""
+    rng = random.Random(seed)
+    name = rng.choice(sorted(COMMANDS))
+    sig = rng.choice((signal.SIGINT, signal.SIGTERM, signal.SIGHUP))
+    delay = rng.uniform(0.05, 4.0)
+    case = Case("signal", seed, tuple(COMMANDS[name]), what=f"{name}, {sig.name} after {delay:.2f} s")
+    with tempfile.TemporaryDirectory() as out:
+        proc = _start(_fill(COMMANDS[name], work, Path(out)), cwd=out)
+        time.sleep(delay)
+        proc.send_signal(sig)
+        try:
+            _, err = proc.communicate(timeout=300)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            return Result(case, None, "did not end within 300 s of the signal")
+        code = proc.returncode
+        # 128 + N said by us; -N before our code ran; 0 or 1 where it had already finished
+        ok = code in (0, 1, 128 + sig, -sig)
+        lost = "" if ok else f"exit {code} after {sig.name}"
+        lost = lost or _recordings_read_back(Path(out)) or ("; ".join(map(str, _partials(Path(out)))))
+        return _judge(case, 0 if ok and code != 1 else code, err, lost)
+
+
+def full_disk_case(seed: int, work: Path) -> Result:
+    """A command writing onto a 200 KB tmpfs filled to a random level (skipped where no
+    tmpfs can be mounted: the case counts as clean, said in its stderr)."""
+    rng = random.Random(seed)
+    name = rng.choice(sorted(COMMANDS))
+    free_kib = rng.choice((0, 1, 8, 40, 120, 200))
+    case = Case("full disk", seed, tuple(COMMANDS[name]), what=f"{name}, {free_kib} KiB free")
+    with tempfile.TemporaryDirectory() as root:
+        disk = Path(root) / "small"
+        disk.mkdir()
+        if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=200k", "tmpfs", str(disk)],
+                          capture_output=True).returncode != 0:
+            return Result(case, 0, "skipped: cannot mount a tmpfs here")
+        try:
+            with open(disk / "fill", "wb") as f:
+                try:
+                    f.write(b"\0" * (200 - free_kib) * 1024)
+                except OSError:
+                    pass
+            done = _cli(*_fill(COMMANDS[name], work, disk), cwd=root, timeout=600)
+            lost = "; ".join(map(str, _partials(disk)))
+            if done.returncode == 2:   # refused: nothing of it may stay
+                left = [p.name for p in disk.iterdir() if p.name != "fill"]
+                lost = lost or (f"left {left} after refusing" if left and name != "fly" else "")
+            lost = lost or _recordings_read_back(disk)
+            return _judge(case, done.returncode, done.stderr, lost)
+        finally:
+            subprocess.run(["umount", str(disk)], check=False)
+
+
+def special_file_case(seed: int, work: Path) -> Result:
+    """A FIFO, /dev/zero, /dev/full, a directory or an empty file where a command reads
+    or writes: refused (exit 2) or written (/dev/null), never a hang."""
+    rng = random.Random(seed)
+    with tempfile.TemporaryDirectory() as out:
+        fifo = Path(out) / "pipe"
+        os.mkfifo(fifo)
+        empty = Path(out) / "empty.mcap"
+        empty.write_bytes(b"")
+        special = rng.choice((str(fifo), "/dev/zero", "/dev/full", "/dev/null", out, str(empty)))
+        reads = {"report": ("report", "{x}", "--out", "{out}/rep"), "fly": ("fly", "{x}", "--gcs", "none"),
+                 "review": ("review", "{x}", "--save", "{out}/r.rrd"), "show": ("show", "{x}", "--save", "{out}/s.rrd")}
+        writes = {"fly": (*FLY, "--out", "{x}"), "review": ("review", "{work}/m.mcap", "--save", "{x}"),
+                  "repair": ("repair", "{work}/m.mcap", "--out", "{x}"), "plan": (*COMMANDS["plan"][:-1], "{x}")}
+        side, table = rng.choice((("reads", reads), ("writes", writes)))
+        name = rng.choice(sorted(table))
+        argv = [a.replace("{x}", special) for a in _fill(table[name], work, Path(out))]
+        case = Case("special file", seed, tuple(argv), what=f"{name} {side} {special}")
+        try:
+            done = _cli(*argv, cwd=out, timeout=120)
+        except subprocess.TimeoutExpired:
+            return Result(case, None, f"hung on {special}")
+        return _judge(case, done.returncode, done.stderr)
+
+
+def concurrent_case(seed: int, work: Path) -> Result:
+    """Two commands writing the same output at once, the second started a random
+    0-1.5 s after the first: the second is refused (exit 2, naming the other process)
+    or waits its turn; the output is one whole result, never a mix."""
+    rng = random.Random(seed)
+    name = rng.choice(("fly", "repair", "report"))
+    lag = rng.uniform(0.0, 1.5)
+    case = Case("concurrent", seed, tuple(COMMANDS[name]), what=f"two {name} {lag:.2f} s apart")
+    with tempfile.TemporaryDirectory() as out:
+        argv = _fill(COMMANDS[name], work, Path(out))
+        first = _start(argv, cwd=out)
+        time.sleep(lag)
+        second = _start(argv, cwd=out)
+        try:
+            _, err1 = first.communicate(timeout=600)
+            _, err2 = second.communicate(timeout=600)
+        except subprocess.TimeoutExpired:
+            first.kill()
+            second.kill()
+            return Result(case, None, "hung")
+        codes = sorted((first.returncode, second.returncode))
+        lost = _recordings_read_back(Path(out)) or "; ".join(map(str, _partials(Path(out))))
+        if name == "fly" and codes != [0, 2]:   # a recording is claimed: exactly one flies
+            lost = lost or f"two fly --out the same file ended {codes}"
+        worst = max(codes) if max(codes) in (0, 1, 2) else 3
+        return _judge(case, worst, err1 + err2, lost)
+
+
+ADVERSARIAL = {"signal": signal_case, "full disk": full_disk_case, "special file": special_file_case,
+               "concurrent": concurrent_case}
