@@ -13,13 +13,14 @@ from pathlib import Path
 import numpy as np
 
 from .jsontext import JsonTextError, parse_json, read_text_bounded
-from .proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
+from .proxy import GeoOrigin, NoFlyZone, Polyhedron, ProxyError, ProxyMap
 from .terrain import AMSL_RANGE_M, CELL_RANGE_M, MAX_NODES, Terrain, check_terrain, check_terrain_fits
 from .validation import MAX_EPSILON_M, validate_map
 
 FORMAT = "occlusion-proxy-map"
 VERSION = 1
-_TOP_KEYS = {"format", "version", "name", "origin", "epsilon_m", "boundary", "polyhedra", "meta", "terrain"}
+_TOP_KEYS = {"format", "version", "name", "origin", "epsilon_m", "boundary", "polyhedra", "meta", "terrain", "no_fly"}
+_NO_FLY_KEYS = {"name", "polygon", "circle"}
 _TERRAIN_KEYS = ("x0_m", "y0_m", "cell_m", "heights_amsl_m")
 _ORIGIN_KEYS = ("lat_deg", "lon_deg", "ground_amsl_m")
 _POLY_KEYS = {"name", "bottom", "top"}
@@ -76,6 +77,9 @@ def dumps_map(proxy: ProxyMap) -> str:
                        "top": np.asarray(p.top, dtype=float).tolist()} for p in proxy.polyhedra],
         "meta": proxy.meta,
     }
+    if proxy.no_fly:
+        doc["no_fly"] = [{"name": z.name, "circle": list(z.circle)} if z.circle is not None
+                         else {"name": z.name, "polygon": np.asarray(z.ring, float).tolist()} for z in proxy.no_fly]
     if proxy.terrain is not None:
         t = proxy.terrain
         doc["terrain"] = {"x0_m": float(t.x0), "y0_m": float(t.y0), "cell_m": float(t.cell_m),
@@ -123,8 +127,41 @@ def _parse(doc) -> ProxyMap:
     if not isinstance(meta, dict):
         raise ProxyError(f"meta: expected an object, got {type(meta).__name__}")
     terrain = _terrain(doc["terrain"]) if "terrain" in doc else None
+    zones = doc.get("no_fly", [])
+    if not isinstance(zones, list):
+        raise ProxyError(f"no_fly: expected a list of zones, got {type(zones).__name__}")
     return ProxyMap(boundary=boundary, polyhedra=polyhedra, origin=geo, epsilon=epsilon, name=name, meta=meta,
-                    terrain=terrain)
+                    terrain=terrain, no_fly=tuple(_no_fly(z, f"no_fly[{i}]") for i, z in enumerate(zones)))
+
+
+def _no_fly(doc, where: str) -> NoFlyZone:
+    """A zone: {"name", "polygon": [[x, y], ...]} or {"name", "circle": [x, y, radius]}."""
+    _require_object(doc, where, _NO_FLY_KEYS)
+    name = doc.get("name", where)
+    if not isinstance(name, str):
+        raise ProxyError(f"{where}.name: expected a string, got {name!r}")
+    if ("polygon" in doc) == ("circle" in doc):
+        raise ProxyError(f"{where}: give either polygon ([[x, y], ...]) or circle ([x, y, radius]), not "
+                         f"{'both' if 'polygon' in doc else 'neither'}")
+    if "circle" in doc:
+        c = doc["circle"]
+        if not (isinstance(c, list) and len(c) == 3):
+            raise ProxyError(f"{where}.circle: expected [x, y, radius], got {json.dumps(c)[:80]}")
+        x, y = (_number(v, f"{where}.circle", _AXIS_RANGES[k]) for k, v in enumerate(c[:2]))
+        radius = _number(c[2], f"{where}.circle radius", (1e-3, 1e5))
+        return NoFlyZone(name, circle_ring(x, y, radius), (x, y, radius))
+    ring = _vertices(doc["polygon"], f"{where}.polygon", dims=2)
+    if len(ring) < 3:
+        raise ProxyError(f"{where}.polygon: needs 3 or more [x, y] vertices, got {len(ring)}")
+    return NoFlyZone(name, ring)
+
+
+def circle_ring(x: float, y: float, radius: float, sides: int = 64) -> np.ndarray:
+    """A circle's outline as a polygon whose sides stay outside the circle (a no-fly
+    zone drawn as polygon is no smaller than the circle)."""
+    a = np.linspace(0.0, 2 * math.pi, sides, endpoint=False)
+    r = radius / math.cos(math.pi / sides)
+    return np.column_stack([x + r * np.cos(a), y + r * np.sin(a)])
 
 
 def _terrain(doc) -> Terrain:

@@ -13,6 +13,7 @@ from shapely.ops import unary_union
 
 from .constraints import Constraints
 from .geodesy import enu_to_geodetic
+from .geozones import Zone
 from .mission import Mission, Waypoint
 from .missionfile import MissionError
 from .plan import ViewpointPlan
@@ -97,7 +98,22 @@ def mission_from_waypoints(points: np.ndarray, plan: ViewpointPlan, proxy: Proxy
         name=name or f"{plan.algorithm}-{proxy.name or 'map'}", algorithm=plan.algorithm,
         launch_lat_deg=float(launch[0]), launch_lon_deg=float(launch[1]), launch_amsl_m=launch_amsl,
         takeoff_alt_agl=takeoff, waypoints=waypoints, cruise_speed_ms=float(cruise_speed_ms), end=end, meta=meta,
-        fence=tuple((float(g[0]), float(g[1])) for g in fence_lla))
+        fence=tuple((float(g[0]), float(g[1])) for g in fence_lla), zones=no_fly_zones(proxy))
+
+
+def no_fly_zones(proxy: ProxyMap) -> tuple[Zone, ...]:
+    """The map's no-fly zones as the mission's exclusion zones (uploaded with the fence,
+    checked before flight, watched in the air: planner.geozones)."""
+    zones = []
+    for z in proxy.no_fly:
+        label = f"no_fly {z.name!r}"
+        if z.circle is not None:
+            (lat, lon, _), = enu_to_geodetic(proxy.origin, np.array([[z.circle[0], z.circle[1], 0.0]]))
+            zones.append(Zone(False, circle=(float(lat), float(lon), float(z.circle[2])), label=label))
+        else:
+            lla = enu_to_geodetic(proxy.origin, np.column_stack([z.ring, np.zeros(len(z.ring))]))
+            zones.append(Zone(False, polygon=tuple((float(a), float(b)) for a, b, _ in lla), label=label))
+    return tuple(zones)
 
 
 def _terrain_meta(proxy: ProxyMap) -> dict:

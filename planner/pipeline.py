@@ -15,6 +15,7 @@ from .coverage import CoverageReport, plan_coverage
 from .algorithms import NAMES, algorithm as registered, plan_viewpoints
 from .dense_coverage import DEFAULT_SPACING_M, DenseCoverage, plan_dense_coverage
 from .mission import Mission
+from .nofly import without_no_fly
 from .missionbuild import ENDS, fence_polygon, mission_from_waypoints, written_points
 from .missionfile import MissionError, check_mission
 from .plan import ViewpointPlan
@@ -104,8 +105,8 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     what = f"{algorithm} mission"
     if algo.ordered:
         def lawn(altitude: float, repairs: tuple[str, ...] = ()) -> tuple[ViewpointPlan, FlightPath]:
-            plan = plan_viewpoints(algorithm, proxy, constraints, angle_deg=transect_angle_deg, overlap=overlap,
-                                   altitude=altitude, **options)
+            plan = without_no_fly(plan_viewpoints(algorithm, proxy, constraints, angle_deg=transect_angle_deg,
+                                                  overlap=overlap, altitude=altitude, **options), proxy)
             order = np.arange(len(plan.points))
             if len(order) and _xy_distance(plan.points[-1], launch) < _xy_distance(plan.points[0], launch):
                 order = order[::-1]
@@ -134,8 +135,9 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         if overlap is not None:
             raise ProxyError(f"overlap applies to the lawnmowers only, not to {algorithm}")
         defaults = {"top_faces": top_faces, "vantage": vantage, "rule": rule}
-        plan = plan_viewpoints(algorithm, proxy, constraints,
-                               **{k: v for k, v in defaults.items() if k in algo.options}, **options)
+        plan = without_no_fly(plan_viewpoints(algorithm, proxy, constraints,
+                                              **{k: v for k, v in defaults.items() if k in algo.options}, **options),
+                              proxy)
         order = sequence(plan.points, launch, solver=solver)
         used_solver = solver
         path = FlightPath(np.asarray(launch_xy, float), constraints.z_min, np.asarray(plan.points, float)[order],
@@ -195,7 +197,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
                                 top_faces=top_faces)
             export_added = fixed.stats["repair_added"]
             points = np.concatenate([np.asarray(plan.points, float), fixed.points[len(plan.points):]])
-            plan = dataclasses.replace(plan, points=points)
+            plan = without_no_fly(dataclasses.replace(plan, points=points), proxy)   # nor the repair's in a zone
             order = sequence(plan.points, launch, solver=solver)
             path = FlightPath(np.asarray(launch_xy, float), constraints.z_min, plan.points[order], np.asarray(order),
                               end, cruise_ms=cruise_speed_ms)

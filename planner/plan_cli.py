@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 from .camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from .constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
 from .jsontext import JsonTextError, parse_json, read_text_bounded
+from .nofly import ZONE_MARGIN_M
 from .vehicle import VEHICLES
 
 if TYPE_CHECKING:
@@ -526,6 +527,9 @@ def _print_table(s: dict) -> None:
         counts = ", ".join(f"{k} {'n/a' if v is None else v}" for k, v in by_method.items())
         print(f"viewpoint counts by method: {counts} (used: {s['method']})")
     vs = s["viewpoint_stats"]
+    if vs.get("no_fly_dropped"):
+        print(f"no-fly zones: {vs['no_fly_dropped']} viewpoint(s) within {ZONE_MARGIN_M:g} m of one dropped (what only "
+              "they saw is in the missed list above); legs round them are the detours")
     if "bound" in vs:
         lp = "" if vs.get("lp_bound") is None else f" (LP {vs['lp_bound']:.2f})"
         print(f"set cover: {vs['objective']:g} (cost), lower bound {vs['bound']:g}{lp}, "

@@ -45,10 +45,23 @@ class Polyhedron:
 
 
 @dataclass(frozen=True, eq=False)
+class NoFlyZone:
+    """A no-fly zone of a map (issue 23.1): its outline `ring` ((k, 2) local metres,
+    counter-clockwise, not closed; a circle's is a 64-gon) and, for a circle, (x, y,
+    radius). The planner drops viewpoints inside it and routes legs round it; the
+    mission carries it as an exclusion zone (planner.geozones)."""
+
+    name: str
+    ring: np.ndarray
+    circle: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True, eq=False)
 class ProxyMap:
     """Area-of-interest `boundary` ((m, 2), counter-clockwise), polyhedra inside it,
     flat-ground tolerance `epsilon` (m) and the geodetic `origin`. `terrain` None is the
-    flat ground at origin.ground_amsl_m; a Terrain makes every z a height above it."""
+    flat ground at origin.ground_amsl_m; a Terrain makes every z a height above it.
+    `no_fly`: zones no leg may enter."""
 
     boundary: np.ndarray
     polyhedra: tuple[Polyhedron, ...]
@@ -57,6 +70,7 @@ class ProxyMap:
     name: str = ""
     meta: dict = field(default_factory=dict)
     terrain: Terrain | None = None
+    no_fly: tuple[NoFlyZone, ...] = ()
 
     @property
     def z_top(self) -> float:

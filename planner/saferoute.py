@@ -54,6 +54,7 @@ from .clearance import ClearanceReport, nearest_clear_xy, path_clearance, point_
 from .detour import (FENCE_INSET_M, farthest_outside, free_space, inner_fence, lift, obstacles, shortest_path,
                      without_spikes)
 from .missionbuild import fence_polygon
+from .nofly import ZONE_MARGIN_M, zone_crossed, zone_union
 from .missionfile import MissionError
 from .proxy import ProxyMap
 from .validation import polyhedron_label
@@ -165,14 +166,21 @@ def make_clear(path: FlightPath, proxy: ProxyMap, margin: float, *, cap: float, 
     `cap_name`) or the fence."""
     fence = fence_polygon(proxy, tuple(path.launch_xy)) if fence is None else np.asarray(fence, float)
     fenced = _Fence(Polygon(without_spikes(fence)), inner_fence(fence), Polygon(np.asarray(proxy.boundary, float)[:, :2]))
+    zones = zone_union(proxy)
+    if zones is not None:   # the no-fly zones are holes in the region legs keep to (planner/nofly.py)
+        kept_off = zones.buffer(ZONE_MARGIN_M, join_style="mitre")
+        fenced = _Fence(fenced.polygon.difference(zones), fenced.inner.difference(kept_off),
+                        fenced.area.difference(kept_off))
     landing_moved = False
     for _ in range(MAX_ROUNDS):
         outside = _legs_outside(path, fenced.polygon)
         if outside:
             for leg in sorted(outside, reverse=True):
-                d = farthest_outside(fenced.polygon, path.vertices()[leg:leg + 2, :2])
-                path = _detour(path, leg, proxy, margin, cap, fenced, f"{path.leg_name(leg)} leaves the geofence "
-                               f"by {d:.2f} m", what, around=None)
+                ends = path.vertices()[leg:leg + 2, :2]
+                zone = zone_crossed(proxy, ends)
+                why = (f"{path.leg_name(leg)} crosses no-fly zone {zone!r}" if zone is not None else
+                       f"{path.leg_name(leg)} leaves the geofence by {farthest_outside(fenced.polygon, ends):.2f} m")
+                path = _detour(path, leg, proxy, margin, cap, fenced, why, what, around=None)
             continue
         report = path.clearance(proxy, max(margin, _TOL))
         bad = report.violations(margin)

@@ -52,11 +52,18 @@ def validate_map(proxy: ProxyMap) -> ProxyMap:
             raise ProxyError(f"{polyhedron_label(i, poly)} touches the boundary; "
                              "polyhedra must lie strictly inside it")
     _check_disjoint(polyhedra, bottoms)
+    zones = tuple(_checked_zone(i, z) for i, z in enumerate(proxy.no_fly))
     unchanged = np.array_equal(boundary, proxy.boundary) and all(
-        a is b for a, b in zip(polyhedra, proxy.polyhedra))
+        a is b for a, b in zip(polyhedra, proxy.polyhedra)) and all(a is b for a, b in zip(zones, proxy.no_fly))
     if unchanged:
         return proxy
-    return dataclasses.replace(proxy, boundary=boundary, polyhedra=polyhedra)
+    return dataclasses.replace(proxy, boundary=boundary, polyhedra=polyhedra, no_fly=zones)
+
+
+def _checked_zone(i: int, zone):
+    """A no-fly zone whose outline is a simple polygon, counter-clockwise."""
+    ring = counter_clockwise(_simple_ring(zone.ring, f"no_fly[{i}] ({zone.name!r})", dims=2))
+    return zone if np.array_equal(ring, zone.ring) else dataclasses.replace(zone, ring=ring)
 
 
 def validate_constraints(constraints: Constraints, proxy: ProxyMap | None = None, *,

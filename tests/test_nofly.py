@@ -132,3 +132,76 @@ async def test_the_embedded_autopilot_holds_at_a_no_fly_zone_it_flies_into():
         x = await asyncio.wait_for(held_short(), GUARD_S * 3)
         assert 25.0 < x < 40.0, x   # held at (not through) the zone's edge at x = 32
         await action.land()
+
+
+# ----------------------------------------------------------------------------- no-fly zones in the map
+
+def zoned_map():
+    from planner.generators import monte_carlo_map
+    from planner.mapfile import circle_ring
+    from planner.proxy import NoFlyZone
+    proxy = monte_carlo_map(7)
+    (x0, y0), (x1, y1) = proxy.boundary.min(axis=0), proxy.boundary.max(axis=0)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    zones = (NoFlyZone("helipad", circle_ring(cx, cy, 6.0), (cx, cy, 6.0)),
+             NoFlyZone("powerline", np.array([[x0 + 5, cy + 12], [x1 - 5, cy + 12], [x1 - 5, cy + 15], [x0 + 5, cy + 15]])))
+    return dataclasses.replace(proxy, no_fly=zones)
+
+
+def test_map_no_fly_zones_are_read_written_and_checked(tmp_path):
+    from planner.mapfile import dumps_map, loads_map
+    from planner.proxy import ProxyError
+    proxy = zoned_map()
+    back = loads_map(dumps_map(proxy))
+    assert [z.name for z in back.no_fly] == ["helipad", "powerline"] and back.no_fly[0].circle == proxy.no_fly[0].circle
+    assert np.allclose(back.no_fly[1].ring, proxy.no_fly[1].ring)
+    doc = json.loads(dumps_map(proxy))
+    for zone, message in (({"name": "x"}, "either polygon .* or circle"), ({"circle": [1, 2]}, r"no_fly\[2\].circle"),
+                          ({"polygon": [[0, 0], [1, 1]]}, "3 or more"), ({"circle": [1, 2, 3], "radius": 4}, "radius"),
+                          ({"polygon": [[0, 0], [2, 2], [2, 0], [0, 2]]}, r"no_fly\[2\]")):
+        bad = dict(doc, no_fly=[*doc["no_fly"], zone])
+        with pytest.raises(ProxyError, match=message):
+            from planner.validation import validate_map
+            validate_map(loads_map(json.dumps(bad)))
+
+
+@pytest.mark.parametrize("algorithm", ["vwsga+", "optimal", "lawn70"])
+def test_the_planner_keeps_out_of_the_maps_no_fly_zones(algorithm):
+    """No waypoint inside (or within the margin of) a zone, no leg through one (detours
+    round it, as round a notch of the fence), and the mission carries the zones as
+    exclusion zones, which the pre-flight check then passes."""
+    from shapely.geometry import LineString, Point, Polygon
+
+    from planner.constraints import Constraints
+    from planner.geodesy import geodetic_to_enu
+    from planner.nofly import ZONE_MARGIN_M
+    from planner.pipeline import plan_mission
+    proxy = zoned_map()
+    result = plan_mission(proxy, Constraints(alpha_deg=46, z_min=25, z_max=40), algorithm,
+                          options={"time_limit": 60} if algorithm == "optimal" else {})
+    mission = result.mission
+    xy = geodetic_to_enu(proxy.origin, [[w.lat_deg, w.lon_deg, w.alt_amsl_m] for w in mission.waypoints])[:, :2]
+    route = np.vstack([[0.0, 0.0], xy, [0.0, 0.0]])
+    for zone in proxy.no_fly:
+        shape = Polygon(zone.ring)
+        assert not any(shape.buffer(ZONE_MARGIN_M - 0.01).contains(Point(p)) for p in xy), zone.name
+        assert not shape.intersects(LineString(route)), (algorithm, zone.name)
+    assert [z.label for z in mission.zones] == ["no_fly 'helipad'", "no_fly 'powerline'"]
+    assert all(not z.inclusion for z in mission.zones) and mission.zones[0].circle[2] == 6.0
+    check_mission_flyable(mission)
+
+
+@pytest.mark.slow
+def test_a_mission_planned_round_no_fly_zones_flies_clean(tmp_path):
+    from flighttest.cli import main
+    from flighttest.recorder import read_recording
+    from planner.mapfile import save_map
+    save_map(zoned_map(), tmp_path / "zoned.map.json")
+    assert main(["plan", str(tmp_path / "zoned.map.json"), "--algorithm", "vwsga+", "--alpha", "46", "--z-min", "25",
+                 "--z-max", "40", "--out", str(tmp_path / "z.plan")]) == 0
+    assert main(["fly", str(tmp_path / "z.plan"), "--map", str(tmp_path / "zoned.map.json"), "--speedup", "30",
+                 "--gcs", "none", "--out", str(tmp_path / "z.mcap")]) == 0
+    recording = read_recording(tmp_path / "z.mcap")
+    uploaded = [e["detail"] for e in recording.topic("/flight/event") if e["event"] == "uploaded"][0]
+    assert "1 exclusion polygon" in uploaded and "1 exclusion circle" in uploaded
+    assert not [e for e in recording.topic("/flight/event") if e["event"] == "geofence_breach"]
