@@ -3,6 +3,7 @@ summary of waypoints, altitudes, route length and coverage."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -203,18 +204,23 @@ def run(args: argparse.Namespace) -> int:
                           options=_algorithm_options(args), dense_spacing_m=args.dense_spacing,
                           rule=rule_of(args))
     result = dataclasses.replace(result, mission=_with_camera(result, args, capture_mode, hold))
-    if args.generate:   # once planned: the map (fly --map, show) and people to find on it (DRI)
-        _write_generated(proxy, args)
     if args.sorties is not None:
+        if args.generate:   # once planned: the map (fly --map, show) and people to find on it (DRI)
+            _write_generated(proxy, args)
         return _run_sorties(result, proxy, constraints, args)
-    write_plan(result.mission, args.out)
-    if args.wpl:
-        write_wpl(result.mission, args.wpl)
-    if args.figure:
-        try:
-            plot_plan(proxy, result.mission, constraints, args.figure)
-        except OSError as exc:
-            raise MissionError(f"--figure {args.figure}: cannot write: {exc.strerror or exc}") from None
+    outputs = [args.out, args.wpl, args.figure, *((_beside(args, "map.json"), _beside(args, "targets.json"))
+                                                  if args.generate else ())]
+    with _whole_or_none(outputs):   # a full disk half way leaves none of this plan's files
+        if args.generate:
+            _write_generated(proxy, args)
+        write_plan(result.mission, args.out)
+        if args.wpl:
+            write_wpl(result.mission, args.wpl)
+        if args.figure:
+            try:
+                plot_plan(proxy, result.mission, constraints, args.figure)
+            except OSError as exc:
+                raise MissionError(f"--figure {args.figure}: cannot write: {exc.strerror or exc}") from None
     summary = _summary(result, args, proxy)
     if args.json:
         json.dump(summary, sys.stdout, indent=1)
@@ -222,6 +228,19 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_table(summary)
     return 0
+
+
+@contextlib.contextmanager
+def _whole_or_none(paths):
+    """Remove each of `paths` the block created when it fails (the ones there before stay)."""
+    fresh = [Path(p) for p in paths if p and not Path(p).exists()]
+    try:
+        yield
+    except BaseException:
+        for path in fresh:
+            with contextlib.suppress(OSError):
+                path.unlink()
+        raise
 
 
 def rule_of(args: argparse.Namespace):
