@@ -8,6 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.geodesy import geodetic_to_enu
+from planner.geozones import Zone, outline
+from planner.missionfile import MissionError, read_geofence
 from planner.proxy import GeoOrigin
 
 from .errors import LogError
@@ -70,3 +72,18 @@ def planned_path(log: FlightLog, origin: GeoOrigin) -> np.ndarray:
     mission is missing; LogError when it is unreadable."""
     points = [item.xyz for item in planned_items(log, origin) if item.xyz is not None]
     return np.array(points) if points else np.zeros((0, 3))
+
+
+def planned_zones(log: FlightLog, origin: GeoOrigin) -> tuple[tuple[Zone, np.ndarray], ...]:
+    """The attached mission's geofence zones (its own inclusion polygon first, then the
+    no-fly zones: planner.geozones) with their outlines in `origin`'s local frame
+    ((k, 2), closed); () without a mission or a fence, LogError when unreadable."""
+    raw = log.attachments.get("mission.plan")
+    if raw is None:
+        return ()
+    try:
+        fence, zones = read_geofence(json.loads(raw).get("geoFence"), f"{log.path.name}: mission.plan")
+    except (json.JSONDecodeError, AttributeError, MissionError) as exc:
+        raise LogError(f"{log.path.name}: attachment mission.plan's geoFence is unreadable ({exc})") from None
+    own = (Zone(True, polygon=fence, label="geoFence.polygons[0]"),) if fence else ()
+    return tuple((z, outline(z, origin)) for z in (*own, *zones))

@@ -29,7 +29,7 @@ from .errors import LogError
 from .flightlog import FlightLog, read_flight
 from .flown_coverage import FlownCoverage, flown_coverage
 from .metrics import FlightMetrics, flight_metrics, mmss
-from .planned import planned_path
+from .planned import planned_path, planned_zones
 from .targets import Target
 from .track import FlightSeries, flight_series, home_origin
 
@@ -117,6 +117,7 @@ class FlightSummary:
     texts: tuple[tuple[float, str, str], ...] = ()
     parameters: dict = dataclasses.field(default_factory=dict)   # the autopilot's, as recorded
     flown: FlownCoverage | None = None   # coverage as flown (logs.flown_coverage), None without a map
+    zones: tuple = ()   # the mission's geofence zones with local outlines (logs.planned.planned_zones)
 
     @property
     def status(self) -> str:
@@ -231,10 +232,11 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
             warnings.append(f"DRI skipped: {exc}")
     frame = proxy.origin if proxy is not None else home_origin(log)
     series = flight_series(log, frame)
-    planned = np.zeros((0, 3))
+    planned, zones = np.zeros((0, 3)), ()
     if frame is not None:
         try:
             planned = planned_path(log, frame)
+            zones = planned_zones(log, frame)
         except LogError as exc:
             warnings.append(str(exc))
     algorithm = log.flight.get("algorithm", "")
@@ -243,7 +245,7 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
     flown = _flown(log, proxy, warnings)
     summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
                             tuple(warnings), series, planned, proxy, log.outcome, gaps, dri_source, clearance,
-                            dict(log.flight), flight_texts(log), dict(log.parameters), flown)
+                            dict(log.flight), flight_texts(log), dict(log.parameters), flown, zones)
     if summary.degraded:
         longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
         warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"

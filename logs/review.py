@@ -29,6 +29,7 @@ import rerun.blueprint as rrb
 
 from planner.camera import Camera
 from planner.geodesy import enu_to_geodetic
+from planner.geozones import outline_lat_lon
 from planner.mission import Mission
 from planner.occlusion import polyhedron_triangles
 from planner.proxy import ProxyMap
@@ -50,6 +51,9 @@ TARGET_STACK_M = 2.5
 MAX_FLIGHT_TABS = 12   # one 3D tab per flight up to this many (a campaign has hundreds)
 PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
            (227, 119, 194), (127, 127, 127), (23, 190, 207))
+
+
+ZONE_RGB = {"fence": (220, 30, 30), "nofly": (150, 0, 60)}
 
 
 def _entity(label: str) -> str:
@@ -135,6 +139,13 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
     world = f"world/{name}"
     if len(s.planned):
         rec.log(f"{world}/planned", rr.LineStrips3D([s.planned], colors=[colour], radii=[0.15]), static=True)
+    for i, (zone, ring) in enumerate(s.zones):   # the geofence and no-fly zones the flight was given
+        kind = "fence" if zone.inclusion else "nofly"
+        flat = np.column_stack([ring, np.zeros(len(ring))])
+        rec.log(f"{world}/{kind}/{i}", rr.LineStrips3D([flat], colors=[ZONE_RGB[kind]], radii=[0.25],
+                                                       labels=[zone.describe()]), static=True)
+        rec.log(f"geo/{name}/{kind}/{i}", rr.GeoLineStrings(lat_lon=[outline_lat_lon(zone)], colors=[ZONE_RGB[kind]],
+                                                            radii=rr.Radius.ui_points(2.5)), static=True)
     if len(pos):
         rec.log(f"{world}/flown", rr.LineStrips3D([pos], colors=[colour], radii=[0.1]), static=True)
         if s.failed:   # where it stopped, and why, on hover

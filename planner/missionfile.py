@@ -333,10 +333,10 @@ def _plan_file(text: str, source: str) -> MissionFile:
     items = tuple(_plan_item(entry, i + 1, f"mission.items[{i}]", source) for i, entry in enumerate(raw))
     custom = doc.get(CUSTOM_KEY) if isinstance(doc.get(CUSTOM_KEY), dict) else {}
     return MissionFile(source=source, name=Path(source).stem, home=tuple(float(v) for v in home),
-                       items=items, custom=custom, **dict(zip(("fence", "zones"), _geofence(doc.get("geoFence"), source))))
+                       items=items, custom=custom, **dict(zip(("fence", "zones"), read_geofence(doc.get("geoFence"), source))))
 
 
-def _geofence(doc, source: str) -> tuple[tuple[tuple[float, float], ...], tuple[Zone, ...]]:
+def read_geofence(doc, source: str) -> tuple[tuple[tuple[float, float], ...], tuple[Zone, ...]]:
     """A .plan's geoFence: its first inclusion polygon (the mission's own fence, as the
     planner writes it) and every other polygon and circle, inclusion or exclusion
     (planner.geozones), each checked and labelled by its place in the file."""

@@ -205,3 +205,22 @@ def test_a_mission_planned_round_no_fly_zones_flies_clean(tmp_path):
     uploaded = [e["detail"] for e in recording.topic("/flight/event") if e["event"] == "uploaded"][0]
     assert "1 exclusion polygon" in uploaded and "1 exclusion circle" in uploaded
     assert not [e for e in recording.topic("/flight/event") if e["event"] == "geofence_breach"]
+
+
+def test_review_draws_the_flights_fence_and_no_fly_zones(tmp_path):
+    """The zones a recording's mission carried, in review's 3D and map views."""
+    from rerun.chunk import RrdReader
+
+    from flight_fixtures import leg_flight, write_flight
+    from flighttest.cli import main
+    from planner.missionfile import plan_document
+    zones = (Zone(False, polygon=square(MEADOWBROOK, 30, 30, 5), label="geoFence.polygons[1]"),
+             Zone(False, circle=circle(MEADOWBROOK, 90, 0, 8.0), label="geoFence.circles[0]"))
+    mission = dataclasses.replace(mission_with(zones), fence=square(MEADOWBROOK, 30, 30, 200))
+    path = write_flight(tmp_path / "z.mcap", leg_flight(),
+                        attachments={"mission.plan": json.dumps(plan_document(mission)).encode()})
+    assert main(["review", str(path), "--save", str(tmp_path / "z.rrd")]) == 0
+    entities = {c.entity_path for c in RrdReader(tmp_path / "z.rrd").stream()}
+    for entity in ("fence/0", "nofly/1", "nofly/2"):
+        assert any(e.startswith("/world/") and e.endswith(entity) for e in entities), (entity, sorted(entities))
+        assert any(e.startswith("/geo/") and e.endswith(entity) for e in entities), entity
