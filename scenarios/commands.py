@@ -138,18 +138,11 @@ def _execute(args: argparse.Namespace):
 
 
 def _live_feed(args: argparse.Namespace, name: str):
-    """--live's feed, said where to watch (ScenarioError for a bad value: exit 2)."""
-    if args.live is None:
-        return None
-    from flighttest.live import LiveError, open_live
+    """--live's feed, said where to watch (as `fly` opens it; a bad value: exit 2)."""
+    from rich.console import Console
 
-    from .definition import ScenarioError
-    try:
-        feed, where = open_live(args.live, name=name)
-    except LiveError as exc:
-        raise ScenarioError(str(exc)) from None
-    print(f"live: {feed.name} at {where}", file=sys.stderr)
-    return feed
+    from flighttest.commands import open_live_feed
+    return open_live_feed(args, Console(stderr=True), name)
 
 
 def _print_result(result) -> None:
