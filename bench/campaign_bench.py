@@ -17,11 +17,12 @@ from pathlib import Path
 
 from scenarios.executors import FuturesExecutor, LocalExecutor, process_pool
 from scenarios.registry import find_scenario
+from scenarios.runner import run_scenario
 
 
 async def _timed(scenario, executor, out: Path) -> tuple[float, int, int]:
     start = time.monotonic()
-    result = await scenario.run(out=out, executor=executor, progress=False)
+    result = await run_scenario(scenario, out=out, executor=executor, progress=False)
     done = sum(o.status == "completed" for o in result.outcomes)
     return time.monotonic() - start, done, len(result.outcomes)
 

@@ -109,7 +109,7 @@ def _execute(args: argparse.Namespace):
     from flighttest.backends import BACKENDS
 
     from .definition import ScenarioError
-    from .runner import concurrency, max_jobs
+    from .runner import concurrency, max_jobs, run_scenario
 
     if args.jobs < 1:
         raise ScenarioError(f"--jobs must be >= 1, got {args.jobs}")
@@ -130,7 +130,7 @@ def _execute(args: argparse.Namespace):
     # A stop signal (SIGINT, SIGTERM, SIGHUP) makes each flight under way safe and leaves
     # verdicts and a report of the finished ones in the run folder (scenarios.runner).
     try:
-        return interrupts.run(scenario.run(out=args.out, jobs=args.jobs, executor=executor,
+        return interrupts.run(run_scenario(scenario, out=args.out, jobs=args.jobs, executor=executor,
                                            progress=not args.no_progress, live=feed))
     finally:
         if feed is not None:

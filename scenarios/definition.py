@@ -28,7 +28,6 @@ from planner.proxy import GeoOrigin, ProxyMap
 
 if TYPE_CHECKING:
     from .criteria import Criterion
-    from .runner import RunResult
 
 MAP_KINDS = ("file", "montecarlo", "voronoi", "canopy", "meadowbrook")
 ALTITUDE_REFERENCES = ("agl", "amsl")
@@ -303,7 +302,8 @@ class OperationSpec:
 class Scenario:
     """A rehearsal: every flight in `flights` is planned on the map of each trial,
     flown on the SITL, recorded, summarised and judged by `criteria` (which apply
-    to every flight) plus the flight's own criteria.
+    to every flight) plus the flight's own criteria (scenarios.runner.run_scenario
+    runs it).
 
     `reference` is the seed's table for the report (see logs.write_report);
     `launch_xy` the local launch point of every flight. `operation` makes the one
@@ -366,19 +366,6 @@ class Scenario:
         """Scenario-specific report files beside the side-by-side report (none here;
         campaigns override it)."""
         return {}
-
-    async def run(self, *, out: Path | str = "runs", jobs: int = 2, executor=None,
-                  progress: bool = True, live=None) -> RunResult:
-        """Plan, fly, record, report and judge every flight (see scenarios.runner; an
-        operation: scenarios.operation_run). `live`: a flighttest.live LiveFeed every
-        flight is also streamed to (flights flown in this process only)."""
-        if self.operation is not None:
-            from .operation_run import run_operation_scenario
-
-            return await run_operation_scenario(self, out=Path(out), progress=progress, live=live)
-        from .runner import run_scenario
-
-        return await run_scenario(self, out=Path(out), jobs=jobs, executor=executor, progress=progress, live=live)
 
     def as_dict(self) -> dict:
         """JSON-friendly form, attached to every flight as scenario.json."""

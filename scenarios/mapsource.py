@@ -33,7 +33,7 @@ def resolve_map(source: MapSource, trial: int = 0) -> ProxyMap:
 
         proxy = proxy_from_file(source.path, **options).proxy
     else:
-        from .meadowbrook import meadowbrook_map
+        from planner.meadowbrook_forest import meadowbrook_map
 
         proxy = meadowbrook_map(source.seed + trial, **options)
     if source.epsilon is not None:

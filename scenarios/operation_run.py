@@ -38,7 +38,7 @@ from .criteria import Verdict, judge
 from .definition import Scenario
 from .jobs import FlightOutcome, facts_of
 from .mapsource import resolve_map
-from .runner import RunResult, make_run_dir, preflight, write_run_json, write_verdicts
+from .run_folder import RunResult, make_run_dir, preflight, write_run_json, write_verdicts
 
 BATTERY_SLACK_PCT = 1.0   # the battery gauge's own resolution: 1 % steps
 

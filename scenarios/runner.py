@@ -16,52 +16,23 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import contextlib
 import json
 import os
-from dataclasses import dataclass
-from datetime import datetime, timezone
 from pathlib import Path
 
-from flighttest.backends import BACKENDS, CONTAINERS, require_container_engine
-from flighttest.connection import check_url
+from flighttest.backends import BACKENDS
 
 from logs.html_report import write_html
 from logs.report import write_report
 from logs.review import write_rerun
 
-from .criteria import Verdict, judge, with_defaults
-from .definition import Scenario
+from .criteria import judge, with_defaults
+from .definition import Scenario, ScenarioError
 from .executors import LocalExecutor
 from .jobs import FlightJob, FlightOutcome, interrupted_reason, unstarted_outcome
 from .progress import RunProgress
-
-
-@dataclass(frozen=True)
-class RunResult:
-    scenario: str
-    run_dir: Path
-    outcomes: tuple[FlightOutcome, ...]
-    verdicts: tuple[tuple[FlightOutcome, tuple[Verdict, ...]], ...]
-    files: dict
-    interrupted: str | None = None   # why the run stopped early ("interrupted by SIGTERM")
-
-    @property
-    def passed(self) -> bool:
-        """No criterion failed, the run was not stopped, and every flight was at least
-        planned and flown: a flight that could not be (status "error", e.g. a map the
-        planner refuses) fails the scenario even where no criterion speaks of it."""
-        return self.interrupted is None and not self._errors() and \
-            all(v.passed for _, vs in self.verdicts for v in vs)
-
-    def _errors(self) -> list[str]:
-        return [f"{o.label}#{o.trial}: not flown — {o.stage}: {o.reason}" for o, _ in self.verdicts
-                if o.status == "error"]
-
-    @property
-    def failures(self) -> list[str]:
-        stopped = [f"run {self.interrupted}"] if self.interrupted else []
-        return stopped + self._errors() + [f"{o.label}#{o.trial}: {v.criterion} — {v.detail}"
-                                           for o, vs in self.verdicts for v in vs if not v.passed]
+from .run_folder import RunResult, make_run_dir, preflight, write_run_json, write_verdicts  # noqa: F401 (re-exported)
 
 
 class _KeepingOutcomes:
@@ -80,21 +51,6 @@ class _KeepingOutcomes:
     def finished(self, job: FlightJob, outcome: FlightOutcome) -> None:
         self.outcomes[job.key] = outcome
         self.events.finished(job, outcome)
-
-
-def make_run_dir(out: Path, name: str) -> Path:
-    """A new folder for one run: mkdir without exist_ok is the claim, so two runs started
-    in the same second (even in two processes) get a folder each."""
-    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    out.mkdir(parents=True, exist_ok=True)
-    for k in range(1, 10_000):
-        run_dir = out / (f"{name}-{stamp}" if k == 1 else f"{name}-{stamp}-{k}")
-        try:
-            run_dir.mkdir()
-            return run_dir
-        except FileExistsError:
-            continue
-    raise FileExistsError(f"{out}: no free run folder name for {name}-{stamp}")
 
 
 def flight_jobs(scenario: Scenario, run_dir: Path) -> list[FlightJob]:
@@ -149,21 +105,17 @@ def provide_threads(flights: int) -> None:
             max_workers=wanted, thread_name_prefix="flighttest-mavsdk"))
 
 
-async def preflight(scenario: Scenario) -> None:
-    """Fail before any planning when the backend cannot run here (BackendUnavailable,
-    BadUrl: messages for the user)."""
-    if scenario.sitl.backend in CONTAINERS:
-        await require_container_engine()
-    elif scenario.sitl.backend not in BACKENDS:
-        check_url(scenario.sitl.backend)
-
-
 async def run_scenario(scenario: Scenario, *, out: Path = Path("runs"), jobs: int = 2, executor=None,
                        progress: bool = True, live=None) -> RunResult:
     """Fly the scenario and write its run folder; `RunResult.passed` says whether
-    every flight met every criterion (the CLI exits non-zero otherwise). `live` (a
+    every flight met every criterion (the CLI exits non-zero otherwise). An operation
+    (`scenario.operation`) is flown by scenarios.operation_run. `live` (a
     flighttest.live LiveFeed): each flight streamed under /<its file stem>, with the
     local executor only (a worker process has no way to this process's viewer)."""
+    if scenario.operation is not None:
+        from .operation_run import run_operation_scenario
+
+        return await run_operation_scenario(scenario, out=Path(out), progress=progress, live=live)
     executor = executor or LocalExecutor(concurrency(scenario, jobs))
     if live is not None:
         if not isinstance(executor, LocalExecutor):
@@ -192,7 +144,22 @@ async def run_scenario(scenario: Scenario, *, out: Path = Path("runs"), jobs: in
 
 def finish_run(scenario: Scenario, todo: list[FlightJob], outcomes: list[FlightOutcome], run_dir: Path, *,
                interrupted: str | None = None) -> RunResult:
-    """Judge every flight and write the report, verdicts.txt and run.json."""
+    """Judge every flight and write the report, verdicts.txt and run.json. Where the disk
+    refuses them, what they began is taken away again (the flights' recordings stay)
+    and the OSError names the run folder."""
+    before = set(run_dir.rglob("*"))
+    try:
+        return _judge_and_write(scenario, todo, outcomes, run_dir, interrupted)
+    except OSError as exc:
+        for path in sorted(set(run_dir.rglob("*")) - before, reverse=True):
+            with contextlib.suppress(OSError):
+                (path.rmdir if path.is_dir() else path.unlink)()
+        raise OSError(exc.errno, f"{exc.strerror} (the flights' recordings are kept; the report, verdicts.txt and "
+                                 "run.json were not written)", str(run_dir)) from None
+
+
+def _judge_and_write(scenario: Scenario, todo: list[FlightJob], outcomes: list[FlightOutcome], run_dir: Path,
+                     interrupted: str | None) -> RunResult:
     verdicts = []
     for outcome, spec in zip(outcomes, [j.spec for j in todo]):
         trial = [o for o in outcomes if o.trial == outcome.trial]
@@ -238,30 +205,3 @@ def write_flight_reports(scenario: Scenario, outcomes: list[FlightOutcome], run_
     return files
 
 
-def write_verdicts(result: RunResult, path: Path) -> Path:
-    if result.interrupted:
-        finished = sum(o.status != "aborted" for o in result.outcomes)
-        lines = [f"scenario {result.scenario}: INTERRUPTED ({result.interrupted}): {finished} of "
-                 f"{len(result.outcomes)} flight(s) finished"]
-    else:
-        lines = [f"scenario {result.scenario}: {'PASS' if result.passed else 'FAIL'}"]
-    for outcome, verdicts in result.verdicts:
-        lines.append(f"{outcome.label}#{outcome.trial}  {outcome.status}"
-                     + (f" ({outcome.stage}: {outcome.reason})" if outcome.status in ("error", "aborted") else ""))
-        lines += [f"  {'ok  ' if v.passed else 'FAIL'} {v.criterion}: {v.detail}" for v in verdicts]
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def write_run_json(result: RunResult, path: Path) -> Path:
-    data = {"scenario": result.scenario, "passed": result.passed, "interrupted": result.interrupted,
-            "failures": result.failures,
-            "files": {k: str(v) for k, v in result.files.items()},
-            "flights": [{"label": o.label, "trial": o.trial, "algorithm": o.algorithm, "status": o.status,
-                         "reason": o.reason, "stage": o.stage, "mcap": str(o.mcap_path) if o.mcap_path else None,
-                         "wall_time_s": round(o.wall_time_s, 2), "plan": o.plan, "facts": o.facts,
-                         "verdicts": [{"criterion": v.criterion, "passed": v.passed, "detail": v.detail}
-                                      for v in vs]}
-                        for o, vs in result.verdicts]}
-    path.write_text(json.dumps(data, indent=1, default=str))
-    return path

@@ -9,12 +9,13 @@ import pytest
 from flighttest.recorder import read_recording
 from scenarios.executors import FuturesExecutor, process_pool
 from scenarios.registry import find_scenario
+from scenarios.runner import run_scenario
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["drill-battery", "drill-gps"])
 async def test_fault_drill_passes_its_criteria(name, tmp_path):
-    result = await find_scenario(name).run(out=tmp_path, progress=False)
+    result = await run_scenario(find_scenario(name), out=tmp_path, progress=False)
     assert result.passed, result.failures
     (outcome, verdicts), = result.verdicts
     assert outcome.status == "failed" and "failsafe" in outcome.reason  # the mission was given up
@@ -26,8 +27,8 @@ async def test_wind_drill_through_a_process_pool(tmp_path):
     # the FuturesExecutor path (what a Dask cluster runs): jobs and outcomes cross processes
     with process_pool(2) as pool:
         # two flights at once, one per worker: half the scenario's speed-up on two cores
-        result = await find_scenario("drill-wind").with_options(speedup=15.0).run(
-            out=tmp_path, executor=FuturesExecutor(pool, 2), progress=False)
+        result = await run_scenario(find_scenario("drill-wind").with_options(speedup=15.0),
+                                    out=tmp_path, executor=FuturesExecutor(pool, 2), progress=False)
     assert result.passed, result.failures
     calm, windy = result.outcomes
     assert windy.facts["energy_kj"] > calm.facts["energy_kj"]
@@ -38,7 +39,7 @@ async def test_wind_drill_through_a_process_pool(tmp_path):
 async def test_link_drill_records_the_outage_the_return_and_the_landing(tmp_path):
     """drill-link in the log: link_lost, then link_regained with the vehicle on its own
     return, and positions from the regained link down to the landing at home."""
-    result = await find_scenario("drill-link").run(out=tmp_path, progress=False)
+    result = await run_scenario(find_scenario("drill-link"), out=tmp_path, progress=False)
     assert result.passed, result.failures
     (outcome, verdicts), = result.verdicts
     assert outcome.status == "failed" and "failsafe" in outcome.reason and len(verdicts) == 7   # 6 of its own and the predicted reserve

@@ -82,7 +82,7 @@ def test_sitl_params_are_boot_parameters_of_the_embedded_autopilot(tmp_path):
 
 
 def test_amsl_altitudes_become_agl_against_the_map_ground(tmp_path):
-    from scenarios.meadowbrook import meadowbrook_map
+    from planner.meadowbrook_forest import meadowbrook_map
 
     s = loads_scenario(GOOD, tmp_path / "two.toml")
     c = s.flights[0].constraints(meadowbrook_map(0))

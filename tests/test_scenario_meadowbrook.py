@@ -5,12 +5,13 @@ from shapely.geometry import Polygon
 
 from planner.geodesy import enu_to_geodetic
 from planner.validation import validate_map
+from planner.meadowbrook_forest import meadowbrook_map, sky_view_fraction
 from scenarios import meadowbrook as mb
 
 
 @pytest.fixture(scope="module")
 def forest():
-    return mb.meadowbrook_map(0)
+    return meadowbrook_map(0)
 
 
 def test_area_bounds_ground_and_tree_tops(forest):
@@ -25,20 +26,20 @@ def test_area_bounds_ground_and_tree_tops(forest):
 
 
 def test_same_seed_same_forest_other_seed_other_forest(forest):
-    again, other = mb.meadowbrook_map(0), mb.meadowbrook_map(1)
+    again, other = meadowbrook_map(0), meadowbrook_map(1)
     assert all(np.array_equal(a.bottom, b.bottom) for a, b in zip(forest.polyhedra, again.polyhedra))
     assert not all(np.array_equal(a.bottom, b.bottom) for a, b in zip(forest.polyhedra, other.polyhedra))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_targets_are_clear_of_crowns_and_occlusion_levels_order(seed):
-    forest = mb.meadowbrook_map(seed)
+    forest = meadowbrook_map(seed)
     crowns = [Polygon(p.bottom[:, :2]) for p in forest.polyhedra]
     sky = {}
     for t in mb.TARGET_SITES:
         footprint = Polygon([(t.x - 1, t.y - 1), (t.x + 1, t.y - 1), (t.x + 1, t.y + 1), (t.x - 1, t.y + 1)])
         assert not any(c.intersects(footprint) for c in crowns), t.name
-        sky[t.name] = mb.sky_view_fraction(forest, t.x, t.y)
+        sky[t.name] = sky_view_fraction(forest, t.x, t.y)
     level = {t.name: t.occlusion for t in mb.TARGET_SITES}
     heavy = [v for n, v in sky.items() if level[n] == "heavy"]
     partial = [v for n, v in sky.items() if level[n] == "partial"]
@@ -50,7 +51,7 @@ def test_targets_are_clear_of_crowns_and_occlusion_levels_order(seed):
 def test_six_flights_of_table_5_3_with_table_5_1_windows():
     s = mb.MEADOWBROOK
     assert [f.label for f in s.flights] == ["46-lawn70", "46-vwsga", "46-vwsga+", "85-lawn70", "85-vwsga", "85-vwsga+"]
-    forest = mb.meadowbrook_map(0)
+    forest = meadowbrook_map(0)
     by = {f.label: f for f in s.flights}
     assert by["46-vwsga+"].constraints(forest).z_max == pytest.approx(195 - 126.9)
     assert by["85-vwsga+"].constraints(forest).z_max == pytest.approx(180 - 126.9)

@@ -9,6 +9,7 @@ import pytest
 
 from logs.flightlog import read_flight
 from scenarios.registry import find_scenario
+from scenarios.runner import run_scenario
 from scenarios.scenariofile import loads_scenario
 
 SCENARIO = """\
@@ -46,7 +47,7 @@ z_max = 20
 @pytest.mark.slow
 async def test_scenario_plans_flies_records_reports_and_judges(tmp_path):
     scenario = loads_scenario(SCENARIO, tmp_path / "ci.toml")
-    result = await scenario.run(out=tmp_path, progress=False)
+    result = await run_scenario(scenario, out=tmp_path, progress=False)
 
     ok, bad = result.outcomes
     assert ok.status == "completed" and ok.plan["coverage_pct"] == 100.0
@@ -116,7 +117,7 @@ async def test_run_folders_keep_each_flights_mission_files_and_extract_gives_the
     `flighttest extract` writes the recording's own attachments back out."""
     from flighttest.cli import main
     from planner.missionfile import read_plan, read_wpl
-    result = await find_scenario("smoke").run(out=tmp_path, progress=False)
+    result = await run_scenario(find_scenario("smoke"), out=tmp_path, progress=False)
     mcap = next(result.run_dir.rglob("*.mcap"))
     plan, wpl = mcap.with_suffix(".plan"), mcap.with_suffix(".waypoints")
     assert read_plan(plan).n == read_wpl(wpl).n > 0
