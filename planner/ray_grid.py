@@ -165,6 +165,22 @@ def _cone_pairs(views, targets, radius, offsets, t_starts, t_items, tris, starts
     return cols, seen
 
 
+def cone_counts(views: np.ndarray, targets: np.ndarray, tan_half: float, *, tolerance: float,
+                cell_m: float = CELL_M) -> np.ndarray:
+    """(k,) how many targets lie inside each viewpoint's FOV cone (cone_pairs' cone), no
+    ray cast: what a call of cone_pairs on those viewpoints enumerates."""
+    views = np.ascontiguousarray(views, dtype=float)
+    targets = np.ascontiguousarray(targets, dtype=float)
+    if not len(views) or not len(targets):
+        return np.zeros(len(views), np.int64)
+    radius = np.maximum((views[:, 2] - targets[:, 2].min()) * tan_half + tolerance, 0.0) * (1 + 1e-9) + 1e-9
+    lo, hi = targets[:, :2].min(0) - cell_m, targets[:, :2].max(0) + cell_m
+    nx, ny = (int(v) for v in np.ceil((hi - lo) / cell_m).astype(np.int64) + 1)
+    t_starts, t_items = _bucket(targets[:, :2], targets[:, :2], float(lo[0]), float(lo[1]), cell_m, nx, ny)
+    return _cone_counts(views, targets, radius, t_starts, t_items, float(lo[0]), float(lo[1]), cell_m, nx, ny,
+                        tan_half, tolerance)
+
+
 def cone_pairs(views: np.ndarray, targets: np.ndarray, tan_half: float, scene, *, tolerance: float,
                eps: float, margin: float, cell_m: float = CELL_M, own=None) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols): every viewpoint i and target j with j inside i's FOV cone (horizontal
@@ -192,6 +208,44 @@ def cone_pairs(views: np.ndarray, targets: np.ndarray, tan_half: float, scene, *
                              np.ascontiguousarray(owner, dtype=np.int64), np.ascontiguousarray(normals, dtype=float))
     rows = np.repeat(np.arange(len(views), dtype=np.int64), counts)
     return rows[seen], cols[seen]
+
+
+@numba.njit(cache=True, parallel=True)
+def _pairs_clear(views, targets, rows, cols, tris, starts, boxes, p_starts, p_items, x0, y0, cell, nx, ny,
+                 margin, eps, own, normals):
+    seen = np.zeros(len(rows), np.bool_)
+    n_chunks = (len(rows) + CHUNK * 16 - 1) // (CHUNK * 16)
+    for chunk in numba.prange(n_chunks):
+        stamp = np.full(len(boxes), -1, np.int64)
+        ray = 0
+        for n in range(chunk * CHUNK * 16, min(len(rows), (chunk + 1) * CHUNK * 16)):
+            v, j = views[rows[n]], cols[n]
+            skip = own[j] if own[j] >= 0 and _leaves_outward(v, targets[j], normals[j]) else -1
+            seen[n] = _clear(v, targets[j], tris, starts, boxes, p_starts, p_items, x0, y0, cell, nx, ny, margin, eps,
+                             stamp, ray, skip)
+            ray += 1
+    return seen
+
+
+def pairs_clear(views: np.ndarray, targets: np.ndarray, rows: np.ndarray, cols: np.ndarray, scene, *, eps: float,
+                margin: float, cell_m: float = CELL_M, own=None) -> np.ndarray:
+    """(q,) for given pairs (viewpoint rows[q], target cols[q]): the segment between them
+    clear of the scene, exactly as cone_pairs judges the pairs it enumerates (no cone
+    test here)."""
+    views = np.ascontiguousarray(views, dtype=float)
+    targets = np.ascontiguousarray(targets, dtype=float)
+    if not len(rows):
+        return np.zeros(0, bool)
+    tris, starts, boxes = scene
+    lo = np.min(np.concatenate([targets[:, :2], boxes[:, :2]]), axis=0) - margin - cell_m   # as cone_pairs'
+    hi = np.max(np.concatenate([targets[:, :2], boxes[:, 3:5]]), axis=0) + margin + cell_m
+    nx, ny = (int(v) for v in np.ceil((hi - lo) / cell_m).astype(np.int64) + 1)
+    p_starts, p_items = _bucket(np.ascontiguousarray(boxes[:, :2]) - margin, np.ascontiguousarray(boxes[:, 3:5]) + margin,
+                                float(lo[0]), float(lo[1]), cell_m, nx, ny)
+    owner, normals = own if own is not None else (np.full(len(targets), -1, np.int64), np.zeros((len(targets), 3, 3)))
+    return _pairs_clear(views, targets, np.ascontiguousarray(rows, np.int64), np.ascontiguousarray(cols, np.int64),
+                        tris, starts, boxes, p_starts, p_items, float(lo[0]), float(lo[1]), cell_m, nx, ny, margin, eps,
+                        np.ascontiguousarray(owner, dtype=np.int64), np.ascontiguousarray(normals, dtype=float))
 
 
 def own_faces(polyhedra, scene, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -16,9 +16,9 @@ import numpy as np
 from scipy import sparse
 
 from .dense_coverage import DEFAULT_SPACING_M, MAX_SAMPLES, DenseCoverage, SurfaceSamples, _surface_area, ground_samples, side_samples
-from .occlusion import scene_order
+from .occlusion import scene_cache, scene_order
 from .proxy import ProxyError, ProxyMap
-from .visibility import EPS, VisibilityRule, _own
+from .visibility import EPS, VisibilityRule, _own, rule_pairs, rule_seen
 
 PLAN_SPACING_M = 1.0         # the samples the robust planners cover (checked at DEFAULT_SPACING_M)
 MAX_PLAN_SAMPLES = 60_000    # above it the planning spacing widens
@@ -49,11 +49,14 @@ def _sample_own(proxy: ProxyMap, samples: SurfaceSamples):
     eligible: the first vertex of each has an owner)."""
     if not proxy.polyhedra:
         return None
-    owner_of_vertex = _own(proxy, 0)[0]
-    first = 2 * np.concatenate([[0], np.cumsum([ph.n for ph in proxy.polyhedra])[:-1]]).astype(np.int64)
-    eligible = owner_of_vertex[first] >= 0
-    where = np.empty(len(proxy.polyhedra), np.int64)
-    where[scene_order(proxy, EPS)] = np.arange(len(proxy.polyhedra))   # map index -> scene index
+    cache = scene_cache(proxy)
+    if "sample_own" not in cache:
+        owner_of_vertex = _own(proxy, 0)[0]
+        first = 2 * np.concatenate([[0], np.cumsum([ph.n for ph in proxy.polyhedra])[:-1]]).astype(np.int64)
+        where = np.empty(len(proxy.polyhedra), np.int64)
+        where[scene_order(proxy, EPS)] = np.arange(len(proxy.polyhedra))   # map index -> scene index
+        cache["sample_own"] = (owner_of_vertex[first] >= 0, where)
+    eligible, where = cache["sample_own"]
     poly = samples.polyhedron
     owner = np.where((poly >= 0) & eligible[np.maximum(poly, 0)], where[np.maximum(poly, 0)], -1)
     normals = np.repeat(samples.normal[:, None, :], 3, axis=1)
@@ -67,11 +70,46 @@ def sample_pairs(proxy: ProxyMap, views: np.ndarray, samples: SurfaceSamples, ta
     views = np.ascontiguousarray(np.atleast_2d(np.asarray(views, float)).reshape(-1, 3))
     if not len(views) or not len(samples.xyz):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    rows, cols = rule.point_pairs(proxy, views, np.ascontiguousarray(samples.xyz), tan_half,
-                                  _sample_own(proxy, samples), normals=samples.normal)
-    # Every rule sees a face from its front only (dense_coverage's test), incidence or not.
-    front = np.einsum("qa,qa->q", views[rows] - samples.xyz[cols], samples.normal[cols]) >= 0
+    rows, cols = rule_pairs(rule, proxy, views, np.ascontiguousarray(samples.xyz), tan_half,
+                            _sample_own(proxy, samples), normals=samples.normal)
+    front = _front(views, samples.xyz, samples.normal, rows, cols)
     return rows[front], cols[front]
+
+
+def _front(views, xyz, normal, rows, cols) -> np.ndarray:
+    """Every rule sees a face from its front only (dense_coverage's test), incidence or not."""
+    return np.einsum("qa,qa->q", views[rows] - xyz[cols], normal[cols]) >= 0
+
+
+def sample_pair_mask(proxy: ProxyMap, views: np.ndarray, samples: SurfaceSamples, rows: np.ndarray, cols: np.ndarray,
+                     tan_half: float, rule: VisibilityRule) -> np.ndarray:
+    """(q,) sample_pairs' answer for given pairs (viewpoint rows[q], sample cols[q])."""
+    views = np.ascontiguousarray(np.atleast_2d(np.asarray(views, float)).reshape(-1, 3))
+    if not len(rows):
+        return np.zeros(0, bool)
+    xyz = np.ascontiguousarray(samples.xyz)
+    front = _front(views, xyz, samples.normal, rows, cols)
+    q = np.flatnonzero(front)
+    front[q] = rule.pair_mask(proxy, views, xyz, rows[q], cols[q], tan_half, _sample_own(proxy, samples),
+                              normals=samples.normal)
+    return front
+
+
+def samples_seen(proxy: ProxyMap, views: np.ndarray, samples: SurfaceSamples, tan_half: float,
+                 rule: VisibilityRule) -> np.ndarray:
+    """(m,) whether some viewpoint sees each sample under `rule` (sample_pairs' answer as
+    a mask, lazily and in bounded memory: visibility.rule_seen)."""
+    views = np.ascontiguousarray(np.atleast_2d(np.asarray(views, float)).reshape(-1, 3))
+    if not len(views) or not len(samples.xyz):
+        return np.zeros(len(samples.xyz), bool)
+    xyz = np.ascontiguousarray(samples.xyz)
+    return rule_seen(rule, proxy, views, xyz, tan_half, _sample_own(proxy, samples), normals=samples.normal,
+                     keep=lambda vi, ti, r, c: _front(views[vi], xyz[ti], samples.normal[ti], r, c))
+
+
+def take(samples: SurfaceSamples, idx: np.ndarray) -> SurfaceSamples:
+    """The samples idx of `samples`, in that order."""
+    return SurfaceSamples(samples.xyz[idx], samples.normal[idx], samples.area[idx], samples.polyhedron[idx])
 
 
 def sample_matrix(proxy: ProxyMap, views: np.ndarray, samples: SurfaceSamples, tan_half: float,
@@ -85,9 +123,7 @@ def rule_dense(proxy: ProxyMap, views: np.ndarray, alpha_deg: float, rule: Visib
                spacing_m: float = DEFAULT_SPACING_M) -> RuleDense:
     """Seen shares of side-face area and open ground from `views` under `rule`."""
     samples = surface_samples(proxy, spacing_m)
-    seen = np.zeros(len(samples.xyz), bool)
-    _, cols = sample_pairs(proxy, views, samples, np.tan(np.radians(alpha_deg) / 2), rule)
-    seen[cols] = True
+    seen = samples_seen(proxy, views, samples, np.tan(np.radians(alpha_deg) / 2), rule)
     return dense_of(proxy, samples, seen, rule.name)
 
 

@@ -40,7 +40,7 @@ from scipy import sparse
 
 from .occlusion import _inset_ring, _scene, polyhedron_triangles, scene_cache, scene_order
 from .proxy import Polyhedron, ProxyError, ProxyMap
-from .ray_grid import CELL_M, _bucket, _clear, cone_pairs, own_faces
+from .ray_grid import CELL_M, _bucket, _clear, cone_counts, cone_pairs, own_faces, pairs_clear
 
 CONE_TOLERANCE_M = 1e-6  # Eq. 3.1 puts some vertices exactly on the cone's rim
 EPS = 1e-6               # line_of_sight's default contact tolerance
@@ -50,6 +50,9 @@ DEFAULT_ALTITUDE_TOLERANCE_M = 1.0   # barometric/GNSS altitude hold of a multic
 DEFAULT_MIN_INCIDENCE_DEG = 5.0
 DEFAULT_PIECES = 8
 PRISM_SIDES = 8
+PAIR_BUDGET = 2_000_000   # in-cone pairs per call of a rule (a few hundred bytes each at the peak)
+CHUNK_TILE_M = 32.0       # viewpoints are chunked in this tile order, so a chunk's cones overlap
+SEEN_BUDGET = 250_000     # rule_seen's chunks: smaller, so that what one chunk sees is not cast again
 
 
 class VisibilityRule(Protocol):
@@ -100,6 +103,75 @@ def seed_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half
                       margin=BOX_MARGIN_M, own=own)
 
 
+def view_chunks(views: np.ndarray, targets: np.ndarray, tan_half: float, *, budget: int = PAIR_BUDGET
+                ) -> list[np.ndarray]:
+    """The viewpoints' indices in chunks (in CHUNK_TILE_M tiles' order) whose FOV cones
+    hold at most `budget` targets together (or one viewpoint): what bounds the memory
+    of one call of a rule's point_pairs."""
+    if not len(views):
+        return []
+    if len(views) * len(targets) <= budget:
+        return [np.arange(len(views))]
+    counts = cone_counts(views, targets, tan_half, tolerance=CONE_TOLERANCE_M)
+    order = np.lexsort((views[:, 1], np.floor(views[:, 0] / CHUNK_TILE_M)))
+    total = np.cumsum(counts[order])
+    cut = np.searchsorted(total, np.arange(budget, int(total[-1]) if len(total) else 0, budget), side="right")
+    return [part for part in np.split(order, np.unique(cut)) if len(part)]
+
+
+def _subset_own(own, idx: np.ndarray):
+    return None if own is None else (own[0][idx], own[1][idx])
+
+
+def rule_pairs(rule: VisibilityRule, proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float,
+               own=None, normals=None, *, budget: int = PAIR_BUDGET) -> tuple[np.ndarray, np.ndarray]:
+    """rule.point_pairs, a chunk of viewpoints at a time (view_chunks): the same pairs,
+    in bounded memory beyond the answer's own."""
+    views = np.ascontiguousarray(np.asarray(views, float).reshape(-1, 3))
+    targets = np.ascontiguousarray(np.asarray(targets, float).reshape(-1, 3))
+    rows, cols = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+    for idx in view_chunks(views, targets, tan_half, budget=budget) if len(targets) else []:
+        r, c = rule.point_pairs(proxy, views[idx], targets, tan_half, own, normals)
+        rows.append(idx[r])
+        cols.append(c)
+    return np.concatenate(rows), np.concatenate(cols)
+
+
+def rule_seen(rule: VisibilityRule, proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float,
+              own=None, normals=None, *, keep=None, budget: int = SEEN_BUDGET) -> np.ndarray:
+    """(m,) whether some viewpoint sees each target under `rule`: rule_pairs' answer
+    reduced to a mask, lazily (a target seen by one chunk is not cast again).
+    keep(view_idx, target_idx, rows, cols) -> bool mask of the pairs to count (e.g. a
+    face seen from its front), None: all."""
+    views = np.ascontiguousarray(np.asarray(views, float).reshape(-1, 3))
+    targets = np.ascontiguousarray(np.asarray(targets, float).reshape(-1, 3))
+    seen = np.zeros(len(targets), bool)
+    for idx in view_chunks(views, targets, tan_half, budget=budget) if len(targets) else []:
+        left = np.flatnonzero(~seen)
+        if not len(left):
+            break
+        r, c = rule.point_pairs(proxy, views[idx], targets[left], tan_half, _subset_own(own, left),
+                                None if normals is None else normals[left])
+        if keep is not None:
+            ok = keep(idx, left, r, c)
+            r, c = r[ok], c[ok]
+        seen[left[c]] = True
+    return seen
+
+
+def seed_pair_mask(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                   tan_half: float, own=None, *, narrower_m: float = 0.0) -> np.ndarray:
+    """(q,) seed_pairs' answer for given pairs (viewpoint rows[q], target cols[q]): in the
+    cone (narrower_m less wide) and in line of sight, as seed_pairs would enumerate them."""
+    v, t = views[rows], targets[cols]
+    ok = np.hypot(v[:, 0] - t[:, 0], v[:, 1] - t[:, 1]) <= (v[:, 2] - t[:, 2]) * tan_half + CONE_TOLERANCE_M - narrower_m
+    if proxy.polyhedra and ok.any():
+        q = np.flatnonzero(ok)
+        ok[q] = pairs_clear(views, targets, rows[q], cols[q], _scene(proxy, EPS), eps=EPS, margin=BOX_MARGIN_M,
+                            own=own)
+    return ok
+
+
 @dataclass(frozen=True)
 class SeedRule:
     """Eq. 4.1 as the seed counts it (Sec. 4.2): no tolerance, no incidence."""
@@ -111,6 +183,10 @@ class SeedRule:
 
     def point_pairs(self, proxy, views, targets, tan_half, own=None, normals=None):
         return seed_pairs(proxy, views, targets, tan_half, own)
+
+    def pair_mask(self, proxy, views, targets, rows, cols, tan_half, own=None, normals=None):
+        """(q,) point_pairs' answer for given pairs."""
+        return seed_pair_mask(proxy, views, targets, rows, cols, tan_half, own)
 
     def incidence_ok(self, views, rows, corners, normal):
         return np.ones(len(rows), bool)
@@ -160,19 +236,40 @@ class RobustRule:
         # The centre must see it too, inside the robust cone: the worst point of the
         # volume is its bottom rim's farthest, so the radius is r + h tan(alpha/2) less.
         rows, cols = seed_pairs(proxy, views, targets, tan_half, own, narrower_m=r + h * tan_half)
+        keep = self._beyond_seed(proxy, views, targets, rows, cols, tan_half, own, normals)
+        return rows[keep], cols[keep]
+
+    def pair_mask(self, proxy, views, targets, rows, cols, tan_half, own=None, normals=None):
+        """(q,) point_pairs' answer for given pairs (viewpoint rows[q], target cols[q])."""
+        views = np.ascontiguousarray(views, float)
+        targets = np.ascontiguousarray(targets, float)
+        r, h = self.position_tolerance_m, self.altitude_tolerance_m
+        ok = seed_pair_mask(proxy, views, targets, rows, cols, tan_half, own, narrower_m=r + h * tan_half)
+        q = np.flatnonzero(ok)
+        ok[q] = self._beyond_seed(proxy, views, targets, rows[q], cols[q], tan_half, own, normals)
+        return ok
+
+    def _beyond_seed(self, proxy, views, targets, rows, cols, tan_half, own, normals) -> np.ndarray:
+        """(q,) the robust tests after the seed's, on pairs the seed's rule credits: the
+        incidence, the cone of the whole tolerance volume, the centre's clearance, the
+        pieces' line of sight."""
+        r, h = self.position_tolerance_m, self.altitude_tolerance_m
+        keep = np.ones(len(rows), bool)
         if normals is not None and len(rows):
-            ok = self.incidence_ok(views, rows, targets[cols][:, None, :], normals[cols])
-            rows, cols = rows[ok], cols[ok]
-        if not len(rows):
-            return rows, cols
-        v, t = views[rows], targets[cols]
+            keep &= self.incidence_ok(views, rows, targets[cols][:, None, :], normals[cols])
+        q = np.flatnonzero(keep)
+        if not len(q):
+            return keep
+        v, t = views[rows[q]], targets[cols[q]]
         reach = np.hypot(v[:, 0] - t[:, 0], v[:, 1] - t[:, 1])
-        keep = reach + r <= (v[:, 2] - h - t[:, 2]) * tan_half + CONE_TOLERANCE_M
+        ok = reach + r <= (v[:, 2] - h - t[:, 2]) * tan_half + CONE_TOLERANCE_M
         if proxy.polyhedra:
-            keep &= _clear_of_polyhedra(proxy, views, self.reach_m)[rows]
-        rows, cols = rows[keep], cols[keep]
-        if not len(rows) or not proxy.polyhedra or self.reach_m == 0:   # no volume: the seed's ray is the test
-            return rows, cols
+            ok &= _clear_of_polyhedra(proxy, views, self.reach_m)[rows[q]]
+        keep[q] = ok
+        q = np.flatnonzero(keep)
+        if not len(q) or not proxy.polyhedra or self.reach_m == 0:   # no volume: the seed's ray is the test
+            return keep
+        rows, cols = rows[q], cols[q]
         owner, normals = own if own is not None else (np.full(len(targets), -1), None)
         skip = np.full(len(rows), -1, np.int64)
         mine = owner[cols] >= 0
@@ -184,10 +281,10 @@ class RobustRule:
             skip[np.flatnonzero(mine)[outside]] = owner[cols[mine]][outside]   # own_faces gives scene indices
         tris, starts, boxes, first, _, position = inflated_scenes(proxy, self.reach_m, self.pieces)
         p_starts, p_items, (x0, y0, nx, ny) = _piece_buckets(proxy, self.reach_m, self.pieces)
-        clear = _pieces_clear(np.ascontiguousarray(views, float), np.ascontiguousarray(targets, float), rows, cols,
-                              skip, tris, starts, boxes, first, position, p_starts, p_items, x0, y0, CELL_M, nx, ny,
-                              BOX_MARGIN_M, self.pieces, EPS)
-        return rows[clear], cols[clear]
+        keep[q] = _pieces_clear(np.ascontiguousarray(views, float), np.ascontiguousarray(targets, float), rows, cols,
+                                skip, tris, starts, boxes, first, position, p_starts, p_items, x0, y0, CELL_M, nx, ny,
+                                BOX_MARGIN_M, self.pieces, EPS)
+        return keep
 
     def incidence_ok(self, views, rows, corners, normal):
         """(q,) for pairs q: viewpoint rows[q] views an element with corners (q, c, 3) and
@@ -267,14 +364,14 @@ def growth_factor(proxy: ProxyMap) -> float:
     return max([1.0] + [g * m for g, m in map(_growth, proxy.polyhedra)])
 
 
-def inflate(poly: Polyhedron, d: float) -> np.ndarray:
+def inflate(poly: Polyhedron, d: float, growth: float | None = None) -> np.ndarray:
     """(t, 3, 3) surface triangles of a frustum containing poly's Minkowski sum with a
     ball of radius d (for a convex frustum with planar sides): both rings' edges moved
     out by e = d / min|n_h| + max|dw| d / H (so every side plane moves out by >= d over
     the stretched height; dw the horizontal lean of a side over the height H), the
     bottom d lower and the top d higher."""
     b, t = np.array(poly.bottom, float), np.array(poly.top, float)
-    e = _growth(poly)[0] * d + 1e-9
+    e = (_growth(poly)[0] if growth is None else growth) * d + 1e-9   # growth: _growth(poly)[0], if known
     out = Polyhedron(np.column_stack([_inset_ring(b[:, :2], -e), b[:, 2] - d]),
                      np.column_stack([_inset_ring(t[:, :2], -e), t[:, 2] + d]), poly.name)
     return polyhedron_triangles(out)
@@ -292,9 +389,10 @@ def inflated_scenes(proxy: ProxyMap, reach: float, pieces: int):
     order = scene_order(proxy, EPS)           # scene index -> map index (the seed scene's)
     tris, sizes, boxes, first, widest = [], [], [], [0], []
     position = np.zeros((pieces, len(proxy.polyhedra)), np.int64)
+    growth = [_growth(proxy.polyhedra[m])[0] for m in order]
     for k in range(pieces):
         d = (k + 1) * reach / pieces
-        grown = [inflate(proxy.polyhedra[m], d) for m in order]
+        grown = [inflate(proxy.polyhedra[m], d, g) for m, g in zip(order, growth)]
         box = np.array([np.concatenate([g.reshape(-1, 3).min(0), g.reshape(-1, 3).max(0)]) for g in grown])
         west = np.argsort(box[:, 0], kind="stable")
         position[k, west] = np.arange(len(west))     # seed-scene index -> place in this piece's scene
@@ -366,19 +464,34 @@ def _pieces_clear(views, targets, rows, cols, skip, tris, starts, boxes, first, 
 
 
 def element_pairs(proxy: ProxyMap, views: np.ndarray, tan_half: float, rule: VisibilityRule, *,
-                  extra_vertices: np.ndarray | None = None, include_top_faces: bool = False):
+                  extra_vertices: np.ndarray | None = None, include_top_faces: bool = False,
+                  elements: np.ndarray | None = None):
     """Eq. 4.1's elements under `rule`: (matrix (k viewpoints x E elements) sparse bool
     CSR, elements' names, n_flat, eq41 layout (counted, targets, faces, face_poly,
     face_side)). Elements: the counted flat vertices, then the faces; a face is seen
     from a viewpoint that sees all its corners and passes the rule's incidence test,
-    a flat vertex likewise (its normal up)."""
+    a flat vertex likewise (its normal up). elements: the indices of the elements to
+    answer (only their targets are cast; another element's column is right or empty);
+    None: all. The pairs are cast a chunk of viewpoints at a time (rule_pairs)."""
     from .coverage import eq41_targets
 
     counted, targets, faces, face_poly, face_side = eq41_targets(proxy, extra_vertices=extra_vertices,
                                                                  include_top_faces=include_top_faces)
     views = np.ascontiguousarray(np.atleast_2d(np.asarray(views, float)).reshape(-1, 3))
     k, n_flat = len(views), len(counted)
-    rows, cols = rule.point_pairs(proxy, views, targets, tan_half, layout_own(proxy, n_flat))
+    own = layout_own(proxy, n_flat)
+    if elements is None:
+        rows, cols = rule_pairs(rule, proxy, views, targets, tan_half, own)
+    else:
+        elements = np.asarray(elements, np.int64)
+        wanted = np.zeros(len(targets), bool)
+        wanted[elements[elements < n_flat]] = True
+        picked = elements[elements >= n_flat] - n_flat
+        if len(picked):
+            wanted[np.concatenate([np.asarray(faces[f], np.int64) for f in picked])] = True
+        tidx = np.flatnonzero(wanted)
+        rows, cols = rule_pairs(rule, proxy, views, targets[tidx], tan_half, _subset_own(own, tidx))
+        cols = tidx[cols]
     seen = sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(k, len(targets)))
     # Flat vertices: seen, and (robust) from above at >= the incidence.
     flat = seen[:, :n_flat].tocoo()
