@@ -31,7 +31,7 @@ from .ray_grid import cone_counts
 from .visibility import CONE_TOLERANCE_M, RobustRule, VisibilityRule, _face_normals, element_pairs, rule_record
 
 REPAIR_TIME_LIMIT_S = 5.0
-REPAIR_GRID_M = 2.0   # local candidates snap to this lattice (a few viewpoints for what the seed's vertices miss need no finer)
+REPAIR_GRID_M = 3.0   # local candidates snap to this lattice (a few viewpoints for what the seed's vertices miss need no finer)
 ANCHOR_CELL_M = 2.0   # missed targets this close (and facing alike) share their candidates
 REACH_FRACTIONS = (0.4, 0.7, 0.95)        # of the robust cone's radius at the target: how far out a candidate stands
 SIDE_TURNS_DEG = (-35.0, 0.0, 35.0)       # a side's candidates: straight out of the face and turned either way
