@@ -65,12 +65,18 @@ def polyhedron_triangles(poly: Polyhedron, *, shrink: float = 0.0) -> np.ndarray
     if shrink > 0:
         b[:, :2], b[:, 2] = _inset_ring(b[:, :2], shrink), b[:, 2] + shrink
         t[:, :2], t[:, 2] = _inset_ring(t[:, :2], shrink), t[:, 2] - shrink
+    name = poly.name or "polyhedron"
+    return frustum_triangles(b, t, polygon_triangles(b[:, :2], what=f"{name} bottom"),
+                             polygon_triangles(t[:, :2], what=f"{name} top"))
+
+
+def frustum_triangles(b: np.ndarray, t: np.ndarray, bottom: np.ndarray, top: np.ndarray) -> np.ndarray:
+    """(t, 3, 3) the side quads of rings b and t (n, 3) as triangles, then the bottom and
+    top faces by their triangulations (vertex indices (., 3) into b and t)."""
+    n = len(b)
     i, j = np.arange(n), (np.arange(n) + 1) % n
     sides = np.concatenate([np.stack([b[i], b[j], t[j]], 1), np.stack([b[i], t[j], t[i]], 1)])
-    name = poly.name or "polyhedron"
-    bottom = b[polygon_triangles(b[:, :2], what=f"{name} bottom")]
-    top = t[polygon_triangles(t[:, :2], what=f"{name} top")]
-    return np.concatenate([sides, bottom, top])
+    return np.concatenate([sides, b[bottom], t[top]])
 
 
 def _scene(proxy: ProxyMap, shrink: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -38,7 +38,9 @@ import numba
 import numpy as np
 from scipy import sparse
 
-from .occlusion import _inset_ring, _scene, polyhedron_triangles, scene_cache, scene_order
+from .occlusion import _inset_ring, _scene, frustum_triangles, polygon_triangles, polyhedron_triangles, scene_cache, \
+    scene_order
+from .rings import strictly_convex
 from .proxy import Polyhedron, ProxyError, ProxyMap
 from .ray_grid import CELL_M, _bucket, _clear, cone_counts, cone_pairs, own_faces, pairs_clear
 
@@ -377,6 +379,24 @@ def inflate(poly: Polyhedron, d: float, growth: float | None = None) -> np.ndarr
     return polyhedron_triangles(out)
 
 
+def inflated(poly: Polyhedron, ds) -> list[np.ndarray]:
+    """[inflate(poly, d) for d in ds], for a frustum with strictly convex rings without
+    a triangulation or a miter per d: a convex ring's miter offset is linear in its
+    distance, and any triangulation of it stays one."""
+    g = _growth(poly)[0]
+    b, t = np.array(poly.bottom, float), np.array(poly.top, float)
+    if not (strictly_convex(b) and strictly_convex(t)):
+        return [inflate(poly, d, g) for d in ds]
+    tri_b, tri_t = polygon_triangles(b[:, :2]), polygon_triangles(t[:, :2])
+    mb, mt = _inset_ring(b[:, :2], -1.0) - b[:, :2], _inset_ring(t[:, :2], -1.0) - t[:, :2]
+    out = []
+    for d in ds:
+        e = g * d + 1e-9
+        out.append(frustum_triangles(np.column_stack([b[:, :2] + e * mb, b[:, 2] - d]),
+                                     np.column_stack([t[:, :2] + e * mt, t[:, 2] + d]), tri_b, tri_t))
+    return out
+
+
 def inflated_scenes(proxy: ProxyMap, reach: float, pieces: int):
     """The scenes of the pieces, concatenated (cached per proxy): piece k's polyhedra
     grown by (k + 1) reach / pieces, in order of their west edges; (tris, starts,
@@ -389,10 +409,9 @@ def inflated_scenes(proxy: ProxyMap, reach: float, pieces: int):
     order = scene_order(proxy, EPS)           # scene index -> map index (the seed scene's)
     tris, sizes, boxes, first, widest = [], [], [], [0], []
     position = np.zeros((pieces, len(proxy.polyhedra)), np.int64)
-    growth = [_growth(proxy.polyhedra[m])[0] for m in order]
+    every = [inflated(proxy.polyhedra[m], [(k + 1) * reach / pieces for k in range(pieces)]) for m in order]
     for k in range(pieces):
-        d = (k + 1) * reach / pieces
-        grown = [inflate(proxy.polyhedra[m], d, g) for m, g in zip(order, growth)]
+        grown = [g[k] for g in every]
         box = np.array([np.concatenate([g.reshape(-1, 3).min(0), g.reshape(-1, 3).max(0)]) for g in grown])
         west = np.argsort(box[:, 0], kind="stable")
         position[k, west] = np.arange(len(west))     # seed-scene index -> place in this piece's scene
