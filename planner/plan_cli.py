@@ -105,12 +105,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "class, a hitting set of the triangles where the colouring fails; default) or fewest "
                         "(the smallest valid set of the colour class and the hitting sets: fewer waypoints)")
     vis = p.add_argument_group("visibility (planner/visibility.py; docs/visibility.md)")
-    vis.add_argument("--rule", choices=RULES, default="seed",
-                     help="visibility rule every algorithm plans to: seed (default: Eq. 4.1 at the exact "
-                     "viewpoints) or robust (an element is seen only from every point of the viewpoint's tolerance "
-                     "volume, a side face only from its front at >= --min-incidence; docs/visibility.md). Robust "
-                     "planning is not yet fit for forests: a LiDAR stand took over 12 GB and minutes, 1,700 trees "
-                     "1,126 s; `flighttest coverage PLAN --map MAP` measures any plan under the robust rule")
+    vis.add_argument("--rule", choices=RULES, default="robust",
+                     help="visibility rule every algorithm plans to: robust (default: an element is seen only from "
+                     "every point of the viewpoint's tolerance volume, a side face only from its front at >= "
+                     "--min-incidence; docs/visibility.md) or seed (Eq. 4.1 at the exact viewpoints, as Table 4.1 "
+                     "counts it)")
     vis.add_argument("--position-tolerance", type=float, default=DEFAULT_POSITION_TOLERANCE_M, metavar="M",
                      help="robust: horizontal radius of the tolerance volume, m (default "
                      f"{DEFAULT_POSITION_TOLERANCE_M:g}: PX4's multicopter acceptance radius NAV_ACC_RAD; "

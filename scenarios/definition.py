@@ -39,6 +39,8 @@ BACKENDS = ("embedded", "px4", "ardupilot")
 # typo, not a rehearsal. Local coordinates as in a map file (docs/map-format.md).
 MAX_TRIALS = 1_000
 
+DEFAULT_RULE = "robust"   # a scenario flight plans to the robust visibility rule unless it says rule = "seed"
+
 
 class ScenarioError(ValueError):
     """A scenario that cannot be run as written; the message names the field, and
@@ -160,7 +162,7 @@ class FlightSpec:
     column: str | None = None
     options: tuple[tuple[str, float], ...] = ()   # the algorithm's own options (optimal's time_limit, ...)
     params_file: str | None = None   # a .params / .parm file set on the vehicle before upload (fly --params)
-    rule: str = "seed"   # the visibility rule it plans to (planner/visibility.py): "seed" or "robust" (small maps: docs/visibility.md)
+    rule: str = DEFAULT_RULE   # the visibility rule it plans to (planner/visibility.py, docs/visibility.md): "robust" or "seed"
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:

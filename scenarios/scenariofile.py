@@ -95,7 +95,7 @@ from .criteria import criterion_from
 from flighttest.sim import Fault, SimConfigError, Wind
 from flighttest.sim.config import FAULT_KINDS
 
-from .definition import FlightSpec, GroundTarget, MapSource, OperationSpec, Scenario, ScenarioError, SitlSpec
+from .definition import DEFAULT_RULE, FlightSpec, GroundTarget, MapSource, OperationSpec, Scenario, ScenarioError, SitlSpec
 
 
 class ScenarioFileError(ScenarioError):
@@ -407,7 +407,7 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
     for key, default, choices in (("algorithm", ..., _ALGORITHMS),
                                   ("camera", "thermal", ("thermal", "visual", "none")),
                                   ("altitude", "agl", ("agl", "amsl")), ("solver", "fast-tsp", ("fast-tsp", "2-opt")),
-                                  ("column", None, None), ("rule", "seed", ("seed", "robust"))):
+                                  ("column", None, None), ("rule", DEFAULT_RULE, ("seed", "robust"))):
         value = r.string(t, key, at.get(key, where), default, choices=choices)
         if value is not None:
             kwargs[key] = value
