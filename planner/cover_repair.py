@@ -202,7 +202,7 @@ def lazy_cover(known: sp.csc_matrix, columns, bound, *, cast: np.ndarray, alive:
     b = bound(np.arange(n), alive).astype(float) if n else np.zeros(0)
     stale = False
     chosen: list[int] = []
-    while alive.any():
+    while n and alive.any():
         best = int(np.argmax(gain))
         top = float(b[fresh].max()) if fresh.any() else 0.0
         if gain[best] >= max(top, 1.0):
