@@ -31,7 +31,8 @@ from .ray_grid import cone_counts
 from .visibility import CONE_TOLERANCE_M, RobustRule, VisibilityRule, _face_normals, element_pairs, rule_record
 
 REPAIR_TIME_LIMIT_S = 5.0
-REPAIR_GRID_M = 3.0   # local candidates snap to this lattice (a few viewpoints for what the seed's vertices miss need no finer)
+REPAIR_GRIDS_M = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)   # the lattice local candidates snap to: the finest that
+MAX_REPAIR_CANDIDATES = 30_000                        # keeps them under this many (what bounds the repair's time)
 ANCHOR_CELL_M = 2.0   # missed targets this close (and facing alike) share their candidates
 REACH_FRACTIONS = (0.4, 0.7, 0.95)        # of the robust cone's radius at the target: how far out a candidate stands
 SIDE_TURNS_DEG = (-35.0, 0.0, 35.0)       # a side's candidates: straight out of the face and turned either way
@@ -47,15 +48,16 @@ def band_candidates(sub: ProxyMap, extra: np.ndarray, constraints: Constraints, 
 
 
 def local_candidates(sub: ProxyMap, xyz: np.ndarray, normal: np.ndarray, constraints: Constraints,
-                     rule: VisibilityRule, *, levels: int = DEFAULT_LEVELS, grid_m: float = REPAIR_GRID_M
-                     ) -> tuple[np.ndarray, np.ndarray]:
+                     rule: VisibilityRule, *, levels: int = DEFAULT_LEVELS, grid_m: float | None = None,
+                     max_candidates: int = MAX_REPAIR_CANDIDATES) -> tuple[np.ndarray, np.ndarray]:
     """Band viewpoints that may see targets xyz (m, 3) with outward normals (m, 3) under
     `rule`: at each of `levels` altitudes in [z_min, min(z_max, ceiling)], in the
     target's robust cone (horizontal distance d <= (z - h - z_t) tan(alpha/2) - r: Eq. 4.1's
     cone shrunk by the tolerance volume), at REACH_FRACTIONS of that radius out of a side
     face (straight out and turned SIDE_TURNS_DEG) or round and straight above a ground or
     top target; targets within ANCHOR_CELL_M facing alike share them; snapped to a
-    grid_m lattice, inside the boundary and clear of the polyhedra by the clearance.
+    grid_m lattice (None: the finest of REPAIR_GRIDS_M that leaves at most max_candidates),
+    inside the boundary and clear of the polyhedra by the clearance.
     (candidates (n, 3), own (2, p): the pairs (target, candidate) of each target and
     the candidates made for it.)"""
     if not len(xyz):
@@ -81,8 +83,11 @@ def local_candidates(sub: ProxyMap, xyz: np.ndarray, normal: np.ndarray, constra
                                         np.full(len(sel), z)]))
             made_for.append(sel)
     raw, made_for = np.concatenate(out), np.concatenate(made_for)
-    raw[:, :2] = np.round(raw[:, :2] / grid_m) * grid_m
-    cands, which = np.unique(raw, axis=0, return_inverse=True)
+    for grid in (grid_m,) if grid_m is not None else REPAIR_GRIDS_M:
+        snapped = np.column_stack([np.round(raw[:, :2] / grid) * grid, raw[:, 2]])
+        cands, which = np.unique(snapped, axis=0, return_inverse=True)
+        if len(cands) <= max_candidates:
+            break
     keep = _prune(sub, cands, constraints, 0) if len(cands) else np.zeros(0, np.int64)
     new_index = np.full(len(cands), -1, np.int64)
     new_index[keep] = np.arange(len(keep))
@@ -98,7 +103,7 @@ def local_candidates(sub: ProxyMap, xyz: np.ndarray, normal: np.ndarray, constra
 
 
 def repair_plan(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, rule: VisibilityRule, *,
-                top_faces: bool = False, levels: int = DEFAULT_LEVELS, grid_m: float = REPAIR_GRID_M,
+                top_faces: bool = False, levels: int = DEFAULT_LEVELS, grid_m: float | None = None,
                 time_limit: float = REPAIR_TIME_LIMIT_S) -> ViewpointPlan:
     """`plan` with the fewest band viewpoints added (by set cover over local_candidates)
     that make it see, under `rule`, every element of its own Eq. 4.1 layout that some
