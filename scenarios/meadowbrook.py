@@ -193,10 +193,10 @@ def _flights() -> tuple[FlightSpec, ...]:
     flights = []
     for fov, camera, window in ((46, "thermal", THERMAL), (85, "visual", VISUAL)):
         # The seed's rule: this rehearsal is the seed's Table 5.3 comparison (issue 22 keeps
-        # the seed comparisons on Eq. 4.1). Robust planning of this forest now takes 5-7 s a
-        # flight and 0.3 GB (bench/robust_scale.py; it took > 20 GB), but adds 86-188 viewpoints
-        # to each VWSGA flight (98 -> 258 waypoints, 1.9 -> 3.1 km for 46-vwsga): not the
-        # seed's missions, and past the 90 % battery criterion's calibration.
+        # the seed comparisons on Eq. 4.1). Robust planning of this forest now takes 19-31 s a
+        # flight and 0.4 GB (bench/robust_scale.py; it took > 20 GB), but adds 102-242
+        # viewpoints to each VWSGA flight (98 -> 307 waypoints for 46-vwsga): not the seed's
+        # missions, and past the 90 % battery criterion's calibration.
         common = dict(camera=camera, altitude="amsl", alpha_deg=window["alpha_deg"], z_min=window["z_min"],
                       z_max=window["z_max"], z_sm=Z_SM_M, ceiling=FAA_CAP_AMSL_M, rule="seed")
         flights += [

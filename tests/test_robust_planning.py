@@ -79,3 +79,48 @@ def test_coverage_command_refuses_bad_input_by_name(tmp_path, capsys):
     assert main(["plan", the_map, "--algorithm", "lawn30", "--alpha", "70", "--z-min", "14", "--z-max", "18",
                  "--rule", "robust", "--out", str(plan), "--position-tolerance", "nan"]) == 2
     assert "--position-tolerance" in capsys.readouterr().err
+
+
+def test_chunked_lazy_and_pairwise_casting_agree_with_point_pairs():
+    """rule_pairs in small chunks, rule_seen (lazy) and pair_mask (given pairs) answer as
+    one call of point_pairs does, under both rules."""
+    from planner.surface_cover import _sample_own, surface_samples
+    from planner.visibility import rule_pairs, rule_seen
+
+    samples = surface_samples(MAP, 2.0)
+    xyz, own = np.ascontiguousarray(samples.xyz), _sample_own(MAP, samples)
+    g = np.arange(2.0, 40.0, 6.0)
+    views = np.array([[x, y, z] for x in g for y in g for z in (14.0, 18.0)])
+    for rule in (SEED, ROBUST):
+        rows, cols = rule.point_pairs(MAP, views, xyz, C.tan_half, own, samples.normal)
+        want = set(zip(rows.tolist(), cols.tolist()))
+        assert len(want) > 100
+        r2, c2 = rule_pairs(rule, MAP, views, xyz, C.tan_half, own, samples.normal, budget=500)
+        assert set(zip(r2.tolist(), c2.tolist())) == want
+        seen = rule_seen(rule, MAP, views, xyz, C.tan_half, own, samples.normal, budget=500)
+        assert set(np.flatnonzero(seen).tolist()) == set(cols.tolist())
+        every_r, every_c = np.divmod(np.arange(len(views) * len(xyz)), len(xyz))
+        mask = rule.pair_mask(MAP, views, xyz, every_r, every_c, C.tan_half, own, samples.normal)
+        assert set(zip(every_r[mask].tolist(), every_c[mask].tolist())) == want
+
+
+def test_lazy_cover_covers_what_any_candidate_sees():
+    import scipy.sparse as sp
+
+    from planner.cover_repair import lazy_cover
+
+    rng = np.random.default_rng(3)
+    truth = sp.csc_matrix((rng.random((300, 80)) < 0.03).astype(float))
+    known = sp.csc_matrix(truth.multiply(rng.random((300, 80)) < 0.3))   # part of what each sees
+
+    def columns(idx, live):
+        return sp.csc_matrix(truth[:, idx].multiply(live[:, None].astype(float)))
+
+    def bound(idx, live):
+        return np.asarray(truth[:, idx].T @ live.astype(float)).ravel() + 1   # an upper bound, not exact
+
+    a, chosen = lazy_cover(known, columns, bound, cast=np.ones(300, bool), alive=np.ones(300, bool), batch=7)
+    seeable = np.diff(truth.tocsr().indptr) > 0
+    got = np.asarray(truth[:, chosen].sum(axis=1)).ravel() > 0
+    np.testing.assert_array_equal(got, seeable)
+    assert set(np.flatnonzero(np.diff(a.tocsr().indptr) > 0).tolist()) == set(np.flatnonzero(seeable).tolist())
