@@ -28,7 +28,8 @@ from .proxy import ProxyMap
 from .surface_cover import MAX_PLAN_SAMPLES, PLAN_SPACING_M, sample_matrix, sample_pair_mask, samples_seen, \
     surface_samples, take
 from .ray_grid import cone_counts
-from .visibility import CONE_TOLERANCE_M, RobustRule, VisibilityRule, _face_normals, element_pairs, rule_record
+from .visibility import CONE_TOLERANCE_M, RobustRule, VisibilityRule, _face_normals, element_pairs, elements_seen, \
+    rule_record
 
 REPAIR_TIME_LIMIT_S = 5.0
 REPAIR_GRIDS_M = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)   # the lattice local candidates snap to: the finest that
@@ -120,8 +121,8 @@ def repair_plan(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, 
     samples = surface_samples(proxy, PLAN_SPACING_M, max_samples=MAX_PLAN_SAMPLES)
     kw = dict(extra_vertices=extra[:, :2], include_top_faces=top_faces)
     # 1. what the plan's own viewpoints miss (Eq. 4.1's elements, then the samples)
-    have, names, n_flat, (counted, targets, faces, _, _) = element_pairs(sub, views, tan_half, rule, **kw)
-    e_miss = np.flatnonzero(np.diff(have.tocsc().indptr) == 0)
+    _, names, n_flat, (counted, targets, faces, _, _) = element_pairs(sub, views[:0], tan_half, rule, **kw)
+    e_miss = np.flatnonzero(~elements_seen(sub, views, tan_half, rule, **kw))
     s_miss = np.flatnonzero(~samples_seen(proxy, views, samples, tan_half, rule))
     n_e = len(e_miss)
     # 2. candidates in front of and above what is missed

@@ -17,7 +17,7 @@ from scipy import sparse
 
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
-from .visibility import CONE_TOLERANCE_M, SEED, VisibilityRule, element_pairs, layout_own, seed_pairs  # noqa: F401
+from .visibility import CONE_TOLERANCE_M, SEED, VisibilityRule, element_pairs, elements_seen, layout_own, seed_pairs  # noqa: F401
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,10 +104,11 @@ def coverage(
     """Eq. 4.1 for viewpoints (k, 3) over the side faces (and, optionally, top faces)
     of `proxy`, its boundary vertices and `extra_vertices` ((s, 2) on the ground or (s, 3)),
     under the visibility `rule` (planner.visibility; the seed's by default)."""
-    matrix, names, n_flat, (counted, _, faces, face_poly, face_side) = element_pairs(
-        proxy, viewpoints, np.tan(np.radians(alpha_deg) / 2), rule, extra_vertices=extra_vertices,
-        include_top_faces=include_top_faces)
-    seen = np.asarray(matrix.sum(axis=0)).ravel() > 0
+    tan_half = np.tan(np.radians(alpha_deg) / 2)
+    kw = dict(extra_vertices=extra_vertices, include_top_faces=include_top_faces)
+    _, names, n_flat, (counted, _, faces, face_poly, face_side) = element_pairs(
+        proxy, np.zeros((0, 3)), tan_half, rule, **kw)   # the layout and names only
+    seen = elements_seen(proxy, viewpoints, tan_half, rule, **kw)
     vertex_seen, face_seen = seen[:n_flat], seen[n_flat:]
     f_seen, v_seen = int(face_seen.sum()), int(vertex_seen.sum())
     total = len(faces) + len(counted)

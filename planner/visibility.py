@@ -541,6 +541,25 @@ def element_pairs(proxy: ProxyMap, views: np.ndarray, tan_half: float, rule: Vis
     return matrix, names, n_flat, (counted, targets, faces, face_poly, face_side)
 
 
+def elements_seen(proxy: ProxyMap, views: np.ndarray, tan_half: float, rule: VisibilityRule, *,
+                  extra_vertices: np.ndarray | None = None, include_top_faces: bool = False,
+                  budget: int = SEEN_BUDGET) -> np.ndarray:
+    """(E,) whether some viewpoint sees each of Eq. 4.1's elements under `rule`
+    (element_pairs' answer reduced to a mask), lazily: a chunk of viewpoints at a time,
+    each casting only the elements no earlier chunk saw."""
+    views = np.ascontiguousarray(np.atleast_2d(np.asarray(views, float)).reshape(-1, 3))
+    kw = dict(extra_vertices=extra_vertices, include_top_faces=include_top_faces)
+    first, _, _, (_, targets, _, _, _) = element_pairs(proxy, views[:0], tan_half, rule, **kw)
+    seen = np.zeros(first.shape[1], bool)
+    for idx in view_chunks(views, targets, tan_half, budget=budget) if len(targets) else []:
+        left = np.flatnonzero(~seen)
+        if not len(left):
+            break
+        m = element_pairs(proxy, views[idx], tan_half, rule, elements=left, **kw)[0]
+        seen[left[np.diff(m.tocsc()[:, left].indptr) > 0]] = True
+    return seen
+
+
 def _face_normals(pts: np.ndarray) -> np.ndarray:
     """(q, 3) outward unit normals of faces (q, c, 3) by Newell's method (a side quad
     b_i b_j t_j t_i of a counter-clockwise ring faces out; a top ring faces up)."""
