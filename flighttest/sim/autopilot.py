@@ -381,7 +381,19 @@ class Autopilot(SimVehicle):
             accel_up=accel_up, accel_down=p("MPC_ACC_DOWN_MAX"), speed_up=speed_up,
             speed_down=p("MPC_Z_V_AUTO_DN"),
             acceptance_m=p("NAV_ACC_RAD") if acceptance_m is None else acceptance_m,
-            alt_acceptance_m=p("NAV_MC_ALT_RAD"), traj_p=p("MPC_XY_TRAJ_P"), err_max_xy=p("MPC_XY_ERR_MAX"))
+            alt_acceptance_m=p("NAV_MC_ALT_RAD"), traj_p=p("MPC_XY_TRAJ_P"), err_max_xy=p("MPC_XY_ERR_MAX"),
+            straight_legs=self.straight_legs)
+
+    @property
+    def straight_legs(self) -> bool:
+        """PX4 v1.16 flies a leg that climbs or descends as one straight 3D line: its
+        PositionSmoothing::_generateVelocitySetpoint (src/lib/motion_planning/
+        PositionSmoothing.cpp, release/1.16 @ 6ea35391) points one vector from the
+        trajectory to the crossing point, sqrt(xy_speed^2 + z_speed^2) long, and clamps
+        it with clampToXYNorm / clampToZNorm, so the slower axis slows the other. The main
+        of our px4/ references (0d4ae424) sets the two speeds apart (horizontal part
+        first)."""
+        return (self.config.firmware or PX4_DEFAULT_VERSION) != "main"
 
     def _gains(self) -> ControlGains:
         p = self.param
