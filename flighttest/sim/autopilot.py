@@ -96,6 +96,7 @@ class Autopilot(SimVehicle):
         self._rtl_phase = ""
         self._mission_takeoff_up: float | None = None
         self._ground_since: float | None = None
+        self._land_stages: list[float | None] = [None, None, None]   # v1.16 land detector
         self._landed_at: float | None = None
         self._last_fall_speed = 0.0
         self.camera = SimCamera()
@@ -516,7 +517,9 @@ class Autopilot(SimVehicle):
         MPC_LAND_ALT2, linear in between (height above home), and MPC_LAND_CRWL below
         MPC_LAND_ALT3 where a distance sensor measures the height."""
         h = self.state.up - self.home[2]
-        if self.profile.rangefinder and h <= self.param("MPC_LAND_ALT3"):
+        # The distance sensor is valid above EKF2_MIN_RNG only: on the ground PX4's land
+        # speed goes back to MPC_LAND_SPEED (the v1.16 ULogs: 0.7 m/s demanded at rest).
+        if self.profile.rangefinder and self.param("EKF2_MIN_RNG") < h <= self.param("MPC_LAND_ALT3"):
             return self.param("MPC_LAND_CRWL")
         alt1, alt2 = self.param("MPC_LAND_ALT1"), self.param("MPC_LAND_ALT2")
         fast, slow = self.param("MPC_Z_VEL_MAX_DN"), self.param("MPC_LAND_SPEED")
@@ -736,10 +739,11 @@ class Autopilot(SimVehicle):
             if self._ground_since is None:
                 self._ground_since = self.time_s
                 self._last_fall_speed = -before.v_up
-            if self.time_s - self._ground_since >= self._land_detect_s():
+            if self._landed_now():
                 self._touchdown()
             return
         self._ground_since = None
+        self._land_stages = [None, None, None]
         descending = self.mode is Mode.LAND or (self.mode is Mode.RTL and self._rtl_phase == "land") or \
             (self.mode is Mode.MISSION and self.mission_seq < len(self.mission)
              and self.mission[self.mission_seq].command == NAV_LAND and self._hold_point is not None)
@@ -749,6 +753,47 @@ class Autopilot(SimVehicle):
             self.landed_state = LANDED_TAKEOFF
         else:
             self.landed_state = LANDED_IN_AIR
+
+    def _landed_now(self) -> bool:
+        """On the ground since _ground_since: has the land detector said landed yet?"""
+        if (self.config.firmware or PX4_DEFAULT_VERSION) == "main":
+            return self.time_s - self._ground_since >= self._land_detect_s()
+        return self._land_detector_v116()
+
+    def _land_detector_v116(self) -> bool:
+        """PX4 v1.16's multicopter land detector (src/modules/land_detector/
+        MulticopterLandDetector.cpp and LandDetector.cpp, release/1.16 @ 6ea35391): three
+        hysteresis stages, each true once its condition has held LNDMC_TRIG_TIME / 3 x 3
+        (the factor 3 while a distance sensor is fitted but reads nothing valid, as SIH's on
+        the ground below EKF2_MIN_RNG): ground contact = no vertical motion and the thrust
+        setpoint at most MPC_THR_MIN + 60 % of the way to hover (the hover-thrust estimate
+        valid, MPC_USE_HTE; 30 % without); maybe landed = ground contact and at most 10 % of
+        the way; landed = maybe landed. Before ground contact the thrust falls as the
+        velocity controller pushes against the ground under the landing's descent demand
+        (the real v1.16 SIH's ULog, land-vwsgaplus: contact, ground_contact, maybe_landed,
+        landed 1.5 / 1.3 / 1.0 s apart)."""
+        factor = 3.0 if self.profile.rangefinder else 1.0
+        stage_s = self.param("LNDMC_TRIG_TIME") / 3.0 * factor
+        hover = max(self.param("MPC_THR_HOVER"), 0.05)
+        thr_min = self.param("MPC_THR_MIN") / hover
+        low = 0.6 if self.param("MPC_USE_HTE") >= 1 else 0.3
+        weight = self.profile.mass_kg * GRAVITY
+        thrust = self.state.thrust_n / weight   # of the hover thrust
+        conditions = (thrust <= thr_min + (1.0 - thr_min) * low, None, None)
+        stages = self._land_stages
+        held = [False, False, False]
+        for k in range(3):
+            # Once in ground contact, mc_pos_control asks for no thrust at all
+            # (MulticopterPositionControl.cpp: flying_but_ground_contact -> empty setpoint,
+            # 100 m/s^2 down, integrator reset): the 10 % condition holds at once.
+            condition = conditions[0] if k == 0 else held[k - 1]
+            if not condition:
+                stages[k] = None
+                continue
+            if stages[k] is None:
+                stages[k] = self.time_s
+            held[k] = self.time_s - stages[k] >= stage_s
+        return held[2]
 
     def _land_detect_s(self) -> float:
         """PX4's land detector passes three stages (ground contact, maybe landed,
@@ -761,6 +806,7 @@ class Autopilot(SimVehicle):
     def _touchdown(self) -> None:
         self.landed_state = LANDED_ON_GROUND
         self._ground_since = None
+        self._land_stages = [None, None, None]
         self._lifted, self._ramp_from, self._traj = False, None, None
         if self.wrecked or self._last_fall_speed > CRASH_SPEED_MS:
             self.say(f"Crash detected: impact at {self._last_fall_speed:.1f} m/s", SEVERITY_CRITICAL)
