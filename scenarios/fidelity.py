@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -148,6 +148,10 @@ def reference_parameters(log: FlightLog, path: Path) -> ReferenceParams | None:
         lines = tuple(read_param_lines(text))
     except ParamFileError as exc:
         raise FidelityError(f"{source}: {exc}") from None
+    # The set is that firmware's: a name another version types otherwise (ArduCopter 4.6
+    # announces BATT_CAPACITY as INT32, the 4.7 persona has it REAL32) is applied by value,
+    # typed as the embedded vehicle has it; names it lacks are skipped.
+    lines = tuple(replace(p, is_int=None) for p in lines)
     request = ParamRequest(source, lines, ignore_unknown=True)
     firmware = "main" if ("main" in version or version.startswith("1.17")) else ""
     return ReferenceParams(request, firmware, source, {p.name: p.value for p in lines})

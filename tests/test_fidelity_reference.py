@@ -22,17 +22,25 @@ PROFILE = {"px4": "px4-sih-quadx", "ardupilot": "ardupilot-sitl-quad"}
 PERSONA = {"px4": "px4", "ardupilot": "ardupilot"}
 SPEEDUP = "40"
 RECORDINGS = sorted(p for p in REFERENCE.glob("*/*.mcap") if p.parent.name.split("-")[0] in PROFILE)
-# The folders the embedded model is fitted to, judged at the tolerances. px4-v1.16 (a real
-# v1.16.0 SITL) is not yet: flown with that SITL's own parameters the embedded model is
-# 4-10 % short (the README's table); it is checked for its parameter set and listed.
-FITTED = ("px4", "ardupilot")
-JUDGED = [p for p in RECORDINGS if p.parent.name in FITTED]
 HELD_OUT = {line.split("#")[0].strip() for line in (REFERENCE / "held_out.txt").read_text().splitlines()} - {""}
+# The folders the embedded model is fitted to, judged at the tolerances: every mission but
+# the held-out ones, which the README reports apart (ardupilot-4.6/accept0-vwsgaplus: RTL
+# 0.88, battery +2 points; px4-v1.16/accept0-vwsgaplus). px4-v1.16 (a real v1.16.0 SIH
+# SITL on a host at load ~18) is not judged: its SIH steps on without waiting for the
+# controllers (lockstep by outputs came with PX4 4ddbcebc, 2026), so its vertical tracking
+# and landings are slower than PX4's own logic; the embedded model is 2-9 % short there
+# (the README's table). It is checked for its parameter set and listed.
+FITTED = ("px4", "ardupilot", "ardupilot-4.6")
+JUDGED = [p for p in RECORDINGS if p.parent.name in FITTED and f"{p.parent.name}/{p.stem}" not in HELD_OUT]
 
 
 def test_the_reference_set_is_there_and_documented():
-    for autopilot in PROFILE:
-        assert len(list((REFERENCE / autopilot).glob("*.mcap"))) >= 6, autopilot
+    folders = sorted({p.parent.name for p in RECORDINGS})
+    assert set(PROFILE) <= set(folders) and set(FITTED) <= set(folders), folders
+    for folder in folders:
+        assert len(list((REFERENCE / folder).glob("*.mcap"))) >= 6, folder
+        if "-" in folder:   # each version's folder keeps one mission out of all tuning
+            assert [k for k in HELD_OUT if k.startswith(f"{folder}/")], f"{folder} has no held-out mission"
     readme = (REFERENCE / "README.md").read_text()
     for path in RECORDINGS:
         assert path.name in readme, f"{path.name} is not described in {REFERENCE / 'README.md'}"
@@ -41,6 +49,24 @@ def test_the_reference_set_is_there_and_documented():
     for key in HELD_OUT:   # each held-out mission is there and reported apart in the README
         assert (REFERENCE / f"{key}.mcap").is_file(), key
         assert key in readme, f"held-out {key} is not reported in the README"
+
+
+def test_every_versioned_reference_has_its_autopilots_parameter_set():
+    """The per-version folders carry the SITL's own full dump, which names its firmware."""
+    from logs.flightlog import read_flight
+    from scenarios.fidelity import reference_parameters
+
+    must = {"px4": {"NAV_ACC_RAD", "MPC_XY_CRUISE", "RTL_RETURN_ALT"},
+            "ardupilot": {"WPNAV_SPEED", "WPNAV_RADIUS", "RTL_ALT"}}
+    for path in RECORDINGS:
+        folder = path.parent.name
+        if "-" not in folder:
+            continue
+        autopilot, version = folder.split("-", 1)
+        params = reference_parameters(read_flight(path), path)
+        assert params is not None and len(params.values) >= 300, path
+        assert must[autopilot] <= set(params.values), path
+        assert version in params.source or version in (path.parent / "autopilot.params").read_text()[:500], path
 
 
 def test_every_px4_reference_has_its_parameter_set():
