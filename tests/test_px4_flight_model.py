@@ -156,3 +156,52 @@ def test_sih_battery_is_px4_sitls_timer_and_other_profiles_keep_the_energy_model
     assert ap.in_air
     other = Autopilot(SimConfig(vehicle="generic-quad"))
     assert other.param("SIM_BAT_ENABLE") == 0
+
+
+def _off_line(points, firmware: str) -> float:
+    """Furthest the vehicle strays from the straight line of the mission's second leg."""
+    ap = _armed_on(points, firmware=firmware)
+    ap.command_set_mode(Mode.MISSION)
+    _fly(ap, lambda a: a.mission_seq >= 1)
+    (a, b), worst = points, 0.0
+    length = math.dist(a, b)
+    unit = tuple((q - p) / length for p, q in zip(a, b))
+
+    def track(ap):
+        nonlocal worst
+        rel = tuple(q - p for p, q in zip(a, ap.position))
+        along = sum(r * u for r, u in zip(rel, unit))
+        if 2.0 < along < length - 2.0:
+            worst = max(worst, math.dist(rel, tuple(along * u for u in unit)))
+    _fly(ap, lambda a: a.mission_seq >= 2, each=track)
+    return worst
+
+
+def test_v116_flies_a_climbing_leg_as_a_straight_line_main_horizontal_part_first():
+    """v1.16's PositionSmoothing clamps one 3D vector to the xy and z limits; the main of
+    the px4/ references sets the two speeds apart (climbs-vwsga: cross-track max 1.85 m on
+    the real v1.16, 10.5 m flown the main way)."""
+    points = [(0.0, 0.0, 20.0), (40.0, 0.0, 60.0)]
+    assert _off_line(points, "v1.16") < 2.0
+    assert _off_line(points, "main") > 5.0
+
+
+def _ground_to_landed(firmware: str, trig_s: float | None = None) -> float:
+    ap = _armed_on([(0.0, 0.0, 10.0), (5.0, 0.0, 10.0)], firmware=firmware)
+    if trig_s is not None:
+        ap.params["LNDMC_TRIG_TIME"] = Param(trig_s)
+    ap.command_set_mode(Mode.MISSION)
+    _fly(ap, lambda a: a.mission_seq >= 1)
+    ap.command_set_mode(Mode.LAND)
+    contact = _fly(ap, lambda a: a.state.on_ground)
+    return _fly(ap, lambda a: a.landed_state == LANDED_ON_GROUND) - contact
+
+
+def test_v116_land_detector_passes_three_stages_of_the_trigger_time():
+    """v1.16 (MulticopterLandDetector: LNDMC_TRIG_TIME / 3 per stage, x3 while the distance
+    sensor reads nothing on the ground) says landed no sooner than 3 trigger times after
+    touchdown; main's fixed-time detector sooner."""
+    v116 = _ground_to_landed("v1.16")
+    assert 3.0 <= v116 < 4.5
+    assert _ground_to_landed("v1.16", trig_s=2.0) >= 6.0
+    assert _ground_to_landed("main") < 3.0 < v116
