@@ -7,7 +7,7 @@ ratios of whole mission time, distance and every phase, the battery at landing
 (candidate - reference, points), and the real-time factor the simulator achieved
 (vehicle s per wall s) beside the in-process baseline of the same mission. Missions
 listed in tests/data/reference/held_out.txt (kept out of all tuning) are marked "H" and
-summarised apart.
+summarised apart; the worst ratios are summarised per folder (autopilot version).
 
     .venv/bin/python bench/fidelity.py [--quick] [--speedup 60] [--only NAME]
 """
@@ -91,7 +91,7 @@ def main() -> None:
     names = (WHOLE, "distance", *PHASES)
     print(f"{'reference':<34} {'whole':>6} {'dist':>6} {'batt':>5} " + " ".join(f"{SHORT.get(p, p):>8}" for p in PHASES)
           + f" {'vehicle s':>9} {'wall s':>7} {'RTF':>6} {'offline':>8} {'/RTF':>6}")
-    worst: dict[str, dict[str, float]] = {"tuned": {}, "held out": {}}
+    worst: dict[str, dict[str, float]] = {}   # "<folder>, tuned" / "<folder>, held out" -> worst |ratio - 1|
     with tempfile.TemporaryDirectory() as tmp:
         for path in recordings:
             reference = read_flight(path)
@@ -113,6 +113,7 @@ def main() -> None:
             baseline = offline_rtf(profile, home, mission)
             key = f"{path.parent.name}/{path.stem}"
             group = "held out" if key in kept_out else "tuned"
+            summary = worst.setdefault(f"{path.parent.name}, {group}", {})
             cells = " ".join(f"{r:8.3f}" if r is not None else f"{'-':>8}" for r in ratios[2:])
             batt = f"{points:+5.1f}" if points is not None else f"{'-':>5}"
             mark = "H " if group == "held out" else "  "
@@ -123,9 +124,9 @@ def main() -> None:
                   + ("" if result.status == "completed" else f"  {result.status}: {result.reason}"))
             for name, r in zip(names, ratios):
                 if r is not None and (name in (WHOLE, "distance") or name in JUDGED_PHASES):
-                    worst[group][name] = max(worst[group].get(name, 0.0), abs(r - 1.0))
+                    summary[name] = max(summary.get(name, 0.0), abs(r - 1.0))
             if points is not None:
-                worst[group]["battery points"] = max(worst[group].get("battery points", 0.0), abs(points))
+                summary["battery points"] = max(summary.get("battery points", 0.0), abs(points))
     for group, values in worst.items():
         if values:
             print(f"worst ({group}): " + ", ".join(
