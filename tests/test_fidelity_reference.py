@@ -26,10 +26,9 @@ HELD_OUT = {line.split("#")[0].strip() for line in (REFERENCE / "held_out.txt").
 # The folders the embedded model is fitted to, judged at the tolerances: every mission but
 # the held-out ones, which the README reports apart (ardupilot-4.6/accept0-vwsgaplus: RTL
 # 0.88, battery +2 points; px4-v1.16/accept0-vwsgaplus). px4-v1.16 (a real v1.16.0 SIH
-# SITL on a host at load ~18) is not judged: its SIH steps on without waiting for the
-# controllers (lockstep by outputs came with PX4 4ddbcebc, 2026), so its vertical tracking
-# and landings are slower than PX4's own logic; the embedded model is 2-9 % short there
-# (the README's table). It is checked for its parameter set and listed.
+# SITL) is not judged: the embedded model is 3-9 % short there, its descents and
+# landings slower than v1.16's flight logic asks (factor 5 at load ~18, and two of four
+# missions at factor 1 too; the README's tables). It is checked for its parameter set and listed.
 FITTED = ("px4", "ardupilot", "ardupilot-4.6")
 JUDGED = [p for p in RECORDINGS if p.parent.name in FITTED and f"{p.parent.name}/{p.stem}" not in HELD_OUT]
 
