@@ -756,7 +756,9 @@ class Autopilot(SimVehicle):
 
     def _landed_now(self) -> bool:
         """On the ground since _ground_since: has the land detector said landed yet?"""
-        if (self.config.firmware or PX4_DEFAULT_VERSION) == "main":
+        crashed = self.wrecked or self._last_fall_speed > CRASH_SPEED_MS or self.collision is not None
+        if (self.config.firmware or PX4_DEFAULT_VERSION) == "main" or crashed:
+            # (a crash or a failed motor: no controlled thrust to watch; the fixed stages)
             return self.time_s - self._ground_since >= self._land_detect_s()
         return self._land_detector_v116()
 
