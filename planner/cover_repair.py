@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .constraints import Constraints
-from .optimal import DEFAULT_GRID_M, DEFAULT_LEVELS, CoverProblem, _lattice, _prune, solve_cover
+from .cover_problem import DEFAULT_GRID_M, DEFAULT_LEVELS, CoverProblem, _lattice, _prune, solve_cover
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
 from .surface_cover import MAX_PLAN_SAMPLES, PLAN_SPACING_M, sample_matrix, sample_pair_mask, samples_seen, \

@@ -17,6 +17,7 @@ from scipy import sparse
 
 from .plan import ViewpointPlan
 from .proxy import ProxyMap
+from .eq41_elements import eq41_targets  # noqa: F401 (re-exported: where callers have always taken it)
 from .visibility import CONE_TOLERANCE_M, SEED, VisibilityRule, element_pairs, elements_seen, layout_own, seed_pairs  # noqa: F401
 
 
@@ -52,44 +53,12 @@ class CoverageReport:
                 for p, s, ok in zip(self.face_polyhedron, self.face_side, self.face_seen) if not ok]
 
 
-def _flat(points: np.ndarray | None) -> np.ndarray:
-    if points is None or len(points) == 0:
-        return np.zeros((0, 3))
-    points = np.atleast_2d(np.asarray(points, float))
-    return points if points.shape[1] == 3 else np.column_stack([points, np.zeros(len(points))])
-
-
 def _seen_pairs(proxy: ProxyMap, views: np.ndarray, targets: np.ndarray, tan_half: float, *,
                 n_flat: int | None = None) -> sparse.csr_matrix:
     """(k, m) sparse: viewpoint i sees target point j by Eq. 4.1 (planner.visibility.seed_pairs)."""
     views = np.atleast_2d(np.asarray(views, float)).reshape(-1, 3)
     rows, cols = seed_pairs(proxy, views, targets, tan_half, layout_own(proxy, n_flat))
     return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(views), len(targets)))
-
-
-def eq41_targets(proxy: ProxyMap, *, extra_vertices: np.ndarray | None = None, include_top_faces: bool = False):
-    """What Eq. 4.1 counts: (counted flat-ground vertices (c, 3), every target point
-    (counted first, then each polyhedron's bottom and top vertices), the faces as lists of
-    target indices, each face's polyhedron and side (-1: its top))."""
-    counted = np.concatenate([_flat(proxy.boundary[:, :2]), _flat(extra_vertices)])
-    poly_pts, faces, face_poly, face_side = [], [], [], []
-    offset = len(counted)
-    for p, ph in enumerate(proxy.polyhedra):
-        n = ph.n
-        b, t = offset + np.arange(n), offset + n + np.arange(n)
-        poly_pts += [np.asarray(ph.bottom, float), np.asarray(ph.top, float)]
-        for i in range(n):
-            j = (i + 1) % n
-            faces.append([b[i], b[j], t[j], t[i]])
-            face_poly.append(p)
-            face_side.append(i)
-        if include_top_faces:
-            faces.append(list(t))
-            face_poly.append(p)
-            face_side.append(-1)
-        offset += 2 * n
-    targets = np.concatenate([counted] + poly_pts) if poly_pts else counted
-    return counted, targets, faces, face_poly, face_side
 
 
 def coverage(

@@ -492,7 +492,7 @@ def element_pairs(proxy: ProxyMap, views: np.ndarray, tan_half: float, rule: Vis
     a flat vertex likewise (its normal up). elements: the indices of the elements to
     answer (only their targets are cast; another element's column is right or empty);
     None: all. The pairs are cast a chunk of viewpoints at a time (rule_pairs)."""
-    from .coverage import eq41_targets
+    from .eq41_elements import eq41_targets
 
     counted, targets, faces, face_poly, face_side = eq41_targets(proxy, extra_vertices=extra_vertices,
                                                                  include_top_faces=include_top_faces)

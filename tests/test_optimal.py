@@ -208,12 +208,12 @@ def test_scenario_file_sets_optimal_options_and_refuses_unknown_ones_by_name():
 def test_large_cover_path_sees_everything_and_its_lp_bound_is_below_the_proven_optimum(seed, monkeypatch):
     # The path a forest's cover takes (HiGHS's heuristics beside the interior-point LP),
     # forced on a Sec. 4.2 map whose optimum the MILP proves.
-    from planner import optimal
+    from planner import cover_problem
 
     proxy, c = monte_carlo_map(seed), Constraints(alpha_deg=60, z_min=25, z_max=35)
     whole = plan_optimal(proxy, c, time_limit=60)
     assert whole.method == "milp-highs" and whole.stats["gap"] == 0.0
-    monkeypatch.setattr(optimal, "EXACT_MAX_NONZEROS", 0)
+    monkeypatch.setattr(cover_problem, "EXACT_MAX_NONZEROS", 0)
     large = plan_optimal(proxy, c, time_limit=60)
     assert large.method in ("milp-highs-heuristic", "greedy-local")
     assert plan_coverage(proxy, large, c.alpha_deg).percent == 100.0
@@ -242,11 +242,11 @@ def test_route_weight_keeps_the_count_and_shortens_the_tour():
 
 def test_never_more_viewpoints_than_vwsga_plus_even_from_a_poor_solver_answer(monkeypatch):
     # A solver answer that takes every candidate: VWSGA+'s own viewpoints (a cover too) stand instead.
-    from planner import optimal
+    from planner import cover_problem, optimal
 
     def every_candidate(problem, **_):
         picked = np.arange(problem.matrix.shape[1])
-        return optimal.CoverSolution(picked, float(problem.cost.sum()), 1.0, "greedy-local", None, 0.0)
+        return cover_problem.CoverSolution(picked, float(problem.cost.sum()), 1.0, "greedy-local", None, 0.0)
 
     monkeypatch.setattr(optimal, "solve_cover", every_candidate)
     proxy, c = monte_carlo_map(2), Constraints(alpha_deg=60, z_min=25, z_max=35)
