@@ -29,7 +29,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 MAPS = ("forest", "lidar", "meadowbrook")
-LIDAR = Path("/work/shared/data/lidar/lidR_MixedConifer.laz")
+LIDAR_SAMPLE = "lidR_MixedConifer.laz"   # in planner.lidar.samples.sample_dir()
 
 
 def _forest(rule):
@@ -48,11 +48,13 @@ def _lidar(rule):
     import tempfile
 
     from planner.constraints import Constraints
+    from planner.lidar.samples import sample_dir
     from planner.mapfile import load_map
     from planner.pipeline import plan_mission
 
+    lidar = (sample_dir() or Path("../shared/data/lidar")) / LIDAR_SAMPLE
     with tempfile.TemporaryDirectory() as tmp:   # the map as `flighttest proxy` writes it
-        subprocess.run([str(Path(sys.executable).parent / "flighttest"), "proxy", str(LIDAR), "--ground-amsl", "2000",
+        subprocess.run([str(Path(sys.executable).parent / "flighttest"), "proxy", str(lidar), "--ground-amsl", "2000",
                         "--out", f"{tmp}/forest.json"], check=True, capture_output=True)
         proxy = load_map(f"{tmp}/forest.json")
     result = plan_mission(proxy, Constraints(85.0, 40.0, 70.0), "vwsga+", launch_xy=(-2.0, -2.0), rule=rule)

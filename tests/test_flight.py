@@ -38,7 +38,7 @@ from planner.proxy import GeoOrigin
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 HOME = (ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.ground_amsl_m)
 SPEEDUP = 20.0
-FOXGLOVE = Path("/work/shared/data/foxglove-schemas")
+FOXGLOVE = Path(__file__).resolve().parents[2] / "shared" / "data" / "foxglove-schemas"   # ../shared beside the repository
 
 
 def square_mission(origin: GeoOrigin = ORIGIN, acceptance_m=2.0) -> Mission:

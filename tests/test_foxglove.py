@@ -16,7 +16,7 @@ from planner.constraints import Constraints
 from planner.generators import monte_carlo_map
 from planner.pipeline import plan_mission
 
-FOXGLOVE = Path("/work/shared/data/foxglove-schemas")
+FOXGLOVE = Path(__file__).resolve().parents[2] / "shared" / "data" / "foxglove-schemas"   # ../shared beside the repository
 
 
 def _rotate(q: dict, v) -> np.ndarray:

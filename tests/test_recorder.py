@@ -14,7 +14,7 @@ from mcap.reader import make_reader
 from flighttest.recorder import Recorder, read_recording
 from flighttest.schemas import TOPICS
 
-FOXGLOVE_SCHEMAS = Path("/work/shared/data/foxglove-schemas")
+FOXGLOVE_SCHEMAS = Path(__file__).resolve().parents[2] / "shared" / "data" / "foxglove-schemas"   # ../shared beside the repository
 
 
 def _fix(lat):
