@@ -187,3 +187,44 @@ def test_rerun_gets_the_flight_as_it_flies_under_reviews_entity_names(tmp_path):
     for entity in ("/world/live/vehicle", "/geo/live/vehicle", "/series/altitude/live"):
         assert rows.get(entity) == positions, (entity, rows)
     assert rows.get("/series/battery/live", 0) > 10 and rows.get("/world/live/flown", 0) > 5
+
+
+@pytest.mark.slow
+def test_an_operation_streams_every_vehicle_in_one_rerun_recording(tmp_path):
+    """fly-operation --live: one stream, each vehicle's flight under its own name."""
+    import signal
+    from pathlib import Path
+
+    from rerun.chunk import RrdReader
+
+    from test_operation_flight import EAST, WEST
+
+    port = free_tcp_port()
+    rrd = tmp_path / "op.rrd"
+    viewer = subprocess.Popen([str(Path(sys.executable).with_name("rerun")), "--save", str(rrd), "--port", str(port)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        until = time.monotonic() + 30
+        while time.monotonic() < until:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.2)
+        plans = []
+        for m in (WEST, EAST):
+            write_plan(m, tmp_path / f"{m.name}.plan")
+            plans.append(str(tmp_path / f"{m.name}.plan"))
+        done = subprocess.run([sys.executable, "-m", "flighttest.cli", "fly-operation", *plans, "--mode", "concurrent",
+                               "--speedup", "20", "--gcs", "none", "--out", str(tmp_path / "op"),
+                               "--live", f"rerun=rerun+http://127.0.0.1:{port}/proxy"],
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+    finally:
+        time.sleep(1.0)
+        viewer.send_signal(signal.SIGINT)
+        viewer.wait(timeout=30)
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(rrd).stream():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    for vehicle in ("vehicle1", "vehicle2"):
+        assert rows.get(f"/world/{vehicle}/vehicle", 0) > 20 and rows.get(f"/geo/{vehicle}/vehicle", 0) > 20, rows
