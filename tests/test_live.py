@@ -2,12 +2,15 @@
 topic on the Foxglove SDK's WebSocket server while the embedded vehicle flies, and a
 viewer that stalls costs the recording nothing (same message counts per topic)."""
 import asyncio
+import contextlib
 import json
+import signal
 import socket
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -152,19 +155,16 @@ def test_foxglove_clients_see_the_topics_live_and_a_stalled_one_costs_the_record
     assert sum(watched["messages"].values()) > 0.5 * int(results["live"]["recording"].metadata["live"]["offered"])
 
 
-@pytest.mark.slow
-def test_rerun_gets_the_flight_as_it_flies_under_reviews_entity_names(tmp_path):
+@contextlib.contextmanager
+def rerun_saving(rrd: Path):
     """A Rerun gRPC server that saves what it is sent (`rerun --save`), as a viewer would
-    show it: the vehicle on the map and in 3-D, its track, altitude and battery series."""
-    import signal
-    from pathlib import Path
-
+    show it; yields its URL; afterwards the rows per entity it saved are in the dict."""
     from rerun.chunk import RrdReader
 
     port = free_tcp_port()
-    rrd = tmp_path / "live.rrd"
     viewer = subprocess.Popen([str(Path(sys.executable).with_name("rerun")), "--save", str(rrd), "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rows: dict[str, int] = {}
     try:
         until = time.monotonic() + 30
         while time.monotonic() < until:   # its gRPC port is up
@@ -172,17 +172,23 @@ def test_rerun_gets_the_flight_as_it_flies_under_reviews_entity_names(tmp_path):
                 if s.connect_ex(("127.0.0.1", port)) == 0:
                     break
             time.sleep(0.2)
-        proc = _fly(_mission_plan(tmp_path), tmp_path / "r.mcap", "--live", f"rerun=rerun+http://127.0.0.1:{port}/proxy")
-        out, err = proc.communicate(timeout=300)
-        assert proc.returncode == 0, err
-        assert "live: rerun at rerun+http://127.0.0.1:" in err and " 0 dropped" in out
+        yield f"rerun+http://127.0.0.1:{port}/proxy", rows
     finally:
         time.sleep(1.0)
         viewer.send_signal(signal.SIGINT)
         viewer.wait(timeout=30)
-    rows: dict[str, int] = {}
     for chunk in RrdReader(rrd).stream():
         rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+
+
+@pytest.mark.slow
+def test_rerun_gets_the_flight_as_it_flies_under_reviews_entity_names(tmp_path):
+    """The vehicle on the map and in 3-D, its track, altitude and battery series."""
+    with rerun_saving(tmp_path / "live.rrd") as (url, rows):
+        proc = _fly(_mission_plan(tmp_path), tmp_path / "r.mcap", "--live", f"rerun={url}")
+        out, err = proc.communicate(timeout=300)
+        assert proc.returncode == 0, err
+        assert "live: rerun at rerun+http://127.0.0.1:" in err and " 0 dropped" in out
     positions = len(read_recording(tmp_path / "r.mcap").topic("/vehicle/global_position"))
     for entity in ("/world/live/vehicle", "/geo/live/vehicle", "/series/altitude/live"):
         assert rows.get(entity) == positions, (entity, rows)
@@ -192,39 +198,16 @@ def test_rerun_gets_the_flight_as_it_flies_under_reviews_entity_names(tmp_path):
 @pytest.mark.slow
 def test_an_operation_streams_every_vehicle_in_one_rerun_recording(tmp_path):
     """fly-operation --live: one stream, each vehicle's flight under its own name."""
-    import signal
-    from pathlib import Path
-
-    from rerun.chunk import RrdReader
-
     from test_operation_flight import EAST, WEST
 
-    port = free_tcp_port()
-    rrd = tmp_path / "op.rrd"
-    viewer = subprocess.Popen([str(Path(sys.executable).with_name("rerun")), "--save", str(rrd), "--port", str(port)],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        until = time.monotonic() + 30
-        while time.monotonic() < until:
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            time.sleep(0.2)
-        plans = []
-        for m in (WEST, EAST):
-            write_plan(m, tmp_path / f"{m.name}.plan")
-            plans.append(str(tmp_path / f"{m.name}.plan"))
+    plans = []
+    for m in (WEST, EAST):
+        write_plan(m, tmp_path / f"{m.name}.plan")
+        plans.append(str(tmp_path / f"{m.name}.plan"))
+    with rerun_saving(tmp_path / "op.rrd") as (url, rows):
         done = subprocess.run([sys.executable, "-m", "flighttest.cli", "fly-operation", *plans, "--mode", "concurrent",
-                               "--speedup", "20", "--gcs", "none", "--out", str(tmp_path / "op"),
-                               "--live", f"rerun=rerun+http://127.0.0.1:{port}/proxy"],
-                              capture_output=True, text=True, timeout=600)
+                               "--speedup", "20", "--gcs", "none", "--out", str(tmp_path / "op"), "--live",
+                               f"rerun={url}"], capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, done.stderr
-    finally:
-        time.sleep(1.0)
-        viewer.send_signal(signal.SIGINT)
-        viewer.wait(timeout=30)
-    rows: dict[str, int] = {}
-    for chunk in RrdReader(rrd).stream():
-        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
     for vehicle in ("vehicle1", "vehicle2"):
         assert rows.get(f"/world/{vehicle}/vehicle", 0) > 20 and rows.get(f"/geo/{vehicle}/vehicle", 0) > 20, rows
