@@ -37,6 +37,8 @@ def repair(source: str | Path, out: str | Path) -> Repaired:
         raise LogError(f"repair: --out {out} is the recording itself; write the repaired file elsewhere")
     if out.is_dir():
         raise LogError(f"repair: --out {out} is a directory; give a file name such as {out / source.name}")
+    if out.exists() and not out.is_file():   # a rename would put a file where a device or FIFO was
+        raise LogError(f"repair: --out {out} is not a regular file (a device or FIFO); give a file name")
     f = open_log(source)
     with f:
         if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:

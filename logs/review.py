@@ -342,6 +342,9 @@ def _finish(rec: rr.RecordingStream, save: Path | None = None) -> None:
 def write_whole(path: Path, data: bytes) -> None:
     """`data` to `path` through a temporary name beside it: the file is there complete or
     not at all (OSError, the partial file removed, when the disk refuses it)."""
+    if path.exists() and not path.is_file():   # a rename would put a file where a device or FIFO was
+        raise LogError(f"{path}: is not a regular file (a device, FIFO or folder); give a file name such as "
+                       "flights.rrd")
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_name(f".{path.name}.partial")
     try:

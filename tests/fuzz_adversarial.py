@@ -154,7 +154,10 @@ def special_file_case(seed: int, work: Path) -> Result:
             done = _cli(*argv, cwd=out, timeout=120)
         except subprocess.TimeoutExpired:
             return Result(case, None, f"hung on {special}")
-        return _judge(case, done.returncode, done.stderr)
+        # a device stays a device (a rename over /dev/null once left a regular file there)
+        lost = "" if not special.startswith("/dev/") or Path(special).is_char_device() else \
+            f"{special} is no longer a device"
+        return _judge(case, done.returncode, done.stderr, lost)
 
 
 def concurrent_case(seed: int, work: Path) -> Result:

@@ -51,8 +51,9 @@ def test_the_page_renders_in_chromium_with_every_plot_decoded_and_no_console_err
 
 def test_scenario_runs_write_the_page_with_their_verdicts(tmp_path):
     from scenarios.registry import find_scenario
+    from scenarios.runner import run_scenario
     import asyncio
-    result = asyncio.run(find_scenario("smoke").run(out=tmp_path, progress=False))
+    result = asyncio.run(run_scenario(find_scenario("smoke"), out=tmp_path, progress=False))
     page = (result.run_dir / "report.html").read_text()
     assert "Verdicts" in page and ("PASS" if result.passed else "FAIL") in page
     assert json.loads((result.run_dir / "run.json").read_text())["files"]["report.html"].endswith("report.html")

@@ -175,8 +175,13 @@ def rerun_saving(rrd: Path):
         yield f"rerun+http://127.0.0.1:{port}/proxy", rows
     finally:
         time.sleep(1.0)
-        viewer.send_signal(signal.SIGINT)
-        viewer.wait(timeout=30)
+        for stop in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):   # Ctrl-C, as its help says; then harder
+            viewer.send_signal(stop)
+            try:
+                viewer.wait(timeout=30)
+                break
+            except subprocess.TimeoutExpired:
+                continue
     for chunk in RrdReader(rrd).stream():
         rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
 
