@@ -47,6 +47,8 @@ def is_flight_file(path: Path) -> bool:
 
     if path.suffix.lower() == ".mcap":
         return True
+    if not path.is_file():   # a FIFO would block the read below; a device is no log (logs.infile says so)
+        return False
     try:
         with path.open("rb") as f:
             head = f.read(HEAD_BYTES)
