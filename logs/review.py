@@ -272,7 +272,7 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
     _check_sinks(save, spawn)
     summaries = list(summaries or [summarize(p, targets=targets, camera=camera) for p in paths])
     names = flight_names(summaries)
-    rec = _recording(save, spawn, blueprint(names))
+    rec, memory = _recording(save, spawn, blueprint(names))
     proxy = next((s.proxy for s in summaries if s.proxy is not None), None)
     if proxy is not None:
         _map(rec, proxy)
@@ -284,7 +284,7 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
         title = f"{s.label} {s.fov_key}°" if several_groups else s.label   # the legend's name
         colour = colours[i] if colours is not None else PALETTE[i % len(PALETTE)]
         _flight(rec, s, name, colour, i, title)
-    _finish(rec, save)
+    _finish(rec, memory, save)
     return save
 
 
@@ -292,11 +292,11 @@ def write_plan_rerun(mission: Mission, proxy: ProxyMap | None, *, save: Path | N
                      spawn: bool = False) -> Path | None:
     """A plan before any flight (logs/plan_view.py), saved and/or shown like write_rerun."""
     _check_sinks(save, spawn)
-    rec = _recording(save, spawn, plan_blueprint())
+    rec, memory = _recording(save, spawn, plan_blueprint())
     if proxy is not None:
         _map(rec, proxy)
     log_plan(rec, mission, proxy)
-    _finish(rec, save)
+    _finish(rec, memory, save)
     return save
 
 
@@ -305,10 +305,10 @@ def _check_sinks(save: Path | None, spawn: bool) -> None:
         raise LogError("review: nothing to do: give a file to save to (--save) or spawn the viewer")
 
 
-def _recording(save: Path | None, spawn: bool, layout: rrb.Blueprint) -> rr.RecordingStream:
+def _recording(save: Path | None, spawn: bool, layout: rrb.Blueprint):
     """A recording stream to the spawned viewer (and the file), or, to save only, to
     memory: _finish then writes the file whole or not at all (a full disk left Rerun's
-    file sink half-written, or hung)."""
+    file sink half-written, or hung). (stream, its memory sink or None)."""
     rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
     if spawn:
         _spawn_viewer(rec)
@@ -318,16 +318,16 @@ def _recording(save: Path | None, spawn: bool, layout: rrb.Blueprint) -> rr.Reco
             sinks.append(rr.FileSink(str(save)))
         rec.set_sinks(*sinks, default_blueprint=layout)
     else:
-        rec._in_memory = rec.memory_recording()
+        memory = rec.memory_recording()
         rec.send_blueprint(layout, make_active=True, make_default=True)
-    return rec
+        return rec, memory
+    return rec, None
 
 
-def _finish(rec: rr.RecordingStream, save: Path | None = None) -> None:
+def _finish(rec: rr.RecordingStream, memory, save: Path | None = None) -> None:
     data = None
     try:
         rec.flush()
-        memory = getattr(rec, "_in_memory", None)
         if memory is not None and save is not None:
             data = memory.drain_as_bytes()
     except RuntimeError as exc:  # the spawned viewer went away (or never came up)
