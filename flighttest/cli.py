@@ -71,6 +71,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _ended_by(exc: BaseException, command: str) -> int:
     """The exit code of a command that raised `exc`, and its one line on stderr."""
+    exc = _interrupt_behind(exc) or exc
     if isinstance(exc, KeyboardInterrupt):  # SIGINT, SIGTERM, SIGHUP (flighttest.interrupts)
         print(f"flighttest {command}: {str(exc) or 'interrupted by SIGINT'}", file=sys.stderr)
         return getattr(exc, "exit_code", 130)
@@ -93,6 +94,19 @@ def _ended_by(exc: BaseException, command: str) -> int:
     print(f"flighttest {command}: internal error: {type(exc).__name__}: {what} (traceback in {log})",
           file=sys.stderr)
     return 3
+
+
+def _interrupt_behind(exc: BaseException) -> KeyboardInterrupt | None:
+    """The stop signal an error was raised while handling, if any. Ctrl-C inside a
+    library's `try: from x import E ... except E:` (MAVSDK's version lookup) surfaces as
+    NameError for E, with the KeyboardInterrupt as its context: it is still Ctrl-C."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 # A file system that refuses an output (full, read-only, a name too long, a folder in the

@@ -33,6 +33,27 @@ def test_an_internal_error_is_one_line_exit_3_and_a_log_with_the_traceback(monke
     assert "Traceback (most recent call last)" in text and "planted bug" in text and "montecarlo:1" in text
 
 
+def test_ctrl_c_inside_a_librarys_except_clause_is_still_ctrl_c(monkeypatch, capsys):
+    """CI caught this: SIGINT while MAVSDK imported `from importlib.metadata import
+    PackageNotFoundError` inside its try made its `except PackageNotFoundError:` raise
+    NameError, reported as our internal error (exit 3). It is an interrupt: exit 130."""
+    from flighttest import cli
+    from planner import pipeline
+
+    def interrupted_import(*args, **kwargs):
+        try:
+            raise KeyboardInterrupt
+        except NameNeverBound:  # noqa: F821 — evaluating it raises NameError, as in MAVSDK
+            pass
+
+    monkeypatch.setattr(pipeline, "plan_mission", interrupted_import)
+    argv = ["plan", "--generate", "montecarlo:1", "--algorithm", "vwsga", "--alpha", "46", "--z-min", "25",
+            "--z-max", "45", "--out", "/dev/null"]
+    assert cli.main(argv) == 130
+    err = capsys.readouterr().err
+    assert "internal error" not in err and "interrupted by SIGINT" in err
+
+
 def test_a_launch_point_out_of_range_is_bad_input_exit_2(capsys):
     """--launch=1e308,1e308 used to overflow the route solver (exit 3): it is bad input."""
     from flighttest import cli
