@@ -53,7 +53,10 @@ class PlanResult:
     dense: DenseCoverage | None = None
 
 
-def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, solver: str = "fast-tsp",
+WALL_CLOCK_STATS = frozenset({"repair_s", "solve_s", "visibility_s"})   # stage durations, seconds
+
+
+def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, solver: str = "ils",
                  launch_xy: tuple[float, float] = (0.0, 0.0), top_faces: bool = False,
                  transect_angle_deg: float = 0.0, overlap: float | None = None, cruise_speed_ms: float = 5.0,
                  end: str = "rtl", name: str | None = None, vantage: str = "colouring",
@@ -74,7 +77,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     nearer the launch point; `overlap` overrides their side overlap. A lawnmower whose
     path comes closer than the clearance to a polyhedron is flown instead at the
     tallest polyhedron's top plus the clearance. VWSGA variants are sequenced by
-    `solver` ("fast-tsp" or "2-opt"); `vantage` picks their vantage vertices
+    `solver` (planner.route.SOLVERS); `vantage` picks their vantage vertices
     ("colouring", the seed's recipe, or "fewest": the smallest valid set); their
     repairs (raised waypoints, climb-over transit waypoints, a moved landing) stay
     within z_max for VWSGA+ and VWSGA-capped and within the ceiling for all; a leg
@@ -232,8 +235,10 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         "dense_coverage": dataclasses.asdict(dense),
         "visibility": rule_cov,
     }
-    # The .plan carries the planner's scalar stats (optimal's bound and gap among them).
-    scalars = {k: v for k, v in plan.stats.items() if v is None or isinstance(v, (bool, int, float, str))}
+    # The .plan carries the planner's scalar stats (optimal's bound and gap among them),
+    # but not how long its stages took: the same inputs write the same bytes (issue 26.4).
+    scalars = {k: v for k, v in plan.stats.items()
+               if (v is None or isinstance(v, (bool, int, float, str))) and k not in WALL_CLOCK_STATS}
     mission = dataclasses.replace(mission, meta={**mission.meta, "coverage_percent": float(report_cov.percent),
                                                  "visibility": {k: v for k, v in rule_cov.items() if k != "missed"},
                                                  "clearance": clearance, "viewpoint_stats": scalars,

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
 # module that owns it.
 ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "lawn30", "lawn70", "optimal")   # algorithms.NAMES
 LAWNMOWERS = ("lawn30", "lawn70")                                                # lawnmower.LAWN_OVERLAPS
-SOLVERS = ("fast-tsp", "2-opt")                                                  # route.SOLVERS
+SOLVERS = ("ils", "fast-tsp", "2-opt")                                                  # route.SOLVERS
 SORTIE_SOLVERS = ("pyvrp", "smt")                                                # sorties.SOLVERS
 DEFAULT_SPACING_M = 0.5                                                          # dense_coverage
 DEFAULT_TIME_LIMIT_S = 10.0                                                      # optimal
@@ -66,7 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "within [z-min, z-max])")
     p.add_argument("--time-limit", type=float, metavar="S",
                    help=f"optimal: seconds the exact set cover (HiGHS MILP) may take before the best answer "
-                   f"found stands, with its gap to the LP bound (default {DEFAULT_TIME_LIMIT_S:g})")
+                   f"found stands, with its gap to the LP bound (default {DEFAULT_TIME_LIMIT_S:g}); a plan "
+                   "stopped by this limit is not repeatable: another run may find another answer")
     p.add_argument("--altitude-weight", type=float, metavar="W",
                    help="optimal: a viewpoint costs 1 + W x (z - z_min) / (z_max - z_min), so W > 0 prefers "
                    "lower viewpoints over fewer ones (default 0: fewest viewpoints)")
@@ -91,8 +92,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ceiling", type=float, default=FAA_CEILING_AGL_M, metavar="M",
                    help="refuse missions with any waypoint above this altitude, m AGL "
                    f"(default {FAA_CEILING_AGL_M:g}, the FAA limit; 'inf' for none)")
-    p.add_argument("--solver", choices=SOLVERS, default="fast-tsp",
-                   help="route solver for VWSGA variants: fast-tsp (default) or 2-opt (python-tsp, the seed's)")
+    p.add_argument("--solver", choices=SOLVERS, default="ils",
+                   help="route solver: ils (default; repeatable, the same route on every run), fast-tsp "
+                   "(searches for a time budget: a little shorter on big plans, but the route can change "
+                   "from run to run) or 2-opt (python-tsp, the seed's)")
     p.add_argument("--launch", type=_xy, default=(0.0, 0.0), metavar="X,Y",
                    help="launch point in the map's local frame, m east,north of the origin (default 0,0; "
                    "write --launch=-5,3 for negative values)")

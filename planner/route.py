@@ -1,22 +1,25 @@
 """Waypoint sequencing (Sec. 4.1.3): an open route from a launch point through every
 viewpoint, minimising 3D Euclidean length, and the yaw of travel along it.
 
-Two solvers:
-- "fast-tsp" (default): fast_tsp.find_tour, an Or-opt / Lin-Kernighan style local
-  search on an integer distance matrix (exact for up to 20 nodes), followed by a 2-opt
-  pass on the exact float distances to undo rounding ties.
+Three solvers:
+- "ils" (default): planner.tour_ils, an iterated 2-opt / Or-opt local search that counts
+  iterations from a fixed seed, so the same plan always gets the same route.
+- "fast-tsp": fast_tsp.find_tour, an Or-opt / Lin-Kernighan style local search on an
+  integer distance matrix (exact for up to 20 nodes), followed by a 2-opt pass on the
+  exact float distances to undo rounding ties. It searches for a wall-clock budget, so
+  its route can differ from run to run (and machine to machine): not repeatable.
 - "2-opt": python-tsp's solve_tsp_local_search with the two_opt perturbation scheme,
   the seed's baseline, started from the given point order for reproducibility.
 
 A route of more than DENSE_MAX_POINTS points (a forest's VWSGA+ plan: tens of thousands)
 is solved by blocks instead of on one dense matrix (8 bytes x k^2: gigabytes): the
 area is cut into square cells of about BLOCK_POINTS points, visited in serpentine
-order; each block's open path by fast-tsp starts from where the last one ended; then
+order; each block's open path (by the same solver) starts from where the last one ended; then
 a 2-opt over the whole route on k-nearest-neighbour candidate moves (costs from the
 coordinates, never a matrix) mends the seams.
 
-Both solve a closed tour on an augmented problem whose optimum is the open path:
-fast-tsp with a dummy node joined to the start at cost 0 and to every other node at a
+fast-tsp and 2-opt solve a closed tour on an augmented problem whose optimum is the open
+path: fast-tsp with a dummy node joined to the start at cost 0 and to every other node at a
 cost M larger than any distance (so the dummy sits next to the start, and the tour's
 other end is wherever the path ends); python-tsp, which accepts asymmetric costs,
 with the cost of returning to the start set to 0.
@@ -30,7 +33,12 @@ import numpy as np
 from python_tsp.heuristics import solve_tsp_local_search
 from scipy.spatial import cKDTree
 
-SOLVERS = ("fast-tsp", "2-opt")
+from . import tour_ils
+
+SOLVERS = ("ils", "fast-tsp", "2-opt")
+DEFAULT_SOLVER = "ils"
+ILS_KICKS_PER_POINT = 20   # 1,000 random points: within about 1 % of fast-tsp at 1 ms a point
+ILS_MAX_KICKS = 60_000
 _UINT16_MAX = 65535
 _MM_PER_M = 1000
 _TWO_OPT_LIMIT_S = 60.0
@@ -39,11 +47,12 @@ BLOCK_POINTS = 1_000       # points per block of a large route
 NEIGHBOURS = 10            # candidate neighbours per point in the large route's 2-opt
 
 
-def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
+def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = DEFAULT_SOLVER,
              time_limit_s: float | None = None) -> np.ndarray:
     """Visiting order (indices into `points`, (k, 3)) of the open route from `start`.
 
-    time_limit_s: search budget. fast-tsp uses its whole budget, by default 1 ms per
+    ils counts ILS_KICKS_PER_POINT kicks a point (at most ILS_MAX_KICKS) and ignores
+    time_limit_s. For the others time_limit_s is the search budget: fast-tsp uses all of it, by default 1 ms per
     point between 0.05 s and 1 s (measured on random 100-1,000 points: the same tours as
     at 2 ms per point up to 500 points, 0.016 % longer at 1,000; optimal's 777 on the
     16 ha stand: 0.01 %);
@@ -57,11 +66,15 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
         raise ValueError(f"unknown route solver {solver!r} (choose from {', '.join(SOLVERS)})")
     if k <= 1:
         return np.arange(k)
-    if solver == "fast-tsp" and k > DENSE_MAX_POINTS:
-        return _sequence_by_blocks(points, start, time_limit_s)
+    if solver != "2-opt" and k > DENSE_MAX_POINTS:
+        return _sequence_by_blocks(points, start, solver, time_limit_s)
     nodes = np.vstack([start, points])
     dist = distance_matrix(nodes)
-    if solver == "fast-tsp":
+    if solver == "ils":
+        near = _candidates(nodes)
+        # A full 2-opt pass after: the search's moves only join candidate neighbours.
+        path = _two_opt_polish(dist, tour_ils.open_path(dist, near, min(ILS_MAX_KICKS, ILS_KICKS_PER_POINT * k)))
+    elif solver == "fast-tsp":
         budget = time_limit_s if time_limit_s is not None else min(1.0, max(0.05, 0.001 * k))
         path = _two_opt_polish(dist, _fast_tsp_path(dist, budget))
     else:
@@ -74,7 +87,14 @@ def sequence(points: np.ndarray, start: np.ndarray, *, solver: str = "fast-tsp",
     return path[1:] - 1
 
 
-def _sequence_by_blocks(points: np.ndarray, start: np.ndarray, time_limit_s: float | None) -> np.ndarray:
+def _candidates(nodes: np.ndarray) -> np.ndarray:
+    """Each node's NEIGHBOURS nearest others (3D), nearest first: the local search's moves."""
+    _, near = cKDTree(nodes).query(nodes, k=min(NEIGHBOURS + 1, len(nodes)))
+    return np.ascontiguousarray(near[:, 1:], dtype=np.int64)
+
+
+def _sequence_by_blocks(points: np.ndarray, start: np.ndarray, solver: str,
+                        time_limit_s: float | None) -> np.ndarray:
     """The large route (see the module docstring): blocks, then neighbour-list 2-opt."""
     k = len(points)
     lo, hi = points[:, :2].min(0), points[:, :2].max(0)
@@ -87,13 +107,12 @@ def _sequence_by_blocks(points: np.ndarray, start: np.ndarray, time_limit_s: flo
     order, here = [], np.asarray(start, float)
     for b in np.unique(block):
         members = np.flatnonzero(block == b)
-        part = members[sequence(points[members], here, time_limit_s=budget * len(members) / k)]
+        part = members[sequence(points[members], here, solver=solver, time_limit_s=budget * len(members) / k)]
         order.append(part)
         here = points[part[-1]]
     path = np.concatenate([[0], np.concatenate(order) + 1])
     nodes = np.vstack([start, points])
-    _, near = cKDTree(nodes).query(nodes, k=min(NEIGHBOURS + 1, len(nodes)))
-    return _two_opt_neighbours(nodes, path, np.ascontiguousarray(near[:, 1:], dtype=np.int64))[1:] - 1
+    return _two_opt_neighbours(nodes, path, _candidates(nodes))[1:] - 1
 
 
 @numba.njit(cache=True)

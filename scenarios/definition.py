@@ -154,7 +154,7 @@ class FlightSpec:
     cap: float | None = None
     transect_angle_deg: float = 0.0
     cruise_speed_ms: float = 5.0
-    solver: str = "fast-tsp"
+    solver: str = "ils"
     wind: Wind | None = None
     faults: tuple[Fault, ...] | None = None
     criteria: tuple[Criterion, ...] = ()

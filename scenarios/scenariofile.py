@@ -44,7 +44,7 @@
     cap = 118                            # VWSGA with waypoints clipped to this altitude (Sec. 5.1)
     transect_angle_deg = 48              # lawnmowers
     cruise_speed_ms = 5
-    solver = "fast-tsp"                  # or "2-opt"
+    solver = "ils"                       # or "fast-tsp" (not repeatable), "2-opt"
     options = { time_limit = 10 }        # optimal only: time_limit (s), altitude_weight, route_weight
     wind = { ... }                       # override [sitl]
     params = "vehicle.params"            # a .params / .parm file set before upload (fly --params)
@@ -407,7 +407,7 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
     kwargs: dict[str, Any] = {"label": label}
     for key, default, choices in (("algorithm", ..., _ALGORITHMS),
                                   ("camera", "thermal", ("thermal", "visual", "none")),
-                                  ("altitude", "agl", ("agl", "amsl")), ("solver", "fast-tsp", ("fast-tsp", "2-opt")),
+                                  ("altitude", "agl", ("agl", "amsl")), ("solver", "ils", ("ils", "fast-tsp", "2-opt")),
                                   ("column", None, None), ("rule", DEFAULT_RULE, ("seed", "robust"))):
         value = r.string(t, key, at.get(key, where), default, choices=choices)
         if value is not None:

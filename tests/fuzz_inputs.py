@@ -212,7 +212,7 @@ _PLAN_OPTIONS = {
     "--speed": (("5", "0", "-1", "nan", "inf", "1e9", "1e-9"), {"0", "-1", "nan", "inf", "1e9", "1e-9"}),
     "--overlap": (("0.3", "1", "-0.1", "nan", "0.999999"), {"1", "-0.1", "nan"}),
     "--transect-angle": (("0", "nan", "inf", "1e308", "-720"), {"nan", "inf", "1e308"}),
-    "--solver": (("fast-tsp", "2-opt", "z3"), {"z3"}),
+    "--solver": (("ils", "fast-tsp", "2-opt", "z3"), {"z3"}),
     "--generate": (("montecarlo:1", "voronoi:2", "montecarlo:-1", "montecarlo:1e9", "x:1", "montecarlo:99999999999"),
                    {"montecarlo:1e9", "x:1"}),
     "--out": (("{dir}/m.plan", "{dir}", "/dev/full", "{dir}/no/such/dir/m.plan", "/proc/m.plan"),

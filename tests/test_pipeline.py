@@ -49,7 +49,7 @@ def test_route_solvers_and_launch():
     proxy = voronoi_map(2)
     fast = plan_mission(proxy, C, "vwsga+", launch_xy=(20.0, 22.0))
     slow = plan_mission(proxy, C, "vwsga+", launch_xy=(20.0, 22.0), solver="2-opt")
-    assert fast.solver == "fast-tsp" and slow.solver == "2-opt"
+    assert fast.solver == "ils" and slow.solver == "2-opt"
     start = np.array([20.0, 22.0, C.z_min])
 
     def open_route(result):   # what the solvers minimise: launch -> every viewpoint (no RTL leg)

@@ -8,7 +8,7 @@ import pytest
 from planner.generators import monte_carlo_map
 from planner.lawnmower import plan_lawnmower
 from planner.constraints import Constraints
-from planner.route import polyline_length, route_length, sequence, travel_yaw_deg
+from planner.route import SOLVERS, polyline_length, route_length, sequence, travel_yaw_deg
 
 START = np.array([0.0, 0.0, 30.0])
 
@@ -22,7 +22,7 @@ def brute_force(points, start):
     return min(route_length(points, np.array(p), start) for p in itertools.permutations(range(len(points))))
 
 
-@pytest.mark.parametrize("solver", ["fast-tsp", "2-opt"])
+@pytest.mark.parametrize("solver", SOLVERS)
 def test_orders_are_permutations(solver):
     for k in (0, 1, 2, 3, 17, 40):
         order = sequence(random_points(k, k).reshape(-1, 3), START, solver=solver)
@@ -61,6 +61,17 @@ def test_default_never_worse_on_grid_ties():
     baseline = route_length(points, sequence(points, START, solver="2-opt"), START)
     assert default <= baseline * (1 + 1e-6)
     assert default == pytest.approx(5.0 * (len(points) - 1) + math.hypot(0, 5.0), rel=0.05)
+
+
+def test_the_default_route_is_repeatable_and_close_to_fast_tsp():
+    """Issue 26.4: fast-tsp's wall-clock budget gave a different route on every run; the
+    default counts iterations from a fixed seed. It stays within 2 % of fast-tsp."""
+    for seed, k in ((1, 150), (2, 400)):
+        points = random_points(seed, k) * [5, 5, 1]
+        first, again = sequence(points, START), sequence(points.copy(), START)
+        assert np.array_equal(first, again)
+        fast = route_length(points, sequence(points, START, solver="fast-tsp"), START)
+        assert route_length(points, first, START) <= fast * 1.02
 
 
 def test_unknown_solver():
