@@ -7,6 +7,7 @@ import asyncio
 import dataclasses
 import json
 import math
+import re
 import os
 import signal
 import sys
@@ -402,7 +403,12 @@ async def test_link_loss_is_noticed_and_the_failsafe_return_recorded_to_the_land
     assert recording.topic("/vehicle/state")[-1]["landed_state"] == "ON_GROUND"
     (lost, regained), = link_outages(recording)
     assert 38.0 < regained - lost < 44.0
-    assert dict(flight_summary(result))["link lost"].startswith("at 00:2")
+    # The summary tells the same outage (its clock is the recording's; on a loaded machine
+    # the fault at 20 s of vehicle time can fall later on it, so compare with the events).
+    said = re.fullmatch(r"at (\d+):(\d\d), back after (\d+) s", dict(flight_summary(result))["link lost"])
+    assert said, dict(flight_summary(result))["link lost"]
+    minutes, seconds, back = map(int, said.groups())
+    assert abs(60 * minutes + seconds - events["link_lost"]) <= 1.5 and 38 <= back <= 44
 
 
 @pytest.mark.slow
@@ -449,14 +455,16 @@ sys.path.insert(0, sys.argv[3])
 from pathlib import Path
 from flighttest.flight import fly_mission
 from test_flight import square_mission
-asyncio.run(fly_mission(square_mission(), url=sys.argv[1], out=Path(sys.argv[2]), speedup=20.0))
+asyncio.run(fly_mission(square_mission(), url=sys.argv[1], out=Path(sys.argv[2]), speedup=8.0))
 """
 
 
 @pytest.mark.slow
 async def test_ground_station_killed_mid_flight_leaves_a_readable_recording(tmp_path):
     out = tmp_path / "gcs-killed.mcap"
-    process = await asyncio.to_thread(start_sitl, SimConfig(*HOME, port=free_udp_port(), speedup=SPEEDUP))
+    # 8x, not SPEEDUP: on a loaded machine the square was flown before the loop below,
+    # which reads the growing file, had seen 200 fixes.
+    process = await asyncio.to_thread(start_sitl, SimConfig(*HOME, port=free_udp_port(), speedup=8.0))
     try:
         gcs = await asyncio.create_subprocess_exec(
             sys.executable, "-c", GROUND_STATION, process.url, str(out), str(Path(__file__).parent))
