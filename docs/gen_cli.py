@@ -76,7 +76,7 @@ def _invocation(action: argparse.Action, parser: argparse.ArgumentParser) -> str
 
 
 def _default(action: argparse.Action) -> str:
-    if action.nargs == 0 or action.default in (None, argparse.SUPPRESS) or not action.option_strings:
+    if action.nargs == 0 or action.default in (None, argparse.SUPPRESS, "") or not action.option_strings:
         return ""
     if isinstance(action.default, (list, tuple)) and not action.default:
         return ""
@@ -92,6 +92,14 @@ def _choices(action: argparse.Action) -> str:
     return " Choices: " + ", ".join(_code(str(c)) for c in action.choices) + "."
 
 
+def _help(formatter: argparse.HelpFormatter, action: argparse.Action) -> str:
+    """The help as `--help` prints it (%(default)s and the like filled in)."""
+    try:
+        return formatter._expand_help(action)
+    except (KeyError, TypeError, ValueError):   # a stray % in the text: show it as written
+        return str(action.help)
+
+
 def _arguments(parser: argparse.ArgumentParser) -> list[str]:
     lines = []
     formatter = parser._get_formatter()
@@ -104,7 +112,9 @@ def _arguments(parser: argparse.ArgumentParser) -> list[str]:
         if group.description:
             lines += [_text(group.description), ""]
         for action in actions:
-            helptext = _text(formatter._expand_help(action)) if action.help else ""
+            helptext = _text(_help(formatter, action)) if action.help else ""
+            if helptext and not helptext.endswith((".", "!", "?")):
+                helptext += "."
             lines.append(f"- {_code(_invocation(action, parser))}: {helptext}{_choices(action)}{_default(action)}")
         lines.append("")
     return lines
