@@ -53,6 +53,16 @@ CAMPAIGN = (
     "test_crosstalk.py::test_two_harnesses_calling_one_simulator_only_the_first_is_answered",
     "test_fidelity.py::test_recording_form_flies_its_mission_again",
     "test_collision.py::test_report_finds_the_trees_a_flight_flew_through_when_nobody_watched",
+    "test_collision.py::test_the_same_line_over_the_tree_completes",
+    "test_sorties.py::test_one_sortie_of_an_operation_flies_on_the_embedded_sitl_and_lands_with_the_reserve",
+    "test_scenario_drills.py::test_link_drill_records_the_outage_the_return_and_the_landing",
+    "test_operation_flight.py::test_crossing_routes_at_one_altitude_are_one_loss_of_separation_in_both_recordings",
+    "test_flight.py::test_missed_deadline_names_the_step_and_brings_the_vehicle_back",
+    "test_flight.py::test_vehicle_that_returned_and_landed_out_of_contact_is_a_failsafe",
+    "test_telemetry_gaps.py::test_a_clean_flight_has_no_gap_events",
+    "test_crosstalk.py::test_two_vehicles_pushing_to_one_port_each_flight_records_only_its_own",
+    "test_fuzz.py::test_fuzz_scenario",
+    "test_fuzz.py::test_fuzz_fly_options",
 )
 # Kept in make test although the entries above would take them.
 KEPT = (
