@@ -3,10 +3,10 @@ visibility rule and to the robust one, the viewpoints, route length and planning
 and what the plan keeps when every viewpoint is moved.
 
 Families (maps not tuned on: seeds --seed, alpha 40 deg, z 25-30 m by default):
-montecarlo (planner.generators.monte_carlo_map, Sec. 4.2), voronoi (Appendix A),
+montecarlo (planner.maps.generators.monte_carlo_map, Sec. 4.2), voronoi (Appendix A),
 alley (adversarial: rows of tall narrow frustums 3 m apart, whose ground and lower
 sides are seen from nearly overhead only) and lidar (a 40 x 40 m window of the
-lidR MixedConifer sample's proxy, planner.lidar; skipped where the sample is absent).
+lidR MixedConifer sample's proxy, planner.maps.lidar; skipped where the sample is absent).
 
 Per plan (plan_mission, coordinates as written): viewpoints (and how many the repair
 added), route length, planning wall time; Eq. 4.1 under the seed's and the robust rule;
@@ -35,13 +35,13 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.constraints import Constraints  # noqa: E402
-from planner.coverage_check import seen_rule, shifts  # noqa: E402
-from planner.cover_repair import band_candidates  # noqa: E402
-from planner.generators import forest_map, monte_carlo_map, voronoi_map  # noqa: E402
+from planner.coverage.coverage_check import seen_rule, shifts  # noqa: E402
+from planner.viewpoints.cover_repair import band_candidates  # noqa: E402
+from planner.maps.generators import forest_map, monte_carlo_map, voronoi_map  # noqa: E402
 from planner.pipeline import plan_mission  # noqa: E402
-from planner.proxy import Polyhedron, ProxyMap  # noqa: E402
-from planner.surface_cover import rule_dense  # noqa: E402
-from planner.visibility import ROBUST, SEED  # noqa: E402
+from planner.geometry.proxy import Polyhedron, ProxyMap  # noqa: E402
+from planner.coverage.surface_cover import rule_dense  # noqa: E402
+from planner.coverage.visibility import ROBUST, SEED  # noqa: E402
 
 FAMILIES = ("montecarlo", "voronoi", "alley", "lidar")
 ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "optimal", "lawn30")
@@ -67,8 +67,8 @@ def alley_map(seed: int) -> ProxyMap:
 def lidar_map() -> ProxyMap | None:
     """A 40 x 40 m window of the MixedConifer proxy (whole polyhedra inside it), or None."""
     try:
-        from planner.lidar.build import proxy_from_file
-        from planner.lidar.samples import sample_dir
+        from planner.maps.lidar.build import proxy_from_file
+        from planner.maps.lidar.samples import sample_dir
         path = Path(sample_dir()) / "lidR_MixedConifer.laz"
         if not path.exists():
             return None
@@ -123,7 +123,7 @@ def measure(proxy: ProxyMap, c: Constraints, algorithm: str, rule, draws: int, s
 def forest_timing(c: Constraints, algorithms=("vwsga+", "optimal")) -> list[dict]:
     """Robust planning wall time (the viewpoint planner with its repair, as
     plan_viewpoints runs it) on the 1,700-tree stand (bench/forest_bench.py's)."""
-    from planner.algorithms import plan_viewpoints
+    from planner.viewpoints.algorithms import plan_viewpoints
 
     stand = forest_map(400.0, 400.0, 106.0, 0)
     out = []

@@ -22,9 +22,9 @@ from flighttest.backends import sitl
 from flighttest.flight import fly_mission
 from flighttest.progress import mmss
 from flighttest.recorder import read_recording
-from planner.geodesy import enu_to_geodetic
-from planner.mission import Mission, Waypoint
-from planner.proxy import GeoOrigin
+from planner.geometry.geodesy import enu_to_geodetic
+from planner.mission.mission import Mission, Waypoint
+from planner.geometry.proxy import GeoOrigin
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 

@@ -1,7 +1,7 @@
 """Does the planned clearance survive the flight? Plans missions on Sec. 4.2 Monte Carlo
 maps with each algorithm, flies every one on the embedded SITL with the map's trees
 solid and the geofence uploaded (through real MAVSDK, as `flighttest fly --map` does),
-and prints per flight the planned minimum clearance (planner.clearance on the planned
+and prints per flight the planned minimum clearance (planner.geometry.clearance on the planned
 path), the flown one (logs.clearance on the recorded track), their difference (how far
 the autopilot's corner-cutting and overshoot ate into the margin), and any collision
 or fence breach — then the worst case per algorithm.
@@ -24,10 +24,10 @@ from flighttest.flight import fly_mission
 from logs.clearance import track_clearance
 from logs.flightlog import read_flight
 from planner.constraints import Constraints
-from planner.generators import CLEAR_LAUNCH_XY, monte_carlo_map
-from planner.mapfile import save_map
+from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
+from planner.maps.mapfile import save_map
 from planner.pipeline import plan_mission
-from planner.proxy import ProxyError
+from planner.geometry.proxy import ProxyError
 
 ALGORITHMS = ("vwsga", "vwsga+", "vwsga-capped", "lawn70")
 # Sec. 4.2's window over trees of up to 25 m; the clearance is the planner's default.

@@ -1,7 +1,7 @@
 """Planner speed at forest scale (issue 13): VWSGA+ and VWSGA on forest stands of
 n = 200, 500, 1000, 1700 polyhedra (--quick: 200, 500).
 
-Each map is planner.generators.forest_map at 106 trees/ha on a square sized for n
+Each map is planner.maps.generators.forest_map at 106 trees/ha on a square sized for n
 trees (1,700 polyhedra: the 16 ha, 400 x 400 m stand). Per run it prints the CPU
 time of each stage (graph: proxy_graph with cut and merge; triangulation: Steiner
 subdivision and points, CDT, top extension; viewpoints: colouring, vantage vertices,
@@ -35,13 +35,15 @@ from shapely.geometry import LineString, Polygon
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planner import coverage as coverage_module, graph, vwsga  # noqa: E402
+from planner.coverage import coverage as coverage_module  # noqa: E402
+from planner.construction import graph  # noqa: E402
+from planner.viewpoints import vwsga  # noqa: E402
 from planner.constraints import Constraints  # noqa: E402
-from planner.coverage import CONE_TOLERANCE_M, CoverageReport, plan_coverage  # noqa: E402
-from planner.generators import forest_map  # noqa: E402
-from planner.occlusion import line_of_sight  # noqa: E402
-from planner.proxy import ProxyError, ProxyMap  # noqa: E402
-from planner.route import sequence  # noqa: E402
+from planner.coverage.coverage import CONE_TOLERANCE_M, CoverageReport, plan_coverage  # noqa: E402
+from planner.maps.generators import forest_map  # noqa: E402
+from planner.geometry.occlusion import line_of_sight  # noqa: E402
+from planner.geometry.proxy import ProxyError, ProxyMap  # noqa: E402
+from planner.route.route import sequence  # noqa: E402
 
 TREES_PER_HA = 106.0
 STAGES = ("graph", "triangulation", "viewpoints", "coverage", "route")

@@ -36,11 +36,11 @@ import laspy
 import numpy as np
 
 from planner.constraints import Constraints
-from planner.lidar.build import LidarProxy, proxy_from_file
-from planner.lidar.raster import read_geotiff
-from planner.lidar.samples import ENV, sample_dir
-from planner.lidar.segmentation import SegmentParams
-from planner.mapfile import save_map
+from planner.maps.lidar.build import LidarProxy, proxy_from_file
+from planner.maps.lidar.raster import read_geotiff
+from planner.maps.lidar.samples import ENV, sample_dir
+from planner.maps.lidar.segmentation import SegmentParams
+from planner.maps.mapfile import save_map
 from planner.pipeline import plan_mission
 
 ALL = ["lidR_MixedConifer.laz", "lidR_Megaplot.laz", "lidR_Topography.laz", "lasR_bcts_1.laz",

@@ -3,10 +3,10 @@ for VWSGA, VWSGA+ and optimal, each plan made through plan_mission (what `flight
 plan` does: validation, viewpoints, route, clearance repairs, mission check, Eq. 4.1
 and dense coverage).
 
-Maps: planner.generators.forest_map at 106 trees/ha on a square sized for n trees
+Maps: planner.maps.generators.forest_map at 106 trees/ha on a square sized for n trees
 (1,700 polyhedra: 400 x 400 m, 16 ha; 5,300: ~707 x 707 m, 50 ha), and the pycrown
 LiDAR sample's map (../shared/data/lidar/pycrown_CHM.tif, 187 crowns on 5.4 ha)
-tiled 3 x 3 (planner/lidar/tiling.py: 1,683 crowns on 48.8 ha). Constraints: alpha
+tiled 3 x 3 (planner/maps/lidar/tiling.py: 1,683 crowns on 48.8 ha). Constraints: alpha
 60 deg, z 30-40 m AGL (the LiDAR row: 48-58 m, its crowns reach 44.6 m); VWSGA's
 altitudes are unbounded by design (Eq. 3.1), so its runs get a 5,000 m ceiling.
 
@@ -38,8 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner import pipeline  # noqa: E402
 from planner.constraints import Constraints  # noqa: E402
-from planner.generators import forest_map  # noqa: E402
-from planner.proxy import ProxyMap  # noqa: E402
+from planner.maps.generators import forest_map  # noqa: E402
+from planner.geometry.proxy import ProxyMap  # noqa: E402
 
 TREES_PER_HA = 106.0
 FULL = (200, 500, 1000, 1700, 3000, 5300)
@@ -57,9 +57,9 @@ def forest(n: int, seed: int = 1) -> ProxyMap:
 
 
 def lidar_map() -> ProxyMap | None:
-    from planner.lidar.build import proxy_from_file
-    from planner.lidar.samples import sample_dir
-    from planner.lidar.tiling import tiled
+    from planner.maps.lidar.build import proxy_from_file
+    from planner.maps.lidar.samples import sample_dir
+    from planner.maps.lidar.tiling import tiled
 
     folder = sample_dir()
     if folder is None or not (folder / "pycrown_CHM.tif").exists():

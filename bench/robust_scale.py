@@ -3,7 +3,7 @@ to the robust visibility rule, each map in its own process, beside the seed rule
 the same map in the same run (the baseline the ratio is taken against).
 
 Maps:
-- forest: the 1,700-tree, 16 ha stand (planner.generators.forest_map at 106 trees/ha,
+- forest: the 1,700-tree, 16 ha stand (planner.maps.generators.forest_map at 106 trees/ha,
   bench/forest_bench.py's), VWSGA+ at alpha 60, z 30-40 (the viewpoint planner with
   its repair, as plan_viewpoints runs it): target <= 30 s on 2 cores;
 - lidar: `flighttest plan forest.json --algorithm vwsga+ --alpha 85 --z-min 40
@@ -29,13 +29,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 MAPS = ("forest", "lidar", "meadowbrook")
-LIDAR_SAMPLE = "lidR_MixedConifer.laz"   # in planner.lidar.samples.sample_dir()
+LIDAR_SAMPLE = "lidR_MixedConifer.laz"   # in planner.maps.lidar.samples.sample_dir()
 
 
 def _forest(rule):
-    from planner.algorithms import plan_viewpoints
+    from planner.viewpoints.algorithms import plan_viewpoints
     from planner.constraints import Constraints
-    from planner.generators import forest_map
+    from planner.maps.generators import forest_map
 
     stand = forest_map(400.0, 400.0, 106.0, 0)
     plan = plan_viewpoints("vwsga+", stand, Constraints(60.0, 30.0, 40.0), rule=rule)
@@ -48,8 +48,8 @@ def _lidar(rule):
     import tempfile
 
     from planner.constraints import Constraints
-    from planner.lidar.samples import sample_dir
-    from planner.mapfile import load_map
+    from planner.maps.lidar.samples import sample_dir
+    from planner.maps.mapfile import load_map
     from planner.pipeline import plan_mission
 
     lidar = (sample_dir() or Path("../shared/data/lidar")) / LIDAR_SAMPLE
@@ -87,7 +87,7 @@ def _row(label, result, proxy) -> dict:
 
 
 def child(name: str, rule_name: str) -> dict:
-    from planner.visibility import rule_named
+    from planner.coverage.visibility import rule_named
 
     rule = rule_named(rule_name)
     t0 = time.monotonic()

@@ -1,4 +1,4 @@
-"""Sorties under an endurance budget (planner/sorties.py, the seed's Appendix B) on
+"""Sorties under an endurance budget (planner/operations/sorties.py, the seed's Appendix B) on
 maps from a Sec. 4.2 Monte Carlo map to a 16 ha forest stand and the pycrown LiDAR
 sample: for each, the plan's viewpoints split by PyVRP and, where the instance is
 small (<= 30 viewpoints), by the seed's SMT formulation (z3) within a time limit.
@@ -28,16 +28,16 @@ from flighttest.mission_items import mission_items  # noqa: E402
 from flighttest.sim.config import SimConfig  # noqa: E402
 from flighttest.sim.offline import fly_mission  # noqa: E402
 from flighttest.sim.vehicle import MissionItem  # noqa: E402
-from planner.budget import FlightModel  # noqa: E402
+from planner.operations.budget import FlightModel  # noqa: E402
 from planner.constraints import Constraints  # noqa: E402
-from planner.generators import CLEAR_LAUNCH_XY, forest_map, monte_carlo_map  # noqa: E402
-from planner.mapfile import save_map  # noqa: E402
+from planner.maps.generators import CLEAR_LAUNCH_XY, forest_map, monte_carlo_map  # noqa: E402
+from planner.maps.mapfile import save_map  # noqa: E402
 from planner.pipeline import plan_mission  # noqa: E402
-from planner.budget import RTL_RETURN_ALT_M  # noqa: E402
-from planner.sortie_smt import smt_sorties  # noqa: E402
-from planner.sorties import (Route, SortieError, arc_costs, lower_bound_k, plan_sorties, route_cost,  # noqa: E402
+from planner.operations.budget import RTL_RETURN_ALT_M  # noqa: E402
+from planner.operations.sortie_smt import smt_sorties  # noqa: E402
+from planner.operations.sorties import (Route, SortieError, arc_costs, lower_bound_k, plan_sorties, route_cost,  # noqa: E402
                              viewpoint_stops)
-from planner.vehicle import VEHICLES  # noqa: E402
+from planner.vehicle.vehicle import VEHICLES  # noqa: E402
 
 LIDAR = Path(__file__).resolve().parents[2] / "shared" / "data" / "lidar"
 SMT_MAX_VIEWPOINTS = 30
@@ -65,7 +65,7 @@ def cases(quick: bool):
 
 
 def _pycrown():
-    from planner.lidar.build import proxy_from_file
+    from planner.maps.lidar.build import proxy_from_file
     return proxy_from_file(LIDAR / "pycrown_CHM.tif", dtm=LIDAR / "pycrown_DTM.tif").proxy
 
 

@@ -8,7 +8,7 @@ VWSGA+'s faces; no seed value) it runs planner.pipeline's
 plan_mission (validation, viewpoints, fast-tsp route from the launch point (-2, -2)
 just outside the south-west corner, clear of every generated map's polyhedra,
 clearance repairs, mission, Eq. 4.1 coverage) and prints coverage, the seen shares of
-side-face area and open ground sampled every 0.5 m (planner/dense_coverage.py),
+side-face area and open ground sampled every 0.5 m (planner/coverage/dense_coverage.py),
 waypoints, route distance and the least planned clearance beside the seed's values, then the checks
 the issue asks for, timing, and the route length of the default solver against
 python-tsp 2-opt.
@@ -35,11 +35,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.constraints import Constraints  # noqa: E402
-from planner.coverage import coverage  # noqa: E402
-from planner.generators import CLEAR_LAUNCH_XY, monte_carlo_map  # noqa: E402
+from planner.coverage.coverage import coverage  # noqa: E402
+from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map  # noqa: E402
 from planner.pipeline import plan_mission  # noqa: E402
-from planner.route import route_length, sequence  # noqa: E402
-from planner.vwsga import plan_vwsga  # noqa: E402
+from planner.route.route import route_length, sequence  # noqa: E402
+from planner.viewpoints.vwsga import plan_vwsga  # noqa: E402
 
 ALPHAS = (40.0, 60.0)
 WINDOWS = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)

@@ -5,7 +5,7 @@ Per Sec. 4.2 Monte Carlo map (monte_carlo_map(seed), seeds 1-10) at dz = z_max -
 the waypoints of VWSGA+ and of optimal, the set cover's lower bound (LP, or the MILP's
 proven bound), optimal / bound, VWSGA+ / optimal, both route lengths (fast-tsp from the
 launch point (-2, -2), takeoff to RTL, as plan_mission flies them), optimal's method
-and solve time, and both coverages re-checked with planner.coverage.plan_coverage.
+and solve time, and both coverages re-checked with planner.coverage.coverage.plan_coverage.
 
 Targets (issue 13): optimal within 1.3x of the bound on every map; at dz = 5 m,
 alpha = 40 deg at least 90 % fewer waypoints than VWSGA+; 100.00 % coverage.
@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.constraints import Constraints  # noqa: E402
-from planner.generators import CLEAR_LAUNCH_XY, monte_carlo_map  # noqa: E402
+from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map  # noqa: E402
 from planner.pipeline import plan_mission  # noqa: E402
 
 Z_MIN_M = 25.0

@@ -32,8 +32,8 @@ DEFAULT_SEPARATION_M = (10.0, 5.0)       # flighttest.separation.Thresholds()
 def user_errors() -> tuple[type[BaseException], ...]:
     """Exceptions whose message is meant for the user: the console script prints them
     without a traceback and exits 2."""
-    from planner.missionfile import MissionError
-    from planner.paramfile import ParamFileError
+    from planner.mission.missionfile import MissionError
+    from planner.vehicle.paramfile import ParamFileError
 
     from .backends import BackendUnavailable
     from .connection import BadUrl
@@ -238,8 +238,8 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
 
 def _read_map(path: Path | None):
     """The --map file's map (a ProxyMap) and the recording's attachment of it."""
-    from planner.mapfile import MAX_MAP_BYTES, loads_map
-    from planner.proxy import ProxyError
+    from planner.maps.mapfile import MAX_MAP_BYTES, loads_map
+    from planner.geometry.proxy import ProxyError
 
     if path is None:
         return None, {}
@@ -312,7 +312,7 @@ def _limits(args: argparse.Namespace):
 
 
 def _check_sitl_options(args: argparse.Namespace) -> None:
-    from planner.vehiclefile import VehicleFileError, is_vehicle_file, read_vehicle_file
+    from planner.vehicle.vehiclefile import VehicleFileError, is_vehicle_file, read_vehicle_file
 
     from .sim.config import SPEEDUP_RANGE, VEHICLES  # the simulator is only needed to fly on it
     low, high = SPEEDUP_RANGE
@@ -373,8 +373,8 @@ def _beside_plan(plan: Path, suffix: str, option: str) -> Path | None:
 def battery_warning(mission, args: argparse.Namespace) -> str | None:
     """What to say before arming when the embedded vehicle's energy model predicts the
     mission lands below --reserve (`plan` says the same), else None."""
-    from planner.budget import predicted_flight
-    from planner.vehicle import VEHICLES
+    from planner.operations.budget import predicted_flight
+    from planner.vehicle.vehicle import VEHICLES
 
     if not (math.isfinite(args.reserve) and 0.0 <= args.reserve < 1.0):
         raise FlyInputError(f"--reserve must be a fraction of the battery in [0, 1), got {args.reserve:g}")
@@ -390,7 +390,7 @@ def battery_warning(mission, args: argparse.Namespace) -> str | None:
 
 def _check_map_fits(path: Path | None, proxy, missions) -> None:
     """Refuse a --map that does not hold every mission (a map of another site)."""
-    from planner.map_fit import map_mismatch
+    from planner.mission.map_fit import map_mismatch
 
     for mission in missions if proxy is not None else ():
         why = map_mismatch(mission, proxy)
@@ -400,7 +400,7 @@ def _check_map_fits(path: Path | None, proxy, missions) -> None:
 
 def read_flyable_mission(path: Path, limits):
     """The mission in `path` (.plan or WPL), refused (MissionError) unless flyable."""
-    from planner.missionfile import mission_from_file, read_mission_file
+    from planner.mission.missionfile import mission_from_file, read_mission_file
 
     from .mission_check import check_flyable
 
@@ -505,7 +505,7 @@ def planned_operation(args: argparse.Namespace) -> list | None:
     """The flights of a planned operation (`flighttest plan --sorties` wrote it) when
     the one MISSION given is its operation.json or the folder holding it: each sortie
     as planned (vehicle, start time), the mode from it unless --mode says; else None."""
-    from planner.operation import FILE_NAME, read_operation
+    from planner.operations.operation import FILE_NAME, read_operation
 
     from .operation_flight import OperationFlight
 

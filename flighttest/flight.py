@@ -34,9 +34,9 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.exceptions import MavsdkError
 
-from planner.mission import Mission
-from planner.paramfile import ParamFileError, ParamValue
-from planner.proxy import ProxyMap
+from planner.mission.mission import Mission
+from planner.vehicle.paramfile import ParamFileError, ParamValue
+from planner.geometry.proxy import ProxyMap
 
 from .adapter import Adapter, adapter_for, set_custom_mode
 from .connection import ConnectFailed, autopilot_name, connect, route_mavsdk_log

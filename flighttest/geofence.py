@@ -1,6 +1,6 @@
 """The mission's geofence on the wire and on the track: the inclusion polygon a .plan
 carries (Mission.fence) and its other zones (Mission.zones: no-fly zones, circles;
-planner.geozones) as MAVLink fence items for MissionRaw's geofence upload (PX4 and
+planner.mission.geozones) as MAVLink fence items for MissionRaw's geofence upload (PX4 and
 ArduPilot enforce them), and the harness's own check of each reported position against
 them (any autopilot: one that enforces nothing still has its breach recorded and failed)."""
 from __future__ import annotations
@@ -11,10 +11,10 @@ from dataclasses import dataclass
 from mavsdk.plugins.mission_raw import MissionItem
 from shapely.geometry import Point
 
-from planner.geodesy import point_to_enu
-from planner.geozones import Zone, allowed
-from planner.mission import Mission
-from planner.proxy import GeoOrigin
+from planner.geometry.geodesy import point_to_enu
+from planner.mission.geozones import Zone, allowed
+from planner.mission.mission import Mission
+from planner.geometry.proxy import GeoOrigin
 
 # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION, _CIRCLE_INCLUSION / _EXCLUSION
 POLYGON_INCLUSION, POLYGON_EXCLUSION, CIRCLE_INCLUSION, CIRCLE_EXCLUSION = 5001, 5002, 5003, 5004

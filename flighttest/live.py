@@ -207,8 +207,8 @@ class RerunPublisher:
         lat, lon, amsl = body.get("lat_deg"), body.get("lon_deg"), body.get("alt_amsl_m")
         if lat is None or lon is None or amsl is None:
             return
-        from planner.geodesy import point_to_enu
-        from planner.proxy import GeoOrigin
+        from planner.geometry.geodesy import point_to_enu
+        from planner.geometry.proxy import GeoOrigin
 
         if self._origin is None:
             self._origin = GeoOrigin(lat, lon, amsl - (body.get("alt_rel_m") or 0.0))

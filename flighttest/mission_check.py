@@ -44,15 +44,15 @@ from pymavlink.dialects.v20 import common as mavlink
 from shapely.geometry import LineString, Point, Polygon
 from shapely.validation import explain_validity
 
-from planner.missionfile import (DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW,
+from planner.mission.missionfile import (DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW,
                                  DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST, FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT,
                                  IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE, NAV_LAND, NAV_LOITER_TIME, NAV_RTL,
                                  NAV_TAKEOFF, NAV_WAYPOINT, VIDEO_START_CAPTURE, VIDEO_STOP_CAPTURE, FileItem,
                                  MissionError, MissionFile, mission_file_of)
-from planner.geodesy import geodetic_to_enu
-from planner.geozones import Zone, allowed
-from planner.mission import Mission
-from planner.proxy import GeoOrigin
+from planner.geometry.geodesy import geodetic_to_enu
+from planner.mission.geozones import Zone, allowed
+from planner.mission.mission import Mission
+from planner.geometry.proxy import GeoOrigin
 
 LATITUDE_RANGE_DEG = (-90.0, 90.0)
 LONGITUDE_RANGE_DEG = (-180.0, 180.0)
@@ -351,7 +351,7 @@ def _fence_problems(file: MissionFile) -> Iterator[str]:
 
 def _zone_problems(file: MissionFile) -> Iterator[str]:
     """No position and no leg between two (home first and last, as the return flies)
-    may enter a no-fly zone or leave the inclusion zones (planner.geozones' rule; the
+    may enter a no-fly zone or leave the inclusion zones (planner.mission.geozones' rule; the
     mission's own fence polygon counts as one of them)."""
     if not file.zones:
         return

@@ -1,4 +1,4 @@
-"""planner.mission.Mission -> MAVLink MISSION_ITEM_INT items for MissionRaw.
+"""planner.mission.mission.Mission -> MAVLink MISSION_ITEM_INT items for MissionRaw.
 
 Waypoints stay in the global AMSL frame: the planner's altitudes are absolute (the
 Mission plugin could only write relative ones). The autopilot-specific parts — home as
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 from mavsdk.plugins.mission_raw import MissionItem
 
-from planner import missionfile
-from planner.mission import Mission
+from planner.mission import missionfile
+from planner.mission.mission import Mission
 
 from .adapter import FRAME_GLOBAL_AMSL, FRAME_GLOBAL_RELATIVE, FRAME_MISSION, Adapter
 
@@ -71,7 +71,7 @@ def _deg_e7(deg: float) -> int:
 
 
 def mission_items(mission: Mission, adapter: Adapter) -> MissionItems:
-    """The planner's items (planner.missionfile: takeoff, cruise speed, waypoints with
+    """The planner's items (planner.mission.missionfile: takeoff, cruise speed, waypoints with
     hold / acceptance radius / yaw at absolute altitude, then return or land), adapted:
     home as item 0 and a relative-altitude takeoff where the autopilot wants them.
     Item 0 is marked current, as MAVSDK requires."""

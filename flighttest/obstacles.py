@@ -3,7 +3,7 @@ simulator (which crashes the vehicle) and for the harness (which fails the fligh
 
 Both ask the same question of each stretch flown — did the segment from the last
 position to this one come within the vehicle's body radius of a polyhedron? — with the
-planner's exact segment-to-polyhedron distance (planner.clearance, the geometry the
+planner's exact segment-to-polyhedron distance (planner.geometry.clearance, the geometry the
 planner guarantees its clearance with), in the map's frame (x east, y north, z above the
 map's ground). A box test first keeps stretches far from every tree, nearly all of them,
 to a few microseconds.
@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.clearance import path_clearance, solids_of
-from planner.geodesy import point_to_enu
-from planner.proxy import ProxyMap
-from planner.terrain import ground_amsl
+from planner.geometry.clearance import path_clearance, solids_of
+from planner.geometry.geodesy import point_to_enu
+from planner.geometry.proxy import ProxyMap
+from planner.geometry.terrain import ground_amsl
 
 # The harness's body radius for an autopilot whose airframe it does not know (the
 # embedded simulator's profiles carry their own; the Mavic 2's is the same).

@@ -17,7 +17,7 @@ from pathlib import Path
 from mavsdk.asyncio.plugins.info import InfoAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 
-from planner.paramfile import ParamLine, ParamValue, checked_request, format_qgc_params, read_param_lines
+from planner.vehicle.paramfile import ParamLine, ParamValue, checked_request, format_qgc_params, read_param_lines
 
 from .recorder import Recorder
 

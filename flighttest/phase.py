@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from planner.mission import Mission
+from planner.mission.mission import Mission
 
 WGS84_A, WGS84_E2 = 6378137.0, 6.69437999014e-3
 # Per waypoint, the braking and turning the straight-leg estimate leaves out (as the

@@ -5,7 +5,7 @@ A loss of separation is two vehicles closer than both thresholds at once: less t
 `horizontal_m` apart over the ground and less than `vertical_m` apart in height
 (default 10 m and 5 m). Vehicles in different altitude layers, or apart over the
 ground, are separated. Positions are the vehicles' own telemetry (lat, lon, altitude
-AMSL) put into the operation's shared local frame (planner.geodesy); each new fix of a
+AMSL) put into the operation's shared local frame (planner.geometry.geodesy); each new fix of a
 vehicle is compared with every other vehicle's latest fix while that one is fresh, and
 a pair counts while at least one of the two is in the air (vehicles parked on the
 ground meet nobody).
@@ -24,9 +24,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
-from planner.geodesy import point_to_enu
-from planner.proxy import GeoOrigin
-from planner.separation import HORIZONTAL_M as DEFAULT_HORIZONTAL_M, VERTICAL_M as DEFAULT_VERTICAL_M
+from planner.geometry.geodesy import point_to_enu
+from planner.geometry.proxy import GeoOrigin
+from planner.operations.separation import HORIZONTAL_M as DEFAULT_HORIZONTAL_M, VERTICAL_M as DEFAULT_VERTICAL_M
 
 from .telemetry import VehicleState
 

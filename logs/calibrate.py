@@ -1,5 +1,5 @@
 """`flighttest calibrate LOG... --out profile.toml`: the embedded flight model fitted to
-real flights (any format read_flight reads), as a profile file (planner/vehiclefile.py)
+real flights (any format read_flight reads), as a profile file (planner/vehicle/vehiclefile.py)
 that `fly --vehicle profile.toml` and `fidelity --embedded profile.toml` fly.
 
 What is fitted, from every log's flight window pooled (each value's source is written
@@ -10,7 +10,7 @@ into the file's [fit] tables):
   the motion: horizontal acceleration the 98th percentile of |dv/dt| of the smoothed
   ground velocity, climb and descent speeds the 95th percentile of the vertical speed
   above 3 m, landing speed the median descent below 2 m in the final descent;
-- power (Abeywickrama et al. 2018, planner/energy.py): the propulsion efficiency from
+- power (Abeywickrama et al. 2018, planner/vehicle/energy.py): the propulsion efficiency from
   the hover power (V x I with under 0.5 m/s horizontally and 0.3 m/s vertically), the
   drag area from the power at speed (above 70 % of the fastest); without a current
   sensor the base profile's power stands;
@@ -26,9 +26,9 @@ from typing import Sequence
 
 import numpy as np
 
-from planner.energy import AIR_DENSITY, GRAVITY, electrical_power, hover_power
-from planner.vehicle import VEHICLES, VehicleProfile
-from planner.vehiclefile import VehicleFile
+from planner.vehicle.energy import AIR_DENSITY, GRAVITY, electrical_power, hover_power
+from planner.vehicle.vehicle import VEHICLES, VehicleProfile
+from planner.vehicle.vehiclefile import VehicleFile
 
 from .errors import LogError
 from .fidelity import ground_speed

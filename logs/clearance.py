@@ -4,7 +4,7 @@ any polyhedron and whether it went inside one — the check a flight on a real a
 
 The airborne fixes (takeoff to landing) are joined into a polyline, except across gaps
 of more than MAX_FIX_GAP_S (where the vehicle flew is unknown there), and measured with
-the planner's exact segment-to-polyhedron distance (planner.clearance). A fix inside a
+the planner's exact segment-to-polyhedron distance (planner.geometry.clearance). A fix inside a
 polyhedron counts its share of time as time inside, and its distance to the nearest
 face as depth.
 """
@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.clearance import inside, path_clearance, segment_triangle_distance, solids_of
-from planner.proxy import ProxyMap
-from planner.terrain import ground_amsl
+from planner.geometry.clearance import inside, path_clearance, segment_triangle_distance, solids_of
+from planner.geometry.proxy import ProxyMap
+from planner.geometry.terrain import ground_amsl
 
 from .flightlog import FlightLog
 from .track import flight_window, positions_enu

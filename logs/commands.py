@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from planner.camera import CAMERAS
+from planner.vehicle.camera import CAMERAS
 
 from .errors import LogError
 
@@ -122,9 +122,9 @@ def _is_flight(path: Path) -> bool:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from planner.map_fit import map_mismatch
-    from planner.mapfile import load_map
-    from planner.missionfile import read_mission
+    from planner.mission.map_fit import map_mismatch
+    from planner.maps.mapfile import load_map
+    from planner.mission.missionfile import read_mission
 
     from .report import summarize
     from .review import write_plan_rerun, write_rerun
@@ -303,7 +303,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
-    from planner.vehiclefile import format_vehicle_file
+    from planner.vehicle.vehiclefile import format_vehicle_file
 
     from .calibrate import calibrate
     from .flightlog import read_flight
@@ -324,18 +324,8 @@ def _calibrate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _mcap_coverage(path, proxy, args):
-    """`flighttest coverage FLIGHT.mcap`: the flight's camera positions (logs.flown_coverage)."""
-    from .flown_coverage import mcap_reader
-
-    return mcap_reader(path, proxy, args)
-
-
 def register(sub: argparse._SubParsersAction) -> None:
     """Add this package's subcommands to the console script."""
-    from planner.coverage_cli import FLIGHT_READERS
-
-    FLIGHT_READERS[".mcap"] = _mcap_coverage   # planner's `coverage` reads recordings through logs
     p = sub.add_parser("review", help="replay recorded flights in Rerun (viewer, or --save FILE.rrd)",
                        description="Log flights to Rerun: map and polyhedra in 3D, planned and flown "
                        "paths, camera footprint, targets coloured by DRI class, time series and a "

@@ -161,7 +161,7 @@ def homes_apart_m(a: FlightLog, b: FlightLog) -> float | None:
 
 
 def positions_enu_of_point(origin, point) -> np.ndarray:
-    from planner.geodesy import geodetic_to_enu
+    from planner.geometry.geodesy import geodetic_to_enu
     return geodetic_to_enu(origin, np.array([[point.lat_deg, point.lon_deg, point.ground_amsl_m]]))[0]
 
 

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from planner.missionfile import NAV_LAND, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT
+from planner.mission.missionfile import NAV_LAND, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT
 
 from .flightlog import FlightLog
 from .metrics import flight_metrics

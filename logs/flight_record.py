@@ -11,9 +11,9 @@ from typing import Mapping
 import numpy as np
 
 from flighttest.schemas import TOPICS
-from planner.camera import Camera, camera_from_record
-from planner.paramfile import ParamFileError, read_params
-from planner.proxy import ProxyMap
+from planner.vehicle.camera import Camera, camera_from_record
+from planner.vehicle.paramfile import ParamFileError, read_params
+from planner.geometry.proxy import ProxyMap
 
 from .targets import Target
 
@@ -116,7 +116,7 @@ class FlightLog:
 
 def plan_camera(raw: bytes | None, warnings: list[str]) -> Camera | None:
     """The camera a planner recorded in the uploaded mission (mission.plan's
-    "flighttest" block, planner/missionfile.py), None when it recorded none."""
+    "flighttest" block, planner/mission/missionfile.py), None when it recorded none."""
     if raw is None:
         return None
     try:

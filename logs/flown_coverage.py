@@ -3,7 +3,7 @@ recorded positions (logs/dri.camera_views: the stills of a photo or distance-cap
 mission, the track while the video recorded, else the whole track) and the camera's
 field of view (the plan's alpha, else the recorded camera's FOV).
 
-The positions are judged exactly as recorded (planner.coverage_check: a face from its
+The positions are judged exactly as recorded (planner.coverage.coverage_check: a face from its
 front at >= 5 deg, the ground likewise): coverage as flown is the seen share of the
 map's side-face area and open ground together (area-weighted), beside Eq. 4.1 at those
 positions, both named by rule.
@@ -14,11 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.coverage import coverage
-from planner.proxy import ProxyMap
-from planner.surface_cover import dense_of, sample_pairs, surface_samples
-from planner.terrain import ground_amsl
-from planner.visibility import RobustRule
+from planner.coverage.coverage import coverage
+from planner.geometry.proxy import ProxyMap
+from planner.coverage.surface_cover import dense_of, sample_pairs, surface_samples
+from planner.geometry.terrain import ground_amsl
+from planner.coverage.visibility import RobustRule
 
 from .dri import camera_views
 from .errors import LogError
@@ -106,7 +106,8 @@ def flown_coverage(log: FlightLog, proxy: ProxyMap | None = None, *, alpha_deg: 
 
 
 def mcap_reader(path: str, proxy: ProxyMap, args) -> tuple[np.ndarray, float | None, str]:
-    """planner.coverage_cli's reader of a recording: its camera positions, alpha, what."""
+    """`flighttest coverage`'s reader of a recording (flighttest/cli/coverage.py): its
+    camera positions, alpha, what."""
     from .flightlog import read_flight
 
     log = read_flight(path)

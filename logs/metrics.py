@@ -13,8 +13,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from planner.geodesy import geodetic_to_enu
-from planner.terrain import ground_amsl
+from planner.geometry.geodesy import geodetic_to_enu
+from planner.geometry.terrain import ground_amsl
 
 from .flightlog import FlightLog
 from .track import FlightWindow, cumulative_distance, flight_window, integrate, local_track, series_at

@@ -1,7 +1,7 @@
 """Review of an operation (several sorties or vehicles flown as one, issue 14): the
 flights that `flighttest fly-operation` (or an operation scenario) recorded, read through
 its `operation-summary.json` (docs/operations.md), with the planned operation
-(`operation.json`, planner/operation.py) beside it when it is in the same folder.
+(`operation.json`, planner/operations/operation.py) beside it when it is in the same folder.
 
 Per sortie and in total: Table 5.3's distance, time, battery and energy; planned
 against flown time and battery at landing; the union coverage of every flight's camera
@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from planner.proxy import ProxyMap
+from planner.geometry.proxy import ProxyMap
 
 from .dri import DRI_CLASSES, camera_views
 from .errors import LogError
@@ -147,7 +147,7 @@ def planned_sorties(folder: Path) -> dict[str, dict]:
 def flown_coverage(proxy: ProxyMap, summaries: Sequence[FlightSummary]) -> tuple[float | None, list[float | None]]:
     """Eq. 4.1 coverage (%) of the camera poses of all flights together, and of each
     flight alone (None where a flight has no camera or no poses)."""
-    from planner.coverage import coverage   # scipy's spatial and sparse: only for an operation
+    from planner.coverage.coverage import coverage   # scipy's spatial and sparse: only for an operation
 
     views_by_flight: list[np.ndarray | None] = []
     alpha = None

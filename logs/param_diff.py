@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from planner.paramfile import differences
+from planner.vehicle.paramfile import differences
 
 MAX_ROWS = 60   # a full dump of another version differs in hundreds: the table says how many more
 

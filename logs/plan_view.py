@@ -10,12 +10,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from planner.geodesy import enu_to_geodetic, geodetic_to_enu
-from planner.geozones import outline, outline_lat_lon
-from planner.mission import Mission
-from planner.missionfile import mission_origin
-from planner.plan_figure import MAX_LABELS, route_amsl, route_xyz
-from planner.proxy import GeoOrigin, ProxyMap
+from planner.geometry.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.mission.geozones import outline, outline_lat_lon
+from planner.mission.mission import Mission
+from planner.mission.missionfile import mission_origin
+from planner.mission.plan_figure import MAX_LABELS, route_amsl, route_xyz
+from planner.geometry.proxy import GeoOrigin, ProxyMap
 
 from .terrain_frame import draped
 

@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.geodesy import geodetic_to_enu
-from planner.geozones import Zone, outline
-from planner.missionfile import MissionError, read_geofence
-from planner.proxy import GeoOrigin
+from planner.geometry.geodesy import geodetic_to_enu
+from planner.mission.geozones import Zone, outline
+from planner.mission.missionfile import MissionError, read_geofence
+from planner.geometry.proxy import GeoOrigin
 
 from .errors import LogError
 from .flightlog import FlightLog
@@ -76,7 +76,7 @@ def planned_path(log: FlightLog, origin: GeoOrigin) -> np.ndarray:
 
 def planned_zones(log: FlightLog, origin: GeoOrigin) -> tuple[tuple[Zone, np.ndarray], ...]:
     """The attached mission's geofence zones (its own inclusion polygon first, then the
-    no-fly zones: planner.geozones) with their outlines in `origin`'s local frame
+    no-fly zones: planner.mission.geozones) with their outlines in `origin`'s local frame
     ((k, 2), closed); () without a mission or a fence, LogError when unreadable."""
     raw = log.attachments.get("mission.plan")
     if raw is None:

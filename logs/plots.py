@@ -16,7 +16,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 
 from planner.constraints import FAA_CEILING_AGL_M
-from planner.terrain import height_at
+from planner.geometry.terrain import height_at
 
 from .colours import DRI_STYLE, vehicle_colour
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.proxy import ProxyMap
-from planner.terrain import height_at
+from planner.geometry.proxy import ProxyMap
+from planner.geometry.terrain import height_at
 
 TERRAIN_MAX_NODES = 250   # a side of the terrain mesh drawn: every k-th grid node beyond it
 

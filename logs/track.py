@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.geodesy import geodetic_to_enu
-from planner.proxy import GeoOrigin
+from planner.geometry.geodesy import geodetic_to_enu
+from planner.geometry.proxy import GeoOrigin
 
 from .flightlog import FlightLog
 

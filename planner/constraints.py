@@ -14,7 +14,7 @@ class Constraints:
     above ground); z_sm: vertical safety margin above the terrain; ceiling_agl: the
     regulatory ceiling missions are checked against (FAA 122 m AGL); clearance: the
     least 3D distance every leg of the flown path keeps from every polyhedron
-    (planner/saferoute.py; z_sm only lifts viewpoints, Eq. 3.1)."""
+    (planner/mission/saferoute.py; z_sm only lifts viewpoints, Eq. 3.1)."""
 
     alpha_deg: float
     z_min: float

@@ -1,4 +1,4 @@
-"""The planner's error types, in a leaf every stage may import (planner.proxy re-exports them)."""
+"""The planner's error types, in a leaf every stage may import (planner.geometry.proxy re-exports them)."""
 from __future__ import annotations
 
 

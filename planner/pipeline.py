@@ -10,26 +10,26 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from .constraints import Constraints
-from .clearance import ClearanceReport
-from .coverage import CoverageReport, plan_coverage
-from .algorithms import NAMES, algorithm as registered, plan_viewpoints
-from .dense_coverage import DEFAULT_SPACING_M, DenseCoverage, plan_dense_coverage
-from .mission import Mission
-from .nofly import without_no_fly
-from .missionbuild import ENDS, fence_polygon, mission_from_waypoints, written_points
-from .missionfile import MissionError, check_mission
+from .geometry.clearance import ClearanceReport
+from .coverage.coverage import CoverageReport, plan_coverage
+from .viewpoints.algorithms import NAMES, algorithm as registered, plan_viewpoints
+from .coverage.dense_coverage import DEFAULT_SPACING_M, DenseCoverage, plan_dense_coverage
+from .mission.mission import Mission
+from .route.nofly import without_no_fly
+from .mission.missionbuild import ENDS, fence_polygon, mission_from_waypoints, written_points
+from .mission.missionfile import MissionError, check_mission
 from .plan import ViewpointPlan
-from .proxy import ProxyError, ProxyMap
-from .route import polyline_length, sequence
-from .saferoute import FlightPath, clearance_summary, make_clear
-from .terrain import carried, follow_terrain
-from .validation import polyhedron_label, validate_constraints, validate_map
-from .surface_cover import rule_dense
-from .visibility import SEED, VisibilityRule, rule_record
+from .geometry.proxy import ProxyError, ProxyMap
+from .route.route import polyline_length, sequence
+from .mission.saferoute import FlightPath, clearance_summary, make_clear
+from .geometry.terrain import carried, follow_terrain
+from .geometry.validation import polyhedron_label, validate_constraints, validate_map
+from .coverage.surface_cover import rule_dense
+from .coverage.visibility import SEED, VisibilityRule, rule_record
 
 # Survey speeds a multirotor flies: slower never finishes, faster blurs every photo.
 CRUISE_SPEED_RANGE_MS = (0.5, 30.0)
-ALGORITHMS = NAMES  # planner/algorithms.py
+ALGORITHMS = NAMES  # planner/viewpoints/algorithms.py
 LAUNCH_RANGE_M = 10_000.0   # how far outside the boundary a launch point may be
 # What each mission waypoint is: a viewpoint, a clearance or fence transit, or one that follows the terrain.
 VIEWPOINT, TRANSIT, TERRAIN = 0, 1, 2
@@ -60,11 +60,11 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
                  options: dict | None = None, dense_spacing_m: float = DEFAULT_SPACING_M,
                  rule: VisibilityRule = SEED) -> PlanResult:
     """Validate, plan viewpoints, sequence them from the launch point, make the flown
-    path keep `constraints.clearance` from every polyhedron (planner/saferoute.py),
+    path keep `constraints.clearance` from every polyhedron (planner/mission/saferoute.py),
     build the mission, check it against the ceiling (constraints.ceiling_agl; over a
     map's terrain along every leg) and the geofence it carries, and measure its
     coverage (Eq. 4.1) and, sampled every `dense_spacing_m`, the seen shares of
-    side-face area and open ground (planner/dense_coverage.py). Over a terrain,
+    side-face area and open ground (planner/coverage/dense_coverage.py). Over a terrain,
     waypoints are added where a leg between two waypoints, flown straight in AMSL,
     would stray more than 0.5 m from its planned height above the terrain or rise
     above the ceiling; where an RTL's return at the last altitude AMSL would, the
@@ -85,7 +85,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     (MissionError, with the nearest clear launch point), as is a repair that would
     break an altitude limit (naming the leg, the polyhedron and the distance).
 
-    "optimal" (planner/optimal.py) is sequenced and repaired like VWSGA+; `options`
+    "optimal" (planner/viewpoints/optimal.py) is sequenced and repaired like VWSGA+; `options`
     carries an algorithm's own keyword options (e.g. optimal's time_limit and
     altitude_weight), refused by name where the algorithm takes no such option."""
     algo = registered(algorithm)
@@ -180,7 +180,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
     export_added = 0
     if not algo.ordered:
         # Export-safe: the coverage is that of the coordinates as written (and uploaded);
-        # what the rounding loses is repaired (planner.cover_repair) before anything is written.
+        # what the rounding loses is repaired (planner.viewpoints.cover_repair) before anything is written.
         written = _written_viewpoints(mission, proxy, plan, path, kind)
         nominal = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule)
         as_written = plan_coverage(proxy, plan, constraints.alpha_deg, include_top_faces=top_faces, rule=rule,
@@ -191,7 +191,7 @@ def plan_mission(proxy: ProxyMap, constraints: Constraints, algorithm: str, *, s
         lost = (bool(set(as_written.missed) - set(blind)) if blind is not None
                 else _seen(as_written) < _seen(nominal))
         if lost:
-            from .cover_repair import repair_plan
+            from .viewpoints.cover_repair import repair_plan
 
             fixed = repair_plan(proxy, dataclasses.replace(plan, points=written), constraints, rule,
                                 top_faces=top_faces)
@@ -307,7 +307,7 @@ def _seen(report: CoverageReport) -> int:
 def _written_viewpoints(mission: Mission, proxy: ProxyMap, plan: ViewpointPlan, path: FlightPath,
                         kind: np.ndarray) -> np.ndarray:
     """(k, 3) the plan's viewpoints, in plan order, as the mission file writes them
-    (planner.missionbuild.written_points of its viewpoint waypoints)."""
+    (planner.mission.missionbuild.written_points of its viewpoint waypoints)."""
     written = written_points(mission, proxy.origin)[np.asarray(kind) == VIEWPOINT]
     out = np.asarray(plan.points, float).copy()
     out[np.asarray(path.source)[np.asarray(path.source) >= 0]] = written

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .proxy import ProxyMap
+from .geometry.proxy import ProxyMap
 
 
 @dataclass(frozen=True, eq=False)

@@ -126,7 +126,7 @@ class CoverageAsFlownAtLeast(Criterion):
 
 @dataclass(frozen=True)
 class PredictedReserve(Criterion):
-    """The plan's predicted flight (planner.budget.predicted_flight: the vehicle profile's
+    """The plan's predicted flight (planner.operations.budget.predicted_flight: the vehicle profile's
     energy model at the flight's cruise speed, what `plan` prints and `fly` warns of)
     lands with at least `reserve` of the battery. Judged on every flight of a scenario by
     default (DEFAULT_CRITERIA); `predicted_reserve = false` opts out (a drill that means to

@@ -19,12 +19,12 @@ import numpy as np
 
 from flighttest.sim import Fault, Wind
 from flighttest.sim.config import SPEEDUP_RANGE, VEHICLES
-from planner.camera import CAMERAS, Camera
+from planner.vehicle.camera import CAMERAS, Camera
 from planner.constraints import FAA_CEILING_AGL_M, Constraints
-from planner.geodesy import enu_to_geodetic
-from planner.mapfile import MAX_EXTENT_M
+from planner.geometry.geodesy import enu_to_geodetic
+from planner.maps.mapfile import MAX_EXTENT_M
 from planner.pipeline import CRUISE_SPEED_RANGE_MS
-from planner.proxy import GeoOrigin, ProxyMap
+from planner.geometry.proxy import GeoOrigin, ProxyMap
 
 if TYPE_CHECKING:
     from .criteria import Criterion
@@ -69,7 +69,7 @@ class MapSource:
     """Where the geometric proxy comes from. kind "file" (path to a planner map
     file), "montecarlo" / "voronoi" (planner generators, `seed`; trial k uses
     seed + k), "canopy" (a CHM raster or LiDAR cloud at `path`, through
-    planner.lidar) or "meadowbrook" (the synthetic Chapter 5 forest, `seed`).
+    planner.maps.lidar) or "meadowbrook" (the synthetic Chapter 5 forest, `seed`).
     `epsilon`, when set, overrides the map's flat-ground tolerance."""
 
     kind: str
@@ -161,7 +161,7 @@ class FlightSpec:
     column: str | None = None
     options: tuple[tuple[str, float], ...] = ()   # the algorithm's own options (optimal's time_limit, ...)
     params_file: str | None = None   # a .params / .parm file set on the vehicle before upload (fly --params)
-    rule: str = DEFAULT_RULE   # the visibility rule it plans to (planner/visibility.py, docs/visibility.md): "robust" or "seed"
+    rule: str = DEFAULT_RULE   # the visibility rule it plans to (planner/coverage/visibility.py, docs/visibility.md): "robust" or "seed"
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:
@@ -258,7 +258,7 @@ OPERATION_MODES = ("sequential", "concurrent")
 class OperationSpec:
     """An operation bigger than one battery (issue 14): the scenario's one flight is
     planned, split into sorties from `homes` (local x, y of the map) that each land with
-    `reserve` of the battery (planner/sorties.py; `sorties` "auto" for the fewest, or a
+    `reserve` of the battery (planner/operations/sorties.py; `sorties` "auto" for the fewest, or a
     number), and flown as one operation (flighttest/operation_flight.py): "sequential"
     on one vehicle with a battery swap between sorties, or "concurrent" on `vehicles`
     vehicles at once, each on its own SITL, watched for separation (closer than

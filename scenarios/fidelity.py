@@ -30,9 +30,9 @@ from logs.fidelity_plot import overlay_plot
 from logs.flightlog import KNOWN_TOPICS, FlightLog, read_flight
 from logs.readers import is_flight_file
 from logs.track import home_origin
-from planner.mission import Mission
-from planner.missionfile import read_plan
-from planner.paramfile import ParamFileError, header_lines, read_param_lines
+from planner.mission.mission import Mission
+from planner.mission.missionfile import read_plan
+from planner.vehicle.paramfile import ParamFileError, header_lines, read_param_lines
 
 # The candidate's profile when --embedded is not given: the one modelled on the reference
 # autopilot's SITL airframe (PX4 SIH's quadrotor, ArduPilot SITL's `--model +` quad), once
@@ -159,7 +159,7 @@ def reference_parameters(log: FlightLog, path: Path) -> ReferenceParams | None:
 
 def checked_profile(name: str, option: str) -> str:
     if name.lower().endswith(".toml"):   # a profile fitted by `flighttest calibrate`
-        from planner.vehiclefile import VehicleFileError, read_vehicle_file
+        from planner.vehicle.vehiclefile import VehicleFileError, read_vehicle_file
         try:
             read_vehicle_file(name)
         except VehicleFileError as exc:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from planner.proxy import ProxyMap
+from planner.geometry.proxy import ProxyMap
 
 from .definition import MapSource
 
@@ -13,27 +13,27 @@ def resolve_map(source: MapSource, trial: int = 0) -> ProxyMap:
     seed + trial, so trials of a campaign fly different maps; files and canopy
     models are the same every trial. Raises ProxyError (or OSError) with the
     planner's message when the map is unusable."""
-    from planner.validation import validate_map
+    from planner.geometry.validation import validate_map
 
     options = dict(source.options)
     if source.kind == "file":
-        from planner.mapfile import load_map
+        from planner.maps.mapfile import load_map
 
         proxy = load_map(source.path)
     elif source.kind == "montecarlo":
-        from planner.generators import monte_carlo_map
+        from planner.maps.generators import monte_carlo_map
 
         proxy = monte_carlo_map(source.seed + trial, **options)
     elif source.kind == "voronoi":
-        from planner.generators import voronoi_map
+        from planner.maps.generators import voronoi_map
 
         proxy = voronoi_map(source.seed + trial, **options)
     elif source.kind == "canopy":
-        from planner.lidar.build import proxy_from_file
+        from planner.maps.lidar.build import proxy_from_file
 
         proxy = proxy_from_file(source.path, **options).proxy
     else:
-        from planner.meadowbrook_forest import meadowbrook_map
+        from planner.maps.meadowbrook_forest import meadowbrook_map
 
         proxy = meadowbrook_map(source.seed + trial, **options)
     if source.epsilon is not None:

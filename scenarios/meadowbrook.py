@@ -3,7 +3,7 @@ seeded synthetic forest standing in for the 2017 King County LiDAR survey (not
 available offline), the eight ground targets A-H of Fig. 5.1 and the six flights
 of Table 5.3 (LAWN70, VWSGA, VWSGA+ for the 46° thermal and 85° visual cameras).
 
-The forest is planner/meadowbrook_forest.py's generator; the targets' places and
+The forest is planner/maps/meadowbrook_forest.py's generator; the targets' places and
 occlusion levels are its MEADOWBROOK_SITES.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from planner.meadowbrook_forest import MEADOWBROOK_SITES
+from planner.maps.meadowbrook_forest import MEADOWBROOK_SITES
 
 from logs.report import TABLE_5_3
 

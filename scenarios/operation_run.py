@@ -1,5 +1,5 @@
 """An operation scenario (Scenario.operation, issue 14) top to bottom: plan the one
-flight, split it into sorties that each fit the battery (planner/sorties.py), write
+flight, split it into sorties that each fit the battery (planner/operations/sorties.py), write
 them (operation.json and a .plan / .waypoints per sortie), fly them as one operation
 (flighttest/operation_flight.py: one vehicle with battery swaps, or several at once
 watched for separation), then review it (logs/operation_review.py) and judge it.
@@ -27,12 +27,12 @@ from logs.operation_review import format_operation, review_operation, write_oper
 from logs.colours import vehicle_colour
 from logs.report import write_report
 from logs.review import write_rerun
-from planner.camera import Capture
-from planner.mapfile import dumps_map
-from planner.mission import with_capture
-from planner.operation import Operation, write_operation
+from planner.vehicle.camera import Capture
+from planner.maps.mapfile import dumps_map
+from planner.mission.mission import with_capture
+from planner.operations.operation import Operation, write_operation
 from planner.pipeline import plan_mission
-from planner.sorties import plan_sorties
+from planner.operations.sorties import plan_sorties
 
 from .criteria import Verdict, judge
 from .definition import Scenario

@@ -85,11 +85,11 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from planner.algorithms import NAMES as ALGORITHM_NAMES
+from planner.viewpoints.algorithms import NAMES as ALGORITHM_NAMES
 from planner.jsontext import JsonTextError, read_text_bounded
-from planner.lidar.samples import ENV as LIDAR_ENV, sample_dir
-from planner.mapfile import load_map
-from planner.proxy import ProxyError
+from planner.maps.lidar.samples import ENV as LIDAR_ENV, sample_dir
+from planner.maps.mapfile import load_map
+from planner.geometry.proxy import ProxyError
 
 from .criteria import criterion_from
 from flighttest.sim import Fault, SimConfigError, Wind
@@ -115,7 +115,7 @@ class SampleDataMissing(ScenarioFileError):
 _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "alpha_deg", "z_sm", "ceiling",
                 "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column",
                 "options", "params", "rule"}
-# An algorithm's own options a scenario may set (planner/optimal.py plan_optimal), all numbers.
+# An algorithm's own options a scenario may set (planner/viewpoints/optimal.py plan_optimal), all numbers.
 _ALGORITHM_OPTIONS = {"optimal": {"time_limit", "altitude_weight", "route_weight"}}
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
              "flights", "operation"}
@@ -438,7 +438,7 @@ def _params_file(r: _Reader, value: Any, where: tuple) -> str:
     """A flight's `params = "FILE"`: a QGroundControl .params or ArduPilot .parm file
     (relative to the scenario file) set on the vehicle before upload, read now so that a
     malformed one is refused at its line before anything flies."""
-    from planner.paramfile import ParamFileError, read_param_lines
+    from planner.vehicle.paramfile import ParamFileError, read_param_lines
 
     if not isinstance(value, str) or not value:
         raise r.fail(where, 'must be the path of a .params or .parm file, e.g. params = "vehicle.params"')

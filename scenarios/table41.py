@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.generators import CLEAR_LAUNCH_XY
+from planner.maps.generators import CLEAR_LAUNCH_XY
 
 from .criteria import Completed, CoverageAtLeast, PredictedReserve
 from .definition import FlightSpec, MapSource, Scenario, SitlSpec
@@ -167,7 +167,7 @@ def min_clearance(outcome) -> float | None:
 
 def dense_percent(outcome, key: str) -> float | None:
     """The planned mission's dense coverage `key` ("side_percent" or "ground_percent",
-    planner/dense_coverage.py): the outcome's facts when they hold it, else the
+    planner/coverage/dense_coverage.py): the outcome's facts when they hold it, else the
     mission's metadata in the recording; None when there is none."""
     if outcome.facts.get(key) is not None:
         return float(outcome.facts[key])
@@ -261,7 +261,7 @@ How ours differs from the seed's Table 4.1, and why:
   side faces fall wholly inside one viewpoint's cone; the seed does not state its
   lawnmower altitude.
 - side area and ground: not in the seed. The planned mission's share of side-face
-  area and of open ground seen, sampled every 0.5 m (planner/dense_coverage.py): Eq.
+  area and of open ground seen, sampled every 0.5 m (planner/coverage/dense_coverage.py): Eq.
   4.1 credits a face when its corners are seen, these show what lies between them.
 - min clearance: the least 3D distance of any planned leg to any polyhedron, at least
   the planner's 3 m by construction (repairs add transit waypoints to climb over trees,

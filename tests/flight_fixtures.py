@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import Writer
 
-from planner.geodesy import enu_to_geodetic
-from planner.mission import Mission, Waypoint
-from planner.proxy import GeoOrigin
+from planner.geometry.geodesy import enu_to_geodetic
+from planner.mission.mission import Mission, Waypoint
+from planner.geometry.proxy import GeoOrigin
 
 MEADOWBROOK = GeoOrigin(47.5177, -121.8062, 126.9)
 MASS_KG = 1.5
@@ -247,9 +247,9 @@ def small_study(directory: Path, *, failed: str | None = None) -> list[Path]:
     FOV group: a 40 m "lawn" and a 30 m "vwsga+" pass over A with a 5 s hover. `failed`
     names a file (e.g. "vwsgaplus_46.mcap") recorded as a flight that failed mid-air."""
     from logs.targets import Target, dumps_targets
-    from planner.camera import THERMAL_46, VISUAL_85
-    from planner.mapfile import dumps_map
-    from planner.proxy import Polyhedron, ProxyMap
+    from planner.vehicle.camera import THERMAL_46, VISUAL_85
+    from planner.maps.mapfile import dumps_map
+    from planner.geometry.proxy import Polyhedron, ProxyMap
 
     def square(cx, cy, half, z):
         return np.array([[cx - half, cy - half, z], [cx + half, cy - half, z],
@@ -282,7 +282,7 @@ def mission_recording(path: Path, mission) -> Path:
     recorded mission's meta need)."""
     from mcap.writer import Writer
 
-    from planner.missionfile import plan_document
+    from planner.mission.missionfile import plan_document
     with open(path, "wb") as f:
         writer = Writer(f)
         writer.start()

@@ -1,19 +1,19 @@
 """Clearance between the flown path and the polyhedra: the exact distance, and the
-planner's repairs and refusals (planner/clearance.py, planner/saferoute.py)."""
+planner's repairs and refusals (planner/geometry/clearance.py, planner/mission/saferoute.py)."""
 import math
 
 import numpy as np
 import pytest
 
-from planner.clearance import inside, nearest_clear_xy, path_clearance, point_clearance, segment_triangle_distance, \
+from planner.geometry.clearance import inside, nearest_clear_xy, path_clearance, point_clearance, segment_triangle_distance, \
     solids_of
 from planner.constraints import Constraints
-from planner.generators import CLEAR_LAUNCH_XY, monte_carlo_map
-from planner.missionfile import MissionError, plan_document
+from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
+from planner.mission.missionfile import MissionError, plan_document
 from planner.pipeline import plan_mission
-from planner.proxy import GeoOrigin, Polyhedron, ProxyMap
-from planner.saferoute import FlightPath, make_clear
-from planner.validation import validate_map
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
+from planner.mission.saferoute import FlightPath, make_clear
+from planner.geometry.validation import validate_map
 
 ORIGIN = GeoOrigin(47.0, -121.0, 100.0)
 

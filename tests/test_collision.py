@@ -14,10 +14,10 @@ from flighttest.cli import main
 from flighttest.flight import fly_mission
 from flighttest.obstacles import Obstacles, TrackWatch
 from flighttest.recorder import read_recording
-from planner.geodesy import enu_to_geodetic
-from planner.mapfile import dumps_map, save_map
-from planner.missionfile import write_plan
-from planner.proxy import Polyhedron, ProxyMap
+from planner.geometry.geodesy import enu_to_geodetic
+from planner.maps.mapfile import dumps_map, save_map
+from planner.mission.missionfile import write_plan
+from planner.geometry.proxy import Polyhedron, ProxyMap
 
 SPEEDUP = 20.0
 
@@ -174,7 +174,7 @@ def test_the_simulator_lands_on_the_maps_terrain_not_on_flat_ground_at_home(tmp_
     """Over a map with a terrain the simulated ground is the terrain: a mission that
     lands 60 m east, where the ground stands 15 m above home, touches down there."""
     import dataclasses
-    from planner.terrain import Terrain
+    from planner.geometry.terrain import Terrain
     gx, gy = np.meshgrid(-20.0 + 2.0 * np.arange(61), -20.0 + 2.0 * np.arange(21))
     terrain = Terrain(-20.0, -20.0, 2.0, MEADOWBROOK.ground_amsl_m + 0.25 * gx)
     proxy = ProxyMap(boundary=np.array([[-10, -10], [80, -10], [80, 10], [-10, 10]], dtype=float),

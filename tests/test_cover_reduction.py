@@ -1,4 +1,4 @@
-"""Dominance reductions of the set cover (planner/cover_reduction.py): exact, so the
+"""Dominance reductions of the set cover (planner/viewpoints/cover_reduction.py): exact, so the
 optimum and the LP value must be those of the whole matrix, proven by HiGHS on both."""
 import highspy
 import numpy as np
@@ -6,8 +6,8 @@ import pytest
 import scipy.sparse as sp
 from hypothesis import given, settings, strategies as st
 
-from planner.cover_reduction import dominated_columns, implied_rows, reduce_cover
-from planner.set_cover import highs_cover
+from planner.viewpoints.cover_reduction import dominated_columns, implied_rows, reduce_cover
+from planner.viewpoints.set_cover import highs_cover
 
 
 def _optimum(a, cost, integer=True):

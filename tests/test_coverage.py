@@ -1,14 +1,14 @@
-"""Eq. 4.1 coverage (planner/coverage.py) on layouts whose answer is known."""
+"""Eq. 4.1 coverage (planner/coverage/coverage.py) on layouts whose answer is known."""
 import math
 
 import numpy as np
 import pytest
 
-from planner.coverage import coverage, plan_coverage
+from planner.coverage.coverage import coverage, plan_coverage
 from planner.constraints import Constraints
-from planner.generators import monte_carlo_map
-from planner.proxy import GeoOrigin, Polyhedron, ProxyMap
-from planner.vwsga import plan_vwsga
+from planner.maps.generators import monte_carlo_map
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
+from planner.viewpoints.vwsga import plan_vwsga
 
 ORIGIN = GeoOrigin(47.0, -122.0, 100.0)
 SQUARE = np.array([[0, 0], [40, 0], [40, 40], [0, 40]], float)
@@ -98,16 +98,16 @@ def test_plans_cover_the_proxy_they_claim():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_grid_pass_finds_exactly_the_pairs_every_ray_against_every_polyhedron_finds(seed):
-    """planner.ray_grid's cells must not lose a blocking polyhedron nor a target in the
+    """planner.coverage.ray_grid's cells must not lose a blocking polyhedron nor a target in the
     cone, and a ray leaving its own polyhedron's vertex outward may skip that polyhedron
     only where that cannot change the answer: the same pairs as line_of_sight over the
     whole scene, on a dense forest with a non-convex prism and a squat, steep-sided
     frustum (whose shrunk copy is not inside it) among the trees, viewpoints low and
     high, some exactly above polyhedron vertices, targets laid out as Eq. 4.1's."""
-    from planner.coverage import CONE_TOLERANCE_M, _seen_pairs, eq41_targets
-    from planner.visibility import _own
-    from planner.generators import forest_map
-    from planner.occlusion import line_of_sight
+    from planner.coverage.coverage import CONE_TOLERANCE_M, _seen_pairs, eq41_targets
+    from planner.coverage.visibility import _own
+    from planner.maps.generators import forest_map
+    from planner.geometry.occlusion import line_of_sight
 
     trees = forest_map(60.0, 60.0, 250.0, seed)
     ell = Polyhedron(np.array([[70, 0, 0], [80, 0, 0], [80, 4, 0], [74, 4, 0], [74, 10, 0], [70, 10, 0]], float),
@@ -138,8 +138,8 @@ def test_grid_pass_finds_exactly_the_pairs_every_ray_against_every_polyhedron_fi
 def test_a_viewpoint_kilometres_up_does_not_widen_the_grid():
     # VWSGA's altitudes are unbounded (Eq. 3.1): a cone 10,000 km wide must cost no more
     # memory than the map, and see what line_of_sight says it sees.
-    from planner.coverage import _seen_pairs, eq41_targets
-    from planner.occlusion import line_of_sight
+    from planner.coverage.coverage import _seen_pairs, eq41_targets
+    from planner.geometry.occlusion import line_of_sight
 
     views = np.array([[20.0, 20.0, 1e7], [-5e6, 3e6, 2e7], [5.0, 20.0, 12.0]])
     targets = eq41_targets(ONE)[1]

@@ -1,4 +1,4 @@
-"""Dense coverage (planner/dense_coverage.py): seen shares of side-face area and open
+"""Dense coverage (planner/coverage/dense_coverage.py): seen shares of side-face area and open
 ground, checked against geometry worked out by hand and against real plans."""
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ import pytest
 
 from flighttest.cli import main as cli_main
 from planner.constraints import Constraints
-from planner.dense_coverage import dense_coverage, ground_samples, plan_dense_coverage, seen_by_any, side_samples
-from planner.generators import CLEAR_LAUNCH_XY, monte_carlo_map
-from planner.lawnmower import plan_lawnmower
+from planner.coverage.dense_coverage import dense_coverage, ground_samples, plan_dense_coverage, seen_by_any, side_samples
+from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
+from planner.viewpoints.lawnmower import plan_lawnmower
 from planner.pipeline import plan_mission
-from planner.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
 
 SEC42 = Constraints(alpha_deg=40.0, z_min=25.0, z_max=30.0, z_sm=0.5, ceiling_agl=math.inf)
 
@@ -158,7 +158,7 @@ def test_table41_reads_dense_coverage_from_the_recorded_mission(tmp_path):
 
 
 def test_a_spacing_that_would_take_too_many_samples_widens(monkeypatch):
-    import planner.dense_coverage as dc
+    import planner.coverage.dense_coverage as dc
 
     monkeypatch.setattr(dc, "MAX_SAMPLES", 10_000)
     proxy = monte_carlo_map(4101)

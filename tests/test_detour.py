@@ -1,5 +1,5 @@
-"""Every leg inside the geofence and lateral detours round trees (planner/detour.py,
-planner/saferoute.py): shortest paths in a region, concave areas whose route cuts the
+"""Every leg inside the geofence and lateral detours round trees (planner/route/detour.py,
+planner/mission/saferoute.py): shortest paths in a region, concave areas whose route cuts the
 notch, a tree too tall to climb over, a way that is closed, and `flighttest plan` on a
 concave area whose .plan legs stay inside the .plan's own geoFence polygon."""
 import json
@@ -11,18 +11,18 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from planner.clearance import path_clearance
+from planner.geometry.clearance import path_clearance
 from planner.constraints import Constraints
-from planner.detour import farthest_outside, inner_fence, lift, shortest_path
-from planner.generators import monte_carlo_map
-from planner.geodesy import geodetic_to_enu
-from planner.mapfile import save_map
-from planner.missionbuild import fence_polygon
-from planner.missionfile import MissionError, read_plan
+from planner.route.detour import farthest_outside, inner_fence, lift, shortest_path
+from planner.maps.generators import monte_carlo_map
+from planner.geometry.geodesy import geodetic_to_enu
+from planner.maps.mapfile import save_map
+from planner.mission.missionbuild import fence_polygon
+from planner.mission.missionfile import MissionError, read_plan
 from planner.pipeline import plan_mission
-from planner.proxy import GeoOrigin, Polyhedron, ProxyMap
-from planner.saferoute import FlightPath, make_clear
-from planner.validation import validate_map
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
+from planner.mission.saferoute import FlightPath, make_clear
+from planner.geometry.validation import validate_map
 
 ORIGIN = GeoOrigin(47.0, -121.0, 100.0)
 # A U: two 20 m arms joined along the south, the notch between them 20 m wide, 30 m deep.

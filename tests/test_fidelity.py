@@ -15,7 +15,7 @@ from logs.flightlog import read_flight
 from logs.metrics import flight_metrics
 from logs.planned import planned_items
 from logs.track import home_origin
-from planner.missionfile import write_plan
+from planner.mission.missionfile import write_plan
 from test_flight import square_mission
 
 SPEEDUP = "30"

@@ -25,15 +25,15 @@ from flighttest.cli import main
 from flighttest.flight import Deadlines, fly_mission
 from flighttest.progress import battery_used_pct, distance_flown_m, flight_summary, link_outages
 from flighttest.recorder import read_recording
-from planner.paramfile import read_params
+from planner.vehicle.paramfile import read_params
 from flighttest.sim import Fault, SimConfig, start_sitl
 from planner.constraints import Constraints
-from planner.generators import monte_carlo_map
-from planner.mapfile import dumps_map
-from planner.mission import Mission
-from planner.missionfile import read_plan, write_plan
+from planner.maps.generators import monte_carlo_map
+from planner.maps.mapfile import dumps_map
+from planner.mission.mission import Mission
+from planner.mission.missionfile import read_plan, write_plan
 from planner.pipeline import plan_mission
-from planner.proxy import GeoOrigin
+from planner.geometry.proxy import GeoOrigin
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 HOME = (ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.ground_amsl_m)

@@ -8,14 +8,14 @@ import pytest
 from shapely.geometry import Polygon
 
 from bench.forest_bench import reference_coverage, reference_cut_and_merge, reference_two_opt_polish, stand
-from planner import graph
+from planner.construction import graph
 from planner.constraints import Constraints
-from planner.coverage import coverage
-from planner.generators import CLEARANCE_M, forest_map, monte_carlo_map, voronoi_map
-from planner.proxy import ProxyError
-from planner.route import _two_opt_polish, distance_matrix, route_length, sequence
-from planner.steiner import checked_d_hat, subdivide_proxy
-from planner.vwsga import plan_vwsga
+from planner.coverage.coverage import coverage
+from planner.maps.generators import CLEARANCE_M, forest_map, monte_carlo_map, voronoi_map
+from planner.geometry.proxy import ProxyError
+from planner.route.route import _two_opt_polish, distance_matrix, route_length, sequence
+from planner.viewpoints.steiner import checked_d_hat, subdivide_proxy
+from planner.viewpoints.vwsga import plan_vwsga
 
 CONSTRAINTS = Constraints(alpha_deg=60, z_min=30, z_max=40)
 
@@ -115,7 +115,7 @@ def test_cut_and_merge_names_a_hole_it_cannot_link():
 
 def test_a_route_too_large_for_one_matrix_is_solved_by_blocks_and_mended(monkeypatch):
     # forced through the block route on a small set: every point once, still a short tour round the circle
-    from planner import route
+    from planner.route import route
     monkeypatch.setattr(route, "DENSE_MAX_POINTS", 200)
     monkeypatch.setattr(route, "BLOCK_POINTS", 60)
     angles = np.random.default_rng(5).permutation(np.linspace(0, 2 * np.pi, 600, endpoint=False))
@@ -127,8 +127,8 @@ def test_a_route_too_large_for_one_matrix_is_solved_by_blocks_and_mended(monkeyp
 
 
 def test_a_parallelogram_map_tiles_into_a_valid_larger_one_and_other_shapes_are_refused():
-    from planner.lidar.tiling import tiled
-    from planner.validation import validate_map
+    from planner.maps.lidar.tiling import tiled
+    from planner.geometry.validation import validate_map
 
     m = forest_map(60, 40, 106, 2)
     big = validate_map(tiled(m, 3, 2))

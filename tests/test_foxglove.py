@@ -13,7 +13,7 @@ import pytest
 from flighttest.foxglove import FoxgloveView, body_rotation_enu, home_in_map, route_geojson, scene_update
 from flighttest.recorder import Recorder, read_recording
 from planner.constraints import Constraints
-from planner.generators import monte_carlo_map
+from planner.maps.generators import monte_carlo_map
 from planner.pipeline import plan_mission
 
 FOXGLOVE = Path(__file__).resolve().parents[2] / "shared" / "data" / "foxglove-schemas"   # ../shared beside the repository

@@ -15,7 +15,7 @@ from flighttest.commands import DEFAULT_GCS_URL
 from flighttest.sim.config import DEFAULT_GCS, SimConfig, to_argv
 from flighttest.sim.gcs_link import format_gcs, parse_gcs
 from flighttest.recorder import read_recording
-from planner.missionfile import write_plan
+from planner.mission.missionfile import write_plan
 
 
 def free_udp_port() -> int:

@@ -16,8 +16,8 @@ from flighttest.flight import fly_mission
 from flighttest.geofence import POLYGON_INCLUSION, fence_items
 from flighttest.recorder import read_recording
 from flighttest.sim.frame import LocalFrame
-from planner.geodesy import enu_to_geodetic
-from planner.proxy import GeoOrigin
+from planner.geometry.geodesy import enu_to_geodetic
+from planner.geometry.proxy import GeoOrigin
 from test_sim_mavsdk import GUARD_S, HOME, config, vehicle, wait_healthy
 
 SPEEDUP = 20.0
@@ -119,7 +119,7 @@ async def test_a_mission_inside_its_fence_flies_clean(tmp_path):
 
 def test_a_mission_with_a_waypoint_or_home_outside_its_fence_is_refused_before_flight(tmp_path):
     from flighttest.cli import main
-    from planner.missionfile import MissionError, write_plan
+    from planner.mission.missionfile import MissionError, write_plan
     from flighttest.mission_check import check_mission_flyable
     outside = fenced([[0, 0, 10], [15, 25, 10]])          # the second waypoint is in the notch
     with pytest.raises(MissionError, match=r"item \d+ \(NAV_WAYPOINT\): position .* 5\.0 m outside the mission's geofence"):

@@ -18,7 +18,7 @@ from flighttest import interrupts
 from flighttest.backends import sitl
 from flighttest.flight import fly_mission
 from flighttest.recorder import read_recording
-from planner.missionfile import write_plan
+from planner.mission.missionfile import write_plan
 
 from test_flight import HOME, SPEEDUP, out_and_back_mission, square_mission
 

@@ -6,8 +6,8 @@ import pytest
 from shapely.geometry import LineString, Polygon
 
 from planner.constraints import Constraints
-from planner.lawnmower import footprint_width, plan_lawnmower
-from planner.proxy import GeoOrigin, ProxyError, ProxyMap
+from planner.viewpoints.lawnmower import footprint_width, plan_lawnmower
+from planner.geometry.proxy import GeoOrigin, ProxyError, ProxyMap
 
 C = Constraints(alpha_deg=40.0, z_min=30.0, z_max=40.0)
 
@@ -101,8 +101,8 @@ def test_bad_options(kwargs):
 def test_camera_triggers_along_every_transect():
     """Eq. 4.1 sees a lawnmower from its camera triggers, spaced at most one footprint
     step apart along each transect, not from the transect ends alone."""
-    from planner.coverage import coverage, plan_coverage
-    from planner.generators import monte_carlo_map
+    from planner.coverage.coverage import coverage, plan_coverage
+    from planner.maps.generators import monte_carlo_map
 
     proxy = monte_carlo_map(4)
     c = Constraints(alpha_deg=60.0, z_min=25.0, z_max=35.0)

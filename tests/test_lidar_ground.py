@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import griddata
 
-from planner.lidar.ground import GroundParams, ground_points, terrain_model
-from planner.lidar.pointcloud import PointCloud
-from planner.lidar.raster import Raster
+from planner.maps.lidar.ground import GroundParams, ground_points, terrain_model
+from planner.maps.lidar.pointcloud import PointCloud
+from planner.maps.lidar.raster import Raster
 
 
 def grid(rows=40, cols=50, cell=0.5, x0=1000.0, y0=2000.0):

@@ -1,12 +1,12 @@
 """Overlapping crowns are merged or separated so that the polyhedra are always disjoint,
-a gap apart, and inside the area (planner/lidar/overlap.py)."""
+a gap apart, and inside the area (planner/maps/lidar/overlap.py)."""
 from __future__ import annotations
 
 import numpy as np
 from hypothesis import given, settings, strategies as st
 from shapely.geometry import Polygon, box
 
-from planner.lidar.overlap import clip_boxes, separate_boxes, separate_outlines
+from planner.maps.lidar.overlap import clip_boxes, separate_boxes, separate_outlines
 
 EXTENT = (0.0, 0.0, 100.0, 80.0)
 GAP = 1.0

@@ -14,14 +14,14 @@ import pytest
 from shapely.geometry import Polygon
 
 from planner.constraints import Constraints
-from planner.lidar.build import proxy_from_file
-from planner.lidar.errors import EmptyAreaError, UnknownGroundError
-from planner.lidar.raster import read_geotiff
-from planner.lidar.samples import ENV, sample_dir
-from planner.lidar.segmentation import SegmentParams
-from planner.mapfile import load_map
+from planner.maps.lidar.build import proxy_from_file
+from planner.maps.lidar.errors import EmptyAreaError, UnknownGroundError
+from planner.maps.lidar.raster import read_geotiff
+from planner.maps.lidar.samples import ENV, sample_dir
+from planner.maps.lidar.segmentation import SegmentParams
+from planner.maps.mapfile import load_map
 from planner.pipeline import plan_mission
-from planner.validation import validate_map
+from planner.geometry.validation import validate_map
 
 SAMPLES = sample_dir()
 pytestmark = pytest.mark.skipif(
@@ -88,7 +88,7 @@ def test_polyhedra_hold_most_of_lidrs_segmented_trees(shape):
     from pyproj import Transformer
     from shapely.geometry import Point
 
-    from planner.geodesy import geodetic_to_enu
+    from planner.geometry.geodesy import geodetic_to_enu
 
     las = laspy.read(sample("lidR_MixedConifer.laz"))
     tree_id = np.asarray(las.treeID)
@@ -165,8 +165,8 @@ def test_pycrown_chm_raster_cropped_to_an_area():
 def test_pycrown_chm_agrees_with_the_chm_from_its_point_cloud():
     """Our CHM from POINTS.laz at 1 m against pycrown's own CHM.tif: same grid size, and
     the two canopy maps agree on where the canopy stands."""
-    from planner.lidar.chm import canopy_model
-    from planner.lidar.pointcloud import read_cloud
+    from planner.maps.lidar.chm import canopy_model
+    from planner.maps.lidar.pointcloud import read_cloud
 
     ours = canopy_model(read_cloud(sample("pycrown_POINTS.laz")), resolution=1.0).chm.values
     theirs = read_geotiff(sample("pycrown_CHM.tif")).values
@@ -214,7 +214,7 @@ def test_flighttest_plan_accepts_the_proxy_map(tmp_path, capsys):
     assert main([*argv, "--launch=-2,-2"]) == 0
     assert "100.00 %" in capsys.readouterr().out and mission.stat().st_size > 1000
     # the .plan's altitudes are the given ground plus heights above it, not 40-80 m AMSL
-    from planner.missionfile import read_plan
+    from planner.mission.missionfile import read_plan
 
     plan = read_plan(mission)
     assert plan.launch_amsl_m == 2000.0 and min(w.alt_amsl_m for w in plan.waypoints) >= 2040.0 - 1e-6

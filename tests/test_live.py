@@ -17,7 +17,7 @@ import pytest
 from flight_fixtures import MEADOWBROOK, local_mission
 from flighttest.live import LiveError, LiveFeed, parse_live
 from flighttest.recorder import read_recording
-from planner.missionfile import write_plan
+from planner.mission.missionfile import write_plan
 
 
 def free_tcp_port() -> int:

@@ -10,8 +10,8 @@ from logs.calibrate import calibrate
 from logs.compare import battery_at_landing
 from logs.flightlog import read_flight
 from logs.metrics import flight_metrics
-from planner.vehicle import VEHICLES
-from planner.vehiclefile import VehicleFileError, format_vehicle_file, read_vehicle_file, vehicle_profile
+from planner.vehicle.vehicle import VEHICLES
+from planner.vehicle.vehiclefile import VehicleFileError, format_vehicle_file, read_vehicle_file, vehicle_profile
 
 DATA = Path(__file__).parent / "data"
 ARDU_LAWN = DATA / "reference" / "ardupilot" / "lawn-meadowbrook.mcap"

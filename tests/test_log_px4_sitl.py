@@ -111,9 +111,9 @@ def test_camera_stills_in_px4s_log_are_those_our_recording_has():
 
 def test_ulog_parameters_are_the_autopilots_dump(logs):
     """The SITL's parameter dump (QGC .params, fetched over MAVLink from the same build
-    and boot settings) read by planner/paramfile.py equals every parameter in the ULog,
+    and boot settings) read by planner/vehicle/paramfile.py equals every parameter in the ULog,
     and survives the shared contract's text both ways."""
-    from planner.paramfile import format_qgc_params, read_params
+    from planner.vehicle.paramfile import format_qgc_params, read_params
 
     dump = read_params(LOGS / "px4-1.16-sitl.params")
     ulog = logs[".ulg"].parameters

@@ -10,8 +10,8 @@ from logs.dri import body_axes_enu, dri_table, mesnik_thresholds, project
 from logs.errors import LogError
 from logs.flightlog import read_flight
 from logs.targets import Target
-from planner.camera import THERMAL_46, VISUAL_85
-from planner.proxy import Polyhedron, ProxyMap
+from planner.vehicle.camera import THERMAL_46, VISUAL_85
+from planner.geometry.proxy import Polyhedron, ProxyMap
 
 EDGE_40 = 40 * math.tan(math.radians(23))  # half footprint width at 40 m, thermal camera
 PX_1M_40 = 640 / (2 * 40 * math.tan(math.radians(23)))  # 18.85 px
@@ -106,7 +106,7 @@ def test_roll_tilts_the_boresight():
 
 
 def test_targets_without_a_map_are_placed_by_lat_lon(hover_log):
-    from planner.geodesy import enu_to_geodetic
+    from planner.geometry.geodesy import enu_to_geodetic
     from logs.track import home_origin
 
     lat, lon, _ = enu_to_geodetic(MEADOWBROOK, np.array([[0.0, 0.0, 0.0]]))[0]
@@ -134,7 +134,7 @@ def _pose_log(lat, lon, amsl, rpy_deg):
 @given(h=st.floats(10, 120), side=st.floats(0.3, 3.0), yaw=st.floats(-180, 180),
        x=st.floats(-50, 50), y=st.floats(-50, 50))
 def test_square_below_a_level_camera_spans_its_rotated_box(h, side, yaw, x, y):
-    from planner.geodesy import enu_to_geodetic
+    from planner.geometry.geodesy import enu_to_geodetic
 
     lat, lon, amsl = enu_to_geodetic(MEADOWBROOK, np.array([[x, y, h]]))[0]
     log = _pose_log(lat, lon, amsl, (0.0, 0.0, yaw))

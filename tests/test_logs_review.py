@@ -6,7 +6,7 @@ from rerun.chunk import RrdReader
 from flight_fixtures import small_study
 from flighttest.cli import main
 from logs.review import DRI_RGB, footprints
-from planner.camera import THERMAL_46
+from planner.vehicle.camera import THERMAL_46
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +83,8 @@ def test_footprint_of_a_level_nadir_camera():
 def test_a_flight_over_another_map_brings_its_own(tmp_path):
     from flight_fixtures import MEADOWBROOK, leg_flight, write_flight
     from logs.review import write_rerun
-    from planner.mapfile import dumps_map
-    from planner.proxy import Polyhedron, ProxyMap
+    from planner.maps.mapfile import dumps_map
+    from planner.geometry.proxy import Polyhedron, ProxyMap
 
     def one_tree(cx):
         sq = lambda h, z: np.array([[cx - h, -h, z], [cx + h, -h, z], [cx + h, h, z], [cx - h, h, z]])  # noqa: E731
@@ -143,9 +143,9 @@ def test_show_a_plan_before_flying_it(tmp_path, capsys):
     """`flighttest show PLAN --map MAP`: the route, numbered waypoints, geofence, map view
     and the height profile with the limits the planner recorded."""
     from planner.constraints import Constraints
-    from planner.generators import monte_carlo_map
-    from planner.mapfile import save_map
-    from planner.missionfile import write_plan
+    from planner.maps.generators import monte_carlo_map
+    from planner.maps.mapfile import save_map
+    from planner.mission.missionfile import write_plan
     from planner.pipeline import plan_mission
 
     proxy = monte_carlo_map(5)
@@ -196,8 +196,8 @@ def test_over_a_terrain_the_map_stands_on_it_in_the_flights_frame():
     above the ground under them) are raised by the terrain there, and the terrain itself
     is a mesh at its heights, so a path 30 m above a valley floor is drawn 30 m above it."""
     from logs.terrain_frame import on_terrain, terrain_mesh
-    from planner.proxy import GeoOrigin, Polyhedron, ProxyMap
-    from planner.terrain import Terrain
+    from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
+    from planner.geometry.terrain import Terrain
 
     gx = -10.0 + 2.0 * np.arange(61)
     terrain = Terrain(-10.0, -10.0, 2.0, np.tile(400.0 - 100.0 * np.clip(1 - np.abs(gx - 50.0) / 30.0, 0, None),
@@ -222,10 +222,10 @@ def test_show_a_plan_over_a_terrain_in_true_altitudes(tmp_path, capsys):
     altitude above the origin's ground (down in the valley), labelled by their height
     above the ground (100 m), and the route's altitudes AMSL are what the autopilot flies."""
     from planner.constraints import Constraints
-    from planner.mapfile import save_map
-    from planner.missionfile import write_plan
+    from planner.maps.mapfile import save_map
+    from planner.mission.missionfile import write_plan
     from planner.pipeline import plan_mission
-    from planner.plan_figure import route_amsl
+    from planner.mission.plan_figure import route_amsl
 
     from test_terrain import valley_map
 

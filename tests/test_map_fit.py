@@ -6,9 +6,9 @@ import json
 import pytest
 
 from flighttest.cli import main
-from planner.map_fit import map_mismatch
-from planner.mapfile import load_map
-from planner.missionfile import read_mission
+from planner.mission.map_fit import map_mismatch
+from planner.maps.mapfile import load_map
+from planner.mission.missionfile import read_mission
 
 
 @pytest.fixture(scope="module")

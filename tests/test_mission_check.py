@@ -14,8 +14,8 @@ from flighttest.mission_check import (MAX_DISTANCE_M, FlightLimits, check_flyabl
                                       mission_problems)
 from flighttest.recorder import read_recording
 from planner.constraints import Constraints
-from planner.generators import monte_carlo_map
-from planner.missionfile import (MissionError, mission_file_of, read_mission_file, read_wpl, write_plan,
+from planner.maps.generators import monte_carlo_map
+from planner.mission.missionfile import (MissionError, mission_file_of, read_mission_file, read_wpl, write_plan,
                                  write_wpl)
 from planner.pipeline import ALGORITHMS, plan_mission
 
@@ -230,8 +230,8 @@ def test_a_plan_over_its_terrain_is_judged_by_that_terrain():
     valley 120 m below the launch point passes (the floor is the terrain's lowest ground,
     not home - 100 m) and so do those over a plateau 120 m above it; below the
     valley floor or above the highest ground's ceiling is refused, naming which limit."""
-    from planner.proxy import GeoOrigin, ProxyMap
-    from planner.terrain import Terrain
+    from planner.geometry.proxy import GeoOrigin, ProxyMap
+    from planner.geometry.terrain import Terrain
 
     gx = -10.0 + 2.0 * np.arange(71)
     heights = np.where(gx < 60, 400.0 - 150.0 * np.clip(1 - np.abs(gx - 30.0) / 25.0, 0, None), 520.0)

@@ -17,10 +17,10 @@ from flighttest.adapter import adapter_for
 from flighttest.geofence import (CIRCLE_EXCLUSION, POLYGON_EXCLUSION, POLYGON_INCLUSION, FenceWatch, fence_items)
 from flighttest.mission_check import check_mission_flyable
 from flighttest.mission_items import mission_items
-from planner.geodesy import enu_to_geodetic, geodetic_to_enu
-from planner.geozones import Zone
-from planner.missionfile import MissionError, read_mission, write_plan
-from planner.proxy import GeoOrigin
+from planner.geometry.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.mission.geozones import Zone
+from planner.mission.missionfile import MissionError, read_mission, write_plan
+from planner.geometry.proxy import GeoOrigin
 from test_sim_mavsdk import GUARD_S, HOME, config, vehicle, wait_healthy
 
 
@@ -137,9 +137,9 @@ async def test_the_embedded_autopilot_holds_at_a_no_fly_zone_it_flies_into():
 # ----------------------------------------------------------------------------- no-fly zones in the map
 
 def zoned_map():
-    from planner.generators import monte_carlo_map
-    from planner.mapfile import circle_ring
-    from planner.proxy import NoFlyZone
+    from planner.maps.generators import monte_carlo_map
+    from planner.maps.mapfile import circle_ring
+    from planner.geometry.proxy import NoFlyZone
     proxy = monte_carlo_map(7)
     (x0, y0), (x1, y1) = proxy.boundary.min(axis=0), proxy.boundary.max(axis=0)
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
@@ -149,8 +149,8 @@ def zoned_map():
 
 
 def test_map_no_fly_zones_are_read_written_and_checked(tmp_path):
-    from planner.mapfile import dumps_map, loads_map
-    from planner.proxy import ProxyError
+    from planner.maps.mapfile import dumps_map, loads_map
+    from planner.geometry.proxy import ProxyError
     proxy = zoned_map()
     back = loads_map(dumps_map(proxy))
     assert [z.name for z in back.no_fly] == ["helipad", "powerline"] and back.no_fly[0].circle == proxy.no_fly[0].circle
@@ -161,7 +161,7 @@ def test_map_no_fly_zones_are_read_written_and_checked(tmp_path):
                           ({"polygon": [[0, 0], [2, 2], [2, 0], [0, 2]]}, r"no_fly\[2\]")):
         bad = dict(doc, no_fly=[*doc["no_fly"], zone])
         with pytest.raises(ProxyError, match=message):
-            from planner.validation import validate_map
+            from planner.geometry.validation import validate_map
             validate_map(loads_map(json.dumps(bad)))
 
 
@@ -173,8 +173,8 @@ def test_the_planner_keeps_out_of_the_maps_no_fly_zones(algorithm):
     from shapely.geometry import LineString, Point, Polygon
 
     from planner.constraints import Constraints
-    from planner.geodesy import geodetic_to_enu
-    from planner.nofly import ZONE_MARGIN_M
+    from planner.geometry.geodesy import geodetic_to_enu
+    from planner.route.nofly import ZONE_MARGIN_M
     from planner.pipeline import plan_mission
     proxy = zoned_map()
     result = plan_mission(proxy, Constraints(alpha_deg=46, z_min=25, z_max=40), algorithm,
@@ -195,7 +195,7 @@ def test_the_planner_keeps_out_of_the_maps_no_fly_zones(algorithm):
 def test_a_mission_planned_round_no_fly_zones_flies_clean(tmp_path):
     from flighttest.cli import main
     from flighttest.recorder import read_recording
-    from planner.mapfile import save_map
+    from planner.maps.mapfile import save_map
     save_map(zoned_map(), tmp_path / "zoned.map.json")
     assert main(["plan", str(tmp_path / "zoned.map.json"), "--algorithm", "vwsga+", "--alpha", "46", "--z-min", "25",
                  "--z-max", "40", "--out", str(tmp_path / "z.plan")]) == 0
@@ -213,7 +213,7 @@ def test_review_draws_the_flights_fence_and_no_fly_zones(tmp_path):
 
     from flight_fixtures import leg_flight, write_flight
     from flighttest.cli import main
-    from planner.missionfile import plan_document
+    from planner.mission.missionfile import plan_document
     zones = (Zone(False, polygon=square(MEADOWBROOK, 30, 30, 5), label="geoFence.polygons[1]"),
              Zone(False, circle=circle(MEADOWBROOK, 90, 0, 8.0), label="geoFence.circles[0]"))
     mission = dataclasses.replace(mission_with(zones), fence=square(MEADOWBROOK, 30, 30, 200))

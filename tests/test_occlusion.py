@@ -1,12 +1,12 @@
-"""Line of sight past frustums (planner/occlusion.py), checked against geometry we can
+"""Line of sight past frustums (planner/geometry/occlusion.py), checked against geometry we can
 reason about exactly: boxes, a non-convex U-shaped prism and a shapely reference."""
 import numpy as np
 import pytest
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from planner.occlusion import line_of_sight, polyhedron_triangles
-from planner.proxy import GeoOrigin, Polyhedron, ProxyMap, ProxyError
+from planner.geometry.occlusion import line_of_sight, polyhedron_triangles
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap, ProxyError
 
 ORIGIN = GeoOrigin(47.0, -122.0, 100.0)
 SQUARE = np.array([[0, 0], [40, 0], [40, 40], [0, 40]], float)
@@ -119,8 +119,8 @@ def test_random_segments_agree_with_shapely_reference():
 def test_numpy_caster_agrees_with_the_compiled_kernel_ray_for_ray():
     # Small batches are cast in numpy (occlusion.clear_segments), big ones by numba
     # (ray_kernel): the two must give the same answer for every ray, grazing ones too.
-    from planner.occlusion import _scene, clear_segments
-    from planner.ray_kernel import clear_pairs
+    from planner.geometry.occlusion import _scene, clear_segments
+    from planner.geometry.ray_kernel import clear_pairs
 
     rng = np.random.default_rng(11)
     proxy = ProxyMap(SQUARE, (BOX, U.__class__(U.bottom + [15, 15, 0], U.top + [15, 15, 0], "U2"),

@@ -13,7 +13,7 @@ from flight_fixtures import MEADOWBROOK, path_flight, plan_json, write_flight
 from flighttest.cli import main
 from logs.operation_review import format_operation, read_operation_run, review_operation
 from logs.colours import vehicle_colour
-from planner.camera import THERMAL_46
+from planner.vehicle.camera import THERMAL_46
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -23,8 +23,8 @@ def _two_vehicle_operation(folder):
     one tree and two targets (one per half); each flight is a real MCAP."""
     import numpy as np
     from logs.targets import Target, dumps_targets
-    from planner.mapfile import dumps_map
-    from planner.proxy import Polyhedron, ProxyMap
+    from planner.maps.mapfile import dumps_map
+    from planner.geometry.proxy import Polyhedron, ProxyMap
 
     sq = lambda cx, h, z: np.array([[cx - h, -h, z], [cx + h, -h, z], [cx + h, h, z], [cx - h, h, z]])  # noqa: E731
     proxy = ProxyMap(np.array([[-60, -30], [60, -30], [60, 30], [-60, 30]], float),

@@ -1,4 +1,4 @@
-"""`optimal` (planner/optimal.py): viewpoints by weighted set cover over VWSGA+'s faces,
+"""`optimal` (planner/viewpoints/optimal.py): viewpoints by weighted set cover over VWSGA+'s faces,
 re-checked with Eq. 4.1 (plan_coverage), against the same VWSGA+ it must beat."""
 import json
 import subprocess
@@ -9,15 +9,15 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from flighttest.recorder import read_recording
-from planner.algorithms import NAMES, plan_viewpoints
+from planner.viewpoints.algorithms import NAMES, plan_viewpoints
 from planner.constraints import Constraints
-from planner.coverage import plan_coverage
-from planner.generators import monte_carlo_map
-from planner.missionfile import read_plan
-from planner.optimal import plan_optimal
+from planner.coverage.coverage import plan_coverage
+from planner.maps.generators import monte_carlo_map
+from planner.mission.missionfile import read_plan
+from planner.viewpoints.optimal import plan_optimal
 from planner.pipeline import plan_mission
-from planner.proxy import GeoOrigin, PlanError, Polyhedron, ProxyError, ProxyMap
-from planner.vwsga import plan_vwsga
+from planner.geometry.proxy import GeoOrigin, PlanError, Polyhedron, ProxyError, ProxyMap
+from planner.viewpoints.vwsga import plan_vwsga
 from scenarios.scenariofile import ScenarioFileError, loads_scenario
 
 ORIGIN = GeoOrigin(47.0, -122.0, 100.0)
@@ -208,7 +208,7 @@ def test_scenario_file_sets_optimal_options_and_refuses_unknown_ones_by_name():
 def test_large_cover_path_sees_everything_and_its_lp_bound_is_below_the_proven_optimum(seed, monkeypatch):
     # The path a forest's cover takes (HiGHS's heuristics beside the interior-point LP),
     # forced on a Sec. 4.2 map whose optimum the MILP proves.
-    from planner import cover_problem
+    from planner.viewpoints import cover_problem
 
     proxy, c = monte_carlo_map(seed), Constraints(alpha_deg=60, z_min=25, z_max=35)
     whole = plan_optimal(proxy, c, time_limit=60)
@@ -222,7 +222,7 @@ def test_large_cover_path_sees_everything_and_its_lp_bound_is_below_the_proven_o
 
 
 def test_route_weight_keeps_the_count_and_shortens_the_tour():
-    from planner.route import route_length, sequence
+    from planner.route.route import route_length, sequence
 
     start = np.array([-2.0, -2.0, 25.0])
     plain_m = weighted_m = 0.0
@@ -242,7 +242,7 @@ def test_route_weight_keeps_the_count_and_shortens_the_tour():
 
 def test_never_more_viewpoints_than_vwsga_plus_even_from_a_poor_solver_answer(monkeypatch):
     # A solver answer that takes every candidate: VWSGA+'s own viewpoints (a cover too) stand instead.
-    from planner import cover_problem, optimal
+    from planner.viewpoints import cover_problem, optimal
 
     def every_candidate(problem, **_):
         picked = np.arange(problem.matrix.shape[1])
@@ -257,7 +257,7 @@ def test_never_more_viewpoints_than_vwsga_plus_even_from_a_poor_solver_answer(mo
 
 
 def test_where_vwsga_plus_cannot_plan_optimal_says_it_builds_on_it():
-    from planner.proxy import ProxyError
+    from planner.geometry.proxy import ProxyError
 
     with pytest.raises(ProxyError, match=r"^VWSGA\+: a viewpoint needs .* \(optimal sees the faces VWSGA\+ plans for, "
                                          r"so it needs what VWSGA\+ needs\)$"):

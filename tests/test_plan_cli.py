@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from flighttest.cli import main
-from planner.missionfile import read_plan, read_wpl
+from planner.mission.missionfile import read_plan, read_wpl
 
 CONSTRAINTS = ["--alpha", "40", "--z-min", "30", "--z-max", "40"]
 
@@ -135,13 +135,13 @@ def test_an_unwritable_figure_or_report_folder_is_bad_input_not_an_internal_erro
 def test_the_parsers_plain_choices_and_defaults_are_the_owning_modules():
     """plan_cli spells its choices and defaults out so that `--help` imports no
     planner; each must be what the module that owns it says."""
-    from planner import plan_cli
-    from planner.algorithms import NAMES
-    from planner.dense_coverage import DEFAULT_SPACING_M
-    from planner.lawnmower import LAWN_OVERLAPS
-    from planner.optimal import DEFAULT_TIME_LIMIT_S
-    from planner.route import SOLVERS
-    from planner.sorties import DEFAULT_RESERVE, SOLVERS as SORTIE_SOLVERS
+    from flighttest.cli import plan as plan_cli
+    from planner.viewpoints.algorithms import NAMES
+    from planner.coverage.dense_coverage import DEFAULT_SPACING_M
+    from planner.viewpoints.lawnmower import LAWN_OVERLAPS
+    from planner.viewpoints.optimal import DEFAULT_TIME_LIMIT_S
+    from planner.route.route import SOLVERS
+    from planner.operations.sorties import DEFAULT_RESERVE, SOLVERS as SORTIE_SOLVERS
 
     assert plan_cli.ALGORITHMS == NAMES and plan_cli.LAWNMOWERS == tuple(LAWN_OVERLAPS)
     assert plan_cli.SOLVERS == SOLVERS and plan_cli.SORTIE_SOLVERS == SORTIE_SOLVERS
@@ -152,8 +152,8 @@ def test_the_parsers_plain_choices_and_defaults_are_the_owning_modules():
 def test_plan_predicts_the_flight_and_says_when_it_needs_sorties(tmp_path, capsys):
     """The prediction is the sorties' own model on the mission as written: a small plan
     lands above the reserve; a plan whose battery would not last is told to fly as sorties."""
-    from planner.budget import FlightModel
-    from planner.vehicle import VEHICLES
+    from planner.operations.budget import FlightModel
+    from planner.vehicle.vehicle import VEHICLES
 
     out = tmp_path / "m.plan"
     base = ["plan", "--generate", "montecarlo:1", "--alpha", "40", "--z-min", "25", "--z-max", "30",

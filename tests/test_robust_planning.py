@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.algorithms import plan_viewpoints
+from planner.viewpoints.algorithms import plan_viewpoints
 from planner.constraints import Constraints
-from planner.coverage import plan_coverage
-from planner.mapfile import load_map
-from planner.missionbuild import LATLON_QUANTUM_DEG, written_points
+from planner.coverage.coverage import plan_coverage
+from planner.maps.mapfile import load_map
+from planner.mission.missionbuild import LATLON_QUANTUM_DEG, written_points
 from planner.pipeline import plan_mission
-from planner.visibility import ROBUST, SEED
+from planner.coverage.visibility import ROBUST, SEED
 
 MAP = load_map(Path(__file__).parent / "data" / "two_blocks_map.json")
 C = Constraints(alpha_deg=70.0, z_min=14.0, z_max=18.0)
@@ -84,8 +84,8 @@ def test_coverage_command_refuses_bad_input_by_name(tmp_path, capsys):
 def test_chunked_lazy_and_pairwise_casting_agree_with_point_pairs():
     """rule_pairs in small chunks, rule_seen (lazy) and pair_mask (given pairs) answer as
     one call of point_pairs does, under both rules."""
-    from planner.surface_cover import _sample_own, surface_samples
-    from planner.visibility import rule_pairs, rule_seen
+    from planner.coverage.surface_cover import _sample_own, surface_samples
+    from planner.coverage.visibility import rule_pairs, rule_seen
 
     samples = surface_samples(MAP, 2.0)
     xyz, own = np.ascontiguousarray(samples.xyz), _sample_own(MAP, samples)
@@ -107,7 +107,7 @@ def test_chunked_lazy_and_pairwise_casting_agree_with_point_pairs():
 def test_lazy_cover_covers_what_any_candidate_sees():
     import scipy.sparse as sp
 
-    from planner.cover_repair import lazy_cover
+    from planner.viewpoints.cover_repair import lazy_cover
 
     rng = np.random.default_rng(3)
     truth = sp.csc_matrix((rng.random((300, 80)) < 0.03).astype(float))

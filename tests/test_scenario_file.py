@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from planner.generators import monte_carlo_map
-from planner.mapfile import save_map
+from planner.maps.generators import monte_carlo_map
+from planner.maps.mapfile import save_map
 from scenarios.criteria import BatteryUsedAtMost, Completed, CoverageAtLeast, Exceeds
 from scenarios.registry import BUILTIN_DIR, builtin_scenarios, find_scenario
 from scenarios.scenariofile import ScenarioFileError, key_line, load_scenario, loads_scenario
@@ -82,7 +82,7 @@ def test_sitl_params_are_boot_parameters_of_the_embedded_autopilot(tmp_path):
 
 
 def test_amsl_altitudes_become_agl_against_the_map_ground(tmp_path):
-    from planner.meadowbrook_forest import meadowbrook_map
+    from planner.maps.meadowbrook_forest import meadowbrook_map
 
     s = loads_scenario(GOOD, tmp_path / "two.toml")
     c = s.flights[0].constraints(meadowbrook_map(0))
@@ -197,7 +197,7 @@ def test_builtin_files_parse_and_registry_lists_them():
 
 
 def _canopy_scenario(tmp_path, extra: str = "") -> Path:
-    from planner.lidar.samples import sample_dir
+    from planner.maps.lidar.samples import sample_dir
     folder = sample_dir()
     if folder is None or not (folder / "lidR_MixedConifer.laz").is_file():
         pytest.skip("LiDAR samples not present")

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from planner.geodesy import enu_to_geodetic
-from planner.validation import validate_map
-from planner.meadowbrook_forest import meadowbrook_map, sky_view_fraction
+from planner.geometry.geodesy import enu_to_geodetic
+from planner.geometry.validation import validate_map
+from planner.maps.meadowbrook_forest import meadowbrook_map, sky_view_fraction
 from scenarios import meadowbrook as mb
 
 

@@ -9,7 +9,7 @@ import json
 import pytest
 
 from flighttest.cli import main
-from planner.lidar.samples import sample_dir
+from planner.maps.lidar.samples import sample_dir
 from scenarios.definition import OperationSpec
 from scenarios.registry import find_scenario
 from scenarios.scenariofile import ScenarioFileError, loads_scenario

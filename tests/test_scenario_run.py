@@ -116,7 +116,7 @@ async def test_run_folders_keep_each_flights_mission_files_and_extract_gives_the
     """Every run folder keeps each flight's .plan and .waypoints beside its MCAP, and
     `flighttest extract` writes the recording's own attachments back out."""
     from flighttest.cli import main
-    from planner.missionfile import read_plan, read_wpl
+    from planner.mission.missionfile import read_plan, read_wpl
     result = await run_scenario(find_scenario("smoke"), out=tmp_path, progress=False)
     mcap = next(result.run_dir.rglob("*.mcap"))
     plan, wpl = mcap.with_suffix(".plan"), mcap.with_suffix(".waypoints")

@@ -53,7 +53,7 @@ def test_aggregate_reports_the_least_planned_clearance():
 
 def test_least_clearance_read_from_the_recorded_mission(tmp_path):
     from planner.constraints import Constraints
-    from planner.generators import monte_carlo_map
+    from planner.maps.generators import monte_carlo_map
     from planner.pipeline import plan_mission
     from flight_fixtures import mission_recording
     from scenarios.table41 import min_clearance

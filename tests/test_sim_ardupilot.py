@@ -33,7 +33,7 @@ from flighttest.sim.frame import LocalFrame
 from flighttest.sim.persona import ARDUPILOT, PX4, PERSONAS
 from flighttest.sim.smoothing import plan_move
 from planner.constraints import Constraints
-from planner.generators import monte_carlo_map
+from planner.maps.generators import monte_carlo_map
 from planner.pipeline import plan_mission
 from test_flight import HOME, ORIGIN, assert_flown_as_planned, square_mission
 from test_sim_mavsdk import GUARD_S, Recorder, free_udp_port, until_disarmed, vehicle, wait_healthy
@@ -328,7 +328,7 @@ def test_scenario_file_picks_the_persona(tmp_path):
 
 def test_fly_command_flies_the_arducopter_persona(tmp_path):
     from flighttest.cli import main
-    from planner.missionfile import write_plan
+    from planner.mission.missionfile import write_plan
 
     plan, out = tmp_path / "square.plan", tmp_path / "square.mcap"
     write_plan(square_mission(), plan)

@@ -1,4 +1,4 @@
-"""Sorties under an endurance budget (planner/sorties.py, the seed's Appendix B): every
+"""Sorties under an endurance budget (planner/operations/sorties.py, the seed's Appendix B): every
 sortie fits the battery in the model and on the simulator, the sorties visit every
 viewpoint once, the solvers agree, planned conflicts are found and staggered away,
 operations round-trip through their files, and `flighttest plan --sorties` works."""
@@ -18,19 +18,19 @@ from flighttest.recorder import read_recording
 from flighttest.sim.config import SimConfig
 from flighttest.sim.offline import fly_mission
 from flighttest.sim.vehicle import MissionItem
-from planner.budget import FlightModel
+from planner.operations.budget import FlightModel
 from planner.constraints import Constraints
-from planner.generators import CLEAR_LAUNCH_XY, monte_carlo_map
-from planner.missionbuild import mission_from_waypoints
-from planner.missionfile import read_plan
-from planner.operation import OperationError, read_operation, write_operation
+from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
+from planner.mission.missionbuild import mission_from_waypoints
+from planner.mission.missionfile import read_plan
+from planner.operations.operation import OperationError, read_operation, write_operation
 from planner.pipeline import plan_mission
 from planner.plan import ViewpointPlan
-from planner.separation import HORIZONTAL_M, POSITION_MARGIN_M, conflicts, track
-from planner.sortie_smt import smt_sorties
-from planner.sorties import (Route, SortieError, Stops, arc_costs, plan_sorties, route_cost, schedule, solve_pyvrp,
+from planner.operations.separation import HORIZONTAL_M, POSITION_MARGIN_M, conflicts, track
+from planner.operations.sortie_smt import smt_sorties
+from planner.operations.sorties import (Route, SortieError, Stops, arc_costs, plan_sorties, route_cost, schedule, solve_pyvrp,
                              viewpoint_stops)
-from planner.vehicle import VEHICLES
+from planner.vehicle.vehicle import VEHICLES
 
 CONSTRAINTS = Constraints(alpha_deg=46, z_min=25, z_max=30)
 HOMES = [CLEAR_LAUNCH_XY, (42.0, 42.0)]
@@ -115,7 +115,7 @@ def test_smt_and_pyvrp_agree_on_feasibility_and_pyvrp_is_no_worse():
     that the energy model refuses; away from it they agree. Both splits with room to
     spare are then measured under the energy model, which PyVRP optimises and the SMT
     baseline (Eq. B.5 over B.4's times) does not: PyVRP's total time is no longer."""
-    from planner.sortie_smt import solve_smt
+    from planner.operations.sortie_smt import solve_smt
     stops, homes, model, arcs = _tiny()
     whole = solve_pyvrp(arcs, 1e9, [1, 1], exact=False, iterations=500, time_limit_s=30, seed=0)
     assert len(whole) == 1

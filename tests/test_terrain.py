@@ -11,20 +11,20 @@ import pytest
 from pyproj import CRS
 
 from planner.constraints import Constraints
-from planner.geodesy import enu_to_geodetic
-from planner.lidar.build import proxy_from_canopy, proxy_from_file
-from planner.lidar.chm import canopy_from_raster
-from planner.lidar.errors import LidarError, UnknownGroundError
-from planner.lidar.raster import raster
-from planner.lidar.samples import sample_dir
-from planner.mapfile import dumps_map, load_map, loads_map, save_map
-from planner.mission import Mission, Waypoint
-from planner.missionbuild import mission_from_waypoints
-from planner.missionfile import MissionError, check_mission
+from planner.geometry.geodesy import enu_to_geodetic
+from planner.maps.lidar.build import proxy_from_canopy, proxy_from_file
+from planner.maps.lidar.chm import canopy_from_raster
+from planner.maps.lidar.errors import LidarError, UnknownGroundError
+from planner.maps.lidar.raster import raster
+from planner.maps.lidar.samples import sample_dir
+from planner.maps.mapfile import dumps_map, load_map, loads_map, save_map
+from planner.mission.mission import Mission, Waypoint
+from planner.mission.missionbuild import mission_from_waypoints
+from planner.mission.missionfile import MissionError, check_mission
 from planner.pipeline import plan_mission
 from planner.plan import ViewpointPlan
-from planner.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
-from planner.terrain import Terrain, agl_along, follow_terrain, height_at, highest_ground_along
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
+from planner.geometry.terrain import Terrain, agl_along, follow_terrain, height_at, highest_ground_along
 
 UTM33 = CRS.from_epsg(32633)
 X0, Y0, SIZE = 500_000.0, 5_200_000.0, 60.0
@@ -406,7 +406,7 @@ def test_photos_are_taken_at_viewpoints_not_at_terrain_waypoints(tmp_path, capsy
                  "--z-max", "110", "--transect-angle", "90", "--launch=-2,-2", "--capture", "photo", "--hold", "3",
                  "--out", str(out)]) == 0
     assert "terrain waypoints (added to keep the heights above the terrain)" in capsys.readouterr().out
-    from planner.missionfile import read_plan
+    from planner.mission.missionfile import read_plan
 
     w = read_plan(out).waypoints
     assert [round(p.x) for p in w[:5]] == [0, 20, 50, 80, 100] and len(w) > 5
@@ -458,7 +458,7 @@ def test_the_plan_figure_over_a_terrain_shows_true_altitudes():
     300 m floor), the route as flown (100 m above it) and z_min above the terrain."""
     from matplotlib.figure import Figure
 
-    from planner.plan_figure import _terrain_profile, route_xyz
+    from planner.mission.plan_figure import _terrain_profile, route_xyz
 
     proxy = valley_map()
     constraints = Constraints(alpha_deg=85, z_min=100, z_max=110)

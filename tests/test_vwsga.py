@@ -7,17 +7,17 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from planner.altitude import altitudes, uncovered_duties
-from planner.colouring import _copies, is_proper, kooshesh_moret, perimeter, propagate_colours, three_colouring
+from planner.viewpoints.altitude import altitudes, uncovered_duties
+from planner.construction.colouring import _copies, is_proper, kooshesh_moret, perimeter, propagate_colours, three_colouring
 from planner.constraints import Constraints
-from planner.figures import plot_stages
-from planner.generators import monte_carlo_map, voronoi_map
-from planner.graph import BOTTOM, TOP, proxy_graph
-from planner.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
-from planner.steiner import add_steiner_points, checked_d_hat, refine_long_edges, subdivide_proxy
-from planner.triangulation import constrained_delaunay, extend_with_tops
-from planner.vantage import has_vantage_vertex, hitting_set_greedy, hitting_set_milp, minimum_colour_class
-from planner.vwsga import plan_vwsga, vwsga_stages
+from planner.viewpoints.figures import plot_stages
+from planner.maps.generators import monte_carlo_map, voronoi_map
+from planner.construction.graph import BOTTOM, TOP, proxy_graph
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
+from planner.viewpoints.steiner import add_steiner_points, checked_d_hat, refine_long_edges, subdivide_proxy
+from planner.construction.triangulation import constrained_delaunay, extend_with_tops
+from planner.viewpoints.vantage import has_vantage_vertex, hitting_set_greedy, hitting_set_milp, minimum_colour_class
+from planner.viewpoints.vwsga import plan_vwsga, vwsga_stages
 
 ORIGIN = GeoOrigin(47.0, -122.0, 100.0)
 SQUARE = np.array([[0, 0], [40, 0], [40, 40], [0, 40]], float)
@@ -268,8 +268,8 @@ def test_a_polygon_walled_in_by_another_cannot_be_merged():
 def test_fewest_rule_never_gives_more_viewpoints_and_keeps_the_invariant():
     """vantage="fewest" picks the smallest valid set; every plan still passes its own
     coverage check (plan_vwsga raises otherwise) and covers 100 %."""
-    from planner.coverage import plan_coverage
-    from planner.generators import monte_carlo_map
+    from planner.coverage.coverage import plan_coverage
+    from planner.maps.generators import monte_carlo_map
 
     c = Constraints(alpha_deg=60.0, z_min=25.0, z_max=40.0)
     fewer = 0
@@ -286,7 +286,7 @@ def test_fewest_rule_never_gives_more_viewpoints_and_keeps_the_invariant():
 
 
 def test_unknown_vantage_rule_is_a_proxy_error():
-    from planner.generators import monte_carlo_map
+    from planner.maps.generators import monte_carlo_map
 
     with pytest.raises(ProxyError, match="vantage"):
         plan_vwsga(monte_carlo_map(0), Constraints(alpha_deg=60.0, z_min=25.0, z_max=40.0), vantage="best")

@@ -5,13 +5,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.colouring import is_proper
+from planner.construction.colouring import is_proper
 from planner.constraints import Constraints
-from planner.coverage import plan_coverage
-from planner.generators import monte_carlo_map, voronoi_map
-from planner.proxy import ProxyError
-from planner.vantage import has_vantage_vertex
-from planner.vwsga import plan_vwsga, vwsga_stages
+from planner.coverage.coverage import plan_coverage
+from planner.maps.generators import monte_carlo_map, voronoi_map
+from planner.geometry.proxy import ProxyError
+from planner.viewpoints.vantage import has_vantage_vertex
+from planner.viewpoints.vwsga import plan_vwsga, vwsga_stages
 
 maps = st.builds(lambda make, seed: make(seed), st.sampled_from([monte_carlo_map, voronoi_map]),
                  st.integers(0, 10_000))

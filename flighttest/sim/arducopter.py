@@ -38,7 +38,7 @@ from enum import Enum
 from functools import lru_cache
 from pathlib import Path
 
-from planner.paramfile import read_params
+from planner.vehicle.paramfile import read_params
 
 from .camera import SimCamera
 from .config import SimConfig

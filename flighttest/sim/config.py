@@ -8,8 +8,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from planner.vehicle import VEHICLES, VehicleProfile   # the planner budgets with the same profiles
-from planner.vehiclefile import VehicleFileError, is_vehicle_file, vehicle_profile
+from planner.vehicle.vehicle import VEHICLES, VehicleProfile   # the planner budgets with the same profiles
+from planner.vehicle.vehiclefile import VehicleFileError, is_vehicle_file, vehicle_profile
 
 DEFAULT_GCS = ("127.0.0.1", 14550)   # PX4 SITL's ground-station port, where QGroundControl listens
 # How the simulator's STATUSTEXT begins when a ground station takes the flight over
@@ -224,8 +224,8 @@ def parse_param(text: str) -> tuple[str, float]:
 
 
 def parse_param_file(text: str) -> tuple[tuple[str, float], ...]:
-    """An ArduPilot defaults (.parm) file or a QGroundControl .params dump (planner.paramfile)."""
-    from planner.paramfile import ParamFileError, read_param_lines
+    """An ArduPilot defaults (.parm) file or a QGroundControl .params dump (planner.vehicle.paramfile)."""
+    from planner.vehicle.paramfile import ParamFileError, read_param_lines
 
     try:
         return tuple((p.name, p.value) for p in read_param_lines(text if "\n" in text else text + "\n"))

@@ -12,7 +12,7 @@ import math
 from functools import lru_cache
 from pathlib import Path
 
-from planner.paramfile import ParamValue, header_lines, read_params
+from planner.vehicle.paramfile import ParamValue, header_lines, read_params
 
 from .config import VehicleProfile
 

@@ -16,7 +16,7 @@ import math
 import random
 from dataclasses import dataclass
 
-from planner.vehiclefile import vehicle_params
+from planner.vehicle.vehiclefile import vehicle_params
 
 from . import dynamics
 from .config import UPLINK_ONLY, SimConfig, SimConfigError
@@ -47,8 +47,8 @@ def _obstacles(path: str, frame: LocalFrame) -> tuple[Obstacles, tuple[float, fl
     simulator's `frame` (east, north): both are local tangent planes a few hundred
     metres apart at most, so a shift places one in the other. SimConfigError (exit 2) if
     the file is no map."""
-    from planner.mapfile import load_map    # only a simulator given a map needs the planner's reader
-    from planner.proxy import ProxyError
+    from planner.maps.mapfile import load_map    # only a simulator given a map needs the planner's reader
+    from planner.geometry.proxy import ProxyError
     try:
         proxy = load_map(path)
     except ProxyError as exc:   # its message names the file

@@ -12,7 +12,7 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from planner.paramfile import ParamValue, format_qgc_params
+from planner.vehicle.paramfile import ParamValue, format_qgc_params
 
 from ..errors import LogError
 from ..flight_record import KNOWN_TOPICS, Channel, FlightLog, plan_camera

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.paramfile import ParamValue
+from planner.vehicle.paramfile import ParamValue
 
 from ..errors import LogError
 from ..flight_record import PARAMS_ATTACHMENT, FlightLog

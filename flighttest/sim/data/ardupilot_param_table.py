@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from planner.paramfile import format_qgc_params, read_params
+from planner.vehicle.paramfile import format_qgc_params, read_params
 
 COPTER_PARM = "Tools/autotest/default_params/copter.parm"
 

@@ -19,7 +19,7 @@ and from src/modules/simulation (CONFIG_COMMON_SIMULATION). Not taken: serial-po
 parameters (module.yaml `serial_config`) and actuator outputs (PWM_MAIN_*), which PX4
 generates per board, and what a startup script sets under a condition (`if ... fi`) or
 from a variable (but SYS_AUTOSTART: the airframe's number). The result is written
-in QGroundControl's .params format (planner.paramfile).
+in QGroundControl's .params format (planner.vehicle.paramfile).
 """
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ from pathlib import Path
 
 import yaml
 
-from planner.paramfile import ParamValue, format_qgc_params
+from planner.vehicle.paramfile import ParamValue, format_qgc_params
 
 SITL_BOARD = "boards/px4/sitl/default.px4board"
 MC_DEFAULTS = "ROMFS/px4fmu_common/init.d/rc.mc_defaults"

@@ -1,0 +1,24 @@
+"""The planner's subcommands of the `flighttest` console script: `plan`
+(flighttest/cli/plan.py), `coverage` (flighttest/cli/coverage.py) and `proxy`
+(flighttest/cli/proxy.py). They live in the console-script layer, which alone parses
+command lines; the planner package itself imports none of them."""
+from __future__ import annotations
+
+import argparse
+
+from . import coverage as coverage_cli, plan as plan_cli, proxy as proxy_cli
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions whose message is meant for the user: the console script prints them
+    without a traceback and exits 2 (every LidarError and PlanError is a ProxyError)."""
+    from planner.geometry.proxy import ProxyError
+    from planner.mission.missionfile import MissionError
+
+    return ProxyError, MissionError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    plan_cli.register(sub)
+    coverage_cli.register(sub)
+    proxy_cli.register(sub)
