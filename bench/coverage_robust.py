@@ -36,12 +36,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.constraints import Constraints  # noqa: E402
 from planner.coverage.coverage_check import seen_rule, shifts  # noqa: E402
-from planner.viewpoints.cover_repair import band_candidates  # noqa: E402
-from planner.maps.generators import forest_map, monte_carlo_map, voronoi_map  # noqa: E402
-from planner.pipeline import plan_mission  # noqa: E402
-from planner.geometry.proxy import Polyhedron, ProxyMap  # noqa: E402
 from planner.coverage.surface_cover import rule_dense  # noqa: E402
 from planner.coverage.visibility import ROBUST, SEED  # noqa: E402
+from planner.geometry.proxy import Polyhedron, ProxyMap  # noqa: E402
+from planner.maps.generators import forest_map, monte_carlo_map, voronoi_map  # noqa: E402
+from planner.pipeline import plan_mission  # noqa: E402
+from planner.viewpoints.cover_repair import band_candidates  # noqa: E402
 
 FAMILIES = ("montecarlo", "voronoi", "alley", "lidar")
 ALGORITHMS = ("vwsga", "vwsga-capped", "vwsga+", "optimal", "lawn30")

@@ -23,8 +23,8 @@ from flighttest.flight import fly_mission
 from flighttest.progress import mmss
 from flighttest.recorder import read_recording
 from planner.geometry.geodesy import enu_to_geodetic
-from planner.mission.mission import Mission, Waypoint
 from planner.geometry.proxy import GeoOrigin
+from planner.mission.mission import Mission, Waypoint
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 

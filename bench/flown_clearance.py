@@ -24,10 +24,10 @@ from flighttest.flight import fly_mission
 from logs.clearance import track_clearance
 from logs.flightlog import read_flight
 from planner.constraints import Constraints
+from planner.geometry.proxy import ProxyError
 from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
 from planner.maps.mapfile import save_map
 from planner.pipeline import plan_mission
-from planner.geometry.proxy import ProxyError
 
 ALGORITHMS = ("vwsga", "vwsga+", "vwsga-capped", "lawn70")
 # Sec. 4.2's window over trees of up to 25 m; the clearance is the planner's default.

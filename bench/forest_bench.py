@@ -35,15 +35,15 @@ from shapely.geometry import LineString, Polygon
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from planner.coverage import coverage as coverage_module  # noqa: E402
-from planner.construction import graph  # noqa: E402
-from planner.viewpoints import vwsga  # noqa: E402
 from planner.constraints import Constraints  # noqa: E402
+from planner.construction import graph  # noqa: E402
+from planner.coverage import coverage as coverage_module  # noqa: E402
 from planner.coverage.coverage import CONE_TOLERANCE_M, CoverageReport, plan_coverage  # noqa: E402
-from planner.maps.generators import forest_map  # noqa: E402
 from planner.geometry.occlusion import line_of_sight  # noqa: E402
 from planner.geometry.proxy import ProxyError, ProxyMap  # noqa: E402
+from planner.maps.generators import forest_map  # noqa: E402
 from planner.route.route import sequence  # noqa: E402
+from planner.viewpoints import vwsga  # noqa: E402
 
 TREES_PER_HA = 106.0
 STAGES = ("graph", "triangulation", "viewpoints", "coverage", "route")

@@ -32,8 +32,8 @@ from flighttest.backends import sitl  # noqa: E402
 from flighttest.flight import fly_mission
 from flighttest.recorder import read_recording
 from scenarios.runner import provide_threads
-from planner.mission.mission import Mission
 from planner.geometry.proxy import GeoOrigin
+from planner.mission.mission import Mission
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 FAST_CHANNELS = ("/vehicle/global_position", "/vehicle/local_position", "/vehicle/attitude")

@@ -34,9 +34,9 @@ from logs.metrics import flight_metrics  # noqa: E402
 from logs.report import summarize  # noqa: E402
 from logs.review import write_rerun  # noqa: E402
 from logs.targets import Target, dumps_targets  # noqa: E402
-from planner.vehicle.camera import CAMERAS  # noqa: E402
-from planner.maps.mapfile import dumps_map  # noqa: E402
 from planner.geometry.proxy import Polyhedron, ProxyMap  # noqa: E402
+from planner.maps.mapfile import dumps_map  # noqa: E402
+from planner.vehicle.camera import CAMERAS  # noqa: E402
 
 
 def forest() -> ProxyMap:

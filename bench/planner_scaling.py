@@ -38,8 +38,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner import pipeline  # noqa: E402
 from planner.constraints import Constraints  # noqa: E402
-from planner.maps.generators import forest_map  # noqa: E402
 from planner.geometry.proxy import ProxyMap  # noqa: E402
+from planner.maps.generators import forest_map  # noqa: E402
 
 TREES_PER_HA = 106.0
 FULL = (200, 500, 1000, 1700, 3000, 5300)

@@ -33,9 +33,9 @@ LIDAR_SAMPLE = "lidR_MixedConifer.laz"   # in planner.maps.lidar.samples.sample_
 
 
 def _forest(rule):
-    from planner.viewpoints.algorithms import plan_viewpoints
     from planner.constraints import Constraints
     from planner.maps.generators import forest_map
+    from planner.viewpoints.algorithms import plan_viewpoints
 
     stand = forest_map(400.0, 400.0, 106.0, 0)
     plan = plan_viewpoints("vwsga+", stand, Constraints(60.0, 30.0, 40.0), rule=rule)

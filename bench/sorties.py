@@ -28,15 +28,15 @@ from flighttest.mission_items import mission_items  # noqa: E402
 from flighttest.sim.config import SimConfig  # noqa: E402
 from flighttest.sim.offline import fly_mission  # noqa: E402
 from flighttest.sim.vehicle import MissionItem  # noqa: E402
-from planner.operations.budget import FlightModel  # noqa: E402
 from planner.constraints import Constraints  # noqa: E402
 from planner.maps.generators import CLEAR_LAUNCH_XY, forest_map, monte_carlo_map  # noqa: E402
 from planner.maps.mapfile import save_map  # noqa: E402
-from planner.pipeline import plan_mission  # noqa: E402
+from planner.operations.budget import FlightModel  # noqa: E402
 from planner.operations.budget import RTL_RETURN_ALT_M  # noqa: E402
 from planner.operations.sortie_smt import smt_sorties  # noqa: E402
-from planner.operations.sorties import (Route, SortieError, arc_costs, lower_bound_k, plan_sorties, route_cost,  # noqa: E402
-                             viewpoint_stops)
+from planner.pipeline import plan_mission  # noqa: E402
+from planner.operations.sorties import (Route, SortieError, arc_costs, lower_bound_k, plan_sorties,  # noqa: E402
+                                        route_cost, viewpoint_stops)
 from planner.vehicle.vehicle import VEHICLES  # noqa: E402
 
 LIDAR = Path(__file__).resolve().parents[2] / "shared" / "data" / "lidar"

@@ -238,8 +238,8 @@ def register_fly_operation(sub: argparse._SubParsersAction) -> None:
 
 def _read_map(path: Path | None):
     """The --map file's map (a ProxyMap) and the recording's attachment of it."""
-    from planner.maps.mapfile import MAX_MAP_BYTES, loads_map
     from planner.geometry.proxy import ProxyError
+    from planner.maps.mapfile import MAX_MAP_BYTES, loads_map
 
     if path is None:
         return None, {}

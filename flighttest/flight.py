@@ -34,18 +34,18 @@ from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
 from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.exceptions import MavsdkError
 
+from planner.geometry.proxy import ProxyMap
 from planner.mission.mission import Mission
 from planner.vehicle.paramfile import ParamFileError, ParamValue
-from planner.geometry.proxy import ProxyMap
 
 from .adapter import Adapter, adapter_for, set_custom_mode
 from .connection import ConnectFailed, autopilot_name, connect, route_mavsdk_log
 from .executor import roomy_default_executor
+from .foxglove import FoxgloveView
+from .geofence import FenceWatch, describe_fence, fence_items
 from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
-from .foxglove import FoxgloveView
 from .mission_items import MissionItems, mission_items, plan_attachment
-from .geofence import FenceWatch, describe_fence, fence_items
 from .obstacles import DEFAULT_BODY_RADIUS_M, TrackWatch
 from .param_sync import ParamRequest, firmware_version, read_all, record, set_all
 from .phase import TURN_S, flight_phase, ground_m, leg_m, remaining

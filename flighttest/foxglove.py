@@ -16,10 +16,10 @@ import math
 import numpy as np
 
 from planner.geometry.geodesy import geodetic_to_enu, point_to_enu
-from planner.mission.geozones import outline_lat_lon
-from planner.mission.mission import Mission
 from planner.geometry.proxy import GeoOrigin, ProxyMap
 from planner.geometry.terrain import ground_amsl
+from planner.mission.geozones import outline_lat_lon
+from planner.mission.mission import Mission
 
 MAP_FRAME, HOME_FRAME, BODY_FRAME = "map", "home", "base_link"
 TREE_COLOUR = {"r": 0.18, "g": 0.55, "b": 0.24, "a": 0.85}

@@ -12,9 +12,9 @@ from mavsdk.plugins.mission_raw import MissionItem
 from shapely.geometry import Point
 
 from planner.geometry.geodesy import point_to_enu
+from planner.geometry.proxy import GeoOrigin
 from planner.mission.geozones import Zone, allowed
 from planner.mission.mission import Mission
-from planner.geometry.proxy import GeoOrigin
 
 # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION / _EXCLUSION, _CIRCLE_INCLUSION / _EXCLUSION
 POLYGON_INCLUSION, POLYGON_EXCLUSION, CIRCLE_INCLUSION, CIRCLE_EXCLUSION = 5001, 5002, 5003, 5004

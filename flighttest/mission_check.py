@@ -45,14 +45,14 @@ from shapely.geometry import LineString, Point, Polygon
 from shapely.validation import explain_validity
 
 from planner.mission.missionfile import (DO_CHANGE_SPEED, DO_DIGICAM_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW,
-                                 DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST, FRAME_GLOBAL, FRAME_GLOBAL_RELATIVE_ALT,
-                                 IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE, NAV_LAND, NAV_LOITER_TIME, NAV_RTL,
-                                 NAV_TAKEOFF, NAV_WAYPOINT, VIDEO_START_CAPTURE, VIDEO_STOP_CAPTURE, FileItem,
-                                 MissionError, MissionFile, mission_file_of)
+                                         DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST, FRAME_GLOBAL,
+                                         FRAME_GLOBAL_RELATIVE_ALT, IMAGE_START_CAPTURE, IMAGE_STOP_CAPTURE, NAV_LAND,
+                                         NAV_LOITER_TIME, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT, VIDEO_START_CAPTURE,
+                                         VIDEO_STOP_CAPTURE, FileItem, MissionError, MissionFile, mission_file_of)
 from planner.geometry.geodesy import geodetic_to_enu
+from planner.geometry.proxy import GeoOrigin
 from planner.mission.geozones import Zone, allowed
 from planner.mission.mission import Mission
-from planner.geometry.proxy import GeoOrigin
 
 LATITUDE_RANGE_DEG = (-90.0, 90.0)
 LONGITUDE_RANGE_DEG = (-180.0, 180.0)

@@ -33,10 +33,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from planner.mission.mission import Mission
-from planner.maps.mapfile import loads_map
-from planner.operations.separation import PAD_LEAD_S   # how long before its start a vehicle may stand on its pad
 from planner.geometry.proxy import GeoOrigin, ProxyError, ProxyMap
+from planner.maps.mapfile import loads_map
+from planner.mission.mission import Mission
+from planner.operations.separation import PAD_LEAD_S   # how long before its start a vehicle may stand on its pad
 
 from .backends import BACKENDS, CONTAINERS, backend_name, require_container_engine, simulator_log, sitl
 from .connection import check_url

@@ -122,8 +122,8 @@ def _is_flight(path: Path) -> bool:
 
 
 def _show(args: argparse.Namespace) -> int:
-    from planner.mission.map_fit import map_mismatch
     from planner.maps.mapfile import load_map
+    from planner.mission.map_fit import map_mismatch
     from planner.mission.missionfile import read_mission
 
     from .report import summarize

@@ -24,10 +24,10 @@ from typing import Sequence
 
 import numpy as np
 
-from planner.vehicle.camera import Camera
 from planner.geometry.geodesy import geodetic_to_enu
 from planner.geometry.occlusion import line_of_sight
 from planner.geometry.proxy import GeoOrigin, ProxyMap
+from planner.vehicle.camera import Camera
 
 from .errors import LogError
 from .flightlog import FlightLog

@@ -11,9 +11,9 @@ from typing import Mapping
 import numpy as np
 
 from flighttest.schemas import TOPICS
+from planner.geometry.proxy import ProxyMap
 from planner.vehicle.camera import Camera, camera_from_record
 from planner.vehicle.paramfile import ParamFileError, read_params
-from planner.geometry.proxy import ProxyMap
 
 from .targets import Target
 

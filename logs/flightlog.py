@@ -20,9 +20,9 @@ import numpy as np
 import zstandard
 
 from flighttest.schemas import TOPICS, VIEWER_TOPICS
-from planner.vehicle.camera import Camera
-from planner.maps.mapfile import loads_map
 from planner.geometry.proxy import ProxyError, ProxyMap
+from planner.maps.mapfile import loads_map
+from planner.vehicle.camera import Camera
 
 from .errors import LogError
 from .flight_record import KNOWN_TOPICS, MCAP_MAGIC, PARAMS_ATTACHMENT, Channel, FlightLog, plan_camera  # noqa: F401 (re-exported)

@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.coverage.coverage import coverage
-from planner.geometry.proxy import ProxyMap
 from planner.coverage.surface_cover import dense_of, sample_pairs, surface_samples
-from planner.geometry.terrain import ground_amsl
 from planner.coverage.visibility import RobustRule
+from planner.geometry.proxy import ProxyMap
+from planner.geometry.terrain import ground_amsl
 
 from .dri import camera_views
 from .errors import LogError

@@ -11,11 +11,11 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from planner.geometry.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.geometry.proxy import GeoOrigin, ProxyMap
 from planner.mission.geozones import outline, outline_lat_lon
 from planner.mission.mission import Mission
 from planner.mission.missionfile import mission_origin
 from planner.mission.plan_figure import MAX_LABELS, route_amsl, route_xyz
-from planner.geometry.proxy import GeoOrigin, ProxyMap
 
 from .terrain_frame import draped
 

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.geometry.geodesy import geodetic_to_enu
+from planner.geometry.proxy import GeoOrigin
 from planner.mission.geozones import Zone, outline
 from planner.mission.missionfile import MissionError, read_geofence
-from planner.geometry.proxy import GeoOrigin
 
 from .errors import LogError
 from .flightlog import FlightLog

@@ -20,8 +20,8 @@ from typing import Sequence
 
 import numpy as np
 
-from planner.vehicle.camera import Camera
 from planner.geometry.proxy import ProxyMap
+from planner.vehicle.camera import Camera
 
 from .clearance import TrackClearance, track_clearance
 from .dri import DRI_CLASSES, TargetResult, camera_views, dri_table

@@ -27,12 +27,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from planner.vehicle.camera import Camera
 from planner.geometry.geodesy import enu_to_geodetic
-from planner.mission.geozones import outline_lat_lon
-from planner.mission.mission import Mission
 from planner.geometry.occlusion import polyhedron_triangles
 from planner.geometry.proxy import ProxyMap
+from planner.mission.geozones import outline_lat_lon
+from planner.mission.mission import Mission
+from planner.vehicle.camera import Camera
 
 from .dri import body_axes_enu
 from .errors import LogError

@@ -2,18 +2,24 @@
 lawnmower baselines, route sequencing, coverage metric and mission export.
 
 The pipeline mirrors the seed's Algorithm 3 as pure functions over immutable
-dataclasses, one subpackage per stage: proxy (geometry, with maps: where a map comes
-from) -> graph -> triangulation -> colouring (construction) -> viewpoints -> route ->
-mission, with coverage (the visibility model and its figures) beside them, vehicle (the
-aircraft) and operations (a plan flown as sorties) after them. A stage imports only the
-stages before it (each subpackage's docstring names them); the stages run in this
-order because `viewpoints` scores its candidates with `coverage` and orders them with
-`route`, and `mission` builds on `route` and `vehicle`.
+dataclasses: proxy -> graph -> triangulation -> colouring -> viewpoints -> route -> mission.
+One subpackage holds each stage; each imports only subpackages above it in this list
+(its own docstring names which), and none imports anything when it is imported:
 
-The top level holds what every stage shares: errors, constraints, jsontext and plan
-(ViewpointPlan, what every viewpoint planner returns), and pipeline, the one call that
-runs the stages (map + constraints + algorithm -> a checked mission), which only
+    geometry      the proxy: terrain, geodesy, validation, line of sight, clearance
+    maps          where a proxy comes from: map files, generators, LiDAR (maps.lidar)
+    construction  graph with cut and merge, triangulation, three-colouring
+    coverage      the visibility model and every coverage figure (Eq. 4.1, dense)
+    route         sequencing through the viewpoints, detours, no-fly zones
+    viewpoints    VWSGA family, lawnmowers, optimal and repairs; the planners by name
+    vehicle       vehicle profiles, energy model, cameras, autopilot parameter files
+    mission       mission types and building, the clear flown path, mission files
+    operations    one plan flown as sorties under a battery budget
+
+The top level holds what the stages share: errors, constraints and jsontext (they
+import nothing of the planner), plan (ViewpointPlan, what every viewpoint planner
+returns; it names geometry's ProxyMap), and pipeline, the one call that runs the stages
+(map + constraints + algorithm -> a checked mission), which of the stages only
 operations imports. Command lines are parsed in the console-script layer
-(flighttest/cli/), never here. This package imports none of flighttest, logs or
-scenarios, and no subpackage imports anything when it is imported.
+(flighttest/cli/), not here. This package imports none of flighttest, logs or scenarios.
 """

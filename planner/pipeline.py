@@ -10,22 +10,22 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from .constraints import Constraints
-from .geometry.clearance import ClearanceReport
 from .coverage.coverage import CoverageReport, plan_coverage
-from .viewpoints.algorithms import NAMES, algorithm as registered, plan_viewpoints
 from .coverage.dense_coverage import DEFAULT_SPACING_M, DenseCoverage, plan_dense_coverage
-from .mission.mission import Mission
-from .route.nofly import without_no_fly
-from .mission.missionbuild import ENDS, fence_polygon, mission_from_waypoints, written_points
-from .mission.missionfile import MissionError, check_mission
-from .plan import ViewpointPlan
-from .geometry.proxy import ProxyError, ProxyMap
-from .route.route import polyline_length, sequence
-from .mission.saferoute import FlightPath, clearance_summary, make_clear
-from .geometry.terrain import carried, follow_terrain
-from .geometry.validation import polyhedron_label, validate_constraints, validate_map
 from .coverage.surface_cover import rule_dense
 from .coverage.visibility import SEED, VisibilityRule, rule_record
+from .geometry.clearance import ClearanceReport
+from .geometry.proxy import ProxyError, ProxyMap
+from .geometry.terrain import carried, follow_terrain
+from .geometry.validation import polyhedron_label, validate_constraints, validate_map
+from .mission.mission import Mission
+from .mission.missionbuild import ENDS, fence_polygon, mission_from_waypoints, written_points
+from .mission.missionfile import MissionError, check_mission
+from .mission.saferoute import FlightPath, clearance_summary, make_clear
+from .plan import ViewpointPlan
+from .route.nofly import without_no_fly
+from .route.route import polyline_length, sequence
+from .viewpoints.algorithms import NAMES, algorithm as registered, plan_viewpoints
 
 # Survey speeds a multirotor flies: slower never finishes, faster blurs every photo.
 CRUISE_SPEED_RANGE_MS = (0.5, 30.0)

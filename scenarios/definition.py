@@ -19,12 +19,12 @@ import numpy as np
 
 from flighttest.sim import Fault, Wind
 from flighttest.sim.config import SPEEDUP_RANGE, VEHICLES
-from planner.vehicle.camera import CAMERAS, Camera
 from planner.constraints import FAA_CEILING_AGL_M, Constraints
 from planner.geometry.geodesy import enu_to_geodetic
+from planner.geometry.proxy import GeoOrigin, ProxyMap
 from planner.maps.mapfile import MAX_EXTENT_M
 from planner.pipeline import CRUISE_SPEED_RANGE_MS
-from planner.geometry.proxy import GeoOrigin, ProxyMap
+from planner.vehicle.camera import CAMERAS, Camera
 
 if TYPE_CHECKING:
     from .criteria import Criterion
@@ -161,7 +161,8 @@ class FlightSpec:
     column: str | None = None
     options: tuple[tuple[str, float], ...] = ()   # the algorithm's own options (optimal's time_limit, ...)
     params_file: str | None = None   # a .params / .parm file set on the vehicle before upload (fly --params)
-    rule: str = DEFAULT_RULE   # the visibility rule it plans to (planner/coverage/visibility.py, docs/visibility.md): "robust" or "seed"
+    # the visibility rule it plans to (planner/coverage/visibility.py, docs/visibility.md): "robust" or "seed"
+    rule: str = DEFAULT_RULE
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:

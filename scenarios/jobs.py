@@ -28,13 +28,13 @@ from logs.flightlog import read_flight
 from logs.report import summarize
 from logs.targets import target_from_dict
 from logs.track import flight_window, home_origin, positions_enu
-from planner.operations.budget import predicted_flight
 from planner.coverage.visibility import rule_named
-from planner.vehicle.camera import Capture
 from planner.maps.mapfile import dumps_map
 from planner.mission.mission import with_capture
 from planner.mission.missionfile import FIRMWARE_ARDUPILOT, FIRMWARE_PX4, write_plan, write_wpl
+from planner.operations.budget import predicted_flight
 from planner.pipeline import plan_mission
+from planner.vehicle.camera import Capture
 from planner.vehicle.vehicle import VEHICLES
 
 from .definition import FlightSpec, GroundTarget, MapSource, SitlSpec

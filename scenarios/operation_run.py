@@ -27,12 +27,12 @@ from logs.operation_review import format_operation, review_operation, write_oper
 from logs.colours import vehicle_colour
 from logs.report import write_report
 from logs.review import write_rerun
-from planner.vehicle.camera import Capture
 from planner.maps.mapfile import dumps_map
 from planner.mission.mission import with_capture
 from planner.operations.operation import Operation, write_operation
-from planner.pipeline import plan_mission
 from planner.operations.sorties import plan_sorties
+from planner.pipeline import plan_mission
+from planner.vehicle.camera import Capture
 
 from .criteria import Verdict, judge
 from .definition import Scenario

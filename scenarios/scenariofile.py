@@ -85,11 +85,11 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from planner.viewpoints.algorithms import NAMES as ALGORITHM_NAMES
+from planner.geometry.proxy import ProxyError
 from planner.jsontext import JsonTextError, read_text_bounded
 from planner.maps.lidar.samples import ENV as LIDAR_ENV, sample_dir
 from planner.maps.mapfile import load_map
-from planner.geometry.proxy import ProxyError
+from planner.viewpoints.algorithms import NAMES as ALGORITHM_NAMES
 
 from .criteria import criterion_from
 from flighttest.sim import Fault, SimConfigError, Wind

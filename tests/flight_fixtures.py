@@ -15,8 +15,8 @@ import numpy as np
 from mcap.writer import Writer
 
 from planner.geometry.geodesy import enu_to_geodetic
-from planner.mission.mission import Mission, Waypoint
 from planner.geometry.proxy import GeoOrigin
+from planner.mission.mission import Mission, Waypoint
 
 MEADOWBROOK = GeoOrigin(47.5177, -121.8062, 126.9)
 MASS_KG = 1.5
@@ -247,9 +247,9 @@ def small_study(directory: Path, *, failed: str | None = None) -> list[Path]:
     FOV group: a 40 m "lawn" and a 30 m "vwsga+" pass over A with a 5 s hover. `failed`
     names a file (e.g. "vwsgaplus_46.mcap") recorded as a flight that failed mid-air."""
     from logs.targets import Target, dumps_targets
-    from planner.vehicle.camera import THERMAL_46, VISUAL_85
-    from planner.maps.mapfile import dumps_map
     from planner.geometry.proxy import Polyhedron, ProxyMap
+    from planner.maps.mapfile import dumps_map
+    from planner.vehicle.camera import THERMAL_46, VISUAL_85
 
     def square(cx, cy, half, z):
         return np.array([[cx - half, cy - half, z], [cx + half, cy - half, z],

@@ -68,8 +68,8 @@ def good_mission_texts() -> tuple[str, str]:
     import tempfile
 
     from flight_fixtures import local_mission
-    from planner.mission.missionfile import plan_document, write_wpl
     from planner.geometry.proxy import GeoOrigin
+    from planner.mission.missionfile import plan_document, write_wpl
 
     mission = local_mission(GeoOrigin(47.4815, -121.8253, 130.0), [(15.0, 0.0, 12.0), (15.0, 15.0, 12.0)],
                             name="fuzz", takeoff_alt_agl=12.0, cruise_speed_ms=8.0)

@@ -13,9 +13,9 @@ from flighttest.recorder import Recorder
 from logs.dri import camera_views, dri_table
 from logs.flightlog import read_flight
 from logs.targets import Target
-from planner.vehicle.camera import THERMAL_46, VISUAL_85, camera_record
 from planner.geometry.geodesy import enu_to_geodetic
 from planner.geometry.proxy import GeoOrigin
+from planner.vehicle.camera import THERMAL_46, VISUAL_85, camera_record
 
 ORIGIN = GeoOrigin(47.5172, -121.8062, 126.9)
 ALT = 40.0

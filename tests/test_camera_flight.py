@@ -26,11 +26,11 @@ from flighttest.sim import SimConfig, SitlProcess
 from logs.flightlog import read_flight
 from logs.report import summarize
 from logs.targets import Target
-from planner.vehicle.camera import THERMAL_46, Capture
 from planner.geometry.geodesy import geodetic_to_enu
+from planner.geometry.proxy import GeoOrigin
 from planner.mission.mission import with_capture
 from planner.mission.missionfile import read_plan
-from planner.geometry.proxy import GeoOrigin
+from planner.vehicle.camera import THERMAL_46, Capture
 from test_sim_mavsdk import GUARD_S, free_udp_port, vehicle, wait_healthy
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)

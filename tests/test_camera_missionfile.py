@@ -11,12 +11,12 @@ from flighttest.adapter import ARDUPILOT, PX4
 from flighttest.cli import main
 from flighttest.mission_check import check_flyable
 from flighttest.mission_items import mission_items as raw_items
-from planner.vehicle.camera import THERMAL_46, VISUAL_85, Capture, trigger_distance_m
 from planner.mission.mission import with_capture
+from planner.vehicle.camera import THERMAL_46, VISUAL_85, Capture, trigger_distance_m
 from planner.mission.missionfile import (DO_DIGICAM_CONTROL, DO_GIMBAL_MANAGER_PITCHYAW, DO_MOUNT_CONTROL,
-                                 DO_SET_CAM_TRIGG_DIST, IMAGE_START_CAPTURE, NAV_WAYPOINT, VIDEO_START_CAPTURE,
-                                 VIDEO_STOP_CAPTURE, MissionError, mission_items, read_mission_file, read_plan,
-                                 read_wpl, write_plan, write_wpl)
+                                         DO_SET_CAM_TRIGG_DIST, IMAGE_START_CAPTURE, NAV_WAYPOINT, VIDEO_START_CAPTURE,
+                                         VIDEO_STOP_CAPTURE, MissionError, mission_items, read_mission_file, read_plan,
+                                         read_wpl, write_plan, write_wpl)
 from test_missionfile import mission_of
 
 POINTS = [[10, 10, 40], [30, 10, 45], [30, 30, 50]]

@@ -5,15 +5,15 @@ import math
 import numpy as np
 import pytest
 
-from planner.geometry.clearance import inside, nearest_clear_xy, path_clearance, point_clearance, segment_triangle_distance, \
-    solids_of
+from planner.geometry.clearance import (inside, nearest_clear_xy, path_clearance, point_clearance,
+                                        segment_triangle_distance, solids_of)
 from planner.constraints import Constraints
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
+from planner.geometry.validation import validate_map
 from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
 from planner.mission.missionfile import MissionError, plan_document
-from planner.pipeline import plan_mission
-from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
 from planner.mission.saferoute import FlightPath, make_clear
-from planner.geometry.validation import validate_map
+from planner.pipeline import plan_mission
 
 ORIGIN = GeoOrigin(47.0, -121.0, 100.0)
 

@@ -19,7 +19,7 @@ def test_an_internal_error_is_one_line_exit_3_and_a_log_with_the_traceback(monke
     def broken(*args, **kwargs):
         raise ValueError("planted bug\nsecond line")
 
-    monkeypatch.setattr(pipeline, "plan_mission", broken)   # plan_cli imports it when it runs
+    monkeypatch.setattr(pipeline, "plan_mission", broken)   # flighttest.cli.plan imports it when it runs
     argv = ["plan", "--generate", "montecarlo:1", "--algorithm", "vwsga", "--alpha", "46", "--z-min", "25",
             "--z-max", "45", "--out", "/dev/null"]
     monkeypatch.setattr(sys, "argv", ["flighttest", *argv])

@@ -15,9 +15,9 @@ from flighttest.flight import fly_mission
 from flighttest.obstacles import Obstacles, TrackWatch
 from flighttest.recorder import read_recording
 from planner.geometry.geodesy import enu_to_geodetic
+from planner.geometry.proxy import Polyhedron, ProxyMap
 from planner.maps.mapfile import dumps_map, save_map
 from planner.mission.missionfile import write_plan
-from planner.geometry.proxy import Polyhedron, ProxyMap
 
 SPEEDUP = 20.0
 

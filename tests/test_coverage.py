@@ -4,10 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from planner.coverage.coverage import coverage, plan_coverage
 from planner.constraints import Constraints
-from planner.maps.generators import monte_carlo_map
+from planner.coverage.coverage import coverage, plan_coverage
 from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
+from planner.maps.generators import monte_carlo_map
 from planner.viewpoints.vwsga import plan_vwsga
 
 ORIGIN = GeoOrigin(47.0, -122.0, 100.0)
@@ -106,8 +106,8 @@ def test_grid_pass_finds_exactly_the_pairs_every_ray_against_every_polyhedron_fi
     high, some exactly above polyhedron vertices, targets laid out as Eq. 4.1's."""
     from planner.coverage.coverage import CONE_TOLERANCE_M, _seen_pairs, eq41_targets
     from planner.coverage.visibility import _own
-    from planner.maps.generators import forest_map
     from planner.geometry.occlusion import line_of_sight
+    from planner.maps.generators import forest_map
 
     trees = forest_map(60.0, 60.0, 250.0, seed)
     ell = Polyhedron(np.array([[70, 0, 0], [80, 0, 0], [80, 4, 0], [74, 4, 0], [74, 10, 0], [70, 10, 0]], float),

@@ -16,8 +16,8 @@ from flighttest.recorder import read_recording
 from flighttest.sim import SimConfig, SitlError, start_sitl
 from flight_fixtures import local_mission
 from planner.geometry.geodesy import geodetic_to_enu
-from planner.mission.mission import Mission
 from planner.geometry.proxy import GeoOrigin
+from planner.mission.mission import Mission
 
 SPEEDUP = 20.0
 HOMES = (GeoOrigin(47.397742, 8.545594, 488.0), GeoOrigin(47.407742, 8.545594, 488.0))

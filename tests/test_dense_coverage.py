@@ -11,11 +11,12 @@ import pytest
 
 from flighttest.cli import main as cli_main
 from planner.constraints import Constraints
-from planner.coverage.dense_coverage import dense_coverage, ground_samples, plan_dense_coverage, seen_by_any, side_samples
-from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
-from planner.viewpoints.lawnmower import plan_lawnmower
-from planner.pipeline import plan_mission
+from planner.coverage.dense_coverage import (dense_coverage, ground_samples, plan_dense_coverage, seen_by_any,
+                                             side_samples)
 from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
+from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
+from planner.pipeline import plan_mission
+from planner.viewpoints.lawnmower import plan_lawnmower
 
 SEC42 = Constraints(alpha_deg=40.0, z_min=25.0, z_max=30.0, z_sm=0.5, ceiling_agl=math.inf)
 

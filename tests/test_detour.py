@@ -11,18 +11,18 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from planner.geometry.clearance import path_clearance
 from planner.constraints import Constraints
-from planner.route.detour import farthest_outside, inner_fence, lift, shortest_path
-from planner.maps.generators import monte_carlo_map
+from planner.geometry.clearance import path_clearance
 from planner.geometry.geodesy import geodetic_to_enu
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
+from planner.geometry.validation import validate_map
+from planner.maps.generators import monte_carlo_map
 from planner.maps.mapfile import save_map
 from planner.mission.missionbuild import fence_polygon
 from planner.mission.missionfile import MissionError, read_plan
-from planner.pipeline import plan_mission
-from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
 from planner.mission.saferoute import FlightPath, make_clear
-from planner.geometry.validation import validate_map
+from planner.pipeline import plan_mission
+from planner.route.detour import farthest_outside, inner_fence, lift, shortest_path
 
 ORIGIN = GeoOrigin(47.0, -121.0, 100.0)
 # A U: two 20 m arms joined along the south, the notch between them 20 m wide, 30 m deep.

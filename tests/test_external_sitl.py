@@ -26,12 +26,12 @@ from flighttest.flight import fly_mission
 from flighttest.mission_items import mission_items
 from flighttest.recorder import read_recording
 from planner.constraints import Constraints
-from planner.maps.generators import monte_carlo_map
 from planner.geometry.geodesy import enu_to_geodetic
+from planner.geometry.proxy import GeoOrigin
+from planner.maps.generators import monte_carlo_map
 from planner.maps.mapfile import dumps_map
 from planner.mission.mission import Mission, Waypoint
 from planner.pipeline import plan_mission
-from planner.geometry.proxy import GeoOrigin
 from test_flight import home_of
 
 URL = os.environ.get("FLIGHTTEST_SITL_URL", "")

@@ -28,12 +28,12 @@ from flighttest.recorder import read_recording
 from planner.vehicle.paramfile import read_params
 from flighttest.sim import Fault, SimConfig, start_sitl
 from planner.constraints import Constraints
+from planner.geometry.proxy import GeoOrigin
 from planner.maps.generators import monte_carlo_map
 from planner.maps.mapfile import dumps_map
 from planner.mission.mission import Mission
 from planner.mission.missionfile import read_plan, write_plan
 from planner.pipeline import plan_mission
-from planner.geometry.proxy import GeoOrigin
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 HOME = (ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.ground_amsl_m)

@@ -9,8 +9,8 @@ from flighttest.flight import DEFAULT_CRUISE_SPEED_MS, estimate_landing_s, estim
 from flighttest.mission_check import MIN_SPEED_MS
 from flighttest.mission_items import mission_items, plan_attachment
 from flighttest.telemetry import VehicleState
-from planner.mission.missionfile import DO_CHANGE_SPEED, NAV_LAND, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT
 from planner.mission.mission import Mission, Waypoint
+from planner.mission.missionfile import DO_CHANGE_SPEED, NAV_LAND, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT
 
 LAT, LON, GROUND = 47.397742, 8.545594, 488.0
 

@@ -12,9 +12,9 @@ from mcap.stream_reader import StreamReader
 
 from flight_fixtures import MEADOWBROOK, leg_flight, write_flight
 from logs.flightlog import read_flight
-from planner.vehicle.camera import CAMERAS
-from planner.maps.mapfile import dumps_map
 from planner.geometry.proxy import Polyhedron, ProxyMap
+from planner.maps.mapfile import dumps_map
+from planner.vehicle.camera import CAMERAS
 
 
 def _by_mcap(path):

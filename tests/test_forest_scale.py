@@ -8,11 +8,11 @@ import pytest
 from shapely.geometry import Polygon
 
 from bench.forest_bench import reference_coverage, reference_cut_and_merge, reference_two_opt_polish, stand
-from planner.construction import graph
 from planner.constraints import Constraints
+from planner.construction import graph
 from planner.coverage.coverage import coverage
-from planner.maps.generators import CLEARANCE_M, forest_map, monte_carlo_map, voronoi_map
 from planner.geometry.proxy import ProxyError
+from planner.maps.generators import CLEARANCE_M, forest_map, monte_carlo_map, voronoi_map
 from planner.route.route import _two_opt_polish, distance_matrix, route_length, sequence
 from planner.viewpoints.steiner import checked_d_hat, subdivide_proxy
 from planner.viewpoints.vwsga import plan_vwsga
@@ -127,8 +127,8 @@ def test_a_route_too_large_for_one_matrix_is_solved_by_blocks_and_mended(monkeyp
 
 
 def test_a_parallelogram_map_tiles_into_a_valid_larger_one_and_other_shapes_are_refused():
-    from planner.maps.lidar.tiling import tiled
     from planner.geometry.validation import validate_map
+    from planner.maps.lidar.tiling import tiled
 
     m = forest_map(60, 40, 106, 2)
     big = validate_map(tiled(m, 3, 2))

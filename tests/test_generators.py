@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from planner.maps.generators import monte_carlo_map, voronoi_map
 from planner.geometry.validation import validate_map
+from planner.maps.generators import monte_carlo_map, voronoi_map
 
 
 def polygons(proxy):

@@ -6,8 +6,8 @@ import pytest
 from shapely.geometry import LineString, Polygon
 
 from planner.constraints import Constraints
-from planner.viewpoints.lawnmower import footprint_width, plan_lawnmower
 from planner.geometry.proxy import GeoOrigin, ProxyError, ProxyMap
+from planner.viewpoints.lawnmower import footprint_width, plan_lawnmower
 
 C = Constraints(alpha_deg=40.0, z_min=30.0, z_max=40.0)
 

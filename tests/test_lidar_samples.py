@@ -14,6 +14,7 @@ import pytest
 from shapely.geometry import Polygon
 
 from planner.constraints import Constraints
+from planner.geometry.validation import validate_map
 from planner.maps.lidar.build import proxy_from_file
 from planner.maps.lidar.errors import EmptyAreaError, UnknownGroundError
 from planner.maps.lidar.raster import read_geotiff
@@ -21,7 +22,6 @@ from planner.maps.lidar.samples import ENV, sample_dir
 from planner.maps.lidar.segmentation import SegmentParams
 from planner.maps.mapfile import load_map
 from planner.pipeline import plan_mission
-from planner.geometry.validation import validate_map
 
 SAMPLES = sample_dir()
 pytestmark = pytest.mark.skipif(

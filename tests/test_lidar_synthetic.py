@@ -17,12 +17,12 @@ from shapely.geometry import Point, Polygon
 from planner.geometry.geodesy import geodetic_to_enu
 from planner.maps.lidar.build import proxy_from_canopy, proxy_from_file
 from planner.maps.lidar.chm import canopy_from_raster
-from planner.maps.lidar.errors import (CanopyCoverError, CloudReadError, EmptyAreaError, LidarError,
-                                  NoCanopyError, NoCrsError, NoGroundError)
+from planner.maps.lidar.errors import (CanopyCoverError, CloudReadError, EmptyAreaError, LidarError, NoCanopyError,
+                                       NoCrsError, NoGroundError)
+from planner.geometry.validation import validate_map
 from planner.maps.lidar.raster import raster
 from planner.maps.lidar.segmentation import SegmentParams
 from planner.maps.mapfile import load_map, save_map
-from planner.geometry.validation import validate_map
 
 UTM33 = CRS.from_epsg(32633)
 X0, Y0 = 500_000.0, 5_200_000.0          # south-west corner of the synthetic plot

@@ -10,8 +10,8 @@ from logs.dri import body_axes_enu, dri_table, mesnik_thresholds, project
 from logs.errors import LogError
 from logs.flightlog import read_flight
 from logs.targets import Target
-from planner.vehicle.camera import THERMAL_46, VISUAL_85
 from planner.geometry.proxy import Polyhedron, ProxyMap
+from planner.vehicle.camera import THERMAL_46, VISUAL_85
 
 EDGE_40 = 40 * math.tan(math.radians(23))  # half footprint width at 40 m, thermal camera
 PX_1M_40 = 640 / (2 * 40 * math.tan(math.radians(23)))  # 18.85 px

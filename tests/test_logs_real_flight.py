@@ -13,8 +13,8 @@ from logs.report import summarize
 from logs.review import write_rerun
 from logs.targets import Target
 from logs.track import flight_window
-from planner.vehicle.camera import THERMAL_46
 from planner.geometry.geodesy import geodetic_to_enu
+from planner.vehicle.camera import THERMAL_46
 
 pytestmark = pytest.mark.slow
 

@@ -83,8 +83,8 @@ def test_footprint_of_a_level_nadir_camera():
 def test_a_flight_over_another_map_brings_its_own(tmp_path):
     from flight_fixtures import MEADOWBROOK, leg_flight, write_flight
     from logs.review import write_rerun
-    from planner.maps.mapfile import dumps_map
     from planner.geometry.proxy import Polyhedron, ProxyMap
+    from planner.maps.mapfile import dumps_map
 
     def one_tree(cx):
         sq = lambda h, z: np.array([[cx - h, -h, z], [cx + h, -h, z], [cx + h, h, z], [cx - h, h, z]])  # noqa: E731
@@ -224,8 +224,8 @@ def test_show_a_plan_over_a_terrain_in_true_altitudes(tmp_path, capsys):
     from planner.constraints import Constraints
     from planner.maps.mapfile import save_map
     from planner.mission.missionfile import write_plan
-    from planner.pipeline import plan_mission
     from planner.mission.plan_figure import route_amsl
+    from planner.pipeline import plan_mission
 
     from test_terrain import valley_map
 

@@ -6,8 +6,8 @@ import json
 import pytest
 
 from flighttest.cli import main
-from planner.mission.map_fit import map_mismatch
 from planner.maps.mapfile import load_map
+from planner.mission.map_fit import map_mismatch
 from planner.mission.missionfile import read_mission
 
 

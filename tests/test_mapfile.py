@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from planner.geometry.proxy import ProxyError
 from planner.maps.generators import monte_carlo_map, voronoi_map
 from planner.maps.mapfile import dumps_map, load_map, loads_map, save_map
-from planner.geometry.proxy import ProxyError
 
 EXAMPLE = {
     "format": "occlusion-proxy-map", "version": 1, "name": "one-tree",

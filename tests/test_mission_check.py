@@ -16,7 +16,7 @@ from flighttest.recorder import read_recording
 from planner.constraints import Constraints
 from planner.maps.generators import monte_carlo_map
 from planner.mission.missionfile import (MissionError, mission_file_of, read_mission_file, read_wpl, write_plan,
-                                 write_wpl)
+                                         write_wpl)
 from planner.pipeline import ALGORITHMS, plan_mission
 
 from test_flight import square_mission

@@ -10,9 +10,9 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from planner.constraints import Constraints
 from planner.mission.missionbuild import build_mission
 from planner.mission.missionfile import (DO_CHANGE_SPEED, NAV_LAND, NAV_RTL, NAV_TAKEOFF, NAV_WAYPOINT, MissionError,
-                                 check_mission, read_plan, read_wpl, write_plan, write_wpl)
-from planner.plan import ViewpointPlan
+                                         check_mission, read_plan, read_wpl, write_plan, write_wpl)
 from planner.geometry.proxy import GeoOrigin, ProxyMap
+from planner.plan import ViewpointPlan
 
 ORIGIN = GeoOrigin(47.5172, -121.8062, 126.9)
 PROXY = ProxyMap(boundary=np.array([[0, 0], [40, 0], [40, 40], [0, 40]], float), polyhedra=(),
@@ -220,8 +220,8 @@ def test_the_plan_carries_the_area_as_an_inclusion_geofence(tmp_path):
     from shapely.geometry import Point, Polygon
 
     from planner.constraints import Constraints
-    from planner.maps.generators import monte_carlo_map
     from planner.geometry.geodesy import geodetic_to_enu
+    from planner.maps.generators import monte_carlo_map
     from planner.pipeline import plan_mission
 
     proxy = monte_carlo_map(1)

@@ -18,9 +18,9 @@ from flighttest.geofence import (CIRCLE_EXCLUSION, POLYGON_EXCLUSION, POLYGON_IN
 from flighttest.mission_check import check_mission_flyable
 from flighttest.mission_items import mission_items
 from planner.geometry.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.geometry.proxy import GeoOrigin
 from planner.mission.geozones import Zone
 from planner.mission.missionfile import MissionError, read_mission, write_plan
-from planner.geometry.proxy import GeoOrigin
 from test_sim_mavsdk import GUARD_S, HOME, config, vehicle, wait_healthy
 
 
@@ -137,9 +137,9 @@ async def test_the_embedded_autopilot_holds_at_a_no_fly_zone_it_flies_into():
 # ----------------------------------------------------------------------------- no-fly zones in the map
 
 def zoned_map():
+    from planner.geometry.proxy import NoFlyZone
     from planner.maps.generators import monte_carlo_map
     from planner.maps.mapfile import circle_ring
-    from planner.geometry.proxy import NoFlyZone
     proxy = monte_carlo_map(7)
     (x0, y0), (x1, y1) = proxy.boundary.min(axis=0), proxy.boundary.max(axis=0)
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
@@ -149,8 +149,8 @@ def zoned_map():
 
 
 def test_map_no_fly_zones_are_read_written_and_checked(tmp_path):
-    from planner.maps.mapfile import dumps_map, loads_map
     from planner.geometry.proxy import ProxyError
+    from planner.maps.mapfile import dumps_map, loads_map
     proxy = zoned_map()
     back = loads_map(dumps_map(proxy))
     assert [z.name for z in back.no_fly] == ["helipad", "powerline"] and back.no_fly[0].circle == proxy.no_fly[0].circle
@@ -174,8 +174,8 @@ def test_the_planner_keeps_out_of_the_maps_no_fly_zones(algorithm):
 
     from planner.constraints import Constraints
     from planner.geometry.geodesy import geodetic_to_enu
-    from planner.route.nofly import ZONE_MARGIN_M
     from planner.pipeline import plan_mission
+    from planner.route.nofly import ZONE_MARGIN_M
     proxy = zoned_map()
     result = plan_mission(proxy, Constraints(alpha_deg=46, z_min=25, z_max=40), algorithm,
                           options={"time_limit": 60} if algorithm == "optimal" else {})

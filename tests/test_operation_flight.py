@@ -24,9 +24,9 @@ from flighttest.separation import SeparationMonitor, Thresholds
 from flighttest.sim import SimConfig, start_sitl
 from flighttest.telemetry import VehicleState
 from planner.geometry.geodesy import enu_to_geodetic, geodetic_to_enu
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
 from planner.maps.mapfile import dumps_map
 from planner.mission.missionfile import write_plan
-from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyMap
 
 SPEEDUP = 20.0   # two simulators and harnesses share two cores: a speed-up the step deadlines survive on a busy machine
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)

@@ -23,8 +23,8 @@ def _two_vehicle_operation(folder):
     one tree and two targets (one per half); each flight is a real MCAP."""
     import numpy as np
     from logs.targets import Target, dumps_targets
-    from planner.maps.mapfile import dumps_map
     from planner.geometry.proxy import Polyhedron, ProxyMap
+    from planner.maps.mapfile import dumps_map
 
     sq = lambda cx, h, z: np.array([[cx - h, -h, z], [cx + h, -h, z], [cx + h, h, z], [cx - h, h, z]])  # noqa: E731
     proxy = ProxyMap(np.array([[-60, -30], [60, -30], [60, 30], [-60, 30]], float),

@@ -9,14 +9,14 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from flighttest.recorder import read_recording
-from planner.viewpoints.algorithms import NAMES, plan_viewpoints
 from planner.constraints import Constraints
 from planner.coverage.coverage import plan_coverage
+from planner.geometry.proxy import GeoOrigin, PlanError, Polyhedron, ProxyError, ProxyMap
 from planner.maps.generators import monte_carlo_map
 from planner.mission.missionfile import read_plan
-from planner.viewpoints.optimal import plan_optimal
 from planner.pipeline import plan_mission
-from planner.geometry.proxy import GeoOrigin, PlanError, Polyhedron, ProxyError, ProxyMap
+from planner.viewpoints.algorithms import NAMES, plan_viewpoints
+from planner.viewpoints.optimal import plan_optimal
 from planner.viewpoints.vwsga import plan_vwsga
 from scenarios.scenariofile import ScenarioFileError, loads_scenario
 

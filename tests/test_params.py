@@ -19,7 +19,8 @@ from flighttest.param_sync import ATTACHMENT
 from flighttest.recorder import read_recording
 from flighttest.sim import SimConfig, SitlProcess
 from flighttest.sim.params import PX4_TABLES, default_params, px4_source
-from planner.vehicle.paramfile import ParamFileError, ParamValue, checked_request, format_qgc_params, read_param_lines, read_params
+from planner.vehicle.paramfile import (ParamFileError, ParamValue, checked_request, format_qgc_params, read_param_lines,
+                                       read_params)
 from planner.vehicle.vehicle import VEHICLES
 
 HOME = (47.5172, -121.8062, 126.9)

@@ -6,10 +6,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from planner.constraints import Constraints
+from planner.geometry.proxy import ProxyError
 from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map, voronoi_map
 from planner.mission.missionfile import MissionError, read_plan, read_wpl, write_plan, write_wpl
 from planner.pipeline import ALGORITHMS, flight_length, plan_mission
-from planner.geometry.proxy import ProxyError
 from planner.route.route import route_length
 
 C = Constraints(alpha_deg=40.0, z_min=30.0, z_max=40.0, ceiling_agl=math.inf)

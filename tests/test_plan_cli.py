@@ -133,15 +133,15 @@ def test_an_unwritable_figure_or_report_folder_is_bad_input_not_an_internal_erro
 
 
 def test_the_parsers_plain_choices_and_defaults_are_the_owning_modules():
-    """plan_cli spells its choices and defaults out so that `--help` imports no
+    """flighttest.cli.plan spells its choices and defaults out so that `--help` imports no
     planner; each must be what the module that owns it says."""
     from flighttest.cli import plan as plan_cli
-    from planner.viewpoints.algorithms import NAMES
     from planner.coverage.dense_coverage import DEFAULT_SPACING_M
+    from planner.operations.sorties import DEFAULT_RESERVE, SOLVERS as SORTIE_SOLVERS
+    from planner.route.route import SOLVERS
+    from planner.viewpoints.algorithms import NAMES
     from planner.viewpoints.lawnmower import LAWN_OVERLAPS
     from planner.viewpoints.optimal import DEFAULT_TIME_LIMIT_S
-    from planner.route.route import SOLVERS
-    from planner.operations.sorties import DEFAULT_RESERVE, SOLVERS as SORTIE_SOLVERS
 
     assert plan_cli.ALGORITHMS == NAMES and plan_cli.LAWNMOWERS == tuple(LAWN_OVERLAPS)
     assert plan_cli.SOLVERS == SOLVERS and plan_cli.SORTIE_SOLVERS == SORTIE_SOLVERS

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner.viewpoints.algorithms import plan_viewpoints
 from planner.constraints import Constraints
 from planner.coverage.coverage import plan_coverage
+from planner.coverage.visibility import ROBUST, SEED
 from planner.maps.mapfile import load_map
 from planner.mission.missionbuild import LATLON_QUANTUM_DEG, written_points
 from planner.pipeline import plan_mission
-from planner.coverage.visibility import ROBUST, SEED
+from planner.viewpoints.algorithms import plan_viewpoints
 
 MAP = load_map(Path(__file__).parent / "data" / "two_blocks_map.json")
 C = Constraints(alpha_deg=70.0, z_min=14.0, z_max=18.0)

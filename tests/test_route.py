@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from planner.maps.generators import monte_carlo_map
-from planner.viewpoints.lawnmower import plan_lawnmower
 from planner.constraints import Constraints
+from planner.maps.generators import monte_carlo_map
 from planner.route.route import polyline_length, route_length, sequence, travel_yaw_deg
+from planner.viewpoints.lawnmower import plan_lawnmower
 
 START = np.array([0.0, 0.0, 30.0])
 

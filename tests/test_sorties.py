@@ -18,18 +18,18 @@ from flighttest.recorder import read_recording
 from flighttest.sim.config import SimConfig
 from flighttest.sim.offline import fly_mission
 from flighttest.sim.vehicle import MissionItem
-from planner.operations.budget import FlightModel
 from planner.constraints import Constraints
 from planner.maps.generators import CLEAR_LAUNCH_XY, monte_carlo_map
 from planner.mission.missionbuild import mission_from_waypoints
 from planner.mission.missionfile import read_plan
+from planner.operations.budget import FlightModel
 from planner.operations.operation import OperationError, read_operation, write_operation
-from planner.pipeline import plan_mission
-from planner.plan import ViewpointPlan
 from planner.operations.separation import HORIZONTAL_M, POSITION_MARGIN_M, conflicts, track
 from planner.operations.sortie_smt import smt_sorties
-from planner.operations.sorties import (Route, SortieError, Stops, arc_costs, plan_sorties, route_cost, schedule, solve_pyvrp,
-                             viewpoint_stops)
+from planner.pipeline import plan_mission
+from planner.plan import ViewpointPlan
+from planner.operations.sorties import (Route, SortieError, Stops, arc_costs, plan_sorties, route_cost, schedule,
+                                        solve_pyvrp, viewpoint_stops)
 from planner.vehicle.vehicle import VEHICLES
 
 CONSTRAINTS = Constraints(alpha_deg=46, z_min=25, z_max=30)

@@ -14,8 +14,8 @@ from flighttest.gaps import MIN_GAP_S, PERIODS, GapDetector
 from flighttest.recorder import read_recording
 from flighttest.sim import Fault
 from logs.report import format_table, summarize
-from planner.mission.mission import Mission
 from planner.geometry.proxy import GeoOrigin
+from planner.mission.mission import Mission
 
 ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 HOME = (ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.ground_amsl_m)

@@ -12,6 +12,8 @@ from pyproj import CRS
 
 from planner.constraints import Constraints
 from planner.geometry.geodesy import enu_to_geodetic
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
+from planner.geometry.terrain import Terrain, agl_along, follow_terrain, height_at, highest_ground_along
 from planner.maps.lidar.build import proxy_from_canopy, proxy_from_file
 from planner.maps.lidar.chm import canopy_from_raster
 from planner.maps.lidar.errors import LidarError, UnknownGroundError
@@ -23,8 +25,6 @@ from planner.mission.missionbuild import mission_from_waypoints
 from planner.mission.missionfile import MissionError, check_mission
 from planner.pipeline import plan_mission
 from planner.plan import ViewpointPlan
-from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
-from planner.geometry.terrain import Terrain, agl_along, follow_terrain, height_at, highest_ground_along
 
 UTM33 = CRS.from_epsg(32633)
 X0, Y0, SIZE = 500_000.0, 5_200_000.0, 60.0

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from planner.constraints import Constraints
-from planner.maps.generators import monte_carlo_map, voronoi_map
 from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
 from planner.geometry.validation import validate_constraints, validate_map
+from planner.maps.generators import monte_carlo_map, voronoi_map
 
 ORIGIN = GeoOrigin(47.5, -121.8, 126.9)
 SQUARE = np.array([[0, 0], [40, 0], [40, 40], [0, 40]], float)

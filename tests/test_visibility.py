@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from planner.geometry.clearance import point_clearance
 from planner.coverage.coverage import coverage, eq41_targets
+from planner.coverage.visibility import SEED, RobustRule, growth_factor, layout_own, rule_named
+from planner.geometry.clearance import point_clearance
 from planner.geometry.occlusion import line_of_sight
 from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
-from planner.coverage.visibility import SEED, RobustRule, growth_factor, layout_own, rule_named
 
 ORIGIN = GeoOrigin(47.0, 8.0, 400.0)
 TAN_HALF = math.tan(math.radians(60) / 2)

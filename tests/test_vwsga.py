@@ -8,14 +8,15 @@ import shapely
 from shapely.geometry import LineString, Polygon
 
 from planner.viewpoints.altitude import altitudes, uncovered_duties
-from planner.construction.colouring import _copies, is_proper, kooshesh_moret, perimeter, propagate_colours, three_colouring
+from planner.construction.colouring import (_copies, is_proper, kooshesh_moret, perimeter, propagate_colours,
+                                            three_colouring)
 from planner.constraints import Constraints
-from planner.viewpoints.figures import plot_stages
-from planner.maps.generators import monte_carlo_map, voronoi_map
 from planner.construction.graph import BOTTOM, TOP, proxy_graph
-from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
-from planner.viewpoints.steiner import add_steiner_points, checked_d_hat, refine_long_edges, subdivide_proxy
 from planner.construction.triangulation import constrained_delaunay, extend_with_tops
+from planner.geometry.proxy import GeoOrigin, Polyhedron, ProxyError, ProxyMap
+from planner.maps.generators import monte_carlo_map, voronoi_map
+from planner.viewpoints.figures import plot_stages
+from planner.viewpoints.steiner import add_steiner_points, checked_d_hat, refine_long_edges, subdivide_proxy
 from planner.viewpoints.vantage import has_vantage_vertex, hitting_set_greedy, hitting_set_milp, minimum_colour_class
 from planner.viewpoints.vwsga import plan_vwsga, vwsga_stages
 

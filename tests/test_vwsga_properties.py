@@ -5,11 +5,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.construction.colouring import is_proper
 from planner.constraints import Constraints
+from planner.construction.colouring import is_proper
 from planner.coverage.coverage import plan_coverage
-from planner.maps.generators import monte_carlo_map, voronoi_map
 from planner.geometry.proxy import ProxyError
+from planner.maps.generators import monte_carlo_map, voronoi_map
 from planner.viewpoints.vantage import has_vantage_vertex
 from planner.viewpoints.vwsga import plan_vwsga, vwsga_stages
 

@@ -59,10 +59,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .plan import rule_of
     from planner.coverage.coverage_check import check_lines, check_positions
     from planner.maps.mapfile import load_map
     from planner.mission.missionfile import MissionError
-    from .plan import rule_of
 
     proxy = load_map(args.map)
     rule = rule_of(args)

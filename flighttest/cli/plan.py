@@ -12,17 +12,17 @@ from pathlib import Path
 
 from typing import TYPE_CHECKING
 
-from planner.vehicle.camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from planner.constraints import DEFAULT_CLEARANCE_M, FAA_CEILING_AGL_M, Constraints
 from planner.jsontext import JsonTextError, parse_json, read_text_bounded
 from planner.route.nofly import ZONE_MARGIN_M
+from planner.vehicle.camera import CAMERAS, CAPTURE_MODES, Capture, camera_for_fov, trigger_distance_m
 from planner.vehicle.vehicle import VEHICLES
 
 if TYPE_CHECKING:
     from planner.coverage.dense_coverage import DenseCoverage
+    from planner.geometry.proxy import ProxyMap
     from planner.operations.operation import Operation
     from planner.pipeline import PlanResult
-    from planner.geometry.proxy import ProxyMap
 
 # The parser's choices and defaults as plain values, so that building it (`flighttest
 # --help`) imports none of the planners; tests/test_plan_cli.py checks each against the
@@ -171,12 +171,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from planner.geometry.proxy import ProxyError
     from planner.maps.generators import monte_carlo_map, voronoi_map
     from planner.maps.mapfile import load_map, save_map
     from planner.mission.missionfile import MissionError, write_plan, write_wpl
-    from planner.pipeline import check_launch, plan_mission
     from planner.mission.plan_figure import plot_plan
-    from planner.geometry.proxy import ProxyError
+    from planner.pipeline import check_launch, plan_mission
 
     capture_mode, hold = _capture_options(args)
     _sortie_options(args)
@@ -382,8 +382,8 @@ def _home_item(item, where: str) -> tuple:
 def _algorithm_options(args: argparse.Namespace) -> dict:
     """The algorithm-specific options given on the command line (plan_mission refuses
     them, by name, for an algorithm that takes none such)."""
-    from planner.viewpoints.algorithms import algorithm
     from planner.geometry.proxy import ProxyError
+    from planner.viewpoints.algorithms import algorithm
 
     given = {"time_limit": args.time_limit, "altitude_weight": args.altitude_weight, "route_weight": args.route_weight}
     for key, value in given.items():
@@ -463,8 +463,8 @@ def _write_generated(proxy, args: argparse.Namespace) -> None:
     """A generated map beside the plan (unless --save-map wrote it already) and three
     targets on it (planner/maps/target_sites.py)."""
     from planner.maps.mapfile import save_map
-    from planner.mission.missionfile import MissionError
     from planner.maps.target_sites import target_sites
+    from planner.mission.missionfile import MissionError
 
     try:
         _beside(args, "map.json").parent.mkdir(parents=True, exist_ok=True)

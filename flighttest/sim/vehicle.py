@@ -18,13 +18,13 @@ from dataclasses import dataclass
 
 from planner.vehicle.vehiclefile import vehicle_params
 
+from ..obstacles import Collision, Obstacles
 from . import dynamics
 from .config import UPLINK_ONLY, SimConfig, SimConfigError
 from .dynamics import Setpoint, State
 from .energy import Battery, discharge, electrical_power, full_battery
 from .frame import LocalFrame
 from .geofence import Fence, FenceError
-from ..obstacles import Collision, Obstacles
 from .params import Param
 from .wind import WindState, air_velocity, step_wind
 
@@ -47,8 +47,8 @@ def _obstacles(path: str, frame: LocalFrame) -> tuple[Obstacles, tuple[float, fl
     simulator's `frame` (east, north): both are local tangent planes a few hundred
     metres apart at most, so a shift places one in the other. SimConfigError (exit 2) if
     the file is no map."""
-    from planner.maps.mapfile import load_map    # only a simulator given a map needs the planner's reader
     from planner.geometry.proxy import ProxyError
+    from planner.maps.mapfile import load_map    # only a simulator given a map needs the planner's reader
     try:
         proxy = load_map(path)
     except ProxyError as exc:   # its message names the file

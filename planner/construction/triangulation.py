@@ -13,8 +13,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import triangle
 
-from .graph import BOTTOM, TOP, ProxyGraph
 from ..geometry.proxy import ProxyError, ProxyMap
+from .graph import BOTTOM, TOP, ProxyGraph
 
 
 @dataclass(frozen=True, eq=False)

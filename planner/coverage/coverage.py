@@ -15,10 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from ..plan import ViewpointPlan
 from ..geometry.proxy import ProxyMap
+from ..plan import ViewpointPlan
 from .eq41_elements import eq41_targets  # noqa: F401 (re-exported: where callers have always taken it)
-from .visibility import CONE_TOLERANCE_M, SEED, VisibilityRule, element_pairs, elements_seen, layout_own, seed_pairs  # noqa: F401
+from .visibility import (CONE_TOLERANCE_M, SEED, VisibilityRule, element_pairs, elements_seen, layout_own,  # noqa: F401
+                         seed_pairs)
 
 
 @dataclass(frozen=True, eq=False)

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .coverage import coverage
 from ..geometry.proxy import ProxyError, ProxyMap
+from .coverage import coverage
 from .surface_cover import rule_dense
 from .visibility import RobustRule, VisibilityRule, rule_record
 

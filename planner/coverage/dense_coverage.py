@@ -20,11 +20,11 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
-from .coverage import CONE_TOLERANCE_M
 from ..geometry.occlusion import _scene  # the scene of Eq. 4.1's ray caster, built once
+from ..geometry.proxy import ProxyError, ProxyMap
 from ..geometry.ray_kernel import clear, clear_among, west_run, west_span
 from ..plan import ViewpointPlan
-from ..geometry.proxy import ProxyError, ProxyMap
+from .coverage import CONE_TOLERANCE_M
 
 DEFAULT_SPACING_M = 0.5
 OFFSET_M = 0.05        # outward lift of a sample: far beyond the ray caster's 1e-6 m contact tolerance

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import sparse
 
-from .dense_coverage import DEFAULT_SPACING_M, MAX_SAMPLES, DenseCoverage, SurfaceSamples, _surface_area, ground_samples, side_samples
+from .dense_coverage import (DEFAULT_SPACING_M, MAX_SAMPLES, DenseCoverage, SurfaceSamples, _surface_area,
+                             ground_samples, side_samples)
 from ..geometry.occlusion import scene_cache, scene_order
 from ..geometry.proxy import ProxyError, ProxyMap
 from .visibility import EPS, VisibilityRule, _own, rule_pairs, rule_seen

@@ -38,10 +38,10 @@ import numba
 import numpy as np
 from scipy import sparse
 
-from ..geometry.occlusion import _inset_ring, _scene, frustum_triangles, polygon_triangles, polyhedron_triangles, scene_cache, \
-    scene_order
-from ..geometry.rings import strictly_convex
+from ..geometry.occlusion import (_inset_ring, _scene, frustum_triangles, polygon_triangles, polyhedron_triangles,
+                                  scene_cache, scene_order)
 from ..geometry.proxy import Polyhedron, ProxyError, ProxyMap
+from ..geometry.rings import strictly_convex
 from .ray_grid import CELL_M, _bucket, _clear, cone_counts, cone_pairs, own_faces, pairs_clear
 
 CONE_TOLERANCE_M = 1e-6  # Eq. 3.1 puts some vertices exactly on the cone's rim

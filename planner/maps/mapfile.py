@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..jsontext import JsonTextError, parse_json, read_text_bounded
 from ..geometry.proxy import GeoOrigin, NoFlyZone, Polyhedron, ProxyError, ProxyMap
 from ..geometry.terrain import AMSL_RANGE_M, CELL_RANGE_M, MAX_NODES, Terrain, check_terrain, check_terrain_fits
 from ..geometry.validation import MAX_EPSILON_M, validate_map
+from ..jsontext import JsonTextError, parse_json, read_text_bounded
 
 FORMAT = "occlusion-proxy-map"
 VERSION = 1

@@ -12,9 +12,9 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from ..geometry.geodesy import geodetic_to_enu
+from ..geometry.proxy import ProxyMap
 from .mission import Mission
 from .missionbuild import fence_polygon
-from ..geometry.proxy import ProxyMap
 
 MAX_HOME_DISTANCE_M = 10_000.0   # the pre-flight check's own limit between home and any item
 

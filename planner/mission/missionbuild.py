@@ -13,13 +13,13 @@ from shapely.ops import unary_union
 
 from ..constraints import Constraints
 from ..geometry.geodesy import enu_to_geodetic
+from ..geometry.proxy import ProxyMap
+from ..geometry.terrain import ground_amsl
+from ..plan import ViewpointPlan
+from ..route.route import travel_yaw_deg
 from .geozones import Zone
 from .mission import Mission, Waypoint
 from .missionfile import MissionError
-from ..plan import ViewpointPlan
-from ..geometry.proxy import ProxyMap
-from ..route.route import travel_yaw_deg
-from ..geometry.terrain import ground_amsl
 
 ENDS = ("rtl", "land")
 # The geofence stands this far outside the area: a lawnmower's turns and a launch point

@@ -41,13 +41,13 @@ from pathlib import Path
 import numpy as np
 from shapely.geometry import Point, Polygon
 
-from ..vehicle.camera import Capture, camera_from_record, camera_record
 from ..geometry.geodesy import geodetic_to_enu
-from .geozones import Zone
-from ..jsontext import JsonTextError, parse_json, read_text_bounded
-from .mission import Mission, Waypoint
 from ..geometry.proxy import GeoOrigin
 from ..geometry.terrain import Terrain, agl_along, height_at
+from ..jsontext import JsonTextError, parse_json, read_text_bounded
+from ..vehicle.camera import Capture, camera_from_record, camera_record
+from .geozones import Zone
+from .mission import Mission, Waypoint
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF, DO_CHANGE_SPEED = 16, 19, 20, 21, 22, 178
 DO_DIGICAM_CONTROL, DO_MOUNT_CONTROL, DO_SET_CAM_TRIGG_DIST, DO_GIMBAL_MANAGER_PITCHYAW = 203, 205, 206, 1000

@@ -11,10 +11,10 @@ import numpy as np
 
 from ..constraints import Constraints
 from ..geometry.geodesy import geodetic_to_enu
-from .geozones import outline
-from .mission import Mission
 from ..geometry.proxy import GeoOrigin, ProxyMap
 from ..geometry.terrain import height_at
+from .geozones import outline
+from .mission import Mission
 
 MAX_LABELS = 60     # waypoint numbers beyond this many would hide the route: label every k-th
 

@@ -52,12 +52,12 @@ from shapely.geometry import Polygon
 
 from ..geometry.clearance import ClearanceReport, nearest_clear_xy, path_clearance, point_clearance, solids_of
 from ..route.detour import (FENCE_INSET_M, farthest_outside, free_space, inner_fence, lift, obstacles, shortest_path,
-                     without_spikes)
-from .missionbuild import fence_polygon
-from ..route.nofly import ZONE_MARGIN_M, zone_crossed, zone_union
-from .missionfile import MissionError
+                            without_spikes)
 from ..geometry.proxy import ProxyMap
 from ..geometry.validation import polyhedron_label
+from ..route.nofly import ZONE_MARGIN_M, zone_crossed, zone_union
+from .missionbuild import fence_polygon
+from .missionfile import MissionError
 
 MAX_ROUNDS = 8
 _TOL = 1e-6

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..vehicle.energy import AIR_DENSITY, GRAVITY, electrical_power, open_circuit_voltage
 from ..mission.mission import Mission
+from ..vehicle.energy import AIR_DENSITY, GRAVITY, electrical_power, open_circuit_voltage
 from ..vehicle.vehicle import VehicleProfile
 
 TAKEOFF_SPEED_MS = 1.5      # MPC_TKO_SPEED

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .budget import FlightModel
 from ..mission.mission import Mission
+from .budget import FlightModel
 
 HORIZONTAL_M = 10.0
 VERTICAL_M = 5.0

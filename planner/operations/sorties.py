@@ -42,20 +42,20 @@ from typing import Sequence
 
 import numpy as np
 
-from ..viewpoints.algorithms import algorithm as registered
-from .budget import RTL_RETURN_ALT_M, FlightModel
 from ..constraints import Constraints
 from ..geometry.geodesy import enu_to_geodetic
+from ..geometry.proxy import ProxyError, ProxyMap
+from ..geometry.terrain import carried, follow_terrain, ground_amsl
 from ..mission.mission import Mission
 from ..mission.missionbuild import fence_polygon, mission_from_waypoints
 from ..mission.missionfile import MissionError, check_mission
-from .operation import Home, Operation, OperationError, Sortie
-from ..pipeline import PlanResult, check_launch
-from ..geometry.proxy import ProxyError, ProxyMap
 from ..mission.saferoute import FlightPath, make_clear
-from .separation import PAD_LEAD_S, TIMING_FLOOR_S, conflicts, pair, track, window
-from ..geometry.terrain import carried, follow_terrain, ground_amsl
+from ..pipeline import PlanResult, check_launch
 from ..vehicle.vehicle import VEHICLES, VehicleProfile
+from ..viewpoints.algorithms import algorithm as registered
+from .budget import RTL_RETURN_ALT_M, FlightModel
+from .operation import Home, Operation, OperationError, Sortie
+from .separation import PAD_LEAD_S, TIMING_FLOOR_S, conflicts, pair, track, window
 
 SOLVERS = ("pyvrp", "smt")
 DEFAULT_RESERVE = 0.25

@@ -13,8 +13,8 @@ import shapely
 from shapely.geometry import Polygon
 from shapely.ops import unary_union
 
-from ..plan import ViewpointPlan
 from ..geometry.proxy import ProxyMap
+from ..plan import ViewpointPlan
 
 # A viewpoint or detour keeps this far from a zone's edge: the autopilot's cross-track
 # error before the exclusion fence (planner.route.detour.FENCE_INSET_M likewise).

@@ -9,11 +9,11 @@ from functools import partial
 from typing import Callable
 
 from ..constraints import Constraints
+from ..coverage.visibility import SEED, VisibilityRule
+from ..geometry.proxy import ProxyError, ProxyMap
+from ..plan import ViewpointPlan
 from .lawnmower import LAWN_OVERLAPS, plan_lawnmower
 from .optimal import plan_optimal
-from ..plan import ViewpointPlan
-from ..geometry.proxy import ProxyError, ProxyMap
-from ..coverage.visibility import SEED, VisibilityRule
 from .vwsga import plan_vwsga
 
 

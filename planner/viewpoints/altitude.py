@@ -6,8 +6,8 @@ import numpy as np
 
 from ..constraints import Constraints
 from ..construction.graph import BOTTOM, TOP
-from ..geometry.proxy import ProxyMap
 from ..construction.triangulation import Triangulation
+from ..geometry.proxy import ProxyMap
 
 
 def _quad_and_top(proxy: ProxyMap, p: int, i: int) -> tuple[np.ndarray, np.ndarray]:

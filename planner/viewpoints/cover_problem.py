@@ -17,13 +17,13 @@ import scipy.sparse as sp
 import shapely
 from shapely.geometry import Polygon
 
-from ..geometry.clearance import point_clearance
 from ..constraints import Constraints
 from ..coverage.eq41_elements import eq41_targets
 from ..coverage.visibility import SEED, VisibilityRule, element_pairs
-from .cover_reduction import reduce_cover
+from ..geometry.clearance import point_clearance
 from ..geometry.proxy import ProxyMap
 from ..route.route import sequence
+from .cover_reduction import reduce_cover
 from .set_cover import highs_cover
 
 DEFAULT_TIME_LIMIT_S = 10.0    # a plan in seconds: the pycrown stand's MILP finds 162 at 2.9 s, proves it at 43 s

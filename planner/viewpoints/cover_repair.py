@@ -22,14 +22,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..constraints import Constraints
-from .cover_problem import DEFAULT_GRID_M, DEFAULT_LEVELS, CoverProblem, _lattice, _prune, solve_cover
-from ..plan import ViewpointPlan
 from ..geometry.proxy import ProxyMap
-from ..coverage.surface_cover import MAX_PLAN_SAMPLES, PLAN_SPACING_M, sample_matrix, sample_pair_mask, samples_seen, \
-    surface_samples, take
+from ..plan import ViewpointPlan
+from .cover_problem import DEFAULT_GRID_M, DEFAULT_LEVELS, CoverProblem, _lattice, _prune, solve_cover
+from ..coverage.surface_cover import (MAX_PLAN_SAMPLES, PLAN_SPACING_M, sample_matrix, sample_pair_mask, samples_seen,
+                                      surface_samples, take)
 from ..coverage.ray_grid import cone_counts
-from ..coverage.visibility import CONE_TOLERANCE_M, RobustRule, VisibilityRule, _face_normals, element_pairs, elements_seen, \
-    rule_record
+from ..coverage.visibility import (CONE_TOLERANCE_M, RobustRule, VisibilityRule, _face_normals, element_pairs,
+                                   elements_seen, rule_record)
 
 REPAIR_TIME_LIMIT_S = 5.0
 REPAIR_GRIDS_M = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)   # the lattice local candidates snap to: the finest that

@@ -17,8 +17,8 @@ import numpy as np
 from shapely.geometry import LineString, Polygon
 
 from ..constraints import Constraints
-from ..plan import ViewpointPlan
 from ..geometry.proxy import ProxyError, ProxyMap
+from ..plan import ViewpointPlan
 
 LAWN_OVERLAPS = {"lawn30": 0.3, "lawn70": 0.7}
 

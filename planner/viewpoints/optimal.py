@@ -30,12 +30,12 @@ import scipy.sparse as sp
 
 from ..constraints import Constraints
 from .cover_problem import (DEFAULT_GRID_M, DEFAULT_LEVELS, DEFAULT_TIME_LIMIT_S, ROUTE_ROUNDS,  # noqa: F401
-                            CoverProblem, _lattice, _prune, cover_problem, coverable_only,
-                            shorter_route_swaps, solve_cover)
+                            CoverProblem, _lattice, _prune, cover_problem, coverable_only, shorter_route_swaps,
+                            solve_cover)
 from ..coverage.coverage import plan_coverage
 from ..coverage.visibility import SEED, VisibilityRule, element_pairs, rule_record
-from ..plan import ViewpointPlan
 from ..geometry.proxy import PlanError, ProxyError, ProxyMap
+from ..plan import ViewpointPlan
 from .vwsga import plan_vwsga
 
 def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool = False,

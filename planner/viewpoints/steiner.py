@@ -22,8 +22,8 @@ from shapely.geometry import Polygon
 
 from ..constraints import Constraints
 from ..construction.graph import STEINER, ProxyGraph
-from ..geometry.proxy import PlanError, Polyhedron, ProxyError, ProxyMap
 from ..construction.triangulation import Triangulation, constrained_delaunay
+from ..geometry.proxy import PlanError, Polyhedron, ProxyError, ProxyMap
 
 MAX_PIECES = 1000  # per polyhedron side; more means the top is inset by about d_hat or more
 

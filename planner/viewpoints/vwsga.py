@@ -14,14 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .altitude import altitudes, uncovered_duties
-from ..construction.colouring import Colouring, three_colouring
 from ..constraints import Constraints
+from ..construction.colouring import Colouring, three_colouring
 from ..construction.graph import BOUNDARY, BOTTOM, STEINER, TOP, ProxyGraph, proxy_graph
-from ..plan import ViewpointPlan
-from ..geometry.proxy import PlanError, ProxyError, ProxyMap
-from .steiner import add_steiner_points, checked_d_hat, refine_long_edges, subdivide_proxy
 from ..construction.triangulation import Triangulation, constrained_delaunay, extend_with_tops
+from ..geometry.proxy import PlanError, ProxyError, ProxyMap
+from ..plan import ViewpointPlan
+from .altitude import altitudes, uncovered_duties
+from .steiner import add_steiner_points, checked_d_hat, refine_long_edges, subdivide_proxy
 from .vantage import VantageSelection, select_vantage
 
 NAMES = {"vwsga": "VWSGA", "vwsga-capped": "VWSGA-capped", "vwsga+": "VWSGA+"}
