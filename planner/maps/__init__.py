@@ -1,4 +1,2 @@
-"""Where a map comes from: the JSON map file (mapfile), seeded generators, the synthetic
-Meadowbrook forest, ground targets for a generated map, and LiDAR -> proxy (lidar/).
-
-May import geometry and planner's top-level leaves; nothing is imported here."""
+"""Where a map comes from: map files, seeded generators, the Meadowbrook forest, LiDAR (lidar/).
+May import geometry and planner's top-level leaves; importing it imports nothing."""

@@ -1,4 +1,2 @@
-"""One plan flown as several sorties (the seed's Appendix B): what a sortie costs (budget),
-the VRP and SMT splits, planned separation between vehicles, and operation files.
-
-May import every other stage and planner.pipeline; nothing is imported here."""
+"""One plan flown as sorties: what a sortie costs, VRP and SMT splits, separation, operation files.
+May import every other stage and planner.pipeline; importing it imports nothing."""

@@ -1,4 +1,2 @@
-"""The aircraft: vehicle profiles and their TOML files, the energy model, camera models and
-autopilot parameter files.
-
-Imports nothing of the planner; nothing is imported here."""
+"""The aircraft: vehicle profiles and their files, energy model, cameras, autopilot parameter files.
+Imports nothing of the planner; importing it imports nothing."""

@@ -1,6 +1,2 @@
-"""Stage viewpoints: VWSGA, VWSGA-capped and VWSGA+ (altitudes, Steiner points, vantage
-vertices), the lawnmower baselines, `optimal` by set cover and the repairs, the planners
-by name (algorithms) and Fig. 3.3 (figures).
-
-May import geometry, construction, coverage, route and planner's top-level leaves;
-nothing is imported here."""
+"""Stage viewpoints: the VWSGA family, lawnmowers, optimal and repairs, planners by name, Fig. 3.3.
+May import geometry, construction, coverage, route, top-level leaves; importing it imports nothing."""
