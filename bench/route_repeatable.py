@@ -23,8 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner import pipeline  # noqa: E402
 from planner.constraints import Constraints  # noqa: E402
-from planner.generators import forest_map  # noqa: E402
-from planner.route import route_length, sequence  # noqa: E402
+from planner.maps.generators import forest_map  # noqa: E402
+from planner.route.route import route_length, sequence  # noqa: E402
 
 SOLVERS = ("ils", "fast-tsp")
 
