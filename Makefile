@@ -17,10 +17,10 @@ demo: $(STAMP)
 
 # make test: everything but the campaign, over two workers; make test-all: then the campaign.
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 -m "not campaign"
+	$(PY) -m pytest -q -n 2 -m "not campaign" --durations=15
 
 test-all: test
-	$(PY) -m pytest -q -n 2 -m campaign
+	$(PY) -m pytest -q -n 2 -m campaign --durations=15
 
 bench: $(STAMP)
 	for b in bench/*.py; do echo "== $$b"; $(PY) $$b --quick || exit 1; done
