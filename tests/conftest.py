@@ -63,6 +63,14 @@ CAMPAIGN = (
     "test_crosstalk.py::test_two_vehicles_pushing_to_one_port_each_flight_records_only_its_own",
     "test_fuzz.py::test_fuzz_scenario",
     "test_fuzz.py::test_fuzz_fly_options",
+    # Five minutes on 2 cores: the operation scenarios' own flights (fly-operation and the
+    # sortie tests fly operations in make test).
+    "test_scenario_operation.py::test_operation_pycrown_one_vehicle_swaps_batteries_between_sorties",
+    "test_lidar_samples.py::test_flighttest_plan_accepts_the_proxy_map",
+    "test_detour.py::test_flighttest_plan_on_a_concave_area_writes_legs_inside_its_geofence",
+    "test_signals_anytime.py::test_a_signal_while_starting_is_one_line[15-0.2]",
+    "test_signals_anytime.py::test_a_signal_while_starting_is_one_line[15-0.5]",
+    "test_signals_anytime.py::test_a_signal_while_starting_is_one_line[2-0.8]",
 )
 # Kept in make test although the entries above would take them.
 KEPT = (
