@@ -89,3 +89,38 @@ def test_mkdocs_build_strict(tmp_path):
     cli = (site / "cli.html").read_text(encoding="utf-8")
     assert "flighttest plan" in cli and "flighttest fly" in cli
     assert not (ROOT / "docs" / "cli.md").exists(), "docs/cli.md is generated at build time: do not commit a copy"
+
+
+def _recipe(text: str, heading: str) -> list[str]:
+    """The `flighttest` lines of the first code block under `heading`."""
+    block = text.split(heading, 1)[1].split("```\n", 2)[1]
+    return [line.split("   #")[0].split("  #")[0].strip() for line in block.splitlines()
+            if line.startswith("flighttest ")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("page, heading", [("README.md", "## A rehearsal by hand"),
+                                           ("docs/lidar.md", "## A rehearsal on a LiDAR map")])
+def test_a_rehearsal_recipe_plans_one_flight_within_the_battery(page, heading, tmp_path):
+    """Pasted as written, a recipe's map and plan lines run, and the plan lands with the
+    reserve: its `fly` line is one flight, so the plan must not need sorties (a default
+    that changed under a recipe once made its flight end in the battery failsafe)."""
+    from planner.maps.lidar.samples import sample_dir
+
+    lines = [line for line in _recipe((ROOT / page).read_text(encoding="utf-8"), heading)
+             if line.split()[1] in ("proxy", "plan")]
+    assert any(line.split()[1] == "plan" for line in lines), f"{page}: no plan line under {heading!r}"
+    shared = sample_dir()
+    if any("../shared/" in line for line in lines):
+        if shared is None:
+            pytest.skip("the LiDAR samples are not beside the repository")
+        lines = [line.replace("../shared/data/lidar/", f"{shared}/") for line in lines]
+    for line in lines:
+        args = line.split()[1:]
+        done = subprocess.run([sys.executable, "-m", "flighttest.cli", *args], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=900)
+        assert done.returncode == 0, f"{page}: `{line}` exited {done.returncode}:\n{done.stderr[-1500:]}"
+        if args[0] == "plan":
+            predicted = [row for row in done.stdout.splitlines() if row.startswith("predicted flight")]
+            assert predicted and "above the" in predicted[0] and "sorties" not in predicted[0], \
+                f"{page}: `{line}` is not one flight within the battery:\n{done.stdout[-1500:]}"
