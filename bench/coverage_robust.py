@@ -117,7 +117,19 @@ def measure(proxy: ProxyMap, c: Constraints, algorithm: str, rule, draws: int, s
             "eq41_seed": result.coverage.percent, "eq41_rule": v["percent"], "eq41_coverable": v["coverable_percent"],
             "not_coverable": len(v["not_coverable"]), "side": 100 * seen.side_fraction,
             "ground": 100 * seen.ground_fraction, "worst_side": worst_side, "worst_ground": worst_ground,
-            "bound": plan.stats.get("bound"), "objective": plan.stats.get("objective")}
+            "bound": plan.stats.get("bound"), "objective": plan.stats.get("objective"),
+            "robust_bound": plan.stats.get("robust_bound")}
+
+
+def _of_bound(row: dict) -> str:
+    """optimal's viewpoints over its cover's lower bound (and over the robust elements'
+    own bound, where the fragile samples were covered too); blank for the others."""
+    if not row.get("bound"):
+        return ""
+    text = f"{row['viewpoints'] / row['bound']:>7.2f}x of {row['bound']:g}"
+    if row.get("robust_bound"):
+        text += f" ({row['viewpoints'] / row['robust_bound']:.2f}x of the robust elements' {row['robust_bound']:g})"
+    return text
 
 
 def forest_timing(c: Constraints, algorithms=("vwsga+", "optimal")) -> list[dict]:
@@ -164,8 +176,8 @@ def main() -> int:
         return 0
     out = {"constraints": vars(args) | {"json": str(args.json)}, "maps": []}
     print(f"{'family':<11} {'algorithm':<13} {'rule':<7} {'vp':>4} {'+rep':>4} {'route m':>8} {'plan s':>7} "
-          f"{'Eq41 seed':>9} {'Eq41 rule':>9} {'side':>6} {'ground':>6} {'worst side':>10} {'worst gnd':>9}",
-          flush=True)
+          f"{'Eq41 seed':>9} {'Eq41 rule':>9} {'side':>6} {'ground':>6} {'worst side':>10} {'worst gnd':>9} "
+          f"{'vp/bound':>8}", flush=True)
     for family in args.families.split(","):
         proxy = family_map(family, args.seed)
         if proxy is None:
@@ -188,7 +200,7 @@ def main() -> int:
                 print(f"{family:<11} {algorithm:<13} {rule.name:<7} {row['viewpoints']:>4} {row['repair_added']:>4} "
                       f"{row['route_m']:>8.0f} {row['plan_s']:>7.1f} {row['eq41_seed']:>9.2f} {row['eq41_rule']:>9.2f} "
                       f"{row['side']:>6.1f} {row['ground']:>6.1f} {row['worst_side']:>10.1f} "
-                      f"{row['worst_ground']:>9.1f}", flush=True)
+                      f"{row['worst_ground']:>9.1f} {_of_bound(row)}", flush=True)
         out["maps"].append({"family": family, "map": proxy.name, "polyhedra": len(proxy.polyhedra), "band": yard,
                             "plans": rows})
     if args.forest:

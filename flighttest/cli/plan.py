@@ -553,9 +553,12 @@ def _print_table(s: dict) -> None:
               "they saw is in the missed list above); legs round them are the detours")
     if "bound" in vs:
         lp = "" if vs.get("lp_bound") is None else f" (LP {vs['lp_bound']:.2f})"
+        rows = (f"{vs['elements']} faces, vertices and samples once and {vs['fragile_samples']} samples seen only "
+                f"exactly up to 3 times (the robust elements alone: {vs['robust_objective']:g}, bound "
+                f"{vs['robust_bound']:g})") if vs.get("one_cover") else f"{vs['elements']} faces and vertices"
         print(f"set cover: {vs['objective']:g} (cost), lower bound {vs['bound']:g}{lp}, "
-              f"gap {100 * vs['gap']:.1f} %, {vs['candidates_kept']} candidates x {vs['elements']} faces and "
-              f"vertices, solved in {vs['solve_s']:.1f} s (VWSGA+: {vs['vwsga_plus_viewpoints']} viewpoints)")
+              f"gap {100 * vs['gap']:.1f} %, {vs['candidates_kept']} candidates x {rows}, solved in "
+              f"{vs['solve_s']:.1f} s (VWSGA+: {vs['vwsga_plus_viewpoints']} viewpoints)")
     if s["viewpoint_stats"].get("d_hat") is not None:
         print(f"d_hat (Eq. 3.3): {s['viewpoint_stats']['d_hat']:.2f} m")
     written = ", ".join(f"{k} {v}" for k, v in s["files"].items() if v)
@@ -575,10 +578,14 @@ def _print_visibility(v: dict, *, names: int = 5) -> None:
           f"side-face area {v['side_percent']:.2f} %, open ground {v['ground_percent']:.2f} % "
           f"(sampled every {v['dense_spacing_m']:g} m)")
     if v.get("repair_added") or v.get("export_repair_added") or v.get("fragile_added"):
-        print(f"  repair: {v['repair_added']} viewpoints added for what the construction missed under the "
-              f"{rule['name']} rule ({v.get('fragile_added', 0)} of them, or of optimal's, for the samples the band "
-              f"sees only exactly, each from 3 viewpoints), {v['export_repair_added']} for what the written "
-              f"coordinates missed")
+        fragile = v.get("fragile_added", 0)
+        if v.get("repair_added"):   # a construction repaired: the fragile ones are among those it added
+            how = (f"{v['repair_added']} viewpoints added for what the construction missed under the {rule['name']} "
+                   f"rule ({fragile} of them for the samples the band sees only exactly, each from up to 3)")
+        else:                       # optimal: its one cover holds them; these are beyond the robust elements' own
+            how = (f"{fragile} viewpoints beyond the robust elements' own cover, for the samples the band sees "
+                   f"only exactly (each from up to 3)")
+        print(f"  repair: {how}, {v['export_repair_added']} for what the written coordinates missed")
     if blind:
         more = f" (and {len(blind) - names} more)" if len(blind) > names else ""
         print(f"  not coverable from the altitude band under the {rule['name']} rule: {', '.join(blind[:names])}{more}")

@@ -177,12 +177,14 @@ def _greedy(a_csr: sp.csr_matrix, a_csc: sp.csc_matrix, cost: np.ndarray) -> lis
     return chosen
 
 
-def _drop_redundant(a_csc: sp.csc_matrix, cost: np.ndarray, chosen: list[int], count: np.ndarray) -> list[int]:
-    """Remove chosen candidates all of whose elements another chosen one sees (dearest first)."""
+def _drop_redundant(a_csc: sp.csc_matrix, cost: np.ndarray, chosen: list[int], count: np.ndarray,
+                    demand: np.ndarray | None = None) -> list[int]:
+    """Remove chosen candidates all of whose elements the other chosen ones see (as many
+    times as `demand` asks, once by default), dearest first."""
     keep = list(chosen)
     for j in sorted(chosen, key=lambda j: -cost[j]):
         col = a_csc.indices[a_csc.indptr[j]:a_csc.indptr[j + 1]]
-        if count[col].min(initial=2) >= 2:
+        if (count[col] - (1 if demand is None else demand[col])).min(initial=1) >= 1:
             count[col] -= 1
             keep.remove(j)
     return keep
@@ -307,17 +309,58 @@ def _found_cover(h, x: np.ndarray, a_csc: sp.csc_matrix) -> np.ndarray | None:
     return pick if (np.asarray(a_csc[:, pick].sum(axis=1)).ravel() >= 1).all() else None
 
 
-def _lp_bound(a_csc: sp.csc_matrix, cost: np.ndarray, limit: float) -> float | None:
+def _lp_bound(a_csc: sp.csc_matrix, cost: np.ndarray, limit: float, demand: np.ndarray | None = None) -> float | None:
     """A lower bound on the cover's optimum from the LP relaxation's duals (interior
     point, no crossover, loose tolerance). By weak duality with the bounds 0 <= x <= 1
     (which every cover keeps), any row duals y >= 0 give
-    sum(y) - sum_j max(0, (A^T y)_j - c_j) <= c.x for every cover x; None when the LP
-    gives no duals within `limit` seconds."""
-    h, _ = highs_cover(a_csc, cost, integer=False, time_limit=limit, interior_point=True)
+    b.y - sum_j max(0, (A^T y)_j - c_j) <= c.x for every cover x of A x >= b (b = 1
+    unless `demand`); None when the LP gives no duals within `limit` seconds."""
+    h, _ = highs_cover(a_csc, cost, integer=False, time_limit=limit, interior_point=True, demand=demand)
     y = np.maximum(np.asarray(h.getSolution().row_dual, float), 0.0)
     if len(y) != a_csc.shape[0] or not np.isfinite(y).all() or not y.any():
         return None
-    return float(y.sum() - np.maximum(a_csc.T @ y - cost, 0.0).sum())
+    b = np.ones(len(y)) if demand is None else np.asarray(demand, float)
+    return float(b @ y - np.maximum(a_csc.T @ y - cost, 0.0).sum())
+
+
+def solve_multicover(matrix: sp.csc_matrix, cost: np.ndarray, demand: np.ndarray, start: np.ndarray, *,
+                     time_limit: float = DEFAULT_TIME_LIMIT_S) -> CoverSolution:
+    """The fewest (cheapest) columns with matrix x >= demand, from the cover `start`:
+    HiGHS's MILP from it under `time_limit` while, on the other core, the LP relaxation by
+    interior point gives the bound (as solve_cover does on a large cover; a MILP's own
+    dual bound is taken when it gets further). The answer never costs more than `start`
+    less its redundant columns. No dominance reductions: they hold for demand 1 only."""
+    import highspy
+
+    t0 = time.monotonic()
+    a_csc = sp.csc_matrix(matrix, dtype=np.float64)
+    demand = np.asarray(demand, float)
+
+    def trimmed(pick) -> np.ndarray:
+        count = np.asarray(a_csc[:, pick].sum(axis=1)).ravel()
+        return np.array(sorted(_drop_redundant(a_csc, cost, list(pick), count, demand)), np.int64)
+
+    best, method = trimmed(np.asarray(start, np.int64)), "multicover-start"
+    with ThreadPoolExecutor(max_workers=2) as pool:   # HiGHS lets go of the GIL while it solves
+        bounding = pool.submit(_lp_bound, a_csc, cost, time_limit, demand)
+        h, x = highs_cover(a_csc, cost, integer=True, time_limit=time_limit, start=list(best), demand=demand)
+        lp_bound = bounding.result()
+    proven = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+    found = h.getInfo().primal_solution_status == int(highspy.SolutionStatus.kSolutionStatusFeasible)
+    if found and len(x) == a_csc.shape[1]:
+        pick = np.flatnonzero(x > 0.5)
+        if (np.asarray(a_csc[:, pick].sum(axis=1)).ravel() >= demand - 1e-9).all():
+            pick = trimmed(pick)
+            if cost[pick].sum() < cost[best].sum() - 1e-9 or proven:
+                best, method = pick, "multicover-highs" if proven else "multicover-highs-timelimit"
+    info = h.getInfo()
+    dual = info.objective_function_value if proven else info.mip_dual_bound
+    bound = max(v for v in (0.0, lp_bound, dual) if v is not None and math.isfinite(v))
+    objective = float(cost[best].sum())
+    if bool(np.all(cost == cost[0])):  # a count is an integer: so is its bound
+        bound = math.ceil(bound / cost[0] - 1e-6) * cost[0]
+    return CoverSolution(best, objective, float(min(bound, objective)), method, lp_bound, time.monotonic() - t0,
+                         reduced=(a_csc.shape[0], a_csc.shape[1], int(a_csc.nnz)))
 
 
 def shorter_route_swaps(problem: CoverProblem, chosen: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, int]:

@@ -115,6 +115,33 @@ def reduce_cover(matrix: sp.spmatrix, cost: np.ndarray) -> tuple[np.ndarray, np.
     return rows, cols
 
 
+def reduce_multicover(once: sp.spmatrix, more: sp.spmatrix, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) for a cover that sees each row of `once` at least once and each row
+    of `more` (the same candidates as columns) as often as it asks: rows of `once` and
+    the candidates that survive. The rules, kept exact for a demand above 1: a candidate
+    that sees no row of `more` and is dominated on `once` is dropped (its dominator, no
+    dearer, takes its place in any cover and sees all it saw); a row of `once` holding
+    another's candidates is implied. Rows of `more` and the candidates that see them all
+    stay (dropping a dominated one could leave a row asking for three too few)."""
+    a = _sorted(sp.csc_matrix(once, dtype=np.float64))
+    csr = _sorted(a.tocsr())
+    cost = np.asarray(cost, float)
+    sees_more = np.diff(sp.csc_matrix(more).indptr) > 0
+    rows, cols = np.arange(a.shape[0]), np.arange(a.shape[1])
+    for _ in range(MAX_ROUNDS):
+        drop_c = dominated_columns(a.indptr, a.indices, csr.indptr, csr.indices, cost[cols]) & ~sees_more[cols]
+        if drop_c.any():
+            a, cols = _sorted(a[:, ~drop_c]), cols[~drop_c]
+            csr = _sorted(a.tocsr())
+        drop_r = implied_rows(csr.indptr, csr.indices, a.indptr, a.indices)
+        if drop_r.any():
+            csr, rows = _sorted(csr[~drop_r]), rows[~drop_r]
+            a = _sorted(csr.tocsc())
+        if not drop_c.any() and not drop_r.any():
+            break
+    return rows, cols
+
+
 def _sorted(m: sp.spmatrix) -> sp.spmatrix:
     """`m` with its runs' indices sorted, as the kernels' merges need."""
     m.sort_indices()

@@ -251,19 +251,36 @@ def fragile_cover(proxy: ProxyMap, points: np.ndarray, cands: np.ndarray, sample
     None: every candidate for every sample."""
     from ..coverage.coverage_check import seen_rule
 
+    blind, e = fragile_matrix(proxy, cands, samples, tan_half, rule, robust_seen_by, pairs=pairs)
+    have = np.asarray(sample_matrix(proxy, points, take(samples, blind), tan_half, seen_rule(rule)).sum(axis=1)).ravel()
+    added = fragile_pick(e, have, cands, times=times, time_limit=time_limit)
+    return cands[added] if len(added) else np.zeros((0, 3))
+
+
+def fragile_matrix(proxy: ProxyMap, cands: np.ndarray, samples, tan_half: float, rule: VisibilityRule,
+                   robust_seen_by: np.ndarray, *, pairs: tuple | None = None) -> tuple[np.ndarray, sp.csr_matrix]:
+    """(blind, e): the samples no candidate sees under `rule` (indices into `samples`) and
+    which candidates see each of them exactly (csr, blind sample x candidate; a row
+    with entries is a fragile sample). pairs as for fragile_cover."""
+    from ..coverage.coverage_check import seen_rule
+
     exact = seen_rule(rule)
     blind = np.flatnonzero(robust_seen_by == 0)     # only these are cast (the rest need nothing here)
     if pairs is None:
-        e = sample_matrix(proxy, cands, take(samples, blind), tan_half, exact).tocsr()         # samples x candidates
-    else:
-        where = np.full(len(robust_seen_by), -1, np.int64)
-        where[blind] = np.arange(len(blind))
-        s_of, c_of = where[pairs[0]], pairs[1]
-        s_of, c_of = s_of[s_of >= 0], c_of[s_of >= 0]
-        ok = sample_pair_mask(proxy, cands, take(samples, blind), c_of, s_of, tan_half, exact)
-        e = sp.csr_matrix((np.ones(ok.sum(), bool), (s_of[ok], c_of[ok])), shape=(len(blind), len(cands)))
-    samples = take(samples, blind)
-    have = np.asarray(sample_matrix(proxy, points, samples, tan_half, exact).sum(axis=1)).ravel()
+        return blind, sample_matrix(proxy, cands, take(samples, blind), tan_half, exact).tocsr()
+    where = np.full(len(robust_seen_by), -1, np.int64)
+    where[blind] = np.arange(len(blind))
+    s_of, c_of = where[pairs[0]], pairs[1]
+    s_of, c_of = s_of[s_of >= 0], c_of[s_of >= 0]
+    ok = sample_pair_mask(proxy, cands, take(samples, blind), c_of, s_of, tan_half, exact)
+    return blind, sp.csr_matrix((np.ones(ok.sum(), bool), (s_of[ok], c_of[ok])), shape=(len(blind), len(cands)))
+
+
+def fragile_pick(e: sp.csr_matrix, have: np.ndarray, cands: np.ndarray, *, times: int = FRAGILE_TIMES,
+                 time_limit: float = REPAIR_TIME_LIMIT_S) -> np.ndarray:
+    """Candidate indices (columns of `e`) to add so that every fragile row of `e` is seen
+    `times` times, counting the `have` views the plan already gives it: a set cover
+    per round, each round's candidates left out of the next."""
     fragile = np.diff(e.indptr) > 0
     added: list[int] = []
     for _ in range(times):
@@ -285,4 +302,4 @@ def fragile_cover(proxy: ProxyMap, points: np.ndarray, cands: np.ndarray, sample
         small = CoverProblem(cands[used], np.ones(len(used)), sp.csc_matrix(a[:, used].astype(float)),
                              [f"sample {i}" for i in need])
         added += used[solve_cover(small, time_limit=time_limit).chosen].tolist()
-    return cands[np.array(sorted(set(added)), np.int64)] if added else np.zeros((0, 3))
+    return np.array(sorted(set(added)), np.int64)

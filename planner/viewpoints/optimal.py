@@ -31,9 +31,10 @@ import scipy.sparse as sp
 from ..constraints import Constraints
 from .cover_problem import (DEFAULT_GRID_M, DEFAULT_LEVELS, DEFAULT_TIME_LIMIT_S, ROUTE_ROUNDS,  # noqa: F401
                             CoverProblem, _lattice, _prune, cover_problem, coverable_only, shorter_route_swaps,
-                            solve_cover)
+                            solve_cover, solve_multicover)
+from .cover_reduction import reduce_multicover
 from ..coverage.coverage import plan_coverage
-from ..coverage.visibility import SEED, VisibilityRule, element_pairs, rule_record
+from ..coverage.visibility import SEED, VisibilityRule, rule_record
 from ..geometry.proxy import PlanError, ProxyError, ProxyMap
 from ..plan import ViewpointPlan
 from .vwsga import plan_vwsga
@@ -103,17 +104,36 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
             if not made:
                 break
     points = problem.candidates[chosen]
-    fragile = np.zeros((0, 3))
-    if surfaces is not None:   # what the band sees only exactly: twice over (planner.viewpoints.cover_repair)
-        from .cover_repair import fragile_cover
+    one, n_fragile, n_added = None, 0, 0
+    if surfaces is not None:   # what the band sees only exactly: three times over (planner.viewpoints.cover_repair)
+        from .cover_repair import FRAGILE_TIMES, fragile_matrix, fragile_pick
 
+        cands = raw[keep]
         n_eq41 = len(seen_by) - len(surfaces[1].xyz)
-        fragile = fragile_cover(proxy, points, raw[keep], surfaces[1], constraints.tan_half, rule, seen_by[n_eq41:])
-        points = np.concatenate([points, fragile])
+        _, e = fragile_matrix(proxy, cands, surfaces[1], constraints.tan_half, rule, seen_by[n_eq41:])
+        e = e[np.diff(e.indptr) > 0]
+        n_fragile = int(e.shape[0])
         # and Eq. 4.1 as the seed counts it stays whole: what the rule cannot cover, the seed's rule does
-        seed_added = _seed_tier(sub, extra, points, raw[keep], constraints, top_faces, time_limit)
-        fragile = np.concatenate([fragile, seed_added])
-        points = np.concatenate([points, seed_added])
+        seed = _in_columns(cover_problem(sub, extra, cands, constraints, top_faces=top_faces, rule=SEED), len(cands))
+        seed_only = seed[(np.diff(seed.indptr) > 0) & (seen_by[:n_eq41] == 0)]
+        start = problem.source[chosen]
+        have = np.asarray(e[:, start].sum(axis=1)).ravel()
+        start = np.union1d(start, fragile_pick(e, have, cands, time_limit=time_limit))
+        start = np.union1d(start, _cover_missing(seed_only, start, cands, time_limit))
+        if route_weight > 0:   # the swaps kept the count of a single cover: no new solve
+            chosen_n = start
+        else:
+            one = _one_cover(problem, sp.vstack([e, seed_only]).tocsr(),
+                             np.concatenate([np.minimum(FRAGILE_TIMES, np.diff(e.indptr)), np.ones(seed_only.shape[0])]),
+                             cands, start, constraints, altitude_weight, time_limit)
+            chosen_n = one.chosen
+        chosen_n = np.union1d(chosen_n, _cover_missing(seed[np.diff(seed.indptr) > 0], chosen_n, cands, time_limit))
+        n_added = max(0, len(chosen_n) - len(chosen))   # beyond the robust elements' own cover
+        points = cands[chosen_n]
+    robust = sol   # the robust elements' own cover, before the fragile rows
+    if one is not None:   # the plan's figures are the one cover's: robust elements once, fragile samples thrice
+        sol = dataclasses.replace(sol, objective=one.objective, bound=one.bound, lp_bound=one.lp_bound,
+                                  method=one.method, solve_s=sol.solve_s + one.solve_s)
     stats = {
         "candidates": int(len(raw)),
         "candidates_kept": int(problem.matrix.shape[1]),
@@ -137,7 +157,11 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
         "not_coverable": [b for b in blind if "sample" not in b],
         "not_coverable_samples": sum("sample" in b for b in blind),
         "surface_samples": 0 if surfaces is None else int(len(surfaces[1].xyz)),
-        "fragile_added": int(len(fragile)),
+        "fragile_added": int(n_added),
+        "robust_objective": robust.objective,   # the robust elements alone: their cover and its bound
+        "robust_bound": robust.bound,
+        "fragile_samples": n_fragile,   # rows of the one cover seen FRAGILE_TIMES times (each as often as it can be)
+        "one_cover": one is not None,
     }
     plan = ViewpointPlan(algorithm="optimal", points=points, extra_vertices=ref.extra_vertices,
                          method=sol.method, stats=stats, coverage_proxy=sub)
@@ -145,24 +169,45 @@ def plan_optimal(proxy: ProxyMap, constraints: Constraints, *, top_faces: bool =
     return plan
 
 
-def _seed_tier(sub: ProxyMap, extra: np.ndarray, points: np.ndarray, cands: np.ndarray, constraints: Constraints,
-               top_faces: bool, time_limit: float) -> np.ndarray:
-    """(a, 3) candidates to add so that `points` see every Eq. 4.1 element under the
-    seed's rule that some candidate sees (a set cover over the ones they miss)."""
-    have, _, _, _ = element_pairs(sub, points, constraints.tan_half, SEED, extra_vertices=extra[:, :2],
-                                  include_top_faces=top_faces)
-    missed = np.asarray(have.sum(axis=0)).ravel() == 0
-    if not missed.any():
-        return np.zeros((0, 3))
-    problem = cover_problem(sub, extra, cands, constraints, top_faces=top_faces, rule=SEED)
-    rows = np.flatnonzero(missed & (np.diff(problem.matrix.tocsr().indptr) > 0))
-    if not len(rows):
-        return np.zeros((0, 3))
-    a = problem.matrix.tocsr()[rows]
-    used = np.flatnonzero(np.diff(a.tocsc().indptr) > 0)
-    small = CoverProblem(problem.candidates[used], problem.cost[used], sp.csc_matrix(a[:, used]),
-                         [problem.names[i] for i in rows])
-    return small.candidates[solve_cover(small, time_limit=time_limit).chosen]
+def _one_cover(problem: CoverProblem, e: sp.csr_matrix, demand: np.ndarray, cands: np.ndarray, start: np.ndarray,
+               constraints: Constraints, altitude_weight: float, time_limit: float):
+    """The robust rule's one set cover: every element the band sees robustly once (the
+    rows of `problem`) and each row of `e` (over `cands`: the fragile samples, and the
+    Eq. 4.1 elements only the seed's rule sees) `demand` times, solved together
+    (solve_multicover) from `start` (the robust cover and its fragile rounds, indices
+    into `cands`), so its bound is the bound of everything the plan is asked to see;
+    first shrunk by the dominance rules that stay exact for a demand above 1
+    (cover_reduction.reduce_multicover). CoverSolution, `chosen` indexing `cands`."""
+    n = len(cands)
+    robust = _in_columns(problem, n)
+    z = cands[:, 2]
+    cost = 1.0 + altitude_weight * (z - constraints.z_min) / (constraints.z_max - constraints.z_min)
+    rows, cols = reduce_multicover(robust, e, cost)
+    posed = np.union1d(cols, start)
+    matrix = sp.vstack([robust[rows], e.astype(np.float64)]).tocsc()[:, posed]
+    cost = cost[posed]
+    need = np.concatenate([np.ones(len(rows)), np.asarray(demand, float)])
+    sol = solve_multicover(matrix, cost, need, np.searchsorted(posed, start), time_limit=time_limit)
+    return dataclasses.replace(sol, chosen=posed[sol.chosen])
+
+
+def _in_columns(problem: CoverProblem, n: int) -> sp.csr_matrix:
+    """`problem`'s matrix (elements x its kept candidates) over all n candidates it was made from."""
+    a = problem.matrix.tocsr()
+    return sp.csr_matrix((a.data, problem.source[a.indices], a.indptr), shape=(a.shape[0], n))
+
+
+def _cover_missing(a: sp.csr_matrix, have: np.ndarray, cands: np.ndarray, time_limit: float) -> np.ndarray:
+    """Candidate indices (columns of `a`) to add to `have` so that every row of `a` with
+    an entry is seen (a small set cover over the rows `have` misses)."""
+    missed = np.flatnonzero((np.asarray(a[:, have].sum(axis=1)).ravel() == 0) & (np.diff(a.indptr) > 0))
+    if not len(missed):
+        return np.zeros(0, np.int64)
+    rest = a[missed]
+    used = np.flatnonzero(np.diff(rest.tocsc().indptr) > 0)
+    small = CoverProblem(cands[used], np.ones(len(used)), sp.csc_matrix(rest[:, used], dtype=np.float64),
+                         [f"element {i}" for i in missed])
+    return used[solve_cover(small, time_limit=time_limit).chosen]
 
 
 def check_optimal(proxy: ProxyMap, plan: ViewpointPlan, constraints: Constraints, *, top_faces: bool = False,

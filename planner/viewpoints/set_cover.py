@@ -9,8 +9,9 @@ import scipy.sparse as sp
 
 def highs_cover(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_limit: float,
                 start: list[int] | None = None, max_nodes: int | None = None, presolve: bool = True,
-                interior_point: bool = False):
-    """Solve min cost.x s.t. matrix x >= 1, 0 <= x <= 1 (integer or relaxed) with HiGHS
+                interior_point: bool = False, demand: np.ndarray | None = None):
+    """Solve min cost.x s.t. matrix x >= demand (1 a row unless given: a multicover
+    asks some rows to be seen more than once), 0 <= x <= 1 (integer or relaxed) with HiGHS
     under `time_limit` seconds, one thread (reproducible), from the cover `start` when
     given, and within `max_nodes` branch-and-bound nodes when given; (the Highs object
     after the run, x).
@@ -27,7 +28,8 @@ def highs_cover(matrix: sp.csc_matrix, cost: np.ndarray, *, integer: bool, time_
     lp.num_col_, lp.num_row_ = n, m
     lp.col_cost_ = cost
     lp.col_lower_, lp.col_upper_ = np.zeros(n), np.ones(n)
-    lp.row_lower_, lp.row_upper_ = np.ones(m), np.full(m, highspy.kHighsInf)
+    lp.row_lower_ = np.ones(m) if demand is None else np.asarray(demand, float)
+    lp.row_upper_ = np.full(m, highspy.kHighsInf)
     lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
     lp.a_matrix_.start_, lp.a_matrix_.index_, lp.a_matrix_.value_ = matrix.indptr, matrix.indices, matrix.data
     if integer:
