@@ -54,6 +54,25 @@ def test_ctrl_c_inside_a_librarys_except_clause_is_still_ctrl_c(monkeypatch, cap
     assert "internal error" not in err and "interrupted by SIGINT" in err
 
 
+def test_a_signal_while_the_parser_is_built_is_one_line():
+    """CI caught this: SIGINT 0.8 s into `plan`, while the subcommands' parsers were being
+    built (after the start-up's own handlers had been given back), escaped main() as a
+    KeyboardInterrupt traceback. A real SIGINT, sent from inside build_parser."""
+    code = ("import os, signal, sys\n"
+            "import flighttest.cli as cli\n"
+            "built = cli.build_parser\n"
+            "def interrupted():\n"
+            "    os.kill(os.getpid(), signal.SIGINT)\n"
+            "    return built()\n"
+            "cli.build_parser = interrupted\n"
+            "sys.exit(cli.console())\n")
+    done = subprocess.run([sys.executable, "-c", code, "plan", "--generate", "montecarlo:1"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 130, done.stderr
+    assert "Traceback" not in done.stderr and done.stderr.strip() == "flighttest plan: interrupted by SIGINT", \
+        done.stderr
+
+
 def test_a_launch_point_out_of_range_is_bad_input_exit_2(capsys):
     """--launch=1e308,1e308 used to overflow the route solver (exit 3): it is bad input."""
     from flighttest import cli

@@ -60,15 +60,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    given = sys.argv[1:] if argv is None else argv
+    command = next((a for a in given if not a.startswith("-")), "")   # until parsed: Ctrl-C may come first
     try:
+        args = build_parser().parse_args(argv)   # inside: a signal while the parser is built is one line too
+        command = args.command
         with interrupts.raising_on_stop_signals():
             return int(args.func(args) or 0)
     except BaseException as exc:  # noqa: BLE001 — classified below, without importing first
         # Further stop signals are ignored from here: a second Ctrl-C while this prints (or
         # while user_errors imports the packages' error types) gave a raw traceback.
         with interrupts.ignoring_stop_signals():
-            return _ended_by(exc, args.command)
+            return _ended_by(exc, command)
 
 
 def _ended_by(exc: BaseException, command: str) -> int:
