@@ -97,22 +97,7 @@ def reduce_cover(matrix: sp.spmatrix, cost: np.ndarray) -> tuple[np.ndarray, np.
     """(rows, cols): the elements and candidates that survive the dominance rules, as
     indices into `matrix` (elements x candidates, 0/1); matrix[rows][:, cols] has the
     same optimum (and LP value) as `matrix`, and any cover of it covers `matrix`."""
-    a = _sorted(sp.csc_matrix(matrix, dtype=np.float64))
-    csr = _sorted(a.tocsr())
-    cost = np.asarray(cost, float)
-    rows, cols = np.arange(a.shape[0]), np.arange(a.shape[1])
-    for _ in range(MAX_ROUNDS):
-        drop_c = dominated_columns(a.indptr, a.indices, csr.indptr, csr.indices, cost[cols])
-        if drop_c.any():
-            a, cols = _sorted(a[:, ~drop_c]), cols[~drop_c]
-            csr = _sorted(a.tocsr())
-        drop_r = implied_rows(csr.indptr, csr.indices, a.indptr, a.indices)
-        if drop_r.any():
-            csr, rows = _sorted(csr[~drop_r]), rows[~drop_r]
-            a = _sorted(csr.tocsc())
-        if not drop_c.any() and not drop_r.any():
-            break
-    return rows, cols
+    return _reduce(matrix, cost, np.zeros(matrix.shape[1], bool))
 
 
 def reduce_multicover(once: sp.spmatrix, more: sp.spmatrix, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -123,13 +108,17 @@ def reduce_multicover(once: sp.spmatrix, more: sp.spmatrix, cost: np.ndarray) ->
     dearer, takes its place in any cover and sees all it saw); a row of `once` holding
     another's candidates is implied. Rows of `more` and the candidates that see them all
     stay (dropping a dominated one could leave a row asking for three too few)."""
-    a = _sorted(sp.csc_matrix(once, dtype=np.float64))
+    return _reduce(once, cost, np.diff(sp.csc_matrix(more).indptr) > 0)
+
+
+def _reduce(matrix: sp.spmatrix, cost: np.ndarray, kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two rules in turns until nothing changes; the `kept` columns are never dropped."""
+    a = _sorted(sp.csc_matrix(matrix, dtype=np.float64))
     csr = _sorted(a.tocsr())
     cost = np.asarray(cost, float)
-    sees_more = np.diff(sp.csc_matrix(more).indptr) > 0
     rows, cols = np.arange(a.shape[0]), np.arange(a.shape[1])
     for _ in range(MAX_ROUNDS):
-        drop_c = dominated_columns(a.indptr, a.indices, csr.indptr, csr.indices, cost[cols]) & ~sees_more[cols]
+        drop_c = dominated_columns(a.indptr, a.indices, csr.indptr, csr.indices, cost[cols]) & ~kept[cols]
         if drop_c.any():
             a, cols = _sorted(a[:, ~drop_c]), cols[~drop_c]
             csr = _sorted(a.tocsr())
