@@ -103,14 +103,14 @@ def add_live_option(parser: argparse.ArgumentParser) -> None:
                              "are counted in the summary")
 
 
-def open_live_feed(args: argparse.Namespace, console, name: str = "flight"):
+def open_live_feed(args: argparse.Namespace, console):
     """--live's feed (bad input: exit 2 before anything flies), said where to watch."""
     if args.live is None:
         return None
     from .live import LiveError, open_live
 
     try:
-        feed, where = open_live(args.live, name=name)
+        feed, where = open_live(args.live)
     except LiveError as exc:
         raise FlyInputError(str(exc)) from None
     console.print(f"live: {feed.name} at {where}", highlight=False)
@@ -439,7 +439,7 @@ def run_fly(args: argparse.Namespace) -> int:
     metadata = {"backend": backend_name(args.sitl),
                 "vehicle_profile": args.vehicle if args.sitl == "embedded" else ""}
 
-    feed = open_live_feed(args, console, mission.name)
+    feed = open_live_feed(args, console)
     tap = feed.tap() if feed else None
 
     async def fly():
@@ -589,7 +589,7 @@ def run_fly_operation(args: argparse.Namespace) -> int:
     out_dir = _operation_dir(args.out)
     console = Console(stderr=True)
     backend = backends[0] if len(backends) == 1 else backends
-    feed = open_live_feed(args, console, "operation")
+    feed = open_live_feed(args, console)
     try:
         with OperationDisplay(console) as display:
             result = interrupts.run(fly_operation(
@@ -605,6 +605,8 @@ def run_fly_operation(args: argparse.Namespace) -> int:
         if feed is not None:
             feed.close()
     Console().print(operation_table(result))
+    if feed is not None:   # one stream of every vehicle: its counts together
+        Console().print(f"live: {feed.snapshot().describe()}", highlight=False, markup=False, soft_wrap=True)
     written = [p for f in result.flights if f.mcap_path for p in (f.mcap_path, simulator_log(f.mcap_path))]
     Console().print("files written:\n" + "\n".join(f"  {p}" for p in [*written, result.summary_path] if p.exists()),
                     highlight=False, markup=False, soft_wrap=True)   # paths whole, to copy

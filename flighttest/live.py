@@ -2,25 +2,34 @@
 also offered to a live sink, which may be slow, stalled or gone without costing the
 recording anything.
 
-A sink is a `publish(topic, schema, log_ns, data)` function run on a thread of its own
+A sink is a publisher, `publish(topic, schema, log_ns, data)`, run on a thread of its own
 behind a bounded queue (`LiveFeed`): the recorder's `offer` never blocks; when the queue
-is full the message is dropped for the viewer only and counted. Sinks:
+is full the message is dropped for the viewer only and counted. A publisher may also have
+`begin(prefix, records)`, called on that thread before a flight's first message with the
+flight's attachments and metadata records so far (its mission, map, targets, camera:
+what a viewer draws before anything flies), and `beyond()`, what it can say about what
+happens to the messages after the feed (for the summary). Sinks:
 
 - `foxglove`: the Foxglove SDK's WebSocket server (ws://127.0.0.1:8765 by default),
   every recorded topic as a channel with the MCAP's own JSON schema, the 3D scene included;
-- `rerun`: a Rerun viewer (spawned, or at a gRPC URL), fed the flight's track, attitude
-  and battery as `review` names them (logs.review's entity paths).
+  a client that subscribes late still gets the scene, the mission and the vehicle's state;
+- `rerun`: a Rerun viewer (spawned, or at a gRPC URL) fed what `review` draws, under its
+  entity names (logs/live_review.py: it draws with logs.review, a package this one does
+  not import, so the console-script layer adds it to SINKS).
 """
 from __future__ import annotations
 
 import json
+import logging
 import queue
+import re
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 QUEUE_MESSAGES = 4096          # about 10 s of a flight's messages at 40x
 FOXGLOVE_DEFAULT = ("127.0.0.1", 8765)
+FOXGLOVE_BACKLOG = 1024        # the SDK's own default, said in the summary
 LIVE_KINDS = ("foxglove", "rerun")
 
 
@@ -32,28 +41,40 @@ Publish = Callable[[str, dict, int, bytes], None]   # (topic, schema, log_ns, JS
 
 
 class LiveSink(Protocol):
+    """What a Recorder is given as `live`."""
+
     def offer(self, topic: str, schema: dict, log_ns: int, data: bytes) -> None: ...
+    def attach(self, name: str, data: bytes) -> None: ...
+    def metadata(self, name: str, record: dict[str, str]) -> None: ...
     def snapshot(self) -> "LiveStats": ...
 
 
 @dataclass(frozen=True)
 class LiveStats:
+    """One flight's (or a whole feed's) counts. `offered` and `dropped` are exact: the
+    messages the recorder offered and those the feed's queue had no room for. `beyond`
+    is the sink's own word on what happens after the feed, where it cannot count."""
+
     sink: str
     offered: int
     dropped: int
     error: str = ""
+    beyond: str = ""
 
     def describe(self) -> str:
-        text = f"{self.sink}: {self.offered - self.dropped} of {self.offered} messages live, {self.dropped} dropped"
+        text = (f"{self.sink}: {self.offered - self.dropped} of {self.offered} messages passed on, "
+                f"{self.dropped} dropped in the feed")
+        text += f"; {self.beyond}" if self.beyond else ""
         return text + (f" ({self.error})" if self.error else "")
 
     def record(self) -> dict[str, str]:
         """The recording's `live` metadata record."""
-        return {"sink": self.sink, "offered": str(self.offered), "dropped": str(self.dropped), "error": self.error}
+        return {"sink": self.sink, "offered": str(self.offered), "dropped": str(self.dropped), "error": self.error,
+                "beyond": self.beyond}
 
 
 class LiveFeed:
-    """A bounded queue in front of `publish`, drained by a daemon thread; `tap(prefix)`
+    """A bounded queue in front of a publisher, drained by a daemon thread; `tap(prefix)`
     is one flight's way in (its own counts, its topics under `prefix` for a stream of
     several vehicles). A publish that raises stops the feed (the error is kept for the
     summary); the recording goes on."""
@@ -61,15 +82,20 @@ class LiveFeed:
     def __init__(self, name: str, publish: Publish, *, capacity: int = QUEUE_MESSAGES, on_close=None):
         self.name = name
         self._publish = publish
+        self._begin = getattr(publish, "begin", None)
         self._on_close = on_close
         self._queue: queue.Queue = queue.Queue(maxsize=capacity)
         self.error = ""
         self.failed_after_queue = 0   # taken from the queue but not delivered (the viewer broke)
+        self.taps: list[LiveTap] = []
+        self._begun: set[int] = set()
         self._thread = threading.Thread(target=self._drain, name=f"live-{name}", daemon=True)
         self._thread.start()
 
     def tap(self, prefix: str = "") -> "LiveTap":
-        return LiveTap(self, prefix)
+        tap = LiveTap(self, prefix)
+        self.taps.append(tap)
+        return tap
 
     def put(self, item) -> bool:
         if self.error:
@@ -85,11 +111,26 @@ class LiveFeed:
             item = self._queue.get()
             if item is None:
                 return
+            tap, topic, schema, log_ns, data = item
             try:
-                self._publish(*item)
+                if self._begin is not None and id(tap) not in self._begun:
+                    self._begun.add(id(tap))
+                    # The records come before the flight's first message (flighttest.flight
+                    # attaches them first), and are never dropped: they wait on the tap.
+                    self._begin(tap.prefix, dict(tap.records))
+                self._publish(tap.prefix + topic, schema, log_ns, data)
             except Exception as exc:   # a broken viewer must not take the flight down
                 self.error = self.error or f"{type(exc).__name__}: {exc}"
                 self.failed_after_queue += 1
+
+    def beyond(self) -> str:
+        beyond = getattr(self._publish, "beyond", None)
+        return beyond() if beyond is not None else ""
+
+    def snapshot(self) -> LiveStats:
+        """Every flight's counts together (fly-operation and run: one stream)."""
+        return LiveStats(self.name, sum(t.offered for t in self.taps), sum(t.dropped for t in self.taps),
+                         self.error, self.beyond())
 
     def close(self, timeout_s: float = 2.0) -> None:
         """Stop the feed once what is queued went out (at most `timeout_s`)."""
@@ -103,19 +144,28 @@ class LiveFeed:
 
 
 class LiveTap:
-    """One flight's messages into a LiveFeed (what a Recorder is given as `live`)."""
+    """One flight's messages into a LiveFeed (what a Recorder is given as `live`), and its
+    attachments and metadata records, kept here for the publisher's `begin` (a handful of
+    small files per flight: no queue slot, so none is lost to a full queue)."""
 
     def __init__(self, feed: LiveFeed, prefix: str = ""):
         self.feed, self.prefix = feed, prefix
         self.offered = self.dropped = 0
+        self.records: dict[str, bytes | dict[str, str]] = {}
 
     def offer(self, topic: str, schema: dict, log_ns: int, data: bytes) -> None:
         self.offered += 1
-        if not self.feed.put((self.prefix + topic, schema, log_ns, data)):
+        if not self.feed.put((self, topic, schema, log_ns, data)):
             self.dropped += 1
 
+    def attach(self, name: str, data: bytes) -> None:
+        self.records[name] = data
+
+    def metadata(self, name: str, record: dict[str, str]) -> None:
+        self.records.setdefault(name, dict(record))   # the first: the `live` record at the close says nothing new
+
     def snapshot(self) -> LiveStats:
-        return LiveStats(self.feed.name, self.offered, self.dropped, self.feed.error)
+        return LiveStats(self.feed.name, self.offered, self.dropped, self.feed.error, self.feed.beyond())
 
 
 def parse_live(text: str) -> tuple[str, str]:
@@ -137,21 +187,95 @@ def _foxglove_address(address: str) -> tuple[str, int]:
     return host, int(port)
 
 
+# Written once at the start (flighttest.foxglove.FoxgloveView.statics) or only when they
+# change: a client that subscribes later would never see them, so the last of each is
+# sent again to it. /tf's last is kept per child frame (the map -> home transform is
+# written once, home -> base_link at every fix).
+LATCHED = ("/map/scene", "/mission/geojson", "/tf", "/vehicle/flight_mode", "/vehicle/state", "/mission/progress")
+_OUTBOX_FULL = re.compile(r"outbox for client (\S+) full")
+
+
+class _ServerLog(logging.Handler):
+    """The Foxglove server's own log lines, kept from stderr; the one that says it dropped
+    messages for a client ("outbox for client ADDR full") names that client. The SDK logs
+    it at most once every 30 s (one throttle for all clients): the first always."""
+
+    def __init__(self):
+        super().__init__(logging.INFO)
+        self.behind: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        found = _OUTBOX_FULL.search(record.getMessage())
+        if found and found.group(1) not in self.behind:
+            self.behind.append(found.group(1))
+
+
+_server_log: _ServerLog | None = None
+
+
+def _listen_to_the_server_log() -> _ServerLog:
+    """Once per process: the SDK takes its log level the first time only."""
+    global _server_log
+    if _server_log is not None:
+        return _server_log
+    handler = _server_log = _ServerLog()
+    sdk = logging.getLogger("foxglove")
+    sdk.addHandler(handler)
+    sdk.setLevel(logging.INFO)
+    sdk.propagate = False   # its INFO lines (clients coming and going) would tear the progress display
+    import foxglove
+
+    # set_log_level calls logging.basicConfig, which on an unconfigured root would send
+    # every library's INFO lines to stderr; with a handler there for the call it does nothing.
+    root, guard = logging.getLogger(), logging.NullHandler()
+    root.addHandler(guard)
+    try:
+        foxglove.set_log_level(logging.INFO)   # the SDK forwards its log to Python's from now on
+    finally:
+        root.removeHandler(guard)
+    return handler
+
+
+@dataclass
+class _Latched:
+    """The last message of each LATCHED topic (and /tf child frame), and the channel to
+    send it on again."""
+
+    channel: object
+    last: dict[str, tuple[bytes, int]] = field(default_factory=dict)
+
+
 class FoxglovePublisher:
     """The Foxglove SDK's WebSocket server and one channel per topic, made when the
-    topic's first message comes (the MCAP's schema, JSON encoding)."""
+    topic's first message comes (the MCAP's schema, JSON encoding).
+
+    The server is its own ServerListener: when a client subscribes to a LATCHED topic,
+    the topic's last message goes out again. The SDK's Python Client carries no sink id,
+    so it goes to every subscriber of that channel; each of these is a state (the scene
+    replaces its entities by id), so a second copy changes nothing.
+
+    The server keeps a bounded backlog per client (FOXGLOVE_BACKLOG messages) and drops
+    its oldest when a client falls behind; it counts none of that and exposes no count.
+    What can be known is said in `beyond()`: how many clients subscribed, and the
+    clients the server's log said it dropped for."""
 
     def __init__(self, address: str = ""):
         import foxglove   # only for --live foxglove
 
         self._foxglove = foxglove
+        self._log = _listen_to_the_server_log()
+        self._behind_from = len(self._log.behind)   # another server's clients, earlier in this process
         host, port = _foxglove_address(address) if address else FOXGLOVE_DEFAULT
+        self._lock = threading.Lock()   # on_subscribe runs on the server's thread, __call__ on the feed's
+        self._channels: dict[str, object] = {}
+        self._latched: dict[str, _Latched] = {}
+        self._clients: set[int] = set()
         try:
-            self.server = foxglove.start_server(name="flighttest", host=host, port=port)
+            self.server = foxglove.start_server(name="flighttest", host=host, port=port, server_listener=self,
+                                                message_backlog_size=FOXGLOVE_BACKLOG)
         except Exception as exc:   # the port is taken, the host is not ours
             raise LiveError(f"--live foxglove: cannot serve on ws://{host}:{port}: {exc}") from None
         self.url = f"ws://{host}:{self.server.port}"
-        self._channels: dict[str, object] = {}
 
     def __call__(self, topic: str, schema: dict, log_ns: int, data: bytes) -> None:
         channel = self._channels.get(topic)
@@ -161,72 +285,47 @@ class FoxglovePublisher:
                                  schema=fg.Schema(name=schema.get("title", topic), encoding="jsonschema",
                                                   data=json.dumps(schema).encode()))
             self._channels[topic] = channel
+        if topic.endswith(LATCHED):
+            key = json.loads(data).get("child_frame_id", "") if topic.endswith("/tf") else ""
+            with self._lock:   # kept before it is sent: a client subscribing in between gets it twice, never not
+                self._latched.setdefault(topic, _Latched(channel)).last[key] = (data, log_ns)
         channel.log(data, log_time=log_ns)
+
+    # foxglove.websocket.ServerListener
+    def on_subscribe(self, client, channel) -> None:
+        with self._lock:
+            self._clients.add(client.id)
+            latched = self._latched.get(channel.topic)
+            again = list(latched.last.values()) if latched is not None else []
+        for data, log_ns in again:
+            latched.channel.log(data, log_time=log_ns)   # the server subscribed the client before calling us
+
+    def on_unsubscribe(self, client, channel) -> None:
+        pass   # the server calls it (and logs an error where it is missing); a client's count stays
+
+    def beyond(self) -> str:
+        clients = len(self._clients)
+        if not clients:
+            return "no client subscribed"
+        behind = self._log.behind[self._behind_from:]
+        said = (f"it reported a full one for {', '.join(behind)}" if behind else "it reported none full")
+        return (f"{clients} client{'s' if clients > 1 else ''}; the server does not count what it drops from a "
+                f"client's {FOXGLOVE_BACKLOG}-message backlog, {said}")
 
     def stop(self) -> None:
         self.server.stop()
 
 
-class RerunPublisher:
-    """A Rerun viewer fed as the flight flies, with `review`'s entity names: the vehicle
-    and its track on the map view (geo/NAME/...) and in the local frame about the first
-    fix (world/NAME/...), and altitude and battery series (series/QUANTITY/NAME), on the
-    vehicle_time timeline."""
-
-    TRACK_EVERY = 10   # the growing track is re-sent every this many fixes
-
-    def __init__(self, address: str = "", name: str = "flight"):
-        import rerun as rr   # only for --live rerun
-
-        self._rr = rr
-        self.name = name
-        self.rec = rr.RecordingStream("flighttest", recording_id=None)
-        try:
-            if address:
-                self.rec.connect_grpc(address)
-            else:
-                self.rec.spawn()
-        except Exception as exc:   # no viewer to start, a URL nobody serves
-            raise LiveError(f"--live rerun{'=' + address if address else ''}: {exc}") from None
-        self.url = address or "a spawned viewer"
-        self._origin = None
-        self._track: dict[str, list] = {}
-
-    def __call__(self, topic: str, schema: dict, log_ns: int, data: bytes) -> None:
-        rr, rec = self._rr, self.rec
-        channel = next((c for c in ("/vehicle/global_position", "/vehicle/battery") if topic.endswith(c)), None)
-        if channel is None:
-            return
-        name = topic[:-len(channel)].strip("/").replace("/", "_") or self.name   # a vehicle's prefix
-        body = json.loads(data)
-        rec.set_time("vehicle_time", duration=float(body["t"]))
-        if channel == "/vehicle/battery":
-            if body.get("remaining_pct") is not None:
-                rec.log(f"series/battery/{name}", rr.Scalars(float(body["remaining_pct"])))
-            return
-        lat, lon, amsl = body.get("lat_deg"), body.get("lon_deg"), body.get("alt_amsl_m")
-        if lat is None or lon is None or amsl is None:
-            return
-        from planner.geometry.geodesy import point_to_enu
-        from planner.geometry.proxy import GeoOrigin
-
-        if self._origin is None:
-            self._origin = GeoOrigin(lat, lon, amsl - (body.get("alt_rel_m") or 0.0))
-        xyz = [float(v) for v in point_to_enu(self._origin, lat, lon, amsl)]
-        rec.log(f"geo/{name}/vehicle", rr.GeoPoints(lat_lon=[[lat, lon]], radii=rr.Radius.ui_points(6.0)))
-        rec.log(f"world/{name}/vehicle", rr.Points3D([xyz], radii=[0.6]))
-        rec.log(f"series/altitude/{name}", rr.Scalars(float(amsl)))
-        track = self._track.setdefault(name, [])
-        track.append(xyz)
-        if len(track) % self.TRACK_EVERY == 1:
-            rec.log(f"world/{name}/flown", rr.LineStrips3D([track], radii=[0.1]))
-
-    def stop(self) -> None:
-        self.rec.flush()
+# kind -> (address) -> a publisher with .url and .stop(). `rerun` is added by the
+# console-script layer (flighttest.cli): it draws with logs.review.
+SINKS: dict[str, Callable[[str], object]] = {"foxglove": FoxglovePublisher}
 
 
-def open_live(spec: str, *, name: str = "flight") -> tuple[LiveFeed, str]:
+def open_live(spec: str) -> tuple[LiveFeed, str]:
     """The feed for a --live value, and where to watch it."""
     kind, address = parse_live(spec)
-    publisher = FoxglovePublisher(address) if kind == "foxglove" else RerunPublisher(address, name)
+    make = SINKS.get(kind)
+    if make is None:
+        raise LiveError(f"--live {kind}: not available here (the flighttest console script provides it)")
+    publisher = make(address)
     return LiveFeed(kind, publisher, on_close=publisher.stop), publisher.url

@@ -44,7 +44,8 @@ class Recorder:
 
     Use as a context manager; `close(outcome=...)` writes the `outcome` record. `view`
     derives the Foxglove viewer channels (schemas.VIEWER_TOPICS) from the samples; `live`
-    (flighttest.live) is offered every message as written, never waited for."""
+    (flighttest.live) is offered every message as written, never waited for, and
+    given the attachments and metadata records."""
 
     def __init__(self, path: Path, *, flush_interval_s: float = 1.0, view: FoxgloveView | None = None,
                  live=None):
@@ -130,6 +131,8 @@ class Recorder:
         self._last_flush = time.monotonic()
 
     def attach(self, name: str, data: bytes, media_type: str = "application/json") -> None:
+        if self._live is not None:   # the viewer draws the mission and the map from these
+            self._live.attach(name, data)
         if self.failure:
             return
         now = time.time_ns()
@@ -140,6 +143,8 @@ class Recorder:
             self._fail(exc)
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
+        if self._live is not None:
+            self._live.metadata(name, {k: str(v) for k, v in data.items()})
         if self.failure:
             return
         try:

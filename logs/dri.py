@@ -254,6 +254,12 @@ def _target_xy(target: Target, origin: GeoOrigin, in_map_frame: bool) -> tuple[f
     return float(e[0, 0]), float(e[0, 1])
 
 
+def target_centre(target: Target, origin: GeoOrigin, in_map_frame: bool) -> np.ndarray:
+    """Where DRI places the target: its top face's centre in the analysis frame."""
+    x, y = _target_xy(target, origin, in_map_frame)
+    return np.array([x, y, target.height_m])
+
+
 def dri_table(log: FlightLog, targets: Sequence[Target], camera: Camera,
               proxy: ProxyMap | None, *, thresholds: DriThresholds | None = None,
               grid: int = 5, views: CameraViews | None = None) -> list[TargetResult]:
@@ -272,9 +278,8 @@ def dri_table(log: FlightLog, targets: Sequence[Target], camera: Camera,
     occluders = proxy is not None and len(proxy.polyhedra) > 0
     results = []
     for target in targets:
-        xy = _target_xy(target, origin, proxy is not None)
-        pts = target_points(target, xy, grid)
-        centre = np.array([xy[0], xy[1], target.height_m])
+        centre = target_centre(target, origin, proxy is not None)
+        pts = target_points(target, tuple(centre[:2]), grid)
         ranges = np.linalg.norm(pos - centre, axis=1)
         where = tuple(float(c) for c in centre)
         # Only the poses whose view cone can hold a point of the target are projected:

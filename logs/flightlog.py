@@ -383,9 +383,16 @@ def read_flight(path: str | Path) -> FlightLog:
         for needed in ("/vehicle/global_position", "/vehicle/battery", "/vehicle/state"):
             if needed not in by_topic or not len(by_topic[needed]):
                 warnings.append(f"channel {needed} is missing or empty")
-    attachments = scan.attachments
-    camera = _camera(scan.metadata.get("flight", {}), warnings) or plan_camera(attachments.get("mission.plan"),
-                                                                                warnings)
+    return flight_log(path, by_topic, scan.metadata, scan.attachments, warnings, scan.complete)
+
+
+def flight_log(path: Path, channels: dict[str, Channel], metadata: dict[str, dict[str, str]],
+               attachments: dict[str, bytes], warnings: list[str] | None = None,
+               complete: bool = True) -> FlightLog:
+    """A FlightLog of these channels and records, its camera, map and targets read from
+    the records (also what a live viewer has of a flight under way: logs.live_review)."""
+    warnings = [] if warnings is None else warnings
+    camera = _camera(metadata.get("flight", {}), warnings) or plan_camera(attachments.get("mission.plan"), warnings)
     proxy = (_proxy(attachments["map.json"], f"{path.name}:map.json", warnings)
              if "map.json" in attachments else None)
     targets: tuple[Target, ...] = ()
@@ -394,5 +401,11 @@ def read_flight(path: str | Path) -> FlightLog:
             targets = loads_targets(attachments["targets.json"], f"{path.name}:targets.json")
         except LogError as exc:
             warnings.append(str(exc))
-    return FlightLog(path, by_topic, scan.metadata, attachments, warnings, scan.complete, proxy,
-                     targets, camera)
+    return FlightLog(path, channels, metadata, attachments, warnings, complete, proxy, targets, camera)
+
+
+def channel_of(topic: str, raw: list[tuple[int, bytes]], zero_ns: int = 0) -> Channel | None:
+    """Messages as (log time ns, JSON data) decoded into a Channel as a recording's are;
+    None when none of them is usable."""
+    decoded = _decode_payloads(topic, raw, [], zero_ns)
+    return Channel(topic, TOPICS.get(topic, {}).get("title", ""), *decoded) if decoded is not None else None

@@ -56,7 +56,7 @@ PALETTE = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140,
 ZONE_RGB = {"fence": (220, 30, 30), "nofly": (150, 0, 60)}
 
 
-def _entity(label: str) -> str:
+def entity_name(label: str) -> str:
     """An entity-path-safe name: 'vwsga+' -> 'vwsga_plus'."""
     return re.sub(r"[^A-Za-z0-9_-]+", "_", label.replace("+", "_plus")).strip("_") or "flight"
 
@@ -85,7 +85,7 @@ def same_map(a: ProxyMap, b: ProxyMap) -> bool:
                     for p, q in zip(a.polyhedra, b.polyhedra)))
 
 
-def _map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map", geo: str = "geo/map") -> None:
+def log_map(rec: rr.RecordingStream, proxy: ProxyMap, entity: str = "world/map", geo: str = "geo/map") -> None:
     """The boundary and polyhedra in 3D (standing on the map's terrain, which is drawn
     too, where it has one: the flown paths are in true altitudes), and their outlines
     on the map view too, so the map view shows the area even offline (where no map
@@ -132,20 +132,32 @@ def _series(rec: rr.RecordingStream, entity: str, t: np.ndarray, t0: float, valu
                      columns=rr.Scalars.columns(scalars=values[ok]))
 
 
+def log_route(rec: rr.RecordingStream, name: str, planned: np.ndarray, zones, colour) -> None:
+    """A flight's planned path ((k, 3) in the frame) and the geofence and no-fly zones it
+    was given (logs.planned.planned_zones), in 3D and on the map view."""
+    if len(planned):
+        rec.log(f"world/{name}/planned", rr.LineStrips3D([planned], colors=[colour], radii=[0.15]), static=True)
+    for i, (zone, ring) in enumerate(zones):
+        kind = "fence" if zone.inclusion else "nofly"
+        flat = np.column_stack([ring, np.zeros(len(ring))])
+        rec.log(f"world/{name}/{kind}/{i}", rr.LineStrips3D([flat], colors=[ZONE_RGB[kind]], radii=[0.25],
+                                                            labels=[zone.describe()]), static=True)
+        rec.log(f"geo/{name}/{kind}/{i}", rr.GeoLineStrings(lat_lon=[outline_lat_lon(zone)], colors=[ZONE_RGB[kind]],
+                                                            radii=rr.Radius.ui_points(2.5)), static=True)
+
+
+def log_series_lines(rec: rr.RecordingStream, name: str, colour, title: str) -> None:
+    """The flight's own colour and name in every plot (the legend names it)."""
+    for quantity in QUANTITIES:
+        rec.log(f"series/{quantity}/{name}", rr.SeriesLines(colors=[colour], names=[title]), static=True)
+
+
 def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index: int, title: str) -> None:
     sr = s.series
     t, pos = sr.t, sr.xyz
     t0 = sr.takeoff_s if sr.takeoff_s is not None else (t[0] if len(t) else 0.0)
     world = f"world/{name}"
-    if len(s.planned):
-        rec.log(f"{world}/planned", rr.LineStrips3D([s.planned], colors=[colour], radii=[0.15]), static=True)
-    for i, (zone, ring) in enumerate(s.zones):   # the geofence and no-fly zones the flight was given
-        kind = "fence" if zone.inclusion else "nofly"
-        flat = np.column_stack([ring, np.zeros(len(ring))])
-        rec.log(f"{world}/{kind}/{i}", rr.LineStrips3D([flat], colors=[ZONE_RGB[kind]], radii=[0.25],
-                                                       labels=[zone.describe()]), static=True)
-        rec.log(f"geo/{name}/{kind}/{i}", rr.GeoLineStrings(lat_lon=[outline_lat_lon(zone)], colors=[ZONE_RGB[kind]],
-                                                            radii=rr.Radius.ui_points(2.5)), static=True)
+    log_route(rec, name, s.planned, s.zones, colour)
     if len(pos):
         rec.log(f"{world}/flown", rr.LineStrips3D([pos], colors=[colour], radii=[0.1]), static=True)
         if s.failed:   # where it stopped, and why, on hover
@@ -178,11 +190,10 @@ def _flight(rec: rr.RecordingStream, s: FlightSummary, name: str, colour, index:
             [np.asarray(r.position, float) + lift for r in s.dri], radii=[1.0] * len(s.dri),
             colors=[DRI_RGB[r.dri_class] for r in s.dri], show_labels=False,
             labels=[f"{title}: {r.target.name} {r.pixels:.0f} px {r.dri_class}" for r in s.dri]), static=True)
+    log_series_lines(rec, name, colour, title)
     for quantity, tt, values in (("altitude", sr.t, sr.alt_amsl_m), ("speed", sr.t, sr.speed_ms),
                                  ("battery", sr.battery_t, sr.battery_pct),
                                  ("distance", sr.t, sr.distance_m)):
-        # The flight's own colour and name in every plot (the legend names it).
-        rec.log(f"series/{quantity}/{name}", rr.SeriesLines(colors=[colour], names=[title]), static=True)
         _series(rec, f"series/{quantity}/{name}", tt, t0, values)
     if s.texts:
         t_text = np.array([r[0] for r in s.texts])
@@ -206,12 +217,15 @@ def _whole_axis():
 
 
 def _target_names(rec: rr.RecordingStream, summaries: Sequence[FlightSummary]) -> None:
-    """Each target's name once, on the ground under its stack of per-flight balls."""
     first = next((s for s in summaries if s.dri), None)
     if first is not None:
-        rec.log("world/targets", rr.Points3D([r.position for r in first.dri], radii=[0.4] * len(first.dri),
-                                             colors=[(60, 60, 60)], labels=[r.target.name for r in first.dri],
-                                             show_labels=True), static=True)
+        log_target_names(rec, [r.position for r in first.dri], [r.target.name for r in first.dri])
+
+
+def log_target_names(rec: rr.RecordingStream, positions, names: Sequence[str]) -> None:
+    """Each target's name once, on the ground under its stack of per-flight balls."""
+    rec.log("world/targets", rr.Points3D(positions, radii=[0.4] * len(names), colors=[(60, 60, 60)],
+                                         labels=list(names), show_labels=True), static=True)
 
 
 def blueprint(names: Sequence[str] = ()) -> rrb.Blueprint:
@@ -236,7 +250,7 @@ def blueprint(names: Sequence[str] = ()) -> rrb.Blueprint:
         rrb.TimePanel(timeline="vehicle_time", play_state="paused"))
 
 
-def _spawn_viewer(rec: rr.RecordingStream) -> None:
+def spawn_viewer(rec: rr.RecordingStream) -> None:
     """Start the viewer that ships with rerun-sdk (in this interpreter's bin directory,
     which need not be on PATH); a clear error on a machine without a display."""
     if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -256,7 +270,7 @@ def flight_names(summaries: Sequence[FlightSummary]) -> list[str]:
     several_groups = len({s.group for s in summaries}) > 1
     names = []
     for s in summaries:
-        name = _entity(f"{s.label}_{s.fov_key}deg" if several_groups else s.label)
+        name = entity_name(f"{s.label}_{s.fov_key}deg" if several_groups else s.label)
         seen[name] = seen.get(name, 0) + 1
         names.append(name if seen[name] == 1 else f"{name}_{seen[name]}")
     return names
@@ -275,12 +289,12 @@ def write_rerun(paths: Sequence[Path], *, save: Path | None = None, spawn: bool 
     rec, memory = _recording(save, spawn, blueprint(names))
     proxy = next((s.proxy for s in summaries if s.proxy is not None), None)
     if proxy is not None:
-        _map(rec, proxy)
+        log_map(rec, proxy)
     _target_names(rec, summaries)
     several_groups = len({s.group for s in summaries}) > 1
     for i, (s, name) in enumerate(zip(summaries, names)):
         if s.proxy is not None and not same_map(s.proxy, proxy):
-            _map(rec, s.proxy, f"world/{name}/map", f"geo/{name}/map")  # flown over another map
+            log_map(rec, s.proxy, f"world/{name}/map", f"geo/{name}/map")  # flown over another map
         title = f"{s.label} {s.fov_key}°" if several_groups else s.label   # the legend's name
         colour = colours[i] if colours is not None else PALETTE[i % len(PALETTE)]
         _flight(rec, s, name, colour, i, title)
@@ -294,7 +308,7 @@ def write_plan_rerun(mission: Mission, proxy: ProxyMap | None, *, save: Path | N
     _check_sinks(save, spawn)
     rec, memory = _recording(save, spawn, plan_blueprint())
     if proxy is not None:
-        _map(rec, proxy)
+        log_map(rec, proxy)
     log_plan(rec, mission, proxy)
     _finish(rec, memory, save)
     return save
@@ -311,7 +325,7 @@ def _recording(save: Path | None, spawn: bool, layout: rrb.Blueprint):
     file sink half-written, or hung). (stream, its memory sink or None)."""
     rec = rr.RecordingStream(APP_ID, recording_id=str(uuid.uuid4()))
     if spawn:
-        _spawn_viewer(rec)
+        spawn_viewer(rec)
         sinks = [rr.GrpcSink()]
         if save is not None:
             Path(save).parent.mkdir(parents=True, exist_ok=True)

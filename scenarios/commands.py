@@ -126,7 +126,7 @@ def _execute(args: argparse.Namespace):
     if args.live is not None and args.executor != "local":
         raise ScenarioError("--live streams the flights flown in this process: use --executor local")
     executor = make_executor(args.executor, slots)
-    feed = _live_feed(args, scenario.name)
+    feed = _live_feed(args)
     # A stop signal (SIGINT, SIGTERM, SIGHUP) makes each flight under way safe and leaves
     # verdicts and a report of the finished ones in the run folder (scenarios.runner).
     try:
@@ -135,14 +135,15 @@ def _execute(args: argparse.Namespace):
     finally:
         if feed is not None:
             feed.close()
+            print(f"live: {feed.snapshot().describe()}", file=sys.stderr)   # every flight's counts together
 
 
-def _live_feed(args: argparse.Namespace, name: str):
+def _live_feed(args: argparse.Namespace):
     """--live's feed, said where to watch (as `fly` opens it; a bad value: exit 2)."""
     from rich.console import Console
 
     from flighttest.commands import open_live_feed
-    return open_live_feed(args, Console(stderr=True), name)
+    return open_live_feed(args, Console(stderr=True))
 
 
 def _print_result(result) -> None:

@@ -1,7 +1,7 @@
 """The import layers, read from every module's source (imports inside functions count):
 the planner's stages import only the stages before them, the planner imports none of
-the other packages, nothing imports the console-script layer, and no modules import
-each other in a circle."""
+the other packages, flighttest imports neither logs nor scenarios (nor logs scenarios),
+nothing imports the console-script layer, and no modules import each other in a circle."""
 from __future__ import annotations
 
 import ast
@@ -93,6 +93,19 @@ def test_the_planners_stages_are_subpackages_and_its_top_level_is_small():
 def test_nothing_imports_the_console_script_layer():
     wrong = [f"{module} -> {target}" for module, targets in _imports().items() for target in targets
              if target.startswith("flighttest.cli") and not module.startswith("flighttest.cli")]
+    assert not wrong, wrong
+
+
+def test_flighttest_imports_neither_logs_nor_scenarios_outside_its_console_script_layer():
+    """The packages stack planner < flighttest < logs < scenarios; only the console-script
+    layer imports them all (what flighttest needs drawn by logs, such as `--live rerun`, it
+    is handed from there: flighttest.live.SINKS)."""
+    wrong = [f"{module} -> {target}" for module, targets in _imports().items() for target in targets
+             if module.startswith("flighttest") and not module.startswith("flighttest.cli")
+             and target.split(".")[0] in ("logs", "scenarios")]
+    assert not wrong, wrong
+    wrong = [f"{module} -> {target}" for module, targets in _imports().items() for target in targets
+             if module.startswith("logs") and target.split(".")[0] == "scenarios"]
     assert not wrong, wrong
 
 

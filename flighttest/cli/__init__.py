@@ -36,13 +36,23 @@ from datetime import datetime, timezone  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from flighttest import commands as flight_commands  # noqa: E402
-from flighttest import interrupts  # noqa: E402
+from flighttest import interrupts, live  # noqa: E402
 from logs import commands as logs_commands  # noqa: E402
 from flighttest.cli import planner_commands  # noqa: E402
 from scenarios import commands as scenario_commands  # noqa: E402
 
 for _signal, _handler in _BEFORE.items():
     signal.signal(_signal, _handler)
+
+
+def _rerun_sink(address: str):
+    """`--live rerun`: drawn by logs (with review's functions), which flighttest's own
+    modules do not import; imported when asked for (rerun is slow to import)."""
+    from logs.live_review import RerunPublisher
+    return RerunPublisher(address)
+
+
+live.SINKS["rerun"] = _rerun_sink
 
 PACKAGES = (planner_commands, flight_commands, logs_commands, scenario_commands)
 
