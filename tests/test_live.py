@@ -350,3 +350,80 @@ def test_an_operation_streams_every_vehicle_in_one_rerun_recording(tmp_path):
         assert done.returncode == 0, done.stderr
     for vehicle in ("vehicle1", "vehicle2"):
         assert rows.get(f"/world/{vehicle}/vehicle", 0) > 20 and rows.get(f"/geo/{vehicle}/vehicle", 0) > 20, rows
+
+
+SMALL_SCENARIO = """
+name = "live-small"
+description = "one short lawnmower over two blocks, watched live"
+
+[map]
+source = "file"
+path = "{map}"
+
+[sitl]
+backend = "embedded"
+speedup = 40
+
+[[flights]]
+label = "lawn"
+algorithm = "lawn70"
+camera = "thermal"
+z_min = 15
+z_max = 20
+
+[[targets]]
+name = "A"
+x = 12.0
+y = 3.0
+width_m = 0.6
+length_m = 1.7
+height_m = 0.3
+"""
+
+
+@pytest.mark.slow
+def test_run_streams_its_flights_to_rerun_under_their_file_stems(tmp_path):
+    """`run SCENARIO --live rerun=URL`: each flight under its file stem, the map, route,
+    targets and footprint drawn as review draws them; the counts of every flight together."""
+    scenario = tmp_path / "small.toml"
+    scenario.write_text(SMALL_SCENARIO.format(map=MAP))
+    with rerun_saving(tmp_path / "run.rrd") as (url, rows):
+        done = subprocess.run([sys.executable, "-m", "flighttest.cli", "run", str(scenario), "--out", str(tmp_path),
+                               "--no-progress", "--gcs", "none", "--live", f"rerun={url}"],
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+    assert "live: rerun: " in done.stderr and " 0 dropped in the feed" in done.stderr, done.stderr
+    (mcap,) = tmp_path.glob("live-small-*/t000-lawn.mcap")
+    positions = len(read_recording(mcap).topic("/vehicle/global_position"))
+    for entity in ("/world/t000-lawn/vehicle", "/geo/t000-lawn/vehicle", "/world/t000-lawn/footprint"):
+        assert rows.get(entity) == positions, (entity, rows)
+    for entity in ("/world/map/polyhedra", "/geo/map/polyhedra", "/world/t000-lawn/planned", "/world/targets",
+                   "/world/t000-lawn/fence/0"):
+        assert rows.get(entity) == 1, (entity, rows)
+    for quantity in ("altitude", "speed", "distance", "battery"):
+        assert rows.get(f"/series/{quantity}/t000-lawn", 0) > 10, (quantity, rows)
+
+
+@pytest.mark.slow
+def test_an_operation_serves_every_vehicle_on_one_foxglove_server(tmp_path):
+    """fly-operation --live foxglove: one server, each vehicle's topics under /vehicleN."""
+    from test_operation_flight import EAST, WEST
+
+    plans = []
+    for m in (WEST, EAST):
+        write_plan(m, tmp_path / f"{m.name}.plan")
+        plans.append(str(tmp_path / f"{m.name}.plan"))
+    port = free_tcp_port()
+    proc = subprocess.Popen([sys.executable, "-m", "flighttest.cli", "fly-operation", *plans, "--mode", "concurrent",
+                             "--speedup", "20", "--gcs", "none", "--out", str(tmp_path / "op"), "--live",
+                             f"foxglove=ws://127.0.0.1:{port}"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen = asyncio.run(_watch(f"ws://127.0.0.1:{port}", until=lambda: proc.poll() is not None))
+    out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    for vehicle in ("vehicle1", "vehicle2"):
+        for topic in ("/vehicle/global_position", "/vehicle/battery", "/map/scene", "/mission/geojson", "/tf"):
+            assert f"/{vehicle}{topic}" in seen["advertised"], (vehicle, topic, sorted(seen["advertised"]))
+        for topic in ("/vehicle/global_position", "/map/scene", "/mission/geojson"):
+            assert seen["messages"].get(f"/{vehicle}{topic}", 0) >= 1, (vehicle, topic, seen["messages"])
+        assert seen["messages"][f"/{vehicle}/vehicle/global_position"] > 20
+    assert "live: foxglove: " in out and " 0 dropped in the feed; 1 client; " in out, out
