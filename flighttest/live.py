@@ -140,7 +140,10 @@ class LiveFeed:
             pass
         self._thread.join(timeout_s)
         if self._on_close is not None:
-            self._on_close()
+            try:
+                self._on_close()
+            except Exception as exc:   # the viewer is gone: the summary says so, the command ends
+                self.error = self.error or f"{type(exc).__name__}: {exc}"
 
 
 class LiveTap:
@@ -162,7 +165,7 @@ class LiveTap:
         self.records[name] = data
 
     def metadata(self, name: str, record: dict[str, str]) -> None:
-        self.records.setdefault(name, dict(record))   # the first: the `live` record at the close says nothing new
+        self.records[name] = dict(record)
 
     def snapshot(self) -> LiveStats:
         return LiveStats(self.feed.name, self.offered, self.dropped, self.feed.error, self.feed.beyond())

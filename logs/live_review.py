@@ -44,6 +44,7 @@ from .review import (APP_ID, PALETTE, blueprint, entity_name, footprints, log_ma
 from .terrain_frame import ground_z
 
 TEXT_TOPICS = ("/flight/event", "/vehicle/status_text")
+STOP_TIMEOUT_S = 5.0
 DRAWN = ("/vehicle/global_position", "/vehicle/local_position", "/vehicle/attitude", "/vehicle/battery",
          "/vehicle/state", *TEXT_TOPICS)
 
@@ -78,7 +79,10 @@ class RerunPublisher:
             if not address:
                 spawn_viewer(self.rec)
             self.rec.connect_grpc(address or None)
-        except Exception as exc:   # no display or viewer to start (LogError), a URL nobody serves
+        except LogError:   # review's words name its own --save
+            raise LiveError("--live rerun: cannot spawn a Rerun viewer here (no display, or no viewer to start); "
+                            "give a running viewer's URL: --live rerun=rerun+http://HOST:PORT/proxy") from None
+        except Exception as exc:   # a URL that is not one
             raise LiveError(f"--live rerun{'=' + address if address else ''}: {exc}") from None
         self.url = address or "a spawned viewer"
         self._flights: dict[str, _Flight] = {}
@@ -194,7 +198,12 @@ class RerunPublisher:
             if flight.track:
                 self.rec.set_time("vehicle_time", duration=flight.fix_t)
                 self._track(flight)
-        self.rec.flush()
+        try:   # a viewer that is not there would hold the command for ever
+            self.rec.flush(timeout_sec=STOP_TIMEOUT_S)
+        except Exception as exc:
+            raise LiveError(f"the viewer did not take the data within {STOP_TIMEOUT_S:g} s ({exc})") from None
+        finally:
+            self.rec.disconnect()
 
 
 def _number(value) -> bool:

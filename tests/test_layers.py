@@ -5,6 +5,7 @@ nothing imports the console-script layer, and no modules import each other in a 
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,6 +38,7 @@ def _modules() -> dict[str, tuple[Path, bool]]:
     return found
 
 
+@functools.cache   # one parse of every module for all the tests here
 def _imports() -> dict[str, set[str]]:
     """module -> the modules of this repository it imports."""
     modules = _modules()
