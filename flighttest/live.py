@@ -89,6 +89,9 @@ class LiveFeed:
         self.failed_after_queue = 0   # taken from the queue but not delivered (the viewer broke)
         self.taps: list[LiveTap] = []
         self._begun: set[int] = set()
+        self._closing = threading.Event()     # drain what is queued, then stop
+        self._abandoned = threading.Event()   # stop now: what is left is dropped
+        self._lost = threading.Lock()         # the two threads count what is left
         self._thread = threading.Thread(target=self._drain, name=f"live-{name}", daemon=True)
         self._thread.start()
 
@@ -98,7 +101,7 @@ class LiveFeed:
         return tap
 
     def put(self, item) -> bool:
-        if self.error:
+        if self.error or self._abandoned.is_set():
             return False
         try:
             self._queue.put_nowait(item)
@@ -108,10 +111,17 @@ class LiveFeed:
 
     def _drain(self) -> None:
         while True:
-            item = self._queue.get()
-            if item is None:
-                return
+            try:
+                item = self._queue.get(timeout=0.1)
+            except queue.Empty:
+                if self._closing.is_set():
+                    return
+                continue
             tap, topic, schema, log_ns, data = item
+            if self._abandoned.is_set():
+                with self._lost:
+                    tap.dropped += 1
+                return
             try:
                 if self._begin is not None and id(tap) not in self._begun:
                     self._begun.add(id(tap))
@@ -132,13 +142,25 @@ class LiveFeed:
         return LiveStats(self.name, sum(t.offered for t in self.taps), sum(t.dropped for t in self.taps),
                          self.error, self.beyond())
 
-    def close(self, timeout_s: float = 2.0) -> None:
-        """Stop the feed once what is queued went out (at most `timeout_s`)."""
-        try:
-            self._queue.put(None, timeout=timeout_s)
-        except queue.Full:
-            pass
-        self._thread.join(timeout_s)
+    def close(self, stall_s: float = 2.0) -> None:
+        """Stop the feed once what is queued went out: wait while the viewer takes
+        messages (a busy machine may leave thousands queued at landing), give up once it
+        took none for `stall_s`; what it never got is counted as dropped."""
+        self._closing.set()
+        left = None
+        while self._thread.is_alive():
+            size = self._queue.qsize()
+            if left is not None and size >= left:
+                break
+            left = size
+            self._thread.join(stall_s)
+        self._abandoned.set()
+        with self._lost:
+            while True:
+                try:
+                    self._queue.get_nowait()[0].dropped += 1
+                except queue.Empty:
+                    break
         if self._on_close is not None:
             try:
                 self._on_close()

@@ -66,6 +66,18 @@ def test_a_stalled_viewer_loses_messages_never_the_caller():
     tap.offer("/a", {}, 1, b"{}")
     assert "ZeroDivisionError" in tap.snapshot().error and tap.snapshot().dropped == 1
     broken.close()
+    # At the close, what a viewer that stopped taking messages never got is dropped too,
+    # and the close does not wait for it longer than it was told.
+    stall.clear()
+    feed = LiveFeed("stuck", lambda *_: stall.wait(), capacity=10)
+    tap = feed.tap()
+    for i in range(5):
+        tap.offer("/vehicle/battery", {}, i, b"{}")
+    started = time.monotonic()
+    feed.close(stall_s=0.3)
+    assert time.monotonic() - started < 2.0
+    assert tap.snapshot().offered == 5 and tap.snapshot().dropped == 4   # one taken by the stalled publish
+    stall.set()
 
 
 LAUNCH = (4.0, 2.0)   # in the map's frame: not its origin, so that a frame about the first fix shows
@@ -115,7 +127,11 @@ async def _watch(url: str, *, stall_after: int | None = None, until, after=lambd
             if stall_after is not None:   # a viewer that stops reading, with little room to hide it
                 sock = socket.socket()
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-                sock.connect(("127.0.0.1", int(url.rsplit(":", 1)[1])))
+                try:
+                    sock.connect(("127.0.0.1", int(url.rsplit(":", 1)[1])))
+                except OSError:
+                    sock.close()
+                    raise
                 small = {"sock": sock, "max_queue": 1, "close_timeout": 0.5}   # its close is not heard either
             ws = await websockets.connect(url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], max_size=None,
                                           **small)
