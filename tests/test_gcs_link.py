@@ -1,7 +1,8 @@
 """The embedded simulator's ground-station link (issue 25.1), as PX4 SITL's to UDP 14550:
 a ground station that only listens hears the heartbeat and the telemetry; one that asks
-gets the mission the harness uploaded and the parameters; a return it commands acts on
-the vehicle and the recording says who commanded it. pymavlink plays QGroundControl."""
+gets the mission the harness uploaded and the parameters; a return, land or pause it commands
+acts on the vehicle and the recording says who commanded it. pymavlink plays QGroundControl."""
+import math
 import subprocess
 import sys
 import threading
@@ -75,10 +76,11 @@ def test_a_listening_ground_station_hears_the_vehicle_from_boot():
 
 class GroundStation(threading.Thread):
     """pymavlink as QGroundControl: heartbeats, reads the vehicle's mission once it flies,
-    then commands a return."""
+    then sends its command (a return by default)."""
 
-    def __init__(self, port: int):
+    def __init__(self, port: int, command: tuple = (mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,)):
         super().__init__(daemon=True)
+        self.command = command   # (MAV_CMD, param1, ...) sent once the vehicle is in the air
         self.link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
         self.kinds: set[str] = set()
         self.positions = 0
@@ -107,9 +109,9 @@ class GroundStation(threading.Thread):
                 self.positions += 1
                 if self.count is None and m.relative_alt > 8000:   # in the air, the mission uploaded
                     self._download()
-                    self.link.mav.command_long_send(self.sysid, 1, mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
-                                                    0, 0, 0, 0, 0, 0, 0, 0)
-            elif kind == "COMMAND_ACK" and m.command == mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                    params = (list(self.command[1:]) + [0.0] * 7)[:7]
+                    self.link.mav.command_long_send(self.sysid, 1, self.command[0], 0, *params)
+            elif kind == "COMMAND_ACK" and m.command == self.command[0]:
                 self.rtl_ack = m.result
 
     def _download(self):
@@ -156,3 +158,35 @@ def test_a_ground_station_follows_the_rehearsal_downloads_its_mission_and_takes_
     assert recording.metadata["outcome"]["status"] == "failed"
     assert not [e for e in recording.topic("/flight/event") if e["event"] == "failsafe"
                 and "switched" in e.get("detail", "")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command, words", [
+    ((mavutil.mavlink.MAV_CMD_NAV_LAND,), "land"),
+    # QGroundControl's Pause on PX4: a reposition to where it is (NaN), switching to Hold
+    ((mavutil.mavlink.MAV_CMD_DO_REPOSITION, -1, mavutil.mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0,
+      math.nan, math.nan, math.nan, math.nan), "reposition (pause)"),
+])
+def test_land_or_pause_from_the_ground_station_act_on_the_vehicle_and_are_recorded(tmp_path, command, words):
+    """QGroundControl's Land and Pause buttons (MAV_CMD_NAV_LAND; for PX4 QGroundControl's
+    pause is MAV_CMD_DO_REPOSITION to NaN with the change-mode flag) during a rehearsal: accepted, acted on (the mission is not flown to its end),
+    and recorded as the ground station's command."""
+    port = free_udp_port()
+    mission = local_mission(MEADOWBROOK, [(0, 0, 15), (60, 0, 15), (60, 60, 15), (0, 60, 15), (0, 0, 15)],
+                            name="gcs", takeoff_alt_agl=15.0)
+    plan = tmp_path / "gcs.plan"
+    write_plan(mission, plan)
+    station = GroundStation(port, command)
+    station.start()
+    fly = subprocess.run([sys.executable, "-m", "flighttest.cli", "fly", str(plan), "--speedup", "10",
+                          "--gcs", f"udp://127.0.0.1:{port}", "--out", str(tmp_path / "gcs.mcap")],
+                         capture_output=True, text=True, timeout=300)
+    station.stop.set()
+    station.join(timeout=5)
+    assert station.rtl_ack == mavutil.mavlink.MAV_RESULT_ACCEPTED, station.rtl_ack
+    assert fly.returncode == 1, fly.stderr   # taken from the harness: not the mission it was asked to fly
+    recording = read_recording(tmp_path / "gcs.mcap")
+    assert f"{words} from the ground station (system 255)" in recording.metadata["outcome"]["reason"], \
+        recording.metadata["outcome"]
+    events = [e for e in recording.topic("/flight/event") if e["event"] == "gcs_command"]
+    assert events and words in events[0]["detail"], events
