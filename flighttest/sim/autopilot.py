@@ -67,6 +67,14 @@ class Leg:
 
 
 FENCE_RETAKE_S = 4.0   # s in another mode outside the fence before PX4's failsafe holds again
+# How long the distance to the ground stays valid after the range finder's reading drops
+# below EKF2_MIN_RNG (on the ground): EKF2 keeps its terrain estimate valid while the
+# estimate's variance stays under (0.5 m)^2 (Ekf::updateTerrainValidity, src/modules/ekf2/
+# EKF/terrain_control.cpp, release/1.16), and without range fusion that variance grows by
+# EKF2_TERR_NOISE^2 x the 10 ms prediction step per second (0.25 m^2/s: about 1 s).
+# Measured, not derived: the two v1.16 SIH ULogs (tests/data/logs) keep dist_bottom_valid
+# 1.4 and 1.5 s after the last reading above EKF2_MIN_RNG.
+RANGE_HOLD_S = 1.4
 
 
 class Autopilot(SimVehicle):
@@ -97,6 +105,7 @@ class Autopilot(SimVehicle):
         self._mission_takeoff_up: float | None = None
         self._ground_since: float | None = None
         self._land_stages: list[float | None] = [None, None, None]   # v1.16 land detector
+        self._range_seen_s = 0.0   # when the range finder last read above EKF2_MIN_RNG
         self._landed_at: float | None = None
         self._last_fall_speed = 0.0
         self.camera = SimCamera()
@@ -107,9 +116,13 @@ class Autopilot(SimVehicle):
         return default_params(self.profile, self.config.firmware)
 
     @property
+    def firmware_name(self) -> str:
+        return self.config.firmware or PX4_DEFAULT_VERSION
+
+    @property
     def firmware_version(self) -> tuple[tuple[int, int, int], int]:
         """AUTOPILOT_VERSION's (major, minor, patch) and FIRMWARE_VERSION_TYPE."""
-        return PX4_VERSIONS[self.config.firmware or PX4_DEFAULT_VERSION]
+        return PX4_VERSIONS[self.firmware_name]
 
     def drain_battery(self, dt: float):
         """With SIM_BAT_ENABLE (a PX4 SITL without a power-train model: SIH), the battery
@@ -383,7 +396,9 @@ class Autopilot(SimVehicle):
             speed_down=p("MPC_Z_V_AUTO_DN"),
             acceptance_m=p("NAV_ACC_RAD") if acceptance_m is None else acceptance_m,
             alt_acceptance_m=p("NAV_MC_ALT_RAD"), traj_p=p("MPC_XY_TRAJ_P"), err_max_xy=p("MPC_XY_ERR_MAX"),
-            straight_legs=self.straight_legs)
+            straight_legs=self.straight_legs, shared_stretch=self.firmware_name != "main",
+            err_max_z=self.get_param("MPC_Z_ERR_MAX") or 0.0,   # main's; v1.16 has none
+            xy_wander_m=self.hover_xy_error_m)
 
     @property
     def straight_legs(self) -> bool:
@@ -394,7 +409,7 @@ class Autopilot(SimVehicle):
         it with clampToXYNorm / clampToZNorm, so the slower axis slows the other. The main
         of our px4/ references (0d4ae424) sets the two speeds apart (horizontal part
         first)."""
-        return (self.config.firmware or PX4_DEFAULT_VERSION) != "main"
+        return self.firmware_name != "main"
 
     def _gains(self) -> ControlGains:
         p = self.param
@@ -436,7 +451,11 @@ class Autopilot(SimVehicle):
                single: bool = False, vertical_speed: float | None = None, takeoff: bool = False,
                stop: bool = False) -> Setpoint:
         """One step of PX4's auto flight task toward waypoints (previous, target, next),
-        then its position controller: the acceleration the airframe is asked for."""
+        then its position controller: the acceleration the airframe is asked for. A
+        landing (`vertical_speed`) has no height target, but the controller still follows
+        the trajectory's height, which integrates the land speed (and is slowed by the
+        lag as any other: FlightTaskAuto::_prepareLandSetpoints leaves the z target NAN,
+        _generateTrajectory then hands the smoothed position on, release/1.16)."""
         s = self.state
         here, velocity = self.estimated_position, (s.v_east, s.v_north, s.v_up)
         if self._traj is None:
@@ -460,8 +479,6 @@ class Autopilot(SimVehicle):
         if ramp_vz is not None:
             pos_sp = (pos_sp[0], pos_sp[1], here[2])
             traj = replace(traj, z=Axis(here[2], ramp_vz, 0.0))
-        if vertical_speed is not None:
-            pos_sp = (pos_sp[0], pos_sp[1], here[2])   # descend at a speed: no height to hold
         if yaw is None and math.hypot(waypoints[1][0] - here[0], waypoints[1][1] - here[1]) > \
                 max(limits.acceptance_m, 2.0):
             yaw = math.atan2(waypoints[1][0] - here[0], waypoints[1][1] - here[1])   # MPC_YAW_MODE 0
@@ -517,9 +534,10 @@ class Autopilot(SimVehicle):
         MPC_LAND_ALT2, linear in between (height above home), and MPC_LAND_CRWL below
         MPC_LAND_ALT3 where a distance sensor measures the height."""
         h = self.state.up - self.home[2]
-        # The distance sensor is valid above EKF2_MIN_RNG only: on the ground PX4's land
-        # speed goes back to MPC_LAND_SPEED (the v1.16 ULogs: 0.7 m/s demanded at rest).
-        if self.profile.rangefinder and self.param("EKF2_MIN_RNG") < h <= self.param("MPC_LAND_ALT3"):
+        # The distance to the ground is valid above EKF2_MIN_RNG, and RANGE_HOLD_S longer:
+        # on the ground PX4 crawls on, then its land speed goes back to MPC_LAND_SPEED (the
+        # v1.16 ULogs: 0.3 m/s demanded for 1.4 s at rest, then 0.7).
+        if self.range_valid and self.height_above_ground <= self.param("MPC_LAND_ALT3"):
             return self.param("MPC_LAND_CRWL")
         alt1, alt2 = self.param("MPC_LAND_ALT1"), self.param("MPC_LAND_ALT2")
         fast, slow = self.param("MPC_Z_VEL_MAX_DN"), self.param("MPC_LAND_SPEED")
@@ -528,6 +546,12 @@ class Autopilot(SimVehicle):
         if h <= alt2:
             return slow
         return slow + (fast - slow) * (h - alt2) / (alt1 - alt2)
+
+    @property
+    def range_valid(self) -> bool:
+        """Whether PX4's estimate has a valid distance to the ground (dist_bottom_valid):
+        a distance sensor that read above EKF2_MIN_RNG within RANGE_HOLD_S."""
+        return self.profile.rangefinder and self.time_s - self._range_seen_s < RANGE_HOLD_S
 
     def _descend_at(self, point) -> Setpoint:
         here = (point[0], point[1], self.state.up)
@@ -694,12 +718,17 @@ class Autopilot(SimVehicle):
         return self._fly_to(target, following=leg.following, yaw=leg.yaw, acceptance_m=leg.radius_m)
 
     def _mission_land(self, target) -> Setpoint:
-        """Fly to the landing point at the current altitude, then descend."""
+        """Fly to the landing point at the current altitude, then descend: PX4's mission
+        inserts a move-to-land waypoint only farther than NAV_ACC_RAD from it
+        (MissionBase::handleLanding / do_need_move_to_item, src/modules/navigator/
+        mission_base.cpp, release/1.16), and the land
+        item starts as soon as the vehicle is within it, still braking; the trajectory
+        stops it over the point while it descends (the references: descent from 0.2-0.6 s
+        after the last waypoint)."""
         s = self.state
         if self._hold_point is None:
             point = (target[0], target[1], s.up)
-            if math.hypot(target[0] - s.east, target[1] - s.north) > self.param("NAV_ACC_RAD") \
-                    or self._traj_speed() > 0.3:
+            if math.hypot(target[0] - s.east, target[1] - s.north) > self.param("NAV_ACC_RAD"):
                 return self._fly_to(point)
             self._hold_point = point
         return self._descend_at(target)
@@ -719,6 +748,8 @@ class Autopilot(SimVehicle):
     # ----------------------------------------------------------------- landing
     def _detect_ground(self, before: State) -> None:
         s = self.state
+        if self.height_above_ground > self.param("EKF2_MIN_RNG"):
+            self._range_seen_s = self.time_s
         if not self.armed:
             if s.on_ground:
                 self.landed_state = LANDED_ON_GROUND
@@ -757,7 +788,7 @@ class Autopilot(SimVehicle):
     def _landed_now(self) -> bool:
         """On the ground since _ground_since: has the land detector said landed yet?"""
         crashed = self.wrecked or self._last_fall_speed > CRASH_SPEED_MS or self.collision is not None
-        if (self.config.firmware or PX4_DEFAULT_VERSION) == "main" or crashed:
+        if self.firmware_name == "main" or crashed:
             # (a crash or a failed motor: no controlled thrust to watch; the fixed stages)
             return self.time_s - self._ground_since >= self._land_detect_s()
         return self._land_detector_v116()
@@ -766,15 +797,17 @@ class Autopilot(SimVehicle):
         """PX4 v1.16's multicopter land detector (src/modules/land_detector/
         MulticopterLandDetector.cpp and LandDetector.cpp, release/1.16 @ 6ea35391): three
         hysteresis stages, each true once its condition has held LNDMC_TRIG_TIME / 3 x 3
-        (the factor 3 while a distance sensor is fitted but reads nothing valid, as SIH's on
-        the ground below EKF2_MIN_RNG): ground contact = no vertical motion and the thrust
+        (the factor 3 while a distance sensor is fitted but the distance to the ground is
+        not valid, as SIH's RANGE_HOLD_S after its reading drops below EKF2_MIN_RNG on the
+        ground; x 1 before; the factor of the moment counts, the time from when the
+        condition began: LandDetector::_set_hysteresis_factor): ground contact = no vertical motion and the thrust
         setpoint at most MPC_THR_MIN + 60 % of the way to hover (the hover-thrust estimate
         valid, MPC_USE_HTE; 30 % without); maybe landed = ground contact and at most 10 % of
         the way; landed = maybe landed. Before ground contact the thrust falls as the
         velocity controller pushes against the ground under the landing's descent demand
         (the real v1.16 SIH's ULog, land-vwsgaplus: contact, ground_contact, maybe_landed,
         landed 1.5 / 1.3 / 1.0 s apart)."""
-        factor = 3.0 if self.profile.rangefinder else 1.0
+        factor = 3.0 if self.profile.rangefinder and not self.range_valid else 1.0
         stage_s = self.param("LNDMC_TRIG_TIME") / 3.0 * factor
         hover = max(self.param("MPC_THR_HOVER"), 0.05)
         thr_min = self.param("MPC_THR_MIN") / hover

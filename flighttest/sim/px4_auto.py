@@ -12,7 +12,8 @@ position controller a point of a virtual trajectory instead of the waypoint itse
   (MPC_ACC_HOR; MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX), its speed capped by the cruise
   speed and MPC_Z_V_AUTO_UP / _DN (MPC_TKO_SPEED and a ramp below MPC_LAND_ALT1 during
   takeoff);
-- the trajectory waits for a vehicle that lags more than MPC_XY_ERR_MAX behind it.
+- the trajectory's clock slows for a vehicle that lags behind it, stopping at
+  MPC_XY_ERR_MAX (`time_stretch`; PX4 v1.16 and main differ in the vertical).
 
 Coordinates are local east, north, up in metres (PX4 works in NED; the geometry is the
 same). Written from the behaviour of PX4's FlightTaskAuto and PositionSmoothing.
@@ -48,6 +49,15 @@ class AutoLimits:
     # speed of a leg independently, so a leg that also climbs or descends is flown
     # horizontal part first; later PX4 scales one 3D direction: a straight line.
     straight_legs: bool = False
+    # How the lag slows the trajectory's clock (see `time_stretch`): v1.16 stretches all
+    # three axes by the horizontal lag alone; main stretches z by its own vertical lag
+    # (MPC_Z_ERR_MAX; 0: not at all).
+    shared_stretch: bool = False
+    err_max_z: float = 0.0
+    # The vehicle's horizontal position error about the trajectory that the model does not
+    # fly (mean m; the vehicle's own wander, `SimVehicle.hover_xy_error_m`), counted in
+    # the horizontal lag.
+    xy_wander_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -78,8 +88,11 @@ def start_trajectory(position: Vec3, velocity: Vec3 = (0.0, 0.0, 0.0)) -> Trajec
 
 
 def _unit(v: Vec3) -> Vec3:
+    """v / |v|, or zero within 1e-5 m as PX4's Vector::unit_or_zero (src/lib/matrix/
+    matrix/Vector.hpp): a trajectory converging on its target (its speed ~ 0.67 x the
+    distance left) comes to rest exactly once within it, some 16 s after stopping."""
     n = math.sqrt(sum(c * c for c in v))
-    return (0.0, 0.0, 0.0) if n < 1e-9 else (v[0] / n, v[1] / n, v[2] / n)
+    return (0.0, 0.0, 0.0) if n <= 1e-5 else (v[0] / n, v[1] / n, v[2] / n)
 
 
 def _sub(a: Vec3, b: Vec3) -> Vec3:
@@ -175,9 +188,11 @@ def _clamp_z(v: Vec3, limit: float, accuracy: float = 0.5) -> Vec3:
 
 
 def velocity_target(traj: Trajectory, waypoints: tuple[Vec3, Vec3, Vec3], lim: AutoLimits, *,
-                    single: bool = False) -> tuple[Vec3, float]:
+                    single: bool = False, horizontal_only: bool = False) -> tuple[Vec3, float]:
     """The unsmoothed velocity the trajectory should take now toward waypoints
-    (previous, target, next), and the turn-speed cap to carry on."""
+    (previous, target, next), and the turn-speed cap to carry on. `horizontal_only`: the
+    target has no height (a landing; PositionSmoothing::_generateVelocitySetpoint's 2D
+    branch), the vertical part is left 0 for the caller."""
     previous, target, following = waypoints
     here = traj.position
     turning = not single and _is_turning(traj, target, lim)
@@ -191,7 +206,11 @@ def velocity_target(traj: Trajectory, waypoints: tuple[Vec3, Vec3, Vec3], lim: A
         cap = xy_speed
     up = target[2] > here[2]
     z_speed = max_z_speed(here, target, following, lim, up=up)
-    if lim.straight_legs:
+    if horizontal_only:
+        to_aim = _sub(aim, here)
+        xy_dir = _unit((to_aim[0], to_aim[1], 0.0))
+        v = (xy_dir[0] * xy_speed, xy_dir[1] * xy_speed, 0.0)
+    elif lim.straight_legs:
         # Scale the one 3D direction to fit both limits: the slower axis limits the other.
         speed = math.hypot(xy_speed, z_speed)
         v = _clamp_z(_clamp_xy(tuple(c * speed for c in direction), xy_speed), z_speed)
@@ -213,20 +232,41 @@ def step(traj: Trajectory, vehicle: Vec3, waypoints: tuple[Vec3, Vec3, Vec3], li
     if stop:
         v_target, cap = (0.0, 0.0, 0.0), traj.turn_speed_cap
     else:
-        v_target, cap = velocity_target(traj, waypoints, lim, single=single)
+        v_target, cap = velocity_target(traj, waypoints, lim, single=single,
+                                        horizontal_only=vertical_speed is not None)
     if vertical_speed is not None:
         v_target = (v_target[0], v_target[1], vertical_speed)
     up = v_target[2] > 0.0
     xy_limits = AxisLimits(lim.jerk, lim.accel_xy)
     z_limits = AxisLimits(lim.jerk, lim.accel_up if up else lim.accel_down)
-    # A vehicle lagging behind the trajectory slows its clock (MPC_XY_ERR_MAX).
-    lag = (traj.x.pos - vehicle[0], traj.y.pos - vehicle[1])
-    stretch = 1.0
-    if lim.err_max_xy > 0.0 and lag[0] * traj.x.vel + lag[1] * traj.y.vel >= 0.0:
-        stretch = 1.0 - min(math.hypot(*lag) / lim.err_max_xy, 1.0)
+    stretch_xy, stretch_z = time_stretch(traj, vehicle, lim)
     x, y, z = step_synchronised((traj.x, traj.y, traj.z), v_target, (xy_limits, xy_limits, z_limits),
-                                (dt * stretch, dt * stretch, dt))
+                                (dt * stretch_xy, dt * stretch_xy, dt * stretch_z))
     return Trajectory(x, y, z, cap)
+
+
+def time_stretch(traj: Trajectory, vehicle: Vec3, lim: AutoLimits) -> tuple[float, float]:
+    """How much slower than the vehicle's clock the trajectory runs (horizontal, vertical):
+    a vehicle lagging behind it slows it down (PositionSmoothing::_generateTrajectory,
+    src/lib/motion_planning/PositionSmoothing.cpp). The horizontal factor is
+    1 - |xy lag| / MPC_XY_ERR_MAX unless the vehicle is ahead (the lag against the
+    trajectory's horizontal velocity; a trajectory standing still in xy counts as behind,
+    so a hover's xy error slows a vertical move). PX4 v1.16 (release/1.16 @ 6ea35391)
+    applies that one factor to all three axes; main (495803a1, "per-axis time-stretch with
+    new MPC_Z_ERR_MAX", in our px4/ references' 0d4ae424) gives z its own,
+    1 - |z lag| / MPC_Z_ERR_MAX while the trajectory moves away from the vehicle."""
+    lag = (traj.x.pos - vehicle[0], traj.y.pos - vehicle[1])
+    stretch_xy = 1.0
+    if lim.err_max_xy > 0.0 and lag[0] * traj.x.vel + lag[1] * traj.y.vel >= 0.0:
+        error = math.hypot(math.hypot(*lag), lim.xy_wander_m)
+        stretch_xy = 1.0 - min(error / lim.err_max_xy, 1.0)
+    if lim.shared_stretch:
+        return stretch_xy, stretch_xy
+    stretch_z = 1.0
+    lag_z = traj.z.pos - vehicle[2]
+    if lim.err_max_z > 0.0 and lag_z * traj.z.vel >= 0.0:
+        stretch_z = 1.0 - min(abs(lag_z) / lim.err_max_z, 1.0)
+    return stretch_xy, stretch_z
 
 
 def hold_at(traj: Trajectory, position: Vec3) -> Trajectory:

@@ -41,6 +41,20 @@ RELATIVE_FRAMES = (3, 6, 10, 11)  # relative to home (terrain = flat ground at h
 
 CRASH_SPEED_MS = 3.0
 
+# How far a real SITL's own position estimate wanders horizontally about where its
+# controller holds it (mean |error|, m), by (profile, firmware). The point-mass model has no
+# such wander; the PX4 persona counts this in the lag that slows its trajectory (PX4 v1.16
+# slows all three axes by it: a hover's xy error slows a vertical climb or descent).
+# A FITTED STAND-IN, not a model of its cause: 0.25 m is the mean horizontal distance from
+# the median position during the vertical-only takeoffs and final descents of the tuned
+# px4-v1.16 references (0.13-0.39 m; the held-out ones not used), against 0.02-0.05 m
+# on main's px4/ references. The likely cause, not modelled: v1.16's SIH adds its IMU
+# noise while there is thrust (Sih::reconstruct_sensors_signals, src/modules/simulation/
+# simulator_sih/sih.cpp: accelerometer 0.5 / 1.7 / 1.4 m/s^2, gyro 0.14 / 0.07 /
+# 0.03 rad/s standard deviation), which main turned off (cf8a65c5, Dec 2025: "too much
+# noise at least for the low update rate").
+HOVER_XY_ERROR_M = {("px4-sih-quadx", "v1.16"): 0.25}
+
 
 def _obstacles(path: str, frame: LocalFrame) -> tuple[Obstacles, tuple[float, float]]:
     """The trees of the map file at `path`, and where the map's origin stands in the
@@ -162,6 +176,16 @@ class SimVehicle:
         return True
 
     # ----------------------------------------------------------------- helpers
+    @property
+    def hover_xy_error_m(self) -> float:
+        """HOVER_XY_ERROR_M of this profile and firmware (0: none known)."""
+        return HOVER_XY_ERROR_M.get((self.profile.name, self.firmware_name), 0.0)
+
+    @property
+    def firmware_name(self) -> str:
+        """The autopilot version the vehicle flies with (a persona names its default)."""
+        return self.config.firmware
+
     def param(self, name: str) -> float:
         return self.params[name].value
 
