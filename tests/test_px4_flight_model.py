@@ -96,7 +96,10 @@ def test_parameters_are_honoured_at_once():
     assert ap.state.ground_speed > 4.0
     ap.params["MPC_XY_CRUISE"] = Param(2.0)
     _fly(ap, lambda a: a.state.east > 60.0)
-    assert ap.state.ground_speed < 2.1
+    # Averaged over 5 m: v1.16 SIH's wander (vehicle.WANDER) moves the speed a little.
+    speeds = []
+    _fly(ap, lambda a: a.state.east > 65.0, each=lambda a: speeds.append(a.state.ground_speed))
+    assert sum(speeds) / len(speeds) < 2.1
     ap.params["MPC_XY_CRUISE"] = Param(5.0)
     ap.params["MPC_LAND_SPEED"] = Param(0.3)
     ap.params["MPC_LAND_ALT2"] = Param(8.0)

@@ -397,8 +397,7 @@ class Autopilot(SimVehicle):
             acceptance_m=p("NAV_ACC_RAD") if acceptance_m is None else acceptance_m,
             alt_acceptance_m=p("NAV_MC_ALT_RAD"), traj_p=p("MPC_XY_TRAJ_P"), err_max_xy=p("MPC_XY_ERR_MAX"),
             straight_legs=self.straight_legs, shared_stretch=self.firmware_name != "main",
-            err_max_z=self.get_param("MPC_Z_ERR_MAX") or 0.0,   # main's; v1.16 has none
-            xy_wander_m=self.hover_xy_error_m)
+            err_max_z=self.get_param("MPC_Z_ERR_MAX") or 0.0)   # main's; v1.16 has none
 
     @property
     def straight_legs(self) -> bool:

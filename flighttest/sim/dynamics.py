@@ -73,10 +73,11 @@ def _clamp_norm(x: float, y: float, limit: float) -> tuple[float, float]:
 
 
 def step(profile: VehicleProfile, s: State, sp: Setpoint, air: tuple[float, float], dt: float, *,
-         ground_up: float = 0.0) -> State:
+         ground_up: float = 0.0, disturbance: tuple[float, float] = (0.0, 0.0)) -> State:
     """Advance the vehicle by `dt` seconds under setpoint `sp` in air moving at `air`
     (east, north m/s), over ground at height `ground_up` (m, in the frame's up: 0 is
-    flat ground at home; a terrain's ground differs)."""
+    flat ground at home; a terrain's ground differs). `disturbance`: a horizontal
+    acceleration (east, north, m/s^2) the controller does not know of (`Wander`)."""
     m = profile.mass_kg
     weight = m * GRAVITY
     if sp.idle and s.on_ground:
@@ -126,8 +127,8 @@ def step(profile: VehicleProfile, s: State, sp: Setpoint, air: tuple[float, floa
         scale = t_max / thrust
         t_e, t_n, t_u, thrust = t_e * scale, t_n * scale, t_u * scale, t_max
 
-    acc_e = (t_e + actual[0]) / m
-    acc_n = (t_n + actual[1]) / m
+    acc_e = (t_e + actual[0]) / m + disturbance[0]
+    acc_n = (t_n + actual[1]) / m + disturbance[1]
     acc_u = (t_u + actual[2]) / m - GRAVITY
     v_e, v_n, v_u = s.v_east + acc_e * dt, s.v_north + acc_n * dt, s.v_up + acc_u * dt
     east, north, up = s.east + v_e * dt, s.north + v_n * dt, s.up + v_u * dt

@@ -54,10 +54,6 @@ class AutoLimits:
     # (MPC_Z_ERR_MAX; 0: not at all).
     shared_stretch: bool = False
     err_max_z: float = 0.0
-    # The vehicle's horizontal position error about the trajectory that the model does not
-    # fly (mean m; the vehicle's own wander, `SimVehicle.hover_xy_error_m`), counted in
-    # the horizontal lag.
-    xy_wander_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -258,8 +254,7 @@ def time_stretch(traj: Trajectory, vehicle: Vec3, lim: AutoLimits) -> tuple[floa
     lag = (traj.x.pos - vehicle[0], traj.y.pos - vehicle[1])
     stretch_xy = 1.0
     if lim.err_max_xy > 0.0 and lag[0] * traj.x.vel + lag[1] * traj.y.vel >= 0.0:
-        error = math.hypot(math.hypot(*lag), lim.xy_wander_m)
-        stretch_xy = 1.0 - min(error / lim.err_max_xy, 1.0)
+        stretch_xy = 1.0 - min(math.hypot(*lag) / lim.err_max_xy, 1.0)
     if lim.shared_stretch:
         return stretch_xy, stretch_xy
     stretch_z = 1.0

@@ -41,19 +41,33 @@ RELATIVE_FRAMES = (3, 6, 10, 11)  # relative to home (terrain = flat ground at h
 
 CRASH_SPEED_MS = 3.0
 
-# How far a real SITL's own position estimate wanders horizontally about where its
-# controller holds it (mean |error|, m), by (profile, firmware). The point-mass model has no
-# such wander; the PX4 persona counts this in the lag that slows its trajectory (PX4 v1.16
-# slows all three axes by it: a hover's xy error slows a vertical climb or descent).
-# A FITTED STAND-IN, not a model of its cause: 0.25 m is the mean horizontal distance from
-# the median position during the vertical-only takeoffs and final descents of the tuned
-# px4-v1.16 references (0.13-0.39 m; the held-out ones not used), against 0.02-0.05 m
-# on main's px4/ references. The likely cause, not modelled: v1.16's SIH adds its IMU
-# noise while there is thrust (Sih::reconstruct_sensors_signals, src/modules/simulation/
-# simulator_sih/sih.cpp: accelerometer 0.5 / 1.7 / 1.4 m/s^2, gyro 0.14 / 0.07 /
-# 0.03 rad/s standard deviation), which main turned off (cf8a65c5, Dec 2025: "too much
-# noise at least for the low update rate").
-HOVER_XY_ERROR_M = {("px4-sih-quadx", "v1.16"): 0.25}
+
+@dataclass(frozen=True)
+class Wander:
+    """A random horizontal push the airframe's controller does not know of: per axis a
+    first-order (Ornstein-Uhlenbeck) acceleration of standard deviation `accel_ms2` and
+    correlation time `tau_s`, drawn from the simulator's seeded generator while in the air."""
+
+    accel_ms2: float
+    tau_s: float
+
+
+# The horizontal wander of a real SITL's vehicle about where its controller holds it, by
+# (profile, firmware). A FITTED STAND-IN for what the point-mass model lacks. Its likely
+# cause: PX4 v1.16's SIH adds IMU noise while there is thrust (Sih::
+# reconstruct_sensors_signals, src/modules/simulation/simulator_sih/sih.cpp, release/1.16:
+# accelerometer 0.5 / 1.7 / 1.4 m/s^2, gyro 0.14 / 0.07 / 0.03 rad/s standard deviation),
+# which main turned off (cf8a65c5, Dec 2025: "too much noise at least for the low update
+# rate"); the push is not that noise. It is sized on the tuned px4-v1.16 references'
+# vertical-only final descents (held-out ones not used): 0.24 m mean horizontal distance
+# from the median position (0.13-0.39 m) and 0.15 m/s of horizontal path at 10 Hz
+# (0.12-0.18), against main's px4/ references' 0.02-0.05 m and 0.04-0.08 m/s; this push
+# gives 0.21 m and 0.18 m/s hovering down (lag behind the trajectory 0.22 m). A 3 s
+# correlation time matching both better (0.8 m/s^2: 0.25 m, 0.17 m/s) varied more within
+# one landing and took two tuned phases out (dense-vwsgaplus-sf1 landing 1.195,
+# dense-vwsgaplus RTL 0.897). It matters twice: v1.16 slows all three axes of its
+# trajectory by the horizontal lag (px4_auto.time_stretch), and the wander adds path.
+WANDER = {("px4-sih-quadx", "v1.16"): Wander(accel_ms2=0.65, tau_s=1.0)}
 
 
 def _obstacles(path: str, frame: LocalFrame) -> tuple[Obstacles, tuple[float, float]]:
@@ -136,6 +150,7 @@ class SimVehicle:
         self.link_lost = False
         self.power_w = 0.0
         self.air = (0.0, 0.0)           # wind at the vehicle (east, north), gusts included
+        self.push = (0.0, 0.0)          # the Wander's acceleration now (east, north)
         self._dt = 0.02
         self.obstacles, self._map_offset = _obstacles(config.map_path, self.frame) if config.map_path else (None, None)
         self.collision: Collision | None = None   # where it hit one; the airframe is wrecked
@@ -177,9 +192,9 @@ class SimVehicle:
 
     # ----------------------------------------------------------------- helpers
     @property
-    def hover_xy_error_m(self) -> float:
-        """HOVER_XY_ERROR_M of this profile and firmware (0: none known)."""
-        return HOVER_XY_ERROR_M.get((self.profile.name, self.firmware_name), 0.0)
+    def wander(self) -> Wander | None:
+        """WANDER of this profile and firmware (None: none known)."""
+        return WANDER.get((self.profile.name, self.firmware_name))
 
     @property
     def firmware_name(self) -> str:
@@ -320,8 +335,10 @@ class SimVehicle:
         self.wind_state = step_wind(self.config.wind, self.wind_state, dt, self.rng)
         air = self.air = air_velocity(self.config.wind, self.wind_state)
         before = self.state
+        self.push = self._step_wander(dt)
         self.state = dynamics.step(self.profile, self.state, setpoint, air, dt,
-                                   ground_up=self.ground_up(self.state.east, self.state.north))
+                                   ground_up=self.ground_up(self.state.east, self.state.north),
+                                   disturbance=self.push)
         self._check_collision(before)
         self._check_fence()
         self._detect_ground(before)
@@ -329,6 +346,16 @@ class SimVehicle:
         self._dead_reckon(dt)
         self.power_w = self._power(air) if self.armed else 0.35 * self.profile.avionics_power_w
         self.battery = self.drain_battery(dt)
+
+    def _step_wander(self, dt: float) -> tuple[float, float]:
+        """The Wander's next acceleration (exact discretisation of the first-order
+        process); none on the ground or without a Wander."""
+        wander = self.wander
+        if wander is None or wander.accel_ms2 <= 0.0 or not self.armed or self.state.on_ground:
+            return (0.0, 0.0)
+        keep = math.exp(-dt / wander.tau_s)
+        spread = wander.accel_ms2 * math.sqrt(1.0 - keep * keep)
+        return tuple(a * keep + spread * self.rng.gauss(0.0, 1.0) for a in self.push)
 
     def drain_battery(self, dt: float) -> Battery:
         """The pack after `dt` of the present load (a persona may report another battery)."""
