@@ -25,6 +25,7 @@ from flighttest.flight import fly_mission
 from flighttest.recorder import read_recording
 from flighttest.sim import Fault, SimConfig, SitlProcess
 from flighttest.sim.__main__ import parse_config
+from flighttest.sim.arducopter import ArduCopter as ArduCopterModel
 from flighttest.sim.arducopter import (
     PARAM_ALIASES, CopterMode, default_params, mode_from_custom, plan_leg, return_altitude,
 )
@@ -70,7 +71,7 @@ def test_personas_say_what_differs():
 
 
 def test_parameters_are_those_of_the_real_sitl():
-    params = default_params(VEHICLES[PROFILE])
+    params = default_params(VEHICLES[PROFILE], "4.7-dev")
     values = {name: p.value for name, p in params.items()}
     # ArduCopter V4.7.0-dev (Feb 2026) SITL defaults after copter.parm.
     assert values["WPNAV_SPEED"] == 1000 and values["WPNAV_ACCEL"] == 250 and values["WPNAV_JERK"] == 1
@@ -80,6 +81,37 @@ def test_parameters_are_those_of_the_real_sitl():
     assert all(values[f"{prefix}{group}"] == 0 for prefix in ("MAV1_", "SR0_") for group in ("POSITION", "EXTRA1"))
     assert params["RTL_LOIT_TIME"].is_int and not params["WPNAV_SPEED"].is_int
     assert PARAM_ALIASES["WP_RADIUS_M"] == ("WPNAV_RADIUS", 100.0)
+
+
+def test_the_46_table_is_the_real_sitls_full_list_and_the_model_reads_the_same_values():
+    """The default table (4.6) is a real V4.6.2 SITL's own dump, every name and value but
+    what the harness's boot file (read with it) set, which that file sets again at boot; the
+    4.7 names the model reads answer 4.6's in 4.7's units, so with the boot file both
+    versions fly alike."""
+    from pathlib import Path
+
+    from planner.vehicle.paramfile import read_params
+
+    real = read_params(Path(__file__).parent / "data" / "reference" / "ardupilot-4.6" / "autopilot.params")
+    table = default_params(VEHICLES[PROFILE])
+    assert len(table) == len(real) == 1397 and set(table) == set(real)
+    boot = embedded_boot_params("ardupilot")
+    differ = {n for n, p in real.items() if (table[n].value, table[n].is_int) != (p.value, p.is_int)}
+    assert differ and differ <= {n for n, _ in boot} and table["SR0_POSITION"].value == 0
+    booted = dict(table, **{n: dataclasses.replace(table[n], value=v) for n, v in boot if n in table})
+    assert all(booted[n].value == p.value for n, p in real.items())
+    v46 = ArduCopterModel(copter(params=boot, firmware="4.6"))
+    v47 = ArduCopterModel(copter(params=boot, firmware="4.7-dev"))
+    assert v46.firmware_version == ((4, 6, 2), 255) and v47.firmware_version == ((4, 7, 0), 0)
+    import re
+
+    import flighttest.sim.arducopter as model
+    read = set(re.findall(r'\bp(?:aram)?\("([A-Z0-9_]+)"\)', Path(model.__file__).read_text()))
+    read |= {f"{prefix}{group}" for prefix in ("MAV1_", "SR0_") for group in model.STREAM_GROUPS}
+    assert len(read) > 50 and "RTL_ALT_M" in read and "PSC_D_ACC_I" in read
+    assert {n: v46.param(n) for n in read} == {n: v47.param(n) for n in read}
+    assert v46.param("RTL_ALT_M") == 15.0 and v46.get_param("RTL_ALT_M") == 15.0 and v46.param("RTL_ALT") == 1500
+    assert v46.set_param("LAND_SPD_MS", 0.6) == "LAND_SPEED" and v46.param("LAND_SPEED") == pytest.approx(60.0)
 
 
 def test_autopilot_option_and_boot_parameters_round_trip():

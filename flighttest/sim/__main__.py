@@ -37,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--param", action="append", default=[],
                         help="NAME=VALUE: set an autopilot parameter at boot (as a defaults file does)")
     parser.add_argument("--firmware", default="", choices=("", *sorted({f for fs in FIRMWARES.values() for f in fs})),
-                        help="the autopilot version whose parameter table it has (PX4: v1.16, the default, or main)")
+                        help="the autopilot version whose parameter table it has (PX4: v1.16, the default, or main; "
+                        "ArduCopter: 4.6, the default, or 4.7-dev)")
     parser.add_argument("--gcs", default=format_gcs(DEFAULT_GCS), metavar="udp://HOST:PORT|none",
                         help="the ground-station link, as PX4 SITL's: heartbeat, telemetry at PX4's normal-mode "
                         "rates, missions, parameters and commands (default %(default)s; none: off)")

@@ -110,12 +110,32 @@ def mode_from_custom(custom_mode: int) -> CopterMode | None:
     return MODES_BY_NUMBER.get(custom_mode)
 
 
-def default_params(profile) -> dict[str, Param]:
-    """ArduCopter's defaults as a real SITL (V4.7.0-dev, master of Feb 2026) lists them
-    after copter.parm, names and units as that firmware has them: WPNAV_* still in cm
-    (the WP_* rename came later: WP_RADIUS_M is answered too, see PARAM_ALIASES),
-    RTL_* / LAND_* / LOIT_* already in m (_M, _MS). Stream rates (MAV1_* / SR0_*) are 0:
-    ArduCopter streams nothing until asked."""
+# The versions whose tables the persona holds (flighttest.sim.config.FIRMWARES) and what
+# AUTOPILOT_VERSION says for each: 4.6, the latest release, is the default.
+ARDUCOPTER_DEFAULT_VERSION = "4.6"
+ARDUCOPTER_VERSIONS = {"4.6": ((4, 6, 2), 255), "4.7-dev": ((4, 7, 0), 0)}
+# 4.6's table: a real V4.6.2 SITL's own full list (1397 names), recorded with the
+# ardupilot-4.6 references, as it boots with copter.parm (the harness's flighttest-copter.parm,
+# which the dump was read with and embedded_boot_params lays over it, taken back out),
+# made from that dump by flighttest/sim/data/ardupilot_dump_table.py.
+SITL_TABLES = {"4.6": Path(__file__).parent / "data" / "arducopter-4.6-sitl.params"}
+
+
+def default_params(profile, version: str = "") -> dict[str, Param]:
+    """ArduCopter `version`'s parameters (default ARDUCOPTER_DEFAULT_VERSION), names and
+    units as that firmware has them. 4.6: the full set of a real V4.6.2 SITL (SITL_TABLES;
+    stream rates SR0_* 0: ArduCopter streams nothing until asked), its angle limit the
+    profile's (ANGLE_MAX, centidegrees); the 4.7 names the model reads
+    (RTL_ALT_M, PSC_NE_POS_P, ...) are answered as aliases of 4.6's (PARAM_ALIASES).
+    4.7-dev: the compiled defaults the model reads, as a real SITL (master of Feb 2026)
+    lists them after copter.parm: WPNAV_* still in cm (the WP_* rename came later), RTL_* /
+    LAND_* / LOIT_* already in m (_M, _MS); stream rates (MAV1_* / SR0_*) 0: ArduCopter
+    streams nothing until asked."""
+    version = version or ARDUCOPTER_DEFAULT_VERSION
+    if version in SITL_TABLES:
+        params = dict(sitl_table(version))
+        params["ANGLE_MAX"] = Param(round(profile.max_tilt_deg * 100.0), True)
+        return params
     floats = {
         "WPNAV_SPEED": 1000.0, "WPNAV_ACCEL": 250.0, "WPNAV_ACCEL_C": 0.0, "WPNAV_ACCEL_Z": 100.0,
         "WPNAV_JERK": 1.0, "WPNAV_RADIUS": 100.0, "WPNAV_SPEED_UP": 250.0, "WPNAV_SPEED_DN": 150.0,
@@ -153,6 +173,11 @@ COPTER_PARM_FILE = Path(__file__).parent / "data" / "arducopter-4.7-dev-copter.p
 
 
 @lru_cache(maxsize=None)
+def sitl_table(version: str) -> tuple[tuple[str, Param], ...]:
+    return tuple(read_params(SITL_TABLES[version]).items())
+
+
+@lru_cache(maxsize=None)
 def copter_parm() -> dict[str, Param]:
     return read_params(COPTER_PARM_FILE)
 
@@ -161,6 +186,22 @@ def copter_parm() -> dict[str, Param]:
 PARAM_ALIASES = {"WP_RADIUS_M": ("WPNAV_RADIUS", 100.0), "WP_SPEED_MS": ("WPNAV_SPEED", 100.0),
                  "WP_ACC_MSS": ("WPNAV_ACCEL", 100.0), "WP_SPD_UP_MS": ("WPNAV_SPEED_UP", 100.0),
                  "WP_SPD_DN_MS": ("WPNAV_SPEED_DN", 100.0)}
+# On 4.6, the 4.7 names the model reads, as 4.6 has them (its own dump and the source of
+# both, ArduPilot 1a132e4b / 2d99a5ea): cm and cm/s where 4.7 has m and m/s, centidegrees,
+# the position controller's PSC_POSXY/VELXY/POSZ/VELZ/ACCZ gains (the vertical
+# acceleration's I gain 10 x: POSCONTROL_ACC_Z_I 1.0 against POSCONTROL_D_ACC_I 0.1,
+# AC_PosControl.cpp), the stream rates of the first port SR0_* (4.7: MAV1_*).
+ALIASES_4_6 = {
+    "RTL_ALT_M": ("RTL_ALT", 100.0), "RTL_ALT_FINAL_M": ("RTL_ALT_FINAL", 100.0),
+    "RTL_CLIMB_MIN_M": ("RTL_CLIMB_MIN", 100.0), "RTL_SPEED_MS": ("RTL_SPEED", 100.0),
+    "LAND_SPD_MS": ("LAND_SPEED", 100.0), "LAND_SPD_HIGH_MS": ("LAND_SPEED_HIGH", 100.0),
+    "LAND_ALT_LOW_M": ("LAND_ALT_LOW", 100.0), "LOIT_SPEED_MS": ("LOIT_SPEED", 100.0),
+    "ATC_ANGLE_MAX": ("ANGLE_MAX", 100.0),
+    "PSC_NE_POS_P": ("PSC_POSXY_P", 1.0), "PSC_NE_VEL_P": ("PSC_VELXY_P", 1.0),
+    "PSC_NE_VEL_I": ("PSC_VELXY_I", 1.0), "PSC_NE_VEL_D": ("PSC_VELXY_D", 1.0),
+    "PSC_D_POS_P": ("PSC_POSZ_P", 1.0), "PSC_D_VEL_P": ("PSC_VELZ_P", 1.0), "PSC_D_ACC_I": ("PSC_ACCZ_I", 10.0),
+    "PSC_JERK_NE": ("PSC_JERK_XY", 1.0), "PSC_JERK_D": ("PSC_JERK_Z", 1.0),
+}
 
 # ArduPilot's stream groups (SRx_* / MAVn_* parameters, REQUEST_DATA_STREAM ids) and the
 # messages of ours each one carries.
@@ -176,6 +217,8 @@ STREAM_GROUPS = {
     "PARAMS": (0, ()),
     "ADSB": (0, ()),
 }
+ALIASES_4_6.update({f"MAV1_{group}": (f"SR0_{group}", 1.0) for group in STREAM_GROUPS})
+VERSION_ALIASES = {"4.6": {**PARAM_ALIASES, **ALIASES_4_6}, "4.7-dev": PARAM_ALIASES}
 
 
 @dataclass(frozen=True)
@@ -348,7 +391,16 @@ class ArduCopter(SimVehicle):
 
     # ------------------------------------------------------------ persona hooks
     def default_parameters(self) -> dict[str, Param]:
-        return default_params(self.profile)
+        return default_params(self.profile, self.firmware_name)
+
+    @property
+    def firmware_name(self) -> str:
+        return self.config.firmware or ARDUCOPTER_DEFAULT_VERSION
+
+    @property
+    def firmware_version(self) -> tuple[tuple[int, int, int], int]:
+        """AUTOPILOT_VERSION's (major, minor, patch) and FIRMWARE_VERSION_TYPE."""
+        return ARDUCOPTER_VERSIONS[self.firmware_name]
 
     def drain_battery(self, dt: float):
         """The battery ArduPilot SITL reports: its motors draw power in proportion to
@@ -385,17 +437,28 @@ class ArduCopter(SimVehicle):
         return self.mode is CopterMode.AUTO
 
     # ------------------------------------------------------------ parameters
+    @property
+    def aliases(self) -> dict[str, tuple[str, float]]:
+        """This version's later names -> (its own name, value per unit of the later one)."""
+        return VERSION_ALIASES[self.firmware_name]
+
+    def param(self, name: str) -> float:
+        """A parameter by this firmware's name or by a later one the model reads (4.7's)."""
+        if name not in self.params and name in self.aliases:
+            real, per_unit = self.aliases[name]
+            return self.params[real].value / per_unit
+        return self.params[name].value
+
     def set_param(self, name: str, value: float) -> str | None:
         """Set a parameter (or a later release's name for one); returns the name set."""
-        if name in PARAM_ALIASES:
-            name, per_unit = PARAM_ALIASES[name]
+        if name not in self.params and name in self.aliases:
+            name, per_unit = self.aliases[name]
             value *= per_unit
         return super().set_param(name, value)
 
     def get_param(self, name: str) -> float | None:
-        if name in PARAM_ALIASES:
-            real, per_unit = PARAM_ALIASES[name]
-            return self.param(real) / per_unit
+        if name not in self.params and name in self.aliases:
+            return self.param(name)
         return super().get_param(name)
 
     @property

@@ -18,7 +18,7 @@ GCS_TEXT = "GCS: "
 FAULT_KINDS = ("battery_low", "gps_loss", "link_loss", "motor_failure")
 AUTOPILOTS = ("px4", "ardupilot")   # the MAVLink personas (flighttest.sim.persona)
 # The versions whose parameter tables each persona holds (flighttest.sim.params).
-FIRMWARES = {"px4": ("v1.16", "main"), "ardupilot": ("4.7-dev",)}
+FIRMWARES = {"px4": ("v1.16", "main"), "ardupilot": ("4.6", "4.7-dev")}
 UPLINK_ONLY = 1.0   # link_loss `value` that cuts the uplink alone (the downlink keeps flowing)
 
 
