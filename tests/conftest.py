@@ -15,8 +15,10 @@ from __future__ import annotations
 import pytest
 
 CAMPAIGN = (
-    # One reference mission per autopilot stays in make test (dense-vwsgaplus, below).
+    # One reference mission per autopilot stays in make test (below); the held-out ones are
+    # reported by make test-all.
     "test_fidelity_reference.py::test_embedded_flies_the_reference_mission_like_the_autopilot",
+    "test_fidelity_reference.py::test_held_out_missions_are_flown_and_reported_apart",
     "test_fuzz.py::test_fuzz_adversarial[signal-1]",
     "test_fuzz.py::test_fuzz_adversarial[signal-2]",
     "test_fuzz.py::test_fuzz_adversarial[full disk-1]",
@@ -77,6 +79,8 @@ KEPT = (
     "test_fidelity_reference.py::test_embedded_flies_the_reference_mission_like_the_autopilot[px4/dense-vwsgaplus]",
     "test_fidelity_reference.py::test_embedded_flies_the_reference_mission_like_the_autopilot"
     "[ardupilot-4.6/dense-vwsgaplus]",
+    "test_fidelity_reference.py::test_embedded_flies_the_reference_mission_like_the_autopilot"
+    "[px4-v1.16/land-vwsgaplus-sf1]",
 )
 
 
