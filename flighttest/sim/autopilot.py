@@ -621,11 +621,6 @@ class Autopilot(SimVehicle):
             self.say("RTL: land at destination")
         return self._descend_at(home)
 
-    def _traj_speed(self) -> float:
-        if self._traj is None:
-            return 0.0
-        return math.sqrt(sum(v * v for v in self._traj.velocity))
-
     # ----------------------------------------------------------------- mission
     def _nav_items(self, start: int) -> list[MissionItem]:
         return [i for i in self.mission[start:] if i.command in
