@@ -471,6 +471,11 @@ class Autopilot(SimVehicle):
             self._ctrl = replace(self._ctrl, integral=(*self._ctrl.integral[:2], 0.0))
         elif takeoff and s.up - self.home[2] < self.param("MPC_LAND_ALT1"):
             self._traj = px4_auto.hold_at(self._traj, here)
+        if not self.gps_ok:
+            # No position: PX4 descends in FlightTaskDescend, which holds no horizontal
+            # target, so there is no xy lag to slow the trajectory (v1.16 stretches all
+            # three axes by it: the drift with the air would freeze the descent).
+            self._traj = replace(self._traj, x=Axis(here[0], velocity[0], 0.0), y=Axis(here[1], velocity[1], 0.0))
         self._traj = px4_auto.step(self._traj, here, waypoints, limits, self._dt, single=single,
                                    vertical_speed=vertical_speed if ramp_vz is None else ramp_vz, stop=stop)
         traj = self._traj
