@@ -38,9 +38,8 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from .backends import BackendUnavailable
     from .connection import BadUrl
     from .operation_flight import OperationError
-    from .outputs import OutputTaken
 
-    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError, OutputTaken, ParamFileError
+    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError, ParamFileError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -414,7 +413,7 @@ def run_fly(args: argparse.Namespace) -> int:
     from .backends import backend_name, simulator_log, sitl
     from .flight import fly_mission
     from .obstacles import body_radius_m
-    from .outputs import claimed
+    from planner.outfile import claimed
     from .progress import ProgressDisplay, flight_summary, summary_table
 
     limits = _limits(args)
@@ -456,7 +455,11 @@ def run_fly(args: argparse.Namespace) -> int:
                                          params=params, live=tap)
 
     try:
-        with claimed(out):   # one writer per recording: a second `fly --out` of it is refused
+        # One writer per recording: a second `fly --out` of it is refused. Unlike every
+        # other output, the recording is written under its own name as the flight goes,
+        # not through a temporary name: a flight killed mid-air leaves what it recorded
+        # readable where the user looks for it (`report` / `repair` it).
+        with claimed(out):
             result = interrupts.run(fly())
     except interrupts.Interrupted:
         if out.exists():

@@ -10,6 +10,7 @@ it runs, so that building the parser — `flighttest --help` — stays light."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -83,7 +84,20 @@ def _operation(args: argparse.Namespace):
     return review
 
 
+def _claimed(path: Path | None, option: str):
+    """`path` held for this command while it runs (planner.outfile): a second command
+    writing it is refused, naming this one. Nothing to hold without a path."""
+    from planner.outfile import claimed
+
+    return claimed(path, option) if path is not None else contextlib.nullcontext()
+
+
 def _review(args: argparse.Namespace) -> int:
+    with _claimed(args.save, "--save"):
+        return _review_claimed(args)
+
+
+def _review_claimed(args: argparse.Namespace) -> int:
     from .colours import vehicle_colour
     from .review import write_rerun
 
@@ -122,6 +136,11 @@ def _is_flight(path: Path) -> bool:
 
 
 def _show(args: argparse.Namespace) -> int:
+    with _claimed(args.save, "--save"):
+        return _show_claimed(args)
+
+
+def _show_claimed(args: argparse.Namespace) -> int:
     from planner.maps.mapfile import load_map
     from planner.mission.map_fit import map_mismatch
     from planner.mission.missionfile import read_mission
@@ -162,8 +181,12 @@ def _show(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from .figure_jobs import FigurePool
 
-    # Forked first, so that its workers import matplotlib while the flights are read.
-    with FigurePool() as figures:
+    if args.out is None:   # beside the (first) input: forest.mcap -> forest-report/, runs/x/ -> runs/x-report/
+        first = args.flights[0].resolve()
+        args.out = first.with_name((first.name if first.is_dir() else first.stem) + "-report")
+    # The folder claimed before the workers fork (they inherit the claim and write into
+    # it), and they are forked first so that they import matplotlib while the flights are read.
+    with _claimed(args.out, "--out"), FigurePool() as figures:
         return _report_with(args, figures)
 
 
@@ -173,9 +196,6 @@ def _report_with(args: argparse.Namespace, figures) -> int:
     from .report import TABLE_5_3, format_table, format_targets, parameter_table, write_report
 
     operation = _operation(args)
-    if args.out is None:   # beside the (first) input: forest.mcap -> forest-report/, runs/x/ -> runs/x-report/
-        first = args.flights[0].resolve()
-        args.out = first.with_name((first.name if first.is_dir() else first.stem) + "-report")
     summaries = ([r.summary for r in operation.rows if r.summary is not None] if operation is not None
                  else _summaries(args, "report"))
     seed = TABLE_5_3 if args.seed_reference else None
@@ -239,25 +259,31 @@ def extract(path: Path, out: Path) -> list[Path]:
     """Write `path`'s attachments (mission.plan, map.json, targets.json, scenario.json,
     ...) into `out` under their own names, and its metadata records as metadata.json;
     the files written. A name is reduced to its last part: nothing lands outside `out`."""
+    from planner.outfile import write_bytes, write_text
+
     from .flightlog import read_flight
 
     log = read_flight(path)
+    before = _files_in(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         written = []
         for name, data in log.attachments.items():
             target = out / (Path(name).name or "attachment")
-            target.write_bytes(data)
+            write_bytes(target, data)
             written.append(target)
         meta = out / "metadata.json"
-        meta.write_text(json.dumps({k: dict(v) for k, v in log.metadata.items()}, indent=1))
-    except OSError as exc:
-        raise LogError(f"extract --out {out}: cannot write: {exc.strerror or exc}") from None
+        write_text(meta, json.dumps({k: dict(v) for k, v in log.metadata.items()}, indent=1))
+    except OSError as exc:   # a full disk: what this extract began is taken away again
+        _remove_new(out, before)
+        raise LogError(f"extract --out {out}: cannot write: {exc.strerror or exc}; nothing was left "
+                       "half-written") from None
     return written + [meta]
 
 
 def _extract(args: argparse.Namespace) -> int:
-    written = extract(args.flight, args.out)
+    with _claimed(args.out, "--out"):
+        written = extract(args.flight, args.out)
     for path in written:
         print(path)
     return 0
@@ -267,7 +293,8 @@ def _repair(args: argparse.Namespace) -> int:
     from .repair import repair
 
     out = args.out or args.flight.with_name(args.flight.stem + "-repaired.mcap")
-    done = repair(args.flight, out)
+    with _claimed(out, "--out"):
+        done = repair(args.flight, out)
     state = "was complete; rewritten" if done.was_complete else \
         f"was truncated ({done.damage or 'no footer'}); everything before that kept"
     print(f"{args.flight}: {state}: {done.messages} messages, {done.attachments} attachments, "
@@ -281,7 +308,8 @@ def _convert(args: argparse.Namespace) -> int:
     out = args.out or args.log.with_suffix(".mcap")
     if out.resolve() == args.log.resolve():
         raise LogError(f"convert --out {out}: is the source itself; name another file")
-    counts = convert(args.log, out)
+    with _claimed(out, "--out"):
+        counts = convert(args.log, out)
     total = sum(counts.values())
     print(f"{args.log} -> {out}: {total} messages on {len(counts)} topics "
           f"({', '.join(f'{k} {v}' for k, v in counts.items())})")
@@ -293,8 +321,9 @@ def _compare(args: argparse.Namespace) -> int:
 
     out = args.out or Path("runs") / f"compare-{args.real.stem}"
     try:
-        result, paths = write_compare(args.rehearsal, args.real, out, rrd=not args.no_rerun,
-                                      time_tol=args.time_tol / 100.0, battery_tol=args.battery_tol)
+        with _claimed(out, "--out"):
+            result, paths = write_compare(args.rehearsal, args.real, out, rrd=not args.no_rerun,
+                                          time_tol=args.time_tol / 100.0, battery_tol=args.battery_tol)
     except OSError as exc:
         raise LogError(f"compare --out {out}: cannot write: {exc.strerror or exc}") from None
     print(result.text())
@@ -303,6 +332,12 @@ def _compare(args: argparse.Namespace) -> int:
 
 
 def _calibrate(args: argparse.Namespace) -> int:
+    with _claimed(args.out, "--out"):
+        return _calibrate_claimed(args)
+
+
+def _calibrate_claimed(args: argparse.Namespace) -> int:
+    from planner.outfile import write_text
     from planner.vehicle.vehiclefile import format_vehicle_file
 
     from .calibrate import calibrate
@@ -312,8 +347,8 @@ def _calibrate(args: argparse.Namespace) -> int:
     fitted = calibrate(logs, base=args.base, name=args.name or args.out.stem)
     try:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(format_vehicle_file(fitted, header=f"flighttest calibrate: fitted from "
-                                                f"{', '.join(p.name for p in args.logs)}"))
+        write_text(args.out, format_vehicle_file(fitted, header=f"flighttest calibrate: fitted from "
+                                                 f"{', '.join(p.name for p in args.logs)}"))
     except OSError as exc:
         raise LogError(f"calibrate --out {args.out}: cannot write: {exc.strerror or exc}") from None
     print(f"fitted {fitted.profile.name} on {fitted.base} from {len(logs)} log(s):")

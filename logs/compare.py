@@ -16,6 +16,8 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from planner.outfile import save_figure, write_text
+
 from .errors import LogError
 from .fidelity import WHOLE, FidelityReport, compare as fidelity_compare
 from .flightlog import FlightLog, read_flight
@@ -217,7 +219,7 @@ def overlay_map(rehearsal: FlightLog, real: FlightLog, path: Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -236,8 +238,8 @@ def write_compare(rehearsal_path: Path, real_path: Path, out: Path, *, rrd: bool
     result = compare_flights(rehearsal, real, **tolerances)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"compare.txt": out / "compare.txt", "compare.json": out / "compare.json"}
-    paths["compare.txt"].write_text(result.text() + "\n")
-    paths["compare.json"].write_text(json.dumps(result.as_dict(), indent=1, default=str))
+    write_text(paths["compare.txt"], result.text() + "\n")
+    write_text(paths["compare.json"], json.dumps(result.as_dict(), indent=1, default=str))
     paths["overlay.png"] = overlay_map(rehearsal, real, out / "overlay.png")
     paths["phases.png"] = overlay_plot(result.fidelity, real, rehearsal, out / "phases.png")
     if rrd:

@@ -26,8 +26,11 @@ from mcap.writer import CompressionType, Writer
 
 from flighttest.schemas import FOXGLOVE_TIMESTAMPED, TOPICS, VIEWER_TOPICS
 
+from planner.outfile import written
+
 from .errors import LogError
 from .flightlog import FlightLog, read_flight
+from .infile import open_log
 
 CHUNK_BYTES = 64 * 1024
 _encode = msgspec.json.Encoder(enc_hook=lambda value: value.item()).encode
@@ -90,6 +93,15 @@ def _location_fixes(log: FlightLog) -> list[tuple[float, dict]]:
             if math.isfinite(la) and math.isfinite(lo) and math.isfinite(al)]
 
 
+def _sha256(path: Path) -> str:
+    """The file's SHA-256, read a megabyte at a time (a log may be gigabytes)."""
+    h = hashlib.sha256()
+    with open_log(path) as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def convert(source: Path, out: Path) -> dict[str, int]:
     """Write `source` (any format read_flight reads) to `out` as our MCAP; the number of
     messages written per topic."""
@@ -113,9 +125,10 @@ def convert(source: Path, out: Path) -> dict[str, int]:
         zero_ns = 0
     first_ns = int(round(messages[0][0] * 1e9))
     zero_ns = max(zero_ns, -first_ns)   # log_time is unsigned
+    digest = _sha256(source)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        with out.open("wb") as f:
+        with written(out) as f:   # claimed, and there whole or not at all
             writer = Writer(f, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD, enable_data_crcs=True)
             writer.start(profile="", library="flighttest convert")
             ids = {}
@@ -135,7 +148,6 @@ def convert(source: Path, out: Path) -> dict[str, int]:
             for name, record in log.metadata.items():
                 if name != "clock":
                     writer.add_metadata(name, {k: str(v) for k, v in record.items()})
-            digest = hashlib.sha256(Path(source).read_bytes()).hexdigest()
             writer.add_metadata("source", {"file": Path(source).name, "format": log.flight.get("source", "mcap"),
                                            "sha256": digest, "bytes": str(Path(source).stat().st_size),
                                            "warnings": json.dumps(list(log.warnings))})

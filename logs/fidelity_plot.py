@@ -10,6 +10,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from planner.outfile import save_figure  # noqa: E402
+
 from .fidelity import WHOLE, FidelityReport, FlightFidelity, ground_speed  # noqa: E402
 from .flightlog import FlightLog  # noqa: E402
 from .track import local_track  # noqa: E402
@@ -61,6 +63,6 @@ def overlay_plot(report: FidelityReport, reference: FlightLog, candidate: Flight
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)   # whole or not at all
     plt.close(fig)
     return path

@@ -12,6 +12,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Sequence
 
+from planner.outfile import write_text
+
 from .report import (FlightSummary, _columns, format_collisions, format_degraded, format_failed, no_dri_reason,
                      table_rows)
 
@@ -125,5 +127,4 @@ def write_html(summaries: Sequence[FlightSummary], path: str | Path, *, images: 
             f"<style>{STYLE}</style><script>{COUNT_SCRIPT}</script></head><body>{''.join(body)}</body></html>")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(page, encoding="utf-8")
-    return path
+    return write_text(path, page)   # whole or not at all

@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from planner.geometry.proxy import ProxyMap
+from planner.outfile import write_text
 
 from .dri import DRI_CLASSES, camera_views
 from .errors import LogError
@@ -298,8 +299,8 @@ def write_operation_report(review: OperationReview, out: Path) -> dict[str, Path
     try:
         out.mkdir(parents=True, exist_ok=True)
         paths = {"operation.txt": out / "operation.txt", "operation-review.json": out / "operation-review.json"}
-        paths["operation.txt"].write_text(format_operation(review))
-        paths["operation-review.json"].write_text(json.dumps(review_json(review), indent=1))
+        write_text(paths["operation.txt"], format_operation(review))
+        write_text(paths["operation-review.json"], json.dumps(review_json(review), indent=1))
         flown = [(r.summary, r.flight.vehicle) for r in review.rows if r.summary is not None]
         if flown:
             paths["sorties.png"] = operation_map(flown, out / "sorties.png")

@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 
 from planner.constraints import FAA_CEILING_AGL_M
 from planner.geometry.terrain import height_at
+from planner.outfile import save_figure
 
 from .colours import DRI_STYLE, vehicle_colour
 
@@ -36,8 +37,7 @@ def _figure(size: tuple[float, float], margins: dict) -> tuple[Figure, object]:
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI)
-    return path
+    return save_figure(fig, path, dpi=DPI)   # whole or not at all
 
 
 def _minutes(summary) -> np.ndarray:

@@ -4,9 +4,6 @@ record up to the damage is read in file order and written again through a fresh
 writer, which adds chunk and message indexes, statistics, the summary and the footer."""
 from __future__ import annotations
 
-import contextlib
-import os
-
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +11,8 @@ from mcap.exceptions import InvalidMagic
 from mcap.records import Attachment, Channel, Footer, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+
+from planner.outfile import written
 
 from .errors import LogError
 from .flightlog import MCAP_MAGIC
@@ -44,21 +43,12 @@ def repair(source: str | Path, out: str | Path) -> Repaired:
         if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise LogError(f"{source}: not an MCAP file (bad magic bytes)")
         f.seek(0)
-        # Through a temporary name beside it: the repaired file is there whole or not at all.
-        partial = out.with_name(f".{out.name}.partial")
         try:
             out.parent.mkdir(parents=True, exist_ok=True)
-            g = partial.open("wb")
-        except OSError as exc:
-            raise LogError(f"repair: --out {out}: cannot write ({exc.strerror or exc})") from None
-        try:
-            counts, complete, damage = _copy(f, g)
-            g.close()
-            os.replace(partial, out)
+            # Claimed, through a temporary name of its own: the repaired file is there whole or not at all.
+            with written(out) as g:
+                counts, complete, damage = _copy(f, g)
         except OSError as exc:   # a full disk: nothing half-written is left
-            with contextlib.suppress(OSError):   # closing flushes what did not fit, failing again
-                g.close()
-            partial.unlink(missing_ok=True)
             raise LogError(f"repair: --out {out}: cannot write ({exc.strerror or exc}); nothing was written") from None
     return Repaired(out, counts["messages"], counts["attachments"], counts["metadata"], complete, damage)
 

@@ -21,6 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from planner.geometry.proxy import ProxyMap
+from planner.outfile import write_text, written
 from planner.vehicle.camera import Camera
 
 from .clearance import TrackClearance, track_clearance
@@ -464,20 +465,21 @@ def write_report(summaries: Sequence[FlightSummary], out_dir: Path, *,
              "table.json": out_dir / "table.json", "targets.txt": out_dir / "targets.txt",
              "targets.csv": out_dir / "targets.csv"}
     rows = table_rows(summaries, seed_reference)
-    paths["table.txt"].write_text(format_table(summaries, seed_reference))
-    with paths["table.csv"].open("w", newline="") as f:
+    # Each file through a temporary name (planner.outfile): a reader never finds half of one.
+    write_text(paths["table.txt"], format_table(summaries, seed_reference))
+    with written(paths["table.csv"], text=True) as f:
         w = csv.writer(f)
         w.writerow(["measure", "group", "flight", "value", "text", "best", "seed", "completed"])
         for r in rows:
             for c in r["cells"]:
                 w.writerow([r["key"], c["group"], c["label"], c["value"], c["text"], c["best"], c["seed"],
                             not c["failed"]])
-    paths["table.json"].write_text(json.dumps(
+    write_text(paths["table.json"], json.dumps(
         {"rows": rows, "flights": [s.as_dict() for s in _columns(summaries)]}, indent=1, default=str))
-    paths["targets.txt"].write_text(format_targets(summaries))
+    write_text(paths["targets.txt"], format_targets(summaries))
     paths["parameters.txt"] = out_dir / "parameters.txt"
-    paths["parameters.txt"].write_text(parameter_table(summaries))
-    with paths["targets.csv"].open("w", newline="") as f:
+    write_text(paths["parameters.txt"], parameter_table(summaries))
+    with written(paths["targets.csv"], text=True) as f:
         w = csv.writer(f)
         w.writerow(["flight", "group", "target", "kind", "occlusion", "pixels", "box_w_px",
                     "box_h_px", "dri_class", "best_t_s", "best_range_m", "visible_fraction", "seen_s"])

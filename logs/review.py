@@ -32,6 +32,7 @@ from planner.geometry.occlusion import polyhedron_triangles
 from planner.geometry.proxy import ProxyMap
 from planner.mission.geozones import outline_lat_lon
 from planner.mission.mission import Mission
+from planner.outfile import write_bytes
 from planner.vehicle.camera import Camera
 
 from .dri import body_axes_enu
@@ -335,21 +336,6 @@ def _finish(rec: rr.RecordingStream, memory, save: Path | None = None) -> None:
                        "use --save FILE.rrd") from None
     finally:
         rec.disconnect()
-    if data is not None:
-        write_whole(Path(save), data)
-
-
-def write_whole(path: Path, data: bytes) -> None:
-    """`data` to `path` through a temporary name beside it: the file is there complete or
-    not at all (OSError, the partial file removed, when the disk refuses it)."""
-    if path.exists() and not path.is_file():   # a rename would put a file where a device or FIFO was
-        raise LogError(f"{path}: is not a regular file (a device, FIFO or folder); give a file name such as "
-                       "flights.rrd")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial")
-    try:
-        partial.write_bytes(data)
-        os.replace(partial, path)
-    except OSError as exc:
-        partial.unlink(missing_ok=True)
-        raise OSError(exc.errno, exc.strerror, str(path)) from None
+    if data is not None:   # there complete or not at all (planner.outfile)
+        Path(save).parent.mkdir(parents=True, exist_ok=True)
+        write_bytes(save, data, "--save")

@@ -16,11 +16,12 @@ One subpackage holds each stage; each imports only subpackages above it in this 
     mission       mission types and building, the clear flown path, mission files
     operations    one plan flown as sorties under a battery budget
 
-The top level holds the leaves that every stage may import: errors, constraints and
-jsontext (they import nothing of the planner) and plan (ViewpointPlan, what every
-viewpoint planner returns; it names geometry's ProxyMap); beside them pipeline, the one
-call that runs the stages (map + constraints + algorithm -> a checked mission), which
-of the stages only operations imports. Command lines are parsed in the console-script
-layer (flighttest/cli/), not here. This package imports none of flighttest, logs or
+The top level holds the leaves that every stage may import: errors, constraints,
+jsontext (user files read bounded) and outfile (outputs claimed and written whole),
+which import nothing of the planner, and plan (ViewpointPlan, what every viewpoint
+planner returns; it names geometry's ProxyMap); beside them pipeline, the one call that
+runs the stages (map + constraints + algorithm -> a checked mission), which of the
+stages only operations imports. Command lines are parsed in the console-script layer
+(flighttest/cli/), not here. This package imports none of flighttest, logs or
 scenarios.
 """

@@ -3,13 +3,15 @@ stop signal at a random moment, a disk that fills, a special file where a file s
 be, two writers of one output. Each seeded case runs real `flighttest` processes and is
 judged by the same contract as the input kinds (fuzz_inputs.Result: exit 0, 1 or 2, or
 128 + N for a signal; never a traceback, never a hang) plus its own "nothing lost"
-check: a recording left behind reads back, no half-written output stays.
+check: a recording left behind reads back, no half-written output stays, and of two
+writers of one output the second is refused naming the first's pid.
 
 `ADVERSARIAL[kind](seed, workdir)` -> fuzz_inputs.Result. `workdir` holds a flyable
 mission (`m.plan`) and its recording (`m.mcap`), made once by `prepare`.
 """
 from __future__ import annotations
 
+import json
 import os
 import random
 import signal
@@ -29,6 +31,10 @@ COMMANDS = {   # a command and where it writes ({out})
     "report": ("report", "{work}/m.mcap", "--out", "{out}/rep"),
     "review": ("review", "{work}/m.mcap", "--save", "{out}/r.rrd"),
     "repair": ("repair", "{work}/m.mcap", "--out", "{out}/k.mcap"),
+    "show": ("show", "{work}/m.plan", "--save", "{out}/s.rrd"),
+    "extract": ("extract", "{work}/m.mcap", "--out", "{out}/x"),
+    "convert": ("convert", "{work}/m.mcap", "--out", "{out}/c.mcap"),
+    "calibrate": ("calibrate", "{work}/m.mcap", "--out", "{out}/p.toml"),
 }
 
 
@@ -160,32 +166,73 @@ def special_file_case(seed: int, work: Path) -> Result:
         return _judge(case, done.returncode, done.stderr, lost)
 
 
+def _claim_held_by(lock: Path, pid: int) -> bool:
+    try:
+        return json.loads(lock.read_text() or "null")["pid"] == pid
+    except (OSError, ValueError, TypeError, KeyError):
+        return False
+
+
+def second_while_first_holds(argv, cwd, lock: Path, *, freeze: bool = True, tries: int = 3):
+    """Start `argv`; the moment it holds its claim (its lock file names its pid), freeze
+    it (SIGSTOP) unless told not to (a flight is long enough, and a frozen autopilot
+    link would fail it), run `argv` a second time to its end, then let the first go on.
+    (first: Popen, its stderr, second: CompletedProcess), or None when the first ended
+    each time before it was caught holding its output."""
+    for _ in range(tries):
+        first = _start(argv, cwd=cwd)
+        caught = False
+        while first.poll() is None and not caught:
+            if _claim_held_by(lock, first.pid):
+                if freeze:
+                    first.send_signal(signal.SIGSTOP)
+                    caught = _claim_held_by(lock, first.pid)   # still held, now that it cannot let go
+                    if not caught:
+                        first.send_signal(signal.SIGCONT)
+                else:
+                    caught = True
+            time.sleep(0.002)
+        if not caught:
+            first.communicate(timeout=600)
+            continue
+        try:
+            second = subprocess.run([sys.executable, "-m", "flighttest.cli", *argv], cwd=cwd, capture_output=True,
+                                    text=True, timeout=600, errors="replace")
+        finally:
+            if freeze:
+                first.send_signal(signal.SIGCONT)
+        _, err = first.communicate(timeout=600)
+        return first, err, second
+    return None
+
+
 def concurrent_case(seed: int, work: Path) -> Result:
-    """Two commands writing the same output at once, the second started a random
-    0-1.5 s after the first: the second is refused (exit 2, naming the other process)
-    or waits its turn; the output is one whole result, never a mix."""
+    """Two commands writing the same output at once: the second, started while the first
+    holds its output (frozen there for the moment, unless it flies), is refused with
+    exit 2 naming the first's pid; the first writes one whole result."""
+    from planner.outfile import lock_path
+
     rng = random.Random(seed)
-    name = rng.choice(("fly", "repair", "report"))
-    lag = rng.uniform(0.0, 1.5)
-    case = Case("concurrent", seed, tuple(COMMANDS[name]), what=f"two {name} {lag:.2f} s apart")
+    name = rng.choice(sorted(COMMANDS))
+    case = Case("concurrent", seed, tuple(COMMANDS[name]), what=f"two {name} at once")
     with tempfile.TemporaryDirectory() as out:
         argv = _fill(COMMANDS[name], work, Path(out))
-        first = _start(argv, cwd=out)
-        time.sleep(lag)
-        second = _start(argv, cwd=out)
+        target = Path(argv[argv.index("--save" if "--save" in argv else "--out") + 1])
         try:
-            _, err1 = first.communicate(timeout=600)
-            _, err2 = second.communicate(timeout=600)
+            ran = second_while_first_holds(argv, out, lock_path(target), freeze=name != "fly")
         except subprocess.TimeoutExpired:
-            first.kill()
-            second.kill()
             return Result(case, None, "hung")
-        codes = sorted((first.returncode, second.returncode))
+        if ran is None:
+            return Result(case, 3, f"LOST: the first {name} was never caught holding {target.name}")
+        first, err1, second = ran
         lost = _recordings_read_back(Path(out)) or "; ".join(map(str, _partials(Path(out))))
-        if name == "fly" and codes != [0, 2]:   # a recording is claimed: exactly one flies
-            lost = lost or f"two fly --out the same file ended {codes}"
-        worst = max(codes) if max(codes) in (0, 1, 2) else 3
-        return _judge(case, worst, err1 + err2, lost)
+        if second.returncode != 2 or f"(pid {first.pid}," not in second.stderr:
+            lost = lost or f"the second {name} ended {second.returncode} without naming pid {first.pid}"
+        elif first.returncode != 0:
+            lost = lost or f"the first {name} ended {first.returncode}"
+        elif not target.exists() or lock_path(target).exists():
+            lost = lost or f"{target.name} missing, or its claim left behind"
+        return _judge(case, max(first.returncode, second.returncode), err1 + second.stderr, lost)
 
 
 ADVERSARIAL = {"signal": signal_case, "full disk": full_disk_case, "special file": special_file_case,

@@ -65,9 +65,13 @@ def test_other_outputs_onto_a_full_disk_are_refused_by_path_leaving_nothing(smal
                        (("show", flown / "m.plan", "--save", small_disk / "p.rrd"), small_disk / "p.rrd"),
                        (("repair", flown / "m.mcap", "--out", small_disk / "k.mcap"), small_disk / "k.mcap"),
                        (("report", flown / "m.mcap", "--out", small_disk / "rep", "--html"), small_disk / "rep"),
+                       (("extract", flown / "m.mcap", "--out", small_disk / "x"), small_disk / "x"),
+                       (("convert", flown / "m.mcap", "--out", small_disk / "c.mcap"), small_disk / "c.mcap"),
+                       (("calibrate", flown / "m.mcap", "--out", small_disk / "p.toml"), small_disk / "p.toml"),
                        (("fly", flown / "m.plan", "--gcs", "none", "--out", small_disk / "g.mcap"), small_disk / "g.mcap")):
         done = cli(*args, cwd=flown)
         assert done.returncode == 2, (args[0], done.stderr)
         assert str(path) in done.stderr and "No space left on device" in done.stderr, (args[0], done.stderr)
         assert "Traceback" not in done.stderr and "internal error" not in done.stderr
         assert set(small_disk.iterdir()) == before, (args[0], sorted(small_disk.iterdir()))
+

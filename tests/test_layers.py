@@ -9,10 +9,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("planner", "flighttest", "logs", "scenarios")
-LEAVES = {"errors", "constraints", "jsontext", "plan"}
+LEAVES = {"errors", "constraints", "jsontext", "outfile", "plan"}
 # what each part of the planner may import (planner/__init__.py and each stage's docstring)
 ALLOWED = {
-    "errors": set(), "constraints": set(), "jsontext": set(), "plan": {"geometry"},
+    "errors": set(), "constraints": set(), "jsontext": set(), "outfile": set(), "plan": {"geometry"},
     "geometry": {"errors", "constraints"},
     "maps": {"geometry"} | LEAVES,
     "construction": {"geometry"} | LEAVES,

@@ -129,7 +129,7 @@ def test_an_unwritable_figure_or_report_folder_is_bad_input_not_an_internal_erro
     assert "--figure /proc/no-such-dir/plan.png: cannot write" in capsys.readouterr().err
     flights = small_study(tmp_path)
     assert main(["report", str(flights[0]), "--out", "/proc/no-such-dir", "--html"]) == 2
-    assert "report --out /proc/no-such-dir: cannot write" in capsys.readouterr().err
+    assert "report: error: --out /proc/no-such-dir: cannot write" in capsys.readouterr().err
 
 
 def test_the_parsers_plain_choices_and_defaults_are_the_owning_modules():

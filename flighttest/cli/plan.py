@@ -170,7 +170,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "single flight's time and battery without --sorties (default mavic2-ea)")
     sortie.add_argument("--sortie-solver", choices=SORTIE_SOLVERS, default="pyvrp",
                         help="pyvrp (vehicle routing, default) or smt (the seed's Eq. B.1-B.5 by z3; small plans)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_claimed)
+
+
+def run_claimed(args: argparse.Namespace) -> int:
+    """`plan`, its --out (the .plan, or the sorties' folder) held while it plans: a second
+    `plan --out` of the same file is refused at once, naming this process."""
+    from planner.outfile import claimed
+
+    with claimed(args.out, "--out") if args.out else contextlib.nullcontext():
+        return run(args)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -468,6 +477,7 @@ def _write_generated(proxy, args: argparse.Namespace) -> None:
     from planner.maps.mapfile import save_map
     from planner.maps.target_sites import target_sites
     from planner.mission.missionfile import MissionError
+    from planner.outfile import write_text
 
     try:
         _beside(args, "map.json").parent.mkdir(parents=True, exist_ok=True)
@@ -475,7 +485,7 @@ def _write_generated(proxy, args: argparse.Namespace) -> None:
             args.save_map = str(_beside(args, "map.json"))
             save_map(proxy, args.save_map)
         args.save_targets = _beside(args, "targets.json")
-        args.save_targets.write_text(json.dumps(target_sites(proxy), indent=1))
+        write_text(args.save_targets, json.dumps(target_sites(proxy), indent=1))
     except OSError as exc:
         raise MissionError(f"--out {args.out}: cannot write the generated map or targets beside it: "
                            f"{exc.strerror or exc}") from None

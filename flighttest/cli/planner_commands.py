@@ -11,11 +11,14 @@ from . import coverage as coverage_cli, plan as plan_cli, proxy as proxy_cli
 
 def user_errors() -> tuple[type[BaseException], ...]:
     """Exceptions whose message is meant for the user: the console script prints them
-    without a traceback and exits 2 (every LidarError and PlanError is a ProxyError)."""
+    without a traceback and exits 2 (every LidarError and PlanError is a ProxyError;
+    OutputError, an output that cannot be written or is another process's, is every
+    command's)."""
     from planner.geometry.proxy import ProxyError
     from planner.mission.missionfile import MissionError
+    from planner.outfile import OutputError
 
-    return ProxyError, MissionError
+    return ProxyError, MissionError, OutputError
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--dtm", help="a DTM GeoTIFF in the input's CRS: on the CHM's grid for a .tif CHM, "
                    "covering the area for a cloud (e.g. the DTM a normalised cloud was normalised by)")
     p.add_argument("--figure", help="write a PNG like Fig. 4.2 (d), (f)")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run_claimed)
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -61,6 +61,14 @@ def _floats(text: str) -> tuple[float, ...]:
         return tuple(float(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+
+
+def run_claimed(args: argparse.Namespace) -> int:
+    """`proxy`, its --out held while it builds the map: a second writer is refused at once."""
+    from planner.outfile import claimed
+
+    with claimed(args.out, "--out"):
+        return run(args)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,6 +16,7 @@ from ..geometry.proxy import GeoOrigin, NoFlyZone, Polyhedron, ProxyError, Proxy
 from ..geometry.terrain import AMSL_RANGE_M, CELL_RANGE_M, MAX_NODES, Terrain, check_terrain, check_terrain_fits
 from ..geometry.validation import MAX_EPSILON_M, validate_map
 from ..jsontext import JsonTextError, parse_json, read_text_bounded
+from ..outfile import write_text
 
 FORMAT = "occlusion-proxy-map"
 VERSION = 1
@@ -94,7 +95,7 @@ def save_map(proxy: ProxyMap, path: str | Path) -> None:
     """Write a map file (validated first, so what is saved loads again)."""
     text = dumps_map(proxy)
     try:
-        Path(path).write_text(text, encoding="utf-8")
+        write_text(path, text)   # claimed, and whole or not at all
     except OSError as exc:
         raise ProxyError(f"{path}: cannot write map file: {exc}") from None
 

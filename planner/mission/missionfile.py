@@ -45,6 +45,7 @@ from ..geometry.geodesy import geodetic_to_enu
 from ..geometry.proxy import GeoOrigin
 from ..geometry.terrain import Terrain, agl_along, height_at
 from ..jsontext import JsonTextError, parse_json, read_text_bounded
+from ..outfile import write_text
 from ..vehicle.camera import Capture, camera_from_record, camera_record
 from .geozones import Zone
 from .mission import Mission, Waypoint
@@ -558,7 +559,7 @@ def _read(path: str | Path) -> str:
 
 def _write(path: str | Path, text: str) -> None:
     try:
-        Path(path).write_text(text, encoding="utf-8")
+        write_text(path, text)   # claimed, and whole or not at all
     except OSError as exc:
         raise MissionError(f"{path}: cannot write mission file: {exc}") from None
 

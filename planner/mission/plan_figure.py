@@ -13,6 +13,7 @@ from ..constraints import Constraints
 from ..geometry.geodesy import geodetic_to_enu
 from ..geometry.proxy import GeoOrigin, ProxyMap
 from ..geometry.terrain import height_at
+from ..outfile import save_figure
 from .geozones import outline
 from .mission import Mission
 
@@ -129,9 +130,7 @@ def plot_plan(proxy: ProxyMap, mission: Mission, constraints: Constraints, path:
 def _save(fig, title: str, path: str | Path) -> Path:
     fig.suptitle(title)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    return path
+    return save_figure(fig, path, dpi=110)
 
 
 def _terrain_profile(side, proxy: ProxyMap, mission: Mission, constraints: Constraints, route: np.ndarray,

@@ -17,6 +17,7 @@ from pathlib import Path
 from ..jsontext import JsonTextError, parse_json, read_text_bounded
 from ..mission.mission import Mission
 from ..mission.missionfile import MissionError, read_plan, write_plan, write_wpl
+from ..outfile import write_text
 
 FORMAT = "flighttest-operation"
 VERSION = 1
@@ -123,7 +124,7 @@ def write_operation(op: Operation, directory: str | Path) -> Path:
         write_wpl(s.mission, folder / f"{s.file_stem}.waypoints")
     path = folder / FILE_NAME
     try:
-        path.write_text(json.dumps(operation_document(op), indent=1, allow_nan=False) + "\n", encoding="utf-8")
+        write_text(path, json.dumps(operation_document(op), indent=1, allow_nan=False) + "\n")
     except OSError as exc:
         raise OperationError(f"{path}: cannot write: {exc.strerror or exc}") from None
     return path
