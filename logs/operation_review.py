@@ -20,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from planner.geometry.proxy import ProxyMap
+from planner.jsontext import JsonTextError, read_text_bounded
 from planner.outfile import write_text
 
 from .dri import DRI_CLASSES, camera_views
@@ -29,6 +30,7 @@ from .report import FlightSummary, summarize
 
 SUMMARY_NAME = "operation-summary.json"
 PLANNED_NAME = "operation.json"
+MAX_SUMMARY_BYTES = 16 << 20   # a summary lists a few hundred flights
 MAX_VIEWS_PER_FLIGHT = 4000   # camera poses per flight the coverage counts (evenly thinned)
 
 
@@ -95,10 +97,14 @@ def read_operation_run(path: str | Path) -> OperationRun:
     """Read an operation-summary.json; LogError naming the file and field when broken."""
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        text = read_text_bounded(path, max_bytes=MAX_SUMMARY_BYTES, what="operation summary")
     except OSError as exc:
         raise LogError(f"{path}: cannot read ({exc.strerror or exc})") from None
-    except (UnicodeDecodeError, ValueError) as exc:
+    except JsonTextError as exc:   # a FIFO, a device, too large, not UTF-8
+        raise LogError(f"{path}: {exc}") from None
+    try:
+        doc = json.loads(text)
+    except ValueError as exc:
         raise LogError(f"{path}: not JSON ({exc})") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("flights"), list) or not doc["flights"]:
         raise LogError(f"{path}: not an operation summary: no 'flights' list (docs/operations.md)")
@@ -133,8 +139,8 @@ def planned_sorties(folder: Path) -> dict[str, dict]:
     operation.json beside the summary; {} when there is none or it is unreadable."""
     path = folder / PLANNED_NAME
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        doc = json.loads(read_text_bounded(path, max_bytes=MAX_SUMMARY_BYTES, what="operation file"))
+    except (OSError, ValueError):   # JsonTextError too: a FIFO or a device is no plan
         return {}
     out = {}
     for sortie in doc.get("sorties", []) if isinstance(doc, dict) else []:

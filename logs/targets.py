@@ -7,6 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from planner.jsontext import JsonTextError, read_text_bounded
+
 from .errors import LogError
 
 KINDS = ("person", "object")
@@ -90,12 +92,18 @@ def loads_targets(text: str | bytes, source: str = "targets.json") -> tuple[Targ
     return targets
 
 
+MAX_TARGETS_BYTES = 1 << 20   # a few thousand targets
+
+
 def load_targets(path: str | Path) -> tuple[Target, ...]:
+    """A targets.json file, read only if it is a regular file of a targets file's size."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = read_text_bounded(path, max_bytes=MAX_TARGETS_BYTES, what="targets file")
     except OSError as exc:
         raise LogError(f"{path}: cannot read targets file ({exc.strerror})") from None
+    except JsonTextError as exc:
+        raise LogError(f"{path}: {exc}") from None
     return loads_targets(text, str(path))
 
 

@@ -54,9 +54,10 @@ def parse_json(text: str | bytes, *, max_depth: int = MAX_DEPTH, allow_nonfinite
     return doc
 
 
-def read_text_bounded(path: str | Path, *, max_bytes: int, what: str) -> str:
+def read_text_bounded(path: str | Path, *, max_bytes: int, what: str, errors: str = "strict") -> str:
     """The UTF-8 text of `path`, refused (JsonTextError, or OSError from the file
-    system) when larger than `max_bytes` or not UTF-8."""
+    system) when not a regular file, larger than `max_bytes` or (unless `errors` says
+    how to decode bad bytes, as bytes.decode does) not UTF-8."""
     path = Path(path)
     mode = path.stat().st_mode
     if stat.S_ISDIR(mode):
@@ -72,7 +73,7 @@ def read_text_bounded(path: str | Path, *, max_bytes: int, what: str) -> str:
     if len(data) > max_bytes:
         raise JsonTextError(f"larger than any {what} this tool reads ({max_bytes / 2**20:g} MiB)")
     try:
-        return data.decode("utf-8")
+        return data.decode("utf-8", errors)
     except UnicodeDecodeError as exc:
         raise JsonTextError(f"not UTF-8 text (byte {exc.start})") from None
 

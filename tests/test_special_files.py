@@ -3,6 +3,7 @@ FIFO given as a recording, a plan or --out ends at once with exit 2 and one line
 grew memory without bound, or hung); a file name too long and a directory as repair's
 --out are bad input, not internal errors."""
 import os
+import time
 import subprocess
 import sys
 
@@ -58,3 +59,37 @@ def test_repair_onto_a_directory_is_bad_input(place, tmp_path):
     d, recording = place
     code, err = flighttest("repair", recording, "--out", tmp_path, cwd=tmp_path)
     assert code == 2 and "is a directory" in err
+
+
+@pytest.fixture(scope="module")
+def plan(tmp_path_factory):
+    d = tmp_path_factory.mktemp("plan")
+    assert flighttest("plan", "--generate", "montecarlo:1", "--algorithm", "lawn70", "--alpha", "46", "--z-min", "25",
+                      "--z-max", "40", "--out", d / "m.plan", cwd=d)[0] == 0
+    return d / "m.plan"
+
+
+@pytest.mark.parametrize("command", [
+    ("report", "{recording}", "--targets", "{fifo}", "--out", "{d}/r"),         # logs/targets.py
+    ("report", "{fifo:operation-summary.json}", "--out", "{d}/r"),             # logs/operation_review.py
+    ("fly", "{plan}", "--params", "{fifo:px4.params}", "--out", "{d}/f.mcap"),   # planner/vehicle/paramfile.py
+    ("fly", "{plan}", "--vehicle", "{fifo:v.toml}", "--out", "{d}/f.mcap"),      # planner/vehicle/vehiclefile.py
+])
+def test_a_fifo_as_a_side_input_ends_at_once_naming_it(place, plan, tmp_path, command):
+    _, recording = place
+    fifos = {}
+
+    def fill(arg: str) -> str:
+        if arg.startswith("{fifo"):
+            fifo = tmp_path / (arg[6:-1] or "targets.json")
+            os.mkfifo(fifo)
+            fifos[arg] = fifo
+            return str(fifo)
+        return arg.format(recording=recording, plan=plan, d=tmp_path)
+
+    argv = [fill(a) for a in command]
+    started = time.monotonic()
+    code, err = flighttest(*argv, cwd=tmp_path)
+    assert code == 2 and "FIFO" in err and "Traceback" not in err, err
+    assert all(str(f) in err for f in fifos.values()), err
+    assert time.monotonic() - started < 60 and len([line for line in err.splitlines() if "error" in line]) == 1, err

@@ -1,2 +1,2 @@
 """The aircraft: vehicle profiles and their files, energy model, cameras, autopilot parameter files.
-Imports nothing of the planner; importing it imports nothing."""
+Imports only the planner's jsontext leaf (its files read bounded); importing it imports nothing."""

@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..jsontext import JsonTextError, read_text_bounded
+
 REAL32 = 9
 INT32 = 6
 INTEGER_TYPES = (1, 2, 3, 4, 5, 6, 7, 8)   # MAV_PARAM_TYPE UINT8 .. INT64
@@ -29,14 +31,21 @@ class ParamValue:
     is_int: bool = False   # an integer parameter (INT32 on the wire), else REAL32
 
 
+MAX_PARAM_BYTES = 16 << 20   # an autopilot's whole table is some 50 KiB
+
+
 def _text(path_or_text: str | Path) -> tuple[str, str]:
-    """(text, what to call it in errors)."""
-    if isinstance(path_or_text, Path) or ("\n" not in path_or_text and Path(path_or_text).is_file()):
+    """(text, what to call it in errors). A path is read only if it is a regular file of
+    a size a parameter file can be (a FIFO would block the read, a device never end)."""
+    if isinstance(path_or_text, Path) or ("\n" not in path_or_text and Path(path_or_text).exists()):
         path = Path(path_or_text)
         try:
-            return path.read_text(encoding="utf-8", errors="replace"), str(path)
+            data = read_text_bounded(path, max_bytes=MAX_PARAM_BYTES, what="parameter file", errors="replace")
         except OSError as exc:
             raise ParamFileError(f"{path}: cannot be read ({exc.strerror})") from None
+        except JsonTextError as exc:
+            raise ParamFileError(f"{path}: {exc}") from None
+        return data, str(path)
     return str(path_or_text), "parameter text"
 
 

@@ -22,9 +22,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
+from ..jsontext import JsonTextError, read_text_bounded
 from .vehicle import VEHICLES, VehicleProfile
 
 PROFILE_SUFFIX = ".toml"
+MAX_VEHICLE_FILE_BYTES = 1 << 20   # a profile is a page of TOML
 _NUMERIC = {f.name for f in dataclasses.fields(VehicleProfile) if f.type in ("float", "int")}
 
 
@@ -49,10 +51,12 @@ def is_vehicle_file(name: str) -> bool:
 def read_vehicle_file(path: str | Path) -> VehicleFile:
     path = Path(path)
     try:
-        doc = tomllib.loads(path.read_text())
+        doc = tomllib.loads(read_text_bounded(path, max_bytes=MAX_VEHICLE_FILE_BYTES, what="vehicle profile"))
     except OSError as exc:
         raise VehicleFileError(f"{path}: cannot read ({exc.strerror})") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except JsonTextError as exc:   # a FIFO, a device, too large, not UTF-8
+        raise VehicleFileError(f"{path}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
         raise VehicleFileError(f"{path}: not TOML ({exc})") from None
     base = doc.get("base")
     if base not in VEHICLES:
