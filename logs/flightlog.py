@@ -1,15 +1,21 @@
 """Read a flighttest MCAP recording (docs/mcap-format.md) into arrays per channel.
 
 The file is read record by record (MCAP's record layout parsed with struct), so a
-recording whose writer
-was killed (no summary, or a chunk cut in half) still yields every message before the
-damage, plus a warning that says how far the reading got.
+recording whose writer was killed (no summary, or a chunk cut in half) still yields
+every message before the damage, plus a warning that says how far the reading got.
+
+Memory follows the columns kept, not the file: the file is streamed one top-level
+record (a chunk) at a time, and each channel's messages are decoded into its columns as
+they come, BATCH at a time. (Reading the whole file and then decoding each channel at
+once took 1.2 GiB for a 56 MiB recording of a 12-hour flight; this takes 216 MiB.)
 """
 from __future__ import annotations
 
 import json
 import math
+import os
 import struct
+from array import array
 from dataclasses import dataclass, field
 from operator import itemgetter
 from pathlib import Path
@@ -27,6 +33,7 @@ from planner.vehicle.camera import Camera
 from .errors import LogError
 from .flight_record import KNOWN_TOPICS, MCAP_MAGIC, PARAMS_ATTACHMENT, Channel, FlightLog, plan_camera  # noqa: F401 (re-exported)
 from .infile import open_log
+from .readers import HEAD_BYTES
 from .targets import Target, loads_targets
 
 _MISSING = object()   # a field a message lacks
@@ -87,23 +94,52 @@ def _conforming(payloads: list[dict], schema: dict | None) -> tuple[np.ndarray, 
     return ok, values
 
 
-def _parsed(raw: list[tuple[int, bytes]], blob: bytes) -> tuple[list, list[int], int]:
-    """A channel's messages parsed, their log times, and how many did not parse. One
-    parse of the whole channel (`blob`: the messages as one JSON array) by msgspec's C
-    decoder; the standard library's where it refuses (NaN, which Python's encoder
-    writes), then one message at a time."""
+class _Payloads:
+    """Messages of one channel waiting to be decoded: their JSON bodies one after
+    another, each followed by a comma (so that a run of them is a JSON array's inside),
+    where each ends, and their log times."""
+
+    def __init__(self):
+        self.body = bytearray()
+        self.ends = array("Q")
+        self.log_ns = array("Q")
+
+    def add(self, log_ns: int, data) -> None:
+        self.body += data
+        self.body += b","
+        self.ends.append(len(self.body))
+        self.log_ns.append(log_ns)
+
+    def __len__(self) -> int:
+        return len(self.ends)
+
+    def blob(self) -> bytes:
+        """The messages as one JSON array."""
+        return b"[" + self.body[:-1] + b"]"
+
+    def message(self, i: int) -> bytes:
+        return bytes(self.body[self.ends[i - 1] if i else 0:self.ends[i] - 1])
+
+
+def _parsed(raw: _Payloads) -> tuple[list, list[int], int]:
+    """The messages parsed, their log times, and how many did not parse. One parse of
+    them all (as one JSON array) by msgspec's C decoder; the standard library's where it
+    refuses (NaN, which Python's encoder writes), then one message at a time."""
+    if not len(raw):
+        return [], [], 0
+    blob = raw.blob()
     for parse in (msgspec.json.decode, json.loads):
         try:
             payloads = parse(blob)
         except (msgspec.DecodeError, UnicodeDecodeError, ValueError, RecursionError):
             continue
         if len(payloads) == len(raw):   # a message like `1, 2` is two elements: not one object
-            return payloads, [ns for ns, _ in raw], 0
+            return payloads, raw.log_ns.tolist(), 0
     payloads, log_ns = [], []
-    for ns, data in raw:
+    for i in range(len(raw)):
         try:
-            payloads.append(json.loads(data))
-            log_ns.append(ns)
+            payloads.append(json.loads(raw.message(i)))
+            log_ns.append(raw.log_ns[i])
         except (UnicodeDecodeError, ValueError, RecursionError):
             pass
     return payloads, log_ns, len(raw) - len(payloads)
@@ -113,7 +149,7 @@ def _uniform(payloads: list, schema: dict | None) -> dict[str, list] | None:
     """Every field's values, when all messages are objects with the same keys in the same
     order, a finite-or-not number `t` among them, and every value of the schema's type:
     a column per field gathered in C instead of a look-up per message and field. None otherwise,
-    and the general path sorts the channel out message by message."""
+    and the general path sorts the messages out one by one."""
     if not payloads or set(map(type, payloads)) != {dict}:
         return None
     key_orders = set(map(tuple, payloads))
@@ -135,55 +171,96 @@ def _uniform(payloads: list, schema: dict | None) -> dict[str, list] | None:
     return columns
 
 
-def _decode_payloads(topic: str, raw: list[tuple[int, bytes]], warnings: list[str],
-                     zero_ns: int) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
-    """A channel's messages as columns: `t` (vehicle time; a message without a usable
-    one gets its log time less `zero_ns`, the clock record's UTC of vehicle time zero)
-    and one array per scalar field. Messages that are not JSON objects, or lack the
-    topic's fields, are skipped with a warning. None when no message is left."""
-    schema = TOPICS.get(topic)
-    blob = b"[" + b",".join([data for _, data in raw]) + b"]"
-    payloads, log_ns, bad = _parsed(raw, blob)
-    uniform = None if bad else _uniform(payloads, schema)
-    if uniform is not None:
-        t = np.array(uniform.pop("t"), dtype=float)
-        late = ~np.isfinite(t)
-        t[late] = (np.array(log_ns, dtype=np.int64)[late] - zero_ns) / 1e9
-        cols = {}
-        for key, col in uniform.items():
+BATCH = 16384   # messages of a channel decoded at once: their Python objects are a read's peak
+_DROPPED = object()   # a field holding objects or lists somewhere: not a column
+
+
+class _Columns:
+    """One channel's messages, decoded BATCH at a time as the file is read: the `t` of
+    the messages kept (NaN where a message has no usable one: its log time is used once
+    the clock record is known, at the end), and per field its values, a float array
+    where a batch holds only floats (a float64 holds a Python float exactly)."""
+
+    def __init__(self):
+        self.pending = _Payloads()
+        self.decoded = 0          # messages read and decoded so far
+        self.t: list[np.ndarray] = []
+        self.late_ns: list[int] = []   # log times of the NaN `t`s, in order
+        self.rows: list[int] = []
+        self.fields: dict[str, list] = {}   # field -> per batch: float array, list of values or _DROPPED
+        self.not_objects = 0      # messages that are not JSON objects
+        self.nonconforming = 0    # objects that lack the topic's fields
+
+    def decode(self, schema: dict | None) -> None:
+        """The pending messages decoded into columns."""
+        payloads, log_ns, bad = _parsed(self.pending)
+        self.decoded += len(self.pending)
+        self.pending = _Payloads()
+        uniform = None if bad else _uniform(payloads, schema)
+        if uniform is not None:
+            t = np.array(uniform.pop("t"), dtype=float)
+            late = ~np.isfinite(t)
+            values = uniform
+        else:   # messages that are not objects, or not all alike: one at a time
+            if any(type(p) is not dict for p in payloads):
+                keep = [i for i, p in enumerate(payloads) if type(p) is dict]
+                bad += len(payloads) - len(keep)
+                payloads, log_ns = [payloads[i] for i in keep], [log_ns[i] for i in keep]
+            for p in payloads:
+                v = p.get("t")
+                p["t"] = v if type(v) in (int, float) and math.isfinite(v) else math.nan
+            ok, values = _conforming(payloads, schema)
+            self.nonconforming += int((~ok).sum())
+            rows = np.flatnonzero(ok)
+            t = np.array([payloads[i]["t"] for i in rows], dtype=float)
+            late = ~np.isfinite(t)
+            log_ns = [log_ns[i] for i in rows]
+            values.pop("t", None)   # no message left: no field at all
+            if not ok.all():
+                values = {key: [col[i] for i in rows] for key, col in values.items()}
+        self.not_objects += bad
+        del payloads
+        if late.any():
+            self.late_ns += [ns for ns, is_late in zip(log_ns, late.tolist()) if is_late]
+        self.t.append(t)
+        self.rows.append(len(t))
+        for key, col in values.items():
             kinds = set(map(type, col))
-            if kinds <= set(_SCALARS) and kinds - {type(None)}:
-                cols[key] = _column(col)
+            part = (_DROPPED if not kinds <= set(_SCALARS) | {type(_MISSING)} else
+                    np.array(col, dtype=float) if kinds == {float} else col)
+            # a field the earlier batches lacked: missing there
+            self.fields.setdefault(key, [[_MISSING] * n for n in self.rows[:-1]]).append(part)
+        for key, parts in self.fields.items():
+            if len(parts) < len(self.rows):
+                parts.append([_MISSING] * len(t))
+
+    def result(self, topic: str, warnings: list[str], zero_ns: int) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+        """`t` (a message without a usable one: its log time less `zero_ns`, the clock
+        record's UTC of vehicle time zero) and one array per scalar field; warnings for
+        the messages skipped; None when no message is left."""
+        if self.not_objects:
+            warnings.append(f"{topic}: {self.not_objects} message(s) are not JSON objects and were skipped")
+        if self.nonconforming:
+            warnings.append(f"{topic}: {self.nonconforming} message(s) lack this topic's fields "
+                            "(docs/mcap-format.md) and were skipped")
+        if not sum(self.rows):
+            return None
+        t = np.concatenate(self.t)
+        t[~np.isfinite(t)] = [(ns - zero_ns) / 1e9 for ns in self.late_ns]
+        cols = {}
+        for key, parts in self.fields.items():
+            if any(part is _DROPPED for part in parts):
+                continue
+            if all(isinstance(part, np.ndarray) for part in parts):   # floats throughout
+                cols[key] = np.concatenate(parts)
+                continue
+            col = [v for part in parts for v in (part.tolist() if isinstance(part, np.ndarray) else part)]
+            kinds = set(map(type, col))
+            # Nested objects (timestamp{sec,nsec}, covariance lists) are not needed: `t`
+            # carries the vehicle time. A field some messages lack reads as null there.
+            if kinds - {type(_MISSING), type(None)}:
+                cols[key] = _column([None if v is _MISSING else v for v in col] if type(_MISSING) in kinds else col)
         return t, cols
-    if any(type(p) is not dict for p in payloads):
-        keep = [i for i, p in enumerate(payloads) if type(p) is dict]
-        bad += len(payloads) - len(keep)
-        payloads, log_ns = [payloads[i] for i in keep], [log_ns[i] for i in keep]
-    if bad:
-        warnings.append(f"{topic}: {bad} message(s) are not JSON objects and were skipped")
-    given = [p.get("t") for p in payloads]
-    t = [v if type(v) in (int, float) and math.isfinite(v) else (ns - zero_ns) / 1e9 for v, ns in zip(given, log_ns)]
-    for p, v in zip(payloads, t):
-        p["t"] = v
-    ok, values = _conforming(payloads, schema)
-    if not ok.all():
-        warnings.append(f"{topic}: {int((~ok).sum())} message(s) lack this topic's fields (docs/mcap-format.md) "
-                        "and were skipped")
-    if not ok.any():
-        return None
-    rows = np.flatnonzero(ok) if not ok.all() else None
-    del values["t"]
-    cols = {}
-    for key, col in values.items():
-        if rows is not None:
-            col = [col[i] for i in rows]
-        kinds = set(map(type, col))
-        # Nested objects (timestamp{sec,nsec}, covariance lists) are not needed: `t`
-        # carries the vehicle time. A field some messages lack reads as null there.
-        if kinds <= set(_SCALARS) | {type(_MISSING)} and kinds - {type(_MISSING), type(None)}:
-            cols[key] = _column([None if v is _MISSING else v for v in col] if type(_MISSING) in kinds else col)
-    t = np.array(t if rows is None else [t[i] for i in rows], dtype=float)
-    return t, cols
 
 
 def _camera(flight: dict[str, str], warnings: list[str]) -> Camera | None:
@@ -213,7 +290,9 @@ class _Scan:
 
     schemas: dict[int, str] = field(default_factory=dict)
     channels: dict[int, tuple[str, str, str]] = field(default_factory=dict)  # topic, schema, encoding
-    raw: dict[int, list[tuple[int, bytes]]] = field(default_factory=dict)
+    columns: dict[int, _Columns] = field(default_factory=dict)
+    skip: set[int] = field(default_factory=set)   # channels read_flight does not use: counted, not kept
+    skipped: int = 0
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     attachments: dict[str, bytes] = field(default_factory=dict)
     complete: bool = False
@@ -221,7 +300,14 @@ class _Scan:
 
     @property
     def n_messages(self) -> int:
-        return sum(map(len, self.raw.values()))
+        return sum(c.decoded + len(c.pending) for c in self.columns.values()) + self.skipped
+
+    def decode(self, at_least: int = 1) -> None:
+        """Decode the channels with `at_least` messages waiting (those whose channel
+        record has been read)."""
+        for cid, channel in self.columns.items():
+            if len(channel.pending) >= at_least and cid in self.channels:
+                channel.decode(TOPICS.get(self.channels[cid][0]))
 
 
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
@@ -233,18 +319,35 @@ class _Damage(Exception):
     """Where and why a recording stops being readable."""
 
 
-def _scan(data: bytes) -> _Scan:
-    """Every record of the data section up to the footer, or up to the damage in a
-    truncated file (MCAP spec: magic, then records of opcode u8, length u64 and
-    little-endian fields). Parsed here with struct rather than through mcap's record
-    objects: a one-hour flight reads several times faster."""
+def _scan(f, size: int) -> _Scan:
+    """Every record of the data section of the MCAP file `f` (of `size` bytes, read from
+    just after its magic) up to the footer, or up to the damage in a truncated file
+    (MCAP spec: magic, then records of opcode u8, length u64 and little-endian fields).
+    Parsed here with struct rather than through mcap's record objects: a one-hour flight
+    reads several times faster. One top-level record is in memory at a time."""
     scan = _Scan()
-    try:
-        _records(data, len(MCAP_MAGIC), len(data), scan, top=True)
-    except _Damage as exc:
-        scan.damage = str(exc)
-    except (struct.error, UnicodeDecodeError, zstandard.ZstdError, ValueError, EOFError) as exc:
-        scan.damage = type(exc).__name__   # a flipped byte can fail a field in any way
+    pos = len(MCAP_MAGIC)
+    while pos < size and not scan.complete:
+        try:
+            head = f.read(9)
+            if len(head) < 9:
+                raise _Damage("a record cut short")
+            _, length = _RECORD_HEAD.unpack(head)
+            if length > MAX_RECORD_BYTES:
+                raise _Damage("a record longer than 1 GiB")
+            if pos + 9 + length > size:   # never read (nor allocate) past the file's end
+                raise _Damage("a record cut short")
+            record = head + f.read(length)
+            _records(record, 0, len(record), scan, top=True)
+        except _Damage as exc:
+            scan.damage = str(exc)
+            break
+        except (struct.error, UnicodeDecodeError, zstandard.ZstdError, ValueError, EOFError) as exc:
+            scan.damage = type(exc).__name__   # a flipped byte can fail a field in any way
+            break
+        pos += len(record)
+        scan.decode(at_least=BATCH)
+    scan.decode()
     return scan
 
 
@@ -255,7 +358,8 @@ _MESSAGE_HEAD = struct.Struct("<H4xQ")     # channel, (sequence), log time
 def _records(data: bytes, pos: int, end: int, scan: _Scan, *, top: bool) -> None:
     unpack = struct.unpack_from
     record_head, message_head = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
-    raw = scan.raw
+    columns = scan.columns
+    view = memoryview(data)   # a message's body is copied once, into its channel's _Payloads
     while pos < end:
         if pos + 9 > end:
             raise _Damage("a record cut short")
@@ -266,9 +370,13 @@ def _records(data: bytes, pos: int, end: int, scan: _Scan, *, top: bool) -> None
         if opcode == _OP_MESSAGE:   # the hot path: most records of a flight
             channel, log_time = message_head(data, body)
             try:
-                raw[channel].append((log_time, data[body + 22:pos]))
+                columns[channel].pending.add(log_time, view[body + 22:pos])
             except KeyError:
-                raw[channel] = [(log_time, data[body + 22:pos])]
+                if channel in scan.skip:
+                    scan.skipped += 1
+                else:
+                    columns[channel] = _Columns()
+                    columns[channel].pending.add(log_time, view[body + 22:pos])
         elif opcode == _OP_CHUNK:
             size, _, compression_n = unpack("<QIi", data, body + 16)
             compression = data[body + 32:body + 32 + compression_n].decode()
@@ -281,6 +389,8 @@ def _records(data: bytes, pos: int, end: int, scan: _Scan, *, top: bool) -> None
             topic, at = _string(data, body + 4)
             encoding, _ = _string(data, at)
             scan.channels[channel] = (topic, scan.schemas.get(schema, ""), encoding)
+            if (topic in VIEWER_TOPICS or encoding != "json") and channel not in columns:   # read_flight skips them
+                scan.skip.add(channel)
         elif opcode == _OP_SCHEMA:
             (schema,) = unpack("<H", data, body)
             scan.schemas[schema], _ = _string(data, body + 2)
@@ -341,14 +451,15 @@ def read_flight(path: str | Path) -> FlightLog:
     MAVLink tlog: logs.readers, told by content). Raises LogError only when nothing can be
     read (missing file, no known format); everything else becomes a warning on the FlightLog."""
     path = Path(path)
-    f = open_log(path)
     warnings: list[str] = []
-    with f:
-        data = f.read()
-    if data[:len(MCAP_MAGIC)] != MCAP_MAGIC:
-        from .readers import HEAD_BYTES, read_log   # an autopilot's own log, told by its content
-        return read_log(path, data[:HEAD_BYTES])
-    scan = _scan(data)
+    with open_log(path) as f:
+        head = f.read(HEAD_BYTES)
+        if head[:len(MCAP_MAGIC)] == MCAP_MAGIC:
+            f.seek(len(MCAP_MAGIC))
+            scan = _scan(f, os.fstat(f.fileno()).st_size)
+    if head[:len(MCAP_MAGIC)] != MCAP_MAGIC:
+        from .readers import read_log   # an autopilot's own log, told by its content
+        return read_log(path, head)
 
     by_topic: dict[str, Channel] = {}
     zero_ns = _utc_at_zero_ns(scan.metadata.get("clock", {}), warnings)
@@ -358,7 +469,7 @@ def read_flight(path: str | Path) -> FlightLog:
         if encoding != "json":
             warnings.append(f"{topic}: message encoding {encoding!r} is not json; skipped")
             continue
-        decoded = _decode_payloads(topic, scan.raw.get(cid, []), warnings, zero_ns)
+        decoded = scan.columns[cid].result(topic, warnings, zero_ns) if cid in scan.columns else None
         if decoded is None:
             by_topic[topic] = Channel(topic, schema, np.zeros(0), {})
             continue
