@@ -77,15 +77,19 @@ def run(main: Coroutine[Any, Any, T]) -> T:
             received.append(signum)
             task.cancel(signal.Signals(signum).name)
 
-        for s in STOP_SIGNALS:
+        for s in taken:
             loop.add_signal_handler(s, stop, s)
         try:
             return await main
         finally:
-            for s in STOP_SIGNALS:
+            for s in taken:
                 loop.remove_signal_handler(s)
 
     previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    # A signal this process was told to ignore stays ignored, as Python leaves it at
+    # start-up: a process-pool worker's SIGINT (its runner decides, scenarios.executors),
+    # the SIGHUP of a command started under nohup.
+    taken = [s for s in STOP_SIGNALS if previous[s] is not signal.SIG_IGN]
     try:
         result = asyncio.run(guarded())
     except asyncio.CancelledError:

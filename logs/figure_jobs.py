@@ -11,8 +11,11 @@ from __future__ import annotations
 import multiprocessing
 import os
 import re
+import signal
 from pathlib import Path
 from typing import Sequence
+
+from planner.outfile import discard_partials
 
 KINDS = ("altitude", "distance", "battery", "map")
 WORKERS = 2
@@ -40,8 +43,23 @@ def draw_here(jobs) -> dict[str, Path]:
     return {path.name: draw_figure(kind, group, flights, path) for kind, group, flights, path in jobs}
 
 
-def _serve(conn) -> None:
-    """A worker: import matplotlib at once, then draw each batch of jobs it is sent."""
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def _serve(conn, parents_ends) -> None:
+    """A worker: import matplotlib at once, then draw each batch of jobs it is sent.
+
+    Ctrl-C in a terminal reaches the whole process group, workers too: each printed a
+    KeyboardInterrupt traceback beside the parent's one line. A worker ignores SIGINT
+    (the parent ends it, saying so once) and dies silently of SIGTERM and SIGHUP, which
+    it takes with their default action. The stop signals stay blocked, as the parent
+    forked it, until this is set (a signal in between would still be the parent's)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+    for end in parents_ends:   # forked with them open: a parent killed outright would never be seen gone
+        end.close()
     from . import plots  # noqa: F401  (the import is the point: it overlaps the parent's reading)
     while True:
         try:
@@ -61,15 +79,21 @@ class FigurePool:
 
     def __init__(self, workers: int = WORKERS):
         self._workers: list[tuple[multiprocessing.Process, object]] = []
+        self._folders: set[Path] = set()   # where the workers write
         if "fork" not in multiprocessing.get_all_start_methods() or (os.cpu_count() or 1) < 2:
             return
         context = multiprocessing.get_context("fork")
-        for _ in range(workers):
-            mine, theirs = context.Pipe()
-            process = context.Process(target=_serve, args=(theirs,), daemon=True)
-            process.start()
-            theirs.close()
-            self._workers.append((process, mine))
+        blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)   # until each worker has its own (_serve)
+        try:
+            for _ in range(workers):
+                mine, theirs = context.Pipe()
+                parents_ends = [mine, *(conn for _, conn in self._workers)]
+                process = context.Process(target=_serve, args=(theirs, parents_ends), daemon=True)
+                process.start()
+                theirs.close()
+                self._workers.append((process, mine))
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, blocked)   # one that came meanwhile is taken now
 
     def draw(self, jobs) -> dict[str, Path]:
         """Draw `jobs` (figure_jobs) shared among the workers, or here; file name -> path."""
@@ -77,6 +101,7 @@ class FigurePool:
             return draw_here(jobs)
         # The map is the slowest figure: dealt round so that each worker gets a mix.
         shares = [jobs[i::len(self._workers)] for i in range(len(self._workers))]
+        self._folders |= {path.parent for *_, path in jobs}
         busy = [(conn, share) for (_, conn), share in zip(self._workers, shares) if share]
         for conn, share in busy:
             conn.send(share)
@@ -98,6 +123,10 @@ class FigurePool:
             process.join(timeout=5)
             if process.is_alive():
                 process.kill()
+                process.join()
+            if process.exitcode != 0:   # killed (SIGTERM, or above) perhaps mid-figure: no half of one stays
+                for folder in self._folders:
+                    discard_partials(folder, process.pid)
         self._workers = []
 
     def __enter__(self) -> "FigurePool":

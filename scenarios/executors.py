@@ -21,7 +21,10 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures
 import multiprocessing
+import signal
 from typing import Protocol, Sequence
+
+from flighttest.interrupts import STOP_SIGNALS
 
 from .definition import ScenarioError
 from .jobs import FlightJob, FlightOutcome, interrupted_outcome, run_job, run_job_blocking
@@ -92,7 +95,7 @@ class FuturesExecutor:
     async def run(self, jobs: Sequence[FlightJob], events: Events) -> list[FlightOutcome]:
         try:
             return await _run_in_slots(jobs, self.slots, events,
-                                       lambda job, i: asyncio.wrap_future(self.pool.submit(run_job_blocking, job, i)))
+                                       lambda job, i: asyncio.wrap_future(_submit(self.pool, job, i)))
         except asyncio.CancelledError:
             if isinstance(self.pool, concurrent.futures.ProcessPoolExecutor):
                 # A running job cannot be cancelled through its future: pass the stop on to
@@ -103,11 +106,38 @@ class FuturesExecutor:
             raise
 
 
+def _submit(pool: concurrent.futures.Executor, job: FlightJob, instance: int) -> concurrent.futures.Future:
+    """run_job_blocking(job, instance) submitted to `pool`. A local pool starts a worker
+    here when it needs one: with the stop signals blocked, which the worker inherits and
+    keeps until _worker_signals has set its own."""
+    if not isinstance(pool, concurrent.futures.ProcessPoolExecutor):
+        return pool.submit(run_job_blocking, job, instance)
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        return pool.submit(run_job_blocking, job, instance)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+
+def _worker_signals() -> None:
+    """A local pool worker's stop signals (its initializer). Ctrl-C in a terminal reaches
+    the whole process group, workers too: one starting up or waiting for a job printed
+    a KeyboardInterrupt traceback beside the runner's one line. A worker ignores SIGINT
+    (the runner decides, and passes the stop on as SIGTERM, which a flight under way
+    takes to bring its vehicle home: run_job_blocking) and dies quietly of SIGTERM or
+    SIGHUP between flights, their default action."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+
+
 def process_pool(workers: int) -> concurrent.futures.ProcessPoolExecutor:
     """A local process pool whose workers start afresh ("spawn"): a forked worker inherits
     the parent's numba thread pool mid-use (the planner's ray caster runs on every core)
     and is killed by it, which the pool reports as BrokenProcessPool."""
-    return concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    return concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                                  initializer=_worker_signals)
 
 
 def make_executor(spec: str, jobs: int):

@@ -1,8 +1,9 @@
 """Adversarial fuzz kinds of issue 23: not a bad input file but a bad moment or place — a
 stop signal at a random moment, a disk that fills, a special file where a file should
-be, two writers of one output. Each seeded case runs real `flighttest` processes and is
-judged by the same contract as the input kinds (fuzz_inputs.Result: exit 0, 1 or 2, or
-128 + N for a signal; never a traceback, never a hang) plus its own "nothing lost"
+be, two writers of one output. Each seeded case runs real `flighttest` processes, each
+in a session of its own (a signal goes to its whole process group, as from a terminal),
+and is judged by the same contract as the input kinds (fuzz_inputs.Result: exit 0, 1 or
+2, or 128 + N for a signal; never a traceback, never a hang) plus its own "nothing lost"
 check: a recording left behind reads back, no half-written output stays, and of two
 writers of one output the second is refused naming the first's pid.
 
@@ -58,8 +59,10 @@ def _fill(argv, work: Path, out: Path) -> list[str]:
 
 
 def _start(argv, cwd):
+    """A command in a session of its own, as a terminal starts one: its process group is
+    the command with every process it starts (figure workers, pool workers, a SITL)."""
     return subprocess.Popen([sys.executable, "-m", "flighttest.cli", *argv], cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, errors="replace")
+                            stderr=subprocess.PIPE, text=True, errors="replace", start_new_session=True)
 
 
 def _partials(folder: Path) -> list[Path]:
@@ -85,7 +88,9 @@ def _judge(case: Case, code: int | None, stderr: str, lost: str = "") -> Result:
 
 
 def signal_case(seed: int, work: Path) -> Result:
-    """A command stopped by SIGINT, SIGTERM or SIGHUP after a random 0.05-4 s."""
+    """A command stopped by SIGINT, SIGTERM or SIGHUP after a random 0.05-4 s, sent to its
+    whole process group as a terminal's Ctrl-C or a closed terminal sends it (a worker
+    process that reports the signal as well as the command is a traceback too many)."""
     rng = random.Random(seed)
     name = rng.choice(sorted(COMMANDS))
     sig = rng.choice((signal.SIGINT, signal.SIGTERM, signal.SIGHUP))
@@ -94,7 +99,10 @@ def signal_case(seed: int, work: Path) -> Result:
     with tempfile.TemporaryDirectory() as out:
         proc = _start(_fill(COMMANDS[name], work, Path(out)), cwd=out)
         time.sleep(delay)
-        proc.send_signal(sig)
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:   # it had already ended
+            pass
         try:
             _, err = proc.communicate(timeout=300)
         except subprocess.TimeoutExpired:
@@ -135,7 +143,17 @@ def full_disk_case(seed: int, work: Path) -> Result:
             lost = lost or _recordings_read_back(disk)
             return _judge(case, done.returncode, done.stderr, lost)
         finally:
-            subprocess.run(["umount", str(disk)], check=False)
+            _unmount(disk)
+
+
+def _unmount(disk: Path) -> None:
+    """Unmount the small disk; a process of the command may take a moment more to let go
+    of a file on it (then busy), and at worst it goes when that process does (lazily)."""
+    for _ in range(50):
+        if subprocess.run(["umount", str(disk)], capture_output=True).returncode == 0:
+            return
+        time.sleep(0.1)
+    subprocess.run(["umount", "-l", str(disk)], check=False)
 
 
 def special_file_case(seed: int, work: Path) -> Result:

@@ -1,12 +1,17 @@
 """Issue 23.4: a stop signal at any moment ends with 128 + N and one line, no traceback:
 while the console script starts (its imports), and a second Ctrl-C while the first is
-being handled."""
+being handled; Ctrl-C to the whole process group, as a terminal sends it, is the
+parent's one line, not one more traceback per worker process."""
+import os
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
+
+from flight_fixtures import small_study
 
 
 def _cli(*args, cwd):
@@ -73,3 +78,88 @@ def test_a_signal_while_connecting_says_nothing_was_recorded_and_why(tmp_path):
                             capture_output=True, text=True, cwd=tmp_path)
     assert report.returncode == 2 and "no flight recorded: aborted: interrupted by SIGINT while connecting" in \
         " ".join(report.stderr.split())
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is `pid` (read from /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _ctrl_c_to_the_group_once_it_has(argv, cwd, workers: int, after_s: float):
+    """Start `argv` in a session of its own, as a terminal runs a command; once it has
+    `workers` child processes and `after_s` more has passed, SIGINT to its whole
+    process group, as Ctrl-C in that terminal sends it. (exit code, stderr)."""
+    proc = subprocess.Popen([sys.executable, "-m", "flighttest.cli", *map(str, argv)], cwd=cwd, text=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while len(_children(proc.pid)) < workers:
+        assert proc.poll() is None and time.monotonic() < deadline, "its workers never started"
+        time.sleep(0.02)
+    time.sleep(after_s)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=180)
+    return proc.returncode, err
+
+
+@pytest.mark.parametrize("after_s", [0.0, 0.8])
+def test_ctrl_c_to_the_whole_group_during_a_report_is_the_parents_one_line(tmp_path, after_s):
+    """The figure workers (logs.figure_jobs) get the terminal's Ctrl-C too: each printed a
+    KeyboardInterrupt traceback beside the parent's line."""
+    flights = small_study(tmp_path)
+    code, err = _ctrl_c_to_the_group_once_it_has(["report", *flights, "--out", tmp_path / "r", "--html"], tmp_path,
+                                                 workers=2, after_s=after_s)
+    # 0: it had finished. -2: CPython's own end after a Ctrl-C that landed inside code it
+    # ran through exec (a dataclass or namedtuple being made by an import): the interpreter
+    # ends itself by SIGINT once our handling is done, which a shell reports as 130 too.
+    assert code in (130, -signal.SIGINT, 0), err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    if code != 0:
+        assert err.strip().splitlines() == ["flighttest report: interrupted by SIGINT"], err
+    assert not list(tmp_path.rglob("*.partial"))
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_the_whole_group_of_a_process_pool_run_is_the_runners_alone(tmp_path):
+    """Pool workers starting up or waiting for a flight printed "Process SpawnProcess-1:"
+    and a traceback each; now they leave the stop to the runner."""
+    code, err = _ctrl_c_to_the_group_once_it_has(["run", "drill-wind", "--executor", "processes", "--out", tmp_path],
+                                                 tmp_path, workers=2, after_s=0.3)
+    assert code in (130, -signal.SIGINT), err
+    assert "Traceback" not in err and "SpawnProcess" not in err and "Exception ignored" not in err, err
+    assert err.strip().splitlines()[-1] == "flighttest run: interrupted by SIGINT", err
+
+
+def test_figure_workers_of_a_report_killed_outright_end_with_it(tmp_path):
+    """SIGKILL leaves the parent no word to say; its figure workers, forked holding the
+    parent's ends of their pipes, waited for a next figure for ever."""
+    flights = small_study(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "flighttest.cli", "report", *map(str, flights), "--out",
+                             str(tmp_path / "r")], cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while len(_children(proc.pid)) < 2:
+        assert proc.poll() is None and time.monotonic() < deadline, "its workers never started"
+        time.sleep(0.02)
+    workers = _children(proc.pid)
+    proc.kill()
+    proc.wait()
+    def alive(pid: int) -> bool:   # a zombie has ended
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + 30
+    while any(map(alive, workers)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = [pid for pid in workers if alive(pid)]
+    for pid in left:   # not to leave them to the machine
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"workers {left} outlived the report"
