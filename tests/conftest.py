@@ -71,6 +71,13 @@ CAMPAIGN = (
     "test_signals_anytime.py::test_a_signal_while_starting_is_one_line[15-0.2]",
     "test_signals_anytime.py::test_a_signal_while_starting_is_one_line[15-0.5]",
     "test_signals_anytime.py::test_a_signal_while_starting_is_one_line[2-0.8]",
+    # Issue 23, round 3: make test keeps a second writer refused for plan, report, review and
+    # repair (and fly), and Ctrl-C to a report's process group; the rest repeat them.
+    "test_outputs.py::test_a_second_writer_of_any_output_is_refused_naming_the_first[calibrate]",
+    "test_outputs.py::test_a_second_writer_of_any_output_is_refused_naming_the_first[convert]",
+    "test_outputs.py::test_a_second_writer_of_any_output_is_refused_naming_the_first[extract]",
+    "test_outputs.py::test_a_second_writer_of_any_output_is_refused_naming_the_first[show]",
+    "test_signals_anytime.py::test_ctrl_c_to_the_whole_group_of_a_process_pool_run_is_the_runners_alone",
 )
 # Kept in make test although the entries above would take them.
 KEPT = (

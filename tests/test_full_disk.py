@@ -75,3 +75,16 @@ def test_other_outputs_onto_a_full_disk_are_refused_by_path_leaving_nothing(smal
         assert "Traceback" not in done.stderr and "internal error" not in done.stderr
         assert set(small_disk.iterdir()) == before, (args[0], sorted(small_disk.iterdir()))
 
+
+@pytest.mark.slow
+def test_run_onto_a_full_disk_ends_naming_its_run_folder(small_disk):
+    """A scenario run whose folder fills: the flight's recording stops (a flight fault),
+    and the run ends with exit 2 naming the run folder it could not finish, not exit 3."""
+    fill(small_disk, 160)
+    done = cli("run", "smoke", "--out", small_disk, cwd=small_disk.parent)
+    assert done.returncode == 2, done.stderr
+    folders = [p for p in small_disk.iterdir() if p.is_dir()]
+    assert len(folders) == 1 and folders[0].name.startswith("smoke-")
+    line = done.stderr.strip().splitlines()[-1]
+    assert str(folders[0]) in line and "No space left on device" in line, done.stderr
+    assert "Traceback" not in done.stderr and "internal error" not in done.stderr

@@ -219,3 +219,30 @@ def test_report_takes_a_run_folder_and_writes_beside_it_by_default(study, capsys
 def test_report_of_an_empty_folder_is_bad_input(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     assert "no recordings (.mcap)" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_report_of_a_recording_whose_flight_was_killed_says_no_outcome(tmp_path):
+    """Issue 23.9: fly SIGKILLed mid-flight leaves its recording without summary, footer
+    or outcome record; `report` (a real process) reads what is there and says the
+    outcome is unknown, not an ordinary table with only "no landing recorded"."""
+    import subprocess
+    import sys
+    import time
+
+    cli = [sys.executable, "-m", "flighttest.cli"]
+    subprocess.run([*cli, "plan", "--generate", "montecarlo:1", "--algorithm", "lawn70", "--alpha", "46", "--z-min",
+                    "25", "--z-max", "40", "--out", str(tmp_path / "m.plan")], check=True, capture_output=True)
+    out = tmp_path / "f.mcap"
+    fly = subprocess.Popen([*cli, "fly", str(tmp_path / "m.plan"), "--speedup", "5", "--gcs", "none", "--out", str(out)],
+                           cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not (out.exists() and out.stat().st_size > 100_000):   # well into the flight
+        assert fly.poll() is None and time.monotonic() < deadline, "the flight ended or never recorded"
+        time.sleep(0.2)
+    fly.kill()
+    fly.wait()
+    done = subprocess.run([*cli, "report", str(out), "--out", str(tmp_path / "r")], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "NO OUTCOME" in done.stdout and "the recording ended without an outcome" in done.stdout, done.stdout
