@@ -86,9 +86,8 @@ def run(main: Coroutine[Any, Any, T]) -> T:
                 loop.remove_signal_handler(s)
 
     previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
-    # A signal this process was told to ignore stays ignored, as Python leaves it at
-    # start-up: a process-pool worker's SIGINT (its runner decides, scenarios.executors),
-    # the SIGHUP of a command started under nohup.
+    # A signal this process was told to ignore stays ignored: a process-pool worker's
+    # SIGINT, which its runner decides on (scenarios.executors).
     taken = [s for s in STOP_SIGNALS if previous[s] is not signal.SIG_IGN]
     try:
         result = asyncio.run(guarded())
