@@ -569,6 +569,8 @@ def _operation_dir(path: Path | None) -> Path:
 def run_fly_operation(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from planner.outfile import claimed
+
     from . import interrupts
     from .backends import simulator_log
     from .operation_flight import SUMMARY_NAME, fly_operation
@@ -594,7 +596,8 @@ def run_fly_operation(args: argparse.Namespace) -> int:
     backend = backends[0] if len(backends) == 1 else backends
     feed = open_live_feed(args, console, "operation")
     try:
-        with OperationDisplay(console) as display:
+        # The folder held while the operation flies: a second fly-operation into it is refused.
+        with claimed(out_dir, "--out"), OperationDisplay(console) as display:
             result = interrupts.run(fly_operation(
                 flights, mode=args.mode, out_dir=out_dir, backend=backend, speedup=args.speedup,
                 vehicle_profile=args.vehicle, autopilot=args.autopilot or "px4", thresholds=thresholds,

@@ -37,6 +37,7 @@ from planner.geometry.proxy import GeoOrigin, ProxyError, ProxyMap
 from planner.maps.mapfile import loads_map
 from planner.mission.mission import Mission
 from planner.operations.separation import PAD_LEAD_S   # how long before its start a vehicle may stand on its pad
+from planner.outfile import write_text
 
 from .backends import BACKENDS, CONTAINERS, backend_name, require_container_engine, simulator_log, sitl
 from .connection import check_url
@@ -451,7 +452,7 @@ def _finish(mode: str, lanes: dict[int, list[OperationFlight]], flown: dict[int,
                "origin": {"lat_deg": monitor.origin.lat_deg, "lon_deg": monitor.origin.lon_deg,
                           "ground_amsl_m": monitor.origin.ground_amsl_m},
                "vehicles": list(lanes), "flights": [f.as_dict() for f in outcomes], "separation": result.separation}
-    path.write_text(json.dumps(summary, indent=1))
+    write_text(path, json.dumps(summary, indent=1))   # whole or not at all
     return result
 
 def _with_map(map_path: Path | None, attachments: dict[str, bytes] | None) -> tuple[ProxyMap | None, dict]:

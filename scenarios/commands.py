@@ -171,8 +171,14 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _fidelity(args: argparse.Namespace) -> int:
+    import contextlib
+
+    from planner.outfile import claimed
+
     from .fidelity import FidelityRequest, run_fidelity
 
-    return run_fidelity(FidelityRequest(args.source, args.against, args.embedded, args.speedup,
-                                        args.against_speedup, args.out, args.check,
-                                        args.embedded_autopilot))
+    # --out held while both fly: a second fidelity into the same folder is refused.
+    with claimed(args.out, "--out") if args.out else contextlib.nullcontext():
+        return run_fidelity(FidelityRequest(args.source, args.against, args.embedded, args.speedup,
+                                            args.against_speedup, args.out, args.check,
+                                            args.embedded_autopilot))

@@ -32,6 +32,7 @@ from logs.readers import is_flight_file
 from logs.track import home_origin
 from planner.mission.mission import Mission
 from planner.mission.missionfile import read_plan
+from planner.outfile import write_bytes, write_text
 from planner.vehicle.paramfile import ParamFileError, header_lines, read_param_lines
 
 # The candidate's profile when --embedded is not given: the one modelled on the reference
@@ -216,7 +217,7 @@ def attached_mission(log: FlightLog, out_dir: Path) -> Mission:
     """The recording's mission, saved as out_dir/mission.plan (what the candidate flew)
     and read back with the planner's own .plan reader."""
     path = out_dir / "mission.plan"
-    path.write_bytes(log.attachments["mission.plan"])
+    write_bytes(path, log.attachments["mission.plan"])
     return read_plan(path)
 
 
@@ -252,8 +253,8 @@ def write_outputs(report: FidelityReport, reference: FlightLog, candidate: Fligh
                   out_dir: Path) -> dict[str, Path]:
     paths = {"table": out_dir / "fidelity.txt", "json": out_dir / "fidelity.json",
              "plot": out_dir / "fidelity_overlay.png"}
-    paths["table"].write_text(report.table() + "\n")
-    paths["json"].write_text(json.dumps(report.as_dict(), indent=1) + "\n")
+    write_text(paths["table"], report.table() + "\n")
+    write_text(paths["json"], json.dumps(report.as_dict(), indent=1) + "\n")
     overlay_plot(report, reference, candidate, paths["plot"])
     return paths
 

@@ -81,6 +81,22 @@ def test_a_second_writer_of_any_output_is_refused_naming_the_first(command, inpu
     assert not list(tmp_path.rglob("*.partial"))
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("command", ["fly-operation", "fidelity"])
+def test_a_second_writer_of_a_flying_commands_folder_is_refused(command, inputs, tmp_path):
+    """fly-operation and fidelity fly into an --out folder: held while they fly (not
+    frozen: a stopped harness would fail its flight)."""
+    plan, out = inputs / "m.plan", tmp_path / "o"
+    argv = (["fly-operation", str(plan), "--speedup", "5", "--gcs", "none", "--out", str(out)] if command == "fly-operation"
+            else ["fidelity", str(plan), "--against", "embedded:mavic2-ea", "--speedup", "5", "--out", str(out)])
+    ran = second_while_first_holds(argv, tmp_path, lock_path(out), freeze=False)
+    assert ran is not None, f"the first {command} was never caught holding {out.name}"
+    first, err, second = ran
+    assert second.returncode == 2 and f"being written by another flighttest process (pid {first.pid}," in second.stderr
+    assert first.returncode in (0, 1), err   # its own flights, judged as they flew
+    assert not lock_path(out).exists()
+
+
 def test_a_claim_left_by_a_killed_process_is_taken_over(inputs, tmp_path):
     argv = ["repair", str(inputs / "lawn_46.mcap"), "--out", str(tmp_path / "k.mcap")]
     lock = lock_path(tmp_path / "k.mcap")
