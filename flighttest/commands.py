@@ -409,11 +409,12 @@ def read_flyable_mission(path: Path, limits):
 def run_fly(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from planner.outfile import claimed
+
     from . import interrupts
     from .backends import backend_name, simulator_log, sitl
     from .flight import fly_mission
     from .obstacles import body_radius_m
-    from planner.outfile import claimed
     from .progress import ProgressDisplay, flight_summary, summary_table
 
     limits = _limits(args)
@@ -429,7 +430,7 @@ def run_fly(args: argparse.Namespace) -> int:
     gcs = gcs_link(args)
     params = param_request(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    out = writable_output(args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap")
+    out = args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap"
     console = Console(stderr=True)
     warning = battery_warning(mission, args)
     if warning:
@@ -455,11 +456,13 @@ def run_fly(args: argparse.Namespace) -> int:
                                          params=params, live=tap)
 
     try:
-        # One writer per recording: a second `fly --out` of it is refused. Unlike every
-        # other output, the recording is written under its own name as the flight goes,
-        # not through a temporary name: a flight killed mid-air leaves what it recorded
-        # readable where the user looks for it (`report` / `repair` it).
+        # One writer per recording: a second `fly --out` of it is refused, before the probe
+        # of writable_output (it writes a byte to a new file: another fly's, just begun).
+        # Unlike every other output, the recording is written under its own name as the
+        # flight goes, not through a temporary name: a flight killed mid-air leaves what
+        # it recorded readable where the user looks for it (`report` / `repair` it).
         with claimed(out):
+            writable_output(out)
             result = interrupts.run(fly())
     except interrupts.Interrupted:
         if out.exists():
