@@ -33,6 +33,7 @@ from planner.maps.mapfile import dumps_map
 from planner.mission.mission import with_capture
 from planner.mission.missionfile import FIRMWARE_ARDUPILOT, FIRMWARE_PX4, write_plan, write_wpl
 from planner.operations.budget import predicted_flight
+from planner.outfile import write_bytes
 from planner.pipeline import plan_mission
 from planner.vehicle.camera import Capture
 from planner.vehicle.vehicle import VEHICLES
@@ -219,7 +220,7 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
     # the mission as QGroundControl and MAVProxy open it, ready to fly for real.
     map_path = out.with_name(out.stem + ".map.json")
     map_path.parent.mkdir(parents=True, exist_ok=True)
-    map_path.write_bytes(attachments["map.json"])
+    write_bytes(map_path, attachments["map.json"])
     write_plan(mission, out.with_name(out.stem + ".plan"),
                firmware_type=FIRMWARE_ARDUPILOT if s.autopilot == "ardupilot" else FIRMWARE_PX4)
     write_wpl(mission, out.with_name(out.stem + ".waypoints"))

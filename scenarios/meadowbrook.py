@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from planner.maps.meadowbrook_forest import MEADOWBROOK_SITES
+from planner.outfile import write_text
 
 from logs.report import TABLE_5_3
 
@@ -63,7 +64,7 @@ class Rehearsal(Scenario):
     def write_extra_report(self, outcomes: list, run_dir: Path) -> dict[str, Path]:
         path = run_dir / "seed_comparison.txt"
         first = [o for o in outcomes if o.trial == 0]
-        path.write_text(seed_comparison(self, first) + "\n" + differences(self, first))
+        write_text(path, seed_comparison(self, first) + "\n" + differences(self, first))
         return {"seed_comparison.txt": path}
 
 

@@ -31,6 +31,7 @@ from planner.maps.mapfile import dumps_map
 from planner.mission.mission import with_capture
 from planner.operations.operation import Operation, write_operation
 from planner.operations.sorties import plan_sorties
+from planner.outfile import write_text
 from planner.pipeline import plan_mission
 from planner.vehicle.camera import Capture
 
@@ -64,13 +65,13 @@ async def run_operation_scenario(scenario: Scenario, *, out: Path = Path("runs")
     """Plan, split, fly, review and judge the operation into a run folder."""
     await preflight(scenario)
     run_dir = make_run_dir(Path(out), scenario.name)
-    (run_dir / "scenario.json").write_text(json.dumps(scenario.as_dict(), indent=1))
+    write_text(run_dir / "scenario.json", json.dumps(scenario.as_dict(), indent=1))
     console = Console(stderr=True)
     started = time.monotonic()
     proxy, planned, operation = await asyncio.to_thread(plan_operation, scenario)
     files: dict = {"operation": write_operation(operation, run_dir)}
     map_path = run_dir / "map.json"
-    map_path.write_text(dumps_map(proxy))
+    write_text(map_path, dumps_map(proxy))
     console.print(f"{scenario.name}: {planned.mission.n} waypoints in {operation.k} sortie(s) on "
                   f"{scenario.operation.vehicles} vehicle(s) (lower bound {operation.lower_bound_k}); "
                   f"flying {scenario.operation.mode}", highlight=False)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from flighttest.backends import BACKENDS, CONTAINERS, require_container_engine
 from flighttest.connection import check_url
+from planner.outfile import write_text
 
 from .criteria import Verdict
 from .definition import Scenario
@@ -79,7 +80,7 @@ def write_verdicts(result: RunResult, path: Path) -> Path:
         lines.append(f"{outcome.label}#{outcome.trial}  {outcome.status}"
                      + (f" ({outcome.stage}: {outcome.reason})" if outcome.status in ("error", "aborted") else ""))
         lines += [f"  {'ok  ' if v.passed else 'FAIL'} {v.criterion}: {v.detail}" for v in verdicts]
-    path.write_text("\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 
 
@@ -93,5 +94,5 @@ def write_run_json(result: RunResult, path: Path) -> Path:
                          "verdicts": [{"criterion": v.criterion, "passed": v.passed, "detail": v.detail}
                                       for v in vs]}
                         for o, vs in result.verdicts]}
-    path.write_text(json.dumps(data, indent=1, default=str))
+    write_text(path, json.dumps(data, indent=1, default=str))
     return path

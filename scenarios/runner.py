@@ -26,6 +26,7 @@ from flighttest.backends import BACKENDS
 from logs.html_report import write_html
 from logs.report import write_report
 from logs.review import write_rerun
+from planner.outfile import write_text
 
 from .criteria import judge, with_defaults
 from .definition import Scenario, ScenarioError
@@ -123,7 +124,7 @@ async def run_scenario(scenario: Scenario, *, out: Path = Path("runs"), jobs: in
         executor.live = live
     await preflight(scenario)
     run_dir = make_run_dir(Path(out), scenario.name)
-    (run_dir / "scenario.json").write_text(json.dumps(scenario.as_dict(), indent=1))
+    write_text(run_dir / "scenario.json", json.dumps(scenario.as_dict(), indent=1))
     todo = flight_jobs(scenario, run_dir)
     if isinstance(executor, LocalExecutor):   # its flights share this event loop's threads
         provide_threads(executor.jobs)

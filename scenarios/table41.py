@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.maps.generators import CLEAR_LAUNCH_XY
+from planner.outfile import write_text, written
 
 from .criteria import Completed, CoverageAtLeast, PredictedReserve
 from .definition import FlightSpec, MapSource, Scenario, SitlSpec
@@ -110,8 +111,8 @@ class Campaign(Scenario):
         rows = aggregate(outcomes, self)
         paths = {"table41.txt": run_dir / "table41.txt", "table41.csv": run_dir / "table41.csv",
                  "table41.json": run_dir / "table41.json"}
-        paths["table41.txt"].write_text(format_table41(rows))
-        with paths["table41.csv"].open("w", newline="") as f:
+        write_text(paths["table41.txt"], format_table41(rows))
+        with written(paths["table41.csv"], text=True) as f:
             w = csv.writer(f)
             w.writerow(["section", "algorithm", "n", "flown", *(f"{m}_{s}" for m in MEASURES for s in ("mean", "std")),
                         "min_clearance_m", "mean_min_clearance_m",
@@ -125,7 +126,7 @@ class Campaign(Scenario):
                             *(v for _, name in DENSE for v in r[name]),
                             *(v for m in ("coverage_pct", "distance_m", "time_s", "energy_kj", "thrust_kn")
                               for v in seed.get(m, (None, None)))])
-        paths["table41.json"].write_text(json.dumps(rows, indent=1))
+        write_text(paths["table41.json"], json.dumps(rows, indent=1))
         return paths
 
 
