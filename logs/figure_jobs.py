@@ -69,9 +69,13 @@ def _serve(conn, parents_ends) -> None:
         if jobs is None:
             return
         try:
-            conn.send(draw_here(jobs))
+            answer = draw_here(jobs)
         except Exception as exc:   # told to the parent, which raises it
-            conn.send(exc)
+            answer = exc
+        try:
+            conn.send(answer)
+        except OSError:   # the parent is gone, or ending without waiting for this answer
+            return
 
 
 class FigurePool:
@@ -105,12 +109,13 @@ class FigurePool:
         busy = [(conn, share) for (_, conn), share in zip(self._workers, shares) if share]
         for conn, share in busy:
             conn.send(share)
-        paths: dict[str, Path] = {}
-        for conn, _ in busy:
-            answer = conn.recv()
+        # Every answer before any error is raised: the caller may take the folder away
+        # again (a full disk), which must wait until no worker writes into it.
+        answers = [conn.recv() for conn, _ in busy]
+        for answer in answers:
             if isinstance(answer, Exception):
                 raise answer
-            paths.update(answer)
+        paths = {name: path for answer in answers for name, path in answer.items()}
         return {path.name: paths[path.name] for *_, path in jobs}   # in job order
 
     def close(self) -> None:
