@@ -79,6 +79,7 @@ CAMPAIGN = (
     "test_outputs.py::test_a_second_writer_of_any_output_is_refused_naming_the_first[show]",
     "test_signals_anytime.py::test_ctrl_c_to_the_whole_group_of_a_process_pool_run_is_the_runners_alone",
     "test_outputs.py::test_a_second_writer_of_a_flying_commands_folder_is_refused",
+    "test_signals_anytime.py::test_ctrl_c_at_any_moment_of_the_start_is_one_line",
 )
 # Kept in make test although the entries above would take them.
 KEPT = (

@@ -2,6 +2,7 @@
 while the console script starts (its imports), and a second Ctrl-C while the first is
 being handled; Ctrl-C to the whole process group, as a terminal sends it, is the
 parent's one line, not one more traceback per worker process."""
+import contextlib
 import os
 import signal
 import subprocess
@@ -163,3 +164,26 @@ def test_figure_workers_of_a_report_killed_outright_end_with_it(tmp_path):
     for pid in left:   # not to leave them to the machine
         os.kill(pid, signal.SIGKILL)
     assert not left, f"workers {left} outlived the report"
+
+
+@pytest.mark.slow
+def test_ctrl_c_at_any_moment_of_the_start_is_one_line(tmp_path):
+    """SIGINT every few milliseconds into the start of a command: through the imports,
+    the building of the parser (a tenth of a second, outside any handler: a raw
+    KeyboardInterrupt traceback) and the command's first imports (numpy wrapping the
+    stop in a RuntimeError of __set_name__: a traceback and exit 1)."""
+    (tmp_path / "m.mcap").write_bytes(b"")
+    bad = []
+    for k in range(40):
+        proc = subprocess.Popen([sys.executable, "-m", "flighttest.cli", "extract", str(tmp_path / "m.mcap"),
+                                 "--out", str(tmp_path / "x")], cwd=tmp_path, text=True,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        time.sleep(0.12 + k * 0.006)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        # -2 with Python's own traceback: the interpreter's start, before any code of ours
+        ours = "flighttest" in err or proc.returncode != -signal.SIGINT
+        if ours and ("Traceback" in err or proc.returncode not in (130, 2, -signal.SIGINT)):
+            bad.append(f"after {0.12 + k * 0.006:.3f} s: exit {proc.returncode}: {err[-600:]}")
+    assert not bad, "\n".join(bad)

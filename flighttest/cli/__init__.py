@@ -11,13 +11,17 @@ import what they need when they run — so that `flighttest --help` answers at o
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 
 
 def _stopped_while_starting(signum, frame):
-    sys.stderr.write(f"flighttest: interrupted by {signal.Signals(signum).name} while starting\n")
-    raise SystemExit(128 + signum)
+    # Nothing is written or started yet: the process ends here. Raised instead, the stop
+    # could be wrapped by the import it landed in (RuntimeError from a class body's
+    # __set_name__, in numpy) and end as a traceback.
+    os.write(2, f"flighttest: interrupted by {signal.Signals(signum).name} while starting\n".encode())
+    os._exit(128 + signum)
 
 
 # Stop signals are taken before the packages (numpy, MAVSDK behind them) load, so that
@@ -29,7 +33,6 @@ except ValueError:   # imported outside the main thread: signals are not this th
 
 import argparse  # noqa: E402
 import errno  # noqa: E402
-import os  # noqa: E402
 import tempfile  # noqa: E402
 import traceback  # noqa: E402
 from datetime import datetime, timezone  # noqa: E402
@@ -60,22 +63,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    command = ""
     try:
         with interrupts.raising_on_stop_signals():
+            # Parsed in here: building the parser takes a tenth of a second, and Ctrl-C
+            # then gave a raw KeyboardInterrupt traceback.
+            args = build_parser().parse_args(argv)
+            command = args.command
             return int(args.func(args) or 0)
     except BaseException as exc:  # noqa: BLE001 — classified below, without importing first
         # Further stop signals are ignored from here: a second Ctrl-C while this prints (or
         # while user_errors imports the packages' error types) gave a raw traceback.
         with interrupts.ignoring_stop_signals():
-            return _ended_by(exc, args.command)
+            return _ended_by(exc, command)
 
 
 def _ended_by(exc: BaseException, command: str) -> int:
-    """The exit code of a command that raised `exc`, and its one line on stderr."""
+    """The exit code of a command that raised `exc`, and its one line on stderr ("" for
+    `command`: stopped before the command line was parsed)."""
     exc = _interrupt_behind(exc) or exc
     if isinstance(exc, KeyboardInterrupt):  # SIGINT, SIGTERM, SIGHUP (flighttest.interrupts)
-        print(f"flighttest {command}: {str(exc) or 'interrupted by SIGINT'}", file=sys.stderr)
+        print(f"flighttest{' ' + command if command else ''}: {str(exc) or 'interrupted by SIGINT'}",
+              file=sys.stderr)
         return getattr(exc, "exit_code", 130)
     if isinstance(exc, SystemExit):
         raise exc
