@@ -136,8 +136,11 @@ async def sitl(backend: str = "embedded", *, home: tuple[float, float, float],
 
 
 def simulator_log(mcap_path) -> Path:
-    """Where the embedded simulator's stderr is kept for a flight: beside its MCAP."""
+    """Where the embedded simulator's stderr is kept for a flight: beside its MCAP; for
+    `--out /dev/null` (a flight that keeps nothing) there too, not /dev/null.sim.log."""
     mcap_path = Path(mcap_path)
+    if mcap_path.is_char_device():
+        return Path(os.devnull)
     return mcap_path.with_name(mcap_path.stem + ".sim.log")
 
 

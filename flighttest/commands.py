@@ -334,7 +334,7 @@ def writable_output(path: Path) -> Path:
     not a directory itself, and (for a new file or a device) a first byte accepted,
     so that a full disk or /dev/full says so now rather than mid-flight;
     FlyInputError naming the option otherwise (a FIFO or socket, which would block or
-    swallow the recording, too). Nothing is left behind."""
+    swallow the recording, and a device but /dev/null, too). Nothing is left behind."""
     try:
         if path.is_dir():
             raise FlyInputError(f"--out {path}: is a directory; give a file name such as {path / 'flight.mcap'}")
@@ -357,6 +357,9 @@ def writable_output(path: Path) -> Path:
                 path.unlink(missing_ok=True)
     except OSError as exc:
         raise FlyInputError(f"--out {path}: cannot write: {exc.strerror or exc}") from None
+    if (stat.S_ISCHR(kind) or stat.S_ISBLK(kind)) and not os.path.samefile(path, os.devnull):
+        # The recording is read back once flown (the summary): /dev/zero gave an internal error.
+        raise FlyInputError(f"--out {path}: is a device; give a file for the recording, or /dev/null to keep none")
     return path
 
 

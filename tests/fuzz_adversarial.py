@@ -178,9 +178,12 @@ def special_file_case(seed: int, work: Path) -> Result:
             done = _cli(*argv, cwd=out, timeout=120)
         except subprocess.TimeoutExpired:
             return Result(case, None, f"hung on {special}")
-        # a device stays a device (a rename over /dev/null once left a regular file there)
+        # a device stays a device (a rename over /dev/null once left a regular file there),
+        # and nothing is left beside it (fly once left /dev/null.sim.log)
         lost = "" if not special.startswith("/dev/") or Path(special).is_char_device() else \
             f"{special} is no longer a device"
+        if special.startswith("/dev/"):
+            lost = lost or "; ".join(str(p) for p in Path("/dev").glob(Path(special).name + ".*"))
         return _judge(case, done.returncode, done.stderr, lost)
 
 

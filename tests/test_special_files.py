@@ -3,9 +3,10 @@ FIFO given as a recording, a plan or --out ends at once with exit 2 and one line
 grew memory without bound, or hung); a file name too long and a directory as repair's
 --out are bad input, not internal errors."""
 import os
-import time
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -93,3 +94,15 @@ def test_a_fifo_as_a_side_input_ends_at_once_naming_it(place, plan, tmp_path, co
     assert code == 2 and "FIFO" in err and "Traceback" not in err, err
     assert all(str(f) in err for f in fifos.values()), err
     assert time.monotonic() - started < 60 and len([line for line in err.splitlines() if "error" in line]) == 1, err
+
+
+def test_a_device_as_fly_out_is_refused_but_dev_null_flies_leaving_nothing_in_dev(plan, tmp_path):
+    """A recording is read back once flown: to /dev/zero that was an internal error at the
+    end of the flight; /dev/null (keep nothing) flies, and its simulator log is not left
+    in /dev as /dev/null.sim.log."""
+    code, err = flighttest("fly", plan, "--speedup", "50", "--gcs", "none", "--out", "/dev/zero", cwd=tmp_path)
+    assert code == 2 and "--out /dev/zero: is a device" in err and "Traceback" not in err, err
+    before = set(Path("/dev").glob("null.*"))
+    code, err = flighttest("fly", plan, "--speedup", "50", "--gcs", "none", "--out", "/dev/null", cwd=tmp_path)
+    assert code == 0, err
+    assert set(Path("/dev").glob("null.*")) - before == set() and Path("/dev/null").is_char_device()
