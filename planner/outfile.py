@@ -57,7 +57,8 @@ def claimed(path: str | Path, option: str = "--out") -> Iterator[Path]:
     is not claimed: there is nothing in it to lose."""
     path = Path(path)
     key = Path(os.path.abspath(path))
-    if any(key == held or held in key.parents for held in _HELD) or _is_device(path):
+    held = tuple(_HELD)   # a snapshot: another thread may be adding its own
+    if any(key == h or h in key.parents for h in held) or _is_device(path):
         yield path
         return
     lock = lock_path(key)

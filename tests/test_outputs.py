@@ -48,7 +48,8 @@ def inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("inputs")
     small_study(d)
     done = subprocess.run([*CLI, "plan", "--generate", "montecarlo:3", "--algorithm", "lawn70", "--alpha", "46",
-                           "--z-min", "25", "--z-max", "40", "--out", str(d / "m.plan")], capture_output=True, text=True)
+                           "--z-min", "25", "--z-max", "40", "--out", str(d / "m.plan")],
+                          capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     return d
 
@@ -87,8 +88,9 @@ def test_a_second_writer_of_a_flying_commands_folder_is_refused(command, inputs,
     """fly-operation and fidelity fly into an --out folder: held while they fly (not
     frozen: a stopped harness would fail its flight)."""
     plan, out = inputs / "m.plan", tmp_path / "o"
-    argv = (["fly-operation", str(plan), "--speedup", "5", "--gcs", "none", "--out", str(out)] if command == "fly-operation"
-            else ["fidelity", str(plan), "--against", "embedded:mavic2-ea", "--speedup", "5", "--out", str(out)])
+    argv = (["fly-operation", str(plan), "--speedup", "5", "--gcs", "none", "--out", str(out)]
+            if command == "fly-operation" else
+            ["fidelity", str(plan), "--against", "embedded:mavic2-ea", "--speedup", "5", "--out", str(out)])
     ran = second_while_first_holds(argv, tmp_path, lock_path(out), freeze=False)
     assert ran is not None, f"the first {command} was never caught holding {out.name}"
     first, err, second = ran
