@@ -38,9 +38,8 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from .backends import BackendUnavailable
     from .connection import BadUrl
     from .operation_flight import OperationError
-    from .outputs import OutputTaken
 
-    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError, OutputTaken, ParamFileError
+    return MissionError, BadUrl, BackendUnavailable, FlyInputError, OperationError, ParamFileError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -335,7 +334,7 @@ def writable_output(path: Path) -> Path:
     not a directory itself, and (for a new file or a device) a first byte accepted,
     so that a full disk or /dev/full says so now rather than mid-flight;
     FlyInputError naming the option otherwise (a FIFO or socket, which would block or
-    swallow the recording, too). Nothing is left behind."""
+    swallow the recording, and a device but /dev/null, too). Nothing is left behind."""
     try:
         if path.is_dir():
             raise FlyInputError(f"--out {path}: is a directory; give a file name such as {path / 'flight.mcap'}")
@@ -358,6 +357,9 @@ def writable_output(path: Path) -> Path:
                 path.unlink(missing_ok=True)
     except OSError as exc:
         raise FlyInputError(f"--out {path}: cannot write: {exc.strerror or exc}") from None
+    if (stat.S_ISCHR(kind) or stat.S_ISBLK(kind)) and not os.path.samefile(path, os.devnull):
+        # The recording is read back once flown (the summary): /dev/zero gave an internal error.
+        raise FlyInputError(f"--out {path}: is a device; give a file for the recording, or /dev/null to keep none")
     return path
 
 
@@ -410,11 +412,12 @@ def read_flyable_mission(path: Path, limits):
 def run_fly(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from planner.outfile import claimed
+
     from . import interrupts
     from .backends import backend_name, simulator_log, sitl
     from .flight import fly_mission
     from .obstacles import body_radius_m
-    from .outputs import claimed
     from .progress import ProgressDisplay, flight_summary, summary_table
 
     limits = _limits(args)
@@ -430,7 +433,7 @@ def run_fly(args: argparse.Namespace) -> int:
     gcs = gcs_link(args)
     params = param_request(args)
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-    out = writable_output(args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap")
+    out = args.out or Path("runs") / f"{args.mission.stem}-{stamp}.mcap"
     console = Console(stderr=True)
     warning = battery_warning(mission, args)
     if warning:
@@ -456,7 +459,13 @@ def run_fly(args: argparse.Namespace) -> int:
                                          params=params, live=tap)
 
     try:
-        with claimed(out):   # one writer per recording: a second `fly --out` of it is refused
+        # One writer per recording: a second `fly --out` of it is refused, before the probe
+        # of writable_output (it writes a byte to a new file: another fly's, just begun).
+        # Unlike every other output, the recording is written under its own name as the
+        # flight goes, not through a temporary name: a flight killed mid-air leaves what
+        # it recorded readable where the user looks for it (`report` / `repair` it).
+        with claimed(out):
+            writable_output(out)
             result = interrupts.run(fly())
     except interrupts.Interrupted:
         if out.exists():
@@ -566,6 +575,8 @@ def _operation_dir(path: Path | None) -> Path:
 def run_fly_operation(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from planner.outfile import claimed
+
     from . import interrupts
     from .backends import simulator_log
     from .operation_flight import SUMMARY_NAME, fly_operation
@@ -591,7 +602,8 @@ def run_fly_operation(args: argparse.Namespace) -> int:
     backend = backends[0] if len(backends) == 1 else backends
     feed = open_live_feed(args, console)
     try:
-        with OperationDisplay(console) as display:
+        # The folder held while the operation flies: a second fly-operation into it is refused.
+        with claimed(out_dir, "--out"), OperationDisplay(console) as display:
             result = interrupts.run(fly_operation(
                 flights, mode=args.mode, out_dir=out_dir, backend=backend, speedup=args.speedup,
                 vehicle_profile=args.vehicle, autopilot=args.autopilot or "px4", thresholds=thresholds,

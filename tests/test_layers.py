@@ -10,17 +10,17 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("planner", "flighttest", "logs", "scenarios")
-LEAVES = {"errors", "constraints", "jsontext", "plan"}
+LEAVES = {"errors", "constraints", "jsontext", "outfile", "plan"}
 # what each part of the planner may import (planner/__init__.py and each stage's docstring)
 ALLOWED = {
-    "errors": set(), "constraints": set(), "jsontext": set(), "plan": {"geometry"},
+    "errors": set(), "constraints": set(), "jsontext": set(), "outfile": set(), "plan": {"geometry"},
     "geometry": {"errors", "constraints"},
     "maps": {"geometry"} | LEAVES,
     "construction": {"geometry"} | LEAVES,
     "coverage": {"geometry"} | LEAVES,
     "route": {"geometry"} | LEAVES,
     "viewpoints": {"geometry", "construction", "coverage", "route"} | LEAVES,
-    "vehicle": set(),
+    "vehicle": {"jsontext"},   # its files are read bounded (planner/jsontext.py)
     "mission": {"geometry", "route", "vehicle"} | LEAVES,
     "pipeline": {"geometry", "maps", "construction", "coverage", "route", "viewpoints", "vehicle", "mission"} | LEAVES,
     "operations": {"geometry", "maps", "construction", "coverage", "route", "viewpoints", "vehicle", "mission",
