@@ -127,20 +127,27 @@ class GroundStation(threading.Thread):
         self.link.mav.mission_ack_send(self.sysid, 1, 0)
 
 
-@pytest.mark.slow
-def test_a_ground_station_follows_the_rehearsal_downloads_its_mission_and_takes_it_home(tmp_path):
+def _fly_with_station(tmp_path, command: tuple = (mavutil.mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,)):
+    """A square rehearsal flown with a GroundStation on its GCS port sending `command`:
+    (the station, the finished `fly`, the mission)."""
     port = free_udp_port()
     mission = local_mission(MEADOWBROOK, [(0, 0, 15), (60, 0, 15), (60, 60, 15), (0, 60, 15), (0, 0, 15)],
                             name="gcs", takeoff_alt_agl=15.0)
     plan = tmp_path / "gcs.plan"
     write_plan(mission, plan)
-    station = GroundStation(port)
+    station = GroundStation(port, command)
     station.start()
     fly = subprocess.run([sys.executable, "-m", "flighttest.cli", "fly", str(plan), "--speedup", "10",
                           "--gcs", f"udp://127.0.0.1:{port}", "--out", str(tmp_path / "gcs.mcap")],
                          capture_output=True, text=True, timeout=300)
     station.stop.set()
     station.join(timeout=5)
+    return station, fly, mission
+
+
+@pytest.mark.slow
+def test_a_ground_station_follows_the_rehearsal_downloads_its_mission_and_takes_it_home(tmp_path):
+    station, fly, mission = _fly_with_station(tmp_path)
     # it heard the vehicle and its telemetry, and got the uploaded mission item by item
     assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "VFR_HUD", "SYS_STATUS", "BATTERY_STATUS",
             "MISSION_CURRENT", "STATUSTEXT"} <= station.kinds, station.kinds
@@ -171,18 +178,7 @@ def test_land_or_pause_from_the_ground_station_act_on_the_vehicle_and_are_record
     """QGroundControl's Land and Pause buttons (MAV_CMD_NAV_LAND; for PX4 QGroundControl's
     pause is MAV_CMD_DO_REPOSITION to NaN with the change-mode flag) during a rehearsal: accepted, acted on (the mission is not flown to its end),
     and recorded as the ground station's command."""
-    port = free_udp_port()
-    mission = local_mission(MEADOWBROOK, [(0, 0, 15), (60, 0, 15), (60, 60, 15), (0, 60, 15), (0, 0, 15)],
-                            name="gcs", takeoff_alt_agl=15.0)
-    plan = tmp_path / "gcs.plan"
-    write_plan(mission, plan)
-    station = GroundStation(port, command)
-    station.start()
-    fly = subprocess.run([sys.executable, "-m", "flighttest.cli", "fly", str(plan), "--speedup", "10",
-                          "--gcs", f"udp://127.0.0.1:{port}", "--out", str(tmp_path / "gcs.mcap")],
-                         capture_output=True, text=True, timeout=300)
-    station.stop.set()
-    station.join(timeout=5)
+    station, fly, _ = _fly_with_station(tmp_path, command)
     assert station.rtl_ack == mavutil.mavlink.MAV_RESULT_ACCEPTED, station.rtl_ack
     assert fly.returncode == 1, fly.stderr   # taken from the harness: not the mission it was asked to fly
     recording = read_recording(tmp_path / "gcs.mcap")
