@@ -518,5 +518,9 @@ def flight_log(path: Path, channels: dict[str, Channel], metadata: dict[str, dic
 def channel_of(topic: str, raw: list[tuple[int, bytes]], zero_ns: int = 0) -> Channel | None:
     """Messages as (log time ns, JSON data) decoded into a Channel as a recording's are;
     None when none of them is usable."""
-    decoded = _decode_payloads(topic, raw, [], zero_ns)
+    columns = _Columns()
+    for log_ns, data in raw:
+        columns.pending.add(log_ns, data)
+    columns.decode(TOPICS.get(topic))
+    decoded = columns.result(topic, [], zero_ns)
     return Channel(topic, TOPICS.get(topic, {}).get("title", ""), *decoded) if decoded is not None else None

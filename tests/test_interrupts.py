@@ -51,8 +51,14 @@ def test_a_coroutine_that_handles_the_cancellation_still_ends_interrupted():
         except asyncio.CancelledError:
             return "wrote what it had"  # e.g. a run's partial verdicts
 
-    with pytest.raises(interrupts.Interrupted) as info:
-        interrupts.run(main())
+    # interrupts.run leaves a signal the process ignores ignored (nohup's SIGHUP): this test
+    # asks for SIGHUP's usual disposition whatever started the test run.
+    before = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    try:
+        with pytest.raises(interrupts.Interrupted) as info:
+            interrupts.run(main())
+    finally:
+        signal.signal(signal.SIGHUP, before)
     assert info.value.exit_code == 129
     assert interrupts.run(asyncio.sleep(0, "done")) == "done"
     assert interrupts.stop_signal_of(asyncio.CancelledError()) is None

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402  (after the headless backend is chosen)
 import numpy as np  # noqa: E402
 
-from ...outfile import save_figure  # noqa: E402
+from ...outfile import save_figure as write_figure  # noqa: E402
 from .build import LidarProxy  # noqa: E402
 from .errors import LidarError  # noqa: E402
 
@@ -60,7 +60,7 @@ def save_figure(result: LidarProxy, path: str | Path) -> None:
     right.set_ylabel("north (m)")
     fig.tight_layout()
     try:
-        save_figure(fig, path, dpi=110)
+        write_figure(fig, path, dpi=110)
     except OSError as exc:
         raise LidarError(f"{path}: cannot write the figure ({exc})") from exc
     finally:
