@@ -290,3 +290,13 @@ def mission_recording(path: Path, mission) -> Path:
                               data=json.dumps(plan_document(mission)).encode())
         writer.finish()
     return Path(path)
+
+
+# Notes this ground-station process makes about itself (MAVSDK's queue overflowed under
+# load), which can fall between any two steps of a flight without being one.
+PROCESS_NOTES = frozenset({"callbacks_dropped"})
+
+
+def flight_events(recording) -> list[dict]:
+    """A recording's /flight/event messages, the flight's own story only."""
+    return [e for e in recording.topic("/flight/event") if e["event"] not in PROCESS_NOTES]

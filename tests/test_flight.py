@@ -20,7 +20,7 @@ import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
-from flight_fixtures import local_mission
+from flight_fixtures import flight_events, local_mission
 from flighttest.backends import free_udp_port, sitl
 from flighttest.cli import main
 from flighttest.flight import Deadlines, fly_mission
@@ -99,7 +99,7 @@ def assert_flown_as_planned(mission: Mission, path: Path, *, autopilot: str) -> 
     assert battery[-1] < battery[0] and all(b1 <= b0 for b0, b1 in zip(battery, battery[1:]))
     final = recording.topic("/vehicle/state")[-1]
     assert (final["armed"], final["in_air"], final["landed_state"]) == (False, False, "ON_GROUND")
-    events = [e["event"] for e in recording.topic("/flight/event")]
+    events = [e["event"] for e in flight_events(recording)]
     assert events == ["connected", "healthy", "uploaded", "parameters", "armed"] + events[5:7] + [
         "mission_finished", "landed", "disarmed"]
     assert set(events[5:7]) == {"takeoff", "mission_started"}
@@ -290,7 +290,7 @@ async def test_missed_deadline_names_the_step_and_brings_the_vehicle_back(tmp_pa
     assert result.reason.startswith("mission_finished: did not happen within 25 s of vehicle time")
     assert "last state: mode MISSION, armed" in result.reason
     recording = read_recording(out)
-    events = [(e["event"], e["detail"]) for e in recording.topic("/flight/event")]
+    events = [(e["event"], e["detail"]) for e in flight_events(recording)]
     assert events[-4:-2] == [("error", result.reason), ("failsafe", "commanded RTL")]
     assert [e for e, _ in events[-2:]] == ["landed", "disarmed"]
     assert recording.topic("/vehicle/flight_mode")[-1]["mode"] == "RETURN_TO_LAUNCH"
@@ -353,7 +353,7 @@ async def test_simulator_killed_mid_flight_is_reported_and_recorded(tmp_path):
     assert "stopped responding (SITL process killed by signal 9)" in result.reason
     assert "last state: mode MISSION" in result.reason
     recording = read_recording(out)
-    events = recording.topic("/flight/event")
+    events = flight_events(recording)
     assert [e["event"] for e in events[-2:]] == ["link_lost", "error"]
     assert events[-2]["detail"] == "SITL process killed by signal 9"
     last_fix = recording.topic("/vehicle/global_position")[-1]

@@ -20,6 +20,7 @@ from flighttest.flight import fly_mission
 from flighttest.recorder import read_recording
 from planner.mission.missionfile import write_plan
 
+from flight_fixtures import flight_events
 from test_flight import HOME, SPEEDUP, out_and_back_mission, square_mission
 
 WAIT_WALL_S = 120.0  # bounds every wait on a subprocess, so a broken harness cannot hang the suite
@@ -211,7 +212,7 @@ async def test_an_exception_inside_a_flight_makes_the_vehicle_safe_and_closes_th
     recording = read_recording(out)
     reason = "internal error in step mission_finished: RuntimeError: display broke"
     assert recording.metadata["outcome"] == {"status": "failed", "reason": reason}
-    events = [(e["event"], e["detail"]) for e in recording.topic("/flight/event")]
+    events = [(e["event"], e["detail"]) for e in flight_events(recording)]
     assert events[-4:-2] == [("error", reason), ("failsafe", "commanded RTL")]
     assert [e for e, _ in events[-2:]] == ["landed", "disarmed"]
     final = recording.topic("/vehicle/state")[-1]
