@@ -87,3 +87,26 @@ def planned_zones(log: FlightLog, origin: GeoOrigin) -> tuple[tuple[Zone, np.nda
         raise LogError(f"{log.path.name}: attachment mission.plan's geoFence is unreadable ({exc})") from None
     own = (Zone(True, polygon=fence, label="geoFence.polygons[0]"),) if fence else ()
     return tuple((z, outline(z, origin)) for z in (*own, *zones))
+
+
+def planned_visibility(log: FlightLog) -> dict:
+    """The coverage the planner promised for the attached mission, under the rule it
+    planned to (planner.pipeline.rule_summary: rule, percent over all elements and over
+    the coverable ones, as written): {} for a mission from elsewhere or unreadable."""
+    raw = log.attachments.get("mission.plan")
+    try:
+        record = json.loads(raw)["flighttest"]["meta"]["visibility"] if raw is not None else {}
+    except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError):
+        return {}
+    return record if isinstance(record, dict) and isinstance(record.get("rule"), dict) else {}
+
+
+def rule_label(record: dict) -> str:
+    """A visibility record's rule in a few characters: "seed" (Eq. 4.1), or "robust
+    2/1 m 5°" (position and altitude tolerance, least incidence)."""
+    rule = record.get("rule") or {}
+    name = str(rule.get("name", ""))
+    if name != "robust":
+        return name
+    return (f"robust {rule.get('position_tolerance_m', 0):g}/{rule.get('altitude_tolerance_m', 0):g} m "
+            f"{rule.get('min_incidence_deg', 0):g}°")

@@ -30,7 +30,7 @@ from .errors import LogError
 from .flightlog import FlightLog, read_flight
 from .flown_coverage import FlownCoverage, flown_coverage
 from .metrics import FlightMetrics, flight_metrics, mmss
-from .planned import planned_path, planned_zones
+from .planned import planned_path, planned_visibility, planned_zones, rule_label
 from .targets import Target
 from .track import FlightSeries, flight_series, home_origin
 
@@ -89,8 +89,13 @@ ROWS = (
     Row("max_alt_amsl_m", "max altitude (m AMSL)", None, "{:.1f}"),
     Row("min_clearance_m", "min clearance to trees (m)", None, "{:.2f}"),
     Row("inside_trees_s", "time inside trees (s)", None, "{:.1f}"),
+    Row("visibility_rule", "planned to rule", None, "{}"),   # the plan's (docs/visibility.md)
+    Row("planned_coverage_pct", "planned coverage (%)", None, "{:.1f}"),   # under that rule, as written
+    Row("planned_coverable_pct", "  of coverable (%)", None, "{:.1f}"),
     Row("coverage_as_flown_pct", "coverage as flown (%)", "max", "{:.1f}"),   # logs/flown_coverage.py
 )
+# Rows read from the plan's visibility record (logs.planned.planned_visibility).
+VISIBILITY_KEYS = {"planned_coverage_pct": "percent", "planned_coverable_pct": "coverable_percent"}
 CLEARANCE_KEYS = ("min_clearance_m", "inside_trees_s")
 
 
@@ -119,6 +124,7 @@ class FlightSummary:
     parameters: dict = dataclasses.field(default_factory=dict)   # the autopilot's, as recorded
     flown: FlownCoverage | None = None   # coverage as flown (logs.flown_coverage), None without a map
     zones: tuple = ()   # the mission's geofence zones with local outlines (logs.planned.planned_zones)
+    visibility: dict = dataclasses.field(default_factory=dict)   # the plan's promise (logs.planned.planned_visibility)
 
     @property
     def status(self) -> str:
@@ -181,6 +187,11 @@ class FlightSummary:
             return self.dri_pct(key[:-4])
         if key == "coverage_as_flown_pct":
             return None if self.flown is None else self.flown.percent
+        if key == "visibility_rule":
+            return rule_label(self.visibility) or None
+        if key in VISIBILITY_KEYS:
+            value = self.visibility.get(VISIBILITY_KEYS[key])
+            return float(value) if isinstance(value, (int, float)) else None
         if key in CLEARANCE_KEYS:
             value = None if self.clearance is None else self.clearance.as_dict()[key]
             return value
@@ -197,6 +208,7 @@ class FlightSummary:
                 "degraded": self.degraded, "telemetry_gaps": list(self.gaps), "dri_source": self.dri_source,
                 "clearance": None if self.clearance is None else self.clearance.as_dict(),
                 "coverage_as_flown": None if self.flown is None else self.flown.record(),
+                "planned_visibility": {k: v for k, v in self.visibility.items() if k not in ("missed", "not_coverable")},
                 "warnings": list(self.warnings)}
 
 
@@ -246,7 +258,8 @@ def summarize(path: str | Path, *, targets: Sequence[Target] | None = None,
     flown = _flown(log, proxy, warnings)
     summary = FlightSummary(Path(log.path), label or log.label, algorithm, camera, metrics, dri,
                             tuple(warnings), series, planned, proxy, log.outcome, gaps, dri_source, clearance,
-                            dict(log.flight), flight_texts(log), dict(log.parameters), flown, zones)
+                            dict(log.flight), flight_texts(log), dict(log.parameters), flown, zones,
+                            planned_visibility(log))
     if summary.degraded:
         longest = max((g.get("length_s") or 0.0 for g in gaps), default=0.0)
         warnings.append(f"DEGRADED recording: {len(gaps)} telemetry gap(s)"
@@ -373,6 +386,11 @@ def format_table(summaries: Sequence[FlightSummary], seed_reference: dict | None
     if any(c["value"] is not None for r in rows if r["key"] == "thrust_kns" for c in r["cells"]):
         note += ("\nthrust impulse = Σ thrust·dt (simulator truth); Table 4.1's \"thrust (kN)\" "
                  "is the same sum over its time steps without the dt")
+    if any(c["value"] is not None for r in rows if r["key"] == "visibility_rule" for c in r["cells"]):
+        note += ("\nplanned coverage: Eq. 4.1 of the mission as written, under the rule it was planned to "
+                 "(seed: Eq. 4.1 at the exact viewpoints; robust: from every point of each viewpoint's "
+                 "tolerance volume, faces from the front, docs/visibility.md); of coverable: of the elements "
+                 "the altitude band can see under that rule")
     return ("\n".join(line.rstrip() for line in lines) + "\n" + note + "\n" + format_failed(cols)
             + format_degraded(cols) + format_collisions(cols))
 

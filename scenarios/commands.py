@@ -93,6 +93,9 @@ def _run_options(p: argparse.ArgumentParser) -> None:
                    help="where each embedded simulator's ground-station link pushes, as PX4 SITL's (default: "
                         "the scenario's, else udp://127.0.0.1:14550, where QGroundControl listens; each vehicle "
                         "its own MAVLink system id); none: off")
+    p.add_argument("--rule", choices=("robust", "seed"),
+                   help="plan every flight to this visibility rule (docs/visibility.md; default: each "
+                        "flight's own, robust unless the scenario says seed)")
     add_live_option(p)
 
 
@@ -118,7 +121,7 @@ def _execute(args: argparse.Namespace):
     if args.speedup is not None and not args.speedup > 0:
         raise ScenarioError(f"--speedup must be > 0, got {args.speedup}")
     scenario = find_scenario(args.scenario).with_options(trials=args.trials, speedup=args.speedup,
-                                                        backend=args.sitl, gcs=args.gcs)
+                                                        backend=args.sitl, gcs=args.gcs, rule=args.rule)
     slots = concurrency(scenario, args.jobs, capped=not args.uncapped_jobs)
     if scenario.sitl.backend in BACKENDS and slots < args.jobs:
         print(f"flighttest {args.command}: --jobs {args.jobs} lowered to {slots} ({max_jobs()} = 4 per "

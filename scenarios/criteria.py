@@ -76,7 +76,9 @@ class Completed(Criterion):
 
 @dataclass(frozen=True)
 class CoverageAtLeast(Criterion):
-    """Planner coverage of Eq. 4.1 of at least `percent`."""
+    """Planner coverage of at least `percent`, under the rule the flight was planned to
+    (Eq. 4.1 for the seed's; for the robust rule, of the elements the altitude band can
+    robustly see, the others named by the plan as not coverable), the rule named."""
 
     percent: float
     key: ClassVar[str] = "coverage_min"
@@ -89,10 +91,17 @@ class CoverageAtLeast(Criterion):
         return f"coverage >= {self.percent:g} %"
 
     def check(self, outcome, trial) -> Verdict:
-        got = outcome.facts.get("coverage_pct")
+        facts = outcome.facts
+        rule = facts.get("coverage_rule", "seed")
+        got = facts.get("coverage_pct") if rule == "seed" else facts.get("coverage_coverable_pct")
         if got is None:
             return self.verdict(False, "no coverage (planning failed)")
-        return self.verdict(got >= self.percent - 1e-9, f"coverage {got:.2f} %")
+        if rule == "seed":
+            return self.verdict(got >= self.percent - 1e-9, f"coverage {got:.2f} % (seed rule, Eq. 4.1)")
+        return self.verdict(got >= self.percent - 1e-9,
+                            f"coverage {got:.2f} % of the coverable elements under the {rule} rule "
+                            f"({facts.get('coverage_rule_pct', got):.2f} % of all; Eq. 4.1 "
+                            f"{facts.get('coverage_pct', got):.2f} %)")
 
 
 @dataclass(frozen=True)

@@ -344,8 +344,9 @@ class Scenario:
             raise ScenarioError(str(exc), "launch") from None
 
     def with_options(self, *, trials: int | None = None, speedup: float | None = None,
-                     backend: str | None = None, gcs: str | None = None) -> Scenario:
-        """The same scenario with the command line's overrides."""
+                     backend: str | None = None, gcs: str | None = None, rule: str | None = None) -> Scenario:
+        """The same scenario with the command line's overrides (`rule`: every flight's
+        visibility rule)."""
         sitl = self.sitl
         if gcs is not None:
             sitl = dataclasses.replace(sitl, gcs=gcs)
@@ -353,7 +354,9 @@ class Scenario:
             sitl = dataclasses.replace(sitl, speedup=speedup)
         if backend is not None:
             sitl = dataclasses.replace(sitl, backend=backend)
-        return dataclasses.replace(self, sitl=sitl, trials=self.trials if trials is None else trials)
+        flights = self.flights if rule is None else tuple(dataclasses.replace(f, rule=rule) for f in self.flights)
+        return dataclasses.replace(self, sitl=sitl, flights=flights,
+                                   trials=self.trials if trials is None else trials)
 
     @property
     def trial_count(self) -> int:

@@ -122,7 +122,7 @@ async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | N
         stage = SUMMARISING
         say(job.key, SUMMARISING, None)
         summary, facts = await asyncio.to_thread(summarise_job, job, proxy, result.mcap_path)
-        facts["coverage_pct"] = float(planned.coverage.percent)
+        facts.update(_coverage_facts(planned))
         facts.update(_predicted_facts(job, planned))
         return FlightOutcome(spec.label, job.trial, spec.algorithm, result.status, result.reason, stage,
                              Path(result.mcap_path), facts, summary, _plan_facts(planned),
@@ -178,6 +178,16 @@ def plan_job(job: FlightJob):
         planned = dataclasses.replace(planned, mission=with_capture(planned.mission, spec.camera_model,
                                                                     Capture("video")))
     return proxy, planned
+
+
+def _coverage_facts(planned) -> dict:
+    """The plan's coverage: Eq. 4.1 as the seed counts it (Table 4.1's figure), and under
+    the rule it was planned to, over all elements and over the coverable ones."""
+    visibility = planned.stats.get("visibility") or {}
+    rule = (visibility.get("rule") or {}).get("name", "seed")
+    return {"coverage_pct": float(planned.coverage.percent), "coverage_rule": rule,
+            "coverage_rule_pct": float(visibility.get("percent", planned.coverage.percent)),
+            "coverage_coverable_pct": float(visibility.get("coverable_percent", planned.coverage.percent))}
 
 
 def _predicted_facts(job: FlightJob, planned) -> dict:

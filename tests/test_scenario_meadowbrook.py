@@ -93,3 +93,14 @@ def test_a_failed_flight_is_not_ranked_and_the_differences_come_from_the_run():
     # Numbers in the reasons are names (tables, PX4, a citation) or the seed's own facts, never the run's.
     left = re.sub(r"Table 5\.\d|PX4|al\. 2018|multiples of 10 %|lists\s+8 targets", "", mb.REASONS)
     assert not re.search(r"\d", left)
+
+
+def test_demo_and_run_plan_every_flight_to_the_rule_asked():
+    from flighttest.cli import build_parser
+
+    assert {f.rule for f in mb.MEADOWBROOK.flights} == {"seed"}   # the Table 5.3 comparison
+    args = build_parser().parse_args(["demo", "--rule", "robust"])
+    robust = mb.MEADOWBROOK.with_options(rule=args.rule)
+    assert {f.rule for f in robust.flights} == {"robust"}
+    assert [f.label for f in robust.flights] == [f.label for f in mb.MEADOWBROOK.flights]
+    assert build_parser().parse_args(["run", "smoke"]).rule is None   # each flight's own

@@ -1,6 +1,7 @@
 """A quick scenario end to end: plan, fly on the embedded SITL through real MAVSDK,
 record to MCAP, report, judge; a failing criterion makes `flighttest run` exit 1."""
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -69,6 +70,11 @@ async def test_scenario_plans_flies_records_reports_and_judges(tmp_path):
     predicted = verdicts["ok"][-1]
     assert predicted.criterion == "predicted landing with >= 25% battery" and "% left at landing after" in predicted.detail
     assert ok.facts["predicted_battery_at_landing"] > 0.25 and ok.facts["predicted_time_s"] > 30
+    # the coverage judged and printed is the plan's own rule's, named (issue 22)
+    coverage = next(v for v in verdicts["ok"] if v.criterion.startswith("coverage >="))
+    assert ok.facts["coverage_rule"] == "robust" and "of the coverable elements under the robust rule" in coverage.detail
+    table = Path(result.files["table.txt"]).read_text()
+    assert re.search(r"planned to rule\s+robust 2/1 m 5°", table) and "planned coverage (%)" in table
     assert not any(v.passed for v in verdicts["too-low"])
     assert not result.passed and all(f.startswith("too-low#0") for f in result.failures)
 
