@@ -124,7 +124,25 @@ def differences(scenario: Scenario, outcomes: list) -> str:
     seed's, then the reasons, which are general (they state no figure of the run)."""
     ours = _ours_vs_seed(scenario, outcomes)
     head = ["This run beside the seed's Table 5.3 (ours vs seed):", *(ours or ["  no flight completed"])]
+    promised = _promised_vs_flown(outcomes)
+    if promised:
+        head += ["", "Coverage the plans promised (under their rule) and what the flights covered:", *promised]
     return "\n".join(head) + "\n\n" + REASONS
+
+
+def _promised_vs_flown(outcomes: list) -> list[str]:
+    """Per flight that completed: the plan's coverage under the rule it was planned to
+    and the coverage as flown (logs/flown_coverage.py), both from the run."""
+    lines = []
+    for o in outcomes:
+        facts = o.facts
+        planned, flown = facts.get("coverage_coverable_pct"), facts.get("coverage_as_flown_pct")
+        if o.status not in FLOWN or planned is None or flown is None:
+            continue
+        rule = facts.get("coverage_rule", "seed")
+        lines.append(f"  {o.label:12s} planned {planned:.1f} % ({rule} rule"
+                     + ("" if rule == "seed" else " over the coverable elements") + f"), as flown {flown:.1f} %")
+    return lines
 
 
 # Why ours differs from the seed's, in general terms: no figure of any run is stated
@@ -148,6 +166,12 @@ How ours differs from the seed's Table 5.3, and why (in general):
 - Battery: the embedded simulator drains its pack by an energy model (Abeywickrama et
   al. 2018) calibrated to the mean draw that Table 5.3 implies, so battery used
   follows flight time, and is lower than the seed's wherever our flight is shorter.
+- Coverage: the seed's rule (Eq. 4.1) counts an element seen when it is in the conic
+  field of view and in line of sight of the exact viewpoint. A flight never stands on
+  it (acceptance radius, GNSS error) and a face seen edge-on or from behind gives no
+  usable pixels, so coverage as flown (faces from the front, at the recorded positions)
+  falls short of what a seed-rule plan promises; `flighttest demo --rule robust` plans
+  every flight for it, at the price of more viewpoints (docs/visibility.md).
 - DRI: the seed boxed targets by hand in the videos; ours projects each target
   through the camera model from every recorded pose, counting only what is in line
   of sight past the proxy. Thermal classes depend on our assumed target sizes and

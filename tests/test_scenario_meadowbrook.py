@@ -1,4 +1,6 @@
 """The synthetic Meadowbrook forest honours Table 5.1 and Fig. 5.1's occlusion levels."""
+import dataclasses
+
 import numpy as np
 import pytest
 from shapely.geometry import Polygon
@@ -89,6 +91,10 @@ def test_a_failed_flight_is_not_ranked_and_the_differences_come_from_the_run():
     why = mb.differences(mb.MEADOWBROOK, outcomes)
     assert "46° vwsga-capped distance 2000 m vs 2141 m (-7 %), time 11:40 vs 12:31" in why
     assert "85° vwsga+" not in why   # the failed flight has no 'ours vs seed' line
+    assert "Coverage the plans promised" not in why   # no coverage facts, no such lines
+    outcomes[0] = dataclasses.replace(outcomes[0], facts={**outcomes[0].facts, "coverage_coverable_pct": 100.0,
+                                                          "coverage_rule": "seed", "coverage_as_flown_pct": 91.25})
+    assert "  46-lawn70    planned 100.0 % (seed rule), as flown 91.2 %" in mb.differences(mb.MEADOWBROOK, outcomes)
     import re
     # Numbers in the reasons are names (tables, PX4, a citation) or the seed's own facts, never the run's.
     left = re.sub(r"Table 5\.\d|PX4|al\. 2018|multiples of 10 %|lists\s+8 targets", "", mb.REASONS)
