@@ -97,7 +97,7 @@ def test_a_failed_flight_is_not_ranked_and_the_differences_come_from_the_run():
     assert "  46-lawn70    planned 100.0 % (seed rule), as flown 91.2 %" in mb.differences(mb.MEADOWBROOK, outcomes)
     import re
     # Numbers in the reasons are names (tables, PX4, a citation) or the seed's own facts, never the run's.
-    left = re.sub(r"Table 5\.\d|PX4|al\. 2018|multiples of 10 %|lists\s+8 targets", "", mb.REASONS)
+    left = re.sub(r"Table 5\.\d|Eq\. 4\.1|PX4|al\. 2018|multiples of 10 %|lists\s+8 targets", "", mb.REASONS)
     assert not re.search(r"\d", left)
 
 
