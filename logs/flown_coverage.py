@@ -85,11 +85,22 @@ def flown_coverage(log: FlightLog, proxy: ProxyMap | None = None, *, alpha_deg: 
                    spacing_m: float = SPACING_M) -> FlownCoverage | None:
     """Coverage as flown over `proxy` (default: the map attached to the recording);
     None when the recording has no map or no FOV."""
-    proxy = proxy if proxy is not None else log.proxy
-    alpha = alpha_deg if alpha_deg is not None else flown_alpha(log)
+    return flown_coverage_of([log], proxy, alpha_deg=alpha_deg, spacing_m=spacing_m)
+
+
+def flown_coverage_of(logs, proxy: ProxyMap | None = None, *, alpha_deg: float | None = None,
+                      spacing_m: float = SPACING_M) -> FlownCoverage | None:
+    """Coverage as flown by several recordings together (the sorties of one flight: what
+    any of them saw), over `proxy` (default: the first recording's map) with the first's
+    FOV; None when there is no map or no FOV."""
+    logs = list(logs)
+    proxy = proxy if proxy is not None else logs[0].proxy
+    alpha = alpha_deg if alpha_deg is not None else flown_alpha(logs[0])
     if proxy is None or alpha is None:
         return None
-    positions, source = flown_positions(log, proxy)
+    flown = [flown_positions(log, proxy) for log in logs]
+    positions = np.concatenate([pos for pos, _ in flown])
+    source = " + ".join(dict.fromkeys(src for _, src in flown))
     rule = RobustRule(0.0, 0.0, MIN_INCIDENCE_DEG)
     samples = surface_samples(proxy, spacing_m)
     seen = np.zeros(len(samples.xyz), bool)

@@ -117,7 +117,9 @@ def write_html(summaries: Sequence[FlightSummary], path: str | Path, *, images: 
         _verdicts(verdicts),
         "<h2>Table 5.3 comparison</h2>", _table53(summaries, seed_reference),
         "<p class=seed>Bold: best in its FOV group, of the flights that completed (grey: a flight that did not)." + (" (seed …): the seed's Table 5.3 value." if seed_reference
-                                                       else "") + "</p>",
+                                                       else "")
+        + (" n/k: sortie n of a flight flown in k sorties, each on a charged battery, never ranked; its planned "
+           "coverage is the whole flight's." if any(s.part for s in summaries) else "") + "</p>",
         "<h2>Ground targets (DRI)</h2>", _targets(summaries),
         "<h2>Plots</h2>", "".join(_image(p) for p in images if Path(p).suffix == ".png" and Path(p).is_file()),
         "<h2>Flights</h2>", _metadata(summaries),

@@ -125,6 +125,7 @@ class FlightSummary:
     flown: FlownCoverage | None = None   # coverage as flown (logs.flown_coverage), None without a map
     zones: tuple = ()   # the mission's geofence zones with local outlines (logs.planned.planned_zones)
     visibility: dict = dataclasses.field(default_factory=dict)   # the plan's promise (logs.planned.planned_visibility)
+    part: str = ""   # "n/k": sortie n of a flight flown in k sorties (its plan's promise is the flight's)
 
     @property
     def status(self) -> str:
@@ -345,7 +346,7 @@ def table_rows(summaries: Sequence[FlightSummary], seed_reference: dict | None =
         if row.best:
             for group in {s.group for s in cols}:
                 idx = [i for i, s in enumerate(cols)
-                       if s.group == group and values[i] is not None and not s.failed]
+                       if s.group == group and values[i] is not None and not s.failed and not s.part]
                 # A row where the whole group ties has no best.
                 if len(idx) > 1 and not np.allclose([values[i] for i in idx], values[idx[0]]):
                     pick = min if row.best == "min" else max
@@ -391,6 +392,9 @@ def format_table(summaries: Sequence[FlightSummary], seed_reference: dict | None
                  "(seed: Eq. 4.1 at the exact viewpoints; robust: from every point of each viewpoint's "
                  "tolerance volume, faces from the front, docs/visibility.md); of coverable: of the elements "
                  "the altitude band can see under that rule")
+    if any(s.part for s in cols):
+        note += ("\nn/k: sortie n of a flight flown in k sorties, each on a charged battery, never ranked; its planned "
+                 "coverage is the whole flight's, and the flight's totals are in the run's verdicts")
     return ("\n".join(line.rstrip() for line in lines) + "\n" + note + "\n" + format_failed(cols)
             + format_degraded(cols) + format_collisions(cols))
 

@@ -170,6 +170,8 @@ class PredictedReserve(Criterion):
             return self.verdict(False, f"no prediction ({why})")
         minutes = outcome.facts.get("predicted_time_s", 0.0) / 60.0
         detail = f"predicted {left:.0%} left at landing after {minutes:.1f} min"
+        if outcome.facts.get("sorties", 1) > 1:
+            detail += f" (the lowest of its {outcome.facts['sorties']} sorties)"
         if left < self.reserve - 1e-9:
             detail += f": below the {self.reserve:.0%} reserve, fly it as sorties or lower the altitudes"
         return self.verdict(left >= self.reserve - 1e-9, detail)
@@ -190,6 +192,14 @@ class BatteryUsedAtMost(Criterion):
         return f"battery used <= {self.percent:g} %"
 
     def check(self, outcome, trial) -> Verdict:
+        packs = outcome.facts.get("battery_used_per_sortie_pct")
+        if packs:   # flown in sorties, a charged battery each: each pack judged
+            if any(p is None for p in packs):
+                return self.verdict(False, "no battery record of a sortie")
+            got = max(packs)
+            return self.verdict(got <= self.percent + 1e-9,
+                                f"battery used {got:.1f} % in the most drawn of its {len(packs)} sorties "
+                                f"({', '.join(f'{p:.1f}' for p in packs)} %)")
         got = outcome.facts.get("battery_used_pct")
         if got is None:
             return self.verdict(False, "no battery record")

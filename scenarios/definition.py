@@ -38,6 +38,7 @@ BACKENDS = ("embedded", "px4", "ardupilot")
 # typo, not a rehearsal. Local coordinates as in a map file (docs/map-format.md).
 MAX_TRIALS = 1_000
 
+MAX_SORTIES = 20   # a flight's sorties (FlightSpec.sorties), flown one after another
 DEFAULT_RULE = "robust"   # a scenario flight plans to the robust visibility rule unless it says rule = "seed"
 
 
@@ -163,6 +164,10 @@ class FlightSpec:
     params_file: str | None = None   # a .params / .parm file set on the vehicle before upload (fly --params)
     # the visibility rule it plans to (planner/coverage/visibility.py, docs/visibility.md): "robust" or "seed"
     rule: str = DEFAULT_RULE
+    # A viewpoint plan longer than one battery: "auto" flies it as the fewest sorties that each
+    # land with the reserve (planner/operations/sorties.py), one after another on the one vehicle
+    # with a battery swap between them; K: exactly K; None: one flight whatever it needs.
+    sorties: int | str | None = None
 
     def __post_init__(self) -> None:
         if self.camera is None and self.alpha_deg is None:
@@ -183,6 +188,10 @@ class FlightSpec:
         check_range(where, "z_sm", self.z_sm, 0.0, 100.0)
         check_range(where, "transect_angle_deg", self.transect_angle_deg, -360.0, 360.0)
         check_range(where, "cruise_speed_ms", self.cruise_speed_ms, *CRUISE_SPEED_RANGE_MS)
+        if self.sorties not in (None, "auto") and (isinstance(self.sorties, bool) or not isinstance(self.sorties, int)
+                                                  or not 1 <= self.sorties <= MAX_SORTIES):
+            raise ScenarioError(f"{where}.sorties: 'auto' or an integer in 1..{MAX_SORTIES}, got {self.sorties!r}",
+                                "sorties")
 
     @property
     def camera_model(self) -> Camera | None:

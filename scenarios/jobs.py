@@ -33,6 +33,7 @@ from planner.maps.mapfile import dumps_map
 from planner.mission.mission import with_capture
 from planner.mission.missionfile import FIRMWARE_ARDUPILOT, FIRMWARE_PX4, write_plan, write_wpl
 from planner.operations.budget import predicted_flight
+from planner.operations.sorties import DEFAULT_RESERVE, plan_sorties
 from planner.outfile import write_bytes
 from planner.pipeline import plan_mission
 from planner.vehicle.camera import Capture
@@ -59,6 +60,7 @@ class FlightJob:
     launch_xy: tuple[float, float]
     run_dir: Path
     scenario_json: str
+    sortie: int = 0   # the sortie (1, 2, ...) of a flight flown in sorties (FlightSpec.sorties); 0: the flight
 
     @property
     def key(self) -> str:
@@ -67,7 +69,7 @@ class FlightJob:
     @property
     def file_stem(self) -> str:
         safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in self.spec.label.replace("+", "plus"))
-        return f"t{self.trial:03d}-{safe}"
+        return f"t{self.trial:03d}-{safe}" + (f"-s{self.sortie}" if self.sortie else "")
 
     @property
     def mcap_path(self) -> Path:
@@ -92,10 +94,20 @@ class FlightOutcome:
     summary: Any = None
     plan: dict = field(default_factory=dict)
     wall_time_s: float = 0.0
+    # A flight flown in sorties: each sortie's outcome (its recording, summary and facts);
+    # this outcome's facts are then the flight's as a whole (sortie_facts).
+    sorties: tuple = ()
 
     @property
     def flew(self) -> bool:
         return self.mcap_path is not None and self.status != "error"
+
+    @property
+    def summaries(self) -> tuple:
+        """logs' FlightSummary of each recording of this flight: its own, or its sorties'."""
+        if self.sorties:
+            return tuple(part.summary for part in self.sorties if part.summary is not None)
+        return () if self.summary is None else (self.summary,)
 
 
 ProgressFn = Callable[[str, str, Any], None]  # (job key, stage, detail)
@@ -115,15 +127,21 @@ async def run_job(job: FlightJob, *, instance: int = 0, progress: ProgressFn | N
     try:
         say(job.key, PLANNING, None)
         proxy, planned = await asyncio.to_thread(plan_job, job)
+        sorties = await asyncio.to_thread(split_job, job, proxy, planned)
+        if len(sorties) > 1:
+            return await fly_sorties(job, proxy, planned, sorties, instance=instance, say=say,
+                                     stream_share=stream_share, live=live, started=started)
+        if sorties:   # one sortie: the plan re-routed to land with the reserve
+            planned = dataclasses.replace(planned, mission=sorties[0])
         stage = FLYING
         say(job.key, FLYING, None)
-        result = await fly_job(job, proxy, planned, instance=instance, stream_share=stream_share, live=live,
-                               progress=lambda ev: say(job.key, FLYING, ev))
+        result = await fly_job(job, proxy, planned.mission, instance=instance, stream_share=stream_share,
+                               live=live, progress=lambda ev: say(job.key, FLYING, ev))
         stage = SUMMARISING
         say(job.key, SUMMARISING, None)
         summary, facts = await asyncio.to_thread(summarise_job, job, proxy, result.mcap_path)
         facts.update(_coverage_facts(planned))
-        facts.update(_predicted_facts(job, planned))
+        facts.update(_predicted_facts(job, planned.mission))
         return FlightOutcome(spec.label, job.trial, spec.algorithm, result.status, result.reason, stage,
                              Path(result.mcap_path), facts, summary, _plan_facts(planned),
                              time.monotonic() - started)
@@ -146,9 +164,10 @@ def interrupted_reason(cancelled: BaseException) -> str:
 def interrupted_outcome(job: FlightJob, cancelled: BaseException) -> FlightOutcome:
     """A job stopped part way: aborted, with its recording if it had begun to fly (the
     flight closed it with outcome aborted after commanding the vehicle home)."""
-    flew = job.mcap_path.exists()
+    flown = [job.mcap_path] if job.mcap_path.exists() else sorted(
+        Path(job.run_dir).glob(f"{job.file_stem}-s*.mcap"))   # a flight in sorties: the first one's
     return FlightOutcome(job.spec.label, job.trial, job.spec.algorithm, "aborted", interrupted_reason(cancelled),
-                         FLYING if flew else PLANNING, job.mcap_path if flew else None)
+                         FLYING if flown else PLANNING, flown[0] if flown else None)
 
 
 def unstarted_outcome(job: FlightJob, why: str) -> FlightOutcome:
@@ -190,10 +209,10 @@ def _coverage_facts(planned) -> dict:
             "coverage_coverable_pct": float(visibility.get("coverable_percent", planned.coverage.percent))}
 
 
-def _predicted_facts(job: FlightJob, planned) -> dict:
-    """The plan's flight as the SITL vehicle profile's energy model predicts it (what
+def _predicted_facts(job: FlightJob, mission) -> dict:
+    """The mission's flight as the SITL vehicle profile's energy model predicts it (what
     `plan` prints and `fly` warns of): criteria.PredictedReserve judges it."""
-    f = predicted_flight(planned.mission, VEHICLES[job.sitl.vehicle])
+    f = predicted_flight(mission, VEHICLES[job.sitl.vehicle])
     if "unavailable" in f:
         return {"predicted_unavailable": f["unavailable"]}
     return {"predicted_battery_at_landing": float(f["battery_at_landing"]), "predicted_time_s": float(f["time_s"])}
@@ -207,11 +226,112 @@ def _plan_facts(planned) -> dict:
             "max_alt_amsl_m": max(alts) if alts else None, "min_alt_amsl_m": min(alts) if alts else None}
 
 
-async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=None, stream_share: float = 1.0,
+def split_job(job: FlightJob, proxy, planned) -> tuple:
+    """The missions of the sorties (planner/operations/sorties.py) a flight with
+    `sorties` set is flown as: () when it is flown as planned (not asked, or "auto" and
+    the plan lands with the reserve on one battery, by the same energy model); one
+    mission when the plan re-routed as one sortie lands with the reserve. Each carries
+    the whole plan's coverage record (meta "visibility"), which the report shows."""
+    spec = job.spec
+    if spec.sorties is None:
+        return ()
+    if spec.sorties == "auto":
+        one = predicted_flight(planned.mission, VEHICLES[job.sitl.vehicle])
+        if "unavailable" not in one and one["battery_at_landing"] >= DEFAULT_RESERVE:
+            return ()
+    operation = plan_sorties(planned, proxy, spec.constraints(proxy), [job.launch_xy], vehicle=job.sitl.vehicle,
+                             k=spec.sorties, name=f"{job.scenario}-{job.file_stem}")
+    promise = {k: v for k, v in planned.mission.meta.items() if k in ("visibility", "coverage_percent")}
+    return tuple(dataclasses.replace(s.mission, meta={**s.mission.meta, **promise}) for s in operation.sorties)
+
+
+async def fly_sorties(job: FlightJob, proxy, planned, sorties, *, instance: int, say: ProgressFn,
+                      stream_share: float, live, started: float) -> FlightOutcome:
+    """Fly a flight's sorties one after another, each on a SITL of its own (a charged
+    battery: the swap between sorties), each recorded and summarised as a flight; a
+    sortie that does not complete ends the flight (the rest are not flown). The flight's
+    outcome is the sorties' together (sortie_facts)."""
+    spec, parts = job.spec, []
+    for n, mission in enumerate(sorties, 1):
+        part = dataclasses.replace(job, sortie=n)
+        label = f"{spec.report_label} {n}/{len(sorties)}"
+        say(job.key, FLYING, None)
+        result = await fly_job(part, proxy, mission, instance=instance, stream_share=stream_share,
+                               live=live, progress=lambda ev: say(job.key, FLYING, ev))
+        say(job.key, SUMMARISING, None)
+        summary, facts = await asyncio.to_thread(summarise_job, part, proxy, result.mcap_path, label)
+        summary = dataclasses.replace(summary, part=f"{n}/{len(sorties)}")
+        facts.update(_predicted_facts(job, mission))
+        parts.append(FlightOutcome(label, job.trial, spec.algorithm, result.status, result.reason, SUMMARISING,
+                                   Path(result.mcap_path), facts, summary, wall_time_s=time.monotonic() - started))
+        if result.status not in ("completed", "degraded"):
+            break
+    status = next((p.status for p in parts if p.status not in ("completed", "degraded")),
+                  "degraded" if any(p.status == "degraded" for p in parts) else "completed")
+    reason = "; ".join(f"sortie {p.label.rsplit(' ', 1)[-1]}: {p.reason}" for p in parts if p.reason)
+    if len(parts) < len(sorties):
+        reason += f"; sorties {len(parts) + 1}-{len(sorties)} not flown"
+    facts = {**sortie_facts(parts, proxy), **_coverage_facts(planned), "sorties": len(sorties)}
+    return FlightOutcome(spec.label, job.trial, spec.algorithm, status, reason, SUMMARISING, parts[0].mcap_path,
+                         facts, None, {**_plan_facts(planned), "sorties": len(sorties)},
+                         time.monotonic() - started, tuple(parts))
+
+
+# Facts of a flight flown in sorties: sums, the worst sortie, or the last one's.
+_SUMMED = ("time_s", "distance_m", "battery_used_pct", "energy_kj", "thrust_kns")
+
+
+def sortie_facts(parts: list[FlightOutcome], proxy) -> dict:
+    """The flight as a whole from its sorties' facts: time, distance, energy and battery
+    summed (battery used in packs' worth: 140 % is 1.4 batteries; each pack's draw in
+    battery_used_per_sortie_pct), each target at its best DRI class over the sorties,
+    coverage as flown of all their camera positions together, the lowest predicted
+    landing, and the last sortie's landing and home distance."""
+    from logs.dri import DRI_CLASSES
+    from logs.flown_coverage import flown_coverage_of
+
+    facts: dict[str, Any] = {}
+    for key in _SUMMED:
+        values = [p.facts.get(key) for p in parts]
+        facts[key] = None if any(v is None for v in values) else float(sum(values))
+    facts["battery_used_per_sortie_pct"] = [p.facts.get("battery_used_pct") for p in parts]
+    facts["avg_speed_ms"] = (facts["distance_m"] / facts["time_s"]
+                             if facts["distance_m"] is not None and facts["time_s"] else None)
+    alts = [p.facts["max_alt_amsl_m"] for p in parts if p.facts.get("max_alt_amsl_m") is not None]
+    facts["max_alt_amsl_m"] = max(alts) if alts else None
+    classes: dict[str, str] = {}
+    pixels: dict[str, float] = {}
+    for p in parts:
+        for name, cls in p.facts.get("target_classes", {}).items():
+            if name not in classes or DRI_CLASSES.index(cls) > DRI_CLASSES.index(classes[name]):
+                classes[name] = cls
+        for name, px in p.facts.get("target_pixels", {}).items():
+            pixels[name] = max(px, pixels.get(name, 0.0))
+    facts["target_classes"], facts["target_pixels"] = classes, pixels
+    facts["events"] = sorted({e for p in parts for e in p.facts.get("events", ())})
+    facts["status_texts"] = [t for p in parts for t in p.facts.get("status_texts", ())]
+    facts["failsafe_modes"] = sorted({m for p in parts for m in p.facts.get("failsafe_modes", ())})
+    for key in ("recorded_after_s", "home_distance_m"):
+        facts[key] = parts[-1].facts.get(key)
+    facts["landed"] = all(p.facts.get("landed") for p in parts)
+    try:
+        flown = flown_coverage_of([read_flight(p.mcap_path) for p in parts], proxy)
+        facts["coverage_as_flown_pct"] = None if flown is None else float(flown.percent)
+    except Exception:   # a sortie without camera positions: the flight has no coverage as flown
+        facts["coverage_as_flown_pct"] = None
+    predicted = [p.facts for p in parts if p.facts.get("predicted_battery_at_landing") is not None]
+    if predicted:
+        worst = min(predicted, key=lambda f: f["predicted_battery_at_landing"])
+        facts["predicted_battery_at_landing"] = worst["predicted_battery_at_landing"]
+        facts["predicted_time_s"] = worst["predicted_time_s"]
+    return facts
+
+
+async def fly_job(job: FlightJob, proxy, mission, *, instance: int, progress=None, stream_share: float = 1.0,
                   live=None):
-    """Fly the planned mission on the job's SITL and record it (flighttest)."""
+    """Fly `mission` (the job's plan, or one sortie of it) on the job's SITL and record
+    it (flighttest)."""
     spec, s = job.spec, job.sitl
-    mission = planned.mission
     wind = s.wind if spec.wind is None else spec.wind
     faults = s.faults if spec.faults is None else spec.faults
     camera = spec.camera_model
@@ -244,12 +364,13 @@ async def fly_job(job: FlightJob, proxy, planned, *, instance: int, progress=Non
                                  live=live)
 
 
-def summarise_job(job: FlightJob, proxy, mcap_path) -> tuple[Any, dict]:
-    """logs' FlightSummary of the recording and the facts criteria judge."""
+def summarise_job(job: FlightJob, proxy, mcap_path, label: str | None = None) -> tuple[Any, dict]:
+    """logs' FlightSummary of the recording (its report column `label`, default the
+    flight's) and the facts criteria judge."""
     log = read_flight(mcap_path)
     targets = [target_from_dict(t.record(proxy.origin)) for t in job.targets] or None
     summary = summarize(mcap_path, targets=targets, camera=job.spec.camera_model, proxy=proxy,
-                        label=job.spec.report_label, log=log)
+                        label=label or job.spec.report_label, log=log)
     return summary, facts_of(log, summary)
 
 

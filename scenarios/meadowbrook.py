@@ -33,18 +33,19 @@ TARGET_SITES = tuple(GroundTarget(*site) for site in MEADOWBROOK_SITES)
 def _flights() -> tuple[FlightSpec, ...]:
     flights = []
     for fov, camera, window in ((46, "thermal", THERMAL), (85, "visual", VISUAL)):
-        # The seed's rule: this rehearsal is the seed's Table 5.3 comparison (issue 22 keeps
-        # the seed comparisons on Eq. 4.1). Robust planning of this forest now takes 19-31 s a
-        # flight and 0.4 GB (bench/robust_scale.py; it took > 20 GB), but adds 102-242
-        # viewpoints to each VWSGA flight (98 -> 307 waypoints for 46-vwsga): not the seed's
-        # missions, and past the 90 % battery criterion's calibration.
+        # The robust rule (issue 22), as every flight: the plans' coverage holds as flown. Its
+        # VWSGA plans add the viewpoints that see every face from the front, which can take
+        # more than one battery: such a plan is flown as sorties with a battery swap between
+        # them. `demo --rule seed` flies the seed's own missions (Eq. 4.1, one battery each).
         common = dict(camera=camera, altitude="amsl", alpha_deg=window["alpha_deg"], z_min=window["z_min"],
-                      z_max=window["z_max"], z_sm=Z_SM_M, ceiling=FAA_CAP_AMSL_M, rule="seed")
+                      z_max=window["z_max"], z_sm=Z_SM_M, ceiling=FAA_CAP_AMSL_M)
         flights += [
             FlightSpec(f"{fov}-lawn70", "lawn70", transect_angle_deg=LAWN_TRANSECT_DEG, column="lawn70", **common),
             # The seed's VWSGA column was capped at the FAA limit: named after what it runs.
-            FlightSpec(f"{fov}-vwsga", "vwsga", cap=FAA_CAP_AMSL_M, column="vwsga-capped", **common),
-            FlightSpec(f"{fov}-vwsga+", "vwsga+", criteria=(CoverageAtLeast(100.0),), column="vwsga+", **common),
+            FlightSpec(f"{fov}-vwsga", "vwsga", cap=FAA_CAP_AMSL_M, column="vwsga-capped", sorties="auto",
+                       **common),
+            FlightSpec(f"{fov}-vwsga+", "vwsga+", criteria=(CoverageAtLeast(100.0),), column="vwsga+",
+                       sorties="auto", **common),
         ]
     return tuple(flights)
 
@@ -113,9 +114,11 @@ def _ours_vs_seed(scenario: Scenario, outcomes: list) -> list[str]:
             d, t = o.facts.get("distance_m"), o.facts.get("time_s")
             if seed is None or o.status not in FLOWN or d is None or t is None:
                 continue
+            k = o.facts.get("sorties", 1)
             lines.append(f"  {fov}° {name:12s} distance {d:.0f} m vs {seed['distance_m']:.0f} m "
                          f"({100 * (d / seed['distance_m'] - 1):+.0f} %), time {mmss(t)} vs "
-                         f"{mmss(seed['mission_time_s'])} ({100 * (t / seed['mission_time_s'] - 1):+.0f} %)")
+                         f"{mmss(seed['mission_time_s'])} ({100 * (t / seed['mission_time_s'] - 1):+.0f} %)"
+                         + (f", in {k} sorties (their sums)" if k > 1 else ""))
     return lines
 
 

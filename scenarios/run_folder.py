@@ -79,6 +79,8 @@ def write_verdicts(result: RunResult, path: Path) -> Path:
     for outcome, verdicts in result.verdicts:
         lines.append(f"{outcome.label}#{outcome.trial}  {outcome.status}"
                      + (f" ({outcome.stage}: {outcome.reason})" if outcome.status in ("error", "aborted") else ""))
+        lines += [f"  sortie {p.label.rsplit(' ', 1)[-1]}  {p.status}  {p.mcap_path.name if p.mcap_path else ''}"
+                  + (f" ({p.reason})" if p.reason else "") for p in outcome.sorties]
         lines += [f"  {'ok  ' if v.passed else 'FAIL'} {v.criterion}: {v.detail}" for v in verdicts]
     write_text(path, "\n".join(lines) + "\n")
     return path
@@ -90,6 +92,9 @@ def write_run_json(result: RunResult, path: Path) -> Path:
             "files": {k: str(v) for k, v in result.files.items()},
             "flights": [{"label": o.label, "trial": o.trial, "algorithm": o.algorithm, "status": o.status,
                          "reason": o.reason, "stage": o.stage, "mcap": str(o.mcap_path) if o.mcap_path else None,
+                         **({"sorties": [{"label": p.label, "status": p.status, "reason": p.reason,
+                                          "mcap": str(p.mcap_path) if p.mcap_path else None, "facts": p.facts}
+                                         for p in o.sorties]} if o.sorties else {}),
                          "wall_time_s": round(o.wall_time_s, 2), "plan": o.plan, "facts": o.facts,
                          "verdicts": [{"criterion": v.criterion, "passed": v.passed, "detail": v.detail}
                                       for v in vs]}

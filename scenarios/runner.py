@@ -176,7 +176,7 @@ def _judge_and_write(scenario: Scenario, todo: list[FlightJob], outcomes: list[F
         files["report_error"] = f"{type(exc).__name__}: {exc}"
     result = RunResult(scenario.name, run_dir, tuple(outcomes), tuple(verdicts), files, interrupted)
     files["verdicts"] = write_verdicts(result, run_dir / "verdicts.txt")
-    summaries = [o.summary for o in outcomes if o.trial == 0 and o.summary is not None]
+    summaries = [s for o in outcomes if o.trial == 0 for s in o.summaries]
     if summaries:
         files["report.html"] = write_html(
             summaries, run_dir / "report.html", images=[p for p in files.values() if isinstance(p, Path)],
@@ -192,7 +192,7 @@ def write_flight_reports(scenario: Scenario, outcomes: list[FlightOutcome], run_
     """logs' side-by-side report and plots, and the Rerun recording, of the flights
     that were summarised. A report that cannot be written is noted in
     files["report_error"]; the verdicts stand regardless."""
-    summaries = [o.summary for o in outcomes if o.summary is not None]
+    summaries = [s for o in outcomes for s in o.summaries]   # a flight flown in sorties: one column each
     files: dict = {}
     if not summaries:
         return files

@@ -51,6 +51,8 @@
     faults = [ ... ]
     criteria = { battery_used_max = 60 } # in addition to [criteria]
     column = "vwsga+"                    # report column name (default: label)
+    rule = "robust"                      # the visibility rule it plans to, or "seed" (Eq. 4.1)
+    sorties = "auto"                     # past one battery: the fewest sorties that fit, flown in turn
 
     [operation]                          # the one flight as several sorties / vehicles (docs/operations.md)
     homes = [[-100, 0], [100, 0]]        # launch points, local x, y (m)
@@ -114,7 +116,7 @@ class SampleDataMissing(ScenarioFileError):
 
 _FLIGHT_KEYS = {"label", "algorithm", "camera", "z_min", "z_max", "altitude", "alpha_deg", "z_sm", "ceiling",
                 "cap", "transect_angle_deg", "cruise_speed_ms", "solver", "wind", "faults", "criteria", "column",
-                "options", "params", "rule"}
+                "options", "params", "rule", "sorties"}
 # An algorithm's own options a scenario may set (planner/viewpoints/optimal.py plan_optimal), all numbers.
 _ALGORITHM_OPTIONS = {"optimal": {"time_limit", "altitude_weight", "route_weight"}}
 _TOP_KEYS = {"name", "description", "trials", "launch", "targets", "map", "sitl", "defaults", "criteria",
@@ -426,6 +428,8 @@ def _flight(r: _Reader, item: Any, where: tuple, defaults: dict) -> FlightSpec:
         kwargs["options"] = _options(r, t["options"], (*at["options"], "options"), kwargs["algorithm"])
     if "params" in t:
         kwargs["params_file"] = _params_file(r, t["params"], (*at["params"], "params"))
+    if "sorties" in t:
+        kwargs["sorties"] = t["sorties"]   # "auto" or a whole number, checked by FlightSpec
     if kwargs.get("camera") == "none":
         kwargs["camera"] = None
     try:

@@ -81,7 +81,7 @@ def test_a_plan_predicted_below_the_reserve_fails_unless_the_scenario_opts_out()
 
     job = next(j for j in flight_jobs(TABLE41, Path("unused")) if j.spec.label == "vwsga+")
     proxy, planned = plan_job(job)
-    facts = _predicted_facts(job, planned)
+    facts = _predicted_facts(job, planned.mission)
     flight = outcome(**facts)
     assert facts["predicted_battery_at_landing"] < 0.25
     assert not PredictedReserve().check(flight, [flight]).passed

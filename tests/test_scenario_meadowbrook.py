@@ -104,9 +104,13 @@ def test_a_failed_flight_is_not_ranked_and_the_differences_come_from_the_run():
 def test_demo_and_run_plan_every_flight_to_the_rule_asked():
     from flighttest.cli import build_parser
 
-    assert {f.rule for f in mb.MEADOWBROOK.flights} == {"seed"}   # the Table 5.3 comparison
-    args = build_parser().parse_args(["demo", "--rule", "robust"])
-    robust = mb.MEADOWBROOK.with_options(rule=args.rule)
-    assert {f.rule for f in robust.flights} == {"robust"}
-    assert [f.label for f in robust.flights] == [f.label for f in mb.MEADOWBROOK.flights]
+    assert {f.rule for f in mb.MEADOWBROOK.flights} == {"robust"}   # issue 22: plans that hold as flown
+    # the viewpoint plans go as sorties where one battery is not enough (the lawnmowers never need it)
+    assert {f.label: f.sorties for f in mb.MEADOWBROOK.flights} == {
+        "46-lawn70": None, "46-vwsga": "auto", "46-vwsga+": "auto", "85-lawn70": None, "85-vwsga": "auto",
+        "85-vwsga+": "auto"}
+    args = build_parser().parse_args(["demo", "--rule", "seed"])
+    seed = mb.MEADOWBROOK.with_options(rule=args.rule)   # the seed's own missions, Eq. 4.1
+    assert {f.rule for f in seed.flights} == {"seed"}
+    assert [f.label for f in seed.flights] == [f.label for f in mb.MEADOWBROOK.flights]
     assert build_parser().parse_args(["run", "smoke"]).rule is None   # each flight's own
