@@ -97,9 +97,11 @@ async def test_mavsdk_param_plugin_sees_and_changes_the_full_px4_list():
             assert await param.get_param_float("RTL_RETURN_ALT") == pytest.approx(42.5)
 
 
-@pytest.mark.parametrize("autopilot, int_name, bytewise", [("px4", "SYS_AUTOSTART", True),
-                                                          ("ardupilot", "DISARM_DELAY", False)])
-def test_pymavlink_list_indices_types_and_set_echo(autopilot, int_name, bytewise):
+# ArduCopter's DISARM_DELAY is an AP_Int8: INT8 on the wire, as a real SITL lists it.
+@pytest.mark.parametrize("autopilot, int_name, bytewise, int_type", [
+    ("px4", "SYS_AUTOSTART", True, mavutil.mavlink.MAV_PARAM_TYPE_INT32),
+    ("ardupilot", "DISARM_DELAY", False, mavutil.mavlink.MAV_PARAM_TYPE_INT8)])
+def test_pymavlink_list_indices_types_and_set_echo(autopilot, int_name, bytewise, int_type):
     cfg = sim_config(vehicle="px4-sih-quadx" if autopilot == "px4" else "ardupilot-sitl-quad",
                      autopilot=autopilot)
     link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{cfg.port}", source_system=255, dialect="common")
@@ -116,7 +118,7 @@ def test_pymavlink_list_indices_types_and_set_echo(autopilot, int_name, bytewise
             assert count is not None and sorted(seen) == list(range(count)), "every index once"
             by_name = {m.param_id: m for m in seen.values()}
             m = by_name[int_name]
-            assert m.param_type == mavutil.mavlink.MAV_PARAM_TYPE_INT32
+            assert m.param_type == int_type
             wire = struct.unpack("<i", struct.pack("<f", m.param_value))[0] if bytewise else m.param_value
             expected = {"SYS_AUTOSTART": 10040, "DISARM_DELAY": 10}[int_name]
             assert wire == expected

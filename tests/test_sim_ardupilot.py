@@ -98,6 +98,9 @@ def test_the_46_table_is_the_real_sitls_full_list_and_the_model_reads_the_same_v
     boot = embedded_boot_params("ardupilot")
     differ = {n for n, p in real.items() if (table[n].value, table[n].is_int) != (p.value, p.is_int)}
     assert differ and differ <= {n for n, _ in boot} and table["SR0_POSITION"].value == 0
+    # each with the MAV_PARAM_TYPE that SITL reported: AP_Int8 / AP_Int16 are INT8 / INT16
+    assert {n: p.mav_type for n, p in table.items()} == {n: p.mav_type for n, p in real.items()}
+    assert (table["ACRO_TRAINER"].mav_type, table["SR0_POSITION"].mav_type) == (2, 4)
     booted = dict(table, **{n: dataclasses.replace(table[n], value=v) for n, v in boot if n in table})
     assert all(booted[n].value == p.value for n, p in real.items())
     v46 = ArduCopterModel(copter(params=boot, firmware="4.6"))
@@ -207,6 +210,45 @@ def test_streams_are_off_until_requested():
             asked = _messages(link, 0.5)
             assert asked.get("GLOBAL_POSITION_INT", 0) > 5 and asked.get("SYS_STATUS", 0) >= 1
             assert "ATTITUDE" not in asked
+    finally:
+        link.close()
+
+
+def _param_value(link, name: str, timeout: float = 5.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = link.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
+        if m is not None and m.param_id == name:
+            return m
+    raise AssertionError(f"no PARAM_VALUE of {name}")
+
+
+def test_parameters_answer_with_their_own_types_and_set_as_ardupilot_casts():
+    """PARAM_VALUE carries each parameter's own MAV_PARAM_TYPE (INT8 / INT16 / INT32 /
+    REAL32, as a real SITL lists them); a PARAM_SET is taken whatever its param_type says
+    and cast into the parameter's type as AP_Param::set_float does (0.01 away from zero,
+    truncated, clamped to the type's range), the echo in the parameter's type."""
+    cfg = copter()
+    link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{cfg.port}", source_system=255)
+    m = mavutil.mavlink
+    try:
+        with SitlProcess(cfg):
+            link.wait_heartbeat(timeout=5)
+            link.mav.heartbeat_send(6, 8, 0, 0, 0)
+            kinds = {}
+            for name in ("ACRO_TRAINER", "SR0_POSITION", "RTL_LOIT_TIME", "WPNAV_SPEED"):
+                link.mav.param_request_read_send(1, 1, name.encode(), -1)
+                kinds[name] = _param_value(link, name).param_type
+            assert kinds == {"ACRO_TRAINER": m.MAV_PARAM_TYPE_INT8, "SR0_POSITION": m.MAV_PARAM_TYPE_INT16,
+                             "RTL_LOIT_TIME": m.MAV_PARAM_TYPE_INT32, "WPNAV_SPEED": m.MAV_PARAM_TYPE_REAL32}
+            link.mav.param_set_send(1, 1, b"ACRO_TRAINER", 0.996, m.MAV_PARAM_TYPE_REAL32)   # 0.996 + 0.01 -> 1
+            echo = _param_value(link, "ACRO_TRAINER")
+            assert (echo.param_value, echo.param_type) == (1.0, m.MAV_PARAM_TYPE_INT8)
+            link.mav.param_set_send(1, 1, b"DISARM_DELAY", 300.0, m.MAV_PARAM_TYPE_INT32)     # INT8: at most 127
+            echo = _param_value(link, "DISARM_DELAY")
+            assert (echo.param_value, echo.param_type) == (127.0, m.MAV_PARAM_TYPE_INT8)
+            link.mav.param_set_send(1, 1, b"SR0_POSITION", -2.5, m.MAV_PARAM_TYPE_REAL32)     # toward zero
+            assert _param_value(link, "SR0_POSITION").param_value == -2.0
     finally:
         link.close()
 

@@ -134,7 +134,7 @@ def default_params(profile, version: str = "") -> dict[str, Param]:
     version = version or ARDUCOPTER_DEFAULT_VERSION
     if version in SITL_TABLES:
         params = dict(sitl_table(version))
-        params["ANGLE_MAX"] = Param(round(profile.max_tilt_deg * 100.0), True)
+        params["ANGLE_MAX"] = params["ANGLE_MAX"].with_value(round(profile.max_tilt_deg * 100.0))
         return params
     floats = {
         "WPNAV_SPEED": 1000.0, "WPNAV_ACCEL": 250.0, "WPNAV_ACCEL_C": 0.0, "WPNAV_ACCEL_Z": 100.0,
@@ -165,11 +165,26 @@ def default_params(profile, version: str = "") -> dict[str, Param]:
     # copter.parm over the compiled defaults, as `arducopter --defaults copter.parm` boots
     # (flighttest/sim/data/ardupilot_param_table.py made the file from that firmware's source).
     for name, param in copter_parm().items():
-        params[name] = Param(param.value, params[name].is_int) if name in params else param
+        params[name] = params[name].with_value(param.value) if name in params else param
     return dict(sorted(params.items()))
 
 
 COPTER_PARM_FILE = Path(__file__).parent / "data" / "arducopter-4.7-dev-copter.params"
+
+# The range of each integer MAV_PARAM_TYPE ArduPilot declares parameters with (AP_Int8,
+# AP_Int16, AP_Int32).
+INT_RANGES = {2: (-128, 127), 4: (-32768, 32767), 6: (-2**31, 2**31 - 1)}
+
+
+def ap_param_value(value: float, mav_type: int) -> float:
+    """The value an integer parameter keeps when set to `value`, as ArduPilot's
+    AP_Param::set_float stores it (libraries/AP_Param/AP_Param.cpp): 0.01 added away from
+    zero, clamped to the type's range, truncated toward zero. PARAM_SET's param_type is not
+    looked at (GCS_Param.cpp handle_param_set sets by the parameter's own type), so a
+    REAL32 or INT32 PARAM_SET of an INT8 parameter is taken, cast, and echoed as INT8."""
+    lo, hi = INT_RANGES.get(mav_type, INT_RANGES[6])
+    nudged = value + (0.01 if value >= 0 else -0.01)
+    return float(math.trunc(min(max(nudged, lo), hi)))
 
 
 @lru_cache(maxsize=None)
@@ -450,10 +465,13 @@ class ArduCopter(SimVehicle):
         return self.params[name].value
 
     def set_param(self, name: str, value: float) -> str | None:
-        """Set a parameter (or a later release's name for one); returns the name set."""
+        """Set a parameter (or a later release's name for one); returns the name set. An
+        integer one takes the value as ArduPilot stores it (ap_param_value)."""
         if name not in self.params and name in self.aliases:
             name, per_unit = self.aliases[name]
             value *= per_unit
+        if name in self.params and self.params[name].is_int:
+            value = ap_param_value(value, self.params[name].mav_type)
         return super().set_param(name, value)
 
     def get_param(self, name: str) -> float | None:

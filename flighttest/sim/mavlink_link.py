@@ -665,7 +665,7 @@ class MavlinkLink:
             value = self.ap.get_param(as_name)
         elif param.is_int and self.persona.params_bytewise:
             value = _int_bits_as_float(param.value)
-        kind = mavlink.MAV_PARAM_TYPE_INT32 if param.is_int and as_name is None else mavlink.MAV_PARAM_TYPE_REAL32
+        kind = param.mav_type if as_name is None else mavlink.MAV_PARAM_TYPE_REAL32   # ArduPilot: INT8/16 too
         self.send(mavlink.MAVLink_param_value_message(
             (as_name or name).encode(), value, kind, len(index), index[name]))
 

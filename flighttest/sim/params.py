@@ -104,7 +104,7 @@ def default_params(profile: VehicleProfile, version: str = "") -> dict[str, Para
         params.setdefault(name, param)
     limits = {} if profile.name in TABLE_PROFILES else airframe_limits(profile)
     for name, value in {**limits, **SITL_SETTINGS, **battery}.items():
-        params[name] = ParamValue(value, params[name].is_int) if name in params else ParamValue(value)
+        params[name] = params[name].with_value(value) if name in params else ParamValue(value)
     return dict(sorted(params.items()))
 
 

@@ -123,7 +123,7 @@ class SimVehicle:
         # A fitted profile's boot parameters, then --param NAME=VALUE, as a defaults file would.
         for name, value in vehicle_params(config.vehicle) + tuple(config.params):
             if name in self.params:
-                self.params[name] = Param(float(value), self.params[name].is_int)
+                self.params[name] = self.params[name].with_value(value)
         self.frame = LocalFrame(config.home_lat_deg, config.home_lon_deg, config.home_amsl_m)
         self.home = (0.0, 0.0, 0.0)
         self.time_s = 0.0
@@ -223,7 +223,7 @@ class SimVehicle:
         """PARAM_SET: the name set, or None for one this autopilot does not have."""
         if name not in self.params:
             return None
-        self.params[name] = Param(float(value), self.params[name].is_int)
+        self.params[name] = self.params[name].with_value(value)
         return name
 
     def get_param(self, name: str) -> float | None:

@@ -17,6 +17,8 @@ from ..jsontext import JsonTextError, read_text_bounded
 
 REAL32 = 9
 INT32 = 6
+INT16 = 4
+INT8 = 2
 INTEGER_TYPES = (1, 2, 3, 4, 5, 6, 7, 8)   # MAV_PARAM_TYPE UINT8 .. INT64
 FLOAT_TYPES = (9, 10)                      # REAL32, REAL64
 
@@ -27,8 +29,24 @@ class ParamFileError(ValueError):
 
 @dataclass(frozen=True)
 class ParamValue:
+    """One parameter: its value, integer or float, and the MAV_PARAM_TYPE it has on the
+    wire when that is known and not INT32 / REAL32 (ArduPilot's AP_Int8 / AP_Int16
+    parameters say INT8 / INT16 in PARAM_VALUE; its dumps keep that type)."""
+
     value: float
     is_int: bool = False   # an integer parameter (INT32 on the wire), else REAL32
+    type_code: int | None = None   # its MAV_PARAM_TYPE, if the table or file stated one
+
+    @property
+    def mav_type(self) -> int:
+        """The MAV_PARAM_TYPE the vehicle reports it with."""
+        if self.type_code is not None:
+            return self.type_code
+        return INT32 if self.is_int else REAL32
+
+    def with_value(self, value: float) -> "ParamValue":
+        """The same parameter (its type kept) at another value."""
+        return ParamValue(float(value), self.is_int, self.type_code)
 
 
 MAX_PARAM_BYTES = 16 << 20   # an autopilot's whole table is some 50 KiB
@@ -58,6 +76,7 @@ class ParamLine:
     value: float
     is_int: bool | None
     line: int
+    type_code: int | None = None   # the MAV_PARAM_TYPE a .params line states
 
 
 def read_param_lines(path_or_text: str | Path) -> list[ParamLine]:
@@ -71,6 +90,7 @@ def read_param_lines(path_or_text: str | Path) -> list[ParamLine]:
             continue
         fields = body.split("\t")
         is_int: bool | None = None
+        code: int | None = None
         if len(fields) == 5:
             name, value, kind = fields[2].strip(), fields[3].strip(), fields[4].strip()
             try:
@@ -94,15 +114,21 @@ def read_param_lines(path_or_text: str | Path) -> list[ParamLine]:
             raise ParamFileError(f"{where} line {number}: {name} = {value!r} is not a finite number")
         if not name or len(name) > 16:
             raise ParamFileError(f"{where} line {number}: {name!r} is not a parameter name (1-16 characters)")
-        lines.append(ParamLine(name, number_value, is_int, number))
+        lines.append(ParamLine(name, number_value, is_int, number, code))
     return lines
 
 
 def read_params(path_or_text: str | Path) -> dict[str, ParamValue]:
     """A `.params` or `.parm` file as {name: value} in file order (the last of a name
     wins); a .parm value without a type is an integer when written as one."""
-    return {p.name: ParamValue(p.value, p.is_int if p.is_int is not None else p.value == int(p.value))
+    return {p.name: ParamValue(p.value, p.is_int if p.is_int is not None else p.value == int(p.value),
+                               _stated_type(p.type_code))
             for p in read_param_lines(path_or_text)}
+
+
+def _stated_type(code: int | None) -> int | None:
+    """A file's type kept only where INT32 / REAL32 would not say it (INT8, INT16, ...)."""
+    return None if code in (None, INT32, REAL32) else code
 
 
 def checked_request(lines: list[ParamLine], known: dict[str, ParamValue], *, where: str,
@@ -130,7 +156,7 @@ def checked_request(lines: list[ParamLine], known: dict[str, ParamValue], *, whe
         lo, hi = (ranges or {}).get(p.name, (-math.inf, math.inf))
         if not lo <= p.value <= hi:
             raise ParamFileError(f"{where} line {p.line}: {p.name} = {p.value:g} is outside its range {lo:g}..{hi:g}")
-        wanted[p.name] = ParamValue(p.value, have.is_int)
+        wanted[p.name] = have.with_value(p.value)
     return wanted, unknown
 
 
@@ -147,7 +173,7 @@ def format_qgc_params(params: dict[str, ParamValue], *, header: list[str] | tupl
     lines = [f"# {line}" for line in header]
     lines += ["#", "# Vehicle-Id Component-Id Name Value Type"]
     for name, param in params.items():
-        kind = INT32 if param.is_int else REAL32
+        kind = param.mav_type
         lines.append(f"{system_id}\t{component_id}\t{name}\t{_format_value(param)}\t{kind}")
     return "\n".join(lines) + "\n"
 

@@ -6,8 +6,9 @@ defaults file laid over that (docker/ardupilot/flighttest-copter.parm, the dump'
 says so); the embedded SITL lays that file over its table at boot as the real one did, so
 the names it sets go back to ArduCopter's compiled defaults (COMPILED, read from that
 firmware's source). Nothing else is changed, added or left out; the header names the dump.
-The types keep what the persona's tables hold, integer or float: ArduPilot's INT8 / INT16
-parameters are listed as INT32 (the values are the same). It only reads text. Usage:
+Each keeps the MAV_PARAM_TYPE the SITL reported it with (the dump's fifth column: INT8,
+INT16, INT32 or REAL32, the AP_Int8 / AP_Int16 / AP_Int32 / AP_Float it is declared as),
+so the persona answers PARAM_VALUE with the real types. It only reads text. Usage:
 
     python -m flighttest.sim.data.ardupilot_dump_table DUMP.params BOOT.parm VERSION OUT.params
 
@@ -22,14 +23,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from planner.vehicle.paramfile import ParamValue, format_qgc_params, header_lines, read_param_lines, read_params
+from planner.vehicle.paramfile import INT16, ParamValue, format_qgc_params, header_lines, read_param_lines, read_params
 
 # ArduCopter V4.6.2's compiled defaults (ArduPilot 1a132e4b) of the names the harness's
 # defaults file sets: the stream rates of the first port, 0 (ArduCopter/GCS_Mavlink.cpp,
 # GCS_MAVLINK_Parameters::var_info: AP_GROUPINFO("POSITION", 4, ..., streamRates[4], 0)
 # and the rest alike), and the waypoint radius, 200 cm (libraries/AC_WPNav/AC_WPNav.cpp,
-# WPNAV_WP_RADIUS). copter.parm sets none of them.
-COMPILED = {"4.6": {**{f"SR0_{group}": ParamValue(0.0, True) for group in (
+# WPNAV_WP_RADIUS). copter.parm sets none of them. The stream rates are AP_Int16 (INT16 in
+# the dump), the radius an AP_Float.
+COMPILED = {"4.6": {**{f"SR0_{group}": ParamValue(0.0, True, INT16) for group in (
     "RAW_SENS", "EXT_STAT", "RC_CHAN", "RAW_CTRL", "POSITION", "EXTRA1", "EXTRA2", "EXTRA3", "PARAMS", "ADSB")},
     "WPNAV_RADIUS": ParamValue(200.0, False)}}
 
