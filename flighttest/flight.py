@@ -47,7 +47,7 @@ from .interrupts import stop_signal_of
 from .mission_check import MIN_SPEED_MS, FlightLimits, check_mission_flyable
 from .mission_items import MissionItems, mission_items, plan_attachment
 from .obstacles import DEFAULT_BODY_RADIUS_M, TrackWatch
-from .param_sync import ParamRequest, firmware_version, read_all, record, set_all
+from .param_sync import ParamRequest, firmware_version, read_all, record, set_all, skipped_note
 from .phase import TURN_S, flight_phase, ground_m, leg_m, remaining
 from .progress import ProgressEvent
 from .recorder import Recorder
@@ -263,8 +263,7 @@ class _Story:
             self.params_now = await asyncio.wait_for(set_all(self.param, wanted, before), wall_s)
             changed = [n for n in wanted if before.get(n) != self.params_now[n]]
             self.params_detail += (f"; {self.param_request.where}: {len(wanted)} given, {len(changed)} changed"
-                                   + (f", {len(skipped)} unknown skipped ({', '.join(skipped[:5])}"
-                                      f"{', ...' if len(skipped) > 5 else ''})" if skipped else ""))
+                                   + skipped_note(skipped))
 
     async def upload(self) -> None:
         smallest = min((wp.acceptance_m for wp in self.mission.waypoints), default=1.0)

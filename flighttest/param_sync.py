@@ -46,6 +46,17 @@ class ParamRequest:
                                ignore_unknown=self.ignore_unknown)
 
 
+def skipped_note(skipped: list[str]) -> str:
+    """What --params-ignore-unknown left out, for the flight's parameters event: how many
+    names the vehicle lacks and how many it types otherwise, the first few named."""
+    if not skipped:
+        return ""
+    typed = [s for s in skipped if " (" in s]
+    head = f", {len(skipped) - len(typed)} unknown skipped" if not typed else \
+        f", {len(skipped)} skipped ({len(skipped) - len(typed)} unknown, {len(typed)} typed otherwise)"
+    return f"{head} ({', '.join(skipped[:5])}{', ...' if len(skipped) > 5 else ''})"
+
+
 class ParamSetFailed(RuntimeError):
     """The vehicle refused or did not echo a parameter it was asked to set."""
 

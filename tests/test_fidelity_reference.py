@@ -27,6 +27,9 @@ HELD_OUT = {line.split("#")[0].strip() for line in (REFERENCE / "held_out.txt").
 # the held-out ones, which are flown and reported apart, never judged nor tuned on
 # (ardupilot-4.6/accept0-vwsgaplus: RTL 0.88, battery +2 points; the README's tables).
 FITTED = ("px4", "ardupilot", "ardupilot-4.6", "px4-v1.16")
+# Folders of a version the model was never tuned on, flown with that vehicle's own
+# parameters (its recordings' autopilot.params): every mission in them is held out.
+UNSEEN = ("px4-v1.15",)
 JUDGED = [p for p in RECORDINGS if p.parent.name in FITTED and f"{p.parent.name}/{p.stem}" not in HELD_OUT]
 HELD = [p for p in RECORDINGS if f"{p.parent.name}/{p.stem}" in HELD_OUT]
 # Phases of a judged mission the model cannot bring in, by name, and why (the README's
@@ -48,6 +51,10 @@ def test_the_reference_set_is_there_and_documented():
     folders = sorted({p.parent.name for p in RECORDINGS})
     assert set(PROFILE) <= set(folders) and set(FITTED) <= set(folders), folders
     for folder in folders:
+        if folder in UNSEEN:   # a version never tuned on: a mission or two, all held out
+            missions = {f"{folder}/{p.stem}" for p in (REFERENCE / folder).glob("*.mcap")}
+            assert missions and missions <= HELD_OUT, f"{folder}: {sorted(missions - HELD_OUT)} not held out"
+            continue
         assert len(list((REFERENCE / folder).glob("*.mcap"))) >= 6, folder
         if "-" in folder:   # each version's folder keeps one mission out of all tuning
             assert [k for k in HELD_OUT if k.startswith(f"{folder}/")], f"{folder} has no held-out mission"
@@ -90,6 +97,36 @@ def test_every_px4_reference_has_its_parameter_set():
             params = reference_parameters(read_flight(path), path)
             assert params is not None and len(params.values) >= 300, path
             assert {"NAV_ACC_RAD", "RTL_RETURN_ALT", "RTL_DESCEND_ALT"} <= set(params.values), path
+
+
+def test_an_unseen_version_flies_with_its_own_parameters_through_params(tmp_path):
+    """A PX4 version the model was never tuned on (v1.15.4), flown with that vehicle's own
+    full dump through `fly --params --params-ignore-unknown`: what v1.15 has and v1.16 has
+    not is skipped and counted (SIH_LOC_LAT0/LON0, INT32 1e-7 degrees in v1.15, are typed
+    otherwise), and the embedded flight's recorded parameter set carries v1.15's values
+    where they differ from the embedded (v1.16) defaults."""
+    from flighttest.commands import embedded_table
+    from flighttest.recorder import read_recording
+    from planner.vehicle.paramfile import read_params
+
+    recording = REFERENCE / "px4-v1.15" / "accept0-vwsgaplus.mcap"
+    assert main(["extract", str(recording), "--out", str(tmp_path / "ref")]) == 0
+    dump = tmp_path / "ref" / "autopilot.params"
+    own = read_params(dump)
+    default = embedded_table("px4-sih-quadx", "px4")
+    differ = {"BAT1_R_INTERNAL": 0.005, "COM_LOW_BAT_ACT": 2.0, "MIS_DIST_1WP": 900.0, "BAT1_V_LOAD_DROP": 0.1}
+    for name, value in differ.items():
+        assert own[name].value == pytest.approx(value) and default[name].value != pytest.approx(value), name
+    out = tmp_path / "embedded.mcap"
+    assert main(["fly", str(tmp_path / "ref" / "mission.plan"), "--vehicle", "px4-sih-quadx", "--speedup", "40",
+                 "--params", str(dump), "--params-ignore-unknown", "--out", str(out)]) == 0
+    flown = read_recording(out)
+    recorded = read_params(flown.attachments["autopilot.params"].decode())
+    for name, value in differ.items():
+        assert recorded[name].value == pytest.approx(value, rel=1e-6), name
+    assert recorded["SIH_LOC_LAT0"].value == pytest.approx(default["SIH_LOC_LAT0"].value)   # another parameter there
+    note = next(e["detail"] for e in flown.topic("/flight/event") if "skipped" in e.get("detail", ""))
+    assert "861 given, 31 changed, 38 skipped (36 unknown, 2 typed otherwise)" in note, note
 
 
 def test_the_phases_not_judged_belong_to_judged_missions():

@@ -73,6 +73,10 @@ def test_param_files_read_write_and_refuse_bad_lines(tmp_path):
     wanted, skipped = checked_request(read_param_lines("NAV_ACC_RAD 3\nFOO 1\n"), known, where="f",
                                       ranges=ranges, ignore_unknown=True)
     assert wanted == {"NAV_ACC_RAD": ParamValue(3.0)} and skipped == ["FOO"]
+    # another version's dump: a name typed otherwise is skipped too, and says so
+    wanted, skipped = checked_request(read_param_lines("1\t1\tNAV_ACC_RAD\t3\t6\n1\t1\tCOM_RC_IN_MODE\t4\t6\n"),
+                                      known, where="f", ignore_unknown=True)
+    assert wanted == {"COM_RC_IN_MODE": ParamValue(4.0, True)} and skipped == ["NAV_ACC_RAD (INT32, here REAL32)"]
     for text, match in (("FOO 1", "line 1: FOO is not a parameter"), ("COM_RC_IN_MODE 1.5", "integer"),
                         ("1\t1\tNAV_ACC_RAD\t3\t6", "float"), ("\nNAV_ACC_RAD 500", "line 2.*range")):
         with pytest.raises(ParamFileError, match=match):

@@ -161,6 +161,25 @@ def test_sih_battery_is_px4_sitls_timer_and_other_profiles_keep_the_energy_model
     assert other.param("SIM_BAT_ENABLE") == 0
 
 
+def test_v115_reports_the_charge_corrected_for_load_as_its_battery_library_does():
+    """v1.15's voltage-based estimate adds thrust x BAT1_V_LOAD_DROP to the cell voltage
+    where no current is measured (battery_simulator's -1): hovering at half thrust it
+    reads ~11 points above the timer, capped at full; v1.16 has no such parameter (the
+    model's 0): the timer as it is."""
+    ap = _armed_on([(0.0, 0.0, 20.0), (2000.0, 0.0, 20.0)])
+    assert ap.param("BAT1_V_LOAD_DROP") == 0.0
+    ap.command_set_mode(Mode.MISSION)
+    start = ap.time_s
+    _fly(ap, lambda a: a.time_s - start >= 400.0)
+    timer = ap.battery.state_of_charge
+    assert ap.reported_state_of_charge() == timer < 0.8
+    ap.params["BAT1_V_LOAD_DROP"] = Param(0.1)
+    throttle = ap.state.thrust_n / (ap.profile.max_thrust_to_weight * ap.profile.mass_kg * 9.80665)
+    assert 0.3 < throttle < 0.7
+    assert ap.reported_state_of_charge() == pytest.approx(timer + throttle * 0.1 / 0.45)
+    assert ap.battery.state_of_charge == timer   # the timer itself goes on as before
+
+
 def _off_line(points, firmware: str) -> float:
     """Furthest the vehicle strays from the straight line of the mission's second leg."""
     ap = _armed_on(points, firmware=firmware)

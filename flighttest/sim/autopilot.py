@@ -139,6 +139,24 @@ class Autopilot(SimVehicle):
         drained = max(floor, soc - dt / max(self.param("SIM_BAT_DRAIN"), 1.0)) if soc > floor else soc
         return battery.with_state_of_charge(drained)
 
+    def reported_state_of_charge(self) -> float:
+        """The battery's remaining charge as PX4 reports it. v1.15's voltage-based estimate
+        (src/lib/battery/battery.cpp, Battery::calculateStateOfChargeVoltageBased, v1.15.4)
+        corrects the cell voltage for load where no current is measured, as on SITL's
+        battery_simulator (current -1): + thrust setpoint x BAT1_V_LOAD_DROP (0.1 V), so
+        it reads throttle x 0.1 / (BAT1_V_CHARGED - BAT1_V_EMPTY) above the timer in the air
+        (~11 points hovering SIH at half thrust, capped at full) and falls back to it as the
+        thrust goes at touchdown. v1.16 dropped BAT_V_LOAD_DROP (an online internal
+        resistance estimate instead, which needs a current): a table without it has the
+        model's 0 (MODEL_ONLY), no correction; a v1.15 parameter set brings it."""
+        soc = self.battery.state_of_charge
+        drop = self.param("BAT1_V_LOAD_DROP")
+        if self.param("SIM_BAT_ENABLE") < 1 or drop <= 0 or not self.armed:
+            return soc
+        span = max(self.param("BAT1_V_CHARGED") - self.param("BAT1_V_EMPTY"), 0.01)
+        throttle = self.state.thrust_n / (self.profile.max_thrust_to_weight * self.profile.mass_kg * GRAVITY)
+        return min(1.0, soc + max(throttle, 0.0) * drop / span)
+
     def critical_state_of_charge(self) -> float:
         return self.param("BAT_CRIT_THR")
 

@@ -499,7 +499,7 @@ class MavlinkLink:
         raise KeyError(msg_id)
 
     def _remaining_percent(self) -> int:
-        return max(0, min(100, round(self.ap.battery.state_of_charge * 100)))
+        return max(0, min(100, round(self.ap.reported_state_of_charge() * 100)))
 
     def _charge_state(self) -> int:
         soc = self.ap.battery.state_of_charge

@@ -38,9 +38,11 @@ TIMER_BATTERY_PROFILES = ("px4-sih-quadx",)
 # own (v1.16's MPC_YAWRAUTO_MAX 45 and _ACC 60 are not main's 60 and 20), not the profile's.
 TABLE_PROFILES = ("px4-sih-quadx",)
 # The model's own knobs that are not PX4 parameters in every version (main dropped
-# LNDMC_TRIG_TIME and SIM_BAT_ENABLE): the land detector's three 1/3 s stages, whether
-# the battery is PX4 SITL's timer.
-MODEL_ONLY = {"LNDMC_TRIG_TIME": ParamValue(1.0), "SIM_BAT_ENABLE": ParamValue(0.0, True)}
+# LNDMC_TRIG_TIME and SIM_BAT_ENABLE, v1.16 BAT1_V_LOAD_DROP): the land detector's three
+# 1/3 s stages, whether the battery is PX4 SITL's timer, v1.15's load correction of the
+# reported charge (0: none, as v1.16 and main; a v1.15 set gives its 0.1 V).
+MODEL_ONLY = {"LNDMC_TRIG_TIME": ParamValue(1.0), "SIM_BAT_ENABLE": ParamValue(0.0, True),
+              "BAT1_V_LOAD_DROP": ParamValue(0.0)}
 
 
 class UnknownVersion(ValueError):

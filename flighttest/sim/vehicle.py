@@ -162,6 +162,10 @@ class SimVehicle:
     def default_parameters(self) -> dict[str, Param]:
         raise NotImplementedError
 
+    def reported_state_of_charge(self) -> float:
+        """The remaining charge the autopilot reports (a persona may estimate it otherwise)."""
+        return self.battery.state_of_charge
+
     def critical_state_of_charge(self) -> float:
         """The state of charge (0..1) a battery_low fault without a value drops to."""
         raise NotImplementedError

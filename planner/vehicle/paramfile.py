@@ -138,7 +138,12 @@ def checked_request(lines: list[ParamLine], known: dict[str, ParamValue], *, whe
     with their types) and their ranges: (what to set, typed as the vehicle has them; the
     unknown names skipped). ParamFileError naming the line: a name the vehicle lacks
     (unless `ignore_unknown`), a type other than the vehicle's (a .params line typed
-    otherwise; an integer parameter given a fraction), a value outside its range."""
+    otherwise; an integer parameter given a fraction), a value outside its range.
+
+    With `ignore_unknown` (a full dump from another version) a .params line typed otherwise
+    is skipped too, listed as "NAME (INT32, here REAL32)": the same name on another version
+    can be another parameter (PX4 v1.15's SIH_LOC_LAT0 is an INT32 in 1e-7 degrees, v1.16's a
+    REAL32 in degrees), which its value would not fit."""
     wanted: dict[str, ParamValue] = {}
     unknown: list[str] = []
     for p in lines:
@@ -149,6 +154,9 @@ def checked_request(lines: list[ParamLine], known: dict[str, ParamValue], *, whe
                 continue
             raise ParamFileError(f"{where} line {p.line}: {p.name} is not a parameter of this vehicle "
                                  "(--params-ignore-unknown skips such names)")
+        if ignore_unknown and p.is_int is not None and p.is_int != have.is_int:
+            unknown.append(f"{p.name} ({_type_word(p.is_int)}, here {_type_word(have.is_int)})")
+            continue
         if (p.is_int is not None and p.is_int != have.is_int) or (have.is_int and p.value != int(p.value)):
             kind = "an integer (INT32)" if have.is_int else "a float (REAL32)"
             raise ParamFileError(f"{where} line {p.line}: {p.name} is {kind} parameter, given "
@@ -158,6 +166,10 @@ def checked_request(lines: list[ParamLine], known: dict[str, ParamValue], *, whe
             raise ParamFileError(f"{where} line {p.line}: {p.name} = {p.value:g} is outside its range {lo:g}..{hi:g}")
         wanted[p.name] = have.with_value(p.value)
     return wanted, unknown
+
+
+def _type_word(is_int: bool) -> str:
+    return "INT32" if is_int else "REAL32"
 
 
 def _format_value(param: ParamValue) -> str:
