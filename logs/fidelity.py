@@ -74,6 +74,12 @@ PHASE_PARAMETERS[RTL] = {a: PHASE_PARAMETERS[RTL_CLIMB][a] + PHASE_PARAMETERS[RT
                          for a in ("px4", "ardupilot")}
 PHASE_PARAMETERS[LANDING] = {a: PHASE_PARAMETERS[RTL_DESCENT][a] + PHASE_PARAMETERS[TOUCHDOWN][a]
                              for a in ("px4", "ardupilot")}
+# ArduCopter 4.6's names (cm, cm/s) of the 4.7 ones above, for a parameter set of 4.6 that
+# has no 4.7 name: the report shows what that firmware has (RTL_ALT 1500, not "RTL_ALT_M ?").
+FORMER_NAMES = {"ardupilot": {"RTL_ALT_M": "RTL_ALT", "RTL_CLIMB_MIN_M": "RTL_CLIMB_MIN",
+                              "RTL_SPEED_MS": "RTL_SPEED", "LAND_SPD_MS": "LAND_SPEED",
+                              "LAND_SPD_HIGH_MS": "LAND_SPEED_HIGH", "LAND_ALT_LOW_M": "LAND_ALT_LOW",
+                              "PSC_JERK_D": "PSC_JERK_Z"}}
 BATTERY_TOL_POINTS = 1.0   # battery left at landing, percentage points
 # What within() judges at the phase tolerance; single legs (a few seconds each, timed
 # at the telemetry rate) only when asked for with leg_tol.
@@ -168,9 +174,17 @@ class FidelityReport:
         for row in self.phases:
             names = PHASE_PARAMETERS.get(row.name, {}).get(self.autopilot, ())
             if names:
-                rows.append((row.name, [(n, self.reference_params.get(n), self.candidate_params.get(n))
-                                        for n in names]))
+                rows.append((row.name, [self._parameter(n) for n in dict.fromkeys(names)]))
         return rows
+
+    def _parameter(self, name: str) -> tuple[str, float | None, float | None]:
+        """(name, reference value, candidate value); the firmware's former name where
+        neither set has `name` but one has that."""
+        sets = (self.reference_params, self.candidate_params)
+        former = FORMER_NAMES.get(self.autopilot, {}).get(name)
+        if former and not any(name in s for s in sets) and any(former in s for s in sets):
+            name = former
+        return name, self.reference_params.get(name), self.candidate_params.get(name)
 
     @property
     def phases(self) -> tuple[Comparison, ...]:

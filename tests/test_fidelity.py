@@ -139,6 +139,22 @@ def test_a_recording_compared_with_itself(pair):
     assert dict((n, v) for n, v, _ in by_phase["rtl climb"])["RTL_RETURN_ALT"] == pair[0].parameters["RTL_RETURN_ALT"]
 
 
+def test_a_46_parameter_set_is_named_as_that_firmware_names_it():
+    """ArduCopter 4.6 has RTL_ALT (cm) where the model's phase list says 4.7's RTL_ALT_M:
+    the report shows the name and value the firmware has, not a "?"."""
+    from logs.fidelity import FidelityReport
+
+    both = FidelityReport(None, None, autopilot="ardupilot", reference_params={"RTL_ALT": 1500.0},
+                          candidate_params={"RTL_ALT": 1500.0, "RTL_ALT_M": 15.0})
+    assert both._parameter("RTL_ALT_M") == ("RTL_ALT_M", None, 15.0)   # the candidate has the 4.7 name
+    old = FidelityReport(None, None, autopilot="ardupilot", reference_params={"RTL_ALT": 1500.0},
+                         candidate_params={"RTL_ALT": 1500.0})
+    assert old._parameter("RTL_ALT_M") == ("RTL_ALT", 1500.0, 1500.0)
+    assert old._parameter("RTL_CLIMB_MIN_M") == ("RTL_CLIMB_MIN_M", None, None)
+    px4 = FidelityReport(None, None, reference_params={"RTL_ALT": 1500.0})
+    assert px4._parameter("RTL_ALT_M") == ("RTL_ALT_M", None, None)
+
+
 # ----------------------------------------------------------------------------- the command
 
 @pytest.mark.slow
