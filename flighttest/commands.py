@@ -146,7 +146,7 @@ def add_params_options(parser: argparse.ArgumentParser) -> None:
                              "nothing flown")
     parser.add_argument("--params-ignore-unknown", action="store_true",
                         help="with --params: skip (and count) the names the vehicle does not have, "
-                             "as for a full dump from another version")
+                             "or types otherwise, as for a full dump from another version")
     parser.add_argument("--firmware", default="", metavar="VERSION",
                         help="embedded: the autopilot version whose parameter table it has "
                              "(PX4: v1.16, the default, or main)")
