@@ -264,6 +264,8 @@ async def test_mavsdk_sees_arducopter_with_its_parameters_and_home_as_item_0():
         assert await params.get_param_float("WPNAV_RADIUS") == pytest.approx(200.0)   # ...is this one
         await params.set_param_int("RTL_LOIT_TIME", 1000)
         assert await params.get_param_int("RTL_LOIT_TIME") == 1000
+        await params.set_param_int("DISARM_DELAY", 5)              # an INT8 on the wire
+        assert await params.get_param_int("DISARM_DELAY") == 5
         lat, lon, amsl = frame.to_geodetic(20.0, 30.0, 25.0)
         items = [MissionItem(0, 0, 16, 1, 1, 0, 0, 0, 0, 0, 0, 0.0, 0),   # home, rewritten by the vehicle
                  MissionItem(1, 3, 22, 0, 1, 0, 0, 0, 0, 0, 0, 10.0, 0),
