@@ -73,6 +73,10 @@ def test_param_files_read_write_and_refuse_bad_lines(tmp_path):
     wanted, skipped = checked_request(read_param_lines("NAV_ACC_RAD 3\nFOO 1\n"), known, where="f",
                                       ranges=ranges, ignore_unknown=True)
     assert wanted == {"NAV_ACC_RAD": ParamValue(3.0)} and skipped == ["FOO"]
+    # another version's dump: a name typed otherwise is skipped too, and says so
+    wanted, skipped = checked_request(read_param_lines("1\t1\tNAV_ACC_RAD\t3\t6\n1\t1\tCOM_RC_IN_MODE\t4\t6\n"),
+                                      known, where="f", ignore_unknown=True)
+    assert wanted == {"COM_RC_IN_MODE": ParamValue(4.0, True)} and skipped == ["NAV_ACC_RAD (INT32, here REAL32)"]
     for text, match in (("FOO 1", "line 1: FOO is not a parameter"), ("COM_RC_IN_MODE 1.5", "integer"),
                         ("1\t1\tNAV_ACC_RAD\t3\t6", "float"), ("\nNAV_ACC_RAD 500", "line 2.*range")):
         with pytest.raises(ParamFileError, match=match):
@@ -97,9 +101,11 @@ async def test_mavsdk_param_plugin_sees_and_changes_the_full_px4_list():
             assert await param.get_param_float("RTL_RETURN_ALT") == pytest.approx(42.5)
 
 
-@pytest.mark.parametrize("autopilot, int_name, bytewise", [("px4", "SYS_AUTOSTART", True),
-                                                          ("ardupilot", "DISARM_DELAY", False)])
-def test_pymavlink_list_indices_types_and_set_echo(autopilot, int_name, bytewise):
+# ArduCopter's DISARM_DELAY is an AP_Int8: INT8 on the wire, as a real SITL lists it.
+@pytest.mark.parametrize("autopilot, int_name, bytewise, int_type", [
+    ("px4", "SYS_AUTOSTART", True, mavutil.mavlink.MAV_PARAM_TYPE_INT32),
+    ("ardupilot", "DISARM_DELAY", False, mavutil.mavlink.MAV_PARAM_TYPE_INT8)])
+def test_pymavlink_list_indices_types_and_set_echo(autopilot, int_name, bytewise, int_type):
     cfg = sim_config(vehicle="px4-sih-quadx" if autopilot == "px4" else "ardupilot-sitl-quad",
                      autopilot=autopilot)
     link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{cfg.port}", source_system=255, dialect="common")
@@ -116,7 +122,7 @@ def test_pymavlink_list_indices_types_and_set_echo(autopilot, int_name, bytewise
             assert count is not None and sorted(seen) == list(range(count)), "every index once"
             by_name = {m.param_id: m for m in seen.values()}
             m = by_name[int_name]
-            assert m.param_type == mavutil.mavlink.MAV_PARAM_TYPE_INT32
+            assert m.param_type == int_type
             wire = struct.unpack("<i", struct.pack("<f", m.param_value))[0] if bytewise else m.param_value
             expected = {"SYS_AUTOSTART": 10040, "DISARM_DELAY": 10}[int_name]
             assert wire == expected
