@@ -12,6 +12,7 @@ One subpackage holds each stage; each imports only subpackages above it in this 
     coverage      the visibility model and every coverage figure (Eq. 4.1, dense)
     route         sequencing through the viewpoints, detours, no-fly zones
     viewpoints    VWSGA family, lawnmowers, optimal and repairs; the planners by name
+    learning      Appendix A's GNN: the G1/G2 graph dataset (numpy), models (optional extra)
     vehicle       vehicle profiles, energy model, cameras, autopilot parameter files
     mission       mission types and building, the clear flown path, mission files
     operations    one plan flown as sorties under a battery budget

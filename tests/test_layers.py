@@ -20,6 +20,7 @@ ALLOWED = {
     "coverage": {"geometry"} | LEAVES,
     "route": {"geometry"} | LEAVES,
     "viewpoints": {"geometry", "construction", "coverage", "route"} | LEAVES,
+    "learning": {"geometry", "maps", "construction", "coverage", "viewpoints"} | LEAVES,
     "vehicle": {"jsontext"},   # its files are read bounded (planner/jsontext.py)
     "mission": {"geometry", "route", "vehicle"} | LEAVES,
     "pipeline": {"geometry", "maps", "construction", "coverage", "route", "viewpoints", "vehicle", "mission"} | LEAVES,

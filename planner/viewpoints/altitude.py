@@ -19,6 +19,16 @@ def _quad_and_top(proxy: ProxyMap, p: int, i: int) -> tuple[np.ndarray, np.ndarr
     return q, np.asarray(ph.top, float)
 
 
+def top_face_vertices(tri: Triangulation, vertices: np.ndarray) -> np.ndarray:
+    """P* of Eq. 3.1: of the chosen `vertices`, the highest polyhedron vertex of each
+    polyhedron (the seed's heuristic, Sec. 3.1.4), which takes that top face; sorted."""
+    vertices = np.asarray(vertices, dtype=np.int64)
+    mine = vertices[np.isin(tri.kind[vertices], (BOTTOM, TOP))]
+    star = [int(on[np.argmax(tri.xyz[on, 2])]) for p in np.unique(tri.poly[mine])
+            for on in [mine[tri.poly[mine] == p]]]
+    return np.array(sorted(star), dtype=np.int64)
+
+
 def altitudes(
     proxy: ProxyMap,
     tri: Triangulation,
@@ -35,12 +45,7 @@ def altitudes(
     tan = constraints.tan_half
     d_t = tri.longest_edge_xy()
     vertices = np.asarray(vertices, dtype=np.int64)
-    star = set()
-    if top_faces:
-        for p in range(len(proxy.polyhedra)):
-            mine = vertices[(tri.poly[vertices] == p) & np.isin(tri.kind[vertices], (BOTTOM, TOP))]
-            if len(mine):
-                star.add(int(mine[np.argmax(tri.xyz[mine, 2])]))
+    star = set(top_face_vertices(tri, vertices).tolist()) if top_faces else set()
     z = np.empty(len(vertices))
     for k, v in enumerate(vertices.tolist()):
         if tri.kind[v] not in (BOTTOM, TOP):
