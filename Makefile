@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PYTHON ?= python3
 
-.PHONY: demo test test-all bench docs clean
+.PHONY: demo test test-all bench docs clean gnn gnn-figures
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,3 +30,14 @@ clean:
 
 docs: $(STAMP)
 	$(VENV)/bin/mkdocs build --strict
+
+# The optional GNN extra (torch CPU build, PyTorch Geometric; docs/gnn.md), then Figs. A.4 / A.5.
+GNN_STAMP := $(VENV)/.gnn-installed
+$(GNN_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[test,docs,gnn]'
+	touch $(GNN_STAMP)
+
+gnn: $(GNN_STAMP)
+
+gnn-figures: $(GNN_STAMP)
+	OMP_NUM_THREADS=1 $(PY) bench/gnn_figures.py

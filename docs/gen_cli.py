@@ -152,6 +152,12 @@ def cli_markdown() -> str:
             if sub.description:
                 lines += [_text(sub.description), ""]
             lines += _arguments(sub)
+            for nested, nested_help, nested_sub in subcommands(sub):   # e.g. `gnn dataset`
+                lines += [f"### {name} {nested}", "", _text(nested_help), "", "```text",
+                          nested_sub.format_usage().strip(), "```", ""]
+                if nested_sub.description:
+                    lines += [_text(nested_sub.description), ""]
+                lines += _arguments(nested_sub)
     return "\n".join(lines).rstrip() + "\n"
 
 

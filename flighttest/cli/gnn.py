@@ -17,6 +17,13 @@ import time
 GNN_EXTRA = "pip install -e '.[gnn]'"
 
 
+class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows an option's default unless it has none (or it is a flag's False)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        return action.help if action.default in (None, False) else super()._get_help_string(action)
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("gnn", help="the Appendix A graph neural network: training graphs and G1 training",
                        description="`gnn dataset` makes the G1/G2 training graphs (Voronoi frustum maps through "
@@ -31,13 +38,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "cut and merge, constrained Delaunay and three-colouring; per graph node features "
                         "(normalised x, y, z; standardised degree), COO edges with distances, the canonical "
                         "G1 colour class and the G2 altitude case. Shards already complete are skipped, so an "
-                        "interrupted run resumes where it stopped.")
+                        "interrupted run resumes where it stopped.", formatter_class=_DefaultsHelp)
     d.add_argument("--count", type=int, required=True, metavar="N", help="graphs in the dataset (the seed: 40000)")
     d.add_argument("--out", required=True, metavar="DIR", help="dataset folder (created; a rerun resumes it)")
-    d.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (default 1: this process)")
+    d.add_argument("--jobs", type=int, default=1, metavar="J", help="worker processes (1: this process)")
     d.add_argument("--seed", type=int, default=0, metavar="S", help="base seed; instance i's map seed follows "
-                   "from (S, i) alone (default 0)")
-    d.add_argument("--shard-size", type=int, default=1000, metavar="K", help="graphs per shard (default 1000)")
+                   "from (S, i) alone")
+    d.add_argument("--shard-size", type=int, default=1000, metavar="K", help="graphs per shard")
     d.add_argument("--no-top-faces", action="store_true",
                    help="label altitudes as the SAR planner does, no vertex taking a top face (G2 case 3 unused)")
     d.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (tcp://HOST:PORT) to run the instances "
@@ -49,28 +56,28 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "and dropout, a linear 3-class output; loss Eq. A.6 (cross entropy plus lambda times the "
                         "mean cosine similarity of neighbouring softmax predictions). A held-out share of the "
                         "graphs is never trained on; loss and accuracy per step go to MODEL_DIR/log.csv, the "
-                        f"model to MODEL_DIR/g1.pt. Needs the optional extra: {GNN_EXTRA}.")
+                        f"model to MODEL_DIR/g1.pt. Needs the optional extra: {GNN_EXTRA}.", formatter_class=_DefaultsHelp)
     t.add_argument("data", metavar="DIR", help="a dataset folder made by `flighttest gnn dataset`")
     t.add_argument("--model", choices=("g1",), default="g1", help="which network (G2 is later work)")
     t.add_argument("--lambda", dest="lam", type=float, default=0.5, metavar="L",
-                   help="weight of the cosine penalty, Eq. A.6 (default 0.5; 0: cross entropy only)")
-    t.add_argument("--steps", type=int, default=1000, metavar="K", help="optimiser steps (default 1000)")
+                   help="weight of the cosine penalty, Eq. A.6 (0: cross entropy only)")
+    t.add_argument("--steps", type=int, default=1000, metavar="K", help="optimiser steps")
     t.add_argument("--out", required=True, metavar="MODEL_DIR", help="folder for g1.pt, log.csv and summary.json")
     t.add_argument("--hidden", type=int, default=128, metavar="H", help="hidden channels of the first layer "
-                   "(default 128, the seed's h)")
-    t.add_argument("--layers", type=int, default=3, metavar="N", help="SAGEConv layers (default 3)")
-    t.add_argument("--dropout", type=float, default=0.2, metavar="P", help="dropout probability (default 0.2)")
-    t.add_argument("--batch", type=int, default=32, metavar="G", help="graphs per step (default 32)")
-    t.add_argument("--lr", type=float, default=0.005, metavar="RATE", help="Adam learning rate (default 0.005)")
+                   "(the seed's h)")
+    t.add_argument("--layers", type=int, default=3, metavar="N", help="SAGEConv layers")
+    t.add_argument("--dropout", type=float, default=0.2, metavar="P", help="dropout probability")
+    t.add_argument("--batch", type=int, default=32, metavar="G", help="graphs per step")
+    t.add_argument("--lr", type=float, default=0.005, metavar="RATE", help="Adam learning rate")
     t.add_argument("--held-out", type=float, default=0.1, metavar="SHARE",
-                   help="share of the graphs kept out of training (default 0.1)")
+                   help="share of the graphs kept out of training")
     t.add_argument("--eval-every", type=int, default=50, metavar="K",
-                   help="held-out loss and accuracy every K steps (default 50)")
+                   help="held-out loss and accuracy every K steps")
     t.add_argument("--loss", choices=("canonical", "permutation"), default="canonical",
                    help="canonical: Eq. A.4 on the canonical labels (the seed's); permutation: the least cross "
                    "entropy over the six relabellings of each graph")
-    t.add_argument("--seed", type=int, default=0, metavar="S", help="weights, split and batch order (default 0)")
-    t.add_argument("--threads", type=int, default=1, metavar="T", help="torch CPU threads (default 1)")
+    t.add_argument("--seed", type=int, default=0, metavar="S", help="weights, split and batch order")
+    t.add_argument("--threads", type=int, default=1, metavar="T", help="torch CPU threads")
     t.set_defaults(func=run_train)
 
 

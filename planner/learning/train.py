@@ -127,13 +127,14 @@ def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
             loss.backward()
             opt.step()
             acc, _ = accuracies(logits.detach(), b.y, b.graph, b.n_graphs)
-            row = {"step": step, "loss": float(loss), "ce": float(ce), "cs": float(cs), "accuracy": acc,
+            loss, ce, cs = float(loss.detach()), float(ce.detach()), float(cs.detach())
+            row = {"step": step, "loss": loss, "ce": ce, "cs": cs, "accuracy": acc,
                    "held_out_loss": "", "held_out_accuracy": "", "held_out_perm_accuracy": ""}
             if step % cfg.eval_every == 0 or step == cfg.steps:
                 hl, ha, hp = evaluate(model, held, cfg.lam, permutation)
                 row.update(held_out_loss=hl, held_out_accuracy=ha, held_out_perm_accuracy=hp)
                 if echo:
-                    echo(f"step {step}/{cfg.steps}: loss {float(loss):.4f} (ce {float(ce):.4f}, cs {float(cs):.4f}), "
+                    echo(f"step {step}/{cfg.steps}: loss {loss:.4f} (ce {ce:.4f}, cs {cs:.4f}), "
                          f"accuracy {acc:.3f}; held-out loss {hl:.4f}, accuracy {ha:.4f} "
                          f"(up to permutation {hp:.4f})")
             row["seconds"] = round(time.perf_counter() - t0, 3)
