@@ -44,6 +44,7 @@ nav:
   - Planner:
       - Pipeline and performance: planner.md
       - "Optimal: fewest viewpoints": optimal.md
+      - "GNN viewpoints (Appendix A)": gnn.md
       - Visibility rules: visibility.md
       - Clearance: clearance.md
       - Camera actions: camera.md

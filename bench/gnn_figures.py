@@ -54,7 +54,7 @@ def read_log(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def plot(logs: dict[tuple[float, int], dict], out_dir: Path) -> tuple[Path, Path]:
+def plot(logs: dict[tuple[float, int], dict], out_dir: Path, loss: str) -> tuple[Path, Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,10 +63,12 @@ def plot(logs: dict[tuple[float, int], dict], out_dir: Path) -> tuple[Path, Path
     from planner.outfile import save_figure
 
     paths = []
-    for what, title, name in (("loss", "G1 training loss (Eq. A.6), with and without the cosine penalty",
-                               "gnn-fig-a4-loss.png"),
-                              ("accuracy", "G1 prediction accuracy, with and without the cosine penalty",
-                               "gnn-fig-a5-accuracy.png")):
+    tail = "" if loss == "canonical" else f"-{loss}"
+    how = "canonical labels" if loss == "canonical" else "permutation-invariant cross entropy"
+    for what, title, name in (("loss", f"G1 training loss (Eq. A.6, {how}), with and without the cosine penalty",
+                               f"gnn-fig-a4-loss{tail}.png"),
+                              ("accuracy", f"G1 prediction accuracy ({how}), with and without the cosine penalty",
+                               f"gnn-fig-a5-accuracy{tail}.png")):
         fig, ax = plt.subplots(figsize=(8, 4.5), dpi=110)
         for (lam, run), log in sorted(logs.items()):
             style = "-" if lam > 0 else ":"
@@ -74,8 +76,9 @@ def plot(logs: dict[tuple[float, int], dict], out_dir: Path) -> tuple[Path, Path
             ax.plot(log["step"], moving_average(log[what], SMOOTH), style, color=colour, lw=1.4,
                     label=f"run {run + 1}, λ = {lam:g} (train, {SMOOTH}-step mean)")
             if what == "accuracy":
-                at = ~np.isnan(log["held_out_accuracy"])
-                ax.plot(log["step"][at], log["held_out_accuracy"][at], style, color=colour, lw=0.9, marker="o",
+                held = log["held_out_accuracy" if loss == "canonical" else "held_out_perm_accuracy"]
+                at = ~np.isnan(held)
+                ax.plot(log["step"][at], held[at], style, color=colour, lw=0.9, marker="o",
                         ms=3, alpha=0.7, label=f"run {run + 1}, λ = {lam:g} (held out)")
         ax.set_xlabel("training step")
         ax.set_ylabel("loss" if what == "loss" else "share of nodes with the right class")
@@ -91,7 +94,9 @@ def plot(logs: dict[tuple[float, int], dict], out_dir: Path) -> tuple[Path, Path
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--count", type=int, default=3000)
+    ap.add_argument("--count", type=int, default=5000)
+    ap.add_argument("--loss", choices=("canonical", "permutation"), default="canonical",
+                    help="G1's cross entropy: on the canonical labels (the seed's), or the least over relabellings")
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
@@ -117,8 +122,9 @@ def main() -> int:
     logs, results = {}, []
     for lam in LAMBDAS:
         for run in range(args.runs):
-            cfg = TrainConfig(lam=lam, steps=args.steps, seed=run, eval_every=max(args.steps // 15, 1))
-            model_dir = ROOT / "runs" / "gnn-figures" / f"g1-lambda{lam:g}-run{run + 1}"
+            cfg = TrainConfig(lam=lam, steps=args.steps, seed=run, eval_every=max(args.steps // 15, 1),
+                              loss=args.loss)
+            model_dir = ROOT / "runs" / "gnn-figures" / f"g1-{args.loss}-lambda{lam:g}-run{run + 1}"
             s = train_g1(args.data, model_dir, cfg)
             logs[(lam, run)] = read_log(model_dir / "log.csv")
             results.append({"lambda": lam, "run": run + 1, "held_out_accuracy": s["held_out_accuracy"],
@@ -127,17 +133,18 @@ def main() -> int:
             print(f"lambda {lam:g} run {run + 1}: held-out accuracy {s['held_out_accuracy']:.4f} "
                   f"(up to a colour permutation {s['held_out_perm_accuracy']:.4f}), loss {s['held_out_loss']:.4f}, "
                   f"{s['seconds']:.0f} s")
-    a4, a5 = plot(logs, out_dir)
-    by_lam = {f"{lam:g}": float(np.mean([r["held_out_accuracy"] for r in results if r["lambda"] == lam]))
-              for lam in LAMBDAS}
-    summary = {"dataset": spec.as_dict(), "steps": args.steps, "held_out_graphs": results and
-               int(np.ceil(0.1 * spec.count)), "runs": results, "mean_held_out_accuracy": by_lam,
-               "figures": [a4.name, a5.name]}
+    a4, a5 = plot(logs, out_dir, args.loss)
+    key = "held_out_accuracy" if args.loss == "canonical" else "held_out_perm_accuracy"
+    by_lam = {f"{lam:g}": float(np.mean([r[key] for r in results if r["lambda"] == lam])) for lam in LAMBDAS}
+    summary = {"dataset": spec.as_dict(), "loss": args.loss, "steps": args.steps,
+               "held_out_graphs": int(np.ceil(0.1 * spec.count)), "runs": results, "accuracy": key,
+               "mean_held_out_accuracy": by_lam, "figures": [a4.name, a5.name]}
     from planner.outfile import write_text
 
-    write_text(out_dir / "gnn-figures.json", json.dumps(summary, indent=1) + "\n")
+    tail = "" if args.loss == "canonical" else f"-{args.loss}"
+    write_text(out_dir / f"gnn-figures{tail}.json", json.dumps(summary, indent=1) + "\n")
     for lam, acc in by_lam.items():
-        print(f"lambda {lam}: mean held-out accuracy over {args.runs} runs {acc:.4f}")
+        print(f"lambda {lam}: mean {key.replace('_', ' ')} over {args.runs} runs {acc:.4f}")
     print(f"figures: {a4}, {a5}")
     return 0
 
