@@ -94,7 +94,7 @@ class _Progress:
         from rich.console import Console
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-        self.total, self.what, self.last_pct = total, what, -1
+        self.total, self.what, self.last_pct, self.first = total, what, -1, None
         self.console = Console(stderr=True)
         self.bar = Progress(TextColumn(what), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
                             console=self.console, transient=False) if self.console.is_terminal else None
@@ -114,10 +114,12 @@ class _Progress:
         if self.bar:
             self.bar.update(self.task, completed=done)
             return
+        if self.first is None:   # the graphs of shards skipped as complete: not made by this run
+            self.first = done
         pct = 100 * done // max(total, 1)
         if pct // 5 != self.last_pct // 5 or done == total:
             self.last_pct = pct
-            rate = done / max(time.monotonic() - self.t0, 1e-9)
+            rate = (done - self.first) / max(time.monotonic() - self.t0, 1e-9)
             print(f"{self.what}: {done}/{total} ({pct} %, {rate:.0f}/s)", file=sys.stderr, flush=True)
 
 
