@@ -2,7 +2,7 @@
 resumable shard by shard, labelled canonically (any permutation of a colouring gives
 the same G1 labels) with the stated feature normalisation; G2 labels follow Eq. 3.1's
 cases; a tiny G1 training run lowers its loss where the optional `gnn` extra is
-installed (skipped, saying so, where it is not)."""
+installed, and G2's (skipped, saying so, where it is not)."""
 from __future__ import annotations
 
 import itertools
@@ -159,7 +159,7 @@ def test_train_without_the_extra_names_the_install(tmp_path, monkeypatch):
 
 @pytest.mark.skipif(not extra.available(), reason="the optional gnn extra (torch, torch-geometric) is not "
                     "installed: pip install -e '.[gnn]' to test G1 training")
-def test_a_tiny_g1_training_run_lowers_the_loss(tmp_path):
+def test_tiny_g1_and_g2_training_runs_lower_the_loss(tmp_path):
     import csv
 
     from planner.learning.train import TrainConfig, load_g1, train_g1
@@ -173,7 +173,13 @@ def test_a_tiny_g1_training_run_lowers_the_loss(tmp_path):
     assert last < first, (first, last)
     assert 0 <= summary["held_out_accuracy"] <= 1
     model = load_g1(tmp_path / "m" / "g1.pt")
-    assert model.config["hidden"] == 128
+    assert model.config["hidden"] == 128 and model.config["n_classes"] == 3
+    # G2: the same stack on the four altitude cases, the waypoint flag a fifth input
+    g2 = train_g1(tmp_path / "d", tmp_path / "m2", TrainConfig(model="g2", steps=40, batch=8, eval_every=20))
+    rows = list(csv.DictReader((tmp_path / "m2" / "log.csv").open()))
+    assert np.mean([float(r["loss"]) for r in rows[-10:]]) < np.mean([float(r["loss"]) for r in rows[:10]])
+    assert np.asarray(g2["held_out_confusion"]).shape == (4, 4) and 0 <= g2["held_out_waypoint_accuracy"] <= 1
+    assert load_g1(tmp_path / "m2" / "g2.pt").config == {**model.config, "in_channels": 5, "n_classes": 4}
 
 
 @pytest.mark.skipif(not extra.available(), reason="the optional gnn extra is not installed")

@@ -51,18 +51,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "on instead of local processes; needs the `distributed` package")
     d.set_defaults(func=run_dataset)
 
-    t = gsub.add_parser("train", help="train G1 (GraphSAGE, Eq. A.3) with the cosine penalty of Eq. A.5",
+    t = gsub.add_parser("train", help="train G1 (GraphSAGE, Eq. A.3) with the cosine penalty of Eq. A.5, or G2",
                         description="GraphSAGE G1: SAGEConv layers from h hidden channels halving per layer, ReLU "
                         "and dropout, a linear 3-class output; loss Eq. A.6 (cross entropy plus lambda times the "
                         "mean cosine similarity of neighbouring softmax predictions). A held-out share of the "
                         "graphs is never trained on; loss and accuracy per step go to MODEL_DIR/log.csv, the "
-                        f"model to MODEL_DIR/g1.pt. Needs the optional extra: {GNN_EXTRA}.", formatter_class=_DefaultsHelp)
+                        "model to MODEL_DIR/g1.pt. `--model g2` trains the same stack on G2's four altitude cases, "
+                        "the waypoint flag (the label-0 class) a fifth input, to MODEL_DIR/g2.pt. Needs the "
+                        "optional extra: "
+                        f"{GNN_EXTRA}.", formatter_class=_DefaultsHelp)
     t.add_argument("data", metavar="DIR", help="a dataset folder made by `flighttest gnn dataset`")
-    t.add_argument("--model", choices=("g1",), default="g1", help="which network (G2 is later work)")
+    t.add_argument("--model", choices=("g1", "g2"), default="g1",
+                   help="g1: the colour class; g2: the altitude case, given the waypoint flag (cross entropy only)")
     t.add_argument("--lambda", dest="lam", type=float, default=0.5, metavar="L",
                    help="weight of the cosine penalty, Eq. A.6 (0: cross entropy only)")
     t.add_argument("--steps", type=int, default=1000, metavar="K", help="optimiser steps")
-    t.add_argument("--out", required=True, metavar="MODEL_DIR", help="folder for g1.pt, log.csv and summary.json")
+    t.add_argument("--out", required=True, metavar="MODEL_DIR",
+                   help="folder for g1.pt (g2.pt), log.csv and summary.json")
     t.add_argument("--hidden", type=int, default=128, metavar="H", help="hidden channels of the first layer "
                    "(the seed's h)")
     t.add_argument("--layers", type=int, default=3, metavar="N", help="SAGEConv layers")
@@ -167,11 +172,15 @@ def run_train(args: argparse.Namespace) -> int:
     require_extra()
     from planner.learning.train import TrainConfig, train_g1
 
-    cfg = TrainConfig(lam=args.lam, steps=args.steps, hidden=args.hidden, layers=args.layers,
+    cfg = TrainConfig(model=args.model, lam=args.lam, steps=args.steps, hidden=args.hidden, layers=args.layers,
                       dropout=args.dropout, batch=args.batch, lr=args.lr, held_out=args.held_out,
                       eval_every=args.eval_every, loss=args.loss, seed=args.seed, threads=args.threads)
     result = train_g1(args.data, args.out, cfg, echo=lambda line: print(line, file=sys.stderr, flush=True))
-    print(f"{args.out}: G1 trained {cfg.steps} steps on {result['train_graphs']} graphs (lambda {cfg.lam:g}); "
+    lam = f" (lambda {cfg.lam:g})" if args.model == "g1" else ""
+    print(f"{args.out}: {args.model.upper()} trained {cfg.steps} steps on {result['train_graphs']} graphs{lam}; "
           f"held-out ({result['held_out_graphs']} graphs): accuracy {result['held_out_accuracy']:.4f}, "
           f"loss {result['held_out_loss']:.4f}; {result['seconds']:.0f} s")
+    if "held_out_waypoint_accuracy" in result:
+        print(f"G2 on the held-out waypoint nodes (cases 1-3): accuracy {result['held_out_waypoint_accuracy']:.4f}; "
+              f"confusion (rows: label 0-3, columns: prediction) {result['held_out_confusion']}")
     return 0

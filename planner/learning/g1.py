@@ -1,5 +1,6 @@
 """G1 of the seed's Appendix A (Fig. A.3): GraphSAGE node classification into the three
-colour classes, and its loss (Eqs. A.4-A.6). Needs the optional `gnn` extra (PyTorch
+colour classes, and its loss (Eqs. A.4-A.6); the same layer stack with four outputs is
+G2 (Fig. A.6), the altitude case of each node. Needs the optional `gnn` extra (PyTorch
 and PyTorch Geometric): import planner.learning.extra.require_extra first.
 """
 from __future__ import annotations
@@ -12,6 +13,7 @@ from torch import nn
 from torch_geometric.nn import SAGEConv
 
 N_CLASSES = 3
+N_CASES = 4   # G2's altitude cases (planner.learning.dataset.CASE_NAMES)
 PERMUTATIONS = torch.tensor(list(itertools.permutations(range(N_CLASSES))))   # (6, 3)
 
 
@@ -24,15 +26,18 @@ def widths(in_channels: int, hidden: int, layers: int) -> list[int]:
 class G1(nn.Module):
     """SAGEConv layers (Eq. A.3: x'_i = W1 x_i + W2 mean_{j in N(i)} x_j, PyG's mean
     aggregation with root weight), each followed by ReLU and dropout, then a linear
-    layer to the three class logits (softmax: class probabilities; argmax: the class)."""
+    layer to the three class logits (softmax: class probabilities; argmax: the class).
+    With n_classes 4 and the waypoint flag as a fifth input feature it is G2."""
 
-    def __init__(self, in_channels: int = 4, hidden: int = 128, layers: int = 3, dropout: float = 0.2):
+    def __init__(self, in_channels: int = 4, hidden: int = 128, layers: int = 3, dropout: float = 0.2,
+                 n_classes: int = N_CLASSES):
         super().__init__()
         w = widths(in_channels, hidden, layers)
         self.convs = nn.ModuleList(SAGEConv(a, b, aggr="mean") for a, b in zip(w[:-1], w[1:]))
-        self.out = nn.Linear(w[-1], N_CLASSES)
+        self.out = nn.Linear(w[-1], n_classes)
         self.dropout = dropout
-        self.config = {"in_channels": in_channels, "hidden": hidden, "layers": layers, "dropout": dropout}
+        self.config = {"in_channels": in_channels, "hidden": hidden, "layers": layers, "dropout": dropout,
+                       "n_classes": n_classes}
 
     def forward(self, x: torch.Tensor, edge_index: torch.Tensor) -> torch.Tensor:
         for conv in self.convs:
@@ -76,8 +81,11 @@ def g1_loss(logits: torch.Tensor, y: torch.Tensor, edge_index: torch.Tensor, lam
 
 def accuracies(logits: torch.Tensor, y: torch.Tensor, graph: torch.Tensor, n_graphs: int) -> tuple[float, float]:
     """(accuracy on the canonical labels, accuracy up to a colour permutation per graph),
-    both the share of nodes."""
+    both the share of nodes (G2's four cases have no permutation: both are its accuracy)."""
     pred = logits.argmax(1)
+    if logits.shape[1] != N_CLASSES:
+        acc = float((pred == y).sum()) / len(y)
+        return acc, acc
     hits = (PERMUTATIONS[:, y].T == pred[:, None]).to(torch.float64)   # (n, 6)
     per_graph = torch.zeros(n_graphs, PERMUTATIONS.shape[0], dtype=torch.float64).index_add_(0, graph, hits)
     n = len(y)

@@ -1,6 +1,8 @@
 """Training G1 (Appendix A, Fig. A.3) on a dataset folder of planner.learning.dataset:
 a fixed held-out split, Adam on mini-batches of graphs, loss Eq. A.6, and per step the
 loss, its two terms and the accuracy, written to a CSV (what Figs. A.4 / A.5 plot).
+G2 (Fig. A.6) trains the same way on the altitude cases, its input the node features
+plus the waypoint flag (the label-0 class: G1's target), cross entropy only.
 Needs the optional `gnn` extra (planner.learning.extra).
 """
 from __future__ import annotations
@@ -18,7 +20,7 @@ import torch
 
 from ..outfile import claimed, written
 from .dataset import GraphSample, load_dataset
-from .g1 import G1, accuracies, g1_loss
+from .g1 import G1, N_CASES, N_CLASSES, accuracies, g1_loss
 
 LOG_COLUMNS = ("step", "loss", "ce", "cs", "accuracy", "held_out_loss", "held_out_accuracy",
                "held_out_perm_accuracy", "seconds")
@@ -43,6 +45,7 @@ class TrainConfig:
     loss: str = "canonical"
     seed: int = 0
     threads: int = 1
+    model: str = "g1"
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,13 +60,18 @@ class Batch:
     n_graphs: int
 
 
-def collate(samples: Sequence[GraphSample]) -> Batch:
-    """One Batch of `samples` (node indices shifted by each graph's offset)."""
+def collate(samples: Sequence[GraphSample], model: str = "g1") -> Batch:
+    """One Batch of `samples` (node indices shifted by each graph's offset): for "g1"
+    the node features and colour labels, for "g2" the features with the waypoint flag
+    appended and the altitude cases."""
     sizes = np.array([s.n for s in samples])
     offset = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     x = np.concatenate([s.x for s in samples])
     ei = np.concatenate([s.edge_index + o for s, o in zip(samples, offset)], axis=1)
     y = np.concatenate([s.y_colour for s in samples]).astype(np.int64)
+    if model == "g2":
+        x = np.column_stack([x, (y == 0).astype(np.float32)])
+        y = np.concatenate([s.y_altitude for s in samples]).astype(np.int64)
     graph = np.repeat(np.arange(len(samples)), sizes)
     return Batch(torch.from_numpy(x), torch.from_numpy(ei.astype(np.int64)), torch.from_numpy(y),
                  torch.from_numpy(graph), len(samples))
@@ -93,9 +101,22 @@ def evaluate(model: G1, batches: Sequence[Batch], lam: float, permutation: bool)
     return loss / n, acc / n, perm / n
 
 
+def confusion(model: G1, batches: Sequence[Batch]) -> np.ndarray:
+    """(k, k) held-out node counts, row the label, column the prediction (no dropout)."""
+    model.eval()
+    k = model.out.out_features
+    m = np.zeros((k, k), dtype=np.int64)
+    with torch.no_grad():
+        for b in batches:
+            np.add.at(m, (b.y.numpy(), model(b.x, b.edge_index).argmax(1).numpy()), 1)
+    model.train()
+    return m
+
+
 def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
              echo: Callable[[str], None] | None = None) -> dict:
-    """Train G1 on the dataset folder `data`; write out/g1.pt (weights and shape),
+    """Train G1 (G2 with cfg.model "g2") on the dataset folder `data`; write
+    out/g1.pt or g2.pt (weights and shape),
     out/log.csv (LOG_COLUMNS per step; the held-out columns every cfg.eval_every steps
     and at the last) and out/summary.json; the summary as a dict."""
     torch.set_num_threads(cfg.threads)
@@ -103,8 +124,13 @@ def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
     rng = np.random.default_rng(cfg.seed)
     samples, spec = load_dataset(data)
     train_idx, held_idx = split(len(samples), cfg.held_out)
-    held = [collate([samples[i] for i in held_idx[k:k + 256]]) for k in range(0, len(held_idx), 256)]
-    model = G1(in_channels=samples[0].x.shape[1], hidden=cfg.hidden, layers=cfg.layers, dropout=cfg.dropout)
+    if cfg.model not in ("g1", "g2"):
+        raise ValueError(f"model {cfg.model!r}: g1 or g2")
+    g2 = cfg.model == "g2"
+    lam = 0.0 if g2 else cfg.lam   # the cosine penalty is G1's: neighbours share altitude cases freely
+    held = [collate([samples[i] for i in held_idx[k:k + 256]], cfg.model) for k in range(0, len(held_idx), 256)]
+    model = G1(in_channels=samples[0].x.shape[1] + g2, hidden=cfg.hidden, layers=cfg.layers, dropout=cfg.dropout,
+               n_classes=N_CASES if g2 else N_CLASSES)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     permutation = cfg.loss == "permutation"
     out = Path(out)
@@ -118,11 +144,11 @@ def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
         for step in range(1, cfg.steps + 1):
             if cursor + cfg.batch > len(order):
                 order, cursor = rng.permutation(train_idx), 0
-            b = collate([samples[i] for i in order[cursor:cursor + cfg.batch]])
+            b = collate([samples[i] for i in order[cursor:cursor + cfg.batch]], cfg.model)
             cursor += cfg.batch
             logits = model(b.x, b.edge_index)
-            loss, ce, cs = g1_loss(logits, b.y, b.edge_index, cfg.lam, graph=b.graph, n_graphs=b.n_graphs,
-                                   permutation=permutation)
+            loss, ce, cs = g1_loss(logits, b.y, b.edge_index, lam, graph=b.graph, n_graphs=b.n_graphs,
+                                   permutation=permutation and not g2)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -131,7 +157,7 @@ def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
             row = {"step": step, "loss": loss, "ce": ce, "cs": cs, "accuracy": acc,
                    "held_out_loss": "", "held_out_accuracy": "", "held_out_perm_accuracy": ""}
             if step % cfg.eval_every == 0 or step == cfg.steps:
-                hl, ha, hp = evaluate(model, held, cfg.lam, permutation)
+                hl, ha, hp = evaluate(model, held, lam, permutation and not g2)
                 row.update(held_out_loss=hl, held_out_accuracy=ha, held_out_perm_accuracy=hp)
                 if echo:
                     echo(f"step {step}/{cfg.steps}: loss {loss:.4f} (ce {ce:.4f}, cs {cs:.4f}), "
@@ -143,22 +169,26 @@ def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
             w = csv.DictWriter(f, fieldnames=LOG_COLUMNS)
             w.writeheader()
             w.writerows(rows)
-        with written(out / "g1.pt") as f:
-            torch.save({"model": "g1", "config": model.config, "state_dict": model.state_dict()}, f)
+        with written(out / f"{cfg.model}.pt") as f:
+            torch.save({"model": cfg.model, "config": model.config, "state_dict": model.state_dict()}, f)
         last = rows[-1]
-        summary = {"model": "g1", "train": asdict(cfg), "dataset": spec.as_dict(), "train_graphs": len(train_idx),
+        summary = {"model": cfg.model, "train": asdict(cfg), "dataset": spec.as_dict(), "train_graphs": len(train_idx),
                    "held_out_graphs": len(held_idx), "held_out_first_instance": int(held_idx[0]),
                    "held_out_loss": last["held_out_loss"], "held_out_accuracy": last["held_out_accuracy"],
                    "held_out_perm_accuracy": last["held_out_perm_accuracy"],
                    "seconds": time.perf_counter() - t0,
                    "parameters": int(sum(p.numel() for p in model.parameters()))}
+        if g2:   # the waypoint nodes' cases are what G2 is for: case 0 is its input flag
+            m = confusion(model, held)
+            summary["held_out_confusion"] = m.tolist()
+            summary["held_out_waypoint_accuracy"] = float(np.trace(m[1:, 1:]) / max(m[1:].sum(), 1))
         with written(out / "summary.json", text=True) as f:
             json.dump(summary, f, indent=1)
     return summary
 
 
 def load_g1(path: str | Path) -> G1:
-    """The model that train_g1 saved to `path` (g1.pt), in eval mode."""
+    """The model that train_g1 saved to `path` (g1.pt or g2.pt), in eval mode."""
     saved = torch.load(path, map_location="cpu", weights_only=True)
     model = G1(**saved["config"])
     model.load_state_dict(saved["state_dict"])
