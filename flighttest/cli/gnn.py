@@ -141,14 +141,16 @@ def run_dataset(args: argparse.Namespace) -> int:
     from planner.outfile import OutputError
 
     if args.count < 1 or args.shard_size < 1 or args.jobs < 1:
-        raise OutputError("gnn dataset: --count, --shard-size and --jobs must be >= 1")
+        raise OutputError("dataset: --count, --shard-size and --jobs must be >= 1")
+    if args.seed < 0:
+        raise OutputError(f"dataset: --seed must be >= 0, got {args.seed}")
     spec = DatasetSpec(count=args.count, seed=args.seed, shard_size=args.shard_size, top_faces=not args.no_top_faces)
     pool = None
     if args.scheduler:
         try:
             from distributed import Client
         except ImportError:
-            raise OutputError("gnn dataset --scheduler: needs the 'distributed' package (pip install distributed)") \
+            raise OutputError("dataset --scheduler: needs the 'distributed' package (pip install distributed)") \
                 from None
         pool = Client(args.scheduler).get_executor()
     elif args.jobs > 1:
