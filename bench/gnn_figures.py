@@ -65,7 +65,7 @@ def plot(logs: dict[tuple[float, int], dict], out_dir: Path, loss: str) -> tuple
     paths = []
     tail = "" if loss == "canonical" else f"-{loss}"
     how = "canonical labels" if loss == "canonical" else "permutation-invariant cross entropy"
-    for what, title, name in (("loss", f"G1 training loss (Eq. A.6, {how}), with and without the cosine penalty",
+    for what, title, name in (("loss", f"G1 training loss ({how}): cross entropy, Eq. A.4 (thin: Eq. A.6's total)",
                                f"gnn-fig-a4-loss{tail}.png"),
                               ("accuracy", f"G1 prediction accuracy ({how}), with and without the cosine penalty",
                                f"gnn-fig-a5-accuracy{tail}.png")):
@@ -73,8 +73,12 @@ def plot(logs: dict[tuple[float, int], dict], out_dir: Path, loss: str) -> tuple
         for (lam, run), log in sorted(logs.items()):
             style = "-" if lam > 0 else ":"
             colour = RUN_COLOURS[run % len(RUN_COLOURS)]
-            ax.plot(log["step"], moving_average(log[what], SMOOTH), style, color=colour, lw=1.4,
-                    label=f"run {run + 1}, λ = {lam:g} (train, {SMOOTH}-step mean)")
+            # the loss figure draws the cross-entropy term, which both lambdas share (at
+            # lambda 0.5 the total adds 0.5 x the cosine term: drawn thin beside it)
+            ax.plot(log["step"], moving_average(log["ce" if what == "loss" else what], SMOOTH), style, color=colour,
+                    lw=1.4, label=f"run {run + 1}, λ = {lam:g} (train, {SMOOTH}-step mean)")
+            if what == "loss" and lam > 0:
+                ax.plot(log["step"], moving_average(log["loss"], SMOOTH), style, color=colour, lw=0.7, alpha=0.45)
             if what == "accuracy":
                 held = log["held_out_accuracy" if loss == "canonical" else "held_out_perm_accuracy"]
                 at = ~np.isnan(held)
@@ -103,6 +107,7 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--data", type=Path, default=ROOT / "runs" / "gnn-figures" / "data")
     ap.add_argument("--out-dir", type=Path)
+    ap.add_argument("--plot-only", action="store_true", help="draw the figures again from the runs' logs")
     args = ap.parse_args()
     if not extra.available():
         print(f"gnn_figures: skipped: the optional gnn extra is not installed ({extra.INSTALL})")
@@ -112,6 +117,11 @@ def main() -> int:
         args.data = ROOT / "runs" / "gnn-figures" / "quick-data"
     out_dir = args.out_dir or (ROOT / "runs" / "gnn-figures" if args.quick else ROOT / "docs" / "images")
 
+    if args.plot_only:
+        logs = {(lam, run): read_log(ROOT / "runs" / "gnn-figures" / f"g1-{args.loss}-lambda{lam:g}-run{run + 1}"
+                                     / "log.csv") for lam in LAMBDAS for run in range(args.runs)}
+        print("figures:", *plot(logs, out_dir, args.loss))
+        return 0
     from planner.learning.train import TrainConfig, train_g1
 
     spec = DatasetSpec(count=args.count, seed=args.seed)
