@@ -75,8 +75,10 @@ def plot(logs: dict[tuple[float, int], dict], out_dir: Path, loss: str) -> tuple
             colour = RUN_COLOURS[run % len(RUN_COLOURS)]
             # the loss figure draws the cross-entropy term, which both lambdas share (at
             # lambda 0.5 the total adds 0.5 x the cosine term: drawn thin beside it)
-            ax.plot(log["step"], moving_average(log["ce" if what == "loss" else what], SMOOTH), style, color=colour,
-                    lw=1.4, label=f"run {run + 1}, λ = {lam:g} (train, {SMOOTH}-step mean)")
+            train = {"loss": "ce", "accuracy": "accuracy" if loss == "canonical" else "perm_accuracy"}[what]
+            if train in log:   # (logs written before perm_accuracy was logged have held-out values only)
+                ax.plot(log["step"], moving_average(log[train], SMOOTH), style, color=colour, lw=1.4,
+                        label=f"run {run + 1}, λ = {lam:g} (train, {SMOOTH}-step mean)")
             if what == "loss" and lam > 0:
                 ax.plot(log["step"], moving_average(log["loss"], SMOOTH), style, color=colour, lw=0.7, alpha=0.45)
             if what == "accuracy":

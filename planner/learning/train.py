@@ -22,7 +22,7 @@ from ..outfile import claimed, written
 from .dataset import GraphSample, load_dataset
 from .g1 import G1, N_CASES, N_CLASSES, accuracies, g1_loss
 
-LOG_COLUMNS = ("step", "loss", "ce", "cs", "accuracy", "held_out_loss", "held_out_accuracy",
+LOG_COLUMNS = ("step", "loss", "ce", "cs", "accuracy", "perm_accuracy", "held_out_loss", "held_out_accuracy",
                "held_out_perm_accuracy", "seconds")
 
 
@@ -152,9 +152,9 @@ def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
             opt.zero_grad()
             loss.backward()
             opt.step()
-            acc, _ = accuracies(logits.detach(), b.y, b.graph, b.n_graphs)
+            acc, perm_acc = accuracies(logits.detach(), b.y, b.graph, b.n_graphs)
             loss, ce, cs = float(loss.detach()), float(ce.detach()), float(cs.detach())
-            row = {"step": step, "loss": loss, "ce": ce, "cs": cs, "accuracy": acc,
+            row = {"step": step, "loss": loss, "ce": ce, "cs": cs, "accuracy": acc, "perm_accuracy": perm_acc,
                    "held_out_loss": "", "held_out_accuracy": "", "held_out_perm_accuracy": ""}
             if step % cfg.eval_every == 0 or step == cfg.steps:
                 hl, ha, hp = evaluate(model, held, lam, permutation and not g2)
