@@ -25,9 +25,9 @@ class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("gnn", help="the Appendix A graph neural network: training graphs and G1 training",
+    p = sub.add_parser("gnn", help="the Appendix A graph neural network: training graphs, G1 and G2 training",
                        description="`gnn dataset` makes the G1/G2 training graphs (Voronoi frustum maps through "
-                       "the VWSGA stages); `gnn train` fits G1 (GraphSAGE, Eqs. A.3-A.6) on them. Training "
+                       "the VWSGA stages); `gnn train` fits G1 (GraphSAGE, Eqs. A.3-A.6) or G2 on them. Training "
                        f"needs the optional extra: {GNN_EXTRA}.",
                        epilog="Example: flighttest gnn dataset --count 2000 --out data/gnn --jobs 2; "
                        "flighttest gnn train data/gnn --model g1 --lambda 0.5 --steps 2000 --out models/g1")
