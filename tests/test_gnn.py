@@ -149,6 +149,22 @@ def test_dataset_command_in_parallel_matches_the_serial_one(tmp_path):
     assert json.loads((tmp_path / "two" / "dataset.json").read_text())["spec"]["count"] == 4
 
 
+def test_the_numpy_forward_pass_is_eq_a3(tmp_path):
+    from planner.learning.inference import SageWeights, forward, load_weights, neighbour_mean, save_weights
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(4, 3)).astype(np.float32)
+    ei = np.array([[0, 1, 1, 2, 0, 3], [1, 0, 2, 1, 3, 0]])   # edges 0-1, 1-2, 0-3 both ways
+    np.testing.assert_allclose(neighbour_mean(x, ei)[0], (x[1] + x[3]) / 2, rtol=1e-6)
+    w = SageWeights(((rng.normal(size=(2, 3)), rng.normal(size=(2, 3)), rng.normal(size=2)),),
+                    rng.normal(size=(3, 2)), rng.normal(size=3))
+    w_root, w_neigh, bias = w.layers[0]
+    h = np.maximum(x[1] @ w_root.T + ((x[0] + x[2]) / 2) @ w_neigh.T + bias, 0)   # Eq. A.3 at node 1, ReLU
+    save_weights(tmp_path / "w.npz", w)
+    np.testing.assert_allclose(forward(load_weights(tmp_path / "w.npz"), x, ei)[1], h @ w.out_w.T + w.out_b,
+                               rtol=1e-5)
+
+
 def test_train_without_the_extra_names_the_install(tmp_path, monkeypatch):
     from flighttest.cli import main
 
@@ -180,6 +196,18 @@ def test_tiny_g1_and_g2_training_runs_lower_the_loss(tmp_path):
     assert np.mean([float(r["loss"]) for r in rows[-10:]]) < np.mean([float(r["loss"]) for r in rows[:10]])
     assert np.asarray(g2["held_out_confusion"]).shape == (4, 4) and 0 <= g2["held_out_waypoint_accuracy"] <= 1
     assert load_g1(tmp_path / "m2" / "g2.pt").config == {**model.config, "in_channels": 5, "n_classes": 4}
+    # the numpy forward pass of the exported weights is the torch model's
+    import torch
+
+    from planner.learning.inference import forward, load_weights
+    from planner.learning.train import collate
+
+    samples, _ = load_dataset(tmp_path / "d")
+    b = collate(samples[:5])
+    with torch.no_grad():
+        want = model(b.x, b.edge_index).numpy()
+    got = forward(load_weights(tmp_path / "m" / "g1.npz"), b.x.numpy(), b.edge_index.numpy())
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
 
 
 @pytest.mark.skipif(not extra.available(), reason="the optional gnn extra is not installed")

@@ -21,6 +21,7 @@ import torch
 from ..outfile import claimed, written
 from .dataset import GraphSample, load_dataset
 from .g1 import G1, N_CASES, N_CLASSES, accuracies, g1_loss
+from .inference import SageWeights, save_weights
 
 LOG_COLUMNS = ("step", "loss", "ce", "cs", "accuracy", "perm_accuracy", "held_out_loss", "held_out_accuracy",
                "held_out_perm_accuracy", "seconds")
@@ -101,6 +102,15 @@ def evaluate(model: G1, batches: Sequence[Batch], lam: float, permutation: bool)
     return loss / n, acc / n, perm / n
 
 
+def exported(model: G1, name: str) -> SageWeights:
+    """The model's weights for planner.learning.inference (numpy, no torch needed there)."""
+    def a(t: torch.Tensor) -> np.ndarray:
+        return t.detach().cpu().numpy().astype(np.float32)
+
+    layers = tuple((a(c.lin_r.weight), a(c.lin_l.weight), a(c.lin_l.bias)) for c in model.convs)
+    return SageWeights(layers, a(model.out.weight), a(model.out.bias), name)
+
+
 def confusion(model: G1, batches: Sequence[Batch]) -> np.ndarray:
     """(k, k) held-out node counts, row the label, column the prediction (no dropout)."""
     model.eval()
@@ -116,7 +126,8 @@ def confusion(model: G1, batches: Sequence[Batch]) -> np.ndarray:
 def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
              echo: Callable[[str], None] | None = None) -> dict:
     """Train G1 (G2 with cfg.model "g2") on the dataset folder `data`; write
-    out/g1.pt or g2.pt (weights and shape),
+    out/g1.pt or g2.pt (weights and shape), the same weights as out/g1.npz or g2.npz
+    (planner.learning.inference),
     out/log.csv (LOG_COLUMNS per step; the held-out columns every cfg.eval_every steps
     and at the last) and out/summary.json; the summary as a dict."""
     torch.set_num_threads(cfg.threads)
@@ -171,6 +182,8 @@ def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
             w.writerows(rows)
         with written(out / f"{cfg.model}.pt") as f:
             torch.save({"model": cfg.model, "config": model.config, "state_dict": model.state_dict()}, f)
+        with written(out / f"{cfg.model}.npz") as f:   # the same weights for the numpy forward pass
+            save_weights(f, exported(model, cfg.model))
         last = rows[-1]
         summary = {"model": cfg.model, "train": asdict(cfg), "dataset": spec.as_dict(), "train_graphs": len(train_idx),
                    "held_out_graphs": len(held_idx), "held_out_first_instance": int(held_idx[0]),
