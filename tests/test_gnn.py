@@ -165,6 +165,24 @@ def test_the_numpy_forward_pass_is_eq_a3(tmp_path):
                                rtol=1e-5)
 
 
+def test_evaluate_runs_exported_weights_without_torch(tmp_path, capsys):
+    from flighttest.cli import main
+    from planner.learning.inference import SageWeights, save_weights
+
+    rng = np.random.default_rng(1)
+    generate_dataset(tmp_path / "d", SPEC)
+    w = SageWeights(((rng.normal(size=(8, 4)), rng.normal(size=(8, 4)), rng.normal(size=8)),),
+                    rng.normal(size=(3, 8)), rng.normal(size=3))
+    (tmp_path / "m").mkdir()
+    save_weights(tmp_path / "m" / "g1.npz", w)
+    (tmp_path / "m" / "summary.json").write_text(json.dumps({"model": "g1", "dataset": SPEC.as_dict(),
+                                                             "held_out_first_instance": 4}))
+    assert main(["gnn", "evaluate", str(tmp_path / "d"), "--model", str(tmp_path / "m")]) == 0
+    out = capsys.readouterr().out
+    assert "G1" in out and "on 1 graphs, held out in training" in out and "up to a colour permutation" in out
+    assert main(["gnn", "evaluate", str(tmp_path / "d"), "--model", str(tmp_path / "nothing")]) == 2
+
+
 def test_train_without_the_extra_names_the_install(tmp_path, monkeypatch):
     from flighttest.cli import main
 
@@ -175,7 +193,7 @@ def test_train_without_the_extra_names_the_install(tmp_path, monkeypatch):
 
 @pytest.mark.skipif(not extra.available(), reason="the optional gnn extra (torch, torch-geometric) is not "
                     "installed: pip install -e '.[gnn]' to test G1 training")
-def test_tiny_g1_and_g2_training_runs_lower_the_loss(tmp_path):
+def test_tiny_g1_and_g2_training_runs_lower_the_loss(tmp_path, capsys):
     import csv
 
     from planner.learning.train import TrainConfig, load_g1, train_g1
@@ -208,6 +226,17 @@ def test_tiny_g1_and_g2_training_runs_lower_the_loss(tmp_path):
         want = model(b.x, b.edge_index).numpy()
     got = forward(load_weights(tmp_path / "m" / "g1.npz"), b.x.numpy(), b.edge_index.numpy())
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-4)
+    # `gnn evaluate` (numpy only) finds the held-out accuracy training reported
+    from flighttest.cli import main
+
+    capsys.readouterr()
+    assert main(["gnn", "evaluate", str(tmp_path / "d"), "--model", str(tmp_path / "m"), "--model",
+                 str(tmp_path / "m2"), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [r["graphs"] for r in rows] == [6, 6]
+    assert np.isclose(rows[0]["accuracy"], summary["held_out_accuracy"], atol=1e-6)
+    assert np.isclose(rows[0]["accuracy_up_to_permutation"], summary["held_out_perm_accuracy"], atol=1e-6)
+    assert np.isclose(rows[1]["waypoint_accuracy"], g2["held_out_waypoint_accuracy"], atol=1e-6)
 
 
 @pytest.mark.skipif(not extra.available(), reason="the optional gnn extra is not installed")

@@ -1,9 +1,10 @@
-"""`flighttest gnn dataset|train`: the seed's Appendix A graph neural network.
+"""`flighttest gnn dataset|train|evaluate`: the seed's Appendix A graph neural network.
 
 `dataset` writes the G1 / G2 training graphs (planner.learning.dataset) as resumable
 shards, instances in parallel over a process pool (`--jobs`) or a Dask scheduler
-(`--scheduler`); `train` fits G1 (planner.learning.g1, the optional `gnn` extra:
-PyTorch and PyTorch Geometric) and logs loss and accuracy per step.
+(`--scheduler`); `train` fits G1 or G2 (planner.learning.g1, the optional `gnn` extra:
+PyTorch and PyTorch Geometric) and logs loss and accuracy per step; `evaluate` runs the
+exported weights with the numpy forward pass (planner.learning.inference), no extra.
 """
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import multiprocessing
 import os
 import sys
 import time
+from pathlib import Path
 
 GNN_EXTRA = "pip install -e '.[gnn]'"
 
@@ -84,6 +86,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--seed", type=int, default=0, metavar="S", help="weights, split and batch order")
     t.add_argument("--threads", type=int, default=1, metavar="T", help="torch CPU threads")
     t.set_defaults(func=run_train)
+
+    e = gsub.add_parser("evaluate", help="held-out accuracy of trained G1 / G2 weights, without torch",
+                        description="Runs the weights `gnn train` exported (MODEL_DIR/g1.npz, g2.npz) with the "
+                        "numpy forward pass on the graphs that training held out (the same dataset spec: its last "
+                        "instances), or on every graph of DIR when it is another dataset; prints the accuracy on "
+                        "the canonical labels and up to a colour permutation (G1), and over all and over the "
+                        "waypoint nodes (G2). Needs no optional extra.")
+    e.add_argument("data", metavar="DIR", help="a dataset folder made by `flighttest gnn dataset`")
+    e.add_argument("--model", required=True, action="append", metavar="MODEL_DIR",
+                   help="a folder `gnn train` wrote (give it twice for G1 and G2)")
+    e.add_argument("--json", action="store_true", help="print the figures as JSON")
+    e.set_defaults(func=run_evaluate)
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
@@ -185,4 +199,46 @@ def run_train(args: argparse.Namespace) -> int:
     if "held_out_waypoint_accuracy" in result:
         print(f"G2 on the held-out waypoint nodes (cases 1-3): accuracy {result['held_out_waypoint_accuracy']:.4f}; "
               f"confusion (rows: label 0-3, columns: prediction) {result['held_out_confusion']}")
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    from planner.learning.dataset import load_dataset
+    from planner.learning.inference import forward, load_weights, node_accuracies, stacked
+    from planner.outfile import OutputError
+
+    samples, spec = load_dataset(args.data)
+    rows = []
+    for folder in args.model:
+        try:
+            summary = json.loads((Path(folder) / "summary.json").read_text())
+        except (OSError, ValueError):
+            raise OutputError(f"--model {folder}: no readable summary.json; give a folder `gnn train` wrote") from None
+        name = summary.get("model", "g1")
+        weights_path = Path(folder) / f"{name}.npz"
+        if not weights_path.exists():
+            raise OutputError(f"--model {folder}: no {name}.npz (made by `gnn train` since the numpy export)")
+        same = summary.get("dataset") == spec.as_dict()
+        graphs = samples[summary["held_out_first_instance"]:] if same else samples
+        x, ei, y, node_ptr = stacked(graphs, name)
+        logits = forward(load_weights(weights_path), x, ei)
+        acc, perm = node_accuracies(logits, y, node_ptr)
+        row = {"model": name, "folder": str(folder), "graphs": len(graphs),
+               "which": "held out in training" if same else "all (another dataset)", "accuracy": acc}
+        if name == "g1":
+            row["accuracy_up_to_permutation"] = perm
+        else:
+            on = y > 0
+            row["waypoint_accuracy"] = float((logits.argmax(1)[on] == y[on]).mean()) if on.any() else float("nan")
+        rows.append(row)
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    for r in rows:
+        extra_text = (f", up to a colour permutation {r['accuracy_up_to_permutation']:.4f}" if r["model"] == "g1"
+                      else f", on the waypoint nodes {r['waypoint_accuracy']:.4f}")
+        print(f"{r['model'].upper()} ({r['folder']}) on {r['graphs']} graphs, {r['which']}: "
+              f"accuracy {r['accuracy']:.4f}{extra_text}")
     return 0

@@ -7,6 +7,7 @@ the bias), then ReLU; dropout is training only; a linear layer gives the logits.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,3 +67,34 @@ def load_weights(path: str | Path) -> SageWeights:
         n = int(f["n_layers"])
         layers = tuple((f[f"w_root_{k}"], f[f"w_neigh_{k}"], f[f"bias_{k}"]) for k in range(n))
         return SageWeights(layers, f["out_w"], f["out_b"], str(f["model"]))
+
+
+def node_accuracies(logits: np.ndarray, y: np.ndarray, node_ptr: np.ndarray) -> tuple[float, float]:
+    """(share of nodes whose argmax is their label, the same with each graph's best
+    relabelling of the three colours; for other than three classes both the first)."""
+    pred = np.argmax(logits, axis=1)
+    acc = float(np.mean(pred == y))
+    if logits.shape[1] != 3:
+        return acc, acc
+    perms = np.array(list(itertools.permutations(range(3))))
+    hits = perms[:, y].T == pred[:, None]                    # (n, 6)
+    graph = np.repeat(np.arange(len(node_ptr) - 1), np.diff(node_ptr))
+    per_graph = np.zeros((len(node_ptr) - 1, len(perms)))
+    np.add.at(per_graph, graph, hits)
+    return acc, float(per_graph.max(axis=1).sum() / len(y))
+
+
+def stacked(samples, model: str = "g1") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Graphs (planner.learning.dataset.GraphSample) as one disjoint graph: x, edge_index
+    (node indices shifted by each graph's offset), y and node_ptr. "g1": the node
+    features and colour labels; "g2": the features with the waypoint flag (label 0)
+    appended, and the altitude cases."""
+    sizes = np.array([s.n for s in samples])
+    node_ptr = np.concatenate([[0], np.cumsum(sizes)])
+    x = np.concatenate([s.x for s in samples])
+    ei = np.concatenate([s.edge_index + o for s, o in zip(samples, node_ptr[:-1])], axis=1).astype(np.int64)
+    y = np.concatenate([s.y_colour for s in samples]).astype(np.int64)
+    if model == "g2":
+        x = np.column_stack([x, (y == 0).astype(np.float32)])
+        y = np.concatenate([s.y_altitude for s in samples]).astype(np.int64)
+    return x, ei, y, node_ptr

@@ -21,7 +21,7 @@ import torch
 from ..outfile import claimed, written
 from .dataset import GraphSample, load_dataset
 from .g1 import G1, N_CASES, N_CLASSES, accuracies, g1_loss
-from .inference import SageWeights, save_weights
+from .inference import SageWeights, save_weights, stacked
 
 LOG_COLUMNS = ("step", "loss", "ce", "cs", "accuracy", "perm_accuracy", "held_out_loss", "held_out_accuracy",
                "held_out_perm_accuracy", "seconds")
@@ -62,20 +62,13 @@ class Batch:
 
 
 def collate(samples: Sequence[GraphSample], model: str = "g1") -> Batch:
-    """One Batch of `samples` (node indices shifted by each graph's offset): for "g1"
-    the node features and colour labels, for "g2" the features with the waypoint flag
-    appended and the altitude cases."""
-    sizes = np.array([s.n for s in samples])
-    offset = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    x = np.concatenate([s.x for s in samples])
-    ei = np.concatenate([s.edge_index + o for s, o in zip(samples, offset)], axis=1)
-    y = np.concatenate([s.y_colour for s in samples]).astype(np.int64)
-    if model == "g2":
-        x = np.column_stack([x, (y == 0).astype(np.float32)])
-        y = np.concatenate([s.y_altitude for s in samples]).astype(np.int64)
-    graph = np.repeat(np.arange(len(samples)), sizes)
-    return Batch(torch.from_numpy(x), torch.from_numpy(ei.astype(np.int64)), torch.from_numpy(y),
-                 torch.from_numpy(graph), len(samples))
+    """One Batch of `samples` (planner.learning.inference.stacked: "g1" the node
+    features and colour labels, "g2" the features with the waypoint flag appended and
+    the altitude cases)."""
+    x, ei, y, node_ptr = stacked(samples, model)
+    graph = np.repeat(np.arange(len(samples)), np.diff(node_ptr))
+    return Batch(torch.from_numpy(x), torch.from_numpy(ei), torch.from_numpy(y), torch.from_numpy(graph),
+                 len(samples))
 
 
 def split(n: int, held_out: float) -> tuple[np.ndarray, np.ndarray]:
