@@ -185,6 +185,18 @@ def run_dataset(args: argparse.Namespace) -> int:
 def run_train(args: argparse.Namespace) -> int:
     from planner.learning.extra import require_extra
 
+    from planner.outfile import OutputError
+
+    positive = {"--steps": args.steps, "--hidden": args.hidden, "--layers": args.layers, "--batch": args.batch,
+                "--eval-every": args.eval_every, "--threads": args.threads}
+    bad = [f"{k} {v} (a count >= 1)" for k, v in positive.items() if v < 1]
+    if not 0 < args.held_out < 1:
+        bad.append(f"--held-out {args.held_out:g} (a share in (0, 1))")
+    if not 0 <= args.dropout < 1 or not args.lr > 0 or args.lam < 0:
+        bad.append(f"--dropout {args.dropout:g} / --lr {args.lr:g} / --lambda {args.lam:g} "
+                   "(dropout in [0, 1), lr > 0, lambda >= 0)")
+    if bad:
+        raise OutputError(f"train: {'; '.join(bad)}")
     require_extra()
     from planner.learning.train import TrainConfig, train_g1
 

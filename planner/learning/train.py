@@ -18,7 +18,7 @@ from typing import Callable, Sequence
 import numpy as np
 import torch
 
-from ..outfile import claimed, written
+from ..outfile import OutputError, claimed, written
 from .dataset import GraphSample, load_dataset
 from .g1 import G1, N_CASES, N_CLASSES, accuracies, g1_loss
 from .inference import SageWeights, save_weights, stacked
@@ -118,15 +118,17 @@ def confusion(model: G1, batches: Sequence[Batch]) -> np.ndarray:
 
 def train_g1(data: str | Path, out: str | Path, cfg: TrainConfig,
              echo: Callable[[str], None] | None = None) -> dict:
-    """Train G1 (G2 with cfg.model "g2") on the dataset folder `data`; write
-    out/g1.pt or g2.pt (weights and shape), the same weights as out/g1.npz or g2.npz
-    (planner.learning.inference),
-    out/log.csv (LOG_COLUMNS per step; the held-out columns every cfg.eval_every steps
-    and at the last) and out/summary.json; the summary as a dict."""
+    """Train G1 (G2 with cfg.model "g2") on the dataset folder `data`. Writes out/g1.pt
+    (g2.pt: weights and shape), the same weights as out/g1.npz (g2.npz, for
+    planner.learning.inference), out/log.csv (LOG_COLUMNS per step; the held-out
+    columns every cfg.eval_every steps and at the last) and out/summary.json; returns
+    the summary. OutputError for a dataset too small to hold graphs out."""
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     samples, spec = load_dataset(data)
+    if len(samples) < 2:
+        raise OutputError(f"{data}: {len(samples)} graph(s); training holds some out, so it needs at least 2")
     train_idx, held_idx = split(len(samples), cfg.held_out)
     if cfg.model not in ("g1", "g2"):
         raise ValueError(f"model {cfg.model!r}: g1 or g2")
