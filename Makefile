@@ -41,3 +41,4 @@ gnn: $(GNN_STAMP)
 
 gnn-figures: $(GNN_STAMP)
 	OMP_NUM_THREADS=1 $(PY) bench/gnn_figures.py
+	OMP_NUM_THREADS=1 $(PY) bench/gnn_figures.py --loss permutation
