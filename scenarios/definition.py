@@ -25,6 +25,7 @@ from planner.geometry.proxy import GeoOrigin, ProxyMap
 from planner.maps.mapfile import MAX_EXTENT_M
 from planner.pipeline import CRUISE_SPEED_RANGE_MS
 from planner.vehicle.camera import CAMERAS, Camera
+from planner.viewpoints.algorithms import algorithm as registered
 
 if TYPE_CHECKING:
     from .criteria import Criterion
@@ -192,6 +193,9 @@ class FlightSpec:
                                                   or not 1 <= self.sorties <= MAX_SORTIES):
             raise ScenarioError(f"{where}.sorties: 'auto' or an integer in 1..{MAX_SORTIES}, got {self.sorties!r}",
                                 "sorties")
+        if self.sorties is not None and registered(self.planned_algorithm).ordered:
+            raise ScenarioError(f"{where}.sorties: {self.algorithm} flies its transects in order; sorties split "
+                                "viewpoint plans (vwsga, vwsga-capped, vwsga+, optimal)", "sorties")
 
     @property
     def camera_model(self) -> Camera | None:

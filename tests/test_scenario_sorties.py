@@ -78,3 +78,5 @@ def test_each_pack_is_judged_and_a_bad_sorties_value_names_its_line():
     assert BatteryUsedAtMost(75.0).check(flight, [flight]).passed
     with pytest.raises(ScenarioFileError, match=r"s.toml:\d+.*sorties: 'auto' or an integer in 1..20, got 'many'"):
         loads_scenario(SCENARIO.replace("sorties = 2", 'sorties = "many"'), "s.toml")
+    with pytest.raises(ScenarioFileError, match=r"s.toml:\d+.*lawn70 flies its transects in order"):
+        loads_scenario(SCENARIO.replace("sorties = 2", 'sorties = 2\nalgorithm = "lawn70"'), "s.toml")
