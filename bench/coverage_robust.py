@@ -19,7 +19,7 @@ the side-face and ground shares seen from the exact viewpoints (faces from the f
 of every figure goes to --json.
 
 Usage: .venv/bin/python bench/coverage_robust.py [--families montecarlo,voronoi,alley,lidar]
-       [--algorithms vwsga,vwsga-capped,vwsga+,optimal,lawn30] [--seed 101] [--draws 20] [--forest]
+       [--algorithms vwsga,vwsga-capped,vwsga+,optimal,lawn30] [--rules seed,robust] [--seed 101] [--draws 20] [--forest]
        [--json out.json]
 """
 from __future__ import annotations
@@ -165,8 +165,10 @@ def main() -> int:
     ap.add_argument("--z-max", type=float, default=30.0)
     ap.add_argument("--forest", action="store_true", help="also the 1,700-tree robust planning time")
     ap.add_argument("--forest-only", action="store_true", help="only the 1,700-tree robust planning time")
+    ap.add_argument("--rules", default="seed,robust", help="the rules to plan each map to (seed, robust)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
+    rules = [{"seed": SEED, "robust": ROBUST}[name] for name in args.rules.split(",")]
     c = Constraints(args.alpha, args.z_min, args.z_max)
     if args.forest_only:
         rows = forest_timing(c, args.algorithms.split(",") if args.algorithms != ",".join(ALGORITHMS) else
@@ -188,7 +190,7 @@ def main() -> int:
               flush=True)
         rows = []
         for algorithm in args.algorithms.split(","):
-            for rule in (SEED, ROBUST):
+            for rule in rules:
                 try:
                     row = measure(proxy, c, algorithm, rule, args.draws, args.seed)
                 except Exception as exc:   # a refused plan is a figure too
