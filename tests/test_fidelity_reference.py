@@ -38,7 +38,11 @@ NOT_JUDGED = {
     "px4-v1.16/radius-speed-hold": {
         "takeoff": "the recording's takeoff is 9.7 s where the same build flying the same mission at speed "
                    "factor 1 takes 17.8 s (the model: 15.8-16.0 s, ratio 1.63-1.64): an artefact of that "
-                   "degraded recording, not of the climb"},
+                   "degraded recording, not of the climb",
+        "rtl": "0.901-0.918 over the runs here, at the tolerance's edge (the phase's start lands on the 0.1 s "
+               "telemetry step: its climb part reads 0.0-0.2 s); the same mission flown by the same build at "
+               "speed factor 1 returns in 11.9 s, not this recording's 12.4 s, and the model's RTL is 0.941 "
+               "of that one (radius-speed-hold-sf1, judged)"},
     "px4-v1.16/radius-speed-hold-sf1": {
         "takeoff": "the slowest climb of the folder (17.8 s to within 2 m of the takeoff point; the other "
                    "factor-1 flights 15.9-16.7 s, the model 16.0 s, ratio 0.898-0.907): that flight wandered "
