@@ -288,6 +288,7 @@ def sortie_facts(parts: list[FlightOutcome], proxy) -> dict:
     coverage as flown of all their camera positions together, the lowest predicted
     landing, and the last sortie's landing and home distance."""
     from logs.dri import DRI_CLASSES
+    from logs.errors import LogError
     from logs.flown_coverage import flown_coverage_of
 
     facts: dict[str, Any] = {}
@@ -317,7 +318,7 @@ def sortie_facts(parts: list[FlightOutcome], proxy) -> dict:
     try:
         flown = flown_coverage_of([read_flight(p.mcap_path) for p in parts], proxy)
         facts["coverage_as_flown_pct"] = None if flown is None else float(flown.percent)
-    except Exception:   # a sortie without camera positions: the flight has no coverage as flown
+    except LogError:   # a sortie without camera positions: the flight has no coverage as flown
         facts["coverage_as_flown_pct"] = None
     predicted = [p.facts for p in parts if p.facts.get("predicted_battery_at_landing") is not None]
     if predicted:
